@@ -1,0 +1,32 @@
+# Finds FracH2's dependencies and defines the interface target FracH2::kokkos
+# (Kokkos core + containers, with include directories that exist).
+#
+# Trilinos mode (default): Debian's Trilinos 13.2.  Its Kokkos::kokkos target points at
+# a non-existent include directory (DESIGN.md §6), so we wrap the trilinos_kokkos*
+# libraries ourselves and add ${Trilinos_INCLUDE_DIRS}.
+# Engine-only mode (FRACH2_ENABLE_TRILINOS=OFF): a standalone Kokkos (e.g. CUDA) found
+# with find_package(Kokkos); CUDAToolkit first, as CMake >= 4 needs (DESIGN.md §7).
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+add_library(frach2_kokkos INTERFACE)
+if(FRACH2_ENABLE_TRILINOS)
+  find_package(MPI REQUIRED COMPONENTS CXX)
+  find_package(Trilinos REQUIRED COMPONENTS Teuchos Kokkos KokkosKernels Tpetra Belos)
+  message(STATUS "FracH2: Trilinos ${Trilinos_VERSION} from ${Trilinos_DIR}")
+  target_include_directories(frach2_kokkos SYSTEM INTERFACE ${Trilinos_INCLUDE_DIRS})
+  target_link_libraries(frach2_kokkos INTERFACE trilinos_kokkoscontainers trilinos_kokkoscore)
+  # The Tpetra/Belos stack used by packages/tpetra and src/.
+  add_library(frach2_trilinos INTERFACE)
+  target_include_directories(frach2_trilinos SYSTEM INTERFACE ${Trilinos_INCLUDE_DIRS})
+  target_link_libraries(frach2_trilinos INTERFACE ${Trilinos_LIBRARIES} MPI::MPI_CXX frach2_kokkos)
+  install(TARGETS frach2_trilinos EXPORT FracH2Targets)
+else()
+  if(FRACH2_ENABLE_CUDA)
+    find_package(CUDAToolkit REQUIRED)
+  endif()
+  find_package(Kokkos REQUIRED)
+  target_link_libraries(frach2_kokkos INTERFACE Kokkos::kokkos)
+endif()
+install(TARGETS frach2_kokkos EXPORT FracH2Targets)
+add_library(FracH2::kokkos ALIAS frach2_kokkos)
