@@ -8,6 +8,8 @@ option(FRACH2_ENABLE_TRILINOS "Build the Tpetra/Belos adapters and the frach2 ap
 option(FRACH2_ENABLE_TESTS "Build the test suite (ctest)" ON)
 option(FRACH2_ENABLE_BENCHMARKS "Build the benchmark programs" ON)
 option(FRACH2_ENABLE_MPI_TESTS "Run the MPI tests on 1 and 2 ranks" ON)
+option(FRACH2_ENABLE_CUDA "Engine-only mode: the standalone Kokkos has CUDA (DESIGN.md §7)" OFF)
+option(FRACH2_ENABLE_GPU_CHECK "Engine-only mode: build packages/core/gpu (GPU vs host check)" OFF)
 set(FRACH2_MPIEXEC_EXTRA_FLAGS "--allow-run-as-root;--oversubscribe" CACHE STRING
     "Extra flags passed to mpiexec by the MPI tests")
 
@@ -23,7 +25,7 @@ include(GNUInstallDirs)
 set(FRACH2_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/FracH2)
 set(FRACH2_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 # Where the high-precision reference CSVs live (tests read them at run time).
-set(FRACH2_REFERENCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared/reference" CACHE PATH
+set(FRACH2_REFERENCE_DIR "${CMAKE_CURRENT_SOURCE_DIR}/test/reference" CACHE PATH
     "Folder with the reference CSV files (kernel_G_reference.csv, ...)")
 
 # ---------------------------------------------------------------------------
@@ -39,6 +41,9 @@ endif()
 
 add_subdirectory(packages/core)
 add_subdirectory(packages/fracdiff)
+if(NOT FRACH2_ENABLE_TRILINOS AND FRACH2_ENABLE_GPU_CHECK)
+  add_subdirectory(packages/core/gpu)
+endif()
 if(FRACH2_ENABLE_TRILINOS)
   add_subdirectory(packages/tpetra)
   add_subdirectory(src)

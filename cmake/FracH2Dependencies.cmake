@@ -23,9 +23,18 @@ if(FRACH2_ENABLE_TRILINOS)
   install(TARGETS frach2_trilinos EXPORT FracH2Targets)
 else()
   if(FRACH2_ENABLE_CUDA)
+    # Before Kokkos: Kokkos 3.4's config needs CUDA::cuda_driver etc. under CMake >= 4.
     find_package(CUDAToolkit REQUIRED)
   endif()
   find_package(Kokkos REQUIRED)
+  message(STATUS "FracH2: standalone Kokkos ${Kokkos_VERSION} from ${Kokkos_DIR}")
+  if(FRACH2_ENABLE_CUDA)
+    kokkos_check(DEVICES CUDA)  # fails at configure time if this Kokkos has no CUDA
+    if(NOT CMAKE_CXX_COMPILER MATCHES "nvcc_wrapper")
+      message(WARNING "FracH2: a CUDA Kokkos wants CMAKE_CXX_COMPILER=<kokkos>/bin/nvcc_wrapper "
+                      "(now ${CMAKE_CXX_COMPILER})")
+    endif()
+  endif()
   target_link_libraries(frach2_kokkos INTERFACE Kokkos::kokkos)
 endif()
 install(TARGETS frach2_kokkos EXPORT FracH2Targets)

@@ -1,1 +1,1 @@
-# (filled in by the Tpetra/app work)
+# (examples come with the H2 operator)

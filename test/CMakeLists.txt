@@ -1,1 +1,58 @@
-# (filled in by the Tpetra/app work)
+# Integration tests: the frach2 application end to end, the Tpetra adapters on 1 and
+# 2 MPI ranks, bad input through the command line, and find_package(FracH2) from an
+# outside project against the install tree.
+
+# --- in-process tests of the application and the adapters (GoogleTest + MPI) -------
+add_executable(test_app test_app.cpp test_parameters.cpp test_main.cpp)
+target_link_libraries(test_app PRIVATE frach2_app GTest::gtest)
+target_compile_definitions(test_app PRIVATE FRACH2_REFERENCE_DIR="${FRACH2_REFERENCE_DIR}")
+add_test(NAME app_serial COMMAND test_app)
+if(FRACH2_ENABLE_MPI_TESTS)
+  foreach(np 1 2)
+    add_test(NAME app_mpi_np${np}
+             COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${FRACH2_MPIEXEC_EXTRA_FLAGS}
+                     $<TARGET_FILE:test_app> --gtest_filter=*Mpi*:*Dense*:*Case2Steady41*:*Transient*)
+    set_tests_properties(app_mpi_np${np} PROPERTIES PROCESSORS ${np} ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1")
+  endforeach()
+endif()
+
+# --- the frach2 command line: bad input gives one clear line, exit != 0, no files ----
+set(FRACH2_BAD_INPUT_DIR ${CMAKE_CURRENT_SOURCE_DIR}/bad-input)
+function(frach2_expect_failure name regex)
+  add_test(NAME cli_${name}
+           COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:frach2> "-DARGS=${ARGN}" "-DREGEX=${regex}"
+                   -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/cli_${name} -DMPIEXEC=
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+  if(FRACH2_ENABLE_MPI_TESTS)
+    add_test(NAME cli_${name}_np2
+             COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:frach2> "-DARGS=${ARGN}" "-DREGEX=${regex}"
+                     -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/cli_${name}_np2
+                     "-DMPIEXEC=${MPIEXEC_EXECUTABLE};${MPIEXEC_NUMPROC_FLAG};2;${FRACH2_MPIEXEC_EXTRA_FLAGS}"
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
+    set_tests_properties(cli_${name}_np2 PROPERTIES PROCESSORS 2)
+  endif()
+endfunction()
+include(${CMAKE_CURRENT_SOURCE_DIR}/bad-input/cases.cmake)
+
+# --- the shipped XML files parse and validate --------------------------------------
+file(GLOB FRACH2_XML_FILES ${FRACH2_SOURCE_DIR}/xml-params/*.xml)
+foreach(xml ${FRACH2_XML_FILES})
+  get_filename_component(stem ${xml} NAME_WE)
+  add_test(NAME xml_${stem} COMMAND frach2 ${xml} --print-parameters)
+  set_tests_properties(xml_${stem} PROPERTIES PASS_REGULAR_EXPRESSION "ParameterList")
+endforeach()
+
+# --- the default problem runs and reproduces the dense reference ---------------------
+add_test(NAME cli_default_problem
+         COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:frach2> -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/cli_default
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/default_problem.cmake)
+
+# --- find_package(FracH2) from an outside project against the install tree ----------
+add_test(NAME install_and_find_package
+         COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR}
+                 -DPREFIX=${CMAKE_CURRENT_BINARY_DIR}/install-test/prefix
+                 -DCONSUMER_SRC=${CMAKE_CURRENT_SOURCE_DIR}/find_package_consumer
+                 -DCONSUMER_BUILD=${CMAKE_CURRENT_BINARY_DIR}/install-test/consumer
+                 -DGENERATOR=${CMAKE_GENERATOR}
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
+set_tests_properties(install_and_find_package PROPERTIES TIMEOUT 900)

@@ -1,10 +1,61 @@
 # packages/core: the H^2 engine on Kokkos (no Tpetra).  Target FracH2::core.
-add_library(frach2_core INTERFACE)
-target_include_directories(frach2_core INTERFACE
+# A static library for the host-only parts (trees, block tree, PNG, memory queries,
+# statistics); the device code (H2Matrix apply, interpolation build) is header-only
+# templates on the Kokkos device so that the same headers compile with nvcc.
+add_library(frach2_core STATIC
+  src/FracH2_ClusterTree.cpp
+  src/FracH2_BlockTree.cpp
+  src/FracH2_H2Stats.cpp
+  src/FracH2_H2Matrix.cpp
+  src/FracH2_Memory.cpp)
+target_include_directories(frach2_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(frach2_core INTERFACE frach2_kokkos Eigen3::Eigen)
+target_link_libraries(frach2_core PUBLIC frach2_kokkos Eigen3::Eigen)
 add_library(FracH2::core ALIAS frach2_core)
 set_target_properties(frach2_core PROPERTIES EXPORT_NAME core)
-install(TARGETS frach2_core EXPORT FracH2Targets)
+install(TARGETS frach2_core EXPORT FracH2Targets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 file(GLOB FRACH2_CORE_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
 install(FILES ${FRACH2_CORE_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# Core tests may use the fracdiff kernels once that package provides them.
+set(FRACH2_CORE_TEST_LIBS frach2_core)
+# (packages/fracdiff is configured after core, so test for its sources, not its target.)
+set(FRACH2_CORE_HAVE_FRACDIFF OFF)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/../fracdiff/src/FracH2_DDKernel.hpp AND
+   EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/../fracdiff/src/FracH2_Kernels.hpp)
+  file(READ ${CMAKE_CURRENT_SOURCE_DIR}/../fracdiff/CMakeLists.txt _fd_cmake)
+  if(_fd_cmake MATCHES "add_library\\(frach2_fracdiff")
+    list(APPEND FRACH2_CORE_TEST_LIBS frach2_fracdiff)
+    set(FRACH2_CORE_HAVE_FRACDIFF ON)
+  endif()
+endif()
+option(FRACH2_CORE_TESTS_USE_FRACDIFF "Core tests use fracdiff's DDKernel when available" ON)
+if(NOT FRACH2_CORE_TESTS_USE_FRACDIFF)
+  set(FRACH2_CORE_HAVE_FRACDIFF OFF)
+  set(FRACH2_CORE_TEST_LIBS frach2_core)
+endif()
+find_package(ZLIB QUIET)
+
+if(FRACH2_ENABLE_TESTS)
+  foreach(t core_tree core_h2_apply core_h2_accuracy core_bad_input)
+    frach2_add_gtest(${t} SOURCES test/${t}.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
+    target_include_directories(${t} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
+    if(FRACH2_CORE_HAVE_FRACDIFF)
+      target_compile_definitions(${t} PRIVATE FRACH2_CORE_HAVE_FRACDIFF=1)
+    endif()
+  endforeach()
+  if(ZLIB_FOUND)
+    target_link_libraries(core_tree PRIVATE ZLIB::ZLIB)
+    target_compile_definitions(core_tree PRIVATE FRACH2_TEST_HAVE_ZLIB=1)
+  endif()
+endif()
+
+if(FRACH2_ENABLE_BENCHMARKS)
+  add_executable(frach2_bench_h2 bench/bench_h2.cpp)
+  target_link_libraries(frach2_bench_h2 PRIVATE ${FRACH2_CORE_TEST_LIBS})
+  target_include_directories(frach2_bench_h2 PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
+  if(FRACH2_CORE_HAVE_FRACDIFF)
+    target_compile_definitions(frach2_bench_h2 PRIVATE FRACH2_CORE_HAVE_FRACDIFF=1)
+  endif()
+endif()

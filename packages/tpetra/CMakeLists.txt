@@ -1,1 +1,18 @@
-# (filled in by the Tpetra/app work)
+# packages/tpetra: Tpetra::Operator adapters, preconditioners, Belos glue.
+# Target FracH2::tpetra.  Tpetra/Belos headers stay in these few translation units.
+add_library(frach2_tpetra
+  src/FracH2_TpetraOperators.cpp
+  src/FracH2_BelosSolve.cpp)
+target_include_directories(frach2_tpetra PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(frach2_tpetra PUBLIC frach2_core frach2_fracdiff frach2_trilinos)
+add_library(FracH2::tpetra ALIAS frach2_tpetra)
+set_target_properties(frach2_tpetra PROPERTIES EXPORT_NAME tpetra)
+install(TARGETS frach2_tpetra EXPORT FracH2Targets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+file(GLOB FRACH2_TPETRA_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
+install(FILES ${FRACH2_TPETRA_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+if(FRACH2_ENABLE_TESTS)
+  add_subdirectory(test)
+endif()

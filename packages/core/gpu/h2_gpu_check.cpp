@@ -1,0 +1,278 @@
+// h2_gpu_check: the H^2 engine on the GPU against the same engine on the host
+// (issue 3 item 7, DESIGN.md §7).
+//
+// Builds the H^2 matrix (tensor Chebyshev interpolation) of the fractional DD kernel on a
+// 2D uniform grid twice in one binary -- on the device execution space (Kokkos::Cuda in
+// the CUDA build) and on Kokkos::Serial -- applies both to the same random X (1 and 16
+// vectors) and prints the relative difference ||Y_gpu - Y_host||_F / ||Y_host||_F, the
+// construction and apply times.  Exit code 1 if a difference exceeds the tolerance
+// (default 1e-12) or if the host result is zero / not finite.  It also reports the error
+// of the host H2 result against the direct kernel sum on sampled rows (the engine's
+// accuracy, not the GPU's: enforced only with --accuracy-tol > 0).
+//
+//   frach2_h2_gpu_check [--n-side 256] [--alpha 1.5] [--m 10] [--eta 0.8] [--leaf 64]
+//                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 0]
+//                       [--seed 1]
+//                       [Kokkos options]
+//
+// Defaults: N = 256^2 = 65,536 points on [-1, 1]^2, h = 2/(n_side-1), smoothing length
+// s = 2h (DESIGN.md §4).  Times are wall-clock seconds with Kokkos::fence() around each
+// region; apply times are medians over --reps (device) / --host-reps (host) applies after
+// one warm-up apply.
+#include <Kokkos_Core.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Matrix.hpp"
+
+namespace {
+
+using HostDevice = Kokkos::Device<Kokkos::Serial, Kokkos::HostSpace>;
+#ifdef KOKKOS_ENABLE_CUDA
+using GpuDevice = Kokkos::Device<Kokkos::Cuda, Kokkos::CudaSpace>;
+#else
+// Host-only Kokkos (a CPU-side test of this program): the "device" is the default space.
+using GpuDevice = Kokkos::Device<Kokkos::DefaultExecutionSpace,
+                                 Kokkos::DefaultExecutionSpace::memory_space>;
+#endif
+
+struct Options {
+  int n_side = 256;
+  double alpha = 1.5;
+  int m = 10;
+  double eta = 0.8;
+  std::int64_t leaf = 64;
+  int reps = 20;
+  int host_reps = 3;
+  double tol = 1e-12;
+  double accuracy_tol = 0;  // > 0: also enforce the H2-vs-direct-sum check
+  unsigned seed = 1;
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    auto is = [&](const char* name) { return std::strcmp(argv[i], name) == 0 && i + 1 < argc; };
+    if (is("--n-side")) o.n_side = std::atoi(argv[++i]);
+    else if (is("--alpha")) o.alpha = std::atof(argv[++i]);
+    else if (is("--m")) o.m = std::atoi(argv[++i]);
+    else if (is("--eta")) o.eta = std::atof(argv[++i]);
+    else if (is("--leaf")) o.leaf = std::atoll(argv[++i]);
+    else if (is("--reps")) o.reps = std::atoi(argv[++i]);
+    else if (is("--host-reps")) o.host_reps = std::atoi(argv[++i]);
+    else if (is("--tol")) o.tol = std::atof(argv[++i]);
+    else if (is("--accuracy-tol")) o.accuracy_tol = std::atof(argv[++i]);
+    else if (is("--seed")) o.seed = static_cast<unsigned>(std::atol(argv[++i]));
+    // anything else is left to Kokkos (it ignores what it does not know)
+  }
+  return o;
+}
+
+double now() {
+  static Kokkos::Timer t;
+  return t.seconds();
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]));
+}
+
+using HostMV = Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace>;
+
+template <class Device>
+struct Run {
+  double kernel_s = 0, build_s = 0;
+  double apply_s[2] = {0, 0};  // nv = 1, 16
+  HostMV y[2];
+  frach2::H2MemoryStats mem;
+};
+
+// Build + apply on Device; Y copied back to the host.
+template <class Device>
+Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int64_t n,
+                  double s, const Options& o, const HostMV xs[2], int reps, int builds) {
+  using mem_space = typename Device::memory_space;
+  using MV = Kokkos::View<double**, Kokkos::LayoutLeft, mem_space>;
+  Run<Device> r;
+  Kokkos::fence();
+  double t0 = now();
+  frach2::DDKernel<mem_space> kernel(2, o.alpha, s);
+  Kokkos::fence();
+  r.kernel_s = now() - t0;
+
+  frach2::H2Params params;
+  params.leaf_size = o.leaf;
+  params.eta = o.eta;
+  params.cheb_points = o.m;
+  frach2::H2Matrix<Device> A;
+  for (int b = 0; b < std::max(1, builds); ++b) {
+    A = frach2::H2Matrix<Device>();  // free the previous one first
+    Kokkos::fence();
+    t0 = now();
+    A = frach2::buildH2Matrix<Device>(coords.data(), n, 2, kernel, params);
+    Kokkos::fence();
+    r.build_s = now() - t0;  // the last one is reported in the summary
+    r.mem = A.memoryStats();
+    std::printf("[%s] kernel table %.4f s, H2 construction #%d (tree + block tree + fill) %.3f s, "
+                "%.1f MiB (dense %.1f, low rank %.1f)\n",
+                name, r.kernel_s, b + 1, r.build_s, r.mem.totalBytes() / 1048576.0,
+                r.mem.dense_bytes / 1048576.0, r.mem.lowRankBytes() / 1048576.0);
+  }
+
+  for (int k = 0; k < 2; ++k) {
+    const int nv = static_cast<int>(xs[k].extent(1));
+    auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
+    MV Y("Y", n, nv);
+    Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());  // beta = 0 overwrites
+    A.apply(X, Y, 1.0, 0.0);  // warm-up (allocates the work arrays, loads the kernels)
+    Kokkos::fence();
+    std::vector<double> ts;
+    for (int rep = 0; rep < std::max(1, reps); ++rep) {
+      Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());
+      Kokkos::fence();
+      const double a0 = now();
+      A.apply(X, Y, 1.0, 0.0);
+      Kokkos::fence();
+      ts.push_back(now() - a0);
+    }
+    r.apply_s[k] = median(ts);
+    r.y[k] = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y);
+    std::printf("[%s] apply nv = %2d: median %.6f s over %d (min %.6f)\n", name, nv,
+                r.apply_s[k], static_cast<int>(ts.size()), *std::min_element(ts.begin(), ts.end()));
+  }
+  return r;
+}
+
+// ||a - b||_F / ||b||_F, NaN-propagating (any NaN gives NaN).
+double relDiff(const HostMV& a, const HostMV& b) {
+  double num = 0, den = 0;
+  for (size_t j = 0; j < b.extent(1); ++j)
+    for (size_t i = 0; i < b.extent(0); ++i) {
+      const double d = a(i, j) - b(i, j);
+      num += d * d;
+      den += b(i, j) * b(i, j);
+    }
+  return std::sqrt(num) / std::sqrt(den);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int failures = 0;
+  Kokkos::initialize(argc, argv);
+  {
+    const Options o = parse(argc, argv);
+    const std::int64_t n = std::int64_t(o.n_side) * o.n_side;
+    const double h = 2.0 / (o.n_side - 1);
+    const double s = 2.0 * h;
+    std::printf("h2_gpu_check: device %s (host %s); N = %lld (%d^2 grid on [-1,1]^2), alpha %.3g, "
+                "s = 2h = %.6g, m %d, eta %.3g, leaf %lld, tol %.1e\n",
+                GpuDevice::execution_space::name(), HostDevice::execution_space::name(),
+                static_cast<long long>(n), o.n_side, o.alpha, s, o.m, o.eta,
+                static_cast<long long>(o.leaf), o.tol);
+#ifdef KOKKOS_ENABLE_CUDA
+    {
+      cudaDeviceProp p;
+      int dev = 0;
+      cudaGetDevice(&dev);
+      cudaGetDeviceProperties(&p, dev);
+      std::printf("GPU %d: %s, CC %d.%d, %d SMs, %.1f GiB\n", dev, p.name, p.major, p.minor,
+                  p.multiProcessorCount, p.totalGlobalMem / 1073741824.0);
+    }
+#endif
+    // Points, point-major, input order: row-major grid.
+    std::vector<double> coords(2 * n);
+    for (int j = 0; j < o.n_side; ++j)
+      for (int i = 0; i < o.n_side; ++i) {
+        const std::int64_t p = std::int64_t(j) * o.n_side + i;
+        coords[2 * p] = -1.0 + h * i;
+        coords[2 * p + 1] = -1.0 + h * j;
+      }
+    // Random X (the same for both), uniform in [-1, 1].
+    HostMV xs[2] = {HostMV("X1", n, 1), HostMV("X16", n, 16)};
+    std::mt19937_64 gen(o.seed);
+    std::uniform_real_distribution<double> U(-1.0, 1.0);
+    for (int k = 0; k < 2; ++k)
+      for (size_t j = 0; j < xs[k].extent(1); ++j)
+        for (std::int64_t i = 0; i < n; ++i) xs[k](i, j) = U(gen);
+
+    // The device builds twice: the first includes loading the kernels' modules.
+    auto g = runOn<GpuDevice>("device", coords, n, s, o, xs, o.reps, 2);
+    auto hr = runOn<HostDevice>("host  ", coords, n, s, o, xs, o.host_reps, 1);
+
+    // GPU vs host.
+    double worst = 0;
+    for (int k = 0; k < 2; ++k) {
+      const double rd = relDiff(g.y[k], hr.y[k]);
+      double col_worst = 0;  // worst single column
+      for (size_t j = 0; j < hr.y[k].extent(1); ++j) {
+        auto a = Kokkos::subview(g.y[k], Kokkos::ALL(), std::make_pair(j, j + 1));
+        auto b = Kokkos::subview(hr.y[k], Kokkos::ALL(), std::make_pair(j, j + 1));
+        double num = 0, den = 0;
+        for (std::int64_t i = 0; i < n; ++i) {
+          num += (a(i, 0) - b(i, 0)) * (a(i, 0) - b(i, 0));
+          den += b(i, 0) * b(i, 0);
+        }
+        const double c = std::sqrt(num / den);
+        col_worst = (c > col_worst || std::isnan(c)) ? c : col_worst;
+      }
+      const bool ok = rd <= o.tol && col_worst <= o.tol;  // false for NaN
+      std::printf("rel. difference GPU vs host, nv = %2zu: %.3e (worst column %.3e) %s\n",
+                  hr.y[k].extent(1), rd, col_worst, ok ? "OK" : "FAIL");
+      if (!ok) ++failures;
+      worst = std::isnan(rd) ? rd : std::max(worst, rd);
+    }
+    // The host results must be finite and non-zero.
+    {
+      double nrm = 0;
+      for (std::int64_t i = 0; i < n; ++i) nrm += hr.y[0](i, 0) * hr.y[0](i, 0);
+      if (!(nrm > 0) || !std::isfinite(nrm)) {
+        std::printf("host result is zero or not finite: FAIL\n");
+        ++failures;
+      }
+    }
+    // Accuracy of the host H2 result against the direct kernel sum on sampled rows
+    // (reported; enforced only with --accuracy-tol > 0).
+    {
+      frach2::DDKernel<Kokkos::HostSpace> k(2, o.alpha, s);
+      std::mt19937_64 rg(o.seed + 12345);
+      std::uniform_int_distribution<std::int64_t> pick(0, n - 1);
+      double num = 0, den = 0;
+      const int samples = 32;
+      for (int q = 0; q < samples; ++q) {
+        const std::int64_t i = pick(rg);
+        double y = 0;
+        for (std::int64_t j = 0; j < n; ++j) y += k(&coords[2 * i], &coords[2 * j]) * xs[0](j, 0);
+        num += (y - hr.y[0](i, 0)) * (y - hr.y[0](i, 0));
+        den += y * y;
+      }
+      const double err = std::sqrt(num / den);
+      const bool enforce = o.accuracy_tol > 0;
+      const bool ok = std::isfinite(err) && (!enforce || err <= o.accuracy_tol);
+      std::printf("H2 (host) vs direct sum on %d sampled rows, nv = 1: rel. error %.3e %s\n",
+                  samples, err, !ok ? "FAIL" : enforce ? "OK" : "(not enforced)");
+      if (!ok) ++failures;
+    }
+    std::printf("\nSUMMARY  N %lld | construction: device %.3f s, host %.3f s | apply nv=1: "
+                "device %.6f s, host %.6f s | apply nv=16: device %.6f s, host %.6f s | "
+                "H2 bytes %.1f MiB | rel.diff %.3e (tol %.0e)\n",
+                static_cast<long long>(n), g.build_s, hr.build_s, g.apply_s[0], hr.apply_s[0],
+                g.apply_s[1], hr.apply_s[1], g.mem.totalBytes() / 1048576.0, worst, o.tol);
+  }
+  Kokkos::finalize();
+  std::printf("h2_gpu_check: %s\n", failures ? "FAILED" : "OK");
+  return failures ? EXIT_FAILURE : EXIT_SUCCESS;
+}

@@ -1,0 +1,242 @@
+// FracH2_BlockTree.cpp -- dual traversal, structure queries, PNG output.
+#include "FracH2_BlockTree.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+#include <stdexcept>
+#include <utility>
+
+namespace frach2 {
+
+bool BlockTree::admissible(const ClusterTree& tree, index_type t, index_type s, double eta) {
+  const double* ct = tree.center(t);
+  const double* cs = tree.center(s);
+  double d2 = 0.0;
+  for (int k = 0; k < tree.dim(); ++k) d2 += (ct[k] - cs[k]) * (ct[k] - cs[k]);
+  return eta * std::sqrt(d2) > 0.5 * (tree.diameter(t) + tree.diameter(s));
+}
+
+BlockTree::BlockTree(const ClusterTree& tree, const BlockTreeParams& params) {
+  if (!(params.eta > 0.0) || !std::isfinite(params.eta)) {
+    std::ostringstream os;
+    os << "frach2::BlockTree: \"Eta\" = " << params.eta << ", expected a finite number > 0";
+    throw std::invalid_argument(os.str());
+  }
+  eta_ = params.eta;
+  num_levels_ = tree.numLevels();
+  const int L = tree.leafLevel();
+  cpl_ptr_.assign(num_levels_, {});
+  cpl_col_.assign(num_levels_, {});
+
+  std::vector<std::pair<index_type, index_type>> cur, next, cpl, dense;
+  if (tree.size(0) > 0) cur.emplace_back(0, 0);
+  for (int l = 0; l <= L; ++l) {
+    cpl.clear();
+    next.clear();
+    for (const auto& p : cur) {
+      const index_type t = p.first, s = p.second;
+      if (admissible(tree, t, s, eta_)) {
+        cpl.push_back(p);
+      } else if (l == L) {
+        dense.push_back(p);
+      } else {
+        for (int a = 0; a < 2; ++a)
+          for (int b = 0; b < 2; ++b) {
+            const index_type tc = tree.child(t, a), sc = tree.child(s, b);
+            if (tree.size(tc) > 0 && tree.size(sc) > 0) next.emplace_back(tc, sc);
+          }
+      }
+    }
+    std::sort(cpl.begin(), cpl.end());
+    const index_type lb = ClusterTree::levelBegin(l), ln = ClusterTree::levelSize(l);
+    auto& ptr = cpl_ptr_[l];
+    auto& col = cpl_col_[l];
+    ptr.assign(ln + 1, 0);
+    col.resize(cpl.size());
+    for (std::size_t b = 0; b < cpl.size(); ++b) {
+      ++ptr[cpl[b].first - lb + 1];
+      col[b] = cpl[b].second;
+    }
+    for (index_type i = 0; i < ln; ++i) ptr[i + 1] += ptr[i];
+    std::swap(cur, next);
+  }
+  std::sort(dense.begin(), dense.end());
+  const index_type lb = ClusterTree::levelBegin(L), ln = ClusterTree::levelSize(L);
+  dense_ptr_.assign(ln + 1, 0);
+  dense_col_.resize(dense.size());
+  for (std::size_t b = 0; b < dense.size(); ++b) {
+    ++dense_ptr_[dense[b].first - lb + 1];
+    dense_col_[b] = dense[b].second;
+  }
+  for (index_type i = 0; i < ln; ++i) dense_ptr_[i + 1] += dense_ptr_[i];
+}
+
+BlockTree::index_type BlockTree::numCouplingTotal() const {
+  index_type s = 0;
+  for (int l = 0; l < num_levels_; ++l) s += numCoupling(l);
+  return s;
+}
+
+BlockTree::index_type BlockTree::maxCouplingPerRow() const {
+  index_type m = 0;
+  for (int l = 0; l < num_levels_; ++l)
+    for (std::size_t i = 0; i + 1 < cpl_ptr_[l].size(); ++i)
+      m = std::max(m, cpl_ptr_[l][i + 1] - cpl_ptr_[l][i]);
+  return m;
+}
+
+BlockTree::index_type BlockTree::maxDensePerRow() const {
+  index_type m = 0;
+  for (std::size_t i = 0; i + 1 < dense_ptr_.size(); ++i)
+    m = std::max(m, dense_ptr_[i + 1] - dense_ptr_[i]);
+  return m;
+}
+
+BlockTree::index_type BlockTree::sparsityConstant() const {
+  index_type m = 0;
+  for (int l = 0; l < num_levels_; ++l)
+    for (std::size_t i = 0; i + 1 < cpl_ptr_[l].size(); ++i) {
+      index_type c = cpl_ptr_[l][i + 1] - cpl_ptr_[l][i];
+      if (l == num_levels_ - 1) c += dense_ptr_[i + 1] - dense_ptr_[i];
+      m = std::max(m, c);
+    }
+  return m;
+}
+
+// ---------------------------------------------------------------------------------
+// PNG: signature, IHDR, one IDAT holding a zlib stream of stored (uncompressed)
+// deflate blocks, IEND.  CRC-32 (PNG chunks) and Adler-32 (zlib trailer) computed here.
+// ---------------------------------------------------------------------------------
+namespace {
+
+std::uint32_t crc32(const unsigned char* p, std::size_t n, std::uint32_t crc = 0) {
+  static std::uint32_t table[256];
+  static bool init = false;
+  if (!init) {
+    for (std::uint32_t i = 0; i < 256; ++i) {
+      std::uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      table[i] = c;
+    }
+    init = true;
+  }
+  crc = ~crc;
+  for (std::size_t i = 0; i < n; ++i) crc = table[(crc ^ p[i]) & 0xFFu] ^ (crc >> 8);
+  return ~crc;
+}
+
+void put32(std::vector<unsigned char>& v, std::uint32_t x) {
+  v.push_back(static_cast<unsigned char>(x >> 24));
+  v.push_back(static_cast<unsigned char>(x >> 16));
+  v.push_back(static_cast<unsigned char>(x >> 8));
+  v.push_back(static_cast<unsigned char>(x));
+}
+
+void chunk(std::vector<unsigned char>& out, const char* type,
+           const std::vector<unsigned char>& data) {
+  put32(out, static_cast<std::uint32_t>(data.size()));
+  std::vector<unsigned char> td(type, type + 4);
+  td.insert(td.end(), data.begin(), data.end());
+  out.insert(out.end(), td.begin(), td.end());
+  put32(out, crc32(td.data(), td.size()));
+}
+
+}  // namespace
+
+void writePNG(const std::string& filename, int width, int height,
+              const std::vector<unsigned char>& rgb) {
+  if (width <= 0 || height <= 0 ||
+      rgb.size() != static_cast<std::size_t>(width) * height * 3)
+    throw std::invalid_argument("frach2::writePNG: rgb must hold width*height*3 bytes");
+  // Raw scanlines with filter byte 0.
+  std::vector<unsigned char> raw;
+  raw.reserve(static_cast<std::size_t>(height) * (3 * width + 1));
+  for (int y = 0; y < height; ++y) {
+    raw.push_back(0);
+    raw.insert(raw.end(), rgb.begin() + static_cast<std::size_t>(y) * width * 3,
+               rgb.begin() + static_cast<std::size_t>(y + 1) * width * 3);
+  }
+  std::vector<unsigned char> z;
+  z.push_back(0x78);
+  z.push_back(0x01);
+  std::size_t pos = 0;
+  do {
+    const std::size_t len = std::min<std::size_t>(65535, raw.size() - pos);
+    const bool last = pos + len == raw.size();
+    z.push_back(last ? 1 : 0);
+    z.push_back(static_cast<unsigned char>(len & 0xFF));
+    z.push_back(static_cast<unsigned char>(len >> 8));
+    z.push_back(static_cast<unsigned char>(~len & 0xFF));
+    z.push_back(static_cast<unsigned char>((~len >> 8) & 0xFF));
+    z.insert(z.end(), raw.begin() + pos, raw.begin() + pos + len);
+    pos += len;
+  } while (pos < raw.size());
+  std::uint32_t a = 1, b = 0;
+  for (unsigned char c : raw) {
+    a = (a + c) % 65521u;
+    b = (b + a) % 65521u;
+  }
+  put32(z, (b << 16) | a);
+
+  std::vector<unsigned char> out = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  std::vector<unsigned char> ihdr;
+  put32(ihdr, static_cast<std::uint32_t>(width));
+  put32(ihdr, static_cast<std::uint32_t>(height));
+  ihdr.insert(ihdr.end(), {8, 2, 0, 0, 0});  // 8-bit, RGB, deflate, filter 0, no interlace
+  chunk(out, "IHDR", ihdr);
+  chunk(out, "IDAT", z);
+  chunk(out, "IEND", {});
+  std::FILE* f = std::fopen(filename.c_str(), "wb");
+  if (!f) throw std::runtime_error("frach2::writePNG: cannot open '" + filename + "' for writing");
+  const std::size_t w = std::fwrite(out.data(), 1, out.size(), f);
+  const int rc = std::fclose(f);
+  if (w != out.size() || rc != 0)
+    throw std::runtime_error("frach2::writePNG: error writing '" + filename + "'");
+}
+
+void writeBlockStructurePNG(const ClusterTree& tree, const BlockTree& blocks,
+                            const std::string& filename, int pixels) {
+  const std::int64_t n = tree.numPoints();
+  const int P = pixels > 0 ? pixels : static_cast<int>(std::min<std::int64_t>(n, 1024));
+  std::vector<unsigned char> img(static_cast<std::size_t>(P) * P * 3, 255);
+  auto px = [&](std::int64_t i) { return static_cast<int>((i * P) / n); };
+  auto fill = [&](std::int64_t r0, std::int64_t r1, std::int64_t c0, std::int64_t c1,
+                  unsigned char R, unsigned char G, unsigned char B) {
+    const int y0 = px(r0), y1 = std::max(px(r1), y0 + 1);
+    const int x0 = px(c0), x1 = std::max(px(c1), x0 + 1);
+    for (int y = y0; y < y1 && y < P; ++y)
+      for (int x = x0; x < x1 && x < P; ++x) {
+        const bool edge = (y == y0 || x == x0) && (y1 - y0 > 2 && x1 - x0 > 2);
+        unsigned char* q = &img[(static_cast<std::size_t>(y) * P + x) * 3];
+        q[0] = edge ? 90 : R;
+        q[1] = edge ? 90 : G;
+        q[2] = edge ? 90 : B;
+      }
+  };
+  const int L = tree.leafLevel();
+  for (int l = 0; l <= L; ++l) {
+    const double f = L > 0 ? double(l) / L : 1.0;
+    const auto R = static_cast<unsigned char>(40 + 120 * f);
+    const auto G = static_cast<unsigned char>(110 + 120 * f);
+    const auto B = static_cast<unsigned char>(60 + 170 * f);
+    const auto& ptr = blocks.couplingRowPtr(l);
+    const auto& col = blocks.couplingCol(l);
+    for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i) {
+      const std::int64_t t = ClusterTree::levelBegin(l) + i;
+      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
+        fill(tree.begin(t), tree.end(t), tree.begin(col[b]), tree.end(col[b]), R, G, B);
+    }
+  }
+  const auto& dptr = blocks.denseRowPtr();
+  const auto& dcol = blocks.denseCol();
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(dptr.size()); ++i) {
+    const std::int64_t t = ClusterTree::levelBegin(L) + i;
+    for (std::int64_t b = dptr[i]; b < dptr[i + 1]; ++b)
+      fill(tree.begin(t), tree.end(t), tree.begin(dcol[b]), tree.end(dcol[b]), 210, 40, 40);
+  }
+  writePNG(filename, P, P, img);
+}
+
+}  // namespace frach2

@@ -1,0 +1,185 @@
+// FracH2_ClusterTree.cpp -- host construction of the k-d cluster tree.
+#include "FracH2_ClusterTree.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <sstream>
+#include <stdexcept>
+
+namespace frach2 {
+
+int ClusterTree::levelOf(index_type node) {
+  int l = 0;
+  while (levelEnd(l) <= node) ++l;
+  return l;
+}
+
+ClusterTree::ClusterTree(const double* coords, index_type n, int dim,
+                         const ClusterTreeParams& params) {
+  build(coords, n, dim, params);
+}
+
+ClusterTree::ClusterTree(
+    Kokkos::View<const double**, Kokkos::LayoutRight, Kokkos::HostSpace> points,
+    const ClusterTreeParams& params) {
+  build(points.data(), static_cast<index_type>(points.extent(0)),
+        static_cast<int>(points.extent(1)), params);
+}
+
+void ClusterTree::build(const double* coords, index_type n, int dim,
+                        const ClusterTreeParams& params) {
+  if (n <= 0) {
+    std::ostringstream os;
+    os << "frach2::ClusterTree: number of points N = " << n << ", expected N >= 1";
+    throw std::invalid_argument(os.str());
+  }
+  if (dim < 1 || dim > 3) {
+    std::ostringstream os;
+    os << "frach2::ClusterTree: dimension d = " << dim << ", expected 1, 2 or 3";
+    throw std::invalid_argument(os.str());
+  }
+  if (params.leaf_size < 1) {
+    std::ostringstream os;
+    os << "frach2::ClusterTree: \"Leaf size\" = " << params.leaf_size
+       << ", expected an integer >= 1";
+    throw std::invalid_argument(os.str());
+  }
+  if (coords == nullptr) throw std::invalid_argument("frach2::ClusterTree: coordinates pointer is null");
+  for (index_type i = 0; i < n; ++i)
+    for (int k = 0; k < dim; ++k)
+      if (!std::isfinite(coords[i * dim + k])) {
+        std::ostringstream os;
+        os << "frach2::ClusterTree: point " << i << " has a non-finite coordinate (x[" << k
+           << "] = " << coords[i * dim + k] << "), expected finite coordinates";
+        throw std::invalid_argument(os.str());
+      }
+  if (n >= 2) {
+    bool all_same = true;
+    for (index_type i = 1; i < n && all_same; ++i)
+      for (int k = 0; k < dim; ++k)
+        if (coords[i * dim + k] != coords[k]) { all_same = false; break; }
+    if (all_same) {
+      std::ostringstream os;
+      os << "frach2::ClusterTree: all " << n
+         << " points are identical, expected points with a non-degenerate bounding box";
+      throw std::invalid_argument(os.str());
+    }
+  }
+
+  dim_ = dim;
+  n_ = n;
+  leaf_size_ = params.leaf_size;
+  // Depth: smallest L with ceil(n / 2^L) <= leaf_size.
+  int L = 0;
+  while (((n + (index_type(1) << L) - 1) >> L) > leaf_size_) ++L;
+  num_levels_ = L + 1;
+  const index_type nn = numNodes();
+
+  perm_.resize(n);
+  std::iota(perm_.begin(), perm_.end(), index_type(0));
+  begin_.assign(nn, 0);
+  end_.assign(nn, 0);
+  lo_.assign(nn * 3, 0.0);
+  hi_.assign(nn * 3, 0.0);
+  center_.assign(nn * 3, 0.0);
+  diam_.assign(nn, 0.0);
+
+  auto tightBox = [&](index_type node) {
+    double* lo = &lo_[node * 3];
+    double* hi = &hi_[node * 3];
+    for (int k = 0; k < dim; ++k) { lo[k] = INFINITY; hi[k] = -INFINITY; }
+    for (index_type c = begin_[node]; c < end_[node]; ++c) {
+      const double* x = &coords[perm_[c] * dim];
+      for (int k = 0; k < dim; ++k) {
+        lo[k] = std::min(lo[k], x[k]);
+        hi[k] = std::max(hi[k], x[k]);
+      }
+    }
+  };
+
+  begin_[0] = 0;
+  end_[0] = n;
+  tightBox(0);
+  double root_hw = 0.0;
+  for (int k = 0; k < dim; ++k) root_hw = std::max(root_hw, 0.5 * (hi_[k] - lo_[k]));
+  const double min_hw = root_hw > 0.0 ? 1e-8 * root_hw : 1.0;  // N == 1: any box
+
+  auto finishBox = [&](index_type node) {
+    double* lo = &lo_[node * 3];
+    double* hi = &hi_[node * 3];
+    const index_type p = parent(node);
+    if (end_[node] == begin_[node]) {  // empty cluster (leaf_size == 1 only): parent's box
+      for (int k = 0; k < dim; ++k) { lo[k] = lo_[p * 3 + k]; hi[k] = hi_[p * 3 + k]; }
+    } else {
+      for (int k = 0; k < dim; ++k) {
+        const double c = 0.5 * (lo[k] + hi[k]);
+        const double hw = 0.5 * (hi[k] - lo[k]);
+        if (hw < min_hw) { lo[k] = c - min_hw; hi[k] = c + min_hw; }
+        if (p >= 0) {
+          lo[k] = std::max(lo[k], lo_[p * 3 + k]);
+          hi[k] = std::min(hi[k], hi_[p * 3 + k]);
+        }
+      }
+    }
+    double d2 = 0.0;
+    for (int k = 0; k < dim; ++k) {
+      center_[node * 3 + k] = 0.5 * (lo[k] + hi[k]);
+      d2 += (hi[k] - lo[k]) * (hi[k] - lo[k]);
+    }
+    diam_[node] = std::sqrt(d2);
+  };
+  finishBox(0);
+
+  for (int l = 0; l < L; ++l) {
+    for (index_type t = levelBegin(l); t < levelEnd(l); ++t) {
+      const index_type b = begin_[t], e = end_[t], m = (e - b) / 2;
+      // Split along the longest edge of the tight box of the points (not the padded one).
+      int axis = 0;
+      double best = -1.0;
+      for (int k = 0; k < dim; ++k) {
+        double lo = INFINITY, hi = -INFINITY;
+        for (index_type c = b; c < e; ++c) {
+          const double v = coords[perm_[c] * dim + k];
+          lo = std::min(lo, v);
+          hi = std::max(hi, v);
+        }
+        if (e > b && hi - lo > best) { best = hi - lo; axis = k; }
+      }
+      if (m > 0 && e - b > 1) {
+        std::nth_element(perm_.begin() + b, perm_.begin() + b + m, perm_.begin() + e,
+                         [&](index_type i, index_type j) {
+                           const double vi = coords[i * dim + axis], vj = coords[j * dim + axis];
+                           return vi < vj || (vi == vj && i < j);
+                         });
+      }
+      const index_type c0 = 2 * t + 1, c1 = 2 * t + 2;
+      begin_[c0] = b;
+      end_[c0] = b + m;
+      begin_[c1] = b + m;
+      end_[c1] = e;
+      tightBox(c0);
+      tightBox(c1);
+      finishBox(c0);
+      finishBox(c1);
+    }
+  }
+
+  iperm_.resize(n);
+  for (index_type c = 0; c < n; ++c) iperm_[perm_[c]] = c;
+  coords_.resize(n * dim);
+  for (index_type c = 0; c < n; ++c)
+    for (int k = 0; k < dim; ++k) coords_[c * dim + k] = coords[perm_[c] * dim + k];
+}
+
+void ClusterTree::toClusterOrder(const double* in, double* out, int nv) const {
+  for (int v = 0; v < nv; ++v)
+    for (index_type c = 0; c < n_; ++c) out[v * n_ + c] = in[v * n_ + perm_[c]];
+}
+
+void ClusterTree::toInputOrder(const double* in, double* out, int nv) const {
+  for (int v = 0; v < nv; ++v)
+    for (index_type c = 0; c < n_; ++c) out[v * n_ + perm_[c]] = in[v * n_ + c];
+}
+
+}  // namespace frach2

@@ -1,0 +1,311 @@
+// FracH2_H2Build.hpp -- H^2 matrix by tensor Chebyshev interpolation (paper §3.2).
+//
+// For every cluster t (box Omega_t from the ClusterTree) a tensor grid of m^d Chebyshev
+// points (first kind) is laid over the box.  Then
+//   U_t  (leaf, |t| x m^d):   (U_t)_{p,i}  = L_{t,i}(x_p)              Lagrange basis at the points
+//   E_c  (m^d x m^d):         (E_c)_{k,i}  = L_{parent,i}(xi_{c,k})    parent basis at child's grid
+//   S_ts (m^d x m^d):         (S_ts)_{i,j} = k(xi_{t,i}, xi_{s,j})      kernel at the two grids
+//   D_ts (|t| x |s|):         (D_ts)_{p,q} = k(x_p, x_q)                near field
+// so that U_t = [U_t1 E_t1; U_t2 E_t2] (nested) and K_ts ~ U_t S_ts U_s^T.
+// A symmetric kernel (Kernel::is_symmetric == true) is evaluated once per pair of blocks
+// (t,s)/(s,t); the transposed block is written at the same time.
+//
+// Everything after the tree construction runs as Kokkos kernels in Device's execution
+// space (kernel functor copied by value), so the same code builds on a GPU.
+#ifndef FRACH2_H2BUILD_HPP
+#define FRACH2_H2BUILD_HPP
+
+#include <climits>
+#include <cmath>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <type_traits>
+#include <vector>
+
+#include <Kokkos_Core.hpp>
+
+#include "FracH2_BlockTree.hpp"
+#include "FracH2_Chebyshev.hpp"
+#include "FracH2_ClusterTree.hpp"
+#include "FracH2_H2Matrix.hpp"
+
+namespace frach2 {
+
+/// Parameters of the interpolatory construction (names as in the XML parameter lists).
+struct H2Params {
+  std::int64_t leaf_size = 64;  ///< "Leaf size" (>= 1)
+  double eta = 0.8;             ///< "Eta" (> 0)
+  int cheb_points = 10;         ///< "Chebyshev points per dimension" m (>= 1), rank m^d
+};
+
+namespace detail {
+template <class K, class = void>
+struct kernel_is_symmetric : std::false_type {};
+template <class K>
+struct kernel_is_symmetric<K, std::void_t<decltype(K::is_symmetric)>>
+    : std::integral_constant<bool, static_cast<bool>(K::is_symmetric)> {};
+
+inline void checkChebPoints(int m) {
+  if (m < 1) {
+    std::ostringstream os;
+    os << "frach2::buildH2Matrix: \"Chebyshev points per dimension\" m = " << m
+       << ", expected an integer >= 1";
+    throw std::invalid_argument(os.str());
+  }
+}
+
+// Blocks whose kernel values are computed ("primary"), with the index of the transposed
+// block that receives the same values (-1: none).
+struct PrimaryBlocks {
+  std::vector<std::int64_t> block, row, mirror;
+};
+inline PrimaryBlocks primaryBlocks(const std::vector<std::int64_t>& ptr,
+                                   const std::vector<std::int64_t>& col, std::int64_t row0,
+                                   bool symmetric, bool dense) {
+  PrimaryBlocks P;
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i) {
+    const std::int64_t t = row0 + i;
+    for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
+      const std::int64_t s = col[b];
+      if (!symmetric) {
+        P.block.push_back(b); P.row.push_back(t); P.mirror.push_back(-1);
+        continue;
+      }
+      if (s < t) continue;  // filled as the mirror of (s, t)
+      std::int64_t mb = -1;
+      if (s != t) {
+        const std::int64_t j = s - row0;
+        for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
+          if (col[c] == t) { mb = c; break; }
+        if (mb < 0) throw std::logic_error("frach2: block structure is not symmetric");
+      }
+      (void)dense;
+      P.block.push_back(b); P.row.push_back(t); P.mirror.push_back(mb);
+    }
+  }
+  return P;
+}
+}  // namespace detail
+
+/// Fill the storage of `A` (allocated on its trees with rank m^d everywhere) by
+/// Chebyshev interpolation of `kernel`.
+template <class Device, class Kernel>
+void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
+  using exec = typename H2Matrix<Device>::execution_space;
+  using mem = typename H2Matrix<Device>::memory_space;
+  using team_policy = Kokkos::TeamPolicy<exec>;
+  using member_type = typename team_policy::member_type;
+  using index_type = std::int64_t;
+  constexpr bool symmetric = detail::kernel_is_symmetric<Kernel>::value;
+
+  const ClusterTree& T = A.clusterTree();
+  const BlockTree& B = A.blockTree();
+  const int d = T.dim();
+  const int L = T.leafLevel();
+  const index_type nn = T.numNodes();
+
+  // Reference nodes and weights.
+  Kokkos::View<double*, mem> nodes("frach2::cheb_nodes", m), weights("frach2::cheb_weights", m);
+  {
+    auto nh = Kokkos::create_mirror_view(nodes);
+    auto wh = Kokkos::create_mirror_view(weights);
+    for (int k = 0; k < m; ++k) { nh(k) = cheb::node(k, m); wh(k) = cheb::weight(k, m); }
+    Kokkos::deep_copy(nodes, nh);
+    Kokkos::deep_copy(weights, wh);
+  }
+  // Boxes and points.
+  Kokkos::View<double*, mem> lo("frach2::box_lo", nn * 3), hi("frach2::box_hi", nn * 3);
+  {
+    auto loh = Kokkos::create_mirror_view(lo);
+    auto hih = Kokkos::create_mirror_view(hi);
+    for (index_type i = 0; i < nn * 3; ++i) { loh(i) = T.boxLoArray()[i]; hih(i) = T.boxHiArray()[i]; }
+    Kokkos::deep_copy(lo, loh);
+    Kokkos::deep_copy(hi, hih);
+  }
+  Kokkos::View<double*, mem> X("frach2::points", T.numPoints() * d);
+  {
+    Kokkos::View<const double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> xh(
+        T.clusterCoords().data(), T.clusterCoords().size());
+    Kokkos::deep_copy(X, xh);
+  }
+  auto rank = A.rank();
+  auto hoff = A.hatOffset();
+  auto nbeg = A.nodeBegin();
+  auto nend = A.nodeEnd();
+
+  // Chebyshev grids of all nodes.
+  Kokkos::View<double*, mem> G(Kokkos::view_alloc("frach2::cheb_grids", Kokkos::WithoutInitializing),
+                               A.hatSize() * d);
+  Kokkos::parallel_for(
+      "frach2::build_grids", team_policy(nn, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
+        const index_type t = team.league_rank();
+        const index_type o = hoff(t);
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rank(t)), [&](const int k) {
+          cheb::tensorNode(k, d, m, nodes.data(), &lo(3 * t), &hi(3 * t), &G((o + k) * d));
+        });
+      });
+
+  // Leaf bases.
+  {
+    auto U = A.basis();
+    auto uoff = A.basisOffset();
+    const index_type lb = ClusterTree::levelBegin(L);
+    Kokkos::parallel_for(
+        "frach2::build_bases", team_policy(T.numLeaves(), Kokkos::AUTO),
+        KOKKOS_LAMBDA(const member_type& team) {
+          const index_type i = team.league_rank();
+          const index_type t = lb + i;
+          const index_type b = nbeg(t);
+          const int n = static_cast<int>(nend(t) - b);
+          const int r = rank(t);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+            double xi[3] = {0.0, 0.0, 0.0};
+            cheb::toReference(&X((b + p) * d), d, &lo(3 * t), &hi(3 * t), xi);
+            double* row = &U(uoff(i) + static_cast<index_type>(p) * r);
+            for (int k = 0; k < r; ++k)
+              row[k] = cheb::tensorLagrange(k, xi, d, m, nodes.data(), weights.data());
+          });
+        });
+  }
+  // Transfers.
+  for (int l = 1; l <= L; ++l) {
+    auto E = A.transfer(l);
+    auto eoff = A.transferOffset(l);
+    const index_type b0 = ClusterTree::levelBegin(l);
+    Kokkos::parallel_for(
+        "frach2::build_transfers", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+        KOKKOS_LAMBDA(const member_type& team) {
+          const index_type c = b0 + team.league_rank();
+          const index_type p = (c - 1) / 2;
+          const int rc = rank(c), rp = rank(p);
+          const index_type oc = hoff(c);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rc), [&](const int k) {
+            double xi[3] = {0.0, 0.0, 0.0};
+            cheb::toReference(&G((oc + k) * d), d, &lo(3 * p), &hi(3 * p), xi);
+            double* row = &E(eoff(team.league_rank()) + static_cast<index_type>(k) * rp);
+            for (int j = 0; j < rp; ++j)
+              row[j] = cheb::tensorLagrange(j, xi, d, m, nodes.data(), weights.data());
+          });
+        });
+  }
+  // Couplings.
+  for (int l = 0; l <= L; ++l) {
+    if (B.numCoupling(l) == 0) continue;
+    const auto P = detail::primaryBlocks(B.couplingRowPtr(l), B.couplingCol(l),
+                                         ClusterTree::levelBegin(l), symmetric, false);
+    auto pb = detail::toDevice<mem>(P.block, "frach2::prim_block");
+    auto pr = detail::toDevice<mem>(P.row, "frach2::prim_row");
+    auto pm = detail::toDevice<mem>(P.mirror, "frach2::prim_mirror");
+    auto S = A.coupling(l);
+    auto off = A.couplingOffset(l);
+    auto col = A.couplingCol(l);
+    Kokkos::parallel_for(
+        "frach2::build_couplings", team_policy(static_cast<index_type>(P.block.size()), Kokkos::AUTO),
+        KOKKOS_LAMBDA(const member_type& team) {
+          const index_type q = team.league_rank();
+          const index_type b = pb(q), t = pr(q), s = col(b), mb = pm(q);
+          const int rt = rank(t), rs = rank(s);
+          const index_type ot = hoff(t), os = hoff(s);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rt), [&](const int a) {
+            const double* xa = &G((ot + a) * d);
+            double* row = &S(off(b) + static_cast<index_type>(a) * rs);
+            for (int j = 0; j < rs; ++j) {
+              const double v = kernel(xa, &G((os + j) * d));
+              row[j] = v;
+              if (mb >= 0) S(off(mb) + static_cast<index_type>(j) * rt + a) = v;
+            }
+          });
+        });
+  }
+  // Dense near field.
+  if (B.numDense() > 0) {
+    const auto P = detail::primaryBlocks(B.denseRowPtr(), B.denseCol(),
+                                         ClusterTree::levelBegin(L), symmetric, true);
+    auto pb = detail::toDevice<mem>(P.block, "frach2::prim_block");
+    auto pr = detail::toDevice<mem>(P.row, "frach2::prim_row");
+    auto pm = detail::toDevice<mem>(P.mirror, "frach2::prim_mirror");
+    auto D = A.dense();
+    auto off = A.denseOffset();
+    auto col = A.denseCol();
+    Kokkos::parallel_for(
+        "frach2::build_dense", team_policy(static_cast<index_type>(P.block.size()), Kokkos::AUTO),
+        KOKKOS_LAMBDA(const member_type& team) {
+          const index_type q = team.league_rank();
+          const index_type b = pb(q), t = pr(q), s = col(b), mb = pm(q);
+          const index_type bt = nbeg(t), bs = nbeg(s);
+          const int nt = static_cast<int>(nend(t) - bt), ns = static_cast<int>(nend(s) - bs);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nt), [&](const int p) {
+            const double* xp = &X((bt + p) * d);
+            double* row = &D(off(b) + static_cast<index_type>(p) * ns);
+            for (int j = 0; j < ns; ++j) {
+              const double v = kernel(xp, &X((bs + j) * d));
+              row[j] = v;
+              if (mb >= 0) D(off(mb) + static_cast<index_type>(j) * nt + p) = v;
+            }
+          });
+        });
+  }
+  Kokkos::fence();
+}
+
+/// Build on given trees (e.g. shared with other matrices of the same problem).
+template <class Device, class Kernel>
+H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
+                               std::shared_ptr<const BlockTree> blocks, const Kernel& kernel,
+                               int cheb_points) {
+  detail::checkChebPoints(cheb_points);
+  if (!tree || !blocks) throw std::invalid_argument("frach2::buildH2Matrix: null tree");
+  if (kernel.dim() != tree->dim()) {
+    std::ostringstream os;
+    os << "frach2::buildH2Matrix: kernel dimension " << kernel.dim()
+       << " does not match the points' dimension, expected " << tree->dim();
+    throw std::invalid_argument(os.str());
+  }
+  const double r = std::pow(double(cheb_points), tree->dim());
+  const std::vector<double> rd(tree->numNodes(), r);
+  std::ostringstream what;
+  what << "\"Chebyshev points per dimension\" m = " << cheb_points << " (rank " << r << ")";
+  checkH2MemoryFits(estimateH2Memory(*tree, *blocks, rd), what.str());
+  if (r > double(INT_MAX)) {
+    std::ostringstream os;
+    os << "frach2::buildH2Matrix: " << what.str() << " exceeds the largest rank " << INT_MAX;
+    throw std::invalid_argument(os.str());
+  }
+  const std::vector<int> ranks(tree->numNodes(), static_cast<int>(r));
+  H2Matrix<Device> A(tree, blocks, ranks, detail::kernel_is_symmetric<Kernel>::value, cheb_points);
+  fillByInterpolation(A, kernel, cheb_points);
+  return A;
+}
+
+/// Build from n points of dimension dim, point-major coords[i*dim + k], in input order.
+template <class Device, class Kernel>
+H2Matrix<Device> buildH2Matrix(const double* coords, std::int64_t n, int dim,
+                               const Kernel& kernel, const H2Params& params = {}) {
+  detail::checkChebPoints(params.cheb_points);
+  ClusterTreeParams tp;
+  tp.leaf_size = params.leaf_size;
+  BlockTreeParams bp;
+  bp.eta = params.eta;
+  if (!(params.eta > 0.0) || !std::isfinite(params.eta)) {
+    std::ostringstream os;
+    os << "frach2::buildH2Matrix: \"Eta\" = " << params.eta << ", expected a finite number > 0";
+    throw std::invalid_argument(os.str());
+  }
+  auto tree = std::make_shared<const ClusterTree>(coords, n, dim, tp);
+  auto blocks = std::make_shared<const BlockTree>(*tree, bp);
+  return buildH2Matrix<Device>(tree, blocks, kernel, params.cheb_points);
+}
+
+/// Build from an N x d host View of points (LayoutRight), in input order.
+template <class Device, class Kernel>
+H2Matrix<Device> buildH2Matrix(
+    Kokkos::View<const double**, Kokkos::LayoutRight, Kokkos::HostSpace> points,
+    const Kernel& kernel, const H2Params& params = {}) {
+  return buildH2Matrix<Device>(points.data(), static_cast<std::int64_t>(points.extent(0)),
+                               static_cast<int>(points.extent(1)), kernel, params);
+}
+
+}  // namespace frach2
+
+#endif

@@ -1,0 +1,56 @@
+// FracH2_H2Matrix.cpp -- host-side helpers of the H2 matrix (memory estimate).
+#include "FracH2_H2Matrix.hpp"
+
+#include <sstream>
+
+namespace frach2 {
+
+H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,
+                                  const std::vector<double>& r) {
+  H2MemoryEstimate e;
+  const int L = T.leafLevel();
+  const std::int64_t lb = ClusterTree::levelBegin(L);
+  for (std::int64_t i = 0; i < T.numLeaves(); ++i) e.basis += double(T.size(lb + i)) * r[lb + i];
+  for (std::int64_t t = 1; t < T.numNodes(); ++t) e.transfer += r[t] * r[ClusterTree::parent(t)];
+  for (int l = 0; l <= L; ++l) {
+    const auto& ptr = B.couplingRowPtr(l);
+    const auto& col = B.couplingCol(l);
+    const std::int64_t b0 = ClusterTree::levelBegin(l);
+    for (std::size_t i = 0; i + 1 < ptr.size(); ++i)
+      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) e.coupling += r[b0 + i] * r[col[b]];
+  }
+  const auto& dptr = B.denseRowPtr();
+  const auto& dcol = B.denseCol();
+  for (std::size_t i = 0; i + 1 < dptr.size(); ++i)
+    for (std::int64_t b = dptr[i]; b < dptr[i + 1]; ++b)
+      e.dense += double(T.size(lb + i)) * double(T.size(dcol[b]));
+  double hat = 0;
+  for (std::int64_t t = 0; t < T.numNodes(); ++t) hat += r[t];
+  // Chebyshev points (built temporarily) + x^, y^ + 2 permuted copies of one vector.
+  e.workspace = hat * T.dim() + 2.0 * hat + 2.0 * double(T.numPoints());
+  e.index = 4.0 * T.numNodes() + 3.0 * double(B.numCouplingTotal() + B.numDense()) +
+            double(T.numPoints());
+  e.basis *= 8;
+  e.transfer *= 8;
+  e.coupling *= 8;
+  e.dense *= 8;
+  e.workspace *= 8;
+  e.index *= 8;
+  return e;
+}
+
+void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter) {
+  const std::int64_t avail = availableHostMemoryBytes();
+  if (avail < 0) return;
+  if (est.total() > double(avail)) {
+    std::ostringstream os;
+    os << "frach2::buildH2Matrix: " << parameter << " needs an estimated "
+       << formatBytes(est.total()) << " (couplings " << formatBytes(est.coupling) << ", bases "
+       << formatBytes(est.basis) << ", transfers " << formatBytes(est.transfer) << ", dense "
+       << formatBytes(est.dense) << "), but only " << formatBytes(double(avail))
+       << " is available (MemAvailable in /proc/meminfo); expected a smaller value";
+    throw std::invalid_argument(os.str());
+  }
+}
+
+}  // namespace frach2

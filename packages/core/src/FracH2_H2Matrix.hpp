@@ -1,0 +1,614 @@
+// FracH2_H2Matrix.hpp -- H^2 matrix storage on a Kokkos device and its apply (paper §3.1, §3.4).
+//
+// The matrix represented is K_ij = k(x_i, x_j) over the points of a ClusterTree, with the
+// block structure of a BlockTree:
+//   K = sum_dense-blocks D_ts  +  sum_levels sum_coupling-blocks U_t S_ts V_s^T.
+// Row and column bases are the same (V = U, stored once): with interpolation the bases
+// only depend on the cluster, whatever the kernel; a symmetric kernel additionally has
+// S_st = S_ts^T and D_st = D_ts^T (the builder evaluates the kernel once per pair and
+// stores both blocks, so that the apply streams every stored byte exactly once and
+// needs no transposed access or atomics).
+//
+// Storage (all in Device's memory space, flat Views, 64-bit offsets):
+//   rank(t)                  rank of node t (per node: compression will make it vary)
+//   hatOffset(t)             offset of node t's coefficients in the x^/y^ work arrays
+//   basis, basisOffset(i)    leaf i's U_t, |t| x rank(t), row-major (point-major)
+//   per level l >= 1:
+//     transfer(l), transferOffset(l)(i)   E_t of node t = levelBegin(l)+i, rank(t) x rank(parent)
+//   per level l:
+//     coupling(l)             all coupling blocks of level l, block b at couplingOffset(l)(b),
+//                             rank(t) x rank(s) row-major; rows in CSR couplingRowPtr(l)
+//                             over the nodes of the level, columns couplingCol(l) (node ids)
+//   dense, denseOffset(b)     near-field blocks |t| x |s| row-major, CSR denseRowPtr over
+//                             the leaves, columns denseCol (node ids)
+//
+// Apply (Y = beta Y + alpha K X), phases, each a Kokkos TeamPolicy with one team per
+// output node, so no two teams write the same entries (no atomics):
+//   1 leaf upsweep     x^_t = U_t^T x_t
+//   2 transfer upsweep x^_t = sum_c E_c^T x^_c           (levels L-1 .. top)
+//   3 coupling         y^_t = sum_s S_ts x^_s            (one team per block row)
+//   4 downsweep        y^_c += E_c y^_parent             (levels top+1 .. L)
+//   5 leaves           z_t = U_t y^_t + sum_s D_ts x_s   (one team per leaf row)
+//   6 combine          Y = beta Y + alpha z  (beta == 0 overwrites: NaN in Y is dropped)
+// "top" is the coarsest level holding a coupling block; levels above it are skipped.
+//
+// FUTURE (recorded design decisions for later issues):
+//  - Algebraic compression (§3.3) gives variable ranks per node: everything above is
+//    already indexed by rank(t)/hatOffset(t) and per-block offsets, nothing assumes m^d.
+//    A compressor builds a new H2Matrix on the same trees with the new ranks
+//    (constructor below) and fills the Views.
+//  - Construction from a black-box operator by randomized sampling on a given tree:
+//    same constructor (tree + block tree + ranks), filled by the sampler; the type is not
+//    templated on the kernel for this reason.
+//  - Device-resident apply: the apply below is already device code (Views + TeamPolicy);
+//    the per-call permutation and work arrays live in the device memory space.
+//  - MPI: split the tree at a level into subtrees per rank; each rank owns block rows
+//    (the CSR layout per level is row-distributed already) and needs the x^ of remote
+//    column clusters (an exchange per level of the coupling phase) and of remote dense
+//    columns (halo of x).
+#ifndef FRACH2_H2MATRIX_HPP
+#define FRACH2_H2MATRIX_HPP
+
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <Kokkos_Core.hpp>
+
+#include "FracH2_BlockTree.hpp"
+#include "FracH2_ClusterTree.hpp"
+#include "FracH2_H2Stats.hpp"
+#include "FracH2_Memory.hpp"
+
+namespace frach2 {
+
+/// Estimated bytes of an H2 matrix on given trees and ranks (computed in floating point
+/// so absurd ranks do not overflow).  Includes the apply work arrays for one vector.
+struct H2MemoryEstimate {
+  double dense = 0, basis = 0, transfer = 0, coupling = 0, index = 0, workspace = 0;
+  double total() const { return dense + basis + transfer + coupling + index + workspace; }
+};
+H2MemoryEstimate estimateH2Memory(const ClusterTree& tree, const BlockTree& blocks,
+                                  const std::vector<double>& rank_per_node);
+
+/// Throws std::invalid_argument naming `parameter` if the estimate exceeds the host's
+/// MemAvailable (when that can be read).
+void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter);
+
+template <class Device>
+class H2Matrix {
+ public:
+  using execution_space = typename Device::execution_space;
+  using memory_space = typename Device::memory_space;
+  using device_type = Kokkos::Device<execution_space, memory_space>;
+  using index_type = std::int64_t;
+  using values_type = Kokkos::View<double*, memory_space>;
+  using offsets_type = Kokkos::View<index_type*, memory_space>;
+  using ranks_type = Kokkos::View<int*, memory_space>;
+  using multivector_type = Kokkos::View<double**, Kokkos::LayoutLeft, memory_space>;
+  using const_multivector_type = Kokkos::View<const double**, Kokkos::LayoutLeft, memory_space>;
+  using team_policy = Kokkos::TeamPolicy<execution_space>;
+  using member_type = typename team_policy::member_type;
+
+  H2Matrix() = default;
+
+  /// Allocate (zero) storage for the given trees and per-node ranks.  Builders
+  /// (interpolation, later compression and sampling) fill the Views.
+  H2Matrix(std::shared_ptr<const ClusterTree> tree, std::shared_ptr<const BlockTree> blocks,
+           const std::vector<int>& rank_per_node, bool symmetric, int cheb_points = 0);
+
+  index_type numRows() const { return tree_ ? tree_->numPoints() : 0; }
+  index_type numCols() const { return numRows(); }
+  int dim() const { return tree_ ? tree_->dim() : 0; }
+  bool isSymmetric() const { return symmetric_; }
+  int chebPoints() const { return cheb_points_; }
+  const ClusterTree& clusterTree() const { return *tree_; }
+  const BlockTree& blockTree() const { return *blocks_; }
+  std::shared_ptr<const ClusterTree> clusterTreePtr() const { return tree_; }
+  std::shared_ptr<const BlockTree> blockTreePtr() const { return blocks_; }
+
+  /// Y = beta*Y + alpha*K*X, X and Y (N x nv) in the INPUT point order.  beta == 0
+  /// overwrites Y (NaN/Inf in Y do not propagate); alpha == 0 does not read X.
+  /// X and Y may be the same View.  Not safe to call concurrently on one object
+  /// (it reuses internal work arrays).
+  void apply(const const_multivector_type& X, const multivector_type& Y, double alpha = 1.0,
+             double beta = 0.0) const;
+  /// Same, X and Y in CLUSTER order (position c = tree.perm()[c] in input order).
+  void applyClusterOrder(const const_multivector_type& X, const multivector_type& Y,
+                         double alpha = 1.0, double beta = 0.0) const;
+
+  H2MemoryStats memoryStats() const;
+  H2Structure structure() const;
+
+  // ---- storage access (for builders; see the layout above) ----
+  ranks_type rank() const { return rank_; }
+  offsets_type hatOffset() const { return hat_off_; }
+  index_type hatSize() const { return hat_size_; }
+  offsets_type nodeBegin() const { return node_begin_; }
+  offsets_type nodeEnd() const { return node_end_; }
+  offsets_type perm() const { return perm_; }
+  values_type basis() const { return basis_; }
+  offsets_type basisOffset() const { return basis_off_; }
+  values_type transfer(int l) const { return transfer_[l]; }
+  offsets_type transferOffset(int l) const { return transfer_off_[l]; }
+  values_type coupling(int l) const { return coupling_[l]; }
+  offsets_type couplingOffset(int l) const { return cpl_off_[l]; }
+  offsets_type couplingRowPtr(int l) const { return cpl_ptr_[l]; }
+  offsets_type couplingCol(int l) const { return cpl_col_[l]; }
+  values_type dense() const { return dense_; }
+  offsets_type denseOffset() const { return dense_off_; }
+  offsets_type denseRowPtr() const { return dense_ptr_; }
+  offsets_type denseCol() const { return dense_col_; }
+  /// Host copies of the per-block data offsets (for builders).
+  const std::vector<index_type>& couplingOffsetHost(int l) const { return cpl_off_h_[l]; }
+  const std::vector<index_type>& denseOffsetHost() const { return dense_off_h_; }
+  const std::vector<int>& rankHost() const { return rank_h_; }
+  /// Coarsest level with coupling blocks, -1 if there are none.
+  int topCouplingLevel() const { return top_; }
+
+  /// Z = K X in cluster order (the core of the apply; Z is overwritten).  Public only
+  /// because CUDA extended lambdas may not live in private member functions.
+  void multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z) const;
+  void combine(const multivector_type& Z, const multivector_type& Y, double alpha, double beta,
+               bool permute) const;
+
+ private:
+  void ensureWorkspace(int nv) const;
+  void checkShapes(const const_multivector_type& X, const multivector_type& Y) const;
+
+  std::shared_ptr<const ClusterTree> tree_;
+  std::shared_ptr<const BlockTree> blocks_;
+  bool symmetric_ = true;
+  int cheb_points_ = 0;
+  int num_levels_ = 0;
+  int top_ = -1;
+  index_type hat_size_ = 0;
+  std::vector<int> rank_h_;
+  ranks_type rank_;
+  offsets_type hat_off_, node_begin_, node_end_, perm_;
+  values_type basis_;
+  offsets_type basis_off_;
+  std::vector<values_type> transfer_, coupling_;
+  std::vector<offsets_type> transfer_off_, cpl_off_, cpl_ptr_, cpl_col_;
+  std::vector<std::vector<index_type>> cpl_off_h_;
+  values_type dense_;
+  offsets_type dense_off_, dense_ptr_, dense_col_;
+  std::vector<index_type> dense_off_h_;
+  // apply work arrays (capacity grows with the number of vectors)
+  mutable multivector_type xhat_, yhat_, xc_, z_;
+};
+
+// =====================================================================================
+// Implementation
+// =====================================================================================
+
+namespace detail {
+template <class MemSpace>
+Kokkos::View<std::int64_t*, MemSpace> toDevice(const std::vector<std::int64_t>& v,
+                                               const std::string& label) {
+  Kokkos::View<std::int64_t*, MemSpace> d(Kokkos::view_alloc(label, Kokkos::WithoutInitializing),
+                                          v.size());
+  Kokkos::View<const std::int64_t*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>>
+      h(v.data(), v.size());
+  Kokkos::deep_copy(d, h);
+  return d;
+}
+}  // namespace detail
+
+template <class Device>
+H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
+                           std::shared_ptr<const BlockTree> blocks,
+                           const std::vector<int>& rank_per_node, bool symmetric,
+                           int cheb_points)
+    : tree_(std::move(tree)), blocks_(std::move(blocks)), symmetric_(symmetric),
+      cheb_points_(cheb_points) {
+  if (!tree_ || !blocks_) throw std::invalid_argument("frach2::H2Matrix: null tree");
+  const ClusterTree& T = *tree_;
+  const BlockTree& B = *blocks_;
+  const index_type nn = T.numNodes();
+  if (static_cast<index_type>(rank_per_node.size()) != nn)
+    throw std::invalid_argument("frach2::H2Matrix: rank_per_node must have one entry per node");
+  num_levels_ = T.numLevels();
+  const int L = T.leafLevel();
+  rank_h_ = rank_per_node;
+
+  std::vector<index_type> hoff(nn + 1, 0);
+  for (index_type t = 0; t < nn; ++t) hoff[t + 1] = hoff[t] + rank_h_[t];
+  hat_size_ = hoff[nn];
+  hat_off_ = detail::toDevice<memory_space>(hoff, "frach2::hat_offset");
+  {
+    ranks_type r(Kokkos::view_alloc("frach2::rank", Kokkos::WithoutInitializing), nn);
+    auto rh = Kokkos::create_mirror_view(r);
+    for (index_type t = 0; t < nn; ++t) rh(t) = rank_h_[t];
+    Kokkos::deep_copy(r, rh);
+    rank_ = r;
+  }
+  node_begin_ = detail::toDevice<memory_space>(T.beginArray(), "frach2::node_begin");
+  node_end_ = detail::toDevice<memory_space>(T.endArray(), "frach2::node_end");
+  perm_ = detail::toDevice<memory_space>(T.perm(), "frach2::perm");
+
+  // Leaf bases.
+  const index_type lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
+  std::vector<index_type> boff(nl + 1, 0);
+  for (index_type i = 0; i < nl; ++i) boff[i + 1] = boff[i] + T.size(lb + i) * rank_h_[lb + i];
+  basis_off_ = detail::toDevice<memory_space>(boff, "frach2::basis_offset");
+  basis_ = values_type("frach2::basis", boff[nl]);
+
+  // Transfers (level 0 has none).
+  transfer_.resize(num_levels_);
+  transfer_off_.resize(num_levels_);
+  for (int l = 1; l <= L; ++l) {
+    const index_type b = ClusterTree::levelBegin(l), n = ClusterTree::levelSize(l);
+    std::vector<index_type> off(n + 1, 0);
+    for (index_type i = 0; i < n; ++i)
+      off[i + 1] = off[i] + index_type(rank_h_[b + i]) * rank_h_[ClusterTree::parent(b + i)];
+    transfer_off_[l] = detail::toDevice<memory_space>(off, "frach2::transfer_offset");
+    transfer_[l] = values_type("frach2::transfer", off[n]);
+  }
+
+  // Couplings.
+  coupling_.resize(num_levels_);
+  cpl_off_.resize(num_levels_);
+  cpl_off_h_.resize(num_levels_);
+  cpl_ptr_.resize(num_levels_);
+  cpl_col_.resize(num_levels_);
+  top_ = -1;
+  for (int l = 0; l <= L; ++l) {
+    const auto& ptr = B.couplingRowPtr(l);
+    const auto& col = B.couplingCol(l);
+    const index_type b0 = ClusterTree::levelBegin(l);
+    std::vector<index_type> off(col.size() + 1, 0);
+    for (index_type i = 0; i + 1 < static_cast<index_type>(ptr.size()); ++i)
+      for (index_type b = ptr[i]; b < ptr[i + 1]; ++b)
+        off[b + 1] = off[b] + index_type(rank_h_[b0 + i]) * rank_h_[col[b]];
+    if (!col.empty() && top_ < 0) top_ = l;
+    cpl_off_h_[l] = off;
+    cpl_off_[l] = detail::toDevice<memory_space>(off, "frach2::coupling_offset");
+    cpl_ptr_[l] = detail::toDevice<memory_space>(ptr, "frach2::coupling_rowptr");
+    cpl_col_[l] = detail::toDevice<memory_space>(col, "frach2::coupling_col");
+    coupling_[l] = values_type("frach2::coupling", off.back());
+  }
+
+  // Dense near field.
+  {
+    const auto& ptr = B.denseRowPtr();
+    const auto& col = B.denseCol();
+    std::vector<index_type> off(col.size() + 1, 0);
+    for (index_type i = 0; i + 1 < static_cast<index_type>(ptr.size()); ++i)
+      for (index_type b = ptr[i]; b < ptr[i + 1]; ++b)
+        off[b + 1] = off[b] + T.size(lb + i) * T.size(col[b]);
+    dense_off_h_ = off;
+    dense_off_ = detail::toDevice<memory_space>(off, "frach2::dense_offset");
+    dense_ptr_ = detail::toDevice<memory_space>(ptr, "frach2::dense_rowptr");
+    dense_col_ = detail::toDevice<memory_space>(col, "frach2::dense_col");
+    dense_ = values_type("frach2::dense", off.back());
+  }
+}
+
+template <class Device>
+void H2Matrix<Device>::ensureWorkspace(int nv) const {
+  if (static_cast<int>(xhat_.extent(1)) < nv || xhat_.extent(0) != static_cast<size_t>(hat_size_)) {
+    xhat_ = multivector_type(Kokkos::view_alloc("frach2::xhat", Kokkos::WithoutInitializing),
+                             hat_size_, nv);
+    yhat_ = multivector_type(Kokkos::view_alloc("frach2::yhat", Kokkos::WithoutInitializing),
+                             hat_size_, nv);
+  }
+  const index_type n = numRows();
+  if (static_cast<int>(xc_.extent(1)) < nv || xc_.extent(0) != static_cast<size_t>(n)) {
+    xc_ = multivector_type(Kokkos::view_alloc("frach2::xc", Kokkos::WithoutInitializing), n, nv);
+    z_ = multivector_type(Kokkos::view_alloc("frach2::z", Kokkos::WithoutInitializing), n, nv);
+  }
+}
+
+template <class Device>
+void H2Matrix<Device>::checkShapes(const const_multivector_type& X,
+                                   const multivector_type& Y) const {
+  if (!tree_) throw std::invalid_argument("frach2::H2Matrix::apply: matrix is empty");
+  const index_type n = numRows();
+  if (static_cast<index_type>(X.extent(0)) != n || static_cast<index_type>(Y.extent(0)) != n ||
+      X.extent(1) != Y.extent(1)) {
+    std::ostringstream os;
+    os << "frach2::H2Matrix::apply: X is " << X.extent(0) << " x " << X.extent(1) << ", Y is "
+       << Y.extent(0) << " x " << Y.extent(1) << ", expected both " << n << " x nv";
+    throw std::invalid_argument(os.str());
+  }
+}
+
+template <class Device>
+void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
+                                            const multivector_type& Z) const {
+  const int nv = static_cast<int>(Xc.extent(1));
+  ensureWorkspace(nv);
+  const ClusterTree& T = *tree_;
+  const int L = T.leafLevel();
+  const index_type lb = ClusterTree::levelBegin(L);
+  const index_type nleaves = T.numLeaves();
+  auto xhat = xhat_;
+  auto yhat = yhat_;
+  auto rank = rank_;
+  auto hoff = hat_off_;
+  auto nbeg = node_begin_;
+  auto nend = node_end_;
+  auto U = basis_;
+  auto uoff = basis_off_;
+  const int top = top_;
+
+  if (top >= 0) {
+    // 1. leaf upsweep: x^_t = U_t^T x_t
+    Kokkos::parallel_for(
+        "frach2::upsweep_leaves", team_policy(nleaves, Kokkos::AUTO),
+        KOKKOS_LAMBDA(const member_type& team) {
+          const index_type i = team.league_rank();
+          const index_type t = lb + i;
+          const int r = rank(t);
+          const index_type o = hoff(t), b = nbeg(t);
+          const int n = static_cast<int>(nend(t) - b);
+          const double* Ut = U.data() + uoff(i);
+          for (int v = 0; v < nv; ++v) {
+            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
+                                 [&](const int k) { xhat(o + k, v) = 0.0; });
+            for (int p = 0; p < n; ++p) {
+              const double xp = Xc(b + p, v);
+              const double* row = Ut + static_cast<index_type>(p) * r;
+              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
+                                   [&](const int k) { xhat(o + k, v) += row[k] * xp; });
+            }
+          }
+        });
+    // 2. transfer upsweep: x^_t = sum_c E_c^T x^_c
+    for (int l = L - 1; l >= top; --l) {
+      auto E = transfer_[l + 1];
+      auto eoff = transfer_off_[l + 1];
+      const index_type b0 = ClusterTree::levelBegin(l), bc = ClusterTree::levelBegin(l + 1);
+      Kokkos::parallel_for(
+          "frach2::upsweep_transfer", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+          KOKKOS_LAMBDA(const member_type& team) {
+            const index_type t = b0 + team.league_rank();
+            const int r = rank(t);
+            const index_type o = hoff(t);
+            for (int v = 0; v < nv; ++v) {
+              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
+                                   [&](const int j) { xhat(o + j, v) = 0.0; });
+              for (int c = 0; c < 2; ++c) {
+                const index_type ch = 2 * t + 1 + c;
+                const int rc = rank(ch);
+                const index_type oc = hoff(ch);
+                const double* Ec = E.data() + eoff(ch - bc);
+                for (int kc = 0; kc < rc; ++kc) {
+                  const double xk = xhat(oc + kc, v);
+                  const double* row = Ec + static_cast<index_type>(kc) * r;
+                  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
+                                       [&](const int j) { xhat(o + j, v) += row[j] * xk; });
+                }
+              }
+            }
+          });
+    }
+    // 3. coupling: y^_t = sum_s S_ts x^_s, one team per block row
+    for (int l = top; l <= L; ++l) {
+      auto S = coupling_[l];
+      auto ptr = cpl_ptr_[l];
+      auto col = cpl_col_[l];
+      auto off = cpl_off_[l];
+      const index_type b0 = ClusterTree::levelBegin(l);
+      Kokkos::parallel_for(
+          "frach2::coupling", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+          KOKKOS_LAMBDA(const member_type& team) {
+            const index_type i = team.league_rank();
+            const index_type t = b0 + i;
+            const int r = rank(t);
+            const index_type o = hoff(t);
+            const index_type bb0 = ptr(i), bb1 = ptr(i + 1);
+            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
+              for (int v = 0; v < nv; ++v) {
+                double sum = 0.0;
+                for (index_type bb = bb0; bb < bb1; ++bb) {
+                  const index_type s = col(bb);
+                  const int rs = rank(s);
+                  const index_type os = hoff(s);
+                  const double* row = S.data() + off(bb) + static_cast<index_type>(a) * rs;
+                  double part = 0.0;
+                  Kokkos::parallel_reduce(
+                      Kokkos::ThreadVectorRange(team, rs),
+                      [&](const int j, double& acc) { acc += row[j] * xhat(os + j, v); }, part);
+                  sum += part;
+                }
+                Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) = sum; });
+              }
+            });
+          });
+    }
+    // 4. downsweep: y^_c += E_c y^_parent
+    for (int l = top + 1; l <= L; ++l) {
+      auto E = transfer_[l];
+      auto eoff = transfer_off_[l];
+      const index_type b0 = ClusterTree::levelBegin(l);
+      Kokkos::parallel_for(
+          "frach2::downsweep", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+          KOKKOS_LAMBDA(const member_type& team) {
+            const index_type c = b0 + team.league_rank();
+            const index_type p = (c - 1) / 2;
+            const int rc = rank(c), rp = rank(p);
+            const index_type oc = hoff(c), op = hoff(p);
+            const double* Ec = E.data() + eoff(team.league_rank());
+            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rc), [&](const int k) {
+              const double* row = Ec + static_cast<index_type>(k) * rp;
+              for (int v = 0; v < nv; ++v) {
+                double part = 0.0;
+                Kokkos::parallel_reduce(
+                    Kokkos::ThreadVectorRange(team, rp),
+                    [&](const int j, double& acc) { acc += row[j] * yhat(op + j, v); }, part);
+                Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(oc + k, v) += part; });
+              }
+            });
+          });
+    }
+  }
+  // 5. leaves: z_t = U_t y^_t + sum_s D_ts x_s
+  {
+    auto D = dense_;
+    auto dptr = dense_ptr_;
+    auto dcol = dense_col_;
+    auto doff = dense_off_;
+    const bool lowrank = top >= 0;
+    Kokkos::parallel_for(
+        "frach2::leaves_dense", team_policy(nleaves, Kokkos::AUTO),
+        KOKKOS_LAMBDA(const member_type& team) {
+          const index_type i = team.league_rank();
+          const index_type t = lb + i;
+          const index_type b = nbeg(t);
+          const int n = static_cast<int>(nend(t) - b);
+          const int r = rank(t);
+          const index_type o = hoff(t);
+          const double* Ut = U.data() + uoff(i);
+          const index_type bb0 = dptr(i), bb1 = dptr(i + 1);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+            for (int v = 0; v < nv; ++v) {
+              double z = 0.0;
+              if (lowrank) {
+                const double* row = Ut + static_cast<index_type>(p) * r;
+                double part = 0.0;
+                Kokkos::parallel_reduce(
+                    Kokkos::ThreadVectorRange(team, r),
+                    [&](const int k, double& acc) { acc += row[k] * yhat(o + k, v); }, part);
+                z += part;
+              }
+              for (index_type bb = bb0; bb < bb1; ++bb) {
+                const index_type s = dcol(bb);
+                const index_type bs = nbeg(s);
+                const int ns = static_cast<int>(nend(s) - bs);
+                const double* row = D.data() + doff(bb) + static_cast<index_type>(p) * ns;
+                double part = 0.0;
+                Kokkos::parallel_reduce(
+                    Kokkos::ThreadVectorRange(team, ns),
+                    [&](const int j, double& acc) { acc += row[j] * Xc(bs + j, v); }, part);
+                z += part;
+              }
+              Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) = z; });
+            }
+          });
+        });
+  }
+}
+
+template <class Device>
+void H2Matrix<Device>::combine(const multivector_type& Z, const multivector_type& Y,
+                               double alpha, double beta, bool permute) const {
+  const int nv = static_cast<int>(Y.extent(1));
+  auto perm = perm_;
+  const bool zero_beta = (beta == 0.0);
+  const bool zero_alpha = (alpha == 0.0);
+  Kokkos::parallel_for(
+      "frach2::combine", Kokkos::RangePolicy<execution_space>(0, numRows()),
+      KOKKOS_LAMBDA(const index_type c) {
+        const index_type dst = permute ? perm(c) : c;
+        for (int v = 0; v < nv; ++v) {
+          const double az = zero_alpha ? 0.0 : alpha * Z(c, v);
+          Y(dst, v) = zero_beta ? az : beta * Y(dst, v) + az;
+        }
+      });
+}
+
+template <class Device>
+void H2Matrix<Device>::apply(const const_multivector_type& X, const multivector_type& Y,
+                             double alpha, double beta) const {
+  checkShapes(X, Y);
+  const int nv = static_cast<int>(X.extent(1));
+  if (nv == 0) return;
+  ensureWorkspace(nv);
+  auto xc = Kokkos::subview(xc_, Kokkos::ALL(), std::make_pair(0, nv));
+  auto z = Kokkos::subview(z_, Kokkos::ALL(), std::make_pair(0, nv));
+  if (alpha != 0.0) {
+    auto perm = perm_;
+    Kokkos::parallel_for(
+        "frach2::permute_in", Kokkos::RangePolicy<execution_space>(0, numRows()),
+        KOKKOS_LAMBDA(const index_type c) {
+          const index_type src = perm(c);
+          for (int v = 0; v < nv; ++v) xc(c, v) = X(src, v);
+        });
+    multiplyClusterOrder(xc, z);
+  }
+  combine(z, Y, alpha, beta, true);
+}
+
+template <class Device>
+void H2Matrix<Device>::applyClusterOrder(const const_multivector_type& X,
+                                         const multivector_type& Y, double alpha,
+                                         double beta) const {
+  checkShapes(X, Y);
+  const int nv = static_cast<int>(X.extent(1));
+  if (nv == 0) return;
+  ensureWorkspace(nv);
+  auto z = Kokkos::subview(z_, Kokkos::ALL(), std::make_pair(0, nv));
+  if (alpha != 0.0) multiplyClusterOrder(X, z);
+  combine(z, Y, alpha, beta, false);
+}
+
+template <class Device>
+H2MemoryStats H2Matrix<Device>::memoryStats() const {
+  H2MemoryStats m;
+  if (!tree_) return m;
+  m.dense_bytes = static_cast<index_type>(dense_.extent(0) * sizeof(double));
+  m.basis_bytes = static_cast<index_type>(basis_.extent(0) * sizeof(double));
+  for (int l = 0; l < num_levels_; ++l) {
+    m.transfer_bytes += static_cast<index_type>(transfer_[l].extent(0) * sizeof(double));
+    m.coupling_bytes += static_cast<index_type>(coupling_[l].extent(0) * sizeof(double));
+  }
+  index_type idx = rank_.extent(0) * sizeof(int) +
+                   (hat_off_.extent(0) + node_begin_.extent(0) + node_end_.extent(0) +
+                    perm_.extent(0) + basis_off_.extent(0) + dense_off_.extent(0) +
+                    dense_ptr_.extent(0) + dense_col_.extent(0)) *
+                       sizeof(index_type);
+  for (int l = 0; l < num_levels_; ++l)
+    idx += (transfer_off_[l].extent(0) + cpl_off_[l].extent(0) + cpl_ptr_[l].extent(0) +
+            cpl_col_[l].extent(0)) *
+           sizeof(index_type);
+  m.index_bytes = idx;
+  return m;
+}
+
+template <class Device>
+H2Structure H2Matrix<Device>::structure() const {
+  H2Structure s;
+  if (!tree_) return s;
+  const ClusterTree& T = *tree_;
+  const BlockTree& B = *blocks_;
+  s.dim = T.dim();
+  s.num_points = T.numPoints();
+  s.leaf_size = T.leafSize();
+  s.num_levels = T.numLevels();
+  s.num_leaves = T.numLeaves();
+  s.eta = B.eta();
+  s.cheb_points = cheb_points_;
+  s.symmetric = symmetric_;
+  s.coupling_blocks_per_level.assign(s.num_levels, 0);
+  s.dense_blocks_per_level.assign(s.num_levels, 0);
+  s.max_rank_per_level.assign(s.num_levels, 0);
+  s.min_rank_per_level.assign(s.num_levels, 0);
+  for (int l = 0; l < s.num_levels; ++l) {
+    s.coupling_blocks_per_level[l] = B.numCoupling(l);
+    int mx = 0, mn = 0;
+    for (index_type t = ClusterTree::levelBegin(l); t < ClusterTree::levelEnd(l); ++t) {
+      mx = t == ClusterTree::levelBegin(l) ? rank_h_[t] : std::max(mx, rank_h_[t]);
+      mn = t == ClusterTree::levelBegin(l) ? rank_h_[t] : std::min(mn, rank_h_[t]);
+    }
+    s.max_rank_per_level[l] = mx;
+    s.min_rank_per_level[l] = mn;
+  }
+  s.dense_blocks_per_level[s.num_levels - 1] = B.numDense();
+  s.num_coupling_blocks = B.numCouplingTotal();
+  s.num_dense_blocks = B.numDense();
+  s.max_coupling_per_row = B.maxCouplingPerRow();
+  s.max_dense_per_row = B.maxDensePerRow();
+  s.sparsity_constant = B.sparsityConstant();
+  s.memory = memoryStats();
+  return s;
+}
+
+}  // namespace frach2
+
+#endif

@@ -1,0 +1,209 @@
+// core_h2_apply.cpp -- apply semantics: multi-vector == column by column, alpha/beta
+// (Tpetra: beta == 0 overwrites NaN), input vs cluster order, aliasing, dense-only
+// matrices, non-symmetric kernels, memory accounting, structure report.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "FracH2_H2Build.hpp"
+#include "core_test_env.hpp"
+#include "core_test_utils.hpp"
+
+using namespace frach2;
+using namespace frach2test;
+
+namespace {
+
+H2Params params(int m, std::int64_t leaf = 32, double eta = 0.8) {
+  H2Params p;
+  p.cheb_points = m;
+  p.leaf_size = leaf;
+  p.eta = eta;
+  return p;
+}
+
+double maxAbsDiff(const MV& a, const MV& b) {
+  double m = 0.0;
+  for (std::size_t v = 0; v < a.extent(1); ++v)
+    for (std::size_t i = 0; i < a.extent(0); ++i) m = std::max(m, std::fabs(a(i, v) - b(i, v)));
+  return m;
+}
+double maxAbs(const MV& a) {
+  double m = 0.0;
+  for (std::size_t v = 0; v < a.extent(1); ++v)
+    for (std::size_t i = 0; i < a.extent(0); ++i) m = std::max(m, std::fabs(a(i, v)));
+  return m;
+}
+
+}  // namespace
+
+TEST(CoreH2Apply, SmallExactAgainstDense) {
+  // N = 3000 random points, Gaussian kernel, all rows compared.
+  Points P = randomCloud(2, 3000, -1, 1, 5);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(10));
+  MV X = randomMV(P.n, 2), Y("Y", P.n, 2);
+  A.apply(X, Y);
+  std::vector<std::int64_t> rows(P.n);
+  for (std::int64_t i = 0; i < P.n; ++i) rows[i] = i;
+  const double err = relError(Y, exactRows(k, P, X, rows), rows);
+  std::printf("random 2D N=3000 Gaussian m=10: rel error %.3e (coupling blocks %lld)\n", err,
+              (long long)A.blockTree().numCouplingTotal());
+  EXPECT_LT(err, 1e-8);
+  EXPECT_GT(A.blockTree().numCouplingTotal(), 0);
+}
+
+TEST(CoreH2Apply, MultiVectorEqualsColumnByColumn) {
+  Points P = uniformGrid(2, -1, 1, 45);
+  TestGaussianKernel k(2, 0.3);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6));
+  const int nv = 5;
+  MV X = randomMV(P.n, nv, 9), Y("Y", P.n, nv);
+  A.apply(X, Y);
+  for (int v = 0; v < nv; ++v) {
+    MV x1("x1", P.n, 1), y1("y1", P.n, 1);
+    for (std::int64_t i = 0; i < P.n; ++i) x1(i, 0) = X(i, v);
+    A.apply(x1, y1);
+    for (std::int64_t i = 0; i < P.n; ++i)
+      ASSERT_NEAR(Y(i, v), y1(i, 0), 1e-14 * (1.0 + std::fabs(y1(i, 0)))) << "column " << v;
+  }
+}
+
+TEST(CoreH2Apply, AlphaBetaSemantics) {
+  Points P = randomCloud(3, 1500, -1, 1, 4);
+  TestGaussianKernel k(3, 0.7);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 3, k, params(4));
+  const int nv = 3;
+  MV X = randomMV(P.n, nv, 1), KX("KX", P.n, nv);
+  A.apply(X, KX);  // defaults: alpha 1, beta 0
+  const double scale = maxAbs(KX);
+  ASSERT_GT(scale, 0.0);
+  // General alpha, beta.
+  MV Y0 = randomMV(P.n, nv, 2), Y("Y", P.n, nv);
+  Kokkos::deep_copy(Y, Y0);
+  A.apply(X, Y, 2.5, -0.5);
+  for (int v = 0; v < nv; ++v)
+    for (std::int64_t i = 0; i < P.n; ++i)
+      ASSERT_NEAR(Y(i, v), -0.5 * Y0(i, v) + 2.5 * KX(i, v), 1e-13 * scale);
+  // beta == 0 overwrites NaN and Inf.
+  Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());
+  Y(0, 0) = std::numeric_limits<double>::infinity();
+  A.apply(X, Y, -3.0, 0.0);
+  for (int v = 0; v < nv; ++v)
+    for (std::int64_t i = 0; i < P.n; ++i) {
+      ASSERT_TRUE(std::isfinite(Y(i, v)));
+      ASSERT_NEAR(Y(i, v), -3.0 * KX(i, v), 1e-13 * scale);
+    }
+  // alpha == 0: Y = beta Y, X not read (NaN in X does not leak).
+  MV Xnan("Xnan", P.n, nv);
+  Kokkos::deep_copy(Xnan, std::numeric_limits<double>::quiet_NaN());
+  Kokkos::deep_copy(Y, Y0);
+  A.apply(Xnan, Y, 0.0, 2.0);
+  for (int v = 0; v < nv; ++v)
+    for (std::int64_t i = 0; i < P.n; ++i) ASSERT_EQ(Y(i, v), 2.0 * Y0(i, v));
+  // alpha == 0 and beta == 0: zeros even over NaN.
+  Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());
+  A.apply(X, Y, 0.0, 0.0);
+  EXPECT_EQ(maxAbs(Y), 0.0);
+  // beta == 1 accumulates.
+  Kokkos::deep_copy(Y, KX);
+  A.apply(X, Y, 1.0, 1.0);
+  for (int v = 0; v < nv; ++v)
+    for (std::int64_t i = 0; i < P.n; ++i) ASSERT_NEAR(Y(i, v), 2.0 * KX(i, v), 1e-13 * scale);
+}
+
+TEST(CoreH2Apply, ClusterOrderAndAliasing) {
+  Points P = clusteredCloud(2, 2000, 8);
+  TestGaussianKernel k(2, 0.2);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6, 16));
+  const int nv = 2;
+  MV X = randomMV(P.n, nv, 3), Y("Y", P.n, nv);
+  A.apply(X, Y);
+  const auto& perm = A.clusterTree().perm();
+  MV Xc("Xc", P.n, nv), Yc("Yc", P.n, nv);
+  for (int v = 0; v < nv; ++v)
+    for (std::int64_t c = 0; c < P.n; ++c) Xc(c, v) = X(perm[c], v);
+  A.applyClusterOrder(Xc, Yc);
+  for (int v = 0; v < nv; ++v)
+    for (std::int64_t c = 0; c < P.n; ++c) ASSERT_EQ(Yc(c, v), Y(perm[c], v));
+  // In place: X and Y the same View.
+  MV Z("Z", P.n, nv);
+  Kokkos::deep_copy(Z, X);
+  A.apply(Z, Z);
+  EXPECT_EQ(maxAbsDiff(Z, Y), 0.0);
+  Kokkos::deep_copy(Z, Xc);
+  A.applyClusterOrder(Z, Z, 1.0, 0.0);
+  EXPECT_EQ(maxAbsDiff(Z, Yc), 0.0);
+}
+
+TEST(CoreH2Apply, SmallerThanOneLeafIsDense) {
+  Points P = randomCloud(2, 50, -1, 1, 12);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(10, 64));
+  EXPECT_EQ(A.clusterTree().numLevels(), 1);
+  EXPECT_EQ(A.blockTree().numCouplingTotal(), 0);
+  EXPECT_EQ(A.topCouplingLevel(), -1);
+  MV X = randomMV(P.n, 1), Y("Y", P.n, 1);
+  A.apply(X, Y);
+  std::vector<std::int64_t> rows(P.n);
+  for (std::int64_t i = 0; i < P.n; ++i) rows[i] = i;
+  EXPECT_LT(relError(Y, exactRows(k, P, X, rows), rows), 1e-14);
+  // One point.
+  Points one = randomCloud(3, 1, -1, 1);
+  TestGaussianKernel k3(3, 0.5);
+  auto B = buildH2Matrix<Device>(one.x.data(), 1, 3, k3, params(3));
+  MV x1("x", 1, 1), y1("y", 1, 1);
+  x1(0, 0) = 2.0;
+  B.apply(x1, y1);
+  EXPECT_DOUBLE_EQ(y1(0, 0), 2.0);
+}
+
+TEST(CoreH2Apply, NonSymmetricKernel) {
+  Points P = randomCloud(2, 2500, -1, 1, 21);
+  TestNonsymKernel k(2);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(8, 32, 1.0));
+  EXPECT_FALSE(A.isSymmetric());
+  MV X = randomMV(P.n, 1, 5), Y("Y", P.n, 1);
+  A.apply(X, Y);
+  std::vector<std::int64_t> rows(P.n);
+  for (std::int64_t i = 0; i < P.n; ++i) rows[i] = i;
+  const double err = relError(Y, exactRows(k, P, X, rows), rows);
+  std::printf("non-symmetric kernel, random 2D N=2500, m=8: rel error %.3e\n", err);
+  EXPECT_LT(err, 1e-6);
+}
+
+TEST(CoreH2Apply, MemoryAndStructure) {
+  Points P = uniformGrid(2, -1, 1, 64);  // 4096 points
+  TestGaussianKernel k(2, 0.5);
+  const int m = 5;
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(m, 64));
+  const auto& T = A.clusterTree();
+  const auto& B = A.blockTree();
+  const std::int64_t r = m * m;
+  const auto mem = A.memoryStats();
+  EXPECT_EQ(mem.basis_bytes, P.n * r * 8);
+  EXPECT_EQ(mem.transfer_bytes, (T.numNodes() - 1) * r * r * 8);
+  EXPECT_EQ(mem.coupling_bytes, B.numCouplingTotal() * r * r * 8);
+  std::int64_t dense = 0;
+  const auto& dp = B.denseRowPtr();
+  for (std::size_t i = 0; i + 1 < dp.size(); ++i)
+    for (auto b = dp[i]; b < dp[i + 1]; ++b)
+      dense += T.size(ClusterTree::levelBegin(T.leafLevel()) + i) * T.size(B.denseCol()[b]);
+  EXPECT_EQ(mem.dense_bytes, dense * 8);
+  EXPECT_EQ(mem.totalBytes(), mem.dense_bytes + mem.lowRankBytes());
+  EXPECT_GT(mem.index_bytes, 0);
+  const auto s = A.structure();
+  EXPECT_EQ(s.num_points, P.n);
+  EXPECT_EQ(s.num_levels, T.numLevels());
+  EXPECT_EQ(s.num_leaves, 64);
+  EXPECT_EQ(s.cheb_points, m);
+  EXPECT_EQ(s.max_rank_per_level[3], r);
+  EXPECT_EQ(s.num_coupling_blocks, B.numCouplingTotal());
+  EXPECT_EQ(s.dense_blocks_per_level.back(), B.numDense());
+  EXPECT_TRUE(s.symmetric);
+  const std::string js = s.json();
+  EXPECT_NE(js.find("\"coupling_blocks_per_level\":["), std::string::npos);
+  EXPECT_NE(js.find("\"coupling_bytes\":" + std::to_string(mem.coupling_bytes)), std::string::npos);
+  std::printf("%s%s\n", s.summary().c_str(), js.c_str());
+}

@@ -1,0 +1,257 @@
+// core_tree.cpp -- ClusterTree and BlockTree properties, permutation round trip, PNG.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <set>
+
+#include "FracH2_BlockTree.hpp"
+#include "FracH2_ClusterTree.hpp"
+#include "core_test_env.hpp"
+#include "core_test_utils.hpp"
+
+#ifdef FRACH2_TEST_HAVE_ZLIB
+#include <zlib.h>
+#endif
+
+using namespace frach2;
+using namespace frach2test;
+
+namespace {
+
+void checkTree(const Points& P, std::int64_t leaf) {
+  ClusterTreeParams tp;
+  tp.leaf_size = leaf;
+  ClusterTree T(P.x.data(), P.n, P.dim, tp);
+  ASSERT_EQ(T.numPoints(), P.n);
+  const int L = T.leafLevel();
+  // Permutation is a bijection and iperm its inverse.
+  std::vector<char> seen(P.n, 0);
+  for (std::int64_t c = 0; c < P.n; ++c) {
+    const auto i = T.perm()[c];
+    ASSERT_GE(i, 0);
+    ASSERT_LT(i, P.n);
+    ASSERT_EQ(seen[i], 0) << "input point " << i << " appears twice";
+    seen[i] = 1;
+    ASSERT_EQ(T.iperm()[i], c);
+    for (int k = 0; k < P.dim; ++k) ASSERT_EQ(T.clusterCoords()[c * P.dim + k], P.x[i * P.dim + k]);
+  }
+  // Root covers everything; children partition the parent; leaves <= leaf size.
+  EXPECT_EQ(T.begin(0), 0);
+  EXPECT_EQ(T.end(0), P.n);
+  for (std::int64_t t = 0; t < T.numNodes(); ++t) {
+    EXPECT_LE(T.begin(t), T.end(t));
+    if (T.isLeaf(t)) {
+      EXPECT_LE(T.size(t), leaf) << "leaf " << t;
+      EXPECT_EQ(ClusterTree::levelOf(t), L);
+      EXPECT_EQ(T.child(t, 0), -1);
+    } else {
+      const auto c0 = T.child(t, 0), c1 = T.child(t, 1);
+      EXPECT_EQ(T.begin(c0), T.begin(t));
+      EXPECT_EQ(T.end(c0), T.begin(c1));
+      EXPECT_EQ(T.end(c1), T.end(t));
+      EXPECT_EQ(ClusterTree::parent(c0), t);
+      EXPECT_EQ(ClusterTree::parent(c1), t);
+      EXPECT_LE(std::abs(T.size(c0) - T.size(c1)), 1);
+      // Nested boxes.
+      for (int c = 0; c < 2; ++c)
+        for (int k = 0; k < P.dim; ++k) {
+          const auto ch = T.child(t, c);
+          EXPECT_GE(T.boxLo(ch)[k], T.boxLo(t)[k]);
+          EXPECT_LE(T.boxHi(ch)[k], T.boxHi(t)[k]);
+        }
+    }
+    // Points inside the box, box non-degenerate.
+    for (std::int64_t c = T.begin(t); c < T.end(t); ++c)
+      for (int k = 0; k < P.dim; ++k) {
+        EXPECT_GE(T.clusterCoords()[c * P.dim + k], T.boxLo(t)[k]);
+        EXPECT_LE(T.clusterCoords()[c * P.dim + k], T.boxHi(t)[k]);
+      }
+    for (int k = 0; k < P.dim; ++k) EXPECT_GT(T.boxHi(t)[k], T.boxLo(t)[k]);
+  }
+  // Every point in exactly one leaf: leaf ranges tile [0, N) in order.
+  std::int64_t pos = 0;
+  for (std::int64_t t = ClusterTree::levelBegin(L); t < ClusterTree::levelEnd(L); ++t) {
+    EXPECT_EQ(T.begin(t), pos);
+    pos = T.end(t);
+  }
+  EXPECT_EQ(pos, P.n);
+  // Depth: smallest L with ceil(N/2^L) <= leaf.
+  EXPECT_LE((P.n + (std::int64_t(1) << L) - 1) >> L, leaf);
+  if (L > 0) EXPECT_GT((P.n + (std::int64_t(1) << (L - 1)) - 1) >> (L - 1), leaf);
+}
+
+void checkBlocks(const Points& P, std::int64_t leaf, double eta) {
+  ClusterTreeParams tp;
+  tp.leaf_size = leaf;
+  ClusterTree T(P.x.data(), P.n, P.dim, tp);
+  BlockTreeParams bp;
+  bp.eta = eta;
+  BlockTree B(T, bp);
+  const std::int64_t n = P.n;
+  std::vector<unsigned char> cover(n * n, 0);
+  std::set<std::pair<std::int64_t, std::int64_t>> all;
+  auto mark = [&](std::int64_t t, std::int64_t s) {
+    for (std::int64_t i = T.begin(t); i < T.end(t); ++i)
+      for (std::int64_t j = T.begin(s); j < T.end(s); ++j) ++cover[i * n + j];
+    all.insert({t, s});
+  };
+  for (int l = 0; l < T.numLevels(); ++l) {
+    const auto& ptr = B.couplingRowPtr(l);
+    const auto& col = B.couplingCol(l);
+    ASSERT_EQ(static_cast<std::int64_t>(ptr.size()), ClusterTree::levelSize(l) + 1);
+    for (std::int64_t i = 0; i < ClusterTree::levelSize(l); ++i)
+      for (auto b = ptr[i]; b < ptr[i + 1]; ++b) {
+        const auto t = ClusterTree::levelBegin(l) + i, s = col[b];
+        EXPECT_EQ(ClusterTree::levelOf(s), l);
+        // Admissibility, recomputed here from the definition.
+        double d2 = 0;
+        for (int k = 0; k < P.dim; ++k) d2 += std::pow(T.center(t)[k] - T.center(s)[k], 2);
+        EXPECT_GT(std::sqrt(d2), eta * 0.5 * (T.diameter(t) + T.diameter(s)));
+        // The parent pair was not admissible (blocks are maximal).
+        if (l > 0) EXPECT_FALSE(BlockTree::admissible(T, ClusterTree::parent(t), ClusterTree::parent(s), eta));
+        mark(t, s);
+      }
+  }
+  const auto& dptr = B.denseRowPtr();
+  const auto& dcol = B.denseCol();
+  const int L = T.leafLevel();
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(dptr.size()); ++i)
+    for (auto b = dptr[i]; b < dptr[i + 1]; ++b) {
+      const auto t = ClusterTree::levelBegin(L) + i, s = dcol[b];
+      EXPECT_TRUE(T.isLeaf(s));
+      EXPECT_FALSE(BlockTree::admissible(T, t, s, eta));
+      mark(t, s);
+    }
+  for (std::int64_t e = 0; e < n * n; ++e)
+    ASSERT_EQ(cover[e], 1) << "entry (" << e / n << "," << e % n << ") covered " << int(cover[e]) << " times";
+  // Symmetric structure.
+  for (const auto& p : all) EXPECT_TRUE(all.count({p.second, p.first}));
+}
+
+}  // namespace
+
+TEST(CoreTree, PropertiesGrid2D) { checkTree(uniformGrid(2, -1, 1, 50), 64); }
+TEST(CoreTree, PropertiesGrid1D3D) {
+  checkTree(uniformGrid(1, 0, 1, 1000), 64);
+  checkTree(uniformGrid(3, -1, 1, 13), 64);
+}
+TEST(CoreTree, PropertiesIrregular) {
+  checkTree(randomCloud(2, 3001, -1, 1), 64);
+  checkTree(clusteredCloud(3, 2500), 32);
+  checkTree(lineIn2D(777), 16);
+  checkTree(diskGrid(1.0, 40), 64);
+}
+TEST(CoreTree, SmallAndEdgeCases) {
+  checkTree(randomCloud(2, 1, -1, 1), 64);      // one point
+  checkTree(randomCloud(2, 63, -1, 1), 64);     // smaller than a leaf
+  checkTree(randomCloud(2, 65, -1, 1), 64);     // just over one leaf
+  checkTree(randomCloud(3, 5, -1, 1), 1);       // leaf size 1 (empty leaves possible)
+  checkTree(randomCloud(1, 1000, -1, 1), 7);
+  // Duplicated points (but not all identical).
+  Points P = randomCloud(2, 300, -1, 1);
+  for (std::int64_t i = 0; i < 200; ++i) { P.x[2 * i] = 0.25; P.x[2 * i + 1] = -0.5; }
+  checkTree(P, 16);
+}
+
+TEST(CoreTree, PermutationRoundTrip) {
+  Points P = randomCloud(2, 5000, -1, 1, 11);
+  ClusterTree T(P.x.data(), P.n, 2);
+  const int nv = 3;
+  std::vector<double> v(P.n * nv), c(P.n * nv), back(P.n * nv);
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = double(i) * 0.5 - 7.0;
+  T.toClusterOrder(v.data(), c.data(), nv);
+  for (int k = 0; k < nv; ++k)
+    for (std::int64_t q = 0; q < P.n; ++q) ASSERT_EQ(c[k * P.n + q], v[k * P.n + T.perm()[q]]);
+  T.toInputOrder(c.data(), back.data(), nv);
+  EXPECT_EQ(back, v);
+  // Kokkos View constructor gives the same tree.
+  Kokkos::View<const double**, Kokkos::LayoutRight, Kokkos::HostSpace> pv(P.x.data(), P.n, 2);
+  ClusterTree T2(pv);
+  EXPECT_EQ(T2.perm(), T.perm());
+}
+
+TEST(CoreBlockTree, TilingAndAdmissibility) {
+  checkBlocks(uniformGrid(2, -1, 1, 40), 64, 0.8);
+  checkBlocks(uniformGrid(2, -1, 1, 33), 16, 0.8);
+  checkBlocks(randomCloud(2, 1500, -1, 1), 32, 0.8);
+  checkBlocks(clusteredCloud(3, 1200), 16, 1.5);
+  checkBlocks(lineIn2D(1000), 8, 0.5);
+  checkBlocks(uniformGrid(1, 0, 1, 1500), 10, 0.8);
+  checkBlocks(randomCloud(3, 7, -1, 1), 1, 0.8);
+  checkBlocks(randomCloud(2, 50, -1, 1), 64, 0.8);
+}
+
+TEST(CoreBlockTree, StructureGrid16384) {
+  Points P = uniformGrid(2, -1, 1, 128);
+  ClusterTree T(P.x.data(), P.n, 2);
+  BlockTree B(T);
+  EXPECT_EQ(T.numLevels(), 9);  // 16384 / 2^8 = 64
+  std::int64_t tot = 0;
+  for (int l = 0; l < T.numLevels(); ++l) tot += B.numCoupling(l);
+  EXPECT_EQ(tot, B.numCouplingTotal());
+  EXPECT_GT(tot, 0);
+  EXPECT_EQ(B.numCoupling(0), 0);
+  EXPECT_GE(B.numDense(), T.numLeaves());  // at least the diagonal
+  EXPECT_GE(B.sparsityConstant(), B.maxCouplingPerRow());
+  EXPECT_LE(B.sparsityConstant(), 40);  // bounded sparsity constant on a uniform grid
+  std::printf("grid 128x128: coupling %lld, dense %lld, max coupling/row %lld, max dense/row %lld, sparsity %lld\n",
+              (long long)tot, (long long)B.numDense(), (long long)B.maxCouplingPerRow(),
+              (long long)B.maxDensePerRow(), (long long)B.sparsityConstant());
+}
+
+namespace {
+std::vector<unsigned char> readFile(const std::string& f) {
+  std::ifstream in(f, std::ios::binary);
+  return std::vector<unsigned char>(std::istreambuf_iterator<char>(in), {});
+}
+std::uint32_t be32(const unsigned char* p) {
+  return (std::uint32_t(p[0]) << 24) | (std::uint32_t(p[1]) << 16) | (std::uint32_t(p[2]) << 8) | p[3];
+}
+}  // namespace
+
+TEST(CoreBlockTree, PNG) {
+  Points P = uniformGrid(2, -1, 1, 64);
+  ClusterTree T(P.x.data(), P.n, 2);
+  BlockTree B(T);
+  const std::string f = "core_tree_structure.png";
+  writeBlockStructurePNG(T, B, f, 512);
+  const auto bytes = readFile(f);
+  ASSERT_GT(bytes.size(), 33u);
+  const unsigned char sig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  for (int i = 0; i < 8; ++i) ASSERT_EQ(bytes[i], sig[i]);
+  EXPECT_EQ(be32(&bytes[16]), 512u);
+  EXPECT_EQ(be32(&bytes[20]), 512u);
+#ifdef FRACH2_TEST_HAVE_ZLIB
+  // Walk the chunks, check CRCs, inflate IDAT with zlib, check some pixels.
+  std::size_t pos = 8;
+  std::vector<unsigned char> idat;
+  bool iend = false;
+  while (pos + 12 <= bytes.size()) {
+    const std::uint32_t len = be32(&bytes[pos]);
+    const std::string type(bytes.begin() + pos + 4, bytes.begin() + pos + 8);
+    const std::uint32_t crc = ::crc32(::crc32(0L, Z_NULL, 0), &bytes[pos + 4], len + 4);
+    EXPECT_EQ(crc, be32(&bytes[pos + 8 + len])) << type;
+    if (type == "IDAT") idat.insert(idat.end(), bytes.begin() + pos + 8, bytes.begin() + pos + 8 + len);
+    if (type == "IEND") iend = true;
+    pos += 12 + len;
+  }
+  EXPECT_TRUE(iend);
+  uLongf rawlen = 512 * (512 * 3 + 1);
+  std::vector<unsigned char> raw(rawlen);
+  ASSERT_EQ(::uncompress(raw.data(), &rawlen, idat.data(), idat.size()), Z_OK);
+  ASSERT_EQ(rawlen, 512u * (512 * 3 + 1));
+  // Pixel (1,1) lies in a diagonal dense block: red.
+  const unsigned char* px = &raw[1 * (512 * 3 + 1) + 1 + 3 * 1];
+  EXPECT_EQ(px[0], 210);
+  EXPECT_EQ(px[1], 40);
+  // No white pixel: the blocks tile the matrix.
+  for (int y = 0; y < 512; ++y)
+    for (int x = 0; x < 512; ++x) {
+      const unsigned char* q = &raw[y * (512 * 3 + 1) + 1 + 3 * x];
+      ASSERT_FALSE(q[0] == 255 && q[1] == 255 && q[2] == 255) << "untiled pixel " << x << "," << y;
+    }
+#endif
+  EXPECT_THROW(writeBlockStructurePNG(T, B, "/nonexistent-dir/x.png"), std::runtime_error);
+}

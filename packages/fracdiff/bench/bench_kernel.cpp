@@ -1,0 +1,112 @@
+// bench_kernel -- evaluation rate and accuracy of the tabulated DD kernel (FracH2_DDKernel.hpp).
+//
+// For d = 1, 2, 3, alpha = 1.1, 1.5, 1.9 and several ranges of r it times, on one core:
+//   G(r)      the table (r^2 < 64) / asymptotic series (r^2 >= 64) evaluation,
+//   k(x, y)   the full kernel call including the distance, for point pairs at distance r s,
+//   ref       the long-double series evaluator ddKernelG_reference (the baseline it replaces),
+// and reports the error of G against the reference on the same samples: the max relative error
+// where |G| > 1e-3 |G(0)| (relative error is meaningless at the sign change) and the max
+// absolute error in units of |G(0)| over all samples.
+//
+// Usage: frach2_bench_kernel [samples (default 1048576)] [reference samples (default 100000)]
+#include "FracH2_DDKernel.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <vector>
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+volatile double g_sink;  // keeps the timed sums alive
+
+/// Best of `reps` timings of f() (seconds).
+template <class F>
+double bestTime(int reps, F&& f) {
+  double best = 1e300;
+  for (int i = 0; i < reps; ++i) {
+    const auto t0 = Clock::now();
+    g_sink = f();
+    best = std::min(best, seconds(t0));
+  }
+  return best;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const long nSamples = argc > 1 ? std::atol(argv[1]) : 1L << 20;
+  const long nRef = argc > 2 ? std::atol(argv[2]) : 100000;
+  Kokkos::initialize(argc, argv);
+  {
+    struct Range {
+      double lo, hi;
+    };
+    const Range ranges[] = {{0, 8}, {0, 12}, {8, 30}, {30, 1000}};
+    std::printf("# DD kernel G(r): table (r^2 < 64) + asymptotic series (r^2 >= 64); one core, %ld samples\n",
+                nSamples);
+    std::printf("# %-3s %-5s %-11s %12s %12s %12s %8s %12s %12s\n", "d", "alpha", "r range", "G [Meval/s]",
+                "k(x,y) [M/s]", "ref [Meval/s]", "speedup", "max rel err", "max abs/|G0|");
+    for (int d = 1; d <= 3; ++d) {
+      for (double alpha : {1.1, 1.5, 1.9}) {
+        const frach2::DDKernel<> kernel(d, alpha, 1.0);
+        const double g0 = std::fabs(frach2::ddKernelG_reference(d, alpha, 0.0));
+        for (const Range& range : ranges) {
+          std::mt19937_64 rng(12345 + d * 100 + static_cast<int>(alpha * 10));
+          std::uniform_real_distribution<double> U(range.lo, range.hi);
+          std::normal_distribution<double> N01(0, 1);
+          std::vector<double> r(nSamples), x(nSamples * d), y(nSamples * d);
+          for (long i = 0; i < nSamples; ++i) {
+            r[i] = U(rng);
+            // A pair of points at distance r[i] (s = 1) in a random direction.
+            double dir[3] = {0, 0, 0}, nrm = 0;
+            for (int k = 0; k < d; ++k) {
+              dir[k] = N01(rng);
+              nrm += dir[k] * dir[k];
+            }
+            nrm = std::sqrt(nrm);
+            for (int k = 0; k < d; ++k) {
+              x[i * d + k] = U(rng);
+              y[i * d + k] = x[i * d + k] + r[i] * dir[k] / nrm;
+            }
+          }
+          const double tG = bestTime(5, [&] {
+            double sum = 0;
+            for (long i = 0; i < nSamples; ++i) sum += kernel.G(r[i]);
+            return sum;
+          });
+          const double tK = bestTime(5, [&] {
+            double sum = 0;
+            for (long i = 0; i < nSamples; ++i) sum += kernel(&x[i * d], &y[i * d]);
+            return sum;
+          });
+          double maxRel = 0, maxAbs = 0;
+          const long m = std::min(nRef, nSamples);
+          const auto t0 = Clock::now();
+          std::vector<double> ref(m);
+          for (long i = 0; i < m; ++i) ref[i] = frach2::ddKernelG_reference(d, alpha, r[i]);
+          const double tRef = seconds(t0);
+          for (long i = 0; i < m; ++i) {
+            const double err = std::fabs(kernel.G(r[i]) - ref[i]);
+            maxAbs = std::max(maxAbs, err / g0);
+            if (std::fabs(ref[i]) > 1e-3 * g0) maxRel = std::max(maxRel, err / std::fabs(ref[i]));
+          }
+          char label[32];
+          std::snprintf(label, sizeof label, "[%g, %g]", range.lo, range.hi);
+          const double rateG = nSamples / tG, rateK = nSamples / tK, rateRef = m / tRef;
+          std::printf("  %-3d %-5.1f %-11s %12.1f %12.1f %12.2f %8.0f %12.2e %12.2e\n", d, alpha, label,
+                      rateG * 1e-6, rateK * 1e-6, rateRef * 1e-6, rateG / rateRef, maxRel, maxAbs);
+        }
+      }
+    }
+  }
+  Kokkos::finalize();
+  return 0;
+}

@@ -1,0 +1,551 @@
+// The problems of the frach2 application.  This translation unit (with the adapters'
+// own) is where Tpetra's headers are compiled; keep the rest of src/ free of them.
+#include "FracH2_Problems.hpp"
+
+#include "FracH2_BelosSolve.hpp"
+#include "FracH2_Collective.hpp"
+#include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_OperatorFactory.hpp"
+
+#include "FracH2_FundamentalSolution.hpp"
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_ParticleSet.hpp"
+
+#include <Teuchos_CommHelpers.hpp>
+#include <Tpetra_Import.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <limits>
+#include <ostream>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+
+namespace frach2 {
+namespace app {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double secondsSince(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+/// The particles and the kernel scaling of one run.
+struct Discretization {
+  ParticleSet particles;
+  int dim = 2;
+  double alpha = 1.5;
+  double domainHalfWidth = 0;
+  double h = 0;  ///< particle spacing
+  double s = 0;  ///< smoothing length
+  std::string particleKind;
+};
+
+double automaticHalfWidth(const std::string& problem, const Teuchos::ParameterList& p, double alpha) {
+  if (problem == "Case 1 transient")
+    return 4.0 * std::pow(p.sublist("Case 1").get<double>("Final time"), 1.0 / alpha) * R_alpha(alpha);
+  if (problem == "Operator check") return 1.0;
+  return 4.0;
+}
+
+Discretization makeDiscretization(const Teuchos::ParameterList& p) {
+  const auto& d = p.sublist("Discretization");
+  Discretization disc;
+  disc.dim = d.get<int>("Dimension");
+  disc.alpha = d.get<double>("Alpha");
+  disc.particleKind = d.get<std::string>("Particles");
+  const std::string problem = p.get<std::string>("Problem");
+  disc.domainHalfWidth = d.get<double>("Domain half-width");
+  if (disc.domainHalfWidth == 0) disc.domainHalfWidth = automaticHalfWidth(problem, p, disc.alpha);
+  const double D = disc.domainHalfWidth;
+  const std::int64_t nx = d.get<int>("Nx");
+  if ((problem == "Case 1 transient") && disc.dim > 2)
+    throw std::invalid_argument("Case 1 transient needs Discretization/Dimension = 1 or 2 "
+                                "(its fundamental solution is implemented for d = 1, 2), got " +
+                                std::to_string(disc.dim));
+  std::array<double, 3> lo{-D, -D, -D}, hi{D, D, D};
+  std::array<std::int64_t, 3> n{nx, nx, nx};
+  if (disc.particleKind == "Grid") {
+    disc.particles = d.get<std::string>("Grid") == "Cell" ? makeCellGrid(disc.dim, lo, hi, n)
+                                                          : makeUniformGrid(disc.dim, lo, hi, n);
+  } else if (disc.particleKind == "Disk") {
+    if (disc.dim != 2)
+      throw std::invalid_argument("Discretization/Particles = Disk needs Dimension = 2, got " +
+                                  std::to_string(disc.dim));
+    disc.particles = makeDiskGrid(2, D, nx);
+  } else {
+    const std::string file = d.get<std::string>("Particle file");
+    if (file.empty())
+      throw std::invalid_argument("Discretization/Particles = File needs Discretization/Particle file");
+    disc.particles = readParticleCsv(file, disc.dim, d.get<double>("Particle volume"));
+  }
+  validateParticleSet(disc.particles, disc.particleKind == "File" ? d.get<std::string>("Particle file")
+                                                                  : std::string("particle set"));
+  disc.h = disc.particles.spacing;
+  disc.s = d.get<double>("Smoothing ratio") * disc.h;
+  return disc;
+}
+
+const double* point(const Discretization& disc, std::int64_t i) {
+  return disc.particles.coords.data() + i * disc.dim;
+}
+
+double norm2(const double* x, int dim) {
+  double r = 0;
+  for (int k = 0; k < dim; ++k) r += x[k] * x[k];
+  return std::sqrt(r);
+}
+
+std::int64_t nearestToOrigin(const Discretization& disc) {
+  std::int64_t best = 0;
+  double bestR = std::numeric_limits<double>::infinity();
+  for (std::int64_t i = 0; i < disc.particles.size(); ++i) {
+    const double r = norm2(point(disc, i), disc.dim);
+    if (r < bestR) { bestR = r; best = i; }
+  }
+  return best;
+}
+
+using MV = multivector_type;
+
+template <class F>
+void fillLocal(MV& v, F f) {
+  auto view = v.getLocalViewHost(Tpetra::Access::OverwriteAll);
+  const auto& map = *v.getMap();
+  for (std::size_t i = 0; i < map.getNodeNumElements(); ++i)
+    view(i, 0) = f(map.getGlobalElement(static_cast<LocalOrdinal>(i)));
+}
+
+/// All entries of column 0 on rank 0 (empty elsewhere), in global index order.
+std::vector<double> gatherToRoot(const MV& v) {
+  const auto& map = v.getMap();
+  const auto n = static_cast<GlobalOrdinal>(map->getGlobalNumElements());
+  const bool root = map->getComm()->getRank() == 0;
+  auto rootMap = Teuchos::rcp(new map_type(n, root ? static_cast<std::size_t>(n) : 0, 0, map->getComm()));
+  MV all(rootMap, 1);
+  Tpetra::Import<LocalOrdinal, GlobalOrdinal, Node> imp(map, rootMap);
+  all.doImport(v, imp, Tpetra::INSERT);
+  std::vector<double> out;
+  if (root) {
+    auto view = all.getLocalViewHost(Tpetra::Access::ReadOnly);
+    out.assign(view.data(), view.data() + n);
+  }
+  return out;
+}
+
+/// Value of column 0 at global index g, on every rank.
+double valueAt(const MV& v, GlobalOrdinal g) {
+  const auto& map = *v.getMap();
+  double local = 0;
+  const LocalOrdinal l = map.getLocalElement(g);
+  if (l != Teuchos::OrdinalTraits<LocalOrdinal>::invalid())
+    local = v.getLocalViewHost(Tpetra::Access::ReadOnly)(l, 0);
+  double global = 0;
+  Teuchos::reduceAll(*map.getComm(), Teuchos::REDUCE_SUM, local, Teuchos::outArg(global));
+  return global;
+}
+
+/// Largest |eigenvalue| of A by power iteration (A is similar to a symmetric matrix).
+double spectralRadius(const operator_type& A, int iterations) {
+  MV v(A.getDomainMap(), 1), w(A.getDomainMap(), 1);
+  std::mt19937_64 rng(12345);
+  std::uniform_real_distribution<double> u(0.5, 1.5);
+  // The same pseudo-random vector on any number of ranks: draw by global index.
+  fillLocal(v, [&](GlobalOrdinal g) {
+    std::mt19937_64 r(12345 + 7919 * static_cast<std::uint64_t>(g));
+    return u(r) * ((g % 2) ? 1.0 : -1.0);
+  });
+  double lambda = 0;
+  Teuchos::Array<double> nrm(1);
+  for (int it = 0; it < iterations; ++it) {
+    v.norm2(nrm());
+    v.scale(1.0 / nrm[0]);
+    A.apply(v, w);
+    w.norm2(nrm());
+    lambda = nrm[0];
+    std::swap(v, w);
+  }
+  return lambda;
+}
+
+/// The Fourier-symbol estimate of rho(A) on a uniform grid (DESIGN.md §5).
+double uniformGridRadius(double alpha, double s) {
+  return std::pow(2 * alpha, alpha / 2) * std::exp(-alpha / 2) * std::pow(s, -alpha);
+}
+
+struct TimeStepChoice {
+  double dt = 0;
+  long long steps = 0;
+  double limit = 0;
+  double rho = 0;
+};
+
+TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integrator, double duration,
+                              bool given, double givenDt, double cap, const operator_type& A,
+                              const Discretization& disc) {
+  TimeStepChoice c;
+  c.rho = spectralRadius(A, 40);
+  if (disc.particleKind == "Grid") c.rho = std::max(c.rho, uniformGridRadius(disc.alpha, disc.s));
+  const double factor = integrator == "RK4" ? 2.78 : 2.0;
+  c.limit = factor / c.rho;
+  if (given) {
+    if (givenDt > c.limit) {
+      std::ostringstream msg;
+      msg << where << "/Time step = " << givenDt << " is unstable for " << integrator
+          << ": expected dt < " << factor << "/rho(A) = " << c.limit << " (rho(A) = " << c.rho << ")";
+      throw std::invalid_argument(msg.str());
+    }
+    c.dt = givenDt;
+    c.steps = static_cast<long long>(std::llround(duration / givenDt));
+    if (c.steps < 1 || std::abs(c.steps * givenDt - duration) > 1e-9 * duration) {
+      std::ostringstream msg;
+      msg << where << "/Time step = " << givenDt << " does not divide the interval " << duration
+          << " into whole steps";
+      throw std::invalid_argument(msg.str());
+    }
+  } else {
+    const double target = std::min(cap, 0.9 * c.limit);
+    c.steps = static_cast<long long>(std::ceil(duration / target - 1e-12));
+    c.dt = duration / c.steps;
+  }
+  return c;
+}
+
+/// One step of u' = A u - q (q may be null) by explicit Euler or RK4.
+class Integrator {
+ public:
+  Integrator(const operator_type& A, const MV* q, const std::string& method)
+      : A_(A), q_(q), rk4_(method == "RK4"),
+        k1_(A.getDomainMap(), 1), k2_(A.getDomainMap(), 1), k3_(A.getDomainMap(), 1),
+        k4_(A.getDomainMap(), 1), tmp_(A.getDomainMap(), 1) {}
+
+  void step(MV& u, double dt) {
+    if (!rk4_) {
+      rhs(u, k1_);
+      u.update(dt, k1_, 1.0);
+      return;
+    }
+    rhs(u, k1_);
+    tmp_.update(1.0, u, 0.5 * dt, k1_, 0.0);
+    rhs(tmp_, k2_);
+    tmp_.update(1.0, u, 0.5 * dt, k2_, 0.0);
+    rhs(tmp_, k3_);
+    tmp_.update(1.0, u, dt, k3_, 0.0);
+    rhs(tmp_, k4_);
+    u.update(dt / 6, k1_, dt / 3, k2_, 1.0);
+    u.update(dt / 3, k3_, dt / 6, k4_, 1.0);
+  }
+
+ private:
+  void rhs(const MV& u, MV& out) {
+    A_.apply(u, out);
+    if (q_) out.update(-1.0, *q_, 1.0);
+  }
+  const operator_type& A_;
+  const MV* q_;
+  bool rk4_;
+  MV k1_, k2_, k3_, k4_, tmp_;
+};
+
+class Progress {
+ public:
+  Progress(std::ostream& out, bool enabled, bool root, std::string what)
+      : out_(out), on_(enabled && root), what_(std::move(what)), t0_(Clock::now()), last_(t0_) {}
+  void update(long long step, long long total, const std::string& extra) {
+    if (!on_) return;
+    const auto now = Clock::now();
+    if (step != total && std::chrono::duration<double>(now - last_).count() < 2.0) return;
+    last_ = now;
+    const double el = secondsSince(t0_);
+    out_ << what_ << ": step " << step << "/" << total << " (" << std::fixed << std::setprecision(1)
+         << 100.0 * step / total << "%), " << el << " s elapsed, ~"
+         << (step ? el * (total - step) / step : 0.0) << " s left" << std::defaultfloat
+         << (extra.empty() ? "" : ", " + extra) << std::endl;
+  }
+
+ private:
+  std::ostream& out_;
+  bool on_;
+  std::string what_;
+  Clock::time_point t0_, last_;
+};
+
+std::string fmt(double v, int prec = 6) {
+  std::ostringstream o;
+  o << std::setprecision(prec) << v;
+  return o.str();
+}
+
+class Table {
+ public:
+  void row(const std::string& k, const std::string& v) { rows_.emplace_back(k, v); }
+  std::string str() const {
+    std::size_t w = 0;
+    for (const auto& r : rows_) w = std::max(w, r.first.size());
+    std::ostringstream o;
+    o << std::string(w + 26, '-') << "\n";
+    for (const auto& r : rows_) o << "  " << std::left << std::setw(w) << r.first << "  " << r.second << "\n";
+    o << std::string(w + 26, '-') << "\n";
+    return o.str();
+  }
+
+ private:
+  std::vector<std::pair<std::string, std::string>> rows_;
+};
+
+void writeFieldFiles(const Teuchos::ParameterList& p, const Discretization& disc, const MV& u,
+                     const std::string& title, bool root) {
+  const auto& out = p.sublist("Output");
+  const std::string profile = out.get<std::string>("Profile file");
+  const std::string vtk = out.get<std::string>("VTK file");
+  if (profile.empty() && vtk.empty()) return;
+  const auto all = gatherToRoot(u);
+  if (!root) return;
+  if (!profile.empty()) writeFileAtomically(profile, profileCsv(disc.dim, disc.particles.coords, all, disc.h));
+  if (!vtk.empty())
+    writeFileAtomically(vtk, fieldVtk(disc.dim, disc.particles.coords, {{"u", all}}, title));
+}
+
+}  // namespace
+
+RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const Teuchos::Comm<int>>& comm,
+                     std::ostream& progressOut) {
+  const auto tStart = Clock::now();
+  const bool root = comm->getRank() == 0;
+  const std::string problem = p.get<std::string>("Problem");
+  RunOutput result;
+  JsonObject& js = result.summary;
+  Table table;
+  JsonObject& timings = js.object("timings");
+
+  // --- particles ---------------------------------------------------------------
+  auto t0 = Clock::now();
+  const Discretization disc = makeDiscretization(p);
+  const auto N = static_cast<GlobalOrdinal>(disc.particles.size());
+  const double tParticles = secondsSince(t0);
+  timings.set("particles", tParticles);
+
+  js.set("problem", problem).set("dimension", disc.dim).set("N", static_cast<long long>(N))
+      .set("alpha", disc.alpha).set("operator", p.sublist("Operator").get<std::string>("Type"))
+      .set("particles", disc.particles.description).set("h", disc.h).set("smoothing_length", disc.s)
+      .set("domain_half_width", disc.domainHalfWidth).set("mpi_ranks", comm->getSize());
+  table.row("problem", problem);
+  table.row("particles", disc.particles.description);
+  table.row("N", std::to_string(N));
+  table.row("alpha", fmt(disc.alpha));
+  table.row("h, s", fmt(disc.h) + ", " + fmt(disc.s));
+  table.row("MPI ranks", std::to_string(comm->getSize()));
+
+  // --- operator ----------------------------------------------------------------
+  auto rowMap = Teuchos::rcp(new map_type(N, 0, comm));
+  t0 = Clock::now();
+  const OperatorBundle op = makeOperator(p, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
+  const double tOperator = secondsSince(t0);
+  timings.set("operator_construction", tOperator);
+  js.set("memory_bytes", static_cast<long long>(op.memoryBytes));
+  op.describe(js.object("operator_details"));
+  table.row("operator", op.name);
+  table.row("operator memory", fmt(op.memoryBytes / 1e6, 4) + " MB");
+  table.row("operator construction", fmt(tOperator, 4) + " s");
+  const operator_type& A = *op.A;
+  const std::int64_t origin = nearestToOrigin(disc);
+
+  t0 = Clock::now();
+  if (problem == "Case 1 transient") {
+    const auto& c = p.sublist("Case 1");
+    const double tInit = c.get<double>("Initial time"), tFinal = c.get<double>("Final time");
+    if (!(tFinal > tInit))
+      throw std::invalid_argument("Case 1/Final time = " + fmt(tFinal) +
+                                  " must be larger than Case 1/Initial time = " + fmt(tInit));
+    const std::string method = c.get<std::string>("Integrator");
+    const auto ts = chooseTimeStep("Case 1", method, tFinal - tInit, p.sublist("Case 1").isParameter("Time step") &&
+                                   c.get<double>("Time step") > 0, c.get<double>("Time step"), 0.01, A, disc);
+    MV u(rowMap, 1);
+    fillLocal(u, [&](GlobalOrdinal g) {
+      return fundamentalSolution(disc.dim, disc.alpha, norm2(point(disc, g), disc.dim), tInit);
+    });
+    Integrator integ(A, nullptr, method);
+    Progress prog(progressOut, p.sublist("Output").get<bool>("Progress"), root, "Case 1");
+    for (long long s = 1; s <= ts.steps; ++s) {
+      integ.step(u, ts.dt);
+      prog.update(s, ts.steps, "t = " + fmt(tInit + s * ts.dt, 4));
+    }
+    // The L1 error (21) over the box [-a, a]^d.
+    const double a = c.get<double>("Error box half-width");
+    double local = 0;
+    {
+      auto v = u.getLocalViewHost(Tpetra::Access::ReadOnly);
+      for (std::size_t i = 0; i < rowMap->getNodeNumElements(); ++i) {
+        const auto g = rowMap->getGlobalElement(static_cast<LocalOrdinal>(i));
+        const double* x = point(disc, g);
+        bool inside = true;
+        for (int k = 0; k < disc.dim; ++k) inside = inside && std::abs(x[k]) <= a * (1 + 1e-12);
+        if (!inside) continue;
+        const double exact = fundamentalSolution(disc.dim, disc.alpha, norm2(x, disc.dim), tFinal);
+        local += disc.particles.volumes[g] * std::abs(v(i, 0) - exact);
+      }
+    }
+    double sum = 0;
+    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, local, Teuchos::outArg(sum));
+    const double l1 = sum / fundamentalSolutionBoxIntegral(disc.dim, disc.alpha, tFinal, a);
+    const double uCenter = valueAt(u, origin);
+    const double tSolve = secondsSince(t0);
+    timings.set("time_integration", tSolve);
+    js.set("integrator", method).set("time_step", ts.dt).set("steps", ts.steps)
+        .set("spectral_radius", ts.rho).set("stability_limit", ts.limit)
+        .set("l1_error", l1).set("u_origin", uCenter);
+    table.row("integrator", method + ", dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) +
+                                " steps (limit " + fmt(ts.limit, 4) + ")");
+    table.row("time integration", fmt(tSolve, 4) + " s");
+    table.row("L1 error (21)", fmt(l1, 12));
+    table.row("u(0, tf)", fmt(uCenter, 12));
+    writeFieldFiles(p, disc, u, "FracH2 Case 1 u(tf)", root);
+  } else if (problem == "Case 2 transient" || problem == "Case 2 steady") {
+    MV q(rowMap, 1);
+    const double qNorm = std::pow(2 * M_PI, -0.5 * disc.dim);
+    fillLocal(q, [&](GlobalOrdinal g) {
+      const double r = norm2(point(disc, g), disc.dim);
+      return qNorm * std::exp(-0.5 * r * r);
+    });
+    MV u(rowMap, 1);
+    u.putScalar(0.0);
+    if (problem == "Case 2 transient") {
+      const auto& c = p.sublist("Case 2 transient");
+      const double tFinal = c.get<double>("Final time");
+      const auto ts = chooseTimeStep("Case 2 transient", "Explicit Euler", tFinal, true,
+                                     c.get<double>("Time step"), 0, A, disc);
+      const int every = c.get<int>("History interval");
+      Integrator integ(A, &q, "Explicit Euler");
+      Progress prog(progressOut, p.sublist("Output").get<bool>("Progress"), root, "Case 2 transient");
+      std::ostringstream history;
+      history << "step,t,u_origin,delta_u\n" << std::setprecision(17);
+      double uLast = 0, deltaLast = 0;
+      long long recorded = 0;
+      for (long long s = 1; s <= ts.steps; ++s) {
+        const bool record = s % every == 0 || s == ts.steps || s == 1;
+        const double uBefore = record ? valueAt(u, origin) : 0.0;
+        integ.step(u, ts.dt);
+        if (record) {
+          // (25): relative change of u at the origin over this step.
+          uLast = valueAt(u, origin);
+          deltaLast = uBefore != 0 ? uLast / uBefore - 1 : std::numeric_limits<double>::infinity();
+          history << s << "," << s * ts.dt << "," << uLast << "," << deltaLast << "\n";
+          ++recorded;
+        }
+        prog.update(s, ts.steps, "t = " + fmt(s * ts.dt, 5) + ", u(0) = " + fmt(uLast, 6));
+      }
+      const double tSolve = secondsSince(t0);
+      timings.set("time_integration", tSolve);
+      js.set("integrator", "Explicit Euler").set("time_step", ts.dt).set("steps", ts.steps)
+          .set("spectral_radius", ts.rho).set("stability_limit", ts.limit)
+          .set("u_origin", uLast).set("final_delta_u", deltaLast);
+      table.row("integrator", "Explicit Euler, dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) +
+                                  " steps (limit " + fmt(ts.limit, 4) + ")");
+      table.row("time integration", fmt(tSolve, 4) + " s");
+      table.row("u(0, t_final)", fmt(uLast, 12));
+      table.row("delta u (25) at the end", fmt(deltaLast, 4));
+      const std::string historyFile = c.get<std::string>("History file");
+      if (root && !historyFile.empty()) writeFileAtomically(historyFile, history.str());
+      if (!historyFile.empty()) table.row("history", historyFile + " (" + std::to_string(recorded) + " rows)");
+      writeFieldFiles(p, disc, u, "FracH2 Case 2 transient u", root);
+    } else {
+      const auto& c = p.sublist("Case 2 steady");
+      const std::string solver = c.get<std::string>("Solver");
+      auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
+      Teuchos::RCP<const operator_type> prec;
+      if (c.get<std::string>("Preconditioner") == "Diagonal") {
+        std::vector<double> d(rowMap->getNodeNumElements());
+        for (std::size_t i = 0; i < d.size(); ++i)
+          d[i] = -op.diagonal(rowMap->getGlobalElement(static_cast<LocalOrdinal>(i)));
+        prec = Teuchos::rcp(new DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, d));
+      }
+      auto B = Teuchos::rcp(new MV(rowMap, 1));
+      B->update(-1.0, q, 0.0);
+      auto X = Teuchos::rcp(new MV(rowMap, 1));
+      X->putScalar(0.0);
+      const SolveResult sr = solveWithBelos(negA, prec, B, X, solver, c.sublist("Belos"));
+      const double tSolve = secondsSince(t0);
+      // The true residual ||A U - q|| / ||q||, not Belos' estimate.
+      MV r(rowMap, 1);
+      A.apply(*X, r);
+      r.update(-1.0, q, 1.0);
+      Teuchos::Array<double> nr(1), nq(1);
+      r.norm2(nr());
+      q.norm2(nq());
+      const double rel = nr[0] / nq[0];
+      const double u0 = valueAt(*X, origin);
+      timings.set("solve", tSolve);
+      js.set("solver", solver).set("preconditioner", c.get<std::string>("Preconditioner"))
+          .set("converged", sr.converged).set("iterations", sr.iterations)
+          .set("final_relative_residual", rel).set("u_origin", u0);
+      table.row("solver", "Belos " + solver + ", preconditioner " + c.get<std::string>("Preconditioner"));
+      table.row("iterations", std::to_string(sr.iterations) + (sr.converged ? " (converged)" : " (NOT converged)"));
+      table.row("||A U - q|| / ||q||", fmt(rel, 4));
+      table.row("solve", fmt(tSolve, 4) + " s");
+      table.row("u(0)", fmt(u0, 15));
+      writeFieldFiles(p, disc, *X, "FracH2 Case 2 steady u", root);
+      if (!sr.converged)
+        throw std::runtime_error("Belos " + solver + " did not converge in " + std::to_string(sr.iterations) +
+                                 " iterations (relative residual " + fmt(rel, 3) +
+                                 "); raise Case 2 steady/Belos/Maximum Iterations or use a preconditioner");
+    }
+  } else if (problem == "Operator check") {
+    const auto& c = p.sublist("Operator check");
+    const double fraction = c.get<double>("Sample fraction");
+    const int seed = c.get<int>("Random seed");
+    MV x(rowMap, 1), y(rowMap, 1);
+    fillLocal(x, [&](GlobalOrdinal g) {
+      std::mt19937_64 r(static_cast<std::uint64_t>(seed) * 1000003ULL + static_cast<std::uint64_t>(g));
+      return std::uniform_real_distribution<double>(-1, 1)(r);
+    });
+    A.apply(x, y);
+    const auto xAll = [&] {
+      // Every rank needs all of x for its exact rows.
+      std::vector<double> v(static_cast<std::size_t>(N));
+      for (GlobalOrdinal g = 0; g < N; ++g) {
+        std::mt19937_64 r(static_cast<std::uint64_t>(seed) * 1000003ULL + static_cast<std::uint64_t>(g));
+        v[g] = std::uniform_real_distribution<double>(-1, 1)(r);
+      }
+      return v;
+    }();
+    const DDKernel<> kernel(disc.dim, disc.alpha, disc.s);
+    const GlobalOrdinal stride = std::max<GlobalOrdinal>(1, static_cast<GlobalOrdinal>(std::llround(1.0 / fraction)));
+    double errLocal = 0, refLocal = 0;
+    long long sampledLocal = 0;
+    {
+      auto yv = y.getLocalViewHost(Tpetra::Access::ReadOnly);
+      for (std::size_t i = 0; i < rowMap->getNodeNumElements(); ++i) {
+        const auto g = rowMap->getGlobalElement(static_cast<LocalOrdinal>(i));
+        if (g % stride != 0) continue;
+        double exact = 0;
+        for (GlobalOrdinal j = 0; j < N; ++j)
+          exact += kernel(point(disc, g), point(disc, j)) * disc.particles.volumes[j] * xAll[j];
+        errLocal += (yv(i, 0) - exact) * (yv(i, 0) - exact);
+        refLocal += exact * exact;
+        ++sampledLocal;
+      }
+    }
+    double err = 0, ref = 0;
+    long long sampled = 0;
+    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, errLocal, Teuchos::outArg(err));
+    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, refLocal, Teuchos::outArg(ref));
+    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, sampledLocal, Teuchos::outArg(sampled));
+    const double rel = std::sqrt(err / ref);
+    timings.set("check", secondsSince(t0));
+    js.set("sampled_rows", sampled).set("relative_error", rel);
+    table.row("sampled rows", std::to_string(sampled));
+    table.row("relative error", fmt(rel, 4));
+  }
+  const double total = secondsSince(tStart);
+  timings.set("total", total);
+  table.row("total time", fmt(total, 4) + " s");
+  result.table = table.str();
+  return result;
+}
+
+}  // namespace app
+}  // namespace frach2

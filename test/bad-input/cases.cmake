@@ -1,0 +1,43 @@
+# Bad input cases: frach2_expect_failure(<name> <stderr regex> <frach2 arguments...>)
+set(B ${FRACH2_BAD_INPUT_DIR})
+frach2_expect_failure(unknown_option "unknown option \"--bogus\"" --bogus)
+frach2_expect_failure(unknown_parameter_set "unknown parameter; valid names in \"Discretization/\": .*\"Alpha\""
+  --set "Discretization/Alhpa=1.5")
+frach2_expect_failure(unknown_parameter_xml "unknown parameter \"Discretization/Alhpa\"; valid names in \"Discretization\": .*\"Alpha\""
+  ${B}/typo.xml)
+frach2_expect_failure(unknown_sublist_xml "unknown parameter sublist \"Discretisation\"" ${B}/typo-sublist.xml)
+frach2_expect_failure(wrong_type_xml "parameter \"Discretization/Nx\" has type double, expected int" ${B}/wrong-type.xml)
+frach2_expect_failure(trailing_garbage_xml "\"Discretization/Nx\": \"12abc\" is not an int" ${B}/garbage-number.xml)
+frach2_expect_failure(trailing_garbage_set "\"1.5x\" is not a double" --set "Discretization/Alpha=1.5x")
+frach2_expect_failure(duplicate_key_xml "\"Discretization/Alpha\" is given twice" ${B}/duplicate.xml)
+frach2_expect_failure(missing_xml "no-such-file.xml: cannot open" ${B}/no-such-file.xml)
+frach2_expect_failure(malformed_xml "malformed.xml: malformed XML" ${B}/malformed.xml)
+frach2_expect_failure(alpha_too_large "\"Discretization/Alpha\" = 2.5 is out of range: expected 0 < value < 2"
+  --set "Discretization/Alpha=2.5")
+frach2_expect_failure(alpha_zero "\"Discretization/Alpha\" = 0 is out of range" --set "Discretization/Alpha=0")
+frach2_expect_failure(nx_too_small "\"Discretization/Nx\" = 1 is out of range" --set "Discretization/Nx=1")
+frach2_expect_failure(bad_choice "\"Operator/Type\" = \"Sparse\" is not one of" --set "Operator/Type=Sparse")
+frach2_expect_failure(dt_negative "\"Case 2 transient/Time step\" = -1 is out of range"
+  --set "Problem=Case 2 transient" --set "Case 2 transient/Time step=-1")
+frach2_expect_failure(dt_zero "\"Case 1/Time step\" = 0 is out of range"
+  --set "Problem=Case 1 transient" --set "Case 1/Time step=0")
+frach2_expect_failure(dt_unstable "Case 1/Time step = 2 is unstable for RK4"
+  --set "Problem=Case 1 transient" --set "Discretization/Nx=21" --set "Case 1/Time step=2")
+frach2_expect_failure(tolerance_zero "\"Case 2 steady/Belos/Convergence Tolerance\" = 0 is out of range"
+  --set "Case 2 steady/Belos/Convergence Tolerance=0")
+frach2_expect_failure(belos_typo_set "Belos CG has no parameter \"Maximum Iteration\"; valid names:.*Maximum Iterations"
+  --set "Case 2 steady/Belos/Maximum Iteration=10")
+frach2_expect_failure(belos_typo_xml "Belos CG has no parameter \"Convergence Tolerence\"" ${B}/belos-typo.xml)
+frach2_expect_failure(belos_unknown_solver "Solver type \"CGG\" is not a Belos solver" --set "Case 2 steady/Solver=CGG")
+frach2_expect_failure(csv_nonfinite "nonfinite.csv:3:.*not finite"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonfinite.csv")
+frach2_expect_failure(csv_short_line "short-line.csv:4: expected"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/short-line.csv")
+frach2_expect_failure(csv_duplicate "duplicate.csv: duplicate point"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/duplicate.csv")
+frach2_expect_failure(csv_empty "empty.csv: no points"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/empty.csv")
+frach2_expect_failure(csv_missing "missing.csv"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/missing.csv")
+frach2_expect_failure(csv_without_file "Particles = File needs Discretization/Particle file"
+  --set "Discretization/Particles=File")

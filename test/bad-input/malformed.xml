@@ -1,0 +1,4 @@
+<ParameterList name="FracH2">
+  <ParameterList name="Discretization">
+    <Parameter name="Alpha" type="double" value="1.5">
+  </ParameterList>

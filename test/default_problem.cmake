@@ -1,0 +1,33 @@
+# The main job as README command 1 runs it: frach2 with no XML (Case 2 steady,
+# alpha = 1.5, Nx = 81, dense operator, Belos CG).  Checks exit code, the summary
+# table, u(0) against the dense reference (reference/case2_dense_summary.csv:
+# -2.039187830651470e-01) and that the JSON, CSV and VTK files were written.
+file(REMOVE_RECURSE ${WORKDIR})
+file(MAKE_DIRECTORY ${WORKDIR})
+execute_process(COMMAND ${EXE} --summary summary.json WORKING_DIRECTORY ${WORKDIR}
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err TIMEOUT 1500)
+message(STATUS "${out}")
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "frach2 failed (${rc}): ${err}")
+endif()
+file(READ ${WORKDIR}/summary.json json)
+string(JSON u0 GET "${json}" u_origin)
+string(JSON iters GET "${json}" iterations)
+string(JSON res GET "${json}" final_relative_residual)
+math(EXPR dummy "${iters} + 0")
+set(ref -2.039187830651470e-01)
+# CMake has no floating point math: compare the leading digits (relative 1e-8).
+string(SUBSTRING "${u0}" 0 12 head)
+if(NOT head STREQUAL "-0.203918783")
+  message(FATAL_ERROR "u(0) = ${u0}, expected ${ref} (relative 1e-8)")
+endif()
+foreach(f frach2-profile.csv frach2-field.vtk)
+  if(NOT EXISTS ${WORKDIR}/${f})
+    message(FATAL_ERROR "missing output ${f}")
+  endif()
+endforeach()
+file(STRINGS ${WORKDIR}/frach2-field.vtk vtkhead LIMIT_COUNT 1)
+if(NOT vtkhead MATCHES "vtk DataFile")
+  message(FATAL_ERROR "frach2-field.vtk is not a VTK file")
+endif()
+message(STATUS "u(0) = ${u0}, ${iters} iterations, residual ${res}")

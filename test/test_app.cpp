@@ -1,0 +1,215 @@
+// The frach2 problems end to end against the dense references of the paper's cases
+// (test/reference/case1_dense_reference.csv, case2_dense_summary.csv), and the dense
+// Tpetra operator against a direct sum, on whatever number of MPI ranks runs it.
+#include "FracH2_AppParameters.hpp"
+#include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_ParticleSet.hpp"
+#include "FracH2_Problems.hpp"
+#include "test_reference.hpp"
+
+#include <Tpetra_Core.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <sstream>
+
+namespace {
+using namespace frach2;
+
+app::RunOutput runFrach2(const std::vector<std::string>& sets) {
+  Teuchos::ParameterList user("FracH2");
+  for (const auto& s : sets) app::applySetOption(user, s);
+  user.sublist("Output").set("Profile file", std::string());
+  user.sublist("Output").set("VTK file", std::string());
+  user.sublist("Output").set("Progress", false);
+  if (!user.isParameter("Case 2 transient/History file"))
+    user.sublist("Case 2 transient").set("History file", std::string());
+  auto p = app::validateAndFill(user);
+  std::ostringstream progress;
+  return app::runProblem(*p, Tpetra::getDefaultComm(), progress);
+}
+
+double refNumber(const std::map<std::string, std::string>& row, const std::string& key) {
+  return std::stod(row.at(key));
+}
+
+TEST(Case2Steady41, ReproducesDenseReferenceOrigin) {
+  for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
+    if (row.at("grid") != "nodal" || row.at("Nx") != "41") continue;
+    const std::string alpha = row.at("alpha");
+    const auto out = runFrach2({"Discretization/Alpha=" + alpha, "Discretization/Nx=41",
+                                "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
+    const double u0 = out.summary.number("u_origin"), ref = refNumber(row, "u_origin");
+    EXPECT_NEAR(u0, ref, 1e-8 * std::abs(ref)) << "alpha = " << alpha;
+    EXPECT_LT(out.summary.number("final_relative_residual"), 1e-12);
+    EXPECT_EQ(out.summary.number("N"), 41 * 41);
+  }
+}
+
+TEST(Case2Steady41, CellGridReproducesDenseReference) {
+  for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
+    if (row.at("grid") != "cell" || row.at("Nx") != "41" || row.at("alpha") != "1.5") continue;
+    const auto out = runFrach2({"Discretization/Alpha=1.5", "Discretization/Nx=41", "Discretization/Grid=Cell",
+                                "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
+    const double u0 = out.summary.number("u_origin"), ref = refNumber(row, "u_origin");
+    // Nx = 41 cells: the central cell's centre is the origin.
+    EXPECT_NEAR(u0, ref, 1e-8 * std::abs(ref));
+  }
+}
+
+void checkCase1(const std::string& nx) {
+  for (const auto& row : frach2test::readCsv("case1_dense_reference.csv")) {
+    if (row.at("Nx") != nx || row.at("method") != "expm_eigh") continue;
+    const std::string alpha = row.at("alpha");
+    const auto out = runFrach2({"Problem=Case 1 transient", "Discretization/Alpha=" + alpha,
+                                "Discretization/Nx=" + nx, "Case 1/Time step=0.01"});
+    const double eps = out.summary.number("l1_error"), ref = refNumber(row, "eps");
+    EXPECT_NEAR(eps, ref, 1e-6 * ref) << "alpha = " << alpha << ", Nx = " << nx;
+    EXPECT_NEAR(out.summary.number("domain_half_width"), refNumber(row, "Dom"), 1e-9 * refNumber(row, "Dom"));
+    EXPECT_NEAR(out.summary.number("u_origin"), refNumber(row, "u_center_tf"),
+                1e-8 * std::abs(refNumber(row, "u_center_tf")));
+  }
+}
+TEST(Case1, ReproducesDenseReferenceNx41) { checkCase1("41"); }
+TEST(Case1, ReproducesDenseReferenceNx81) { checkCase1("81"); }
+
+TEST(Case1, AutomaticTimeStepIsStableAndAccurate) {
+  const auto out = runFrach2({"Problem=Case 1 transient", "Discretization/Alpha=1.9", "Discretization/Nx=41"});
+  EXPECT_LE(out.summary.number("time_step"), 0.9 * out.summary.number("stability_limit") * (1 + 1e-12));
+  EXPECT_NEAR(out.summary.number("l1_error"), 0.0460652201522, 1e-6 * 0.046);
+}
+
+// --- the dense Tpetra operator ------------------------------------------------------
+struct SmallProblem {
+  ParticleSet ps = makeDiskGrid(2, 1.0, 17);
+  DDKernel<> k{2, 1.3, 2 * ps.spacing};
+  Teuchos::RCP<const map_type> map = Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()));
+  using Dense = DenseOperator<double, int, long long, Node>;
+  Dense A{map, [this](long long i, double* row) {
+            for (long long j = 0; j < ps.size(); ++j) row[j] = entry(i, j);
+          }};
+  double entry(long long i, long long j) const {
+    return k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
+  }
+  double x(long long j, int col) const { return std::sin(0.37 * j + col) + 0.1 * col; }
+  void fill(multivector_type& X) const {
+    auto v = X.getLocalViewHost(Tpetra::Access::OverwriteAll);
+    for (std::size_t i = 0; i < map->getNodeNumElements(); ++i)
+      for (std::size_t c = 0; c < X.getNumVectors(); ++c) v(i, c) = x(map->getGlobalElement(i), int(c));
+  }
+};
+
+TEST(DenseOperatorMpi, MatchesDirectSumOnAnyNumberOfRanks) {
+  SmallProblem P;
+  ASSERT_GT(P.ps.size(), 100);
+  multivector_type X(P.map, 3), Y(P.map, 3);
+  P.fill(X);
+  P.A.apply(X, Y);
+  auto y = Y.getLocalViewHost(Tpetra::Access::ReadOnly);
+  for (std::size_t i = 0; i < P.map->getNodeNumElements(); ++i) {
+    const long long g = P.map->getGlobalElement(i);
+    for (int c = 0; c < 3; ++c) {
+      double exact = 0, scale = 0;
+      for (long long j = 0; j < P.ps.size(); ++j) {
+        exact += P.entry(g, j) * P.x(j, c);
+        scale += std::abs(P.entry(g, j) * P.x(j, c));
+      }
+      EXPECT_NEAR(y(i, c), exact, 1e-14 * scale) << "row " << g << " column " << c;
+    }
+  }
+}
+
+TEST(DenseOperatorMpi, AlphaBetaSemanticsAndNaNOverwrite) {
+  SmallProblem P;
+  multivector_type X(P.map, 2), Y(P.map, 2), AX(P.map, 2), Y0(P.map, 2);
+  P.fill(X);
+  P.A.apply(X, AX);
+  Y.putScalar(std::numeric_limits<double>::quiet_NaN());
+  P.A.apply(X, Y, Teuchos::NO_TRANS, 2.0, 0.0);  // beta = 0: NaNs must not survive
+  Y0.putScalar(1.5);
+  multivector_type Y1(Y0, Teuchos::Copy);
+  P.A.apply(X, Y1, Teuchos::NO_TRANS, -0.5, 3.0);
+  auto y = Y.getLocalViewHost(Tpetra::Access::ReadOnly);
+  auto y1 = Y1.getLocalViewHost(Tpetra::Access::ReadOnly);
+  auto ax = AX.getLocalViewHost(Tpetra::Access::ReadOnly);
+  for (std::size_t i = 0; i < P.map->getNodeNumElements(); ++i)
+    for (int c = 0; c < 2; ++c) {
+      EXPECT_DOUBLE_EQ(y(i, c), 2.0 * ax(i, c));
+      EXPECT_NEAR(y1(i, c), 3.0 * 1.5 - 0.5 * ax(i, c), 1e-13 * (1 + std::abs(ax(i, c))));
+    }
+}
+
+TEST(DenseOperatorMpi, MultiVectorEqualsColumnByColumn) {
+  SmallProblem P;
+  multivector_type X(P.map, 4), Y(P.map, 4);
+  P.fill(X);
+  P.A.apply(X, Y);
+  for (int c = 0; c < 4; ++c) {
+    multivector_type xc(P.map, 1), yc(P.map, 1);
+    xc.getVectorNonConst(0)->update(1.0, *X.getVector(c), 0.0);
+    P.A.apply(xc, yc);
+    auto a = Y.getLocalViewHost(Tpetra::Access::ReadOnly);
+    auto b = yc.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (std::size_t i = 0; i < P.map->getNodeNumElements(); ++i)
+      EXPECT_NEAR(a(i, c), b(i, 0), 1e-14 * (1 + std::abs(b(i, 0))));
+  }
+}
+
+TEST(DenseOperatorMpi, MapMismatchIsAClearError) {
+  SmallProblem P;
+  auto other = Teuchos::rcp(new map_type(P.ps.size() + 1, 0, Tpetra::getDefaultComm()));
+  multivector_type X(other, 1), Y(P.map, 1);
+  try {
+    P.A.apply(X, Y);
+    FAIL() << "apply with a mismatched map did not throw";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("input X: map mismatch"), std::string::npos) << e.what();
+  }
+  multivector_type X2(P.map, 2), Y2(P.map, 1);
+  EXPECT_THROW(P.A.apply(X2, Y2), std::invalid_argument);
+}
+
+// --- Case 2 transient against explicit Euler written out here ------------------------
+TEST(Case2TransientMpi, MatchesHandWrittenEuler) {
+  const int nx = 13;
+  const double dt = 0.0025, tf = 0.05;
+  const auto out = runFrach2({"Problem=Case 2 transient", "Discretization/Nx=13", "Discretization/Alpha=1.5",
+                              "Case 2 transient/Final time=0.05", "Case 2 transient/Time step=0.0025",
+                              "Case 2 transient/History interval=5"});
+  const auto ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {nx, nx, 1});
+  const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+  const long long n = ps.size();
+  std::vector<double> u(n, 0.0), q(n), du(n);
+  for (long long i = 0; i < n; ++i) {
+    const double r2 = ps.coords[2 * i] * ps.coords[2 * i] + ps.coords[2 * i + 1] * ps.coords[2 * i + 1];
+    q[i] = std::exp(-0.5 * r2) / (2 * M_PI);
+  }
+  const int steps = static_cast<int>(std::lround(tf / dt));
+  double uBefore = 0;
+  const long long origin = (n - 1) / 2;
+  for (int s = 0; s < steps; ++s) {
+    uBefore = u[origin];
+    for (long long i = 0; i < n; ++i) {
+      double a = 0;
+      for (long long j = 0; j < n; ++j) a += k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j] * u[j];
+      du[i] = a - q[i];
+    }
+    for (long long i = 0; i < n; ++i) u[i] += dt * du[i];
+  }
+  EXPECT_EQ(out.summary.number("steps"), steps);
+  EXPECT_NEAR(out.summary.number("u_origin"), u[origin], 1e-13 * std::abs(u[origin]));
+  EXPECT_NEAR(out.summary.number("final_delta_u"), u[origin] / uBefore - 1, 1e-10);
+}
+
+TEST(OperatorCheckDense, ExactAgainstItself) {
+  const auto out = runFrach2({"Problem=Operator check", "Discretization/Nx=20", "Operator check/Sample fraction=0.2"});
+  EXPECT_LT(out.summary.number("relative_error"), 1e-14);
+  EXPECT_GT(out.summary.number("sampled_rows"), 50);
+}
+
+}  // namespace
