@@ -10,6 +10,8 @@ PKGS=(
   trilinos-all-dev libhdf5-openmpi-dev
   libopenmpi-dev openmpi-bin
   libeigen3-dev libgsl-dev libgtest-dev zlib1g-dev
+  # An optimised BLAS behind libblas.so.3 (the dense reference operator is one GEMV per apply).
+  libopenblas0-pthread
 )
 missing=()
 for p in "${PKGS[@]}"; do

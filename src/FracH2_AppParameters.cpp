@@ -73,6 +73,14 @@ std::vector<ParamSpec> makeSpecs() {
   add("Operator/Type", T::String, "Dense",
       "The operator A: Dense (exact N x N reference, small N) or H2 (hierarchical)")
       .choices = {"Dense", "H2"};
+  range(add("Operator/H2/Leaf size", T::Int, "64", "Maximum points per leaf cluster of the k-d tree"),
+        1, false, 1e9, false);
+  range(add("Operator/H2/Eta", T::Double, "0.8",
+            "Admissibility: blocks with ||c_t - c_s|| > eta (D_t + D_s)/2 are low rank"),
+        0, true, 1e300, false);
+  range(add("Operator/H2/Chebyshev points per dimension", T::Int, "10",
+            "Chebyshev interpolation points m per dimension (rank m^d)"),
+        1, false, 1000, false);
 
   range(add("Case 1/Initial time", T::Double, "0.5", "Initial time t0 of Case 1"), 0, true, 1e300, false);
   range(add("Case 1/Final time", T::Double, "1.5", "Final time tf of Case 1"), 0, true, 1e300, false);

@@ -2,6 +2,8 @@
 
 #include "FracH2_Collective.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_ParticleSet.hpp"
 
@@ -40,6 +42,41 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     b.name = "Dense (exact N x N)";
     b.memoryBytes = global;
     b.describe = [global](JsonObject& j) { j.set("type", "Dense").set("dense_bytes", static_cast<long long>(global)); };
+    return b;
+  }
+  if (type == "H2") {
+    const auto& hp = params.sublist("Operator").sublist("H2");
+    H2Params h2;
+    h2.leaf_size = hp.get<int>("Leaf size");
+    h2.eta = hp.get<double>("Eta");
+    h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
+    // Every rank builds the whole matrix (the distributed tree comes later).
+    auto K = collectively(comm, [&] {
+      return std::make_shared<const H2Matrix<HostDevice>>(
+          buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
+    });
+    const auto st = K->structure();
+    b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
+    b.name = "H2 (Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
+             ", leaf " + std::to_string(h2.leaf_size) + ", " + std::to_string(st.num_levels) + " levels)";
+    b.memoryBytes = static_cast<std::size_t>(st.memory.totalBytes());
+    b.memoryDetail = " (dense " + std::to_string(st.memory.dense_bytes / 1000000) + " MB, low rank " +
+                     std::to_string(st.memory.lowRankBytes() / 1000000) + " MB: bases " +
+                     std::to_string(st.memory.basis_bytes / 1000000) + ", transfers " +
+                     std::to_string(st.memory.transfer_bytes / 1000000) + ", couplings " +
+                     std::to_string(st.memory.coupling_bytes / 1000000) + "; per rank)";
+    b.describe = [st](JsonObject& j) {
+      j.set("type", "H2").set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
+          .set("chebyshev_points", st.cheb_points).set("eta", st.eta)
+          .set("coupling_blocks", static_cast<long long>(st.num_coupling_blocks))
+          .set("dense_blocks", static_cast<long long>(st.num_dense_blocks))
+          .set("sparsity_constant", static_cast<long long>(st.sparsity_constant))
+          .set("dense_bytes", static_cast<long long>(st.memory.dense_bytes))
+          .set("basis_bytes", static_cast<long long>(st.memory.basis_bytes))
+          .set("transfer_bytes", static_cast<long long>(st.memory.transfer_bytes))
+          .set("coupling_bytes", static_cast<long long>(st.memory.coupling_bytes))
+          .set("low_rank_bytes", static_cast<long long>(st.memory.lowRankBytes()));
+    };
     return b;
   }
   throw std::invalid_argument("Operator/Type = \"" + type + "\" is not available in this build");

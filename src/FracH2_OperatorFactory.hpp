@@ -18,6 +18,7 @@ struct OperatorBundle {
   Teuchos::RCP<const operator_type> A;
   std::string name;             ///< e.g. "Dense (exact)"
   std::size_t memoryBytes = 0;  ///< all ranks together
+  std::string memoryDetail;     ///< per part, for the human summary
   std::function<double(GlobalOrdinal)> diagonal;    ///< A_ii
   std::function<void(JsonObject&)> describe;        ///< operator statistics for the summary
 };

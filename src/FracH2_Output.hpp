@@ -4,6 +4,7 @@
 // leaves a partial file behind.
 #pragma once
 
+#include <deque>
 #include <map>
 #include <string>
 #include <utility>
@@ -30,7 +31,7 @@ class JsonObject {
 
  private:
   std::vector<std::pair<std::string, std::string>> scalars_;  // key -> encoded value
-  std::vector<std::pair<std::string, JsonObject>> objects_;
+  std::deque<std::pair<std::string, JsonObject>> objects_;  // deque: references to nested objects stay valid
   std::vector<std::pair<bool, std::size_t>> order_;  // (isObject, index)
 };
 

@@ -167,7 +167,7 @@ double spectralRadius(const operator_type& A, int iterations) {
     A.apply(v, w);
     w.norm2(nrm());
     lambda = nrm[0];
-    std::swap(v, w);
+    v.update(1.0, w, 0.0);  // (Tpetra's assignment is shallow: no std::swap)
   }
   return lambda;
 }
@@ -349,7 +349,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   js.set("memory_bytes", static_cast<long long>(op.memoryBytes));
   op.describe(js.object("operator_details"));
   table.row("operator", op.name);
-  table.row("operator memory", fmt(op.memoryBytes / 1e6, 4) + " MB");
+  table.row("operator memory", fmt(op.memoryBytes / 1e6, 4) + " MB" + op.memoryDetail);
   table.row("operator construction", fmt(tOperator, 4) + " s");
   const operator_type& A = *op.A;
   const std::int64_t origin = nearestToOrigin(disc);

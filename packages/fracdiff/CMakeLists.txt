@@ -23,7 +23,7 @@ if(FRACH2_ENABLE_TESTS)
   find_package(GSL QUIET)
   frach2_add_gtest(fracdiff_kernels_test
     SOURCES test/fracdiff_kernels_test.cpp
-    LIBS frach2_fracdiff $<$<BOOL:${GSL_FOUND}>:GSL::gsl>
+    LIBS frach2_fracdiff Eigen3::Eigen $<$<BOOL:${GSL_FOUND}>:GSL::gsl>
     LABELS fracdiff)
   if(GSL_FOUND)
     target_compile_definitions(fracdiff_kernels_test PRIVATE FRACH2_HAVE_GSL=1)

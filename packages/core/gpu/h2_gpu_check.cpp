@@ -32,9 +32,10 @@
 #include <string>
 #include <vector>
 
-#include "FracH2_DDKernel.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Matrix.hpp"
+#include "FracH2_Kernels.hpp"
+#include "FracH2_ParticleSet.hpp"
 
 namespace {
 
@@ -175,9 +176,12 @@ int main(int argc, char** argv) {
   Kokkos::initialize(argc, argv);
   {
     const Options o = parse(argc, argv);
-    const std::int64_t n = std::int64_t(o.n_side) * o.n_side;
-    const double h = 2.0 / (o.n_side - 1);
-    const double s = 2.0 * h;
+    // Points: the nodal uniform grid of packages/fracdiff (x fastest), point-major.
+    const frach2::ParticleSet grid =
+        frach2::makeUniformGrid(2, {-1.0, -1.0, 0.0}, {1.0, 1.0, 0.0}, {o.n_side, o.n_side, 1});
+    const std::vector<double>& coords = grid.coords;
+    const std::int64_t n = grid.size();
+    const double s = 2.0 * grid.spacing;
     std::printf("h2_gpu_check: device %s (host %s); N = %lld (%d^2 grid on [-1,1]^2), alpha %.3g, "
                 "s = 2h = %.6g, m %d, eta %.3g, leaf %lld, tol %.1e\n",
                 GpuDevice::execution_space::name(), HostDevice::execution_space::name(),
@@ -193,14 +197,6 @@ int main(int argc, char** argv) {
                   p.multiProcessorCount, p.totalGlobalMem / 1073741824.0);
     }
 #endif
-    // Points, point-major, input order: row-major grid.
-    std::vector<double> coords(2 * n);
-    for (int j = 0; j < o.n_side; ++j)
-      for (int i = 0; i < o.n_side; ++i) {
-        const std::int64_t p = std::int64_t(j) * o.n_side + i;
-        coords[2 * p] = -1.0 + h * i;
-        coords[2 * p + 1] = -1.0 + h * j;
-      }
     // Random X (the same for both), uniform in [-1, 1].
     HostMV xs[2] = {HostMV("X1", n, 1), HostMV("X16", n, 16)};
     std::mt19937_64 gen(o.seed);

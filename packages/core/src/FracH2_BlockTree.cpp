@@ -10,12 +10,15 @@
 
 namespace frach2 {
 
-bool BlockTree::admissible(const ClusterTree& tree, index_type t, index_type s, double eta) {
+bool BlockTree::admissible(const ClusterTree& tree, index_type t, index_type s, double eta,
+                           Admissibility form) {
   const double* ct = tree.center(t);
   const double* cs = tree.center(s);
   double d2 = 0.0;
   for (int k = 0; k < tree.dim(); ++k) d2 += (ct[k] - cs[k]) * (ct[k] - cs[k]);
-  return eta * std::sqrt(d2) > 0.5 * (tree.diameter(t) + tree.diameter(s));
+  const double dist = std::sqrt(d2), avg_diam = 0.5 * (tree.diameter(t) + tree.diameter(s));
+  if (form == Admissibility::EtaTimesDistance) return eta * dist > avg_diam;
+  return dist > eta * avg_diam;
 }
 
 BlockTree::BlockTree(const ClusterTree& tree, const BlockTreeParams& params) {
@@ -25,6 +28,7 @@ BlockTree::BlockTree(const ClusterTree& tree, const BlockTreeParams& params) {
     throw std::invalid_argument(os.str());
   }
   eta_ = params.eta;
+  form_ = params.admissibility;
   num_levels_ = tree.numLevels();
   const int L = tree.leafLevel();
   cpl_ptr_.assign(num_levels_, {});
@@ -37,7 +41,7 @@ BlockTree::BlockTree(const ClusterTree& tree, const BlockTreeParams& params) {
     next.clear();
     for (const auto& p : cur) {
       const index_type t = p.first, s = p.second;
-      if (admissible(tree, t, s, eta_)) {
+      if (admissible(tree, t, s, eta_, form_)) {
         cpl.push_back(p);
       } else if (l == L) {
         dense.push_back(p);

@@ -37,6 +37,7 @@ struct H2Params {
   std::int64_t leaf_size = 64;  ///< "Leaf size" (>= 1)
   double eta = 0.8;             ///< "Eta" (> 0)
   int cheb_points = 10;         ///< "Chebyshev points per dimension" m (>= 1), rank m^d
+  Admissibility admissibility = Admissibility::EtaTimesDistance;  ///< see FracH2_BlockTree.hpp
 };
 
 namespace detail {
@@ -273,7 +274,10 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
     throw std::invalid_argument(os.str());
   }
   const std::vector<int> ranks(tree->numNodes(), static_cast<int>(r));
-  H2Matrix<Device> A(tree, blocks, ranks, detail::kernel_is_symmetric<Kernel>::value, cheb_points);
+  // Every entry is written by fillByInterpolation: skip the zero fill (it was half the
+  // build time at N = 16384).
+  H2Matrix<Device> A(tree, blocks, ranks, detail::kernel_is_symmetric<Kernel>::value, cheb_points,
+                     /*zero_fill=*/false);
   fillByInterpolation(A, kernel, cheb_points);
   return A;
 }
@@ -287,6 +291,7 @@ H2Matrix<Device> buildH2Matrix(const double* coords, std::int64_t n, int dim,
   tp.leaf_size = params.leaf_size;
   BlockTreeParams bp;
   bp.eta = params.eta;
+  bp.admissibility = params.admissibility;
   if (!(params.eta > 0.0) || !std::isfinite(params.eta)) {
     std::ostringstream os;
     os << "frach2::buildH2Matrix: \"Eta\" = " << params.eta << ", expected a finite number > 0";

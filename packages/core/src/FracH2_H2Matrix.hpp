@@ -55,6 +55,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <Kokkos_Core.hpp>
@@ -96,10 +97,12 @@ class H2Matrix {
 
   H2Matrix() = default;
 
-  /// Allocate (zero) storage for the given trees and per-node ranks.  Builders
+  /// Allocate storage for the given trees and per-node ranks (zero-filled unless
+  /// zero_fill is false: then the builder must write every entry).  Builders
   /// (interpolation, later compression and sampling) fill the Views.
   H2Matrix(std::shared_ptr<const ClusterTree> tree, std::shared_ptr<const BlockTree> blocks,
-           const std::vector<int>& rank_per_node, bool symmetric, int cheb_points = 0);
+           const std::vector<int>& rank_per_node, bool symmetric, int cheb_points = 0,
+           bool zero_fill = true);
 
   index_type numRows() const { return tree_ ? tree_->numPoints() : 0; }
   index_type numCols() const { return numRows(); }
@@ -187,6 +190,44 @@ class H2Matrix {
 // =====================================================================================
 
 namespace detail {
+/// Dot product with 8 independent partial sums: no long dependency chain (the compiler
+/// may not reassociate a plain reduction), so the host apply is bandwidth- not
+/// latency-bound.
+KOKKOS_INLINE_FUNCTION double dot8(const double* a, const double* b, int n) {
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0, s4 = 0, s5 = 0, s6 = 0, s7 = 0;
+  int j = 0;
+  for (; j + 8 <= n; j += 8) {
+    s0 += a[j] * b[j];
+    s1 += a[j + 1] * b[j + 1];
+    s2 += a[j + 2] * b[j + 2];
+    s3 += a[j + 3] * b[j + 3];
+    s4 += a[j + 4] * b[j + 4];
+    s5 += a[j + 5] * b[j + 5];
+    s6 += a[j + 6] * b[j + 6];
+    s7 += a[j + 7] * b[j + 7];
+  }
+  for (; j < n; ++j) s0 += a[j] * b[j];
+  return ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7));
+}
+
+/// Dot product of contiguous a[0..n) and b[0..n) by the calling thread of a team:
+/// on host execution spaces the unrolled loop above, elsewhere a ThreadVectorRange
+/// reduction over the vector lanes.  The result is valid on every lane.
+template <bool HostExec, class Member>
+KOKKOS_INLINE_FUNCTION double threadDot(const Member& team, const double* a, const double* b,
+                                        int n) {
+  if constexpr (HostExec) {
+    (void)team;
+    return dot8(a, b, n);
+  } else {
+    double r = 0.0;
+    Kokkos::parallel_reduce(
+        Kokkos::ThreadVectorRange(team, n), [&](const int j, double& acc) { acc += a[j] * b[j]; },
+        r);
+    return r;
+  }
+}
+
 template <class MemSpace>
 Kokkos::View<std::int64_t*, MemSpace> toDevice(const std::vector<std::int64_t>& v,
                                                const std::string& label) {
@@ -203,7 +244,7 @@ template <class Device>
 H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
                            std::shared_ptr<const BlockTree> blocks,
                            const std::vector<int>& rank_per_node, bool symmetric,
-                           int cheb_points)
+                           int cheb_points, bool zero_fill)
     : tree_(std::move(tree)), blocks_(std::move(blocks)), symmetric_(symmetric),
       cheb_points_(cheb_points) {
   if (!tree_ || !blocks_) throw std::invalid_argument("frach2::H2Matrix: null tree");
@@ -215,6 +256,13 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   num_levels_ = T.numLevels();
   const int L = T.leafLevel();
   rank_h_ = rank_per_node;
+  auto alloc = [zero_fill](const std::string& label, index_type n) {
+    values_type v(Kokkos::view_alloc(label, Kokkos::WithoutInitializing), n);
+    if (std::is_same<memory_space, Kokkos::HostSpace>::value)
+      adviseHugePages(v.data(), static_cast<std::size_t>(n) * sizeof(double));
+    if (zero_fill) Kokkos::deep_copy(v, 0.0);
+    return v;
+  };
 
   std::vector<index_type> hoff(nn + 1, 0);
   for (index_type t = 0; t < nn; ++t) hoff[t + 1] = hoff[t] + rank_h_[t];
@@ -236,7 +284,7 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   std::vector<index_type> boff(nl + 1, 0);
   for (index_type i = 0; i < nl; ++i) boff[i + 1] = boff[i] + T.size(lb + i) * rank_h_[lb + i];
   basis_off_ = detail::toDevice<memory_space>(boff, "frach2::basis_offset");
-  basis_ = values_type("frach2::basis", boff[nl]);
+  basis_ = alloc("frach2::basis", boff[nl]);
 
   // Transfers (level 0 has none).
   transfer_.resize(num_levels_);
@@ -247,7 +295,7 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     for (index_type i = 0; i < n; ++i)
       off[i + 1] = off[i] + index_type(rank_h_[b + i]) * rank_h_[ClusterTree::parent(b + i)];
     transfer_off_[l] = detail::toDevice<memory_space>(off, "frach2::transfer_offset");
-    transfer_[l] = values_type("frach2::transfer", off[n]);
+    transfer_[l] = alloc("frach2::transfer", off[n]);
   }
 
   // Couplings.
@@ -270,7 +318,7 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     cpl_off_[l] = detail::toDevice<memory_space>(off, "frach2::coupling_offset");
     cpl_ptr_[l] = detail::toDevice<memory_space>(ptr, "frach2::coupling_rowptr");
     cpl_col_[l] = detail::toDevice<memory_space>(col, "frach2::coupling_col");
-    coupling_[l] = values_type("frach2::coupling", off.back());
+    coupling_[l] = alloc("frach2::coupling", off.back());
   }
 
   // Dense near field.
@@ -285,7 +333,7 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     dense_off_ = detail::toDevice<memory_space>(off, "frach2::dense_offset");
     dense_ptr_ = detail::toDevice<memory_space>(ptr, "frach2::dense_rowptr");
     dense_col_ = detail::toDevice<memory_space>(col, "frach2::dense_col");
-    dense_ = values_type("frach2::dense", off.back());
+    dense_ = alloc("frach2::dense", off.back());
   }
 }
 
@@ -336,6 +384,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   auto U = basis_;
   auto uoff = basis_off_;
   const int top = top_;
+  constexpr bool kHost = std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value;
 
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t
@@ -411,11 +460,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
                   const int rs = rank(s);
                   const index_type os = hoff(s);
                   const double* row = S.data() + off(bb) + static_cast<index_type>(a) * rs;
-                  double part = 0.0;
-                  Kokkos::parallel_reduce(
-                      Kokkos::ThreadVectorRange(team, rs),
-                      [&](const int j, double& acc) { acc += row[j] * xhat(os + j, v); }, part);
-                  sum += part;
+                  sum += detail::threadDot<kHost>(team, row, &xhat(os, v), rs);
                 }
                 Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) = sum; });
               }
@@ -438,10 +483,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rc), [&](const int k) {
               const double* row = Ec + static_cast<index_type>(k) * rp;
               for (int v = 0; v < nv; ++v) {
-                double part = 0.0;
-                Kokkos::parallel_reduce(
-                    Kokkos::ThreadVectorRange(team, rp),
-                    [&](const int j, double& acc) { acc += row[j] * yhat(op + j, v); }, part);
+                const double part = detail::threadDot<kHost>(team, row, &yhat(op, v), rp);
                 Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(oc + k, v) += part; });
               }
             });
@@ -471,22 +513,14 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               double z = 0.0;
               if (lowrank) {
                 const double* row = Ut + static_cast<index_type>(p) * r;
-                double part = 0.0;
-                Kokkos::parallel_reduce(
-                    Kokkos::ThreadVectorRange(team, r),
-                    [&](const int k, double& acc) { acc += row[k] * yhat(o + k, v); }, part);
-                z += part;
+                z += detail::threadDot<kHost>(team, row, &yhat(o, v), r);
               }
               for (index_type bb = bb0; bb < bb1; ++bb) {
                 const index_type s = dcol(bb);
                 const index_type bs = nbeg(s);
                 const int ns = static_cast<int>(nend(s) - bs);
                 const double* row = D.data() + doff(bb) + static_cast<index_type>(p) * ns;
-                double part = 0.0;
-                Kokkos::parallel_reduce(
-                    Kokkos::ThreadVectorRange(team, ns),
-                    [&](const int j, double& acc) { acc += row[j] * Xc(bs + j, v); }, part);
-                z += part;
+                z += detail::threadDot<kHost>(team, row, &Xc(bs, v), ns);
               }
               Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) = z; });
             }
@@ -583,6 +617,9 @@ H2Structure H2Matrix<Device>::structure() const {
   s.num_levels = T.numLevels();
   s.num_leaves = T.numLeaves();
   s.eta = B.eta();
+  s.admissibility = B.admissibility() == Admissibility::EtaTimesDistance
+                        ? "eta*|c_t-c_s| > (D_t+D_s)/2"
+                        : "|c_t-c_s| > eta*(D_t+D_s)/2";
   s.cheb_points = cheb_points_;
   s.symmetric = symmetric_;
   s.coupling_blocks_per_level.assign(s.num_levels, 0);

@@ -46,7 +46,7 @@ std::string H2MemoryStats::json() const {
 std::string H2Structure::summary() const {
   std::ostringstream os;
   os << "H2 matrix: N = " << num_points << ", d = " << dim << ", leaf size " << leaf_size
-     << ", eta " << eta << ", m " << cheb_points << (symmetric ? ", symmetric" : "") << "\n"
+     << ", eta " << eta << " (" << admissibility << "), m " << cheb_points << (symmetric ? ", symmetric" : "") << "\n"
      << "  levels " << num_levels << ", leaves " << num_leaves << ", coupling blocks "
      << num_coupling_blocks << ", dense blocks " << num_dense_blocks << "\n"
      << "  max coupling/row " << max_coupling_per_row << ", max dense/row " << max_dense_per_row
@@ -64,7 +64,8 @@ std::string H2Structure::json() const {
   std::ostringstream os;
   os << "{\"dim\":" << dim << ",\"num_points\":" << num_points << ",\"leaf_size\":" << leaf_size
      << ",\"num_levels\":" << num_levels << ",\"num_leaves\":" << num_leaves
-     << ",\"eta\":" << eta << ",\"cheb_points\":" << cheb_points
+     << ",\"eta\":" << eta << ",\"admissibility\":\"" << admissibility << "\""
+     << ",\"cheb_points\":" << cheb_points
      << ",\"symmetric\":" << (symmetric ? "true" : "false")
      << ",\"coupling_blocks_per_level\":" << jsonArray(coupling_blocks_per_level)
      << ",\"dense_blocks_per_level\":" << jsonArray(dense_blocks_per_level)

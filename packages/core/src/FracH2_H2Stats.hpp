@@ -30,6 +30,7 @@ struct H2Structure {
   int num_levels = 0;               ///< levels of the cluster tree (root = 0, leaves = L)
   std::int64_t num_leaves = 0;
   double eta = 0.0;
+  std::string admissibility;        ///< the admissibility form, as a formula
   int cheb_points = 0;              ///< m (Chebyshev points per dimension), 0 if not interpolated
   bool symmetric = false;
   std::vector<std::int64_t> coupling_blocks_per_level;  ///< size num_levels

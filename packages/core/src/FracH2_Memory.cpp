@@ -1,6 +1,7 @@
 // FracH2_Memory.cpp
 #include "FracH2_Memory.hpp"
 
+#include <sys/mman.h>
 #include <sys/resource.h>
 
 #include <cstdio>
@@ -31,6 +32,19 @@ std::int64_t peakResidentBytes() {
   std::memset(&ru, 0, sizeof ru);
   if (getrusage(RUSAGE_SELF, &ru) != 0) return -1;
   return static_cast<std::int64_t>(ru.ru_maxrss) * 1024;  // Linux: kilobytes
+}
+
+void adviseHugePages(void* p, std::size_t bytes) {
+#ifdef MADV_HUGEPAGE
+  constexpr std::uintptr_t huge = std::uintptr_t(2) << 20;
+  if (p == nullptr || bytes < 2 * huge) return;
+  const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(p) + huge - 1) & ~(huge - 1);
+  const std::uintptr_t e = (reinterpret_cast<std::uintptr_t>(p) + bytes) & ~(huge - 1);
+  if (e > b) (void)madvise(reinterpret_cast<void*>(b), e - b, MADV_HUGEPAGE);
+#else
+  (void)p;
+  (void)bytes;
+#endif
 }
 
 std::string formatBytes(double bytes) {

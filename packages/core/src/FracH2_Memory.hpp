@@ -2,6 +2,7 @@
 #ifndef FRACH2_MEMORY_HPP
 #define FRACH2_MEMORY_HPP
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 
@@ -12,6 +13,12 @@ std::int64_t availableHostMemoryBytes();
 
 /// Peak resident set size of this process (getrusage ru_maxrss) in bytes.
 std::int64_t peakResidentBytes();
+
+/// Ask the kernel to back [p, p+bytes) with transparent huge pages (madvise
+/// MADV_HUGEPAGE on the 2 MiB-aligned interior).  Host memory only; a no-op elsewhere or
+/// when unsupported.  Cuts page-fault time of the first touch (a large part of the build
+/// on a VM) and TLB misses of the apply.
+void adviseHugePages(void* p, std::size_t bytes);
 
 /// "12.34 GiB" style formatting.
 std::string formatBytes(double bytes);

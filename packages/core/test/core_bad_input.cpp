@@ -1,2 +1,132 @@
+// core_bad_input.cpp -- every bad input gives std::invalid_argument naming the parameter.
 #include <gtest/gtest.h>
-TEST(X,Y){}
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "FracH2_H2Build.hpp"
+#include "core_test_env.hpp"
+#include "core_test_utils.hpp"
+
+using namespace frach2;
+using namespace frach2test;
+
+namespace {
+
+template <class F>
+std::string invalidArgumentMessage(F&& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  } catch (...) {
+    return "WRONG EXCEPTION TYPE";
+  }
+  return "NO EXCEPTION";
+}
+
+#define EXPECT_INVALID(expr, ...)                                         \
+  do {                                                                    \
+    const std::string msg = invalidArgumentMessage([&] { (void)(expr); }); \
+    for (const char* w : {__VA_ARGS__})                                   \
+      EXPECT_NE(msg.find(w), std::string::npos) << "message: " << msg << "\n(missing '" << w << "')"; \
+  } while (0)
+
+H2Params params(int m = 4, std::int64_t leaf = 16, double eta = 0.8) {
+  H2Params p;
+  p.cheb_points = m;
+  p.leaf_size = leaf;
+  p.eta = eta;
+  return p;
+}
+
+}  // namespace
+
+TEST(CoreBadInput, Eta) {
+  Points P = randomCloud(2, 200, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  for (double eta : {0.0, -0.5, std::numeric_limits<double>::quiet_NaN(),
+                     std::numeric_limits<double>::infinity()})
+    EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(4, 16, eta)), "\"Eta\"", "> 0");
+  ClusterTree T(P.x.data(), P.n, 2);
+  BlockTreeParams bp;
+  bp.eta = 0.0;
+  EXPECT_INVALID(BlockTree(T, bp), "\"Eta\"", "expected a finite number > 0");
+}
+
+TEST(CoreBadInput, LeafSize) {
+  Points P = randomCloud(2, 200, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  for (std::int64_t leaf : {0, -3})
+    EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(4, leaf)), "\"Leaf size\"", ">= 1");
+}
+
+TEST(CoreBadInput, ChebPoints) {
+  Points P = randomCloud(2, 200, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  for (int m : {0, -1})
+    EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(m)),
+                   "\"Chebyshev points per dimension\"", ">= 1");
+}
+
+TEST(CoreBadInput, ChebPointsTooLargeForMemory) {
+  // m = 300 in 2D: rank 90000, couplings 65 GB per block: refused before allocating,
+  // with the estimate and what is available.
+  Points P = randomCloud(2, 4096, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(300, 64)),
+                 "\"Chebyshev points per dimension\" m = 300", "needs an estimated", "available",
+                 "MemAvailable");
+  // And in 3D with m = 2000 (rank 8e9, beyond any int), also before allocating.
+  Points Q = randomCloud(3, 100, -1, 1);
+  TestGaussianKernel k3(3, 0.5);
+  EXPECT_INVALID(buildH2Matrix<Device>(Q.x.data(), Q.n, 3, k3, params(2000, 16)),
+                 "\"Chebyshev points per dimension\"", "needs an estimated");
+  // The estimate itself.
+  ClusterTree T(P.x.data(), P.n, 2);
+  BlockTree B(T);
+  const auto e = estimateH2Memory(T, B, std::vector<double>(T.numNodes(), 100.0));
+  EXPECT_DOUBLE_EQ(e.basis, 8.0 * 100 * P.n);
+  EXPECT_DOUBLE_EQ(e.coupling, 8.0 * 100 * 100 * B.numCouplingTotal());
+  EXPECT_GT(e.total(), e.coupling + e.basis + e.dense + e.transfer);
+}
+
+TEST(CoreBadInput, NonFiniteCoordinates) {
+  Points P = randomCloud(2, 300, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  P.x[2 * 137 + 1] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params()), "point 137", "non-finite");
+  P.x[2 * 137 + 1] = 0.0;
+  P.x[2 * 5] = -std::numeric_limits<double>::infinity();
+  EXPECT_INVALID(ClusterTree(P.x.data(), P.n, 2), "point 5", "non-finite");
+}
+
+TEST(CoreBadInput, AllPointsIdentical) {
+  std::vector<double> x(2 * 100, 0.3);
+  TestGaussianKernel k(2, 0.5);
+  EXPECT_INVALID(buildH2Matrix<Device>(x.data(), 100, 2, k, params()), "all 100 points are identical");
+}
+
+TEST(CoreBadInput, NoPointsAndBadDimension) {
+  std::vector<double> x(6, 0.0);
+  TestGaussianKernel k(2, 0.5);
+  EXPECT_INVALID(buildH2Matrix<Device>(x.data(), 0, 2, k, params()), "N = 0", "N >= 1");
+  EXPECT_INVALID(ClusterTree(x.data(), 1, 4), "dimension d = 4", "1, 2 or 3");
+  // Kernel of the wrong dimension.
+  Points P = randomCloud(3, 100, -1, 1);
+  EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 3, k, params()), "kernel dimension 2",
+                 "expected 3");
+}
+
+TEST(CoreBadInput, ApplyShapes) {
+  Points P = randomCloud(2, 300, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params());
+  MV X("X", P.n, 2), Y("Y", P.n, 3), Z("Z", P.n - 1, 2);
+  EXPECT_INVALID(A.apply(X, Y), "X is 300 x 2", "Y is 300 x 3", "expected both 300 x nv");
+  EXPECT_INVALID(A.apply(Z, Z), "expected both 300 x nv");
+  EXPECT_INVALID(A.applyClusterOrder(X, Y), "expected both 300 x nv");
+  H2Matrix<Device> empty;
+  EXPECT_INVALID(empty.apply(X, X), "empty");
+}

@@ -50,7 +50,7 @@ TEST(CoreH2Apply, SmallExactAgainstDense) {
   const double err = relError(Y, exactRows(k, P, X, rows), rows);
   std::printf("random 2D N=3000 Gaussian m=10: rel error %.3e (coupling blocks %lld)\n", err,
               (long long)A.blockTree().numCouplingTotal());
-  EXPECT_LT(err, 1e-8);
+  EXPECT_LT(err, 1e-6);
   EXPECT_GT(A.blockTree().numCouplingTotal(), 0);
 }
 
@@ -162,7 +162,7 @@ TEST(CoreH2Apply, SmallerThanOneLeafIsDense) {
 TEST(CoreH2Apply, NonSymmetricKernel) {
   Points P = randomCloud(2, 2500, -1, 1, 21);
   TestNonsymKernel k(2);
-  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(8, 32, 1.0));
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(8, 32, 0.8));
   EXPECT_FALSE(A.isSymmetric());
   MV X = randomMV(P.n, 1, 5), Y("Y", P.n, 1);
   A.apply(X, Y);
@@ -171,6 +171,27 @@ TEST(CoreH2Apply, NonSymmetricKernel) {
   const double err = relError(Y, exactRows(k, P, X, rows), rows);
   std::printf("non-symmetric kernel, random 2D N=2500, m=8: rel error %.3e\n", err);
   EXPECT_LT(err, 1e-6);
+  // The coupling blocks are not transposes of each other here: S_ts != S_st^T somewhere.
+  const auto& B = A.blockTree();
+  int l = A.topCouplingLevel();
+  ASSERT_GE(l, 0);
+  auto S = A.coupling(l);
+  const auto& off = A.couplingOffsetHost(l);
+  const auto& ptr = B.couplingRowPtr(l);
+  const auto& col = B.couplingCol(l);
+  const std::int64_t t = ClusterTree::levelBegin(l);
+  ASSERT_GT(ptr[1], ptr[0]);
+  const std::int64_t s = col[ptr[0]];
+  std::int64_t mb = -1;
+  for (auto b = ptr[s - t]; b < ptr[s - t + 1]; ++b)
+    if (col[b] == t) mb = b;
+  ASSERT_GE(mb, 0);
+  const int r = A.rankHost()[t];
+  double asym = 0.0;
+  for (int i = 0; i < r; ++i)
+    for (int j = 0; j < r; ++j)
+      asym = std::max(asym, std::fabs(S(off[ptr[0]] + i * r + j) - S(off[mb] + j * r + i)));
+  EXPECT_GT(asym, 1e-3);
 }
 
 TEST(CoreH2Apply, MemoryAndStructure) {

@@ -11,6 +11,10 @@
 
 #include <Kokkos_Core.hpp>
 
+#ifdef FRACH2_CORE_HAVE_FRACDIFF
+#include "FracH2_DDKernel.hpp"
+#endif
+
 namespace frach2test {
 
 using Device = Kokkos::Device<Kokkos::DefaultHostExecutionSpace, Kokkos::HostSpace>;
@@ -154,6 +158,8 @@ struct TestDDKernel {
   double asym_c = 0.0;    // Gamma(b)/Gamma(b-a)
   double a = 0, b = 0;
   double coef[kPieces][kDeg];  // Chebyshev coefficients of M(a,b,-x) per piece
+  static constexpr int kAsym = 40;
+  double asym[kAsym];          // (a)_k (a-b+1)_k / k!
 
   static double kummerSeries(double a, double b, double x) {  // M(a,b,-x), x < 64
     const double c = b - a;
@@ -184,6 +190,8 @@ struct TestDDKernel {
     scale = -std::pow(2.0, alpha) * std::tgamma(a) / (std::pow(pi, 0.5 * d) * std::tgamma(b)) *
             std::pow(s, -alpha - d);
     asym_c = std::tgamma(b) / std::tgamma(b - a);
+    asym[0] = 1.0;
+    for (int k = 1; k < kAsym; ++k) asym[k] = asym[k - 1] * (a + k - 1) * (a - b + k) / k;
     for (int p = 0; p < kPieces; ++p) {
       const double x0 = 64.0 * p / kPieces, x1 = 64.0 * (p + 1) / kPieces;
       double f[kDeg];
@@ -201,11 +209,13 @@ struct TestDDKernel {
   KOKKOS_INLINE_FUNCTION int dim() const { return d; }
   KOKKOS_INLINE_FUNCTION double M(double x) const {  // M(a, b, -x)
     if (x >= 64.0) {
-      double term = 1.0, sum = 1.0;
-      for (int k = 0; k < 40; ++k) {
-        term *= (a + k) * (a - b + 1 + k) / ((k + 1) * x);
+      const double ux = 1.0 / x;
+      double p = ux, sum = 1.0;
+      for (int k = 1; k < kAsym; ++k) {
+        const double term = asym[k] * p;
         sum += term;
         if (fabs(term) < 1e-17 * fabs(sum)) break;
+        p *= ux;
       }
       return asym_c * pow(x, -a) * sum;
     }
@@ -229,6 +239,16 @@ struct TestDDKernel {
   }
   static constexpr bool is_symmetric = true;
 };
+
+/// The DD kernel the accuracy tests use: fracdiff's when that package is built,
+/// otherwise the stand-in above (same formula; checked against the mpmath reference).
+#ifdef FRACH2_CORE_HAVE_FRACDIFF
+using DDKernelForTests = frach2::DDKernel<Kokkos::HostSpace>;
+constexpr const char* kDDKernelName = "frach2::DDKernel (fracdiff)";
+#else
+using DDKernelForTests = TestDDKernel;
+constexpr const char* kDDKernelName = "frach2test::TestDDKernel (stand-in)";
+#endif
 
 // ---------------------------------------------------------------------------------
 // Exact products on sampled rows (input order) and relative errors.

@@ -82,12 +82,14 @@ void checkTree(const Points& P, std::int64_t leaf) {
   if (L > 0) EXPECT_GT((P.n + (std::int64_t(1) << (L - 1)) - 1) >> (L - 1), leaf);
 }
 
-void checkBlocks(const Points& P, std::int64_t leaf, double eta) {
+void checkBlocks(const Points& P, std::int64_t leaf, double eta,
+                 Admissibility form = Admissibility::EtaTimesDistance) {
   ClusterTreeParams tp;
   tp.leaf_size = leaf;
   ClusterTree T(P.x.data(), P.n, P.dim, tp);
   BlockTreeParams bp;
   bp.eta = eta;
+  bp.admissibility = form;
   BlockTree B(T, bp);
   const std::int64_t n = P.n;
   std::vector<unsigned char> cover(n * n, 0);
@@ -108,9 +110,13 @@ void checkBlocks(const Points& P, std::int64_t leaf, double eta) {
         // Admissibility, recomputed here from the definition.
         double d2 = 0;
         for (int k = 0; k < P.dim; ++k) d2 += std::pow(T.center(t)[k] - T.center(s)[k], 2);
-        EXPECT_GT(std::sqrt(d2), eta * 0.5 * (T.diameter(t) + T.diameter(s)));
+        const double avg = 0.5 * (T.diameter(t) + T.diameter(s));
+        if (form == Admissibility::EtaTimesDistance)
+          EXPECT_GT(eta * std::sqrt(d2), avg);
+        else
+          EXPECT_GT(std::sqrt(d2), eta * avg);
         // The parent pair was not admissible (blocks are maximal).
-        if (l > 0) EXPECT_FALSE(BlockTree::admissible(T, ClusterTree::parent(t), ClusterTree::parent(s), eta));
+        if (l > 0) EXPECT_FALSE(B.admissible(T, ClusterTree::parent(t), ClusterTree::parent(s)));
         mark(t, s);
       }
   }
@@ -121,7 +127,7 @@ void checkBlocks(const Points& P, std::int64_t leaf, double eta) {
     for (auto b = dptr[i]; b < dptr[i + 1]; ++b) {
       const auto t = ClusterTree::levelBegin(L) + i, s = dcol[b];
       EXPECT_TRUE(T.isLeaf(s));
-      EXPECT_FALSE(BlockTree::admissible(T, t, s, eta));
+      EXPECT_FALSE(B.admissible(T, t, s));
       mark(t, s);
     }
   for (std::int64_t e = 0; e < n * n; ++e)
@@ -181,6 +187,28 @@ TEST(CoreBlockTree, TilingAndAdmissibility) {
   checkBlocks(uniformGrid(1, 0, 1, 1500), 10, 0.8);
   checkBlocks(randomCloud(3, 7, -1, 1), 1, 0.8);
   checkBlocks(randomCloud(2, 50, -1, 1), 64, 0.8);
+  // The paper's printed form, too.
+  checkBlocks(uniformGrid(2, -1, 1, 40), 16, 0.8, Admissibility::DistanceGreaterEtaDiam);
+  checkBlocks(clusteredCloud(2, 1000), 8, 2.0, Admissibility::DistanceGreaterEtaDiam);
+}
+
+TEST(CoreBlockTree, AdmissibilityForms) {
+  // Two unit boxes side by side with a gap g: centre distance 1 + g, diameters sqrt(2).
+  // Form 1 (default): admissible iff eta (1 + g) > sqrt(2); form 2: iff 1 + g > eta sqrt(2).
+  Points P;
+  P.dim = 2;
+  P.n = 4;
+  P.x = {0, 0, 0, 1, 2, 0, 2, 1};  // leaves {x=0}, {x=2}: boxes of width ~0 ... use leaf 2
+  ClusterTreeParams tp;
+  tp.leaf_size = 2;
+  ClusterTree T(P.x.data(), 4, 2, tp);
+  ASSERT_EQ(T.numLevels(), 2);
+  // Leaves are the segments x=0 and x=2 (height 1): dist 2, diameters ~1.
+  EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::EtaTimesDistance));    // 1.6 > 1
+  EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 0.4, Admissibility::EtaTimesDistance));   // 0.8 < 1
+  EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::DistanceGreaterEtaDiam));  // 2 > 0.8
+  EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 2.5, Admissibility::DistanceGreaterEtaDiam)); // 2 < 2.5
+  EXPECT_FALSE(BlockTree::admissible(T, 1, 1, 100.0, Admissibility::EtaTimesDistance));
 }
 
 TEST(CoreBlockTree, StructureGrid16384) {

@@ -200,6 +200,9 @@ std::shared_ptr<const PhiTables> buildTables(int d, double alpha_d) {
   // factor 50 gives ~1e-22, leaving room for the z^(+-delta') growth on the strip edges.
   const ld delta = (d + alpha) / 4, deltaM = alpha / 4;
   T->c = -(d + alpha) / 4;
+  // For d = 1, alpha = 1 the middle is exactly the removable point s = -d/2 (0/0 in floating
+  // point at t = 0); step off it (the margin 0.75 delta below still holds).
+  if (std::fabs(T->c + ld(d) / 2) < 0.01L) T->c -= 0.05L;
   T->h = 2 * kPi * 0.75L * delta / 50;
   T->cM = -(d + alpha / 2) / 2;
   T->hM = 2 * kPi * 0.75L * deltaM / 50;
@@ -244,8 +247,10 @@ std::shared_ptr<const PhiTables> tables(int d, double alpha) {
 void validate(const char* fn, int d, double alpha) {
   if (d < 1 || d > 3)
     throw std::invalid_argument(std::string(fn) + ": dimension d = " + std::to_string(d) + " is not 1, 2 or 3");
-  if (!(alpha > 0 && alpha <= 2))
-    throw std::invalid_argument(std::string(fn) + ": alpha = " + formatNumber(alpha) + " is outside (0, 2]");
+  // alpha < 1 would need other methods near r = 0 (the power series diverges there); the
+  // paper's range is 1 < alpha < 2.
+  if (!(alpha >= 1 && alpha <= 2))
+    throw std::invalid_argument(std::string(fn) + ": alpha = " + formatNumber(alpha) + " is outside [1, 2]");
 }
 
 void validateNonNegative(const char* fn, const char* name, double v) {

@@ -6,7 +6,8 @@
 //                    (d = 1: (1/pi) int_0^inf cos(r w) e^(-w^alpha) dw,
 //                     d = 2: (1/2pi) int_0^inf w e^(-w^alpha) J0(r w) dw).
 //
-// Method (all in long double; accuracy ~1e-15 relative for 1 <= alpha <= 2, all r >= 0):
+// Method (all in long double; accuracy ~1e-15 relative for 1 <= alpha <= 1.95, all r >= 0;
+// ~1e-13 as alpha -> 2, where the Gaussian limit makes the series cancel):
 //  * small r:  the power series Phi = C_d sum_k (-1)^k Gamma((2k+d)/alpha) / (k! Gamma(k+d/2)) (r^2/4)^k,
 //              C_d = 2^(1-d) / (alpha pi^(d/2)), used while its terms do not cancel badly;
 //  * large r:  the asymptotic series (A.6 generalised to d)
@@ -24,7 +25,7 @@
 
 namespace frach2 {
 
-/// Phi_{d,alpha}(r) for d in {1, 2, 3}, 0 < alpha <= 2 (alpha = 1: Cauchy, alpha = 2: Gaussian, in
+/// Phi_{d,alpha}(r) for d in {1, 2, 3}, 1 <= alpha <= 2 (alpha = 1: Cauchy, alpha = 2: Gaussian, in
 /// closed form), r >= 0 (r = +inf gives 0).  Throws std::invalid_argument otherwise.
 double Phi(int d, double alpha, double r);
 

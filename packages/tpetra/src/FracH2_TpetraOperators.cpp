@@ -1,6 +1,7 @@
 // Explicit instantiation of FracH2's Tpetra operators for the types Debian's
 // Trilinos instantiates (FracH2_TpetraTypes.hpp).  Users include only _decl headers.
 #include "FracH2_DenseOperator_def.hpp"
+#include "FracH2_H2Operator_def.hpp"
 
 #include <fstream>
 #include <string>
@@ -23,6 +24,7 @@ std::size_t availableMemoryBytes() {
 template class ReplicatedInputOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+template class H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template void requireSameMap<LocalOrdinal, GlobalOrdinal, Node>(
     const map_type&, const map_type&, const std::string&);
 

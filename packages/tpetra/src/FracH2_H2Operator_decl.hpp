@@ -1,0 +1,52 @@
+// The H^2 operator as a Tpetra::Operator: A = K diag(V), K the H^2 matrix of a kernel
+// on the points, V the particle volumes.  Tpetra order (the row map's global indices)
+// is the points' input order; the permutation to cluster order happens inside the
+// engine.  In this version every rank holds the whole H^2 matrix and applies it to the
+// gathered input (the distributed tree comes later); results are identical on any
+// number of ranks.
+#pragma once
+
+#include "FracH2_ReplicatedApply_decl.hpp"
+
+#include <Kokkos_Core.hpp>
+#include <Teuchos_ParameterList.hpp>
+
+#include <memory>
+#include <vector>
+
+namespace frach2 {
+
+template <class Device>
+class H2Matrix;
+
+/// The device the host H^2 engine runs on inside the Tpetra adapter.
+using HostDevice = Kokkos::Device<Kokkos::DefaultHostExecutionSpace, Kokkos::HostSpace>;
+
+template <class SC, class LO, class GO, class NO>
+class H2Operator : public ReplicatedInputOperator<SC, LO, GO, NO> {
+ public:
+  using base_type = ReplicatedInputOperator<SC, LO, GO, NO>;
+  using map_type = typename base_type::map_type;
+  using matrix_type = H2Matrix<HostDevice>;
+
+  /// K: the H^2 matrix of the kernel on the N points (input order = the map's global
+  /// indices); volumes: V_j, N entries.
+  H2Operator(const Teuchos::RCP<const map_type>& rowMap, std::shared_ptr<const matrix_type> K,
+             std::vector<double> volumes);
+
+  /// "Leaf size" (int, 64), "Eta" (double, 0.8), "Chebyshev points per dimension" (int, 10).
+  static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();
+
+  std::string operatorName() const override { return "H2 operator"; }
+  const matrix_type& matrix() const { return *K_; }
+
+ protected:
+  void applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,
+                      std::size_t numVectors) const override;
+
+ private:
+  std::shared_ptr<const matrix_type> K_;
+  std::vector<double> volumes_;
+};
+
+}  // namespace frach2

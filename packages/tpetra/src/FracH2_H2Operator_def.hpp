@@ -1,0 +1,55 @@
+#pragma once
+
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_ReplicatedApply_def.hpp"
+
+#include "FracH2_H2Matrix.hpp"
+
+#include <stdexcept>
+
+namespace frach2 {
+
+template <class SC, class LO, class GO, class NO>
+H2Operator<SC, LO, GO, NO>::H2Operator(const Teuchos::RCP<const map_type>& rowMap,
+                                       std::shared_ptr<const matrix_type> K, std::vector<double> volumes)
+    : base_type(rowMap), K_(std::move(K)), volumes_(std::move(volumes)) {
+  if (!K_) throw std::invalid_argument("H2 operator: null H2 matrix");
+  const auto n = static_cast<std::int64_t>(this->globalSize());
+  if (K_->numRows() != n || static_cast<std::int64_t>(volumes_.size()) != n)
+    throw std::invalid_argument("H2 operator: the H2 matrix has " + std::to_string(K_->numRows()) +
+                                " rows and " + std::to_string(volumes_.size()) +
+                                " volumes, expected the row map's " + std::to_string(n));
+}
+
+template <class SC, class LO, class GO, class NO>
+Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidParameters() {
+  auto p = Teuchos::rcp(new Teuchos::ParameterList("H2"));
+  p->set("Leaf size", 64, "Maximum points per leaf cluster of the k-d tree (>= 1)");
+  p->set("Eta", 0.8, "Admissibility ||c_t - c_s|| > eta (D_t + D_s)/2 (> 0)");
+  p->set("Chebyshev points per dimension", 10, "Interpolation points m per dimension, rank m^d (>= 1)");
+  return p;
+}
+
+template <class SC, class LO, class GO, class NO>
+void H2Operator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal,
+                                                std::size_t ldy, std::size_t nv) const {
+  const std::int64_t n = static_cast<std::int64_t>(this->globalSize());
+  using mv = typename matrix_type::multivector_type;
+  mv vx(Kokkos::view_alloc("frach2::H2Operator::Vx", Kokkos::WithoutInitializing), n, nv);
+  mv kx(Kokkos::view_alloc("frach2::H2Operator::KVx", Kokkos::WithoutInitializing), n, nv);
+  const double* v = volumes_.data();
+  Kokkos::parallel_for(
+      "frach2::H2Operator::scale_by_volume",
+      Kokkos::RangePolicy<typename HostDevice::execution_space>(0, n), [=](std::int64_t j) {
+        for (std::size_t c = 0; c < nv; ++c) vx(j, c) = v[j] * xFull[j + c * ldx];
+      });
+  K_->apply(vx, kx, 1.0, 0.0);
+  const auto& map = *this->rowMap_;
+  const std::size_t nLocal = map.getNodeNumElements();
+  for (std::size_t i = 0; i < nLocal; ++i) {
+    const auto g = map.getGlobalElement(static_cast<LO>(i));
+    for (std::size_t c = 0; c < nv; ++c) yLocal[i + c * ldy] = kx(g, c);
+  }
+}
+
+}  // namespace frach2
