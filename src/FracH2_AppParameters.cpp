@@ -112,8 +112,13 @@ std::vector<ParamSpec> makeSpecs() {
 
   add("Case 2 steady/Solver", T::String, "CG",
       "Belos solver (Belos::SolverFactory name) for -A U = -q");
-  add("Case 2 steady/Preconditioner", T::String, "None", "Preconditioner: None or Diagonal")
-      .choices = {"None", "Diagonal"};
+  add("Case 2 steady/Preconditioner", T::String, "Block Jacobi",
+      "Preconditioner: None, Diagonal (point Jacobi) or Block Jacobi (exact inverses of the "
+      "diagonal blocks of the k-d tree's leaf clusters of 'Block size' points)")
+      .choices = {"None", "Diagonal", "Block Jacobi"};
+  range(add("Case 2 steady/Block size", T::Int, "256",
+            "Block Jacobi: maximum points per block (leaf size of the k-d tree that defines the blocks)"),
+        1, false, 100000, false);
   // The Belos sublist: validated against the chosen solver's own valid parameters.
   range(add("Case 2 steady/Belos/Convergence Tolerance", T::Double, "1e-10",
             "Belos: relative residual tolerance"),

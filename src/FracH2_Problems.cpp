@@ -3,6 +3,8 @@
 #include "FracH2_Problems.hpp"
 
 #include "FracH2_BelosSolve.hpp"
+#include "FracH2_BlockJacobi_decl.hpp"
+#include "FracH2_ClusterTree.hpp"
 #include "FracH2_Collective.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_OperatorFactory.hpp"
@@ -462,6 +464,24 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         for (std::size_t i = 0; i < d.size(); ++i)
           d[i] = -op.diagonal(rowMap->getGlobalElement(static_cast<LocalOrdinal>(i)));
         prec = Teuchos::rcp(new DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, d));
+      } else if (c.get<std::string>("Preconditioner") == "Block Jacobi") {
+        // Blocks: the leaves of a k-d tree of the points (spatially compact clusters).
+        ClusterTreeParams tp;
+        tp.leaf_size = c.get<int>("Block size");
+        const ClusterTree tree(disc.particles.coords.data(), N, disc.dim, tp);
+        std::vector<std::vector<GlobalOrdinal>> blocks;
+        for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
+          blocks.emplace_back();
+          for (auto k = tree.begin(t); k < tree.end(t); ++k) blocks.back().push_back(tree.perm()[k]);
+        }
+        const DDKernel<> kernel(disc.dim, disc.alpha, disc.s);
+        prec = collectively(*comm, [&] {
+          return Teuchos::RCP<const operator_type>(new BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(
+              rowMap, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) {
+                return -kernel(point(disc, i), point(disc, j)) * disc.particles.volumes[j];
+              }));
+        });
+        js.set("preconditioner_blocks", static_cast<long long>(blocks.size()));
       }
       auto B = Teuchos::rcp(new MV(rowMap, 1));
       B->update(-1.0, q, 0.0);

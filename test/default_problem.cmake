@@ -1,10 +1,12 @@
 # The main job as README command 1 runs it: frach2 with no XML (Case 2 steady,
-# alpha = 1.5, Nx = 81, dense operator, Belos CG).  Checks exit code, the summary
+# alpha = 1.5, Nx = 81, dense operator, Belos CG with block Jacobi).  Checks exit code, the summary
 # table, u(0) against the dense reference (reference/case2_dense_summary.csv:
 # -2.039187830651470e-01) and that the JSON, CSV and VTK files were written.
 file(REMOVE_RECURSE ${WORKDIR})
 file(MAKE_DIRECTORY ${WORKDIR})
-execute_process(COMMAND ${EXE} --summary summary.json WORKING_DIRECTORY ${WORKDIR}
+# The default problem, with CG driven to 1e-13 so that u(0) can be checked to 1e-8.
+execute_process(COMMAND ${EXE} --summary summary.json --set "Case 2 steady/Belos/Convergence Tolerance=1e-13"
+                WORKING_DIRECTORY ${WORKDIR}
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err TIMEOUT 1500)
 message(STATUS "${out}")
 if(NOT rc EQUAL 0)

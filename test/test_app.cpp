@@ -51,6 +51,31 @@ TEST(Case2Steady41, ReproducesDenseReferenceOrigin) {
   }
 }
 
+TEST(Case2Steady81, ReproducesDenseReferenceOrigin) {
+  for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
+    if (row.at("grid") != "nodal" || row.at("Nx") != "81" || row.at("alpha") == "1.5") continue;  // 1.5: cli_default_problem
+    const std::string alpha = row.at("alpha");
+    const auto out = runFrach2({"Discretization/Alpha=" + alpha, "Discretization/Nx=81",
+                                "Case 2 steady/Block size=1024", "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
+    const double u0 = out.summary.number("u_origin"), ref = refNumber(row, "u_origin");
+    EXPECT_NEAR(u0, ref, 1e-8 * std::abs(ref)) << "alpha = " << alpha;
+  }
+}
+
+TEST(Case2Steady21, PreconditionersGiveTheSameSolution) {
+  std::vector<double> u;
+  std::vector<double> iterations;
+  for (const std::string prec : {"None", "Diagonal", "Block Jacobi"}) {
+    const auto out = runFrach2({"Discretization/Nx=21", "Case 2 steady/Preconditioner=" + prec,
+                                "Case 2 steady/Block size=64", "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
+    u.push_back(out.summary.number("u_origin"));
+    iterations.push_back(out.summary.number("iterations"));
+  }
+  EXPECT_NEAR(u[1], u[0], 1e-9 * std::abs(u[0]));
+  EXPECT_NEAR(u[2], u[0], 1e-9 * std::abs(u[0]));
+  EXPECT_LT(iterations[2], 0.5 * iterations[0]) << "block Jacobi should at least halve the CG iterations";
+}
+
 TEST(Case2Steady41, CellGridReproducesDenseReference) {
   for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
     if (row.at("grid") != "cell" || row.at("Nx") != "41" || row.at("alpha") != "1.5") continue;

@@ -452,19 +452,26 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const int r = rank(t);
             const index_type o = hoff(t);
             const index_type bb0 = ptr(i), bb1 = ptr(i + 1);
+            // Block-major: each block's rows are streamed in order (one sequential stream
+            // per block, good for prefetching); every thread owns the same rows a in
+            // every block, so the accumulation into y^_t needs no barrier.
             Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
-              for (int v = 0; v < nv; ++v) {
-                double sum = 0.0;
-                for (index_type bb = bb0; bb < bb1; ++bb) {
-                  const index_type s = col(bb);
-                  const int rs = rank(s);
-                  const index_type os = hoff(s);
-                  const double* row = S.data() + off(bb) + static_cast<index_type>(a) * rs;
-                  sum += detail::threadDot<kHost>(team, row, &xhat(os, v), rs);
-                }
-                Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) = sum; });
-              }
+              for (int v = 0; v < nv; ++v)
+                Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) = 0.0; });
             });
+            for (index_type bb = bb0; bb < bb1; ++bb) {
+              const index_type s = col(bb);
+              const int rs = rank(s);
+              const index_type os = hoff(s);
+              const double* Sb = S.data() + off(bb);
+              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
+                const double* row = Sb + static_cast<index_type>(a) * rs;
+                for (int v = 0; v < nv; ++v) {
+                  const double part = detail::threadDot<kHost>(team, row, &xhat(os, v), rs);
+                  Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) += part; });
+                }
+              });
+            }
           });
     }
     // 4. downsweep: y^_c += E_c y^_parent
@@ -509,22 +516,26 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           const double* Ut = U.data() + uoff(i);
           const index_type bb0 = dptr(i), bb1 = dptr(i + 1);
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+            const double* row = Ut + static_cast<index_type>(p) * r;
             for (int v = 0; v < nv; ++v) {
-              double z = 0.0;
-              if (lowrank) {
-                const double* row = Ut + static_cast<index_type>(p) * r;
-                z += detail::threadDot<kHost>(team, row, &yhat(o, v), r);
-              }
-              for (index_type bb = bb0; bb < bb1; ++bb) {
-                const index_type s = dcol(bb);
-                const index_type bs = nbeg(s);
-                const int ns = static_cast<int>(nend(s) - bs);
-                const double* row = D.data() + doff(bb) + static_cast<index_type>(p) * ns;
-                z += detail::threadDot<kHost>(team, row, &Xc(bs, v), ns);
-              }
+              const double z = lowrank ? detail::threadDot<kHost>(team, row, &yhat(o, v), r) : 0.0;
               Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) = z; });
             }
           });
+          // Dense blocks block-major (sequential streams), same row ownership as above.
+          for (index_type bb = bb0; bb < bb1; ++bb) {
+            const index_type s = dcol(bb);
+            const index_type bs = nbeg(s);
+            const int ns = static_cast<int>(nend(s) - bs);
+            const double* Db = D.data() + doff(bb);
+            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+              const double* row = Db + static_cast<index_type>(p) * ns;
+              for (int v = 0; v < nv; ++v) {
+                const double part = detail::threadDot<kHost>(team, row, &Xc(bs, v), ns);
+                Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) += part; });
+              }
+            });
+          }
         });
   }
 }

@@ -13,6 +13,7 @@
 #include <random>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #ifdef FRACH2_HAVE_GSL
 #include <gsl/gsl_errno.h>
@@ -246,24 +247,64 @@ TEST(DDKernel, OperatorScalesBySmoothingLength) {
   }
 }
 
-TEST(DDKernel, UsableByValueInKokkosKernels) {
-  const DDKernel<> kernel(2, 1.5, 0.5);
-  const int n = 1000;
+// Kokkos lambdas live in free functions: nvcc rejects extended lambdas inside a private member
+// function, which is what a TEST body is.
+
+/// sum_i k((0.01 i, 0), 0) through a Kokkos reduction on the host execution space.
+double reduceOnHost(const DDKernel<>& kernel, int n) {
   double sum = 0;
   Kokkos::parallel_reduce(
-      "fracdiff_test_dd", Kokkos::RangePolicy<Kokkos::DefaultHostExecutionSpace>(0, n),
+      "fracdiff_test_dd_host", Kokkos::RangePolicy<Kokkos::DefaultHostExecutionSpace>(0, n),
       KOKKOS_LAMBDA(int i, double& acc) {
         const double x[2] = {0.01 * i, 0.0}, y[2] = {0.0, 0.0};
         acc += kernel(x, y);
       },
       sum);
+  return sum;
+}
+
+/// G(r_i) evaluated in the default execution space (the GPU in a CUDA build), copied back.
+std::vector<double> evaluateInDefaultSpace(int d, double alpha, const std::vector<double>& r) {
+  using Space = Kokkos::DefaultExecutionSpace;
+  const DDKernel<Space::memory_space> kernel(d, alpha, 1.0);
+  const int n = static_cast<int>(r.size());
+  Kokkos::View<double*, Space::memory_space> rv("r", n), gv("g", n);
+  auto rh = Kokkos::create_mirror_view(rv);
+  for (int i = 0; i < n; ++i) rh(i) = r[i];
+  Kokkos::deep_copy(rv, rh);
+  Kokkos::parallel_for(
+      "fracdiff_test_dd_device", Kokkos::RangePolicy<Space>(0, n),
+      KOKKOS_LAMBDA(int i) { gv(i) = kernel.G(rv(i)); });
+  auto gh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), gv);
+  return std::vector<double>(gh.data(), gh.data() + n);
+}
+
+TEST(DDKernel, UsableByValueInKokkosKernels) {
+  const DDKernel<> kernel(2, 1.5, 0.5);
+  const int n = 1000;
   double expect = 0;
   for (int i = 0; i < n; ++i) {
     const double x[2] = {0.01 * i, 0.0}, y[2] = {0.0, 0.0};
     expect += kernel(x, y);
   }
-  EXPECT_DOUBLE_EQ(sum, expect);
+  EXPECT_DOUBLE_EQ(reduceOnHost(kernel, n), expect);
   static_assert(DDKernel<>::is_symmetric, "DD kernel is symmetric");
+}
+
+TEST(DDKernel, DefaultExecutionSpaceMatchesReference) {
+  // On a GPU build this runs the table and the asymptotic series in device code (CUDA's pow,
+  // sqrt); the accuracy criterion is the same.
+  std::vector<double> r;
+  for (double x = 0; x < 30; x += 0.0137) r.push_back(x);
+  for (double x = 30; x < 1e4; x *= 1.1) r.push_back(x);
+  for (int d = 1; d <= 3; ++d)
+    for (double alpha : {1.1, 1.5, 1.9}) {
+      const auto g = evaluateInDefaultSpace(d, alpha, r);
+      const double r0 = signChange(d, alpha), g0 = ddKernelG_reference(d, alpha, 0.0);
+      for (std::size_t i = 0; i < r.size(); ++i)
+        EXPECT_TRUE(closeToG(g[i], ddKernelG_reference(d, alpha, r[i]), r[i], r0, g0, 2e-15, 2e-16))
+            << "d " << d << " alpha " << alpha << " in " << Kokkos::DefaultExecutionSpace::name();
+    }
 }
 
 TEST(DDKernel, RejectsBadParameters) {

@@ -2,6 +2,7 @@
 // Trilinos instantiates (FracH2_TpetraTypes.hpp).  Users include only _decl headers.
 #include "FracH2_DenseOperator_def.hpp"
 #include "FracH2_H2Operator_def.hpp"
+#include "FracH2_BlockJacobi_def.hpp"
 
 #include <fstream>
 #include <string>
@@ -25,6 +26,7 @@ template class ReplicatedInputOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node
 template class DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+template class BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template void requireSameMap<LocalOrdinal, GlobalOrdinal, Node>(
     const map_type&, const map_type&, const std::string&);
 
