@@ -21,8 +21,10 @@ frach2_expect_failure(dt_negative "\"Case 2 transient/Time step\" = -1 is out of
   --set "Problem=Case 2 transient" --set "Case 2 transient/Time step=-1")
 frach2_expect_failure(dt_zero "\"Case 1/Time step\" = 0 is out of range"
   --set "Problem=Case 1 transient" --set "Case 1/Time step=0")
-frach2_expect_failure(dt_unstable "Case 1/Time step = 2 is unstable for RK4"
-  --set "Problem=Case 1 transient" --set "Discretization/Nx=21" --set "Case 1/Time step=2")
+frach2_expect_failure(dt_unstable "Case 1/Time step = 1 is unstable for RK4: expected dt < 2.78/rho\\(A\\)"
+  --set "Problem=Case 1 transient" --set "Discretization/Nx=81" --set "Case 1/Time step=1")
+frach2_expect_failure(dt_not_dividing "Case 1/Time step = 0.3 does not divide the interval 1"
+  --set "Problem=Case 1 transient" --set "Discretization/Nx=21" --set "Case 1/Time step=0.3")
 frach2_expect_failure(tolerance_zero "\"Case 2 steady/Belos/Convergence Tolerance\" = 0 is out of range"
   --set "Case 2 steady/Belos/Convergence Tolerance=0")
 frach2_expect_failure(belos_typo_set "Belos CG has no parameter \"Maximum Iteration\"; valid names:.*Maximum Iterations"

@@ -3,6 +3,7 @@
 //   frach2_bench_h2 [N ...]        (default: 4096 16384 65536 262144; N rounded to n^2)
 //   options: --m M (10) --eta E (0.8) --leaf L (64) --alpha A (1.5) --reps R (5)
 //            --max-gb G (18: skip sizes whose memory estimate exceeds this)
+//            --png FILE (write the block structure of the first N as a PNG, like Fig. 4)
 //
 // Grid n x n on [-1,1]^2, h = 2/(n-1), DD kernel with s = 2h (fracdiff's DDKernel when
 // built with it, else the test stand-in with the same formula).  Prints one table:
@@ -79,6 +80,7 @@ struct Row {
   double rss = 0, err = -1;
   bool skipped = false;
   double est = 0;
+  H2BuildTimings bt;
 };
 
 double slope(const std::vector<Row>& rows, double (*f)(const Row&)) {
@@ -101,6 +103,7 @@ int main(int argc, char** argv) {
   int m = 10, reps = 5;
   double eta = 0.8, alpha = 1.5, max_gb = 18.0;
   std::int64_t leaf = 64;
+  std::string png;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -113,6 +116,7 @@ int main(int argc, char** argv) {
     else if (a == "--alpha") alpha = std::atof(next());
     else if (a == "--reps") reps = std::atoi(next());
     else if (a == "--max-gb") max_gb = std::atof(next());
+    else if (a == "--png") png = next();
     else if (a == "--help" || a == "-h") {
       std::printf("usage: %s [N ...] [--m M] [--eta E] [--leaf L] [--alpha A] [--reps R] [--max-gb G]\n", argv[0]);
       return 0;
@@ -129,10 +133,6 @@ int main(int argc, char** argv) {
     std::printf("# eta %.2f (%s), leaf %lld, m %d (rank %d), Kokkos %s, 1 thread\n", eta,
                 "eta*|c_t-c_s| > (D_t+D_s)/2", (long long)leaf, m, m * m,
                 typeid(Kokkos::DefaultHostExecutionSpace).name());
-    bw = measureBandwidth();
-    std::printf("# streaming bandwidth (512 MB arrays): triad %.2f GB/s, read-only sum %.2f GB/s\n",
-                bw.triad_gbs, bw.read_gbs);
-    std::fflush(stdout);
     for (std::int64_t N : Ns) {
       const int n = static_cast<int>(std::lround(std::sqrt(double(N))));
       const Points P = uniformGrid(2, -1, 1, n);
@@ -153,6 +153,11 @@ int main(int argc, char** argv) {
       r.cpl = blocks->numCouplingTotal();
       r.dense_blocks = blocks->numDense();
       r.sparsity = blocks->sparsityConstant();
+      if (!png.empty()) {
+        writeBlockStructurePNG(*tree, *blocks, png, 1024);
+        std::printf("# block structure of N = %lld written to %s\n", (long long)P.n, png.c_str());
+        png.clear();
+      }
       if (est.total() > max_gb * 1e9) {
         r.skipped = true;
         std::printf("# N = %lld: estimate %s exceeds --max-gb %.1f: skipped\n", (long long)P.n,
@@ -161,8 +166,10 @@ int main(int argc, char** argv) {
         continue;
       }
       t0 = now();
-      auto A = buildH2Matrix<Device>(tree, blocks, k, m);
+      H2BuildTimings bt;
+      auto A = buildH2Matrix<Device>(tree, blocks, k, m, &bt);
       r.t_fill = now() - t0;
+      r.bt = bt;
       r.mem = A.memoryStats();
       MV X = randomMV(P.n, 16, 5), Y("Y", P.n, 16);
       auto x1 = Kokkos::subview(X, Kokkos::ALL(), std::make_pair(0, 1));
@@ -193,10 +200,15 @@ int main(int argc, char** argv) {
       r.err = relError(Y1, exact, srows);
       r.rss = double(peakResidentBytes());
       rows.push_back(r);
-      std::printf("# N = %lld done: build %.2f s, apply %.4f s, error %.2e\n", (long long)P.n,
-                  r.t_tree + r.t_fill, r.t_apply1, r.err);
+      std::printf("# N = %lld done: build %.2f s (tree+blocks %.2f, alloc %.2f, grids %.2f, bases %.2f,"
+                  " transfers %.2f, couplings %.2f, dense %.2f), apply %.4f s, error %.2e\n",
+                  (long long)P.n, r.t_tree + r.t_fill, r.t_tree, bt.setup, bt.grids, bt.bases,
+                  bt.transfers, bt.couplings, bt.dense, r.t_apply1, r.err);
       std::fflush(stdout);
     }
+    // Measured after the matrices are gone (the 1.5 GB of arrays do not count in the RSS
+    // of the H2 runs above; peak RSS is per process and monotone).
+    bw = measureBandwidth();
   }
   Kokkos::finalize();
 

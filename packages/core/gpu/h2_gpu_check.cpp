@@ -6,12 +6,13 @@
 // the CUDA build) and on Kokkos::Serial -- applies both to the same random X (1 and 16
 // vectors) and prints the relative difference ||Y_gpu - Y_host||_F / ||Y_host||_F, the
 // construction and apply times.  Exit code 1 if a difference exceeds the tolerance
-// (default 1e-12) or if the host result is zero / not finite.  It also reports the error
-// of the host H2 result against the direct kernel sum on sampled rows (the engine's
-// accuracy, not the GPU's: enforced only with --accuracy-tol > 0).
+// (default 1e-12), if the host result is zero / not finite, or if the host H2 result
+// misses the direct kernel sum on sampled rows by more than --accuracy-tol (default 1e-5;
+// a guard against both sides being wrong the same way, not the engine's accuracy test;
+// <= 0 reports it only).
 //
 //   frach2_h2_gpu_check [--n-side 256] [--alpha 1.5] [--m 10] [--eta 0.8] [--leaf 64]
-//                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 0]
+//                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]
 //                       [--seed 1]
 //                       [Kokkos options]
 //
@@ -57,7 +58,7 @@ struct Options {
   int reps = 20;
   int host_reps = 3;
   double tol = 1e-12;
-  double accuracy_tol = 0;  // > 0: also enforce the H2-vs-direct-sum check
+  double accuracy_tol = 1e-5;  // H2 (host) vs direct sum guard; <= 0: report only
   unsigned seed = 1;
 };
 
@@ -240,8 +241,7 @@ int main(int argc, char** argv) {
         ++failures;
       }
     }
-    // Accuracy of the host H2 result against the direct kernel sum on sampled rows
-    // (reported; enforced only with --accuracy-tol > 0).
+    // Accuracy of the host H2 result against the direct kernel sum on sampled rows.
     {
       frach2::DDKernel<Kokkos::HostSpace> k(2, o.alpha, s);
       std::mt19937_64 rg(o.seed + 12345);

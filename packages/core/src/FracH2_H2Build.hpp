@@ -15,6 +15,7 @@
 #ifndef FRACH2_H2BUILD_HPP
 #define FRACH2_H2BUILD_HPP
 
+#include <chrono>
 #include <climits>
 #include <cmath>
 #include <memory>
@@ -40,7 +41,16 @@ struct H2Params {
   Admissibility admissibility = Admissibility::EtaTimesDistance;  ///< see FracH2_BlockTree.hpp
 };
 
+/// Seconds spent in each phase of fillByInterpolation (fenced).
+struct H2BuildTimings {
+  double setup = 0, grids = 0, bases = 0, transfers = 0, couplings = 0, dense = 0;
+  double total() const { return setup + grids + bases + transfers + couplings + dense; }
+};
+
 namespace detail {
+inline double wallSeconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
 template <class K, class = void>
 struct kernel_is_symmetric : std::false_type {};
 template <class K>
@@ -92,7 +102,16 @@ inline PrimaryBlocks primaryBlocks(const std::vector<std::int64_t>& ptr,
 /// Fill the storage of `A` (allocated on its trees with rank m^d everywhere) by
 /// Chebyshev interpolation of `kernel`.
 template <class Device, class Kernel>
-void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
+void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
+                         H2BuildTimings* timings = nullptr) {
+  H2BuildTimings tm;
+  double tick = detail::wallSeconds();
+  auto lap = [&](double& slot) {
+    Kokkos::fence();
+    const double t = detail::wallSeconds();
+    slot += t - tick;
+    tick = t;
+  };
   using exec = typename H2Matrix<Device>::execution_space;
   using mem = typename H2Matrix<Device>::memory_space;
   using team_policy = Kokkos::TeamPolicy<exec>;
@@ -135,6 +154,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
   auto nbeg = A.nodeBegin();
   auto nend = A.nodeEnd();
 
+  lap(tm.setup);
   // Chebyshev grids of all nodes.
   Kokkos::View<double*, mem> G(Kokkos::view_alloc("frach2::cheb_grids", Kokkos::WithoutInitializing),
                                A.hatSize() * d);
@@ -147,6 +167,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
         });
       });
 
+  lap(tm.grids);
   // Leaf bases.
   {
     auto U = A.basis();
@@ -169,6 +190,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
           });
         });
   }
+  lap(tm.bases);
   // Transfers.
   for (int l = 1; l <= L; ++l) {
     auto E = A.transfer(l);
@@ -190,6 +212,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
           });
         });
   }
+  lap(tm.transfers);
   // Couplings.
   for (int l = 0; l <= L; ++l) {
     if (B.numCoupling(l) == 0) continue;
@@ -219,6 +242,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
           });
         });
   }
+  lap(tm.couplings);
   // Dense near field.
   if (B.numDense() > 0) {
     const auto P = detail::primaryBlocks(B.denseRowPtr(), B.denseCol(),
@@ -247,14 +271,15 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m) {
           });
         });
   }
-  Kokkos::fence();
+  lap(tm.dense);
+  if (timings) *timings = tm;
 }
 
 /// Build on given trees (e.g. shared with other matrices of the same problem).
 template <class Device, class Kernel>
 H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
                                std::shared_ptr<const BlockTree> blocks, const Kernel& kernel,
-                               int cheb_points) {
+                               int cheb_points, H2BuildTimings* timings = nullptr) {
   detail::checkChebPoints(cheb_points);
   if (!tree || !blocks) throw std::invalid_argument("frach2::buildH2Matrix: null tree");
   if (kernel.dim() != tree->dim()) {
@@ -276,9 +301,12 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   const std::vector<int> ranks(tree->numNodes(), static_cast<int>(r));
   // Every entry is written by fillByInterpolation: skip the zero fill (it was half the
   // build time at N = 16384).
+  const double t0 = detail::wallSeconds();
   H2Matrix<Device> A(tree, blocks, ranks, detail::kernel_is_symmetric<Kernel>::value, cheb_points,
                      /*zero_fill=*/false);
-  fillByInterpolation(A, kernel, cheb_points);
+  const double t_alloc = detail::wallSeconds() - t0;
+  fillByInterpolation(A, kernel, cheb_points, timings);
+  if (timings) timings->setup += t_alloc;  // offsets + (lazy) allocation
   return A;
 }
 

@@ -228,6 +228,69 @@ KOKKOS_INLINE_FUNCTION double threadDot(const Member& team, const double* a, con
   }
 }
 
+/// Four dot products of a[0..n) with b + q*ld (q = 0..3), two partial sums each:
+/// a is loaded once for four vectors (register blocking for multi-vector applies).
+KOKKOS_INLINE_FUNCTION void dot4(const double* a, const double* b, std::ptrdiff_t ld, int n,
+                                 double* out) {
+  const double* b0 = b;
+  const double* b1 = b + ld;
+  const double* b2 = b + 2 * ld;
+  const double* b3 = b + 3 * ld;
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0, t0 = 0, t1 = 0, t2 = 0, t3 = 0;
+  int j = 0;
+  for (; j + 2 <= n; j += 2) {
+    const double x = a[j], y = a[j + 1];
+    s0 += x * b0[j];
+    t0 += y * b0[j + 1];
+    s1 += x * b1[j];
+    t1 += y * b1[j + 1];
+    s2 += x * b2[j];
+    t2 += y * b2[j + 1];
+    s3 += x * b3[j];
+    t3 += y * b3[j + 1];
+  }
+  if (j < n) {
+    s0 += a[j] * b0[j];
+    s1 += a[j] * b1[j];
+    s2 += a[j] * b2[j];
+    s3 += a[j] * b3[j];
+  }
+  out[0] = s0 + t0;
+  out[1] = s1 + t1;
+  out[2] = s2 + t2;
+  out[3] = s3 + t3;
+}
+
+/// For v < nv: add(v, dot(row[0..n), x + v*ldx)), by the calling thread of a team.
+/// Host: blocks of four vectors (dot4), then dot8; device: one lane reduction per vector,
+/// add() called once per thread (Kokkos::single PerThread).
+template <bool HostExec, class Member, class Add>
+KOKKOS_INLINE_FUNCTION void rowDots(const Member& team, const double* row, int n,
+                                    const double* x, std::ptrdiff_t ldx, int nv, const Add& add) {
+  if constexpr (HostExec) {
+    (void)team;
+    int v = 0;
+    for (; v + 4 <= nv; v += 4) {
+      double r4[4];
+      dot4(row, x + v * ldx, ldx, n, r4);
+      add(v, r4[0]);
+      add(v + 1, r4[1]);
+      add(v + 2, r4[2]);
+      add(v + 3, r4[3]);
+    }
+    for (; v < nv; ++v) add(v, dot8(row, x + v * ldx, n));
+  } else {
+    for (int v = 0; v < nv; ++v) {
+      const double* xv = x + v * ldx;
+      double r = 0.0;
+      Kokkos::parallel_reduce(
+          Kokkos::ThreadVectorRange(team, n), [&](const int j, double& acc) { acc += row[j] * xv[j]; },
+          r);
+      Kokkos::single(Kokkos::PerThread(team), [&]() { add(v, r); });
+    }
+  }
+}
+
 template <class MemSpace>
 Kokkos::View<std::int64_t*, MemSpace> toDevice(const std::vector<std::int64_t>& v,
                                                const std::string& label) {
@@ -385,6 +448,10 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   auto uoff = basis_off_;
   const int top = top_;
   constexpr bool kHost = std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value;
+  // Column strides of the LayoutLeft multivectors (column v of x^ starts at &xhat(0, v)).
+  // (View::stride, not element addresses: this runs on the host for device Views too.)
+  const std::ptrdiff_t ldh = static_cast<std::ptrdiff_t>(xhat.stride(1));
+  const std::ptrdiff_t ldx = static_cast<std::ptrdiff_t>(Xc.stride(1));
 
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t
@@ -466,10 +533,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               const double* Sb = S.data() + off(bb);
               Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
                 const double* row = Sb + static_cast<index_type>(a) * rs;
-                for (int v = 0; v < nv; ++v) {
-                  const double part = detail::threadDot<kHost>(team, row, &xhat(os, v), rs);
-                  Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) += part; });
-                }
+                detail::rowDots<kHost>(team, row, rs, &xhat(os, 0), ldh, nv,
+                                       [&](const int v, const double val) { yhat(o + a, v) += val; });
               });
             }
           });
@@ -530,10 +595,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const double* Db = D.data() + doff(bb);
             Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
               const double* row = Db + static_cast<index_type>(p) * ns;
-              for (int v = 0; v < nv; ++v) {
-                const double part = detail::threadDot<kHost>(team, row, &Xc(bs, v), ns);
-                Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) += part; });
-              }
+              detail::rowDots<kHost>(team, row, ns, &Xc(bs, 0), ldx, nv,
+                                     [&](const int v, const double val) { Z(b + p, v) += val; });
             });
           }
         });

@@ -1,12 +1,14 @@
 // bench_kernel -- evaluation rate and accuracy of the tabulated DD kernel (FracH2_DDKernel.hpp).
 //
 // For d = 1, 2, 3, alpha = 1.1, 1.5, 1.9 and several ranges of r it times, on one core:
-//   G(r)      the table (r^2 < 64) / asymptotic series (r^2 >= 64) evaluation,
+//   G(r)      the table evaluation (uniform pieces for r < 8, octave pieces for 8 <= r < 2048,
+//             the asymptotic series beyond),
 //   k(x, y)   the full kernel call including the distance, for point pairs at distance r s,
 //   ref       the long-double series evaluator ddKernelG_reference (the baseline it replaces),
 // and reports the error of G against the reference on the same samples: the max relative error
-// where |G| > 1e-3 |G(0)| (relative error is meaningless at the sign change) and the max
-// absolute error in units of |G(0)| over all samples.
+// at least 0.15 away from the sign change r0 of G (relative error is meaningless at r0) and the
+// max absolute error in units of |G(0)| within 0.15 of r0 (the criterion of the tests:
+// 2e-15 relative, 2e-16 |G(0)| absolute).
 //
 // Usage: frach2_bench_kernel [samples (default 1048576)] [reference samples (default 100000)]
 #include "FracH2_DDKernel.hpp"
@@ -49,15 +51,18 @@ int main(int argc, char** argv) {
     struct Range {
       double lo, hi;
     };
-    const Range ranges[] = {{0, 8}, {0, 12}, {8, 30}, {30, 1000}};
-    std::printf("# DD kernel G(r): table (r^2 < 64) + asymptotic series (r^2 >= 64); one core, %ld samples\n",
+    const Range ranges[] = {{0, 8}, {0, 12}, {8, 30}, {30, 1000}, {2048, 1e5}};
+    std::printf("# DD kernel G(r) from its table (r < 2048) / asymptotic series (r >= 2048); one core, %ld samples\n",
                 nSamples);
-    std::printf("# %-3s %-5s %-11s %12s %12s %12s %8s %12s %12s\n", "d", "alpha", "r range", "G [Meval/s]",
-                "k(x,y) [M/s]", "ref [Meval/s]", "speedup", "max rel err", "max abs/|G0|");
+    std::printf("# %-3s %-5s %-13s %12s %12s %13s %8s %12s %13s\n", "d", "alpha", "r range", "G [Meval/s]",
+                "k(x,y) [M/s]", "ref [Meval/s]", "speedup", "max rel err", "abs/|G0| @r0");
     for (int d = 1; d <= 3; ++d) {
       for (double alpha : {1.1, 1.5, 1.9}) {
         const frach2::DDKernel<> kernel(d, alpha, 1.0);
         const double g0 = std::fabs(frach2::ddKernelG_reference(d, alpha, 0.0));
+        double lo = 0.3, hi = 3.0;  // the sign change r0 of G, by bisection
+        for (int it = 0; it < 100; ++it) (frach2::ddKernelG_reference(d, alpha, 0.5 * (lo + hi)) < 0 ? lo : hi) = 0.5 * (lo + hi);
+        const double r0 = lo;
         for (const Range& range : ranges) {
           std::mt19937_64 rng(12345 + d * 100 + static_cast<int>(alpha * 10));
           std::uniform_real_distribution<double> U(range.lo, range.hi);
@@ -87,7 +92,7 @@ int main(int argc, char** argv) {
             for (long i = 0; i < nSamples; ++i) sum += kernel(&x[i * d], &y[i * d]);
             return sum;
           });
-          double maxRel = 0, maxAbs = 0;
+          double maxRel = 0, maxAbs = -1;  // -1: no sample near r0
           const long m = std::min(nRef, nSamples);
           const auto t0 = Clock::now();
           std::vector<double> ref(m);
@@ -95,14 +100,18 @@ int main(int argc, char** argv) {
           const double tRef = seconds(t0);
           for (long i = 0; i < m; ++i) {
             const double err = std::fabs(kernel.G(r[i]) - ref[i]);
-            maxAbs = std::max(maxAbs, err / g0);
-            if (std::fabs(ref[i]) > 1e-3 * g0) maxRel = std::max(maxRel, err / std::fabs(ref[i]));
+            if (std::fabs(r[i] - r0) < 0.15)
+              maxAbs = std::max(maxAbs, err / g0);
+            else
+              maxRel = std::max(maxRel, err / std::fabs(ref[i]));
           }
           char label[32];
           std::snprintf(label, sizeof label, "[%g, %g]", range.lo, range.hi);
           const double rateG = nSamples / tG, rateK = nSamples / tK, rateRef = m / tRef;
-          std::printf("  %-3d %-5.1f %-11s %12.1f %12.1f %12.2f %8.0f %12.2e %12.2e\n", d, alpha, label,
-                      rateG * 1e-6, rateK * 1e-6, rateRef * 1e-6, rateG / rateRef, maxRel, maxAbs);
+          char absText[32] = "            -";
+          if (maxAbs >= 0) std::snprintf(absText, sizeof absText, "%13.2e", maxAbs);
+          std::printf("  %-3d %-5.1f %-13s %12.1f %12.1f %13.2f %8.0f %12.2e %s\n", d, alpha, label, rateG * 1e-6,
+                      rateK * 1e-6, rateRef * 1e-6, rateG / rateRef, maxRel, absText);
         }
       }
     }

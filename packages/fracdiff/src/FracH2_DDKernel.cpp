@@ -77,7 +77,8 @@ void buildDDKernelTable(int dim, double alpha, double* out, double& asymPrefacto
   constexpr int N = 32;
   constexpr int D = L::degree;
   static_assert(N > D, "need more nodes than the degree");
-  const ld w = ld(L::xmax) / L::pieces;
+  static_assert(L::xmax == double(1 << L::firstOctave) && L::xfar == double(1 << (L::firstOctave + L::octaves)),
+                "the octave pieces must start at xmax and end at xfar");
   // Monomial coefficients of T_0..T_D (in long double): Tm[k][j] = coefficient of t^j in T_k.
   ld Tm[D + 1][D + 1] = {};
   Tm[0][0] = 1;
@@ -85,15 +86,27 @@ void buildDDKernelTable(int dim, double alpha, double* out, double& asymPrefacto
   for (int k = 1; k < D; ++k)
     for (int j = 0; j <= D; ++j)
       Tm[k + 1][j] = (j > 0 ? 2 * Tm[k][j - 1] : 0) - Tm[k - 1][j];
-  ld f[N], nodes[N];
+  ld f[N], nodes[N], cosTable[D + 1][N];
   for (int j = 0; j < N; ++j) nodes[j] = std::cos(kPi * (j + ld(0.5)) / N);
-  for (int p = 0; p < L::pieces; ++p) {
-    const ld x0 = p * w;
+  for (int k = 0; k <= D; ++k)
+    for (int j = 0; j < N; ++j) cosTable[k][j] = std::cos(kPi * k * (j + ld(0.5)) / N);
+  // Piece p covers [x0, x0 + w]; t in [-1, 1] maps to x0 + (t + 1) w / 2.
+  for (int p = 0; p < L::pieces + L::octavePieces; ++p) {
+    ld x0, w;
+    if (p < L::pieces) {
+      w = ld(L::xmax) / L::pieces;
+      x0 = p * w;
+    } else {
+      const int e = L::firstOctave + (p - L::pieces) / L::perOctave, j = (p - L::pieces) % L::perOctave;
+      const ld X = std::ldexp(ld(1), e);
+      w = X / L::perOctave;
+      x0 = X + j * w;
+    }
     for (int j = 0; j < N; ++j) f[j] = ddKernelG_LD(dim, alpha, x0 + (nodes[j] + 1) * w / 2);
     ld cheb[D + 1];
     for (int k = 0; k <= D; ++k) {
       ld sum = 0;
-      for (int j = 0; j < N; ++j) sum += f[j] * std::cos(kPi * k * (j + ld(0.5)) / N);
+      for (int j = 0; j < N; ++j) sum += f[j] * cosTable[k][j];
       cheb[k] = (k == 0 ? 1 : 2) * sum / N;
     }
     // Re-expand in monomials of t: on these short pieces G is close to its Taylor series, so

@@ -133,6 +133,18 @@ TEST(DDKernel, TableMatchesSeriesEvaluatorAllDimensions) {
   }
 }
 
+TEST(DDKernel, AsymptoticSeriesMatchesReference) {
+  // The series the kernel uses beyond the table (x >= 2^22), checked from x = 64 on.
+  for (int d = 1; d <= 3; ++d)
+    for (double alpha : {0.5, 1.1, 1.5, 1.9}) {
+      const DDKernel<> kernel(d, alpha, 1.0);
+      for (double r = 8.0; r < 1e5; r *= 1.07) {
+        const double ref = ddKernelG_reference(d, alpha, r);
+        EXPECT_NEAR(kernel.asymptotic(r * r), ref, 2e-15 * ref) << "d " << d << " alpha " << alpha << " r " << r;
+      }
+    }
+}
+
 TEST(DDKernel, TailSignAndDecay) {
   // G > 0 beyond the sign change with G ~ g r^-(d+alpha).
   for (int d = 1; d <= 3; ++d)

@@ -1,0 +1,148 @@
+// The H2 Tpetra operator against the dense reference operator, on any number of ranks:
+// accuracy, multi-vector apply, alpha/beta semantics, map checks, and frach2 runs with
+// Operator/Type = H2.
+#include "FracH2_AppParameters.hpp"
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_ParticleSet.hpp"
+#include "FracH2_Problems.hpp"
+
+#include <Tpetra_Core.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+namespace {
+using namespace frach2;
+using Dense = DenseOperator<double, int, long long, Node>;
+using H2Op = H2Operator<double, int, long long, Node>;
+
+struct Pair {
+  ParticleSet ps;
+  DDKernel<> k;
+  Teuchos::RCP<const map_type> map;
+  Teuchos::RCP<Dense> dense;
+  Teuchos::RCP<H2Op> h2;
+  Pair(ParticleSet p, double alpha, int m)
+      : ps(std::move(p)), k(ps.dim, alpha, 2 * ps.spacing),
+        map(Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()))) {
+    const int d = ps.dim;
+    dense = Teuchos::rcp(new Dense(map, [&](long long i, double* row) {
+      for (long long j = 0; j < ps.size(); ++j) row[j] = k(&ps.coords[d * i], &ps.coords[d * j]) * ps.volumes[j];
+    }));
+    H2Params hp;
+    hp.cheb_points = m;
+    auto K = std::make_shared<const H2Matrix<HostDevice>>(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), d, k, hp));
+    h2 = Teuchos::rcp(new H2Op(map, K, ps.volumes));
+  }
+  void fill(multivector_type& X) const {
+    auto v = X.getLocalViewHost(Tpetra::Access::OverwriteAll);
+    for (std::size_t i = 0; i < map->getNodeNumElements(); ++i)
+      for (std::size_t c = 0; c < X.getNumVectors(); ++c)
+        v(i, c) = std::cos(0.11 * map->getGlobalElement(i) + 1.7 * c);
+  }
+  double relativeError(int nv) const {
+    multivector_type X(map, nv), Yd(map, nv), Yh(map, nv);
+    fill(X);
+    dense->apply(X, Yd);
+    h2->apply(X, Yh);
+    Teuchos::Array<double> nd(nv), ne(nv);
+    Yd.norm2(nd());
+    Yh.update(-1.0, Yd, 1.0);
+    Yh.norm2(ne());
+    double worst = 0;
+    for (int c = 0; c < nv; ++c) worst = std::max(worst, ne[c] / nd[c]);
+    return worst;
+  }
+};
+
+TEST(H2OperatorMpi, MatchesDenseOperatorOnAGrid) {
+  Pair P(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {48, 48, 1}), 1.5, 8);
+  EXPECT_LT(P.relativeError(1), 1e-6);
+  EXPECT_LT(P.relativeError(3), 1e-6);
+}
+
+TEST(H2OperatorMpi, MatchesDenseOperatorOnADiskWithVolumes) {
+  Pair P(makeDiskGrid(2, 1.0, 50), 1.1, 8);
+  EXPECT_LT(P.relativeError(2), 1e-6);
+}
+
+TEST(H2OperatorMpi, AlphaBetaAndNaN) {
+  Pair P(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {30, 30, 1}), 1.9, 6);
+  multivector_type X(P.map, 2), AX(P.map, 2), Y(P.map, 2), Y2(P.map, 2);
+  P.fill(X);
+  P.h2->apply(X, AX);
+  Y.putScalar(std::numeric_limits<double>::quiet_NaN());
+  P.h2->apply(X, Y, Teuchos::NO_TRANS, -3.0, 0.0);
+  Y2.putScalar(2.0);
+  P.h2->apply(X, Y2, Teuchos::NO_TRANS, 0.5, -1.0);
+  auto y = Y.getLocalViewHost(Tpetra::Access::ReadOnly);
+  auto y2 = Y2.getLocalViewHost(Tpetra::Access::ReadOnly);
+  auto ax = AX.getLocalViewHost(Tpetra::Access::ReadOnly);
+  for (std::size_t i = 0; i < P.map->getNodeNumElements(); ++i)
+    for (int c = 0; c < 2; ++c) {
+      EXPECT_DOUBLE_EQ(y(i, c), -3.0 * ax(i, c));
+      EXPECT_NEAR(y2(i, c), -2.0 + 0.5 * ax(i, c), 1e-13 * (2 + std::abs(ax(i, c))));
+    }
+}
+
+TEST(H2OperatorMpi, MapMismatchIsAClearError) {
+  Pair P(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {20, 20, 1}), 1.5, 4);
+  auto other = Teuchos::rcp(new map_type(400, 0, Tpetra::getDefaultComm(), Tpetra::LocallyReplicated));
+  multivector_type X(other, 1), Y(P.map, 1);
+  if (Tpetra::getDefaultComm()->getSize() == 1) {
+    // One rank: a locally replicated map of the same size is the same distribution.
+    EXPECT_NO_THROW(P.h2->apply(X, Y));
+  } else {
+    try {
+      P.h2->apply(X, Y);
+      FAIL() << "no error";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("H2 operator::apply: input X: map mismatch"), std::string::npos) << e.what();
+    }
+  }
+  auto smaller = Teuchos::rcp(new map_type(399, 0, Tpetra::getDefaultComm()));
+  multivector_type X2(smaller, 1);
+  EXPECT_THROW(P.h2->apply(X2, Y), std::invalid_argument);
+}
+
+app::RunOutput runFrach2(const std::vector<std::string>& sets) {
+  Teuchos::ParameterList user("FracH2");
+  for (const auto& s : sets) app::applySetOption(user, s);
+  user.sublist("Output").set("Profile file", std::string());
+  user.sublist("Output").set("VTK file", std::string());
+  user.sublist("Output").set("Progress", false);
+  auto p = app::validateAndFill(user);
+  std::ostringstream progress;
+  return app::runProblem(*p, Tpetra::getDefaultComm(), progress);
+}
+
+TEST(H2OperatorMpi, OperatorCheckProblemReportsSmallError) {
+  const auto out = runFrach2({"Problem=Operator check", "Operator/Type=H2", "Discretization/Nx=64"});
+  EXPECT_LT(out.summary.number("relative_error"), 1e-6);
+  EXPECT_GT(out.summary.number("operator_details/low_rank_bytes"), 0);
+  EXPECT_GT(out.summary.number("operator_details/dense_bytes"), 0);
+  EXPECT_EQ(out.summary.number("memory_bytes"),
+            out.summary.number("operator_details/low_rank_bytes") + out.summary.number("operator_details/dense_bytes"));
+}
+
+TEST(H2OperatorMpi, Case1WithH2MatchesDense) {
+  const auto dense = runFrach2({"Problem=Case 1 transient", "Discretization/Nx=41", "Case 1/Time step=0.05"});
+  const auto h2 = runFrach2({"Problem=Case 1 transient", "Discretization/Nx=41", "Case 1/Time step=0.05",
+                             "Operator/Type=H2", "Operator/H2/Leaf size=32"});
+  EXPECT_NEAR(h2.summary.number("l1_error"), dense.summary.number("l1_error"), 1e-5 * dense.summary.number("l1_error"));
+}
+
+TEST(H2OperatorMpi, Case2SteadyWithH2MatchesDense) {
+  const auto dense = runFrach2({"Discretization/Nx=33"});
+  const auto h2 = runFrach2({"Discretization/Nx=33", "Operator/Type=H2", "Operator/H2/Leaf size=32"});
+  EXPECT_NEAR(h2.summary.number("u_origin"), dense.summary.number("u_origin"), 1e-5 * std::abs(dense.summary.number("u_origin")));
+}
+
+}  // namespace
