@@ -93,6 +93,7 @@ std::vector<ParamSpec> makeSpecs() {
                   "the stability limit is an error");
     range(p, 0, true, 1e300, false);
     p.defaultDoc = "automatic";
+    p.setByDefault = false;
   }
   range(add("Case 1/Error box half-width", T::Double, "5",
             "The L1 error (21) is taken over [-a, a]^d"),
@@ -405,6 +406,7 @@ bool userGave(const Teuchos::ParameterList& user, const std::string& path) {
 Teuchos::RCP<Teuchos::ParameterList> defaultParameters() {
   auto list = Teuchos::rcp(new Teuchos::ParameterList("FracH2"));
   for (const auto& p : parameterSpecs()) {
+    if (!p.setByDefault) continue;
     const auto parts = splitPath(p.path);
     setTyped(sublistAt(*list, parts, parts.size() - 1), parts.back(), p.type, p.defaultValue, p.path);
   }

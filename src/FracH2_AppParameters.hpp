@@ -24,6 +24,7 @@ struct ParamSpec {
   double lo = -1e300, hi = 1e300;
   bool loOpen = false, hiOpen = false;
   std::string defaultDoc;  ///< shown instead of defaultValue when set ("automatic ...")
+  bool setByDefault = true;  ///< false: absent unless the user gives it (e.g. "Time step": automatic)
 };
 
 /// All parameters of frach2.

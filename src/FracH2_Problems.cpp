@@ -364,8 +364,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       throw std::invalid_argument("Case 1/Final time = " + fmt(tFinal) +
                                   " must be larger than Case 1/Initial time = " + fmt(tInit));
     const std::string method = c.get<std::string>("Integrator");
-    const auto ts = chooseTimeStep("Case 1", method, tFinal - tInit, p.sublist("Case 1").isParameter("Time step") &&
-                                   c.get<double>("Time step") > 0, c.get<double>("Time step"), 0.01, A, disc);
+    const auto ts = chooseTimeStep("Case 1", method, tFinal - tInit, c.isParameter("Time step"),
+                                   c.isParameter("Time step") ? c.get<double>("Time step") : 0.0, 0.01, A, disc);
     MV u(rowMap, 1);
     fillLocal(u, [&](GlobalOrdinal g) {
       return fundamentalSolution(disc.dim, disc.alpha, norm2(point(disc, g), disc.dim), tInit);

@@ -11,7 +11,7 @@ if(FRACH2_ENABLE_MPI_TESTS)
   foreach(np 1 2)
     add_test(NAME app_mpi_np${np}
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${FRACH2_MPIEXEC_EXTRA_FLAGS}
-                     $<TARGET_FILE:test_app> --gtest_filter=*Mpi*:Case2Steady41.ReproducesDenseReferenceOrigin:*Transient*:*Steady21*)
+                     $<TARGET_FILE:test_app> --gtest_filter=*Mpi*:Case2Steady41.ReproducesDenseReferenceOrigin:*Transient*)
     set_tests_properties(app_mpi_np${np} PROPERTIES PROCESSORS ${np} ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1")
   endforeach()
 endif()

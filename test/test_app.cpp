@@ -63,12 +63,12 @@ TEST(Case2Steady81, ReproducesDenseReferenceOrigin) {
   }
 }
 
-TEST(Case2Steady21, PreconditionersGiveTheSameSolution) {
+TEST(Case2Steady41, PreconditionersGiveTheSameSolution) {
   std::vector<double> u;
   std::vector<double> iterations;
   for (const std::string prec : {"None", "Diagonal", "Block Jacobi"}) {
-    const auto out = runFrach2({"Discretization/Nx=21", "Case 2 steady/Preconditioner=" + prec,
-                                "Case 2 steady/Block size=64", "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
+    const auto out = runFrach2({"Discretization/Nx=41", "Case 2 steady/Preconditioner=" + prec,
+                                "Case 2 steady/Block size=256", "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
     u.push_back(out.summary.number("u_origin"));
     iterations.push_back(out.summary.number("iterations"));
   }

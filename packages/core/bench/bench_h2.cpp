@@ -71,6 +71,18 @@ Bandwidth measureBandwidth() {
   return bw;
 }
 
+/// First touch of fresh memory (huge pages advised, as the H2 storage is): on a VM this
+/// is far below the streaming bandwidth and is part of every cold construction.
+double measureFirstTouchGBs() {
+  const std::size_t n = (std::size_t(1) << 30) / sizeof(double);  // 1 GiB
+  Kokkos::View<double*, Kokkos::HostSpace> v(Kokkos::view_alloc("touch", Kokkos::WithoutInitializing), n);
+  adviseHugePages(v.data(), n * sizeof(double));
+  const double t0 = now();
+  double* p = v.data();
+  for (std::size_t i = 0; i < n; i += 512) p[i] = 1.0;
+  return double(n) * sizeof(double) / (now() - t0) / 1e9;
+}
+
 struct Row {
   std::int64_t n = 0;
   int levels = 0;
@@ -127,6 +139,7 @@ int main(int argc, char** argv) {
   Kokkos::initialize(argc, argv);
   std::vector<Row> rows;
   Bandwidth bw;
+  double touch_gbs = 0;
   {
     std::printf("# frach2_bench_h2: 2D uniform grid on [-1,1]^2, DD kernel alpha %.2f, s = 2h (%s)\n",
                 alpha, kDDKernelName);
@@ -209,6 +222,7 @@ int main(int argc, char** argv) {
     // Measured after the matrices are gone (the 1.5 GB of arrays do not count in the RSS
     // of the H2 runs above; peak RSS is per process and monotone).
     bw = measureBandwidth();
+    touch_gbs = measureFirstTouchGBs();
   }
   Kokkos::finalize();
 
@@ -239,6 +253,14 @@ int main(int argc, char** argv) {
   }
   std::printf("\nstreaming bandwidth: triad %.2f GB/s, read-only %.2f GB/s (floor = bytes / read-only)\n",
               bw.triad_gbs, bw.read_gbs);
+  std::printf("first touch of fresh memory (THP advised): %.2f GB/s -> bytes/touch-rate of the"
+              " largest N built: %.1f s of its construction\n",
+              touch_gbs, [&] {
+                double b = 0;
+                for (const auto& r : rows)
+                  if (!r.skipped) b = double(r.mem.totalBytes());
+                return b / (touch_gbs * 1e9);
+              }());
   std::printf("log-log slopes (N >= 16384): build %.3f, apply1 %.3f, apply16 %.3f, memory %.3f\n",
               slope(rows, [](const Row& r) { return r.t_tree + r.t_fill; }),
               slope(rows, [](const Row& r) { return r.t_apply1; }),

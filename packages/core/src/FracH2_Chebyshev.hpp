@@ -50,6 +50,37 @@ KOKKOS_INLINE_FUNCTION double tensorLagrange(long i, const double* xi, int d, in
   return v;
 }
 
+/// Largest m for which allTensorLagrange uses its fast path (per-dimension values in a
+/// local array of 3*kMaxFastM doubles).
+constexpr int kMaxFastM = 32;
+
+/// out[i] = tensorLagrange(i, xi, ...) for all i < m^d (stride `stride` in out).
+/// O(d m^2 + m^d) instead of O(d m^(d+1)) when m <= kMaxFastM.
+KOKKOS_INLINE_FUNCTION void allTensorLagrange(const double* xi, int d, int m, const double* nodes,
+                                              const double* weights, double* out, long count) {
+  long md = 1;
+  for (int k = 0; k < d; ++k) md *= m;
+  if (m > kMaxFastM || count != md || d < 1 || d > 3) {
+    for (long i = 0; i < count; ++i) out[i] = tensorLagrange(i, xi, d, m, nodes, weights);
+    return;
+  }
+  double lv[3][kMaxFastM];
+  for (int k = 0; k < d; ++k)
+    for (int j = 0; j < m; ++j) lv[k][j] = lagrange(j, xi[k], m, nodes, weights);
+  if (d == 1) {
+    for (int i0 = 0; i0 < m; ++i0) out[i0] = lv[0][i0];
+  } else if (d == 2) {
+    for (int i1 = 0; i1 < m; ++i1)
+      for (int i0 = 0; i0 < m; ++i0) out[i1 * m + i0] = lv[0][i0] * lv[1][i1];
+  } else {
+    for (int i2 = 0; i2 < m; ++i2)
+      for (int i1 = 0; i1 < m; ++i1) {
+        const double v12 = lv[1][i1] * lv[2][i2];
+        for (int i0 = 0; i0 < m; ++i0) out[(i2 * m + i1) * m + i0] = lv[0][i0] * v12;
+      }
+  }
+}
+
 /// Physical coordinates of tensor node i in box [lo, hi].
 KOKKOS_INLINE_FUNCTION void tensorNode(long i, int d, int m, const double* nodes,
                                        const double* lo, const double* hi, double* x) {

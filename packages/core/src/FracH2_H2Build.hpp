@@ -185,8 +185,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&X((b + p) * d), d, &lo(3 * t), &hi(3 * t), xi);
             double* row = &U(uoff(i) + static_cast<index_type>(p) * r);
-            for (int k = 0; k < r; ++k)
-              row[k] = cheb::tensorLagrange(k, xi, d, m, nodes.data(), weights.data());
+            cheb::allTensorLagrange(xi, d, m, nodes.data(), weights.data(), row, r);
           });
         });
   }
@@ -207,8 +206,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&G((oc + k) * d), d, &lo(3 * p), &hi(3 * p), xi);
             double* row = &E(eoff(team.league_rank()) + static_cast<index_type>(k) * rp);
-            for (int j = 0; j < rp; ++j)
-              row[j] = cheb::tensorLagrange(j, xi, d, m, nodes.data(), weights.data());
+            cheb::allTensorLagrange(xi, d, m, nodes.data(), weights.data(), row, rp);
           });
         });
   }

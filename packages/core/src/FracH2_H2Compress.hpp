@@ -1,0 +1,1172 @@
+// FracH2_H2Compress.hpp -- algebraic compression of an H^2 matrix to a tolerance (paper §3.3).
+//
+//   H2Matrix<Device> compress(const H2Matrix<Device>& A, double eps, CompressionStats* = nullptr);
+//   H2Matrix<Device> buildCompressedH2Matrix<Device>(coords, n, dim, kernel, H2Params,
+//                                                    CompressionParams, CompressionStats* = nullptr);
+//
+// The second one never holds the uncompressed couplings: it generates the Chebyshev
+// grids, leaf bases and transfers, and regenerates the coupling blocks S_ts from the
+// kernel (a working buffer of CompressionParams::chunk_bytes at a time) twice: once for
+// the block-row weights, once for the projection onto the truncated bases.  Both
+// functions produce a new H2Matrix on the same ClusterTree/BlockTree with per-node ranks
+// (V = U kept; ranks 0 above the coarsest level holding a coupling block).
+//
+// ALGORITHM (notation: r0_t input rank, r1_t orthonormal rank, k_t compressed rank)
+//  1 Orthogonalise (upsweep).  Leaf: U_t = Q_t R_t (Householder QR, r1_t = min(|t|, r0_t)).
+//    Parent p of c1, c2: [R_c1 E_c1; R_c2 E_c2] = Qhat R_p, r1_p = min(r1_c1 + r1_c2, r0_p);
+//    the new transfers E'_c are the row blocks of Qhat, so U_p = Q_p R_p with Q_p
+//    orthonormal and nested.  Couplings in these bases: S~_ts = R_t S_ts R_s^T.
+//  2 Block-row weights (downsweep, levels top..L).  For node t, the far field of its rows
+//    (own coupling blocks and those of all ancestors, restricted to t) is Q_t W_t with
+//    W_t = [S~_ts1 ... S~_tsk, E'_t W_parent]; we keep a triangular Z_t with
+//    Z_t Z_t^T = W_t W_t^T: Z_t^T = R of the QR of the stacked matrix
+//    [ (E'_t Z_parent)^T ; S~_ts1^T ; ... ]  (r1_t columns).  For a non-symmetric kernel
+//    the column blocks S~_st are stacked as well (the one basis must serve rows and columns).
+//  3 Truncation (upsweep).  Leaf: SVD Z_t = P S W^T; the new basis is Q_t P(:,1:k).
+//    Parent: Ehat_p = [G_c1 E'_c1; G_c2 E'_c2] (G_c = new child basis^T x old child basis),
+//    SVD of Ehat_p Z_p = P S W^T; the new transfers are the row blocks of P(:,1:k) and
+//    G_p = P(:,1:k)^T Ehat_p.  Every new basis is orthonormal and nested.
+//  4 Projection.  S'_ts = H_t S_ts H_s^T with H_t = G_t R_t (k_t x r0_t), from the stored
+//    (compress) or regenerated (buildCompressedH2Matrix) S_ts.  Dense blocks are unchanged.
+//
+// RANK CRITERION (exact, documented; CompressionStats reports every number):
+//   Keep the singular values sigma > tau at every node (a global absolute threshold), with
+//       tau^2 = budget / (kappa * N_b),   budget = eps^2 ||A||_F^2 / c,
+//   c = 2 for symmetric matrices (the row and the column projection both err), c = 1 for
+//   non-symmetric ones (the weights hold rows and columns), N_b = number of nodes carrying a
+//   basis (levels top..L), kappa = 8, ||A||_F the Frobenius norm of the input H^2 matrix
+//   (dense part exact, far field exact from the S~_ts in orthonormal bases).
+//   With orthonormal nested bases (Börm, "Efficient numerical methods for non-local
+//   operators", ch. 6) the truncation error is bounded by the dropped singular values:
+//       ||A - A_c||_F^2 <= c * D,   D = sum over nodes of the dropped sigma^2.
+//   After the upsweep D is known exactly; if c D > eps^2 ||A||_F^2 tau is lowered
+//   (tau <- 0.9 tau sqrt(budget / D), at most 8 times, then the strict tau^2 = budget / sum_t r1_t
+//   which guarantees it) and the upsweep (cheap: small SVDs) is repeated.  Hence always
+//       ||A - A_c||_F <= eps ||A||_F            (CompressionStats::error_bound = sqrt(cD)/||A||_F).
+//   A relative apply error measured with a random vector estimates ||E||_F/||A||_F, so the
+//   measured error of the compressed operator against the exact kernel is at most
+//   eps + (interpolation error), i.e. <= 2 eps whenever the interpolation (m) reaches eps.
+//   buildCompressedH2Matrix measures it on CompressionParams::check_rows sampled rows against
+//   direct kernel sums and, if it exceeds 2 eps, sets tolerance_reached = false, fills
+//   `warning` (with the measured error; usually m is too small for eps) and prints it.
+//   A threshold rule (not "use up the budget") keeps compression idempotent: compressing
+//   A_c again at the same eps drops nothing (its kept sigma are all > tau).
+//
+// EXECUTION: kernel evaluations (grids, bases, transfers, coupling blocks, dense blocks)
+// run as Kokkos kernels in Device's execution space.  The small dense QR/SVD per node
+// run on the HOST through Eigen in this first version, batched per level (or per chunk of
+// a level) as Kokkos::parallel_for over a host RangePolicy; their data live in host Views
+// (Device data are mirrored).  A GPU version would call batched QR/SVD instead.
+#ifndef FRACH2_H2COMPRESS_HPP
+#define FRACH2_H2COMPRESS_HPP
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <limits>
+#include <memory>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <Kokkos_Core.hpp>
+
+#include "FracH2_BlockTree.hpp"
+#include "FracH2_Chebyshev.hpp"
+#include "FracH2_ClusterTree.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Matrix.hpp"
+#include "FracH2_Memory.hpp"
+
+namespace frach2 {
+
+/// Parameters of the algebraic compression (names as in the XML parameter lists).
+struct CompressionParams {
+  double eps = 1e-5;                ///< "Compression tolerance", 0 < eps < 1 (relative, Frobenius)
+  double chunk_bytes = 256e6;       ///< working buffer for (re)generated coupling blocks
+  std::int64_t check_rows = 64;     ///< buildCompressedH2Matrix: rows sampled for the measured error (0: none)
+  bool print_warning = true;        ///< print the warning (tolerance not reached) to stderr
+};
+
+/// What compression did: ranks per level, memory before/after per part, error bound, times.
+struct CompressionStats {
+  double eps = 0;
+  double norm_fro = 0;        ///< ||A||_F of the input H^2 matrix (dense + far field)
+  double norm_fro_dense = 0;  ///< ||dense part||_F
+  double threshold = 0;       ///< tau (absolute), see the rank criterion
+  double dropped = 0;         ///< D = sum of dropped sigma^2
+  double error_bound = 0;     ///< sqrt(c D) / ||A||_F  (<= eps)
+  int threshold_tries = 0;
+  int top_level = -1;         ///< coarsest level with coupling blocks
+  std::vector<int> rank_min, rank_max;  ///< per level, compressed (nodes of levels < top: 0)
+  std::vector<double> rank_mean;
+  std::vector<int> input_rank_max, ortho_rank_max;  ///< per level: input and orthonormal ranks
+  H2MemoryStats before, after;
+  bool before_estimated = false;  ///< lean build: "before" is the (never allocated) estimate
+  std::int64_t peak_rss_bytes = 0;
+  // seconds (fenced)
+  double t_tree = 0, t_bases = 0, t_dense = 0;        // (lean build) interpolation parts
+  double t_ortho = 0;                                 // orthogonalisation
+  double t_weights_kernel = 0, t_weights_la = 0;      // downsweep: block generation / linear algebra
+  double t_truncate = 0;                              // truncation upsweep(s)
+  double t_project_kernel = 0, t_project_la = 0;      // projection: block generation / linear algebra
+  double t_check = 0;                                 // measured error
+  double measured_error = -1;  ///< vs direct kernel sums on sampled rows (-1: not measured)
+  std::int64_t measured_rows = 0;
+  bool tolerance_reached = true;
+  std::string warning;
+  /// Interpolation time of the lean build: tree + grids/bases/transfers + dense + first
+  /// generation of the coupling blocks (what the interpolatory construction would cost).
+  double interpolationSeconds() const { return t_tree + t_bases + t_dense + t_weights_kernel; }
+  /// The rest: the algebraic compression proper (incl. the regeneration for the projection).
+  double compressionSeconds() const {
+    return t_ortho + t_weights_la + t_truncate + t_project_kernel + t_project_la;
+  }
+  std::string summary() const {
+    std::ostringstream os;
+    os << "compression: eps " << eps << ", ||A||_F " << norm_fro << " (dense " << norm_fro_dense
+       << "), tau " << threshold << " (" << threshold_tries << " tr" << (threshold_tries == 1 ? "y" : "ies")
+       << "), error bound " << error_bound << "\n";
+    if (measured_error >= 0)
+      os << "  measured relative error " << measured_error << " on " << measured_rows
+         << " rows vs direct kernel sums" << (tolerance_reached ? "" : "  ** TOLERANCE NOT REACHED **")
+         << "\n";
+    os << "  level  in.max  orth.max  min  max  mean\n";
+    for (std::size_t l = 0; l < rank_max.size(); ++l) {
+      char buf[128];
+      std::snprintf(buf, sizeof buf, "  %5zu  %6d  %8d  %3d  %3d  %6.1f\n", l,
+                    l < input_rank_max.size() ? input_rank_max[l] : 0,
+                    l < ortho_rank_max.size() ? ortho_rank_max[l] : 0, rank_min[l], rank_max[l],
+                    rank_mean[l]);
+      os << buf;
+    }
+    auto mb = [](std::int64_t b) { return double(b) / 1e6; };
+    char buf[512];
+    std::snprintf(buf, sizeof buf,
+                  "  memory MB %-10s dense %.1f, bases %.1f, transfers %.1f, couplings %.1f, low rank %.1f, total %.1f\n",
+                  before_estimated ? "before(est)" : "before", mb(before.dense_bytes), mb(before.basis_bytes),
+                  mb(before.transfer_bytes), mb(before.coupling_bytes), mb(before.lowRankBytes()),
+                  mb(before.totalBytes()));
+    os << buf;
+    std::snprintf(buf, sizeof buf,
+                  "  memory MB %-10s dense %.1f, bases %.1f, transfers %.1f, couplings %.1f, low rank %.1f, total %.1f\n",
+                  "after", mb(after.dense_bytes), mb(after.basis_bytes), mb(after.transfer_bytes),
+                  mb(after.coupling_bytes), mb(after.lowRankBytes()), mb(after.totalBytes()));
+    os << buf;
+    std::snprintf(buf, sizeof buf,
+                  "  seconds: tree %.2f bases %.2f dense %.2f ortho %.2f weights(kernel %.2f, la %.2f) truncate %.2f "
+                  "project(kernel %.2f, la %.2f) check %.2f\n",
+                  t_tree, t_bases, t_dense, t_ortho, t_weights_kernel, t_weights_la, t_truncate,
+                  t_project_kernel, t_project_la, t_check);
+    os << buf;
+    if (!warning.empty()) os << "  WARNING: " << warning << "\n";
+    return os.str();
+  }
+};
+
+namespace detail {
+
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using MapM = Eigen::Map<RowMat>;
+using CMapM = Eigen::Map<const RowMat>;
+using HostVals = Kokkos::View<double*, Kokkos::HostSpace>;
+using HostExec = Kokkos::DefaultHostExecutionSpace;
+using i64 = std::int64_t;
+
+inline double compressClock() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+inline void checkCompressionTolerance(double eps) {
+  if (!(eps > 0.0) || !(eps < 1.0) || !std::isfinite(eps)) {
+    std::ostringstream os;
+    os << "frach2::compress: \"Compression tolerance\" eps = " << eps
+       << ", expected a number with 0 < eps < 1";
+    throw std::invalid_argument(os.str());
+  }
+}
+
+inline HostVals hostAlloc(const char* label, i64 n) {
+  return HostVals(Kokkos::view_alloc(std::string(label), Kokkos::WithoutInitializing),
+                  static_cast<std::size_t>(std::max<i64>(n, 0)));
+}
+
+/// Index of block (row, col) in the level-l CSR of B (columns sorted), -1 if absent.
+inline i64 findCouplingBlock(const BlockTree& B, int l, i64 row, i64 col) {
+  const auto& ptr = B.couplingRowPtr(l);
+  const auto& cl = B.couplingCol(l);
+  const i64 i = row - ClusterTree::levelBegin(l);
+  auto b = std::lower_bound(cl.begin() + ptr[i], cl.begin() + ptr[i + 1], col);
+  if (b == cl.begin() + ptr[i + 1] || *b != col) return -1;
+  return static_cast<i64>(b - cl.begin());
+}
+
+/// One block to fetch: (row, col) of level l, its index in the level CSR, and its offset in
+/// the caller's buffer (raw block r0_row x r0_col, row-major).
+struct BlockReq {
+  i64 row, col, bidx, off;
+};
+
+/// Working state of one compression (host).
+struct CompressCore {
+  const ClusterTree* T = nullptr;
+  const BlockTree* B = nullptr;
+  bool symmetric = true;
+  int L = 0, top = -1;
+  i64 nn = 0;
+  std::vector<int> r0, r1, w, k;
+  std::vector<i64> q_off, R_off, E1_off, Z_off, G_off, P_off;  // per node (size nn+1)
+  HostVals Q, R, E1, Z;
+  std::vector<double> G, P;
+  double norm2_far = 0, norm2_dense = 0;
+  double chunk_bytes = 256e6;
+
+  void init(const ClusterTree& tree, const BlockTree& blocks, bool sym, const std::vector<int>& in_rank) {
+    T = &tree;
+    B = &blocks;
+    symmetric = sym;
+    L = tree.leafLevel();
+    nn = tree.numNodes();
+    top = -1;
+    for (int l = 0; l <= L; ++l)
+      if (blocks.numCoupling(l) > 0) { top = l; break; }
+    r0 = in_rank;
+    r1.assign(nn, 0);
+    w.assign(nn, 0);
+    k.assign(nn, 0);
+    if (top < 0) return;
+    for (int l = L; l >= top; --l)
+      for (i64 t = ClusterTree::levelBegin(l); t < ClusterTree::levelEnd(l); ++t)
+        r1[t] = l == L ? static_cast<int>(std::min<i64>(tree.size(t), r0[t]))
+                       : std::min(r1[2 * t + 1] + r1[2 * t + 2], r0[t]);
+  }
+  bool active(i64 t) const { return top >= 0 && ClusterTree::levelOf(t) >= top; }
+  i64 leafBegin() const { return ClusterTree::levelBegin(L); }
+
+  // ---------------------------------------------------------------- 1 orthogonalise
+  /// leafBasis(t): const double* to U_t (|t| x r0_t); transfers(l) prepares level l and
+  /// transfer(c): const double* to E_c (r0_c x r0_parent) of node c at level l.
+  template <class LeafFn, class PrepFn, class TransferFn>
+  void orthogonalize(LeafFn&& leafBasis, PrepFn&& prepareTransfers, TransferFn&& transfer) {
+    if (top < 0) return;
+    q_off.assign(nn + 1, 0);
+    R_off.assign(nn + 1, 0);
+    E1_off.assign(nn + 1, 0);
+    for (i64 t = 0; t < nn; ++t) {
+      const bool leaf = T->isLeaf(t);
+      q_off[t + 1] = q_off[t] + (leaf && active(t) ? T->size(t) * r1[t] : 0);
+      R_off[t + 1] = R_off[t] + (active(t) ? i64(r1[t]) * r0[t] : 0);
+      E1_off[t + 1] = E1_off[t] + (t > 0 && ClusterTree::levelOf(t) > top
+                                       ? i64(r1[t]) * r1[ClusterTree::parent(t)] : 0);
+    }
+    Q = hostAlloc("frach2::compress::Q", q_off[nn]);
+    R = hostAlloc("frach2::compress::R", R_off[nn]);
+    E1 = hostAlloc("frach2::compress::E1", E1_off[nn]);
+    // Leaves.
+    const i64 lb = leafBegin();
+    Kokkos::parallel_for(
+        "frach2::compress::ortho_leaves", Kokkos::RangePolicy<HostExec>(0, T->numLeaves()),
+        [&](const i64 i) {
+          const i64 t = lb + i;
+          const int n = static_cast<int>(T->size(t)), a = r0[t], b = r1[t];
+          if (b == 0) return;
+          CMapM U(leafBasis(t), n, a);
+          Eigen::HouseholderQR<RowMat> qr(U);
+          MapM Qt(Q.data() + q_off[t], n, b);
+          Qt = qr.householderQ() * RowMat::Identity(n, b);
+          MapM Rt(R.data() + R_off[t], b, a);
+          Rt = qr.matrixQR().topRows(b).template triangularView<Eigen::Upper>();
+        });
+    // Upsweep.
+    for (int l = L - 1; l >= top; --l) {
+      prepareTransfers(l + 1);
+      Kokkos::parallel_for(
+          "frach2::compress::ortho_transfer",
+          Kokkos::RangePolicy<HostExec>(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l)),
+          [&](const i64 p) {
+            const i64 c1 = 2 * p + 1, c2 = 2 * p + 2;
+            const int m1 = r1[c1], m2 = r1[c2], a = r0[p], b = r1[p];
+            if (b == 0) return;
+            RowMat M(m1 + m2, a);
+            M.topRows(m1) = CMapM(R.data() + R_off[c1], m1, r0[c1]) * CMapM(transfer(c1), r0[c1], a);
+            M.bottomRows(m2) = CMapM(R.data() + R_off[c2], m2, r0[c2]) * CMapM(transfer(c2), r0[c2], a);
+            Eigen::HouseholderQR<RowMat> qr(M);
+            RowMat Qh = qr.householderQ() * RowMat::Identity(m1 + m2, b);
+            MapM(E1.data() + E1_off[c1], m1, b) = Qh.topRows(m1);
+            MapM(E1.data() + E1_off[c2], m2, b) = Qh.bottomRows(m2);
+            MapM(R.data() + R_off[p], b, a) =
+                qr.matrixQR().topRows(b).template triangularView<Eigen::Upper>();
+          });
+    }
+  }
+
+  // ---------------------------------------------------------------- 2 weights (downsweep)
+  /// fetch(l, reqs, out): writes the raw blocks (r0_row x r0_col) at out + req.off.
+  template <class FetchFn>
+  void weights(FetchFn&& fetch, double& t_kernel, double& t_la) {
+    if (top < 0) return;
+    // Stack heights -> widths w_t.
+    Z_off.assign(nn + 1, 0);
+    for (int l = top; l <= L; ++l) {
+      const auto& ptr = B->couplingRowPtr(l);
+      const auto& col = B->couplingCol(l);
+      const i64 b0 = ClusterTree::levelBegin(l);
+      for (i64 i = 0; i < ClusterTree::levelSize(l); ++i) {
+        const i64 t = b0 + i;
+        i64 m = l > top ? w[ClusterTree::parent(t)] : 0;
+        for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) m += (symmetric ? 1 : 2) * i64(r1[col[b]]);
+        w[t] = static_cast<int>(std::min<i64>(m, r1[t]));
+      }
+    }
+    for (i64 t = 0; t < nn; ++t) Z_off[t + 1] = Z_off[t] + (active(t) ? i64(r1[t]) * w[t] : 0);
+    Z = hostAlloc("frach2::compress::Z", Z_off[nn]);
+
+    std::vector<double> raw, til;
+    for (int l = top; l <= L; ++l) {
+      const auto& ptr = B->couplingRowPtr(l);
+      const auto& col = B->couplingCol(l);
+      const i64 b0 = ClusterTree::levelBegin(l), nrow = ClusterTree::levelSize(l);
+      i64 a = 0;
+      while (a < nrow) {
+        // Chunk of rows [a, e): bounded raw-block bytes.
+        i64 e = a;
+        double bytes = 0;
+        while (e < nrow) {
+          double rb = 0;
+          for (i64 b = ptr[e]; b < ptr[e + 1]; ++b) rb += double(r0[b0 + e]) * r0[col[b]];
+          rb *= (symmetric ? 8.0 : 16.0);
+          if (e > a && bytes + rb > chunk_bytes) break;
+          bytes += rb;
+          ++e;
+        }
+        const i64 ta = b0 + a, te = b0 + e;
+        auto inC = [&](i64 x) { return x >= ta && x < te; };
+        // Blocks to evaluate and contributions per row.
+        std::vector<BlockReq> reqs;
+        std::vector<char> to_row, to_col;
+        std::vector<std::vector<std::pair<i64, bool>>> contrib(e - a);  // (eval idx, as row)
+        i64 off = 0;
+        auto add = [&](i64 r, i64 c, i64 bidx, bool row_side, bool col_side) {
+          const i64 q = static_cast<i64>(reqs.size());
+          reqs.push_back({r, c, bidx, off});
+          off += i64(r0[r]) * r0[c];
+          to_row.push_back(row_side);
+          to_col.push_back(col_side);
+          if (row_side) contrib[r - ta].push_back({q, true});
+          if (col_side) contrib[c - ta].push_back({q, false});
+        };
+        for (i64 t = ta; t < te; ++t) {
+          const i64 i = t - b0;
+          for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
+            const i64 s = col[b];
+            if (symmetric) {
+              if (inC(s) && s < t) continue;
+              add(t, s, b, true, inC(s) && s != t);
+            } else {
+              add(t, s, b, true, inC(s));
+            }
+          }
+          if (!symmetric)
+            for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
+              const i64 s = col[b];  // structurally symmetric: (s, t) exists
+              if (inC(s)) continue;
+              const i64 mb = findCouplingBlock(*B, l, s, t);
+              if (mb < 0) throw std::logic_error("frach2::compress: block structure is not symmetric");
+              add(s, t, mb, false, true);
+            }
+        }
+        double tk = compressClock();
+        raw.resize(static_cast<std::size_t>(off));
+        fetch(l, reqs, raw.data());
+        t_kernel += compressClock() - tk;
+        tk = compressClock();
+        // S~ = R_r S R_c^T for every evaluated block.
+        std::vector<i64> toff(reqs.size() + 1, 0);
+        for (std::size_t q = 0; q < reqs.size(); ++q)
+          toff[q + 1] = toff[q] + i64(r1[reqs[q].row]) * r1[reqs[q].col];
+        til.resize(static_cast<std::size_t>(toff.back()));
+        std::vector<double> nrm(reqs.size(), 0.0);
+        Kokkos::parallel_for(
+            "frach2::compress::tilde", Kokkos::RangePolicy<HostExec>(0, static_cast<i64>(reqs.size())),
+            [&](const i64 q) {
+              const BlockReq& rq = reqs[q];
+              const i64 r = rq.row, c = rq.col;
+              CMapM S(raw.data() + rq.off, r0[r], r0[c]);
+              CMapM Rr(R.data() + R_off[r], r1[r], r0[r]);
+              CMapM Rc(R.data() + R_off[c], r1[c], r0[c]);
+              MapM St(til.data() + toff[q], r1[r], r1[c]);
+              St.noalias() = (Rr * S) * Rc.transpose();
+              nrm[q] = St.squaredNorm();
+            });
+        for (std::size_t q = 0; q < reqs.size(); ++q)
+          norm2_far += nrm[q] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
+        // Z_t for the rows of the chunk.
+        Kokkos::parallel_for(
+            "frach2::compress::weights", Kokkos::RangePolicy<HostExec>(ta, te), [&](const i64 t) {
+              const int rt = r1[t];
+              if (rt == 0 || w[t] == 0) return;
+              const i64 p = ClusterTree::parent(t);
+              const int wp = (l > top) ? w[p] : 0;
+              i64 m = wp;
+              for (const auto& cq : contrib[t - ta]) {
+                const BlockReq& rq = reqs[cq.first];
+                m += r1[cq.second ? rq.col : rq.row];
+              }
+              RowMat M(m, rt);
+              i64 row = 0;
+              if (wp > 0) {
+                M.topRows(wp) = (CMapM(E1.data() + E1_off[t], rt, r1[p]) *
+                                 CMapM(Z.data() + Z_off[p], r1[p], wp)).transpose();
+                row = wp;
+              }
+              for (const auto& cq : contrib[t - ta]) {
+                const BlockReq& rq = reqs[cq.first];
+                CMapM St(til.data() + toff[cq.first], r1[rq.row], r1[rq.col]);
+                if (cq.second) {  // block (t, s): S~^T is r1_s x r1_t
+                  M.middleRows(row, r1[rq.col]) = St.transpose();
+                  row += r1[rq.col];
+                } else {  // block (s, t): S~ is r1_s x r1_t
+                  M.middleRows(row, r1[rq.row]) = St;
+                  row += r1[rq.row];
+                }
+              }
+              const int wt = w[t];
+              MapM Zt(Z.data() + Z_off[t], rt, wt);
+              if (m == 0) { Zt.setZero(); return; }
+              Eigen::HouseholderQR<RowMat> qr(M);
+              Zt = qr.matrixQR().topRows(wt).template triangularView<Eigen::Upper>().toDenseMatrix().transpose();
+            });
+        t_la += compressClock() - tk;
+        a = e;
+      }
+    }
+  }
+
+  // ---------------------------------------------------------------- 3 truncation (upsweep)
+  /// One upsweep at threshold tau; returns D (dropped sigma^2).  Fills k, G, P.
+  double truncate(double tau) {
+    k.assign(nn, 0);
+    if (top < 0) return 0.0;
+    G_off.assign(nn + 1, 0);
+    P_off.assign(nn + 1, 0);
+    std::vector<std::vector<double>> Gn(nn), Pn(nn);
+    std::vector<double> drop(nn, 0.0);
+    const double tau2 = tau * tau;
+    for (int l = L; l >= top; --l) {
+      Kokkos::parallel_for(
+          "frach2::compress::truncate",
+          Kokkos::RangePolicy<HostExec>(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l)),
+          [&](const i64 t) {
+            const int rt = r1[t], wt = w[t];
+            if (rt == 0) return;
+            RowMat Ehat;  // (rows x rt): old orthonormal coords of t -> new child coords
+            int m1 = 0, m2 = 0;
+            if (l == L) {
+              Ehat = RowMat::Identity(rt, rt);
+            } else {
+              const i64 c1 = 2 * t + 1, c2 = 2 * t + 2;
+              m1 = k[c1];
+              m2 = k[c2];
+              Ehat.resize(m1 + m2, rt);
+              if (m1 > 0)
+                Ehat.topRows(m1) = CMapM(Gn[c1].data(), m1, r1[c1]) * CMapM(E1.data() + E1_off[c1], r1[c1], rt);
+              if (m2 > 0)
+                Ehat.bottomRows(m2) = CMapM(Gn[c2].data(), m2, r1[c2]) * CMapM(E1.data() + E1_off[c2], r1[c2], rt);
+            }
+            const int mrows = static_cast<int>(Ehat.rows());
+            int kt = 0;
+            Eigen::MatrixXd Ukeep;
+            if (wt > 0 && mrows > 0) {
+              Eigen::MatrixXd W = Ehat * CMapM(Z.data() + Z_off[t], rt, wt);
+              Eigen::BDCSVD<Eigen::MatrixXd> svd(W, Eigen::ComputeThinU);
+              const auto& sv = svd.singularValues();
+              double d = 0;
+              for (int i = 0; i < sv.size(); ++i) {
+                if (sv(i) > tau) kt = i + 1;
+                else d += sv(i) * sv(i);
+              }
+              // sigma sorted decreasingly: kt = number above tau.
+              drop[t] = d;
+              Ukeep = svd.matrixU().leftCols(kt);
+            } else {
+              // No weight: nothing of this node is ever used; rank 0, nothing dropped.
+              drop[t] = 0.0;
+            }
+            (void)tau2;
+            k[t] = kt;
+            Gn[t].assign(std::size_t(kt) * rt, 0.0);
+            if (kt > 0) MapM(Gn[t].data(), kt, rt) = Ukeep.transpose() * Ehat;
+            if (l < L) {
+              Pn[t].assign(std::size_t(m1 + m2) * kt, 0.0);
+              if (kt > 0) MapM(Pn[t].data(), m1 + m2, kt) = Ukeep;
+            }
+          });
+    }
+    double D = 0;
+    for (i64 t = 0; t < nn; ++t) D += drop[t];
+    for (i64 t = 0; t < nn; ++t) {
+      G_off[t + 1] = G_off[t] + static_cast<i64>(Gn[t].size());
+      P_off[t + 1] = P_off[t] + static_cast<i64>(Pn[t].size());
+    }
+    G.assign(static_cast<std::size_t>(G_off[nn]), 0.0);
+    P.assign(static_cast<std::size_t>(P_off[nn]), 0.0);
+    for (i64 t = 0; t < nn; ++t) {
+      std::copy(Gn[t].begin(), Gn[t].end(), G.begin() + G_off[t]);
+      std::copy(Pn[t].begin(), Pn[t].end(), P.begin() + P_off[t]);
+    }
+    return D;
+  }
+
+  /// Threshold search (see the rank criterion at the top of the file).
+  void chooseRanks(double eps, CompressionStats& st) {
+    const double c = symmetric ? 2.0 : 1.0;
+    const double norm2 = norm2_far + norm2_dense;
+    const double budget = eps * eps * norm2 / c;
+    i64 nb = 0;
+    double sum_r1 = 0;
+    for (i64 t = 0; t < nn; ++t)
+      if (active(t) && r1[t] > 0) { ++nb; sum_r1 += r1[t]; }
+    constexpr double kappa = 8.0;
+    double tau = nb > 0 ? std::sqrt(budget / (kappa * double(nb))) : 0.0;
+    double D = truncate(tau);
+    int tries = 1;
+    while (c * D > eps * eps * norm2 && tries < 9) {
+      tau *= 0.9 * std::sqrt(budget / D);
+      D = truncate(tau);
+      ++tries;
+    }
+    if (c * D > eps * eps * norm2) {  // strict threshold: D <= sum_t r1_t tau^2 = budget
+      tau = std::sqrt(budget / std::max(sum_r1, 1.0));
+      D = truncate(tau);
+      ++tries;
+    }
+    st.threshold = tau;
+    st.dropped = D;
+    st.threshold_tries = tries;
+    st.norm_fro = std::sqrt(norm2);
+    st.norm_fro_dense = std::sqrt(norm2_dense);
+    st.error_bound = norm2 > 0 ? std::sqrt(c * D / norm2) : 0.0;
+  }
+
+  /// H_t = G_t R_t (k_t x r0_t): maps a raw block's row space to the new basis.
+  std::vector<i64> H_off;
+  std::vector<double> H;
+  void makeProjectors() {
+    H_off.assign(nn + 1, 0);
+    for (i64 t = 0; t < nn; ++t) H_off[t + 1] = H_off[t] + (active(t) ? i64(k[t]) * r0[t] : 0);
+    H.assign(static_cast<std::size_t>(H_off[nn]), 0.0);
+    Kokkos::parallel_for("frach2::compress::projectors", Kokkos::RangePolicy<HostExec>(0, nn), [&](const i64 t) {
+      if (!active(t) || k[t] == 0) return;
+      MapM(H.data() + H_off[t], k[t], r0[t]) =
+          CMapM(G.data() + G_off[t], k[t], r1[t]) * CMapM(R.data() + R_off[t], r1[t], r0[t]);
+    });
+  }
+
+  // ---------------------------------------------------------------- 4 output
+  /// Fill the low-rank part of `out` (ranks k): leaf bases Q_t G_t^T, transfers from P,
+  /// couplings S' = H_t S H_s^T from fetch(); dense is the caller's.
+  template <class Device, class FetchFn>
+  void fillOutput(H2Matrix<Device>& out, FetchFn&& fetch, double& t_kernel, double& t_la) {
+    double tk = compressClock();
+    // Bases.
+    {
+      auto Uo = Kokkos::create_mirror_view(out.basis());
+      auto uoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), out.basisOffset());
+      const i64 lb = leafBegin();
+      Kokkos::parallel_for("frach2::compress::out_bases", Kokkos::RangePolicy<HostExec>(0, T->numLeaves()),
+                           [&](const i64 i) {
+                             const i64 t = lb + i;
+                             const int kt = k[t], n = static_cast<int>(T->size(t));
+                             if (kt == 0) return;
+                             MapM(Uo.data() + uoff(i), n, kt) =
+                                 CMapM(Q.data() + q_off[t], n, r1[t]) *
+                                 CMapM(G.data() + G_off[t], kt, r1[t]).transpose();
+                           });
+      Kokkos::deep_copy(out.basis(), Uo);
+    }
+    // Transfers: E''_c = rows of P_parent.
+    for (int l = 1; l <= L; ++l) {
+      auto Eo = Kokkos::create_mirror_view(out.transfer(l));
+      auto eoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), out.transferOffset(l));
+      const i64 b0 = ClusterTree::levelBegin(l);
+      for (i64 c = b0; c < ClusterTree::levelEnd(l); ++c) {
+        const i64 p = ClusterTree::parent(c);
+        const int kc = k[c], kp = k[p];
+        if (kc == 0 || kp == 0) continue;
+        const i64 first = (c == 2 * p + 1) ? 0 : k[2 * p + 1];
+        const double* src = P.data() + P_off[p] + first * kp;
+        std::copy(src, src + i64(kc) * kp, Eo.data() + eoff(c - b0));
+      }
+      Kokkos::deep_copy(out.transfer(l), Eo);
+    }
+    makeProjectors();
+    // Only H (and the raw blocks) are needed from here on.
+    Q = HostVals();
+    R = HostVals();
+    E1 = HostVals();
+    Z = HostVals();
+    t_la += compressClock() - tk;
+    // Couplings.
+    std::vector<double> raw;
+    for (int l = top < 0 ? L + 1 : top; l <= L; ++l) {
+      if (B->numCoupling(l) == 0) continue;
+      const auto Pb = primaryBlocks(B->couplingRowPtr(l), B->couplingCol(l), ClusterTree::levelBegin(l),
+                                    symmetric, false);
+      auto So = Kokkos::create_mirror_view(out.coupling(l));
+      const auto& ooff = out.couplingOffsetHost(l);
+      const auto& col = B->couplingCol(l);
+      const i64 np = static_cast<i64>(Pb.block.size());
+      i64 a = 0;
+      while (a < np) {
+        std::vector<BlockReq> reqs;
+        i64 off = 0;
+        i64 e = a;
+        while (e < np) {
+          const i64 t = Pb.row[e], s = col[Pb.block[e]];
+          const i64 sz = i64(r0[t]) * r0[s];
+          if (e > a && double(off + sz) * 8.0 > chunk_bytes) break;
+          reqs.push_back({t, s, Pb.block[e], off});
+          off += sz;
+          ++e;
+        }
+        tk = compressClock();
+        raw.resize(static_cast<std::size_t>(off));
+        fetch(l, reqs, raw.data());
+        t_kernel += compressClock() - tk;
+        tk = compressClock();
+        Kokkos::parallel_for("frach2::compress::project", Kokkos::RangePolicy<HostExec>(0, e - a), [&](const i64 q) {
+          const BlockReq& rq = reqs[q];
+          const i64 t = rq.row, s = rq.col;
+          const int kt = k[t], ks = k[s];
+          if (kt == 0 || ks == 0) return;
+          CMapM S(raw.data() + rq.off, r0[t], r0[s]);
+          CMapM Ht(H.data() + H_off[t], kt, r0[t]);
+          CMapM Hs(H.data() + H_off[s], ks, r0[s]);
+          RowMat Sp = Ht * (S * Hs.transpose());
+          MapM(So.data() + ooff[rq.bidx], kt, ks) = Sp;
+          const i64 mb = Pb.mirror[a + q];
+          if (mb >= 0) MapM(So.data() + ooff[mb], ks, kt) = Sp.transpose();
+        });
+        t_la += compressClock() - tk;
+        a = e;
+      }
+      Kokkos::deep_copy(out.coupling(l), So);
+    }
+  }
+
+  std::vector<int> outputRanks() const {
+    std::vector<int> r(nn, 0);
+    for (i64 t = 0; t < nn; ++t) r[t] = active(t) ? k[t] : 0;
+    return r;
+  }
+
+  void rankStats(CompressionStats& st) const {
+    st.top_level = top;
+    st.rank_min.assign(L + 1, 0);
+    st.rank_max.assign(L + 1, 0);
+    st.rank_mean.assign(L + 1, 0.0);
+    st.input_rank_max.assign(L + 1, 0);
+    st.ortho_rank_max.assign(L + 1, 0);
+    for (int l = 0; l <= L; ++l) {
+      int mn = std::numeric_limits<int>::max(), mx = 0;
+      double sum = 0;
+      for (i64 t = ClusterTree::levelBegin(l); t < ClusterTree::levelEnd(l); ++t) {
+        const int kt = active(t) ? k[t] : 0;
+        mn = std::min(mn, kt);
+        mx = std::max(mx, kt);
+        sum += kt;
+        st.input_rank_max[l] = std::max(st.input_rank_max[l], r0[t]);
+        st.ortho_rank_max[l] = std::max(st.ortho_rank_max[l], r1[t]);
+      }
+      st.rank_min[l] = mn;
+      st.rank_max[l] = mx;
+      st.rank_mean[l] = sum / double(ClusterTree::levelSize(l));
+    }
+  }
+};
+
+/// Host Views of an H2Matrix's stored data (no copy when Device is host-accessible).
+template <class Device>
+struct HostMirrorOf {
+  using mv = Kokkos::View<double*, Kokkos::HostSpace>;
+  using ov = Kokkos::View<std::int64_t*, Kokkos::HostSpace>;
+  typename H2Matrix<Device>::values_type::HostMirror basis;
+  typename H2Matrix<Device>::offsets_type::HostMirror basis_off;
+  std::vector<typename H2Matrix<Device>::values_type::HostMirror> transfer, coupling;
+  std::vector<typename H2Matrix<Device>::offsets_type::HostMirror> transfer_off;
+  explicit HostMirrorOf(const H2Matrix<Device>& A) {
+    basis = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.basis());
+    basis_off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.basisOffset());
+    const int nl = A.clusterTree().numLevels();
+    transfer.resize(nl);
+    coupling.resize(nl);
+    transfer_off.resize(nl);
+    for (int l = 0; l < nl; ++l) {
+      coupling[l] = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.coupling(l));
+      if (l >= 1) {
+        transfer[l] = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.transfer(l));
+        transfer_off[l] = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.transferOffset(l));
+      }
+    }
+  }
+};
+
+/// Kernel-generated raw coupling blocks S_ts = k(grid_t, grid_s) on Device, copied to host.
+template <class Device, class Kernel>
+struct KernelBlockSource {
+  using exec = typename Device::execution_space;
+  using mem = typename Device::memory_space;
+  using member_type = typename Kokkos::TeamPolicy<exec>::member_type;
+  Kernel kernel;
+  int d = 0;
+  Kokkos::View<double*, mem> grids;               // Chebyshev grids of all nodes
+  Kokkos::View<std::int64_t*, mem> goff;          // grid offset (points) per node
+  Kokkos::View<int*, mem> rank;                   // r0 per node
+  std::vector<int> rank_host;
+  Kokkos::View<double*, mem> buf;
+  void operator()(int /*l*/, const std::vector<BlockReq>& reqs, double* out) {
+    const i64 nq = static_cast<i64>(reqs.size());
+    if (nq == 0) return;
+    std::vector<i64> rows(nq), cols(nq), offs(nq);
+    for (i64 q = 0; q < nq; ++q) {
+      rows[q] = reqs[q].row;
+      cols[q] = reqs[q].col;
+      offs[q] = reqs[q].off;
+    }
+    auto rv = toDevice<mem>(rows, "frach2::compress::req_row");
+    auto cv = toDevice<mem>(cols, "frach2::compress::req_col");
+    auto ov = toDevice<mem>(offs, "frach2::compress::req_off");
+    // Buffer: offsets increase, the last block ends the buffer.
+    const i64 last = nq - 1;
+    const i64 need = reqs[last].off + i64(rank_host[reqs[last].row]) * rank_host[reqs[last].col];
+    if (static_cast<i64>(buf.extent(0)) < need)
+      buf = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::blocks", Kokkos::WithoutInitializing), need);
+    auto b = buf;
+    auto g = grids;
+    auto go = goff;
+    auto rk = rank;
+    auto kr = kernel;
+    const int dd = d;
+    Kokkos::parallel_for(
+        "frach2::compress::gen_couplings", Kokkos::TeamPolicy<exec>(nq, Kokkos::AUTO),
+        KOKKOS_LAMBDA(const member_type& team) {
+          const i64 q = team.league_rank();
+          const i64 t = rv(q), s = cv(q);
+          const int rt = rk(t), rs = rk(s);
+          const i64 ot = go(t), os = go(s);
+          double* B = b.data() + ov(q);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rt), [&](const int a) {
+            const double* xa = &g((ot + a) * dd);
+            double* row = B + static_cast<i64>(a) * rs;
+            for (int j = 0; j < rs; ++j) row[j] = kr(xa, &g((os + j) * dd));
+          });
+        });
+    Kokkos::fence();
+    Kokkos::View<double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> hout(out, need);
+    Kokkos::deep_copy(hout, Kokkos::subview(buf, std::make_pair(i64(0), need)));
+  }
+};
+
+}  // namespace detail
+
+/// Compress an H^2 matrix to relative tolerance eps (see the criterion at the top).
+template <class Device>
+H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& params,
+                          CompressionStats* stats = nullptr) {
+  using namespace detail;
+  checkCompressionTolerance(params.eps);
+  if (A.numRows() == 0) throw std::invalid_argument("frach2::compress: the matrix is empty");
+  CompressionStats st;
+  st.eps = params.eps;
+  st.before = A.memoryStats();
+  const ClusterTree& T = A.clusterTree();
+  const BlockTree& B = A.blockTree();
+  HostMirrorOf<Device> H(A);
+  CompressCore core;
+  core.chunk_bytes = params.chunk_bytes;
+  core.init(T, B, A.isSymmetric(), A.rankHost());
+  // dense norm
+  {
+    auto D = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.dense());
+    double s = 0;
+    Kokkos::parallel_reduce("frach2::compress::dense_norm", Kokkos::RangePolicy<HostExec>(0, D.extent(0)),
+                            [&](const i64 i, double& acc) { acc += D(i) * D(i); }, s);
+    core.norm2_dense = s;
+  }
+  double t0 = compressClock();
+  const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  int cur_l = -1;
+  core.orthogonalize([&](i64 t) { return H.basis.data() + H.basis_off(t - lb); },
+                     [&](int l) { cur_l = l; },
+                     [&](i64 c) {
+                       const int l = ClusterTree::levelOf(c);
+                       return H.transfer[l].data() + H.transfer_off[l](c - ClusterTree::levelBegin(l));
+                     });
+  (void)cur_l;
+  st.t_ortho = compressClock() - t0;
+  auto fetch = [&](int l, const std::vector<BlockReq>& reqs, double* out) {
+    const auto& off = A.couplingOffsetHost(l);
+    Kokkos::parallel_for("frach2::compress::fetch", Kokkos::RangePolicy<HostExec>(0, static_cast<i64>(reqs.size())),
+                         [&](const i64 q) {
+                           const BlockReq& rq = reqs[q];
+                           const i64 n = i64(core.r0[rq.row]) * core.r0[rq.col];
+                           const double* src = H.coupling[l].data() + off[rq.bidx];
+                           std::copy(src, src + n, out + rq.off);
+                         });
+  };
+  core.weights(fetch, st.t_weights_kernel, st.t_weights_la);
+  t0 = compressClock();
+  core.chooseRanks(params.eps, st);
+  st.t_truncate = compressClock() - t0;
+  core.Z = HostVals();
+  H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
+                       A.chebPoints(), /*zero_fill=*/false);
+  core.fillOutput(out, fetch, st.t_project_kernel, st.t_project_la);
+  Kokkos::deep_copy(out.dense(), A.dense());
+  Kokkos::fence();
+  core.rankStats(st);
+  st.after = out.memoryStats();
+  st.peak_rss_bytes = peakResidentBytes();
+  if (stats) *stats = st;
+  return out;
+}
+
+template <class Device>
+H2Matrix<Device> compress(const H2Matrix<Device>& A, double eps, CompressionStats* stats = nullptr) {
+  CompressionParams p;
+  p.eps = eps;
+  return compress(A, p, stats);
+}
+
+/// Relative error of A against direct kernel sums on `nrows` sampled rows for a random
+/// vector (input order).  Returns {error, rows used}.
+template <class Device, class Kernel>
+std::pair<double, std::int64_t> measureRelativeError(const H2Matrix<Device>& A, const Kernel& kernel,
+                                                     const double* coords, std::int64_t n, int dim,
+                                                     std::int64_t nrows, unsigned seed = 12345) {
+  using exec = typename Device::execution_space;
+  using mem = typename Device::memory_space;
+  using MVd = typename H2Matrix<Device>::multivector_type;
+  std::mt19937_64 g(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  MVd X("frach2::check_x", n, 1), Y("frach2::check_y", n, 1);
+  auto Xh = Kokkos::create_mirror_view(X);
+  for (std::int64_t i = 0; i < n; ++i) Xh(i, 0) = u(g);
+  Kokkos::deep_copy(X, Xh);
+  A.apply(X, Y);
+  auto Yh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y);
+  std::vector<std::int64_t> rows;
+  if (nrows >= n) {
+    for (std::int64_t i = 0; i < n; ++i) rows.push_back(i);
+  } else {
+    std::uniform_int_distribution<std::int64_t> ui(0, n - 1);
+    for (std::int64_t q = 0; q < nrows; ++q) rows.push_back(ui(g));
+  }
+  Kokkos::View<double*, mem> P("frach2::check_points", n * dim);
+  {
+    Kokkos::View<const double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> ph(coords, n * dim);
+    Kokkos::deep_copy(P, ph);
+  }
+  double num = 0, den = 0;
+  for (std::int64_t i : rows) {
+    double s = 0;
+    auto kr = kernel;
+    auto x = X;
+    auto p = P;
+    const std::int64_t ii = i;
+    const int d = dim;
+    Kokkos::parallel_reduce(
+        "frach2::check_row", Kokkos::RangePolicy<exec>(0, n),
+        KOKKOS_LAMBDA(const std::int64_t j, double& acc) { acc += kr(&p(ii * d), &p(j * d)) * x(j, 0); }, s);
+    const double e = Yh(i, 0) - s;
+    num += e * e;
+    den += s * s;
+  }
+  return {den > 0 ? std::sqrt(num / den) : std::sqrt(num), static_cast<std::int64_t>(rows.size())};
+}
+
+/// Build the compressed H^2 matrix directly, never holding the uncompressed couplings
+/// (memory-lean construction, see the top of the file).
+template <class Device, class Kernel>
+H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
+                                         const H2Params& hp, const CompressionParams& cp,
+                                         CompressionStats* stats = nullptr) {
+  using namespace detail;
+  using exec = typename Device::execution_space;
+  using mem = typename Device::memory_space;
+  using team_policy = Kokkos::TeamPolicy<exec>;
+  using member_type = typename team_policy::member_type;
+  checkCompressionTolerance(cp.eps);
+  checkChebPoints(hp.cheb_points);
+  if (!(hp.eta > 0.0) || !std::isfinite(hp.eta)) {
+    std::ostringstream os;
+    os << "frach2::buildCompressedH2Matrix: \"Eta\" = " << hp.eta << ", expected a finite number > 0";
+    throw std::invalid_argument(os.str());
+  }
+  if (kernel.dim() != dim) {
+    std::ostringstream os;
+    os << "frach2::buildCompressedH2Matrix: kernel dimension " << kernel.dim()
+       << " does not match the points' dimension, expected " << dim;
+    throw std::invalid_argument(os.str());
+  }
+  constexpr bool symmetric = kernel_is_symmetric<Kernel>::value;
+  CompressionStats st;
+  st.eps = cp.eps;
+  double t0 = compressClock();
+  ClusterTreeParams tp;
+  tp.leaf_size = hp.leaf_size;
+  BlockTreeParams bp;
+  bp.eta = hp.eta;
+  bp.admissibility = hp.admissibility;
+  auto tree = std::make_shared<const ClusterTree>(coords, n, dim, tp);
+  auto blocks = std::make_shared<const BlockTree>(*tree, bp);
+  const ClusterTree& T = *tree;
+  const BlockTree& B = *blocks;
+  st.t_tree = compressClock() - t0;
+  const int m = hp.cheb_points;
+  const double rd = std::pow(double(m), dim);
+  if (rd > 4096) {
+    std::ostringstream os;
+    os << "frach2::buildCompressedH2Matrix: \"Chebyshev points per dimension\" m = " << m << " gives rank " << rd
+       << " (> 4096), expected a smaller m";
+    throw std::invalid_argument(os.str());
+  }
+  const int r = static_cast<int>(rd);
+  const i64 nn = T.numNodes();
+  const int L = T.leafLevel();
+  // Memory: estimate of the uncompressed matrix ("before") and of this construction's peak.
+  {
+    const auto est = estimateH2Memory(T, B, std::vector<double>(nn, rd));
+    st.before.dense_bytes = static_cast<i64>(est.dense);
+    st.before.basis_bytes = static_cast<i64>(est.basis);
+    st.before.transfer_bytes = static_cast<i64>(est.transfer);
+    st.before.coupling_bytes = static_cast<i64>(est.coupling);
+    st.before.index_bytes = static_cast<i64>(est.index);
+    st.before_estimated = true;
+    // Peak: during the weights dense + R, E', Z (each <= the transfers) + bases and
+    // generated transfers of one level + block buffers; at the end dense twice (temporary
+    // and output) + the compressed low-rank part (<= the bases).
+    const double peak = std::max(est.dense + 3.5 * est.transfer + 2.0 * est.basis + 3.0 * cp.chunk_bytes,
+                                 2.0 * est.dense + est.basis) +
+                        est.workspace;
+    const std::int64_t avail = availableHostMemoryBytes();
+    if (avail > 0 && peak > double(avail)) {
+      std::ostringstream os;
+      os << "frach2::buildCompressedH2Matrix: needs an estimated " << formatBytes(peak) << " (dense "
+         << formatBytes(est.dense) << " twice while the output is assembled, bases/transfers/weights "
+         << formatBytes(3.0 * est.transfer + 2.0 * est.basis) << "), but only " << formatBytes(double(avail))
+         << " is available; expected fewer points or a smaller \"Chebyshev points per dimension\"";
+      throw std::invalid_argument(os.str());
+    }
+  }
+  CompressCore core;
+  core.chunk_bytes = cp.chunk_bytes;
+  core.init(T, B, symmetric, std::vector<int>(nn, r));
+  const int top = core.top;
+
+  // ---- Chebyshev grids, leaf bases, transfers (generated on Device).
+  t0 = compressClock();
+  Kokkos::View<double*, mem> nodes("frach2::cheb_nodes", m), weights("frach2::cheb_weights", m);
+  {
+    auto nh = Kokkos::create_mirror_view(nodes);
+    auto wh = Kokkos::create_mirror_view(weights);
+    for (int q = 0; q < m; ++q) { nh(q) = cheb::node(q, m); wh(q) = cheb::weight(q, m); }
+    Kokkos::deep_copy(nodes, nh);
+    Kokkos::deep_copy(weights, wh);
+  }
+  Kokkos::View<double*, mem> lo("frach2::box_lo", nn * 3), hi("frach2::box_hi", nn * 3);
+  {
+    auto loh = Kokkos::create_mirror_view(lo);
+    auto hih = Kokkos::create_mirror_view(hi);
+    for (i64 i = 0; i < nn * 3; ++i) { loh(i) = T.boxLoArray()[i]; hih(i) = T.boxHiArray()[i]; }
+    Kokkos::deep_copy(lo, loh);
+    Kokkos::deep_copy(hi, hih);
+  }
+  Kokkos::View<double*, mem> X("frach2::points", T.numPoints() * dim);
+  {
+    Kokkos::View<const double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> xh(
+        T.clusterCoords().data(), T.clusterCoords().size());
+    Kokkos::deep_copy(X, xh);
+  }
+  auto nbeg = toDevice<mem>(T.beginArray(), "frach2::node_begin");
+  auto nend = toDevice<mem>(T.endArray(), "frach2::node_end");
+  std::vector<i64> goff_h(nn + 1, 0);
+  for (i64 t = 0; t < nn; ++t) goff_h[t + 1] = goff_h[t] + r;
+  auto goff = toDevice<mem>(goff_h, "frach2::grid_offset");
+  Kokkos::View<double*, mem> grid(Kokkos::view_alloc("frach2::cheb_grids", Kokkos::WithoutInitializing),
+                                  goff_h[nn] * dim);
+  const int d = dim;
+  Kokkos::parallel_for(
+      "frach2::compress::grids", team_policy(nn, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
+        const i64 t = team.league_rank();
+        const i64 o = goff(t);
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int q) {
+          cheb::tensorNode(q, d, m, nodes.data(), &lo(3 * t), &hi(3 * t), &grid((o + q) * d));
+        });
+      });
+  const i64 lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
+  std::vector<i64> uoff_h(nl + 1, 0);
+  for (i64 i = 0; i < nl; ++i) uoff_h[i + 1] = uoff_h[i] + T.size(lb + i) * r;
+  Kokkos::View<double*, mem> U;
+  if (top >= 0) {
+    auto uoff = toDevice<mem>(uoff_h, "frach2::compress::u_off");
+    U = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::U", Kokkos::WithoutInitializing), uoff_h[nl]);
+    auto Ud = U;
+    Kokkos::parallel_for(
+        "frach2::compress::bases", team_policy(nl, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
+          const i64 i = team.league_rank();
+          const i64 t = lb + i;
+          const i64 b = nbeg(t);
+          const int np = static_cast<int>(nend(t) - b);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, np), [&](const int p) {
+            double xi[3] = {0.0, 0.0, 0.0};
+            cheb::toReference(&X((b + p) * d), d, &lo(3 * t), &hi(3 * t), xi);
+            double* row = &Ud(uoff(i) + static_cast<i64>(p) * r);
+            for (int q = 0; q < r; ++q) row[q] = cheb::tensorLagrange(q, xi, d, m, nodes.data(), weights.data());
+          });
+        });
+  }
+  auto Uh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), U);
+  Kokkos::fence();
+  st.t_bases = compressClock() - t0;
+
+  // ---- Dense near field into a temporary with the H2Matrix layout (also gives ||D||_F).
+  t0 = compressClock();
+  Kokkos::View<double*, mem> Dtmp;
+  {
+    const auto& ptr = B.denseRowPtr();
+    const auto& col = B.denseCol();
+    std::vector<i64> off(col.size() + 1, 0);
+    for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
+      for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) off[b + 1] = off[b] + T.size(lb + i) * T.size(col[b]);
+    Dtmp = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::dense", Kokkos::WithoutInitializing),
+                                      off.back());
+    if (std::is_same<mem, Kokkos::HostSpace>::value)
+      adviseHugePages(Dtmp.data(), static_cast<std::size_t>(off.back()) * sizeof(double));
+    if (B.numDense() > 0) {
+      const auto Pd = primaryBlocks(ptr, col, lb, symmetric, true);
+      auto pb = toDevice<mem>(Pd.block, "frach2::prim_block");
+      auto pr = toDevice<mem>(Pd.row, "frach2::prim_row");
+      auto pm = toDevice<mem>(Pd.mirror, "frach2::prim_mirror");
+      auto doff = toDevice<mem>(off, "frach2::dense_off");
+      auto dcol = toDevice<mem>(col, "frach2::dense_col");
+      auto Dd = Dtmp;
+      auto kr = kernel;
+      Kokkos::parallel_for(
+          "frach2::compress::dense", team_policy(static_cast<i64>(Pd.block.size()), Kokkos::AUTO),
+          KOKKOS_LAMBDA(const member_type& team) {
+            const i64 q = team.league_rank();
+            const i64 b = pb(q), t = pr(q), s = dcol(b), mb = pm(q);
+            const i64 bt = nbeg(t), bs = nbeg(s);
+            const int nt = static_cast<int>(nend(t) - bt), ns = static_cast<int>(nend(s) - bs);
+            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nt), [&](const int p) {
+              const double* xp = &X((bt + p) * d);
+              double* row = &Dd(doff(b) + static_cast<i64>(p) * ns);
+              for (int j = 0; j < ns; ++j) {
+                const double v = kr(xp, &X((bs + j) * d));
+                row[j] = v;
+                if (mb >= 0) Dd(doff(mb) + static_cast<i64>(j) * nt + p) = v;
+              }
+            });
+          });
+      double s2 = 0;
+      Kokkos::parallel_reduce(
+          "frach2::compress::dense_norm", Kokkos::RangePolicy<exec>(0, Dd.extent(0)),
+          KOKKOS_LAMBDA(const i64 i, double& acc) { acc += Dd(i) * Dd(i); }, s2);
+      core.norm2_dense = s2;
+    }
+  }
+  Kokkos::fence();
+  st.t_dense = compressClock() - t0;
+
+  // ---- Orthogonalise (transfers generated level by level, then dropped).
+  t0 = compressClock();
+  double t_gen = 0;
+  Kokkos::View<double*, mem> Elev;
+  typename Kokkos::View<double*, mem>::HostMirror Elev_h;
+  int elev_l = -1;
+  auto prep = [&](int l) {
+    const double tg = compressClock();
+    const i64 b0 = ClusterTree::levelBegin(l), ns = ClusterTree::levelSize(l);
+    if (static_cast<i64>(Elev.extent(0)) < ns * r * r)
+      Elev = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::E", Kokkos::WithoutInitializing),
+                                        ns * r * r);
+    auto E = Elev;
+    Kokkos::parallel_for(
+        "frach2::compress::transfers", team_policy(ns, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
+          const i64 c = b0 + team.league_rank();
+          const i64 p = (c - 1) / 2;
+          const i64 oc = goff(c);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int q) {
+            double xi[3] = {0.0, 0.0, 0.0};
+            cheb::toReference(&grid((oc + q) * d), d, &lo(3 * p), &hi(3 * p), xi);
+            double* row = &E(i64(team.league_rank()) * r * r + static_cast<i64>(q) * r);
+            for (int j = 0; j < r; ++j) row[j] = cheb::tensorLagrange(j, xi, d, m, nodes.data(), weights.data());
+          });
+        });
+    Elev_h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Elev);
+    elev_l = l;
+    t_gen += compressClock() - tg;
+  };
+  core.orthogonalize([&](i64 t) { return Uh.data() + uoff_h[t - lb]; }, prep,
+                     [&](i64 c) { return Elev_h.data() + (c - ClusterTree::levelBegin(elev_l)) * i64(r) * r; });
+  Elev = Kokkos::View<double*, mem>();
+  Elev_h = decltype(Elev_h)();
+  U = Kokkos::View<double*, mem>();
+  Uh = decltype(Uh)();
+  st.t_ortho = compressClock() - t0 - t_gen;
+  st.t_bases += t_gen;
+
+  // ---- Weights with regenerated couplings.
+  KernelBlockSource<Device, Kernel> src{kernel, dim, grid, goff, Kokkos::View<int*, mem>(), core.r0, {}};
+  {
+    Kokkos::View<int*, mem> rk("frach2::compress::r0", nn);
+    Kokkos::deep_copy(rk, r);
+    src.rank = rk;
+  }
+  core.weights(src, st.t_weights_kernel, st.t_weights_la);
+  t0 = compressClock();
+  core.chooseRanks(cp.eps, st);
+  st.t_truncate = compressClock() - t0;
+  core.Z = HostVals();
+
+  H2Matrix<Device> out(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false);
+  core.fillOutput(out, src, st.t_project_kernel, st.t_project_la);
+  src.buf = Kokkos::View<double*, mem>();
+  t0 = compressClock();
+  Kokkos::deep_copy(out.dense(), Dtmp);
+  Dtmp = Kokkos::View<double*, mem>();
+  Kokkos::fence();
+  st.t_dense += compressClock() - t0;
+  core.rankStats(st);
+  st.after = out.memoryStats();
+  st.peak_rss_bytes = peakResidentBytes();
+  if (cp.check_rows > 0) {
+    t0 = compressClock();
+    const auto me = measureRelativeError(out, kernel, coords, n, dim, cp.check_rows);
+    st.measured_error = me.first;
+    st.measured_rows = me.second;
+    st.t_check = compressClock() - t0;
+    if (!(st.measured_error <= 2.0 * cp.eps)) {
+      st.tolerance_reached = false;
+      std::ostringstream os;
+      os << "\"Compression tolerance\" eps = " << cp.eps << " not reached: measured relative error "
+         << st.measured_error << " on " << st.measured_rows << " sampled rows (> 2 eps; compression alone "
+         << "contributes <= " << st.error_bound << "), so the interpolation with \"Chebyshev points per "
+         << "dimension\" m = " << m << " is not accurate enough for this eps: increase m (or eta stricter)";
+      st.warning = os.str();
+      if (cp.print_warning) std::fprintf(stderr, "frach2 WARNING: %s\n", st.warning.c_str());
+    }
+  }
+  if (stats) *stats = st;
+  return out;
+}
+
+}  // namespace frach2
+
+#endif
