@@ -82,7 +82,4 @@ class DiagonalInverseOperator : public Tpetra::Operator<SC, LO, GO, NO> {
   Teuchos::RCP<mv_type> inverseDiagonal_;
 };
 
-/// Memory the OS says is available to this process (MemAvailable), in bytes.
-std::size_t availableMemoryBytes();
-
 }  // namespace frach2

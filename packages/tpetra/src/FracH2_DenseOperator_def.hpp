@@ -1,6 +1,7 @@
 #pragma once
 
 #include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_Memory.hpp"
 #include "FracH2_ReplicatedApply_def.hpp"
 
 #include <Teuchos_BLAS.hpp>
@@ -18,7 +19,7 @@ DenseOperator<SC, LO, GO, NO>::DenseOperator(const Teuchos::RCP<const map_type>&
   const std::size_t n = static_cast<std::size_t>(this->globalSize());
   const std::size_t nLocal = rowMap->getNodeNumElements();
   const double need = double(n) * double(nLocal) * sizeof(SC);
-  const double avail = double(availableMemoryBytes());
+  const double avail = double(availableHostMemoryBytes());
   if (need > 0.8 * avail) {
     std::ostringstream msg;
     msg << "Dense operator: N = " << n << " needs " << need / 1e9
