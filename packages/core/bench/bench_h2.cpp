@@ -145,7 +145,7 @@ int main(int argc, char** argv) {
                 alpha, kDDKernelName);
     std::printf("# eta %.2f (%s), leaf %lld, m %d (rank %d), Kokkos %s, 1 thread\n", eta,
                 "eta*|c_t-c_s| > (D_t+D_s)/2", (long long)leaf, m, m * m,
-                typeid(Kokkos::DefaultHostExecutionSpace).name());
+                Kokkos::DefaultHostExecutionSpace::name());
     for (std::int64_t N : Ns) {
       const int n = static_cast<int>(std::lround(std::sqrt(double(N))));
       const Points P = uniformGrid(2, -1, 1, n);

@@ -49,6 +49,7 @@
 #ifndef FRACH2_H2MATRIX_HPP
 #define FRACH2_H2MATRIX_HPP
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -170,6 +171,7 @@ class H2Matrix {
   int num_levels_ = 0;
   int top_ = -1;
   index_type hat_size_ = 0;
+  index_type max_rank_ = 0, max_leaf_ = 0;
   std::vector<int> rank_h_;
   ranks_type rank_;
   offsets_type hat_off_, node_begin_, node_end_, perm_;
@@ -291,6 +293,62 @@ KOKKOS_INLINE_FUNCTION void rowDots(const Member& team, const double* row, int n
   }
 }
 
+/// Number of vectors handled together by the host multi-vector kernel below.
+constexpr int kVecBlock = 8;
+
+/// Host multi-vector block product, columns [v0, v0 + kVecBlock):
+///   out(a, v) += sum_j B[a*nc + j] * x[j + v*ldx]      for a < nr,
+/// where out(a, v) is `add(a, v, value)`.  x is first transposed into the team scratch
+/// XT (nc x kVecBlock, vectors contiguous), so the inner loop is an axpy over the
+/// kVecBlock vectors (vectorisable, one broadcast of B per kVecBlock multiply-adds)
+/// instead of kVecBlock separate dot products.  Any team size (barriers around XT).
+template <class Member, class Add>
+KOKKOS_INLINE_FUNCTION void blockTimesVectors8(const Member& team, const double* B, int nr, int nc,
+                                               const double* x, std::ptrdiff_t ldx, int v0,
+                                               double* XT, const Add& add) {
+  team.team_barrier();
+  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nc), [&](const int j) {
+    for (int q = 0; q < kVecBlock; ++q) XT[j * kVecBlock + q] = x[j + (v0 + q) * ldx];
+  });
+  team.team_barrier();
+  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
+    double acc[kVecBlock];
+    const double* row = B + static_cast<std::ptrdiff_t>(a) * nc;
+#if defined(__GNUC__) && !defined(__CUDACC__) && !defined(__clang__)
+    // GCC vector extension (host compilers only): without it GCC vectorises the j loop
+    // (with in-order scalar adds) instead of the 8 independent vector lanes.
+    typedef double v2d __attribute__((vector_size(16)));
+    v2d c0 = {0, 0}, c1 = {0, 0}, c2 = {0, 0}, c3 = {0, 0};
+    for (int j = 0; j < nc; ++j) {
+      const v2d b = {row[j], row[j]};
+      v2d x0, x1, x2, x3;
+      __builtin_memcpy(&x0, XT + j * kVecBlock, 16);
+      __builtin_memcpy(&x1, XT + j * kVecBlock + 2, 16);
+      __builtin_memcpy(&x2, XT + j * kVecBlock + 4, 16);
+      __builtin_memcpy(&x3, XT + j * kVecBlock + 6, 16);
+      c0 += b * x0;
+      c1 += b * x1;
+      c2 += b * x2;
+      c3 += b * x3;
+    }
+    for (int q = 0; q < 2; ++q) {
+      acc[q] = c0[q];
+      acc[q + 2] = c1[q];
+      acc[q + 4] = c2[q];
+      acc[q + 6] = c3[q];
+    }
+#else
+    for (int q = 0; q < kVecBlock; ++q) acc[q] = 0.0;
+    for (int j = 0; j < nc; ++j) {
+      const double b = row[j];
+      const double* xt = XT + j * kVecBlock;
+      for (int q = 0; q < kVecBlock; ++q) acc[q] += b * xt[q];
+    }
+#endif
+    for (int q = 0; q < kVecBlock; ++q) add(a, v0 + q, acc[q]);
+  });
+}
+
 template <class MemSpace>
 Kokkos::View<std::int64_t*, MemSpace> toDevice(const std::vector<std::int64_t>& v,
                                                const std::string& label) {
@@ -319,6 +377,11 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   num_levels_ = T.numLevels();
   const int L = T.leafLevel();
   rank_h_ = rank_per_node;
+  max_rank_ = 0;
+  for (int r : rank_h_) max_rank_ = std::max<index_type>(max_rank_, r);
+  max_leaf_ = 0;
+  for (index_type t = ClusterTree::levelBegin(L); t < ClusterTree::levelEnd(L); ++t)
+    max_leaf_ = std::max(max_leaf_, T.size(t));
   auto alloc = [zero_fill](const std::string& label, index_type n) {
     values_type v(Kokkos::view_alloc(label, Kokkos::WithoutInitializing), n);
     if (std::is_same<memory_space, Kokkos::HostSpace>::value)
@@ -452,6 +515,17 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   // (View::stride, not element addresses: this runs on the host for device Views too.)
   const std::ptrdiff_t ldh = static_cast<std::ptrdiff_t>(xhat.stride(1));
   const std::ptrdiff_t ldx = static_cast<std::ptrdiff_t>(Xc.stride(1));
+  // Host multi-vector path: per-team scratch for one transposed block of x (max over ranks
+  // and cluster sizes) x kVecBlock.
+  const bool use_scratch = kHost && nv >= detail::kVecBlock;
+  const std::size_t scratch_bytes =
+      use_scratch ? sizeof(double) * detail::kVecBlock *
+                        static_cast<std::size_t>(std::max<index_type>(max_rank_, max_leaf_))
+                  : 0;
+  auto withScratch = [&](team_policy pol) {
+    if (use_scratch) pol.set_scratch_size(0, Kokkos::PerTeam(scratch_bytes));
+    return pol;
+  };
 
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t
@@ -512,13 +586,18 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       auto off = cpl_off_[l];
       const index_type b0 = ClusterTree::levelBegin(l);
       Kokkos::parallel_for(
-          "frach2::coupling", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+          "frach2::coupling", withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO)),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type i = team.league_rank();
             const index_type t = b0 + i;
             const int r = rank(t);
             const index_type o = hoff(t);
             const index_type bb0 = ptr(i), bb1 = ptr(i + 1);
+            double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
+            if constexpr (kHost) {
+              if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
+            }
+            (void)XT;
             // Block-major: each block's rows are streamed in order (one sequential stream
             // per block, good for prefetching); every thread owns the same rows a in
             // every block, so the accumulation into y^_t needs no barrier.
@@ -531,11 +610,22 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               const int rs = rank(s);
               const index_type os = hoff(s);
               const double* Sb = S.data() + off(bb);
-              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
-                const double* row = Sb + static_cast<index_type>(a) * rs;
-                detail::rowDots<kHost>(team, row, rs, &xhat(os, 0), ldh, nv,
-                                       [&](const int v, const double val) { yhat(o + a, v) += val; });
-              });
+              int v0 = 0;
+              if constexpr (kHost) {
+                if (XT != nullptr) {
+                  for (; v0 + detail::kVecBlock <= nv; v0 += detail::kVecBlock)
+                    detail::blockTimesVectors8(
+                        team, Sb, r, rs, &xhat(os, 0), ldh, v0, XT,
+                        [&](const int a, const int v, const double val) { yhat(o + a, v) += val; });
+                }
+              }
+              if (v0 < nv) {
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
+                  const double* row = Sb + static_cast<index_type>(a) * rs;
+                  detail::rowDots<kHost>(team, row, rs, &xhat(os, v0), ldh, nv - v0,
+                                         [&](const int v, const double val) { yhat(o + a, v0 + v) += val; });
+                });
+              }
             }
           });
     }
@@ -570,7 +660,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
     auto doff = dense_off_;
     const bool lowrank = top >= 0;
     Kokkos::parallel_for(
-        "frach2::leaves_dense", team_policy(nleaves, Kokkos::AUTO),
+        "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO)),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type i = team.league_rank();
           const index_type t = lb + i;
@@ -580,6 +670,11 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           const index_type o = hoff(t);
           const double* Ut = U.data() + uoff(i);
           const index_type bb0 = dptr(i), bb1 = dptr(i + 1);
+          double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
+          if constexpr (kHost) {
+            if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
+          }
+          (void)XT;
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
             const double* row = Ut + static_cast<index_type>(p) * r;
             for (int v = 0; v < nv; ++v) {
@@ -593,11 +688,22 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const index_type bs = nbeg(s);
             const int ns = static_cast<int>(nend(s) - bs);
             const double* Db = D.data() + doff(bb);
-            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
-              const double* row = Db + static_cast<index_type>(p) * ns;
-              detail::rowDots<kHost>(team, row, ns, &Xc(bs, 0), ldx, nv,
-                                     [&](const int v, const double val) { Z(b + p, v) += val; });
-            });
+            int v0 = 0;
+            if constexpr (kHost) {
+              if (XT != nullptr) {
+                for (; v0 + detail::kVecBlock <= nv; v0 += detail::kVecBlock)
+                  detail::blockTimesVectors8(
+                      team, Db, n, ns, &Xc(bs, 0), ldx, v0, XT,
+                      [&](const int p, const int v, const double val) { Z(b + p, v) += val; });
+              }
+            }
+            if (v0 < nv) {
+              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+                const double* row = Db + static_cast<index_type>(p) * ns;
+                detail::rowDots<kHost>(team, row, ns, &Xc(bs, v0), ldx, nv - v0,
+                                       [&](const int v, const double val) { Z(b + p, v0 + v) += val; });
+              });
+            }
           }
         });
   }

@@ -58,15 +58,28 @@ TEST(CoreH2Apply, MultiVectorEqualsColumnByColumn) {
   Points P = uniformGrid(2, -1, 1, 45);
   TestGaussianKernel k(2, 0.3);
   auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6));
-  const int nv = 5;
-  MV X = randomMV(P.n, nv, 9), Y("Y", P.n, nv);
-  A.apply(X, Y);
-  for (int v = 0; v < nv; ++v) {
-    MV x1("x1", P.n, 1), y1("y1", P.n, 1);
-    for (std::int64_t i = 0; i < P.n; ++i) x1(i, 0) = X(i, v);
-    A.apply(x1, y1);
-    for (std::int64_t i = 0; i < P.n; ++i)
-      ASSERT_NEAR(Y(i, v), y1(i, 0), 1e-14 * (1.0 + std::fabs(y1(i, 0)))) << "column " << v;
+  // nv = 19: two blocks of 8 vectors (host multi-vector kernel) + 3 by dot products;
+  // then nv = 5 (dot products only, after a larger apply: reused work arrays).
+  for (int nv : {19, 5}) {
+    MV X = randomMV(P.n, nv, 9), Y("Y", P.n, nv);
+    A.apply(X, Y);
+    const double scale = maxAbs(Y);
+    ASSERT_GT(scale, 0.0);
+    for (int v = 0; v < nv; ++v) {
+      MV x1("x1", P.n, 1), y1("y1", P.n, 1);
+      for (std::int64_t i = 0; i < P.n; ++i) x1(i, 0) = X(i, v);
+      A.apply(x1, y1);
+      for (std::int64_t i = 0; i < P.n; ++i)
+        ASSERT_NEAR(Y(i, v), y1(i, 0), 1e-13 * scale) << "nv " << nv << " column " << v << " row " << i;
+    }
+    // Cluster-order variant with many vectors, too.
+    MV Xc("Xc", P.n, nv), Yc("Yc", P.n, nv);
+    const auto& perm = A.clusterTree().perm();
+    for (int v = 0; v < nv; ++v)
+      for (std::int64_t c = 0; c < P.n; ++c) Xc(c, v) = X(perm[c], v);
+    A.applyClusterOrder(Xc, Yc);
+    for (int v = 0; v < nv; ++v)
+      for (std::int64_t c = 0; c < P.n; ++c) ASSERT_EQ(Yc(c, v), Y(perm[c], v));
   }
 }
 
