@@ -10,6 +10,8 @@
 // max absolute error in units of |G(0)| within 0.15 of r0 (the criterion of the tests:
 // 2e-15 relative, 2e-16 |G(0)| absolute).
 //
+// In a device build (CUDA) a second table gives the rate of G in the default execution space.
+//
 // Usage: frach2_bench_kernel [samples (default 1048576)] [reference samples (default 100000)]
 #include "FracH2_DDKernel.hpp"
 
@@ -19,6 +21,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <random>
+#include <type_traits>
 #include <vector>
 
 namespace {
@@ -39,6 +42,38 @@ double bestTime(int reps, F&& f) {
     best = std::min(best, seconds(t0));
   }
   return best;
+}
+
+/// Device build only (e.g. CUDA): evaluations/s of G in the default execution space over n
+/// samples uniform in [lo, hi] (best of 5 fenced launches after a warm-up), and the max
+/// relative error of the device values against the host table (CUDA's pow/sqrt vs glibc's).
+void deviceRate(int d, double alpha, double lo, double hi, long n, double& rate, double& maxDiff) {
+  using Space = Kokkos::DefaultExecutionSpace;
+  const frach2::DDKernel<Space::memory_space> kernel(d, alpha, 1.0);
+  const frach2::DDKernel<> hostKernel(d, alpha, 1.0);
+  Kokkos::View<double*, Space::memory_space> r("r", n), g("g", n);
+  auto rh = Kokkos::create_mirror_view(r);
+  std::mt19937_64 rng(99);
+  std::uniform_real_distribution<double> U(lo, hi);
+  for (long i = 0; i < n; ++i) rh(i) = U(rng);
+  Kokkos::deep_copy(r, rh);
+  // (A plain loop, not a lambda around the launch: nvcc does not allow an extended lambda inside
+  // another lambda.)
+  double t = 1e300;
+  for (int rep = 0; rep < 6; ++rep) {
+    const auto t0 = Clock::now();
+    Kokkos::parallel_for("bench_dd_device", Kokkos::RangePolicy<Space>(0, n),
+                         KOKKOS_LAMBDA(long i) { g(i) = kernel.G(r(i)); });
+    Space().fence();
+    if (rep > 0) t = std::min(t, seconds(t0));  // rep 0 is the warm-up
+  }
+  rate = n / t;
+  auto gh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), g);
+  maxDiff = 0;
+  for (long i = 0; i < n; i += 97) {
+    const double h = hostKernel.G(rh(i));
+    if (h != 0) maxDiff = std::max(maxDiff, std::fabs(gh(i) - h) / std::fabs(h));
+  }
 }
 
 }  // namespace
@@ -114,6 +149,21 @@ int main(int argc, char** argv) {
                       rateK * 1e-6, rateRef * 1e-6, rateG / rateRef, maxRel, absText);
         }
       }
+    }
+    if (!std::is_same<Kokkos::DefaultExecutionSpace, Kokkos::DefaultHostExecutionSpace>::value) {
+      const long n = 1L << 24;
+      std::printf("# the same in the default execution space (%s), %ld samples per launch\n",
+                  Kokkos::DefaultExecutionSpace::name(), n);
+      std::printf("# %-3s %-5s %-13s %14s %22s\n", "d", "alpha", "r range", "G [Geval/s]", "max rel diff vs host");
+      for (int d = 1; d <= 3; ++d)
+        for (double alpha : {1.1, 1.9})
+          for (const Range& range : ranges) {
+            double rate = 0, diff = 0;
+            deviceRate(d, alpha, range.lo, range.hi, n, rate, diff);
+            char label[32];
+            std::snprintf(label, sizeof label, "[%g, %g]", range.lo, range.hi);
+            std::printf("  %-3d %-5.1f %-13s %14.2f %22.2e\n", d, alpha, label, rate * 1e-9, diff);
+          }
     }
   }
   Kokkos::finalize();
