@@ -76,11 +76,14 @@ std::vector<ParamSpec> makeSpecs() {
   range(add("Operator/H2/Leaf size", T::Int, "64", "Maximum points per leaf cluster of the k-d tree"),
         1, false, 1e9, false);
   range(add("Operator/H2/Eta", T::Double, "0.8",
-            "Admissibility: blocks with ||c_t - c_s|| > eta (D_t + D_s)/2 are low rank"),
+            "Admissibility: cluster pairs with eta ||c_t - c_s|| > (D_t + D_s)/2 (box centres, box diagonals) are low rank; smaller eta: more accurate, more memory"),
         0, true, 1e300, false);
   range(add("Operator/H2/Chebyshev points per dimension", T::Int, "10",
             "Chebyshev interpolation points m per dimension (rank m^d)"),
         1, false, 1000, false);
+  add("Operator/H2/Block structure PNG", T::String, "",
+      "Write the block structure (dense and low-rank blocks per level, like the paper's Fig. 4) "
+      "to this PNG file; empty: none");
 
   range(add("Case 1/Initial time", T::Double, "0.5", "Initial time t0 of Case 1"), 0, true, 1e300, false);
   range(add("Case 1/Final time", T::Double, "1.5", "Final time tf of Case 1"), 0, true, 1e300, false);

@@ -56,6 +56,8 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
           buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
     });
     const auto st = K->structure();
+    const std::string png = hp.get<std::string>("Block structure PNG");
+    if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
     b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
     b.name = "H2 (Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
              ", leaf " + std::to_string(h2.leaf_size) + ", " + std::to_string(st.num_levels) + " levels)";
