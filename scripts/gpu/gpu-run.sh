@@ -6,7 +6,8 @@
 #   run(command="bash scripts/gpu/gpu-run.sh", carry=[".gpu/kokkos-3.4.01-src.tar.gz"])
 #
 # Environment: BUILD_DIR (default /tmp/frach2-build-cuda), JOBS (default nproc),
-# CHECK_ARGS (extra arguments for frach2_h2_gpu_check).
+# CHECK_ARGS (extra arguments for frach2_h2_gpu_check), ENGINE_SNAPSHOT (below),
+# SKIP_BUILD=1 (only run the carried .gpu/prebuilt binaries).
 set -uo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
@@ -22,11 +23,45 @@ nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.sm,clocks.max.sm 
 { command -v nvcc >/dev/null || export PATH=/usr/local/cuda/bin:$PATH; }
 say "nvcc $(nvcc --version | sed -n 's/.*release \([0-9.]*\).*/\1/p'), $(cmake --version | head -1), g++ $(g++ -dumpfullversion), $(nproc) cores"
 
+cuda_root="$(dirname "$(dirname "$(command -v nvcc)")")"
+export LD_LIBRARY_PATH="${LD_LIBRARY_PATH:+$LD_LIBRARY_PATH:}$cuda_root/lib64:$cuda_root/lib"
+# Optional: binaries compiled on the CPU machine (.gpu/prebuilt, carried): run them first,
+# so that a result comes back even if the build here fails.
+pre="$repo/.gpu/prebuilt"
+if [[ -x "$pre/frach2_h2_gpu_check" ]]; then
+  say "-- prebuilt binaries (compiled on the CPU machine): $(cat "$pre/BUILT" 2>/dev/null)"
+  "$pre/frach2_kokkos_cuda_smoke" > "$out/prebuilt_smoke.log" 2>&1
+  say "prebuilt smoke rc $? : $(grep -E 'smoke:' "$out/prebuilt_smoke.log")"
+  # shellcheck disable=SC2086
+  "$pre/frach2_h2_gpu_check" ${CHECK_ARGS:-} > "$out/prebuilt_h2_gpu_check.log" 2>&1
+  say "prebuilt h2_gpu_check rc $?"
+  grep -E 'GPU 0|construction|apply|rel\.|SUMMARY|h2_gpu_check:' "$out/prebuilt_h2_gpu_check.log" | tee -a "$summary"
+  if [[ "${SKIP_BUILD:-0}" == 1 ]]; then
+    say "SKIP_BUILD=1: no build from source"
+    grep -q 'h2_gpu_check: OK' "$out/prebuilt_h2_gpu_check.log" && grep -q 'smoke: OK' "$out/prebuilt_smoke.log"
+    exit $?
+  fi
+  say "-- build from source"
+fi
+
+# Optional: build a committed snapshot of the engine instead of the working tree's
+# (ENGINE_SNAPSHOT=.gpu/engine-head.tar.gz, made with `git archive HEAD packages/core/src
+# packages/core/CMakeLists.txt packages/fracdiff/src packages/fracdiff/CMakeLists.txt`):
+# unpacked over this machine's copy of the tree only.
+if [[ -n "${ENGINE_SNAPSHOT:-}" ]]; then
+  tar -C "$repo" -xzf "$repo/$ENGINE_SNAPSHOT" || exit 1
+  say "engine sources from $ENGINE_SNAPSHOT (commit $(cat "$repo/${ENGINE_SNAPSHOT%.tar.gz}.commit" 2>/dev/null || echo '?'))"
+fi
+
 # Eigen3: the engine links Eigen3::Eigen (headers only).  If no Eigen3Config.cmake is
 # installed, provide a minimal one pointing at the headers.
 extra="${FRACH2_CMAKE_ARGS:-}"
-if ! ls /usr/share/eigen3/cmake/Eigen3Config.cmake /usr/lib/cmake/eigen3/Eigen3Config.cmake \
-        /usr/local/share/eigen3/cmake/Eigen3Config.cmake >/dev/null 2>&1; then
+have_eigen=0
+for f in /usr/share/eigen3/cmake/Eigen3Config.cmake /usr/lib/cmake/eigen3/Eigen3Config.cmake \
+         /usr/local/share/eigen3/cmake/Eigen3Config.cmake /usr/share/cmake/eigen3/Eigen3Config.cmake; do
+  [[ -f $f ]] && have_eigen=1
+done
+if [[ $have_eigen == 0 ]]; then
   inc=/usr/include/eigen3
   [[ -d $inc ]] || inc=/usr/include
   shim=/tmp/eigen3-shim

@@ -594,6 +594,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const index_type o = hoff(t);
             const index_type bb0 = ptr(i), bb1 = ptr(i + 1);
             double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
+            (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)xhat; (void)ldh;
             if constexpr (kHost) {
               if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
             }
@@ -671,6 +672,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           const double* Ut = U.data() + uoff(i);
           const index_type bb0 = dptr(i), bb1 = dptr(i + 1);
           double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
+          (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)Xc; (void)ldx;
           if constexpr (kHost) {
             if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
           }
