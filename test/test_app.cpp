@@ -6,6 +6,7 @@
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "FracH2_Problems.hpp"
+#include "test_run_frach2.hpp"
 #include "test_reference.hpp"
 
 #include <Tpetra_Core.hpp>
@@ -22,18 +23,7 @@
 namespace {
 using namespace frach2;
 
-app::RunOutput runFrach2(const std::vector<std::string>& sets) {
-  Teuchos::ParameterList user("FracH2");
-  for (const auto& s : sets) app::applySetOption(user, s);
-  user.sublist("Output").set("Profile file", std::string());
-  user.sublist("Output").set("VTK file", std::string());
-  user.sublist("Output").set("Progress", false);
-  if (!user.isParameter("Case 2 transient/History file"))
-    user.sublist("Case 2 transient").set("History file", std::string());
-  auto p = app::validateAndFill(user);
-  std::ostringstream progress;
-  return app::runProblem(*p, Tpetra::getDefaultComm(), progress);
-}
+using frach2test::runFrach2;
 
 double refNumber(const std::map<std::string, std::string>& row, const std::string& key) {
   return std::stod(row.at(key));

@@ -8,6 +8,7 @@
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "FracH2_Problems.hpp"
+#include "test_run_frach2.hpp"
 
 #include <Tpetra_Core.hpp>
 #include <Tpetra_Map.hpp>
@@ -114,16 +115,7 @@ TEST(H2OperatorMpi, MapMismatchIsAClearError) {
   EXPECT_THROW(P.h2->apply(X2, Y), std::invalid_argument);
 }
 
-app::RunOutput runFrach2(const std::vector<std::string>& sets) {
-  Teuchos::ParameterList user("FracH2");
-  for (const auto& s : sets) app::applySetOption(user, s);
-  user.sublist("Output").set("Profile file", std::string());
-  user.sublist("Output").set("VTK file", std::string());
-  user.sublist("Output").set("Progress", false);
-  auto p = app::validateAndFill(user);
-  std::ostringstream progress;
-  return app::runProblem(*p, Tpetra::getDefaultComm(), progress);
-}
+using frach2test::runFrach2;
 
 TEST(H2OperatorMpi, OperatorCheckProblemReportsSmallError) {
   const auto out = runFrach2({"Problem=Operator check", "Operator/Type=H2", "Discretization/Nx=64"});
