@@ -34,7 +34,7 @@
 //       tau^2 = budget / (kappa * N_b),   budget = eps^2 ||A||_F^2 / c,
 //   c = 2 for symmetric matrices (the row and the column projection both err), c = 1 for
 //   non-symmetric ones (the weights hold rows and columns), N_b = number of nodes carrying a
-//   basis (levels top..L), kappa = 8, ||A||_F the Frobenius norm of the input H^2 matrix
+//   basis (levels top..L), kappa = CompressionParams::kappa (8), ||A||_F the Frobenius norm of the input H^2 matrix
 //   (dense part exact, far field exact from the S~_ts in orthonormal bases).
 //   With orthonormal nested bases (Börm, "Efficient numerical methods for non-local
 //   operators", ch. 6) the truncation error is bounded by the dropped singular values:
@@ -49,8 +49,13 @@
 //   buildCompressedH2Matrix measures it on CompressionParams::check_rows sampled rows against
 //   direct kernel sums and, if it exceeds 2 eps, sets tolerance_reached = false, fills
 //   `warning` (with the measured error; usually m is too small for eps) and prints it.
-//   A threshold rule (not "use up the budget") keeps compression idempotent: compressing
-//   A_c again at the same eps drops nothing (its kept sigma are all > tau).
+//   Refinement: the first pass's row weights still hold the parts that the column
+//   projection removes, so a second pass at the same tau can drop a few more sigma.  Passes
+//   at the same tau are repeated on the (cheap, low-rank) result until no rank changes (at
+//   most 4; their dropped energy is added to error_bound by the triangle inequality, and a
+//   pass that would take it above eps is not taken).  With a threshold rule (not "use up
+//   the budget") the result is a fixed point: compressing A_c again at the same eps drops
+//   nothing and changes the product by ~1e-17 (tested).
 //
 // EXECUTION: kernel evaluations (grids, bases, transfers, coupling blocks, dense blocks)
 // run as Kokkos kernels in Device's execution space.  The small dense QR/SVD per node
@@ -88,9 +93,10 @@ namespace frach2 {
 /// Parameters of the algebraic compression (names as in the XML parameter lists).
 struct CompressionParams {
   double eps = 1e-5;                ///< "Compression tolerance", 0 < eps < 1 (relative, Frobenius)
-  double chunk_bytes = 256e6;       ///< working buffer for (re)generated coupling blocks
+  double chunk_bytes = 512e6;       ///< working buffer for (re)generated coupling blocks
   std::int64_t check_rows = 64;     ///< buildCompressedH2Matrix: rows sampled for the measured error (0: none)
   bool print_warning = true;        ///< print the warning (tolerance not reached) to stderr
+  double kappa = 8.0;               ///< threshold constant of the rank criterion (> 0; see the top)
 };
 
 /// What compression did: ranks per level, memory before/after per part, error bound, times.
@@ -102,11 +108,17 @@ struct CompressionStats {
   double dropped = 0;         ///< D = sum of dropped sigma^2
   double error_bound = 0;     ///< sqrt(c D) / ||A||_F  (<= eps)
   int threshold_tries = 0;
+  int refinement_passes = 0;        ///< passes at the same tau until no rank changes
+  double dropped_refinement = 0;    ///< sigma^2 dropped by those passes
+  bool refinement_stopped_by_bound = false;  ///< a further pass would have exceeded eps
   int top_level = -1;         ///< coarsest level with coupling blocks
   std::vector<int> rank_min, rank_max;  ///< per level, compressed (nodes of levels < top: 0)
   std::vector<double> rank_mean;
   std::vector<int> input_rank_max, ortho_rank_max;  ///< per level: input and orthonormal ranks
   H2MemoryStats before, after;
+  /// Bytes of the dense near field if each symmetric pair D_ts = D_st^T were stored once
+  /// (issue item 4, not yet in H2Matrix: the projection, exact from the block tree).
+  std::int64_t dense_pairs_once_bytes = 0;
   bool before_estimated = false;  ///< lean build: "before" is the (never allocated) estimate
   std::int64_t peak_rss_bytes = 0;
   // seconds (fenced)
@@ -131,6 +143,7 @@ struct CompressionStats {
     std::ostringstream os;
     os << "compression: eps " << eps << ", ||A||_F " << norm_fro << " (dense " << norm_fro_dense
        << "), tau " << threshold << " (" << threshold_tries << " tr" << (threshold_tries == 1 ? "y" : "ies")
+       << ", " << refinement_passes << " refinement pass" << (refinement_passes == 1 ? "" : "es")
        << "), error bound " << error_bound << "\n";
     if (measured_error >= 0)
       os << "  measured relative error " << measured_error << " on " << measured_rows
@@ -158,6 +171,11 @@ struct CompressionStats {
                   "after", mb(after.dense_bytes), mb(after.basis_bytes), mb(after.transfer_bytes),
                   mb(after.coupling_bytes), mb(after.lowRankBytes()), mb(after.totalBytes()));
     os << buf;
+    if (dense_pairs_once_bytes > 0 && dense_pairs_once_bytes != after.dense_bytes) {
+      std::snprintf(buf, sizeof buf, "  dense stored once per symmetric pair (projection): %.1f MB -> total %.1f MB\n",
+                    mb(dense_pairs_once_bytes), mb(dense_pairs_once_bytes + after.lowRankBytes()));
+      os << buf;
+    }
     std::snprintf(buf, sizeof buf,
                   "  seconds: tree %.2f bases %.2f dense %.2f ortho %.2f weights(kernel %.2f, la %.2f) truncate %.2f "
                   "project(kernel %.2f, la %.2f) check %.2f\n",
@@ -178,8 +196,28 @@ using HostVals = Kokkos::View<double*, Kokkos::HostSpace>;
 using HostExec = Kokkos::DefaultHostExecutionSpace;
 using i64 = std::int64_t;
 
+/// Bytes of the dense blocks (t, s) with s >= t (each symmetric pair once).
+inline std::int64_t densePairsOnceBytes(const ClusterTree& T, const BlockTree& B) {
+  const auto& ptr = B.denseRowPtr();
+  const auto& col = B.denseCol();
+  const std::int64_t lb = ClusterTree::levelBegin(T.leafLevel());
+  std::int64_t b = 0;
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+    for (std::int64_t q = ptr[i]; q < ptr[i + 1]; ++q)
+      if (col[q] >= lb + i) b += T.size(lb + i) * T.size(col[q]) * std::int64_t(sizeof(double));
+  return b;
+}
+
 inline double compressClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+inline void checkKappa(double kappa) {
+  if (!(kappa > 0.0) || !std::isfinite(kappa)) {
+    std::ostringstream os;
+    os << "frach2::compress: CompressionParams::kappa = " << kappa << ", expected a finite number > 0";
+    throw std::invalid_argument(os.str());
+  }
 }
 
 inline void checkCompressionTolerance(double eps) {
@@ -192,8 +230,52 @@ inline void checkCompressionTolerance(double eps) {
 }
 
 inline HostVals hostAlloc(const char* label, i64 n) {
-  return HostVals(Kokkos::view_alloc(std::string(label), Kokkos::WithoutInitializing),
-                  static_cast<std::size_t>(std::max<i64>(n, 0)));
+  HostVals v(Kokkos::view_alloc(std::string(label), Kokkos::WithoutInitializing),
+             static_cast<std::size_t>(std::max<i64>(n, 0)));
+  adviseHugePages(v.data(), v.extent(0) * sizeof(double));
+  return v;
+}
+using ColMat = Eigen::MatrixXd;
+using MapCol = Eigen::Map<ColMat>;
+
+/// Grow a host buffer (huge-page advised, not initialised) to at least n entries.
+inline void growHost(HostVals& v, i64 n, const char* label) {
+  if (static_cast<i64>(v.extent(0)) >= n) return;
+  const i64 cap = std::max<i64>(n, static_cast<i64>(1.25 * double(v.extent(0))));
+  v = HostVals();
+  v = hostAlloc(label, cap);
+}
+
+/// Per-thread scratch for the per-node stacks (up to a few MB each): allocating them per
+/// node made glibc map/unmap fresh pages every time (page faults were ~30 % of the run).
+inline double* scratch(int slot, std::size_t n) {
+  thread_local std::vector<double> buf[3];
+  if (buf[slot].size() < n) buf[slot].resize(std::max(n, buf[slot].size() * 3 / 2));
+  return buf[slot].data();
+}
+
+/// Tensor Lagrange basis at reference point xi: out[q] = prod_k L_{q_k}(xi_k), q < m^d,
+/// from the d x m one-dimensional values (m <= 64; larger m falls back to the product form).
+KOKKOS_INLINE_FUNCTION void tensorLagrangeAll(const double* xi, int d, int m, const double* nodes,
+                                              const double* weights, double* out) {
+  const int r = d == 1 ? m : (d == 2 ? m * m : m * m * m);
+  if (m > 64) {
+    for (int q = 0; q < r; ++q) out[q] = cheb::tensorLagrange(q, xi, d, m, nodes, weights);
+    return;
+  }
+  double Lv[3][64];
+  for (int k = 0; k < d; ++k)
+    for (int j = 0; j < m; ++j) Lv[k][j] = cheb::lagrange(j, xi[k], m, nodes, weights);
+  if (d == 1) {
+    for (int q = 0; q < m; ++q) out[q] = Lv[0][q];
+  } else if (d == 2) {
+    for (int j1 = 0; j1 < m; ++j1)
+      for (int j0 = 0; j0 < m; ++j0) out[j0 + m * j1] = Lv[0][j0] * Lv[1][j1];
+  } else {
+    for (int j2 = 0; j2 < m; ++j2)
+      for (int j1 = 0; j1 < m; ++j1)
+        for (int j0 = 0; j0 < m; ++j0) out[j0 + m * (j1 + m * j2)] = Lv[0][j0] * Lv[1][j1] * Lv[2][j2];
+  }
 }
 
 /// Index of block (row, col) in the level-l CSR of B (columns sorted), -1 if absent.
@@ -222,7 +304,7 @@ struct CompressCore {
   std::vector<int> r0, r1, w, k;
   std::vector<i64> q_off, R_off, E1_off, Z_off, G_off, P_off;  // per node (size nn+1)
   HostVals Q, R, E1, Z;
-  std::vector<double> G, P;
+  HostVals G, P, raw, til;
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
 
@@ -275,10 +357,10 @@ struct CompressCore {
           const i64 t = lb + i;
           const int n = static_cast<int>(T->size(t)), a = r0[t], b = r1[t];
           if (b == 0) return;
-          CMapM U(leafBasis(t), n, a);
-          Eigen::HouseholderQR<RowMat> qr(U);
+          ColMat U = CMapM(leafBasis(t), n, a);
+          Eigen::HouseholderQR<Eigen::Ref<ColMat>> qr(U);
           MapM Qt(Q.data() + q_off[t], n, b);
-          Qt = qr.householderQ() * RowMat::Identity(n, b);
+          Qt = qr.householderQ() * ColMat::Identity(n, b);
           MapM Rt(R.data() + R_off[t], b, a);
           Rt = qr.matrixQR().topRows(b).template triangularView<Eigen::Upper>();
         });
@@ -292,11 +374,13 @@ struct CompressCore {
             const i64 c1 = 2 * p + 1, c2 = 2 * p + 2;
             const int m1 = r1[c1], m2 = r1[c2], a = r0[p], b = r1[p];
             if (b == 0) return;
-            RowMat M(m1 + m2, a);
-            M.topRows(m1) = CMapM(R.data() + R_off[c1], m1, r0[c1]) * CMapM(transfer(c1), r0[c1], a);
-            M.bottomRows(m2) = CMapM(R.data() + R_off[c2], m2, r0[c2]) * CMapM(transfer(c2), r0[c2], a);
-            Eigen::HouseholderQR<RowMat> qr(M);
-            RowMat Qh = qr.householderQ() * RowMat::Identity(m1 + m2, b);
+            MapCol M(scratch(0, std::size_t(m1 + m2) * a), m1 + m2, a);
+            M.topRows(m1).noalias() = CMapM(R.data() + R_off[c1], m1, r0[c1]) * CMapM(transfer(c1), r0[c1], a);
+            M.bottomRows(m2).noalias() = CMapM(R.data() + R_off[c2], m2, r0[c2]) * CMapM(transfer(c2), r0[c2], a);
+            Eigen::HouseholderQR<Eigen::Ref<ColMat>> qr(M);
+            MapCol Qh(scratch(1, std::size_t(m1 + m2) * b), m1 + m2, b);
+            Qh.setIdentity();
+            Qh.applyOnTheLeft(qr.householderQ());
             MapM(E1.data() + E1_off[c1], m1, b) = Qh.topRows(m1);
             MapM(E1.data() + E1_off[c2], m2, b) = Qh.bottomRows(m2);
             MapM(R.data() + R_off[p], b, a) =
@@ -326,7 +410,6 @@ struct CompressCore {
     for (i64 t = 0; t < nn; ++t) Z_off[t + 1] = Z_off[t] + (active(t) ? i64(r1[t]) * w[t] : 0);
     Z = hostAlloc("frach2::compress::Z", Z_off[nn]);
 
-    std::vector<double> raw, til;
     for (int l = top; l <= L; ++l) {
       const auto& ptr = B->couplingRowPtr(l);
       const auto& col = B->couplingCol(l);
@@ -381,7 +464,7 @@ struct CompressCore {
             }
         }
         double tk = compressClock();
-        raw.resize(static_cast<std::size_t>(off));
+        growHost(raw, off, "frach2::compress::raw");
         fetch(l, reqs, raw.data());
         t_kernel += compressClock() - tk;
         tk = compressClock();
@@ -389,7 +472,7 @@ struct CompressCore {
         std::vector<i64> toff(reqs.size() + 1, 0);
         for (std::size_t q = 0; q < reqs.size(); ++q)
           toff[q + 1] = toff[q] + i64(r1[reqs[q].row]) * r1[reqs[q].col];
-        til.resize(static_cast<std::size_t>(toff.back()));
+        growHost(til, toff.back(), "frach2::compress::tilde");
         std::vector<double> nrm(reqs.size(), 0.0);
         Kokkos::parallel_for(
             "frach2::compress::tilde", Kokkos::RangePolicy<HostExec>(0, static_cast<i64>(reqs.size())),
@@ -417,11 +500,11 @@ struct CompressCore {
                 const BlockReq& rq = reqs[cq.first];
                 m += r1[cq.second ? rq.col : rq.row];
               }
-              RowMat M(m, rt);
+              MapCol M(scratch(0, std::size_t(m) * rt), m, rt);
               i64 row = 0;
               if (wp > 0) {
-                M.topRows(wp) = (CMapM(E1.data() + E1_off[t], rt, r1[p]) *
-                                 CMapM(Z.data() + Z_off[p], r1[p], wp)).transpose();
+                M.topRows(wp).noalias() = (CMapM(Z.data() + Z_off[p], r1[p], wp).transpose() *
+                                           CMapM(E1.data() + E1_off[t], rt, r1[p]).transpose());
                 row = wp;
               }
               for (const auto& cq : contrib[t - ta]) {
@@ -438,7 +521,7 @@ struct CompressCore {
               const int wt = w[t];
               MapM Zt(Z.data() + Z_off[t], rt, wt);
               if (m == 0) { Zt.setZero(); return; }
-              Eigen::HouseholderQR<RowMat> qr(M);
+              Eigen::HouseholderQR<Eigen::Ref<ColMat>> qr(M);
               Zt = qr.matrixQR().topRows(wt).template triangularView<Eigen::Upper>().toDenseMatrix().transpose();
             });
         t_la += compressClock() - tk;
@@ -513,25 +596,36 @@ struct CompressCore {
       G_off[t + 1] = G_off[t] + static_cast<i64>(Gn[t].size());
       P_off[t + 1] = P_off[t] + static_cast<i64>(Pn[t].size());
     }
-    G.assign(static_cast<std::size_t>(G_off[nn]), 0.0);
-    P.assign(static_cast<std::size_t>(P_off[nn]), 0.0);
+    G = HostVals();
+    P = HostVals();
+    G = hostAlloc("frach2::compress::G", G_off[nn]);
+    P = hostAlloc("frach2::compress::P", P_off[nn]);
     for (i64 t = 0; t < nn; ++t) {
-      std::copy(Gn[t].begin(), Gn[t].end(), G.begin() + G_off[t]);
-      std::copy(Pn[t].begin(), Pn[t].end(), P.begin() + P_off[t]);
+      std::copy(Gn[t].begin(), Gn[t].end(), G.data() + G_off[t]);
+      std::copy(Pn[t].begin(), Pn[t].end(), P.data() + P_off[t]);
     }
     return D;
   }
 
   /// Threshold search (see the rank criterion at the top of the file).
-  void chooseRanks(double eps, CompressionStats& st) {
+  double kappa = 8.0;
+  void chooseRanks(double eps, CompressionStats& st, double tau_fixed = -1.0, double norm2_fixed = -1.0) {
     const double c = symmetric ? 2.0 : 1.0;
+    if (tau_fixed > 0) {  // refinement pass: the first pass's threshold and norm
+      const double D = truncate(tau_fixed);
+      st.threshold = tau_fixed;
+      st.dropped = D;
+      st.threshold_tries = 1;
+      st.norm_fro = std::sqrt(norm2_fixed);
+      st.error_bound = norm2_fixed > 0 ? std::sqrt(c * D / norm2_fixed) : 0.0;
+      return;
+    }
     const double norm2 = norm2_far + norm2_dense;
     const double budget = eps * eps * norm2 / c;
     i64 nb = 0;
     double sum_r1 = 0;
     for (i64 t = 0; t < nn; ++t)
       if (active(t) && r1[t] > 0) { ++nb; sum_r1 += r1[t]; }
-    constexpr double kappa = 8.0;
     double tau = nb > 0 ? std::sqrt(budget / (kappa * double(nb))) : 0.0;
     double D = truncate(tau);
     int tries = 1;
@@ -555,11 +649,11 @@ struct CompressCore {
 
   /// H_t = G_t R_t (k_t x r0_t): maps a raw block's row space to the new basis.
   std::vector<i64> H_off;
-  std::vector<double> H;
+  HostVals H;
   void makeProjectors() {
     H_off.assign(nn + 1, 0);
     for (i64 t = 0; t < nn; ++t) H_off[t + 1] = H_off[t] + (active(t) ? i64(k[t]) * r0[t] : 0);
-    H.assign(static_cast<std::size_t>(H_off[nn]), 0.0);
+    H = hostAlloc("frach2::compress::H", H_off[nn]);
     Kokkos::parallel_for("frach2::compress::projectors", Kokkos::RangePolicy<HostExec>(0, nn), [&](const i64 t) {
       if (!active(t) || k[t] == 0) return;
       MapM(H.data() + H_off[t], k[t], r0[t]) =
@@ -606,13 +700,13 @@ struct CompressCore {
     }
     makeProjectors();
     // Only H (and the raw blocks) are needed from here on.
+    til = HostVals();
     Q = HostVals();
     R = HostVals();
     E1 = HostVals();
     Z = HostVals();
     t_la += compressClock() - tk;
     // Couplings.
-    std::vector<double> raw;
     for (int l = top < 0 ? L + 1 : top; l <= L; ++l) {
       if (B->numCoupling(l) == 0) continue;
       const auto Pb = primaryBlocks(B->couplingRowPtr(l), B->couplingCol(l), ClusterTree::levelBegin(l),
@@ -635,7 +729,7 @@ struct CompressCore {
           ++e;
         }
         tk = compressClock();
-        raw.resize(static_cast<std::size_t>(off));
+        growHost(raw, off, "frach2::compress::raw");
         fetch(l, reqs, raw.data());
         t_kernel += compressClock() - tk;
         tk = compressClock();
@@ -744,8 +838,12 @@ struct KernelBlockSource {
     // Buffer: offsets increase, the last block ends the buffer.
     const i64 last = nq - 1;
     const i64 need = reqs[last].off + i64(rank_host[reqs[last].row]) * rank_host[reqs[last].col];
-    if (static_cast<i64>(buf.extent(0)) < need)
-      buf = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::blocks", Kokkos::WithoutInitializing), need);
+    if (static_cast<i64>(buf.extent(0)) < need) {
+      const i64 cap = std::max<i64>(need, static_cast<i64>(1.25 * double(buf.extent(0))));
+      buf = Kokkos::View<double*, mem>();
+      buf = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::blocks", Kokkos::WithoutInitializing), cap);
+      if (std::is_same<mem, Kokkos::HostSpace>::value) adviseHugePages(buf.data(), buf.extent(0) * sizeof(double));
+    }
     auto b = buf;
     auto g = grids;
     auto go = goff;
@@ -774,24 +872,20 @@ struct KernelBlockSource {
 
 }  // namespace detail
 
-/// Compress an H^2 matrix to relative tolerance eps (see the criterion at the top).
+namespace detail {
+/// One compression pass of A's low-rank part (dense NOT copied into the result).
+/// tau_fixed > 0: use that threshold (refinement), with norm2_fixed for the bound.
 template <class Device>
-H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& params,
-                          CompressionStats* stats = nullptr) {
-  using namespace detail;
-  checkCompressionTolerance(params.eps);
-  if (A.numRows() == 0) throw std::invalid_argument("frach2::compress: the matrix is empty");
-  CompressionStats st;
-  st.eps = params.eps;
-  st.before = A.memoryStats();
+H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams& params, CompressionStats& st,
+                              double tau_fixed = -1.0, double norm2_fixed = -1.0) {
   const ClusterTree& T = A.clusterTree();
   const BlockTree& B = A.blockTree();
   HostMirrorOf<Device> H(A);
   CompressCore core;
   core.chunk_bytes = params.chunk_bytes;
+  core.kappa = params.kappa;
   core.init(T, B, A.isSymmetric(), A.rankHost());
-  // dense norm
-  {
+  if (tau_fixed <= 0) {
     auto D = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.dense());
     double s = 0;
     Kokkos::parallel_reduce("frach2::compress::dense_norm", Kokkos::RangePolicy<HostExec>(0, D.extent(0)),
@@ -800,15 +894,12 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& pa
   }
   double t0 = compressClock();
   const i64 lb = ClusterTree::levelBegin(T.leafLevel());
-  int cur_l = -1;
-  core.orthogonalize([&](i64 t) { return H.basis.data() + H.basis_off(t - lb); },
-                     [&](int l) { cur_l = l; },
+  core.orthogonalize([&](i64 t) { return H.basis.data() + H.basis_off(t - lb); }, [&](int) {},
                      [&](i64 c) {
                        const int l = ClusterTree::levelOf(c);
                        return H.transfer[l].data() + H.transfer_off[l](c - ClusterTree::levelBegin(l));
                      });
-  (void)cur_l;
-  st.t_ortho = compressClock() - t0;
+  st.t_ortho += compressClock() - t0;
   auto fetch = [&](int l, const std::vector<BlockReq>& reqs, double* out) {
     const auto& off = A.couplingOffsetHost(l);
     Kokkos::parallel_for("frach2::compress::fetch", Kokkos::RangePolicy<HostExec>(0, static_cast<i64>(reqs.size())),
@@ -821,16 +912,72 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& pa
   };
   core.weights(fetch, st.t_weights_kernel, st.t_weights_la);
   t0 = compressClock();
-  core.chooseRanks(params.eps, st);
-  st.t_truncate = compressClock() - t0;
+  core.chooseRanks(params.eps, st, tau_fixed, norm2_fixed);
+  st.t_truncate += compressClock() - t0;
   core.Z = HostVals();
   H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
-                       A.chebPoints(), /*zero_fill=*/false);
+                       A.chebPoints(), /*zero_fill=*/false);  // dense: allocated, not touched here
   core.fillOutput(out, fetch, st.t_project_kernel, st.t_project_la);
+  core.rankStats(st);
+  return out;
+}
+
+/// Refinement to a fixed point: the first pass's row weights still hold the parts that
+/// the column projection removes, so a second pass at the same tau may drop a few more
+/// singular values.  Repeat (cheap: the ranks are the compressed ones) until no rank
+/// changes (at most 4 times); the dropped energies add to the bound (triangle inequality),
+/// and a pass that would take the bound above eps is not taken.
+template <class Device>
+H2Matrix<Device> refineToFixedPoint(H2Matrix<Device> C, const CompressionParams& params, CompressionStats& st) {
+  const double norm2 = st.norm_fro * st.norm_fro;
+  const double tau = st.threshold;
+  st.refinement_passes = 0;
+  for (int it = 0; it < 4 && tau > 0; ++it) {
+    CompressionStats s2;
+    H2Matrix<Device> C2 = compressPass(C, params, s2, tau, norm2);
+    st.t_ortho += s2.t_ortho;
+    st.t_weights_la += s2.t_weights_kernel + s2.t_weights_la;
+    st.t_truncate += s2.t_truncate;
+    st.t_project_la += s2.t_project_kernel + s2.t_project_la;
+    ++st.refinement_passes;
+    const bool same = C2.rankHost() == C.rankHost();
+    if (!same && st.error_bound + s2.error_bound > params.eps) {
+      // The bound must stay <= eps: keep the previous pass (only possible for small kappa).
+      st.refinement_stopped_by_bound = true;
+      break;
+    }
+    if (!same) {
+      st.dropped_refinement += s2.dropped;
+      st.error_bound += s2.error_bound;
+      st.rank_min = s2.rank_min;
+      st.rank_max = s2.rank_max;
+      st.rank_mean = s2.rank_mean;
+      C = std::move(C2);
+    } else {
+      break;  // fixed point: keep C (C2 equals it up to rounding)
+    }
+  }
+  return C;
+}
+}  // namespace detail
+
+/// Compress an H^2 matrix to relative tolerance eps (see the criterion at the top).
+template <class Device>
+H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& params,
+                          CompressionStats* stats = nullptr) {
+  using namespace detail;
+  checkCompressionTolerance(params.eps);
+  checkKappa(params.kappa);
+  if (A.numRows() == 0) throw std::invalid_argument("frach2::compress: the matrix is empty");
+  CompressionStats st;
+  st.eps = params.eps;
+  st.before = A.memoryStats();
+  H2Matrix<Device> out = refineToFixedPoint(compressPass(A, params, st), params, st);
   Kokkos::deep_copy(out.dense(), A.dense());
   Kokkos::fence();
-  core.rankStats(st);
   st.after = out.memoryStats();
+  st.dense_pairs_once_bytes = A.isSymmetric() ? densePairsOnceBytes(A.clusterTree(), A.blockTree())
+                                              : st.after.dense_bytes;
   st.peak_rss_bytes = peakResidentBytes();
   if (stats) *stats = st;
   return out;
@@ -902,6 +1049,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   using team_policy = Kokkos::TeamPolicy<exec>;
   using member_type = typename team_policy::member_type;
   checkCompressionTolerance(cp.eps);
+  checkKappa(cp.kappa);
   checkChebPoints(hp.cheb_points);
   if (!(hp.eta > 0.0) || !std::isfinite(hp.eta)) {
     std::ostringstream os;
@@ -966,6 +1114,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   }
   CompressCore core;
   core.chunk_bytes = cp.chunk_bytes;
+  core.kappa = cp.kappa;
   core.init(T, B, symmetric, std::vector<int>(nn, r));
   const int top = core.top;
 
@@ -1016,6 +1165,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   if (top >= 0) {
     auto uoff = toDevice<mem>(uoff_h, "frach2::compress::u_off");
     U = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::U", Kokkos::WithoutInitializing), uoff_h[nl]);
+    if (std::is_same<mem, Kokkos::HostSpace>::value) adviseHugePages(U.data(), U.extent(0) * sizeof(double));
     auto Ud = U;
     Kokkos::parallel_for(
         "frach2::compress::bases", team_policy(nl, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
@@ -1026,8 +1176,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, np), [&](const int p) {
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&X((b + p) * d), d, &lo(3 * t), &hi(3 * t), xi);
-            double* row = &Ud(uoff(i) + static_cast<i64>(p) * r);
-            for (int q = 0; q < r; ++q) row[q] = cheb::tensorLagrange(q, xi, d, m, nodes.data(), weights.data());
+            tensorLagrangeAll(xi, d, m, nodes.data(), weights.data(), &Ud(uoff(i) + static_cast<i64>(p) * r));
           });
         });
   }
@@ -1094,8 +1243,12 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     const double tg = compressClock();
     const i64 b0 = ClusterTree::levelBegin(l), ns = ClusterTree::levelSize(l);
     if (static_cast<i64>(Elev.extent(0)) < ns * r * r)
+    {
+      Elev = Kokkos::View<double*, mem>();
       Elev = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::E", Kokkos::WithoutInitializing),
                                         ns * r * r);
+      if (std::is_same<mem, Kokkos::HostSpace>::value) adviseHugePages(Elev.data(), Elev.extent(0) * sizeof(double));
+    }
     auto E = Elev;
     Kokkos::parallel_for(
         "frach2::compress::transfers", team_policy(ns, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
@@ -1105,8 +1258,8 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int q) {
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&grid((oc + q) * d), d, &lo(3 * p), &hi(3 * p), xi);
-            double* row = &E(i64(team.league_rank()) * r * r + static_cast<i64>(q) * r);
-            for (int j = 0; j < r; ++j) row[j] = cheb::tensorLagrange(j, xi, d, m, nodes.data(), weights.data());
+            tensorLagrangeAll(xi, d, m, nodes.data(), weights.data(),
+                              &E(i64(team.league_rank()) * r * r + static_cast<i64>(q) * r));
           });
         });
     Elev_h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Elev);
@@ -1135,16 +1288,24 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   st.t_truncate = compressClock() - t0;
   core.Z = HostVals();
 
-  H2Matrix<Device> out(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false);
-  core.fillOutput(out, src, st.t_project_kernel, st.t_project_la);
+  H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false);
+  core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la);
   src.buf = Kokkos::View<double*, mem>();
+  core.rankStats(st);
+  H2Matrix<Device> out = refineToFixedPoint(std::move(out1), cp, st);
   t0 = compressClock();
   Kokkos::deep_copy(out.dense(), Dtmp);
   Dtmp = Kokkos::View<double*, mem>();
   Kokkos::fence();
   st.t_dense += compressClock() - t0;
-  core.rankStats(st);
+  {  // input/orthonormal ranks of the first pass (refinement keeps the rank_* of the result)
+    CompressionStats tmp;
+    core.rankStats(tmp);
+    st.input_rank_max = tmp.input_rank_max;
+    st.ortho_rank_max = tmp.ortho_rank_max;
+  }
   st.after = out.memoryStats();
+  st.dense_pairs_once_bytes = symmetric ? densePairsOnceBytes(T, B) : st.after.dense_bytes;
   st.peak_rss_bytes = peakResidentBytes();
   if (cp.check_rows > 0) {
     t0 = compressClock();

@@ -128,3 +128,184 @@ TEST(CoreH2Compress, DiskAndRandomCloud) {
     epsSweep("random cloud 2D", P, k, 10, 0.6, {1e-2, 1e-4, 1e-6, 1e-8}, 12);
   }
 }
+
+TEST(CoreH2Compress, RecompressionChangesNothing) {
+  const Points P = uniformGrid(2, -1, 1, 64);
+  DDKernelForTests k(2, 1.5, 2.0 * P.h);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(10, 0.8));
+  for (double eps : {1e-3, 1e-6}) {
+    CompressionStats s1, s2;
+    auto C1 = compress(A, eps, &s1);
+    auto C2 = compress(C1, eps, &s2);
+    EXPECT_EQ(C1.rankHost(), C2.rankHost()) << "eps " << eps;
+    EXPECT_EQ(s1.after.totalBytes(), s2.after.totalBytes());
+    EXPECT_LT(s2.dropped, 1e-20 * s2.norm_fro * s2.norm_fro + s1.dropped * 1e-6) << "eps " << eps;
+    MV X = randomMV(P.n, 2, 9), Y1("Y1", P.n, 2), Y2("Y2", P.n, 2);
+    C1.apply(X, Y1);
+    C2.apply(X, Y2);
+    double num = 0, den = 0;
+    for (std::int64_t i = 0; i < P.n; ++i)
+      for (int v = 0; v < 2; ++v) {
+        num += (Y1(i, v) - Y2(i, v)) * (Y1(i, v) - Y2(i, v));
+        den += Y1(i, v) * Y1(i, v);
+      }
+    std::printf("  eps %.0e: recompression changes the product by %.2e (relative), dropped %.2e vs %.2e\n", eps,
+                std::sqrt(num / den), s2.dropped, s1.dropped);
+    EXPECT_LT(std::sqrt(num / den), 1e-12) << "eps " << eps;
+  }
+}
+
+TEST(CoreH2Compress, LeanBuildMatchesTwoPhase) {
+  const Points P = uniformGrid(2, -1, 1, 64);
+  DDKernelForTests k(2, 1.5, 2.0 * P.h);
+  const H2Params hp = h2params(10, 0.8);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, hp);
+  CompressionStats s1, s2;
+  auto C1 = compress(A, 1e-6, &s1);
+  CompressionParams cp;
+  cp.eps = 1e-6;
+  cp.chunk_bytes = 4e6;  // several chunks per level: exercises the chunk boundaries
+  auto C2 = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, hp, cp, &s2);
+  EXPECT_EQ(C1.rankHost(), C2.rankHost());
+  EXPECT_EQ(s1.after.totalBytes(), s2.after.totalBytes());
+  EXPECT_TRUE(s2.before_estimated);
+  EXPECT_EQ(s2.before.totalBytes(), A.memoryStats().totalBytes());
+  EXPECT_NEAR(s1.norm_fro, s2.norm_fro, 1e-12 * s1.norm_fro);
+  EXPECT_GE(s2.measured_error, 0.0);
+  EXPECT_LE(s2.measured_error, 2e-6);
+  EXPECT_TRUE(s2.tolerance_reached);
+  EXPECT_TRUE(s2.warning.empty());
+  MV X = randomMV(P.n, 1, 9), Y1("Y1", P.n, 1), Y2("Y2", P.n, 1);
+  C1.apply(X, Y1);
+  C2.apply(X, Y2);
+  double num = 0, den = 0;
+  for (std::int64_t i = 0; i < P.n; ++i) {
+    num += (Y1(i, 0) - Y2(i, 0)) * (Y1(i, 0) - Y2(i, 0));
+    den += Y1(i, 0) * Y1(i, 0);
+  }
+  EXPECT_LT(std::sqrt(num / den), 1e-12);
+  // Statistics: ranks per level and memory per part.
+  ASSERT_EQ(static_cast<int>(s2.rank_max.size()), C2.clusterTree().numLevels());
+  for (std::size_t l = 0; l < s2.rank_max.size(); ++l) {
+    EXPECT_LE(s2.rank_min[l], s2.rank_max[l]);
+    EXPECT_LE(s2.rank_mean[l], s2.rank_max[l] + 1e-12);
+    EXPECT_LE(s2.rank_max[l], 100);
+  }
+  EXPECT_EQ(s2.after.totalBytes(), C2.memoryStats().totalBytes());
+  EXPECT_NE(s2.summary().find("after"), std::string::npos);
+  std::printf("%s", s2.summary().c_str());
+}
+
+TEST(CoreH2Compress, NonSymmetricKernel) {
+  const Points P = uniformGrid(2, -1, 1, 48);
+  TestNonsymKernel k(2);
+  const Reference R = reference(k, P, 1.0);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(8, 0.8));
+  ASSERT_FALSE(A.isSymmetric());
+  const double e0 = applyError(A, R);
+  for (double eps : {1e-3, 1e-6}) {
+    CompressionStats st;
+    auto C = compress(A, eps, &st);
+    const double err = applyError(C, R);
+    std::printf("  non-symmetric kernel N %lld: interpolation %.2e, eps %.0e: error %.2e (bound %.2e), %.2f -> %.2f MB\n",
+                (long long)P.n, e0, eps, err, st.error_bound, st.before.lowRankBytes() / 1e6,
+                st.after.lowRankBytes() / 1e6);
+    EXPECT_FALSE(C.isSymmetric());
+    EXPECT_LE(err, 2 * eps);
+    EXPECT_LE(st.error_bound, eps);
+  }
+}
+
+TEST(CoreH2Compress, BadInput) {
+  const Points P = uniformGrid(2, -1, 1, 24);
+  DDKernelForTests k(2, 1.5, 2.0 * P.h);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(4, 0.8));
+  for (double eps : {0.0, -1e-3, 1.0, 2.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    std::string msg = "NO EXCEPTION";
+    try {
+      (void)compress(A, eps);
+    } catch (const std::invalid_argument& e) {
+      msg = e.what();
+    }
+    EXPECT_NE(msg.find("Compression tolerance"), std::string::npos) << "eps " << eps << ": " << msg;
+    msg = "NO EXCEPTION";
+    try {
+      CompressionParams cp;
+      cp.eps = eps;
+      (void)buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(4, 0.8), cp);
+    } catch (const std::invalid_argument& e) {
+      msg = e.what();
+    }
+    EXPECT_NE(msg.find("Compression tolerance"), std::string::npos) << "eps " << eps << ": " << msg;
+  }
+  EXPECT_THROW((void)compress(H2Matrix<Device>(), 1e-3), std::invalid_argument);
+  // Out of memory: estimated first, a clear error instead of a crash (rank 60^2 = 3600 on
+  // N = 16384 needs ~50 GB of transfers alone).
+  {
+    const Points G = uniformGrid(2, -1, 1, 128);
+    DDKernelForTests kg(2, 1.5, 2.0 * G.h);
+    CompressionParams cp;
+    cp.eps = 1e-6;
+    std::string msg = "NO EXCEPTION";
+    try {
+      (void)buildCompressedH2Matrix<Device>(G.x.data(), G.n, 2, kg, h2params(60, 0.8), cp);
+    } catch (const std::invalid_argument& e) {
+      msg = e.what();
+    }
+    if (availableHostMemoryBytes() > 0) {
+      EXPECT_NE(msg.find("needs an estimated"), std::string::npos) << msg;
+      EXPECT_NE(msg.find("available"), std::string::npos) << msg;
+    }
+  }
+}
+
+TEST(CoreH2Compress, InterpolationCannotReachTolerance) {
+  const Points P = uniformGrid(2, -1, 1, 64);
+  DDKernelForTests k(2, 1.5, 2.0 * P.h);
+  CompressionParams cp;
+  cp.eps = 1e-8;
+  cp.check_rows = 200;
+  cp.print_warning = false;
+  CompressionStats st;
+  auto C = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(3, 0.8), cp, &st);
+  std::printf("  m = 3, eps 1e-8: measured %.2e, warning: %s\n", st.measured_error, st.warning.c_str());
+  EXPECT_FALSE(st.tolerance_reached);
+  EXPECT_GT(st.measured_error, 2e-8);
+  EXPECT_NE(st.warning.find("not reached"), std::string::npos);
+  EXPECT_NE(st.warning.find("Chebyshev points per dimension"), std::string::npos);
+  EXPECT_NE(st.summary().find("TOLERANCE NOT REACHED"), std::string::npos);
+  // A reachable tolerance on the same set: no warning.
+  cp.eps = 1e-2;
+  auto C2 = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(3, 0.8), cp, &st);
+  EXPECT_TRUE(st.tolerance_reached) << st.measured_error;
+  EXPECT_TRUE(st.warning.empty());
+}
+
+TEST(CoreH2Compress, BoundHoldsForAnyThresholdConstant) {
+  // kappa (the threshold constant) trades memory for error; the bound must hold anyway
+  // (the fallback lowers tau, refinement passes that would exceed eps are not taken).
+  const Points P = uniformGrid(2, -1, 1, 64);
+  DDKernelForTests k(2, 1.5, 2.0 * P.h);
+  const Reference R = reference(k, P);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(10, 0.8));
+  std::int64_t prev = 0;
+  for (double kappa : {0.05, 0.5, 1.5, 8.0, 64.0}) {
+    CompressionParams cp;
+    cp.eps = 1e-5;
+    cp.kappa = kappa;
+    CompressionStats st;
+    auto C = compress(A, cp, &st);
+    const double err = applyError(C, R);
+    std::printf("  kappa %5.2f: error %.2e, bound %.2e, tries %d, refinement %d%s, low rank %.2f MB\n", kappa, err,
+                st.error_bound, st.threshold_tries, st.refinement_passes,
+                st.refinement_stopped_by_bound ? " (stopped by the bound)" : "", st.after.lowRankBytes() / 1e6);
+    EXPECT_LE(st.error_bound, cp.eps * (1 + 1e-12)) << "kappa " << kappa;
+    EXPECT_LE(err, 2 * cp.eps) << "kappa " << kappa;
+    // (memory is not monotone in kappa below ~2: there the fallback sets tau)
+    if (kappa >= 8.0 && prev > 0) EXPECT_GT(st.after.lowRankBytes(), prev) << "kappa " << kappa;
+    prev = st.after.lowRankBytes();
+  }
+  CompressionParams bad;
+  bad.kappa = 0.0;
+  EXPECT_THROW((void)compress(A, bad), std::invalid_argument);
+}
