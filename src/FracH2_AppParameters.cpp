@@ -81,6 +81,15 @@ std::vector<ParamSpec> makeSpecs() {
   range(add("Operator/H2/Chebyshev points per dimension", T::Int, "10",
             "Chebyshev interpolation points m per dimension (rank m^d)"),
         1, false, 1000, false);
+  {
+    auto& p = add("Operator/H2/Compression tolerance", T::Double, "0",
+                  "Algebraic compression (the paper's §3.3) to this relative tolerance eps, "
+                  "0 < eps < 1; the interpolation is never held uncompressed. Not given: no "
+                  "compression (rank m^d everywhere)");
+    range(p, 0, true, 1, true);
+    p.defaultDoc = "none (no compression)";
+    p.setByDefault = false;
+  }
   add("Operator/H2/Block structure PNG", T::String, "",
       "Write the block structure (dense and low-rank blocks per level, like the paper's Fig. 4) "
       "to this PNG file; empty: none");

@@ -3,6 +3,7 @@
 #include "FracH2_Collective.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_ParticleSet.hpp"
@@ -10,6 +11,10 @@
 #include <Teuchos_CommHelpers.hpp>
 #include <Tpetra_Map.hpp>
 
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <sstream>
 #include <stdexcept>
 
 namespace frach2 {
@@ -51,23 +56,39 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     h2.eta = hp.get<double>("Eta");
     h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
     // Every rank builds the whole matrix (the distributed tree comes later).
+    const bool compressed = hp.isParameter("Compression tolerance");
+    auto cstats = std::make_shared<CompressionStats>();
     auto K = collectively(comm, [&] {
-      return std::make_shared<const H2Matrix<HostDevice>>(
-          buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
+      if (!compressed)
+        return std::make_shared<const H2Matrix<HostDevice>>(
+            buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
+      CompressionParams cp;
+      cp.eps = hp.get<double>("Compression tolerance");
+      cp.print_warning = false;  // reported once, below, by rank 0
+      return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
+          particles.coords.data(), particles.size(), dim, kernel, h2, cp, cstats.get()));
     });
+    if (compressed && !cstats->tolerance_reached && comm.getRank() == 0)
+      std::cerr << "frach2: warning: " << cstats->warning << std::endl;
     const auto st = K->structure();
     const std::string png = hp.get<std::string>("Block structure PNG");
     if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
     b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
-    b.name = "H2 (Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
+    std::ostringstream eps;
+    if (compressed) eps << "compressed to eps = " << hp.get<double>("Compression tolerance") << ", ";
+    b.name = "H2 (" + eps.str() + "Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
              ", leaf " + std::to_string(h2.leaf_size) + ", " + std::to_string(st.num_levels) + " levels)";
     b.memoryBytes = static_cast<std::size_t>(st.memory.totalBytes());
     b.memoryDetail = " (dense " + std::to_string(st.memory.dense_bytes / 1000000) + " MB, low rank " +
                      std::to_string(st.memory.lowRankBytes() / 1000000) + " MB: bases " +
                      std::to_string(st.memory.basis_bytes / 1000000) + ", transfers " +
                      std::to_string(st.memory.transfer_bytes / 1000000) + ", couplings " +
-                     std::to_string(st.memory.coupling_bytes / 1000000) + "; per rank)";
-    b.describe = [st](JsonObject& j) {
+                     std::to_string(st.memory.coupling_bytes / 1000000) + "; per rank" +
+                     (compressed ? "; low rank before compression " +
+                                       std::to_string(cstats->before.lowRankBytes() / 1000000) + " MB, max rank " +
+                                       std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))
+                                 : std::string()) + ")";
+    b.describe = [st, compressed, cstats](JsonObject& j) {
       j.set("type", "H2").set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
           .set("chebyshev_points", st.cheb_points).set("eta", st.eta)
           .set("coupling_blocks", static_cast<long long>(st.num_coupling_blocks))
@@ -78,6 +99,21 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
           .set("transfer_bytes", static_cast<long long>(st.memory.transfer_bytes))
           .set("coupling_bytes", static_cast<long long>(st.memory.coupling_bytes))
           .set("low_rank_bytes", static_cast<long long>(st.memory.lowRankBytes()));
+      if (!compressed) return;
+      auto& c = j.object("compression");
+      c.set("tolerance", cstats->eps).set("error_bound", cstats->error_bound)
+          .set("measured_error", cstats->measured_error).set("tolerance_reached", cstats->tolerance_reached)
+          .set("low_rank_bytes_before", static_cast<long long>(cstats->before.lowRankBytes()))
+          .set("low_rank_bytes_after", static_cast<long long>(cstats->after.lowRankBytes()))
+          .set("interpolation_seconds", cstats->interpolationSeconds())
+          .set("compression_seconds", cstats->compressionSeconds());
+      std::string mx, mn, mean;
+      for (std::size_t l = 0; l < cstats->rank_max.size(); ++l) {
+        mx += (l ? " " : "") + std::to_string(cstats->rank_max[l]);
+        mn += (l ? " " : "") + std::to_string(cstats->rank_min[l]);
+        mean += (l ? " " : "") + std::to_string(static_cast<int>(std::lround(cstats->rank_mean[l])));
+      }
+      c.set("rank_max_per_level", mx).set("rank_min_per_level", mn).set("rank_mean_per_level", mean);
     };
     return b;
   }

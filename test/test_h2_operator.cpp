@@ -126,6 +126,23 @@ TEST(H2OperatorMpi, OperatorCheckProblemReportsSmallError) {
             out.summary.number("operator_details/low_rank_bytes") + out.summary.number("operator_details/dense_bytes"));
 }
 
+TEST(H2OperatorMpi, CompressedOperatorMeetsItsToleranceWithLessMemory) {
+  const auto plain = runFrach2({"Problem=Operator check", "Operator/Type=H2", "Discretization/Nx=64"});
+  double lastBytes = 0;
+  for (const std::string eps : {"1e-6", "1e-4"}) {
+    const auto c = runFrach2({"Problem=Operator check", "Operator/Type=H2", "Discretization/Nx=64",
+                              "Operator/H2/Compression tolerance=" + eps});
+    EXPECT_LE(c.summary.number("relative_error"), 2 * std::stod(eps)) << "eps = " << eps;
+    EXPECT_LT(c.summary.number("operator_details/low_rank_bytes"),
+              0.5 * plain.summary.number("operator_details/low_rank_bytes"));
+    EXPECT_EQ(c.summary.number("operator_details/compression/low_rank_bytes_before"),
+              plain.summary.number("operator_details/low_rank_bytes"));
+    EXPECT_EQ(c.summary.number("operator_details/compression/tolerance_reached"), 1);
+    if (lastBytes > 0) EXPECT_LT(c.summary.number("memory_bytes"), lastBytes);
+    lastBytes = c.summary.number("memory_bytes");
+  }
+}
+
 TEST(H2OperatorMpi, Case1WithH2MatchesDense) {
   const auto dense = runFrach2({"Problem=Case 1 transient", "Discretization/Nx=41", "Case 1/Time step=0.05"});
   const auto h2 = runFrach2({"Problem=Case 1 transient", "Discretization/Nx=41", "Case 1/Time step=0.05",
