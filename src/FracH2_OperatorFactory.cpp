@@ -71,6 +71,10 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     if (compressed && !cstats->tolerance_reached && comm.getRank() == 0)
       std::cerr << "frach2: warning: " << cstats->warning << std::endl;
     const auto st = K->structure();
+    // Measured on 64 sampled rows (the compressed build measures it itself).
+    b.sampledRelativeError = compressed ? cstats->measured_error
+                                        : measureRelativeError(*K, kernel, particles.coords.data(),
+                                                               particles.size(), dim, 64).first;
     const std::string png = hp.get<std::string>("Block structure PNG");
     if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
     b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
@@ -88,8 +92,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                                        std::to_string(cstats->before.lowRankBytes() / 1000000) + " MB, max rank " +
                                        std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))
                                  : std::string()) + ")";
-    b.describe = [st, compressed, cstats](JsonObject& j) {
-      j.set("type", "H2").set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
+    const double sampled = b.sampledRelativeError;
+    b.describe = [st, compressed, cstats, sampled](JsonObject& j) {
+      j.set("type", "H2").set("sampled_relative_error", sampled).set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
           .set("chebyshev_points", st.cheb_points).set("eta", st.eta)
           .set("coupling_blocks", static_cast<long long>(st.num_coupling_blocks))
           .set("dense_blocks", static_cast<long long>(st.num_dense_blocks))

@@ -19,6 +19,8 @@ struct OperatorBundle {
   std::string name;             ///< e.g. "Dense (exact)"
   std::size_t memoryBytes = 0;  ///< all ranks together
   std::string memoryDetail;     ///< per part, for the human summary
+  /// Relative error of A x against direct kernel sums on sampled rows (0 for Dense).
+  double sampledRelativeError = 0;
   std::function<double(GlobalOrdinal)> diagonal;    ///< A_ii
   std::function<void(JsonObject&)> describe;        ///< operator statistics for the summary
 };

@@ -353,6 +353,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   table.row("operator", op.name);
   table.row("operator memory", fmt(op.memoryBytes / 1e6, 4) + " MB" + op.memoryDetail);
   table.row("operator construction", fmt(tOperator, 4) + " s");
+  if (op.sampledRelativeError > 0) table.row("operator error (64 rows)", fmt(op.sampledRelativeError, 3));
   const operator_type& A = *op.A;
   const std::int64_t origin = nearestToOrigin(disc);
 
@@ -487,6 +488,16 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       B->update(-1.0, q, 0.0);
       auto X = Teuchos::rcp(new MV(rowMap, 1));
       X->putScalar(0.0);
+      // The steady solve amplifies operator errors by up to cond(A) (~1e6 here, set by the
+      // grid-scale modes): an H2 error of 1e-7 already moves u(0) by percents.
+      if (op.sampledRelativeError > 1e-8) {
+        std::ostringstream w;
+        w << "frach2: warning: the operator's relative error " << std::setprecision(2) << op.sampledRelativeError
+          << " is large for a steady solve (cond(A) ~ 1e6 amplifies it; expect u to be off by up to "
+             "percents); use Operator/H2/Eta = 0.5 or more Chebyshev points";
+        if (root) progressOut << w.str() << std::endl;
+        js.set("warning", w.str().substr(16));
+      }
       const SolveResult sr = solveWithBelos(negA, prec, B, X, solver, c.sublist("Belos"));
       const double tSolve = secondsSince(t0);
       // The true residual ||A U - q|| / ||q||, not Belos' estimate.
