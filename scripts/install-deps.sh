@@ -26,5 +26,5 @@ SUDO=""
 echo "install-deps: installing ${missing[*]}"
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" > /tmp/frach2-apt.log 2>&1 || {
+$SUDO apt-get install -y -qq "${missing[@]}" > /tmp/frach2-apt.log 2>&1 || {
   tail -30 /tmp/frach2-apt.log; exit 1; }
