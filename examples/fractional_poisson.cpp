@@ -48,6 +48,7 @@ int main(int argc, char** argv) {
       }));
     } else {
       H2Params h2;  // leaf 64, eta 0.8, m = 10 Chebyshev points per dimension
+      h2.min_gap = 4 * kernel.smoothingLength();  // as frach2: no low-rank pair closer than 4 s
       auto K = std::make_shared<const H2Matrix<HostDevice>>(
           buildH2Matrix<HostDevice>(ps.coords.data(), n, 2, kernel, h2));
       A = Teuchos::rcp(new H2Operator<double, int, long long, Node>(map, K, ps.volumes));

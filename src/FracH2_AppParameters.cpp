@@ -78,6 +78,10 @@ std::vector<ParamSpec> makeSpecs() {
   range(add("Operator/H2/Eta", T::Double, "0.8",
             "Admissibility: cluster pairs with eta ||c_t - c_s|| > (D_t + D_s)/2 (box centres, box diagonals) are low rank; smaller eta: more accurate, more memory"),
         0, true, 1e300, false);
+  range(add("Operator/H2/Minimum gap", T::Double, "4",
+            "Admissible pairs must also be at least this many smoothing lengths s apart (box to box): "
+            "the DD kernel varies on the scale s, which eta cannot see; 0 = eta alone (the paper)"),
+        0, false, 1e300, false);
   range(add("Operator/H2/Chebyshev points per dimension", T::Int, "10",
             "Chebyshev interpolation points m per dimension (rank m^d)"),
         1, false, 1000, false);

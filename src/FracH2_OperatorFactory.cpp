@@ -55,6 +55,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     h2.leaf_size = hp.get<int>("Leaf size");
     h2.eta = hp.get<double>("Eta");
     h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
+    h2.min_gap = hp.get<double>("Minimum gap") * s;
     // Every rank builds the whole matrix (the distributed tree comes later).
     const bool compressed = hp.isParameter("Compression tolerance");
     auto cstats = std::make_shared<CompressionStats>();

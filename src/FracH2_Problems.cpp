@@ -494,7 +494,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         std::ostringstream w;
         w << "frach2: warning: the operator's relative error " << std::setprecision(2) << op.sampledRelativeError
           << " is large for a steady solve (cond(A) ~ 1e6 amplifies it; expect u to be off by up to "
-             "percents); use Operator/H2/Eta = 0.5 or more Chebyshev points";
+             "percents); use Operator/H2/Eta = 0.5, Operator/H2/Minimum gap = 12 or more Chebyshev points";
         if (root) progressOut << w.str() << std::endl;
         js.set("warning", w.str().substr(16));
       }

@@ -143,16 +143,20 @@ TEST(H2OperatorMpi, CompressedOperatorMeetsItsToleranceWithLessMemory) {
   }
 }
 
-// The steady solve amplifies operator errors by cond(A) ~ 3.6e6: at Nx = 81 the default
-// eta = 0.8 gives an operator error ~1.6e-6 and u(0) 14% off (frach2 warns); eta = 0.5 gives
-// ~4e-10 and reproduces the dense reference.
+// The steady solve amplifies operator errors by cond(A) ~ 3.6e6: at Nx = 81 the paper's
+// admissibility (eta = 0.8, no minimum gap) gives an operator error ~7e-6 and u(0) 14% off
+// (frach2 warns); eta = 0.5 gives ~4e-10 and reproduces the dense reference, and so does
+// eta = 0.8 with a minimum gap of 12 s (error ~8e-12).
 TEST(H2SteadySolve, AccurateOperatorReproducesDenseReferenceAndLooseOneWarns) {
   const double ref = -2.039187830651470e-01;  // case2_dense_summary.csv, nodal, alpha 1.5, Nx 81
   const auto good = runFrach2({"Operator/Type=H2", "Operator/H2/Eta=0.5"});
   EXPECT_NEAR(good.summary.number("u_origin"), ref, 2e-5 * std::abs(ref));
   EXPECT_LT(good.summary.number("operator_details/sampled_relative_error"), 1e-8);
   EXPECT_THROW(good.summary.encoded("warning"), std::out_of_range);
-  const auto loose = runFrach2({"Operator/Type=H2"});
+  const auto gap = runFrach2({"Operator/Type=H2", "Operator/H2/Minimum gap=12"});
+  EXPECT_NEAR(gap.summary.number("u_origin"), ref, 2e-5 * std::abs(ref));
+  EXPECT_THROW(gap.summary.encoded("warning"), std::out_of_range);
+  const auto loose = runFrach2({"Operator/Type=H2", "Operator/H2/Minimum gap=0"});
   EXPECT_GT(loose.summary.number("operator_details/sampled_relative_error"), 1e-8);
   EXPECT_NE(loose.summary.encoded("warning").find("large for a steady solve"), std::string::npos);
 }

@@ -49,6 +49,7 @@ frach2_expect_failure(h2_rank_too_large "\"Chebyshev points per dimension\" m = 
   --set "Operator/Type=H2" --set "Operator/H2/Chebyshev points per dimension=300" --set "Discretization/Nx=64")
 frach2_expect_failure(h2_eta_zero "\"Operator/H2/Eta\" = 0 is out of range" --set "Operator/Type=H2" --set "Operator/H2/Eta=0")
 frach2_expect_failure(h2_leaf_zero "\"Operator/H2/Leaf size\" = 0 is out of range" --set "Operator/Type=H2" --set "Operator/H2/Leaf size=0")
+frach2_expect_failure(h2_min_gap_negative "\"Operator/H2/Minimum gap\" = -1 is out of range: expected value >= 0" --set "Operator/Type=H2" --set "Operator/H2/Minimum gap=-1")
 frach2_expect_failure(csv_all_identical "identical|duplicate"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/identical.csv" --set "Operator/Type=H2")
 frach2_expect_failure(case1_alpha_below_one "R_alpha: alpha = 0.5 is outside \\(1, 2\\]"

@@ -11,7 +11,15 @@
 namespace frach2 {
 
 bool BlockTree::admissible(const ClusterTree& tree, index_type t, index_type s, double eta,
-                           Admissibility form) {
+                           Admissibility form, double min_gap) {
+  if (min_gap > 0.0) {
+    double g2 = 0.0;  // squared distance between the two bounding boxes
+    for (int k = 0; k < tree.dim(); ++k) {
+      const double gap = std::max({0.0, tree.boxLo(s)[k] - tree.boxHi(t)[k], tree.boxLo(t)[k] - tree.boxHi(s)[k]});
+      g2 += gap * gap;
+    }
+    if (g2 < min_gap * min_gap) return false;
+  }
   const double* ct = tree.center(t);
   const double* cs = tree.center(s);
   double d2 = 0.0;
@@ -29,6 +37,12 @@ BlockTree::BlockTree(const ClusterTree& tree, const BlockTreeParams& params) {
   }
   eta_ = params.eta;
   form_ = params.admissibility;
+  if (!(params.min_gap >= 0.0) || !std::isfinite(params.min_gap)) {
+    std::ostringstream os;
+    os << "frach2::BlockTree: \"Minimum gap\" = " << params.min_gap << ", expected a finite number >= 0";
+    throw std::invalid_argument(os.str());
+  }
+  min_gap_ = params.min_gap;
   num_levels_ = tree.numLevels();
   const int L = tree.leafLevel();
   cpl_ptr_.assign(num_levels_, {});
@@ -41,7 +55,7 @@ BlockTree::BlockTree(const ClusterTree& tree, const BlockTreeParams& params) {
     next.clear();
     for (const auto& p : cur) {
       const index_type t = p.first, s = p.second;
-      if (admissible(tree, t, s, eta_, form_)) {
+      if (admissible(tree, t, s, eta_, form_, min_gap_)) {
         cpl.push_back(p);
       } else if (l == L) {
         dense.push_back(p);

@@ -44,6 +44,13 @@ enum class Admissibility {
 struct BlockTreeParams {
   double eta = 0.8;  ///< admissibility parameter ("Eta"), > 0
   Admissibility admissibility = Admissibility::EtaTimesDistance;
+  /// Minimum distance between the bounding boxes of an admissible pair ("Minimum gap",
+  /// absolute, >= 0; 0 = none).  The scale-free condition above cannot know a length
+  /// scale of the kernel: the smoothed DD kernel has its core and sign change within
+  /// ~1.2 smoothing lengths s, and pairs of small (half-full) leaves only a few s apart
+  /// interpolate 1000x worse than the same eta promises elsewhere; a gap of ~4 s
+  /// restores ~1e-8 at m = 10 at equal or lower memory (benchmarks/NOTES.md).
+  double min_gap = 0.0;
 };
 
 class BlockTree {
@@ -56,6 +63,7 @@ class BlockTree {
 
   double eta() const { return eta_; }
   Admissibility admissibility() const { return form_; }
+  double minGap() const { return min_gap_; }
   int numLevels() const { return num_levels_; }
 
   const std::vector<index_type>& couplingRowPtr(int l) const { return cpl_ptr_[l]; }
@@ -77,14 +85,15 @@ class BlockTree {
 
   /// Is (t, s) admissible under the condition above?
   static bool admissible(const ClusterTree& tree, index_type t, index_type s, double eta,
-                         Admissibility form = Admissibility::EtaTimesDistance);
+                         Admissibility form = Admissibility::EtaTimesDistance, double min_gap = 0.0);
   bool admissible(const ClusterTree& tree, index_type t, index_type s) const {
-    return admissible(tree, t, s, eta_, form_);
+    return admissible(tree, t, s, eta_, form_, min_gap_);
   }
 
  private:
   double eta_ = 0.8;
   Admissibility form_ = Admissibility::EtaTimesDistance;
+  double min_gap_ = 0.0;
   int num_levels_ = 0;
   std::vector<std::vector<index_type>> cpl_ptr_, cpl_col_;
   std::vector<index_type> dense_ptr_, dense_col_;

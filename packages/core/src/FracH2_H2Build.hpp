@@ -39,6 +39,7 @@ struct H2Params {
   double eta = 0.8;             ///< "Eta" (> 0)
   int cheb_points = 10;         ///< "Chebyshev points per dimension" m (>= 1), rank m^d
   Admissibility admissibility = Admissibility::EtaTimesDistance;  ///< see FracH2_BlockTree.hpp
+  double min_gap = 0.0;  ///< "Minimum gap" between admissible boxes (absolute; see FracH2_BlockTree.hpp)
 };
 
 /// Seconds spent in each phase of fillByInterpolation (fenced).
@@ -318,6 +319,7 @@ H2Matrix<Device> buildH2Matrix(const double* coords, std::int64_t n, int dim,
   BlockTreeParams bp;
   bp.eta = params.eta;
   bp.admissibility = params.admissibility;
+  bp.min_gap = params.min_gap;
   if (!(params.eta > 0.0) || !std::isfinite(params.eta)) {
     std::ostringstream os;
     os << "frach2::buildH2Matrix: \"Eta\" = " << params.eta << ", expected a finite number > 0";

@@ -1071,6 +1071,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   BlockTreeParams bp;
   bp.eta = hp.eta;
   bp.admissibility = hp.admissibility;
+  bp.min_gap = hp.min_gap;
   auto tree = std::make_shared<const ClusterTree>(coords, n, dim, tp);
   auto blocks = std::make_shared<const BlockTree>(*tree, bp);
   const ClusterTree& T = *tree;

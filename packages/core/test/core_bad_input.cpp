@@ -55,6 +55,16 @@ TEST(CoreBadInput, Eta) {
   EXPECT_INVALID(BlockTree(T, bp), "\"Eta\"", "expected a finite number > 0");
 }
 
+TEST(CoreBadInput, MinimumGap) {
+  Points P = randomCloud(2, 200, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  for (double gap : {-1e-3, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    H2Params p = params(4, 16);
+    p.min_gap = gap;
+    EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 2, k, p), "\"Minimum gap\"", "expected a finite number >= 0");
+  }
+}
+
 TEST(CoreBadInput, LeafSize) {
   Points P = randomCloud(2, 200, -1, 1);
   TestGaussianKernel k(2, 0.5);

@@ -32,12 +32,13 @@ double seconds() {
 
 Result h2Error(const Points& P, double alpha, int m, double eta, const MV& X,
                const std::vector<std::int64_t>& rows, const std::vector<double>& exact,
-               std::int64_t leaf = 64) {
+               std::int64_t leaf = 64, double min_gap = 0.0) {
   DDKernelForTests k(P.dim, alpha, 2.0 * P.h);
   H2Params p;
   p.cheb_points = m;
   p.eta = eta;
   p.leaf_size = leaf;
+  p.min_gap = min_gap;
   const double t0 = seconds();
   auto A = buildH2Matrix<Device>(P.x.data(), P.n, P.dim, k, p);
   const double t1 = seconds();
@@ -47,14 +48,14 @@ Result h2Error(const Points& P, double alpha, int m, double eta, const MV& X,
 }
 
 Result check(const char* name, const Points& P, double alpha, int m, double eta,
-             std::int64_t leaf = 64) {
+             std::int64_t leaf = 64, double gap_in_s = 0.0) {
   DDKernelForTests k(P.dim, alpha, 2.0 * P.h);
   const auto rows = sampleRows(P.n, 0.05);
   const MV X = randomMV(P.n, 1, 17);
   const auto exact = exactRows(k, P, X, rows);
-  const Result r = h2Error(P, alpha, m, eta, X, rows, exact, leaf);
-  std::printf("  %-34s N %6lld d %d alpha %.1f eta %.2f m %2d: rel error %.3e  (build %.2f s, %.1f MB)\n",
-              name, (long long)P.n, P.dim, alpha, eta, m, r.err, r.build_s, r.bytes / 1e6);
+  const Result r = h2Error(P, alpha, m, eta, X, rows, exact, leaf, gap_in_s * 2.0 * P.h);
+  std::printf("  %-34s N %6lld d %d alpha %.1f eta %.2f gap %.0fs m %2d: rel error %.3e  (build %.2f s, %.1f MB)\n",
+              name, (long long)P.n, P.dim, alpha, eta, gap_in_s, m, r.err, r.build_s, r.bytes / 1e6);
   return r;
 }
 
@@ -105,4 +106,20 @@ TEST(CoreH2Accuracy, IrregularPointSets) {
   EXPECT_LE(check("grid 77^2 (N not k*64), eta 0.8", G, 1.5, 10, 0.8).err, 1e-5);
   Points S = randomCloud(2, 50, -1, 1);  // smaller than one leaf: dense only, exact
   EXPECT_LE(check("N = 50 < leaf size", S, 1.5, 10, 0.8).err, 1e-14);
+}
+
+// The paper's eta = 0.8 on every point set, with the "Minimum gap" of 4 smoothing
+// lengths that frach2 uses by default: the half-full and irregular leaves that need a
+// stricter eta above reach the bound at eta 0.8 once no low-rank pair is closer than 4 s.
+TEST(CoreH2Accuracy, IrregularPointSetsEta08MinimumGap) {
+  const double gap = 4.0;  // in smoothing lengths s = 2h
+  EXPECT_LE(check("disk R=1 (96 across)", diskGrid(1.0, 96), 1.5, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("random cloud 2D", randomCloud(2, 8192, -1, 1), 1.5, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("clustered cloud 2D", clusteredCloud(2, 8192), 1.5, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("line embedded in 2D", lineIn2D(8192), 1.5, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("grid 77^2 (N not k*64)", uniformGrid(2, -1, 1, 77), 1.5, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("grid 81^2 (half-full leaves)", uniformGrid(2, -1, 1, 81), 1.5, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("2D grid 128^2 alpha 1.1", uniformGrid(2, -1, 1, 128), 1.1, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("2D grid 128^2 alpha 1.9", uniformGrid(2, -1, 1, 128), 1.9, 10, 0.8, 64, gap).err, 1e-6);
+  EXPECT_LE(check("1D grid", uniformGrid(1, -1, 1, 16384), 1.5, 10, 0.8, 64, gap).err, 1e-6);
 }

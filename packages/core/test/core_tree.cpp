@@ -1,6 +1,8 @@
 // core_tree.cpp -- ClusterTree and BlockTree properties, permutation round trip, PNG.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iterator>
@@ -83,13 +85,14 @@ void checkTree(const Points& P, std::int64_t leaf) {
 }
 
 void checkBlocks(const Points& P, std::int64_t leaf, double eta,
-                 Admissibility form = Admissibility::EtaTimesDistance) {
+                 Admissibility form = Admissibility::EtaTimesDistance, double min_gap = 0.0) {
   ClusterTreeParams tp;
   tp.leaf_size = leaf;
   ClusterTree T(P.x.data(), P.n, P.dim, tp);
   BlockTreeParams bp;
   bp.eta = eta;
   bp.admissibility = form;
+  bp.min_gap = min_gap;
   BlockTree B(T, bp);
   const std::int64_t n = P.n;
   std::vector<unsigned char> cover(n * n, 0);
@@ -115,6 +118,13 @@ void checkBlocks(const Points& P, std::int64_t leaf, double eta,
           EXPECT_GT(eta * std::sqrt(d2), avg);
         else
           EXPECT_GT(std::sqrt(d2), eta * avg);
+        // And the boxes are at least min_gap apart (box-to-box distance).
+        double g2 = 0;
+        for (int k = 0; k < P.dim; ++k) {
+          const double g = std::max({0.0, T.boxLo(s)[k] - T.boxHi(t)[k], T.boxLo(t)[k] - T.boxHi(s)[k]});
+          g2 += g * g;
+        }
+        EXPECT_GE(std::sqrt(g2), min_gap);
         // The parent pair was not admissible (blocks are maximal).
         if (l > 0) EXPECT_FALSE(B.admissible(T, ClusterTree::parent(t), ClusterTree::parent(s)));
         mark(t, s);
@@ -209,6 +219,33 @@ TEST(CoreBlockTree, AdmissibilityForms) {
   EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::DistanceGreaterEtaDiam));  // 2 > 0.8
   EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 2.5, Admissibility::DistanceGreaterEtaDiam)); // 2 < 2.5
   EXPECT_FALSE(BlockTree::admissible(T, 1, 1, 100.0, Admissibility::EtaTimesDistance));
+  // Minimum gap: the boxes are 2 apart (x = 0 and x = 2), so a gap below 2 changes
+  // nothing and a gap above 2 makes the pair inadmissible whatever eta says.
+  EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::EtaTimesDistance, 1.99));
+  EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::EtaTimesDistance, 2.01));
+  EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 0.1, Admissibility::DistanceGreaterEtaDiam, 2.01));
+  EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.1, Admissibility::DistanceGreaterEtaDiam, 1.99));
+}
+
+TEST(CoreBlockTree, MinimumGap) {
+  // Every admissible pair keeps its bounding boxes at least min_gap apart (checked in
+  // checkBlocks from the boxes), the tiling stays exact, and a larger gap only moves
+  // blocks from low rank to dense.
+  const Points P = uniformGrid(2, -1, 1, 65);
+  ClusterTree T(P.x.data(), P.n, 2);
+  std::int64_t prevDense = -1;
+  for (double gap : {0.0, 2 * P.h, 4 * P.h, 8 * P.h}) {
+    checkBlocks(P, 64, 0.8, Admissibility::EtaTimesDistance, gap);
+    BlockTreeParams bp;
+    bp.min_gap = gap;
+    BlockTree B(T, bp);
+    EXPECT_EQ(B.minGap(), gap);
+    EXPECT_GE(B.numDense(), prevDense) << "gap " << gap;
+    if (gap == 8 * P.h) EXPECT_GT(B.numDense(), prevDense) << "a gap of 8h must remove some low-rank pairs";
+    std::printf("grid 65x65, gap %.3f: coupling %lld, dense %lld\n", gap, (long long)B.numCouplingTotal(),
+                (long long)B.numDense());
+    prevDense = B.numDense();
+  }
 }
 
 TEST(CoreBlockTree, StructureGrid16384) {

@@ -26,6 +26,9 @@ Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidP
   auto p = Teuchos::rcp(new Teuchos::ParameterList("H2"));
   p->set("Leaf size", 64, "Maximum points per leaf cluster of the k-d tree (>= 1)");
   p->set("Eta", 0.8, "Admissibility ||c_t - c_s|| > eta (D_t + D_s)/2 (> 0)");
+  p->set("Minimum gap", 0.0,
+         "Admissible boxes must also be at least this far apart (absolute length, >= 0; frach2 "
+         "sets 4 smoothing lengths s for the DD kernel, 0 = eta alone)");
   p->set("Chebyshev points per dimension", 10, "Interpolation points m per dimension, rank m^d (>= 1)");
   return p;
 }
