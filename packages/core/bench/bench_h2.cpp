@@ -160,7 +160,7 @@ int main(int argc, char** argv) {
       bp.eta = eta;
       auto blocks = std::make_shared<const BlockTree>(*tree, bp);
       r.t_tree = now() - t0;
-      const auto est = estimateH2Memory(*tree, *blocks, std::vector<double>(tree->numNodes(), double(m * m)));
+      const auto est = estimateH2Memory(*tree, *blocks, std::vector<double>(tree->numNodes(), double(m * m)), true);
       r.est = est.total();
       r.levels = tree->numLevels();
       r.cpl = blocks->numCouplingTotal();

@@ -98,6 +98,81 @@ inline PrimaryBlocks primaryBlocks(const std::vector<std::int64_t>& ptr,
   }
   return P;
 }
+/// Kernel values of the dense near field into D, laid out by denseBlockOffsets(T, B,
+/// pairs_once) (`off`): one team per stored block; with pairs_once only blocks (t, s) with
+/// s >= t have storage (the rest read it transposed).  X: the points in cluster order,
+/// point-major; nbeg/nend: the node ranges.
+template <class Exec, class Mem, class Kernel>
+void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree& B, bool pairs_once,
+                       const std::vector<std::int64_t>& off, const Kokkos::View<double*, Mem>& X,
+                       const Kokkos::View<std::int64_t*, Mem>& nbeg, const Kokkos::View<std::int64_t*, Mem>& nend,
+                       const Kokkos::View<double*, Mem>& D) {
+  using i64 = std::int64_t;
+  using team_policy = Kokkos::TeamPolicy<Exec>;
+  using member_type = typename team_policy::member_type;
+  if (B.numDense() == 0) return;
+  const auto& ptr = B.denseRowPtr();
+  const auto& col = B.denseCol();
+  const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  std::vector<i64> sb, sr;  // stored blocks and their rows
+  for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
+    for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
+      if (pairs_once && col[b] < lb + i) continue;
+      sb.push_back(b);
+      sr.push_back(lb + i);
+    }
+  auto pb = toDevice<Mem>(sb, "frach2::dense_stored_block");
+  auto pr = toDevice<Mem>(sr, "frach2::dense_stored_row");
+  auto doff = toDevice<Mem>(off, "frach2::dense_offset");
+  auto dcol = toDevice<Mem>(col, "frach2::dense_col");
+  const int d = T.dim();
+  Kokkos::parallel_for(
+      "frach2::build_dense", team_policy(static_cast<i64>(sb.size()), Kokkos::AUTO),
+      KOKKOS_LAMBDA(const member_type& team) {
+        const i64 q = team.league_rank();
+        const i64 b = pb(q), t = pr(q), s = dcol(b);
+        const i64 bt = nbeg(t), bs = nbeg(s);
+        const int nt = static_cast<int>(nend(t) - bt), ns = static_cast<int>(nend(s) - bs);
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nt), [&](const int p) {
+          const double* xp = &X((bt + p) * d);
+          double* row = &D(doff(b) + static_cast<i64>(p) * ns);
+          for (int j = 0; j < ns; ++j) row[j] = kernel(xp, &X((bs + j) * d));
+        });
+      });
+}
+
+/// ||K_near||_F^2 over ALL dense blocks of storage D laid out as in fillDenseBlocks
+/// (stored off-diagonal pairs count twice when pairs_once).
+template <class Exec, class Mem>
+double denseNormSquared(const ClusterTree& T, const BlockTree& B, bool pairs_once,
+                        const std::vector<std::int64_t>& off, const Kokkos::View<std::int64_t*, Mem>& nbeg,
+                        const Kokkos::View<std::int64_t*, Mem>& nend, const Kokkos::View<double*, Mem>& D) {
+  using i64 = std::int64_t;
+  double all = 0.0, dg = 0.0;
+  Kokkos::parallel_reduce(
+      "frach2::dense_norm", Kokkos::RangePolicy<Exec>(0, static_cast<i64>(D.extent(0))),
+      KOKKOS_LAMBDA(const i64 i, double& acc) { acc += D(i) * D(i); }, all);
+  if (!pairs_once || B.numDense() == 0) return all;
+  const auto& ptr = B.denseRowPtr();
+  const auto& col = B.denseCol();
+  const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  std::vector<i64> diag, diag_off;  // the leaves' diagonal blocks and their offsets
+  for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
+    for (i64 b = ptr[i]; b < ptr[i + 1]; ++b)
+      if (col[b] == lb + i) { diag.push_back(lb + i); diag_off.push_back(off[b]); }
+  auto pd = toDevice<Mem>(diag, "frach2::dense_diag_leaf");
+  auto po = toDevice<Mem>(diag_off, "frach2::dense_diag_offset");
+  Kokkos::parallel_reduce(
+      "frach2::dense_norm_diag", Kokkos::RangePolicy<Exec>(0, static_cast<i64>(diag.size())),
+      KOKKOS_LAMBDA(const i64 q, double& acc) {
+        const i64 t = pd(q), o = po(q);
+        const i64 n = nend(t) - nbeg(t);
+        for (i64 k = 0; k < n * n; ++k) acc += D(o + k) * D(o + k);
+      },
+      dg);
+  return 2.0 * all - dg;
+}
+
 }  // namespace detail
 
 /// Fill the storage of `A` (allocated on its trees with rank m^d everywhere) by
@@ -242,34 +317,8 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
         });
   }
   lap(tm.couplings);
-  // Dense near field.
-  if (B.numDense() > 0) {
-    const auto P = detail::primaryBlocks(B.denseRowPtr(), B.denseCol(),
-                                         ClusterTree::levelBegin(L), symmetric, true);
-    auto pb = detail::toDevice<mem>(P.block, "frach2::prim_block");
-    auto pr = detail::toDevice<mem>(P.row, "frach2::prim_row");
-    auto pm = detail::toDevice<mem>(P.mirror, "frach2::prim_mirror");
-    auto D = A.dense();
-    auto off = A.denseOffset();
-    auto col = A.denseCol();
-    Kokkos::parallel_for(
-        "frach2::build_dense", team_policy(static_cast<index_type>(P.block.size()), Kokkos::AUTO),
-        KOKKOS_LAMBDA(const member_type& team) {
-          const index_type q = team.league_rank();
-          const index_type b = pb(q), t = pr(q), s = col(b), mb = pm(q);
-          const index_type bt = nbeg(t), bs = nbeg(s);
-          const int nt = static_cast<int>(nend(t) - bt), ns = static_cast<int>(nend(s) - bs);
-          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nt), [&](const int p) {
-            const double* xp = &X((bt + p) * d);
-            double* row = &D(off(b) + static_cast<index_type>(p) * ns);
-            for (int j = 0; j < ns; ++j) {
-              const double v = kernel(xp, &X((bs + j) * d));
-              row[j] = v;
-              if (mb >= 0) D(off(mb) + static_cast<index_type>(j) * nt + p) = v;
-            }
-          });
-        });
-  }
+  // Dense near field (symmetric kernels: each pair once).
+  detail::fillDenseBlocks<exec, mem>(kernel, T, B, symmetric, A.denseOffsetHost(), X, nbeg, nend, A.dense());
   lap(tm.dense);
   if (timings) *timings = tm;
 }
@@ -291,7 +340,7 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   const std::vector<double> rd(tree->numNodes(), r);
   std::ostringstream what;
   what << "\"Chebyshev points per dimension\" m = " << cheb_points << " (rank " << r << ")";
-  checkH2MemoryFits(estimateH2Memory(*tree, *blocks, rd), what.str());
+  checkH2MemoryFits(estimateH2Memory(*tree, *blocks, rd, detail::kernel_is_symmetric<Kernel>::value), what.str());
   if (r > double(INT_MAX)) {
     std::ostringstream os;
     os << "frach2::buildH2Matrix: " << what.str() << " exceeds the largest rank " << INT_MAX;

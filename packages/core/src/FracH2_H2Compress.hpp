@@ -116,9 +116,6 @@ struct CompressionStats {
   std::vector<double> rank_mean;
   std::vector<int> input_rank_max, ortho_rank_max;  ///< per level: input and orthonormal ranks
   H2MemoryStats before, after;
-  /// Bytes of the dense near field if each symmetric pair D_ts = D_st^T were stored once
-  /// (issue item 4, not yet in H2Matrix: the projection, exact from the block tree).
-  std::int64_t dense_pairs_once_bytes = 0;
   bool before_estimated = false;  ///< lean build: "before" is the (never allocated) estimate
   std::int64_t peak_rss_bytes = 0;
   // seconds (fenced)
@@ -171,11 +168,6 @@ struct CompressionStats {
                   "after", mb(after.dense_bytes), mb(after.basis_bytes), mb(after.transfer_bytes),
                   mb(after.coupling_bytes), mb(after.lowRankBytes()), mb(after.totalBytes()));
     os << buf;
-    if (dense_pairs_once_bytes > 0 && dense_pairs_once_bytes != after.dense_bytes) {
-      std::snprintf(buf, sizeof buf, "  dense stored once per symmetric pair (projection): %.1f MB -> total %.1f MB\n",
-                    mb(dense_pairs_once_bytes), mb(dense_pairs_once_bytes + after.lowRankBytes()));
-      os << buf;
-    }
     std::snprintf(buf, sizeof buf,
                   "  seconds: tree %.2f bases %.2f dense %.2f ortho %.2f weights(kernel %.2f, la %.2f) truncate %.2f "
                   "project(kernel %.2f, la %.2f) check %.2f\n",
@@ -195,18 +187,6 @@ using CMapM = Eigen::Map<const RowMat>;
 using HostVals = Kokkos::View<double*, Kokkos::HostSpace>;
 using HostExec = Kokkos::DefaultHostExecutionSpace;
 using i64 = std::int64_t;
-
-/// Bytes of the dense blocks (t, s) with s >= t (each symmetric pair once).
-inline std::int64_t densePairsOnceBytes(const ClusterTree& T, const BlockTree& B) {
-  const auto& ptr = B.denseRowPtr();
-  const auto& col = B.denseCol();
-  const std::int64_t lb = ClusterTree::levelBegin(T.leafLevel());
-  std::int64_t b = 0;
-  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
-    for (std::int64_t q = ptr[i]; q < ptr[i + 1]; ++q)
-      if (col[q] >= lb + i) b += T.size(lb + i) * T.size(col[q]) * std::int64_t(sizeof(double));
-  return b;
-}
 
 inline double compressClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -886,11 +866,8 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   core.kappa = params.kappa;
   core.init(T, B, A.isSymmetric(), A.rankHost());
   if (tau_fixed <= 0) {
-    auto D = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.dense());
-    double s = 0;
-    Kokkos::parallel_reduce("frach2::compress::dense_norm", Kokkos::RangePolicy<HostExec>(0, D.extent(0)),
-                            [&](const i64 i, double& acc) { acc += D(i) * D(i); }, s);
-    core.norm2_dense = s;
+    core.norm2_dense = denseNormSquared<typename Device::execution_space, typename Device::memory_space>(
+        T, B, A.isSymmetric(), A.denseOffsetHost(), A.nodeBegin(), A.nodeEnd(), A.dense());
   }
   double t0 = compressClock();
   const i64 lb = ClusterTree::levelBegin(T.leafLevel());
@@ -976,8 +953,6 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& pa
   Kokkos::deep_copy(out.dense(), A.dense());
   Kokkos::fence();
   st.after = out.memoryStats();
-  st.dense_pairs_once_bytes = A.isSymmetric() ? densePairsOnceBytes(A.clusterTree(), A.blockTree())
-                                              : st.after.dense_bytes;
   st.peak_rss_bytes = peakResidentBytes();
   if (stats) *stats = st;
   return out;
@@ -1090,7 +1065,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   const int L = T.leafLevel();
   // Memory: estimate of the uncompressed matrix ("before") and of this construction's peak.
   {
-    const auto est = estimateH2Memory(T, B, std::vector<double>(nn, rd));
+    const auto est = estimateH2Memory(T, B, std::vector<double>(nn, rd), symmetric);
     st.before.dense_bytes = static_cast<i64>(est.dense);
     st.before.basis_bytes = static_cast<i64>(est.basis);
     st.before.transfer_bytes = static_cast<i64>(est.transfer);
@@ -1189,47 +1164,13 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   t0 = compressClock();
   Kokkos::View<double*, mem> Dtmp;
   {
-    const auto& ptr = B.denseRowPtr();
-    const auto& col = B.denseCol();
-    std::vector<i64> off(col.size() + 1, 0);
-    for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
-      for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) off[b + 1] = off[b] + T.size(lb + i) * T.size(col[b]);
+    const std::vector<i64> off = denseBlockOffsets(T, B, symmetric);
     Dtmp = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::dense", Kokkos::WithoutInitializing),
                                       off.back());
     if (std::is_same<mem, Kokkos::HostSpace>::value)
       adviseHugePages(Dtmp.data(), static_cast<std::size_t>(off.back()) * sizeof(double));
-    if (B.numDense() > 0) {
-      const auto Pd = primaryBlocks(ptr, col, lb, symmetric, true);
-      auto pb = toDevice<mem>(Pd.block, "frach2::prim_block");
-      auto pr = toDevice<mem>(Pd.row, "frach2::prim_row");
-      auto pm = toDevice<mem>(Pd.mirror, "frach2::prim_mirror");
-      auto doff = toDevice<mem>(off, "frach2::dense_off");
-      auto dcol = toDevice<mem>(col, "frach2::dense_col");
-      auto Dd = Dtmp;
-      auto kr = kernel;
-      Kokkos::parallel_for(
-          "frach2::compress::dense", team_policy(static_cast<i64>(Pd.block.size()), Kokkos::AUTO),
-          KOKKOS_LAMBDA(const member_type& team) {
-            const i64 q = team.league_rank();
-            const i64 b = pb(q), t = pr(q), s = dcol(b), mb = pm(q);
-            const i64 bt = nbeg(t), bs = nbeg(s);
-            const int nt = static_cast<int>(nend(t) - bt), ns = static_cast<int>(nend(s) - bs);
-            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nt), [&](const int p) {
-              const double* xp = &X((bt + p) * d);
-              double* row = &Dd(doff(b) + static_cast<i64>(p) * ns);
-              for (int j = 0; j < ns; ++j) {
-                const double v = kr(xp, &X((bs + j) * d));
-                row[j] = v;
-                if (mb >= 0) Dd(doff(mb) + static_cast<i64>(j) * nt + p) = v;
-              }
-            });
-          });
-      double s2 = 0;
-      Kokkos::parallel_reduce(
-          "frach2::compress::dense_norm", Kokkos::RangePolicy<exec>(0, Dd.extent(0)),
-          KOKKOS_LAMBDA(const i64 i, double& acc) { acc += Dd(i) * Dd(i); }, s2);
-      core.norm2_dense = s2;
-    }
+    fillDenseBlocks<exec, mem>(kernel, T, B, symmetric, off, X, nbeg, nend, Dtmp);
+    core.norm2_dense = denseNormSquared<exec, mem>(T, B, symmetric, off, nbeg, nend, Dtmp);
   }
   Kokkos::fence();
   st.t_dense = compressClock() - t0;
@@ -1306,7 +1247,6 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     st.ortho_rank_max = tmp.ortho_rank_max;
   }
   st.after = out.memoryStats();
-  st.dense_pairs_once_bytes = symmetric ? densePairsOnceBytes(T, B) : st.after.dense_bytes;
   st.peak_rss_bytes = peakResidentBytes();
   if (cp.check_rows > 0) {
     t0 = compressClock();

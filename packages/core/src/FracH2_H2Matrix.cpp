@@ -2,11 +2,41 @@
 #include "FracH2_H2Matrix.hpp"
 
 #include <sstream>
+#include <stdexcept>
 
 namespace frach2 {
 
+std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {
+  const auto& ptr = B.denseRowPtr();
+  const auto& col = B.denseCol();
+  const std::int64_t lb = ClusterTree::levelBegin(T.leafLevel());
+  const std::int64_t nb = static_cast<std::int64_t>(col.size());
+  std::vector<std::int64_t> off(nb + 1, -1);
+  std::int64_t next = 0;
+  // Pass 1: blocks with storage (all, or s >= t), in CSR order.
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+    for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
+      if (!pairs_once || col[b] >= lb + i) {
+        off[b] = next;
+        next += T.size(lb + i) * T.size(col[b]);
+      }
+  // Pass 2: mirrors (s < t) point at (s, t).
+  if (pairs_once)
+    for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
+        const std::int64_t t = lb + i, s = col[b];
+        if (s >= t) continue;
+        const std::int64_t j = s - lb;
+        for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
+          if (col[c] == t) { off[b] = off[c]; break; }
+        if (off[b] < 0) throw std::logic_error("frach2: dense block structure is not symmetric");
+      }
+  off[nb] = next;
+  return off;
+}
+
 H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,
-                                  const std::vector<double>& r) {
+                                  const std::vector<double>& r, bool symmetric) {
   H2MemoryEstimate e;
   const int L = T.leafLevel();
   const std::int64_t lb = ClusterTree::levelBegin(L);
@@ -19,11 +49,7 @@ H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,
     for (std::size_t i = 0; i + 1 < ptr.size(); ++i)
       for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) e.coupling += r[b0 + i] * r[col[b]];
   }
-  const auto& dptr = B.denseRowPtr();
-  const auto& dcol = B.denseCol();
-  for (std::size_t i = 0; i + 1 < dptr.size(); ++i)
-    for (std::int64_t b = dptr[i]; b < dptr[i + 1]; ++b)
-      e.dense += double(T.size(lb + i)) * double(T.size(dcol[b]));
+  e.dense = double(denseBlockOffsets(T, B, symmetric).back());
   double hat = 0;
   for (std::int64_t t = 0; t < T.numNodes(); ++t) hat += r[t];
   // Chebyshev points (built temporarily) + x^, y^ + 2 permuted copies of one vector.

@@ -5,9 +5,12 @@
 //   K = sum_dense-blocks D_ts  +  sum_levels sum_coupling-blocks U_t S_ts V_s^T.
 // Row and column bases are the same (V = U, stored once): with interpolation the bases
 // only depend on the cluster, whatever the kernel; a symmetric kernel additionally has
-// S_st = S_ts^T and D_st = D_ts^T (the builder evaluates the kernel once per pair and
-// stores both blocks, so that the apply streams every stored byte exactly once and
-// needs no transposed access or atomics).
+// S_st = S_ts^T and D_st = D_ts^T.  Couplings are stored for both (t, s) and (s, t) (small:
+// the apply streams them row by row).  The dense near field -- 80% of a compressed
+// matrix -- is stored ONCE per symmetric pair (issue 4 item 4): block (t, s) with s < t
+// reads the storage of D_st transposed.  The apply stays one team per block row with no
+// atomics: the row team of t reads D_st^T column-wise (an axpy over the rows of D_st, so
+// still contiguous), at the price of streaming each off-diagonal dense block twice.
 //
 // Storage (all in Device's memory space, flat Views, 64-bit offsets):
 //   rank(t)                  rank of node t (per node: compression will make it vary)
@@ -20,7 +23,10 @@
 //                             rank(t) x rank(s) row-major; rows in CSR couplingRowPtr(l)
 //                             over the nodes of the level, columns couplingCol(l) (node ids)
 //   dense, denseOffset(b)     near-field blocks |t| x |s| row-major, CSR denseRowPtr over
-//                             the leaves, columns denseCol (node ids)
+//                             the leaves, columns denseCol (node ids).  Symmetric: block
+//                             b = (t, s) with s < t has no storage of its own,
+//                             denseOffset(b) is that of (s, t) (|s| x |t|, read transposed);
+//                             denseOffset(numDense) = the stored size (denseBlockOffsets)
 //
 // Apply (Y = beta Y + alpha K X), phases, each a Kokkos TeamPolicy with one team per
 // output node, so no two teams write the same entries (no atomics):
@@ -75,7 +81,13 @@ struct H2MemoryEstimate {
   double total() const { return dense + basis + transfer + coupling + index + workspace; }
 };
 H2MemoryEstimate estimateH2Memory(const ClusterTree& tree, const BlockTree& blocks,
-                                  const std::vector<double>& rank_per_node);
+                                  const std::vector<double>& rank_per_node, bool symmetric);
+
+/// Storage offset of every dense block of `blocks` (in its CSR order), plus the total
+/// stored size as the last entry.  pairs_once (symmetric kernels): block (t, s) with
+/// s < t shares the storage of (s, t) -- see the layout above.
+std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& tree, const BlockTree& blocks,
+                                            bool pairs_once);
 
 /// Throws std::invalid_argument naming `parameter` if the estimate exceeds the host's
 /// MemAvailable (when that can be read).
@@ -447,14 +459,11 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     coupling_[l] = alloc("frach2::coupling", off.back());
   }
 
-  // Dense near field.
+  // Dense near field (symmetric: each pair once).
   {
     const auto& ptr = B.denseRowPtr();
     const auto& col = B.denseCol();
-    std::vector<index_type> off(col.size() + 1, 0);
-    for (index_type i = 0; i + 1 < static_cast<index_type>(ptr.size()); ++i)
-      for (index_type b = ptr[i]; b < ptr[i + 1]; ++b)
-        off[b + 1] = off[b] + T.size(lb + i) * T.size(col[b]);
+    const std::vector<index_type> off = denseBlockOffsets(T, B, symmetric_);
     dense_off_h_ = off;
     dense_off_ = detail::toDevice<memory_space>(off, "frach2::dense_offset");
     dense_ptr_ = detail::toDevice<memory_space>(ptr, "frach2::dense_rowptr");
@@ -522,10 +531,13 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       use_scratch ? sizeof(double) * detail::kVecBlock *
                         static_cast<std::size_t>(std::max<index_type>(max_rank_, max_leaf_))
                   : 0;
-  auto withScratch = [&](team_policy pol) {
-    if (use_scratch) pol.set_scratch_size(0, Kokkos::PerTeam(scratch_bytes));
+  auto withScratch = [&](team_policy pol, std::size_t extra = 0) {
+    if (use_scratch) pol.set_scratch_size(0, Kokkos::PerTeam(scratch_bytes + extra));
     return pol;
   };
+  // ... and, for the leaves phase of a symmetric matrix, one transposed dense block.
+  const std::size_t dense_scratch_bytes =
+      use_scratch && symmetric_ ? sizeof(double) * static_cast<std::size_t>(max_leaf_ * max_leaf_) : 0;
 
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t
@@ -660,8 +672,9 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
     auto dcol = dense_col_;
     auto doff = dense_off_;
     const bool lowrank = top >= 0;
+    const bool pairs_once = symmetric_;  // (t, s), s < t: stored as D_st, read transposed
     Kokkos::parallel_for(
-        "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO)),
+        "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO), dense_scratch_bytes),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type i = team.league_rank();
           const index_type t = lb + i;
@@ -672,11 +685,15 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           const double* Ut = U.data() + uoff(i);
           const index_type bb0 = dptr(i), bb1 = dptr(i + 1);
           double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
-          (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)Xc; (void)ldx;
+          double* DT = nullptr;  // host scratch for one transposed dense block (multi-vector)
+          (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)dense_scratch_bytes; (void)Xc; (void)ldx;
           if constexpr (kHost) {
             if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
+            if (dense_scratch_bytes > 0)
+              DT = static_cast<double*>(team.team_shmem().get_shmem(dense_scratch_bytes));
           }
           (void)XT;
+          (void)DT;
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
             const double* row = Ut + static_cast<index_type>(p) * r;
             for (int v = 0; v < nv; ++v) {
@@ -690,6 +707,72 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const index_type bs = nbeg(s);
             const int ns = static_cast<int>(nend(s) - bs);
             const double* Db = D.data() + doff(bb);
+            if (pairs_once && s < t) {
+              // z_t += D_st^T x_s, D_st |s| x |t| row-major.
+              if constexpr (kHost) {
+                if (DT != nullptr) {
+                  // >= kVecBlock vectors: transpose the block into scratch (from cache;
+                  // cheap next to nv products) and take the register-blocked path below.
+                  team.team_barrier();
+                  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+                    for (int q = 0; q < ns; ++q) DT[static_cast<index_type>(p) * ns + q] = Db[static_cast<index_type>(q) * n + p];
+                  });
+                  team.team_barrier();
+                  Db = DT;
+                }
+              }
+            }
+            if (pairs_once && s < t && Db != DT) {
+              if constexpr (kHost) {
+                // One thread per group of up to 4 vectors: axpys with each row of D_st
+                // (contiguous, vectorised; the row is loaded once per group).
+                team.team_barrier();
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, (nv + 3) / 4), [&](const int g) {
+                  const int v0 = 4 * g, nvg = nv - v0 < 4 ? nv - v0 : 4;
+                  if (nvg == 4) {
+                    double* z0 = &Z(b, v0);
+                    double* z1 = &Z(b, v0 + 1);
+                    double* z2 = &Z(b, v0 + 2);
+                    double* z3 = &Z(b, v0 + 3);
+                    for (int q = 0; q < ns; ++q) {
+                      const double x0 = Xc(bs + q, v0), x1 = Xc(bs + q, v0 + 1);
+                      const double x2 = Xc(bs + q, v0 + 2), x3 = Xc(bs + q, v0 + 3);
+                      const double* row = Db + static_cast<index_type>(q) * n;
+                      for (int p = 0; p < n; ++p) {
+                        const double a = row[p];
+                        z0[p] += a * x0;
+                        z1[p] += a * x1;
+                        z2[p] += a * x2;
+                        z3[p] += a * x3;
+                      }
+                    }
+                  } else {
+                    for (int v = v0; v < v0 + nvg; ++v) {
+                      double* z = &Z(b, v);
+                      for (int q = 0; q < ns; ++q) {
+                        const double xq = Xc(bs + q, v);
+                        const double* row = Db + static_cast<index_type>(q) * n;
+                        for (int p = 0; p < n; ++p) z[p] += row[p] * xq;
+                      }
+                    }
+                  }
+                });
+                team.team_barrier();
+              } else {
+                // One thread per output row (coalesced across threads), lanes over q.
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+                  for (int v = 0; v < nv; ++v) {
+                    double r = 0.0;
+                    Kokkos::parallel_reduce(
+                        Kokkos::ThreadVectorRange(team, ns),
+                        [&](const int q, double& acc) { acc += Db[static_cast<index_type>(q) * n + p] * Xc(bs + q, v); },
+                        r);
+                    Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) += r; });
+                  }
+                });
+              }
+              continue;
+            }
             int v0 = 0;
             if constexpr (kHost) {
               if (XT != nullptr) {

@@ -96,8 +96,21 @@ TEST(CoreBadInput, ChebPointsTooLargeForMemory) {
   // The estimate itself.
   ClusterTree T(P.x.data(), P.n, 2);
   BlockTree B(T);
-  const auto e = estimateH2Memory(T, B, std::vector<double>(T.numNodes(), 100.0));
+  const auto e = estimateH2Memory(T, B, std::vector<double>(T.numNodes(), 100.0), false);
   EXPECT_DOUBLE_EQ(e.basis, 8.0 * 100 * P.n);
+  // Dense: every block (non-symmetric), or each symmetric pair once (diagonal blocks + half
+  // of the off-diagonal ones), counted here from the block tree.
+  double all = 0, diag = 0;
+  const std::int64_t lb = ClusterTree::levelBegin(T.leafLevel());
+  for (std::int64_t i = 0; i < T.numLeaves(); ++i)
+    for (auto b = B.denseRowPtr()[i]; b < B.denseRowPtr()[i + 1]; ++b) {
+      const double sz = double(T.size(lb + i)) * double(T.size(B.denseCol()[b]));
+      all += sz;
+      if (B.denseCol()[b] == lb + i) diag += sz;
+    }
+  EXPECT_DOUBLE_EQ(e.dense, 8.0 * all);
+  EXPECT_DOUBLE_EQ(estimateH2Memory(T, B, std::vector<double>(T.numNodes(), 100.0), true).dense,
+                   8.0 * (diag + 0.5 * (all - diag)));
   EXPECT_DOUBLE_EQ(e.coupling, 8.0 * 100 * 100 * B.numCouplingTotal());
   EXPECT_GT(e.total(), e.coupling + e.basis + e.dense + e.transfer);
 }

@@ -219,12 +219,24 @@ TEST(CoreH2Apply, MemoryAndStructure) {
   EXPECT_EQ(mem.basis_bytes, P.n * r * 8);
   EXPECT_EQ(mem.transfer_bytes, (T.numNodes() - 1) * r * r * 8);
   EXPECT_EQ(mem.coupling_bytes, B.numCouplingTotal() * r * r * 8);
-  std::int64_t dense = 0;
+  // Symmetric kernel: each dense pair (t, s), s >= t, stored once.
+  std::int64_t dense = 0, all = 0;
   const auto& dp = B.denseRowPtr();
+  const std::int64_t lb = ClusterTree::levelBegin(T.leafLevel());
   for (std::size_t i = 0; i + 1 < dp.size(); ++i)
-    for (auto b = dp[i]; b < dp[i + 1]; ++b)
-      dense += T.size(ClusterTree::levelBegin(T.leafLevel()) + i) * T.size(B.denseCol()[b]);
+    for (auto b = dp[i]; b < dp[i + 1]; ++b) {
+      const std::int64_t sz = T.size(lb + i) * T.size(B.denseCol()[b]);
+      all += sz;
+      if (B.denseCol()[b] >= lb + std::int64_t(i)) dense += sz;
+    }
   EXPECT_EQ(mem.dense_bytes, dense * 8);
+  EXPECT_LT(mem.dense_bytes, 0.6 * all * 8);
+  // A non-symmetric kernel stores every block.
+  {
+    TestNonsymKernel ks(2);
+    auto N = buildH2Matrix<Device>(P.x.data(), P.n, 2, ks, params(m, 64));
+    EXPECT_EQ(N.memoryStats().dense_bytes, all * 8);
+  }
   EXPECT_EQ(mem.totalBytes(), mem.dense_bytes + mem.lowRankBytes());
   EXPECT_GT(mem.index_bytes, 0);
   const auto s = A.structure();
