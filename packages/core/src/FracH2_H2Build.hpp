@@ -67,35 +67,21 @@ inline void checkChebPoints(int m) {
   }
 }
 
-// Blocks whose kernel values are computed ("primary"), with the index of the transposed
-// block that receives the same values (-1: none).
+// Blocks with storage of their own ("primary"; symmetric: (t, s) with s >= t) and their
+// block rows t.
 struct PrimaryBlocks {
-  std::vector<std::int64_t> block, row, mirror;
+  std::vector<std::int64_t> block, row;
 };
 inline PrimaryBlocks primaryBlocks(const std::vector<std::int64_t>& ptr,
                                    const std::vector<std::int64_t>& col, std::int64_t row0,
-                                   bool symmetric, bool dense) {
+                                   bool symmetric) {
   PrimaryBlocks P;
-  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i) {
-    const std::int64_t t = row0 + i;
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
     for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
-      const std::int64_t s = col[b];
-      if (!symmetric) {
-        P.block.push_back(b); P.row.push_back(t); P.mirror.push_back(-1);
-        continue;
-      }
-      if (s < t) continue;  // filled as the mirror of (s, t)
-      std::int64_t mb = -1;
-      if (s != t) {
-        const std::int64_t j = s - row0;
-        for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
-          if (col[c] == t) { mb = c; break; }
-        if (mb < 0) throw std::logic_error("frach2: block structure is not symmetric");
-      }
-      (void)dense;
-      P.block.push_back(b); P.row.push_back(t); P.mirror.push_back(mb);
+      if (symmetric && col[b] < row0 + i) continue;  // shares the storage of (s, t)
+      P.block.push_back(b);
+      P.row.push_back(row0 + i);
     }
-  }
   return P;
 }
 /// Kernel values of the dense near field into D, laid out by denseBlockOffsets(T, B,
@@ -291,10 +277,9 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
   for (int l = 0; l <= L; ++l) {
     if (B.numCoupling(l) == 0) continue;
     const auto P = detail::primaryBlocks(B.couplingRowPtr(l), B.couplingCol(l),
-                                         ClusterTree::levelBegin(l), symmetric, false);
+                                         ClusterTree::levelBegin(l), symmetric);
     auto pb = detail::toDevice<mem>(P.block, "frach2::prim_block");
     auto pr = detail::toDevice<mem>(P.row, "frach2::prim_row");
-    auto pm = detail::toDevice<mem>(P.mirror, "frach2::prim_mirror");
     auto S = A.coupling(l);
     auto off = A.couplingOffset(l);
     auto col = A.couplingCol(l);
@@ -302,17 +287,14 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
         "frach2::build_couplings", team_policy(static_cast<index_type>(P.block.size()), Kokkos::AUTO),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type q = team.league_rank();
-          const index_type b = pb(q), t = pr(q), s = col(b), mb = pm(q);
+          // Symmetric: only (t, s) with s >= t has storage (the mirror shares it).
+          const index_type b = pb(q), t = pr(q), s = col(b);
           const int rt = rank(t), rs = rank(s);
           const index_type ot = hoff(t), os = hoff(s);
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rt), [&](const int a) {
             const double* xa = &G((ot + a) * d);
             double* row = &S(off(b) + static_cast<index_type>(a) * rs);
-            for (int j = 0; j < rs; ++j) {
-              const double v = kernel(xa, &G((os + j) * d));
-              row[j] = v;
-              if (mb >= 0) S(off(mb) + static_cast<index_type>(j) * rt + a) = v;
-            }
+            for (int j = 0; j < rs; ++j) row[j] = kernel(xa, &G((os + j) * d));
           });
         });
   }

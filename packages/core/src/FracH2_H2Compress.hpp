@@ -690,7 +690,7 @@ struct CompressCore {
     for (int l = top < 0 ? L + 1 : top; l <= L; ++l) {
       if (B->numCoupling(l) == 0) continue;
       const auto Pb = primaryBlocks(B->couplingRowPtr(l), B->couplingCol(l), ClusterTree::levelBegin(l),
-                                    symmetric, false);
+                                    symmetric);
       auto So = Kokkos::create_mirror_view(out.coupling(l));
       const auto& ooff = out.couplingOffsetHost(l);
       const auto& col = B->couplingCol(l);
@@ -722,9 +722,7 @@ struct CompressCore {
           CMapM Ht(H.data() + H_off[t], kt, r0[t]);
           CMapM Hs(H.data() + H_off[s], ks, r0[s]);
           RowMat Sp = Ht * (S * Hs.transpose());
-          MapM(So.data() + ooff[rq.bidx], kt, ks) = Sp;
-          const i64 mb = Pb.mirror[a + q];
-          if (mb >= 0) MapM(So.data() + ooff[mb], ks, kt) = Sp.transpose();
+          MapM(So.data() + ooff[rq.bidx], kt, ks) = Sp;  // (symmetric: the mirror shares it)
         });
         t_la += compressClock() - tk;
         a = e;
@@ -877,14 +875,21 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
                        return H.transfer[l].data() + H.transfer_off[l](c - ClusterTree::levelBegin(l));
                      });
   st.t_ortho += compressClock() - t0;
+  const bool symmetric = A.isSymmetric();
   auto fetch = [&](int l, const std::vector<BlockReq>& reqs, double* out) {
     const auto& off = A.couplingOffsetHost(l);
     Kokkos::parallel_for("frach2::compress::fetch", Kokkos::RangePolicy<HostExec>(0, static_cast<i64>(reqs.size())),
                          [&](const i64 q) {
                            const BlockReq& rq = reqs[q];
-                           const i64 n = i64(core.r0[rq.row]) * core.r0[rq.col];
+                           const int rt = core.r0[rq.row], rs = core.r0[rq.col];
                            const double* src = H.coupling[l].data() + off[rq.bidx];
-                           std::copy(src, src + n, out + rq.off);
+                           if (symmetric && rq.col < rq.row) {
+                             // Stored once as (s, t), rs x rt: hand out its transpose.
+                             for (int a = 0; a < rt; ++a)
+                               for (int j = 0; j < rs; ++j) out[rq.off + i64(a) * rs + j] = src[i64(j) * rt + a];
+                           } else {
+                             std::copy(src, src + i64(rt) * rs, out + rq.off);
+                           }
                          });
   };
   core.weights(fetch, st.t_weights_kernel, st.t_weights_la);

@@ -1,38 +1,44 @@
 // FracH2_H2Matrix.cpp -- host-side helpers of the H2 matrix (memory estimate).
 #include "FracH2_H2Matrix.hpp"
 
+#include <functional>
 #include <sstream>
 #include <stdexcept>
 
 namespace frach2 {
 
-std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {
-  const auto& ptr = B.denseRowPtr();
-  const auto& col = B.denseCol();
-  const std::int64_t lb = ClusterTree::levelBegin(T.leafLevel());
+std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& ptr,
+                                             const std::vector<std::int64_t>& col, std::int64_t row0,
+                                             bool pairs_once,
+                                             const std::function<std::int64_t(std::int64_t, std::int64_t)>& size) {
   const std::int64_t nb = static_cast<std::int64_t>(col.size());
   std::vector<std::int64_t> off(nb + 1, -1);
   std::int64_t next = 0;
   // Pass 1: blocks with storage (all, or s >= t), in CSR order.
   for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
     for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
-      if (!pairs_once || col[b] >= lb + i) {
+      if (!pairs_once || col[b] >= row0 + i) {
         off[b] = next;
-        next += T.size(lb + i) * T.size(col[b]);
+        next += size(row0 + i, col[b]);
       }
   // Pass 2: mirrors (s < t) point at (s, t).
   if (pairs_once)
     for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
       for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
-        const std::int64_t t = lb + i, s = col[b];
+        const std::int64_t t = row0 + i, s = col[b];
         if (s >= t) continue;
-        const std::int64_t j = s - lb;
+        const std::int64_t j = s - row0;
         for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
           if (col[c] == t) { off[b] = off[c]; break; }
-        if (off[b] < 0) throw std::logic_error("frach2: dense block structure is not symmetric");
+        if (off[b] < 0) throw std::logic_error("frach2: the block structure is not symmetric");
       }
   off[nb] = next;
   return off;
+}
+
+std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {
+  return pairedBlockOffsets(B.denseRowPtr(), B.denseCol(), ClusterTree::levelBegin(T.leafLevel()), pairs_once,
+                            [&](std::int64_t t, std::int64_t s) { return T.size(t) * T.size(s); });
 }
 
 H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,
@@ -47,7 +53,8 @@ H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,
     const auto& col = B.couplingCol(l);
     const std::int64_t b0 = ClusterTree::levelBegin(l);
     for (std::size_t i = 0; i + 1 < ptr.size(); ++i)
-      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) e.coupling += r[b0 + i] * r[col[b]];
+      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
+        if (!symmetric || col[b] >= b0 + std::int64_t(i)) e.coupling += r[b0 + i] * r[col[b]];
   }
   e.dense = double(denseBlockOffsets(T, B, symmetric).back());
   double hat = 0;

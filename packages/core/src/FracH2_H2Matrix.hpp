@@ -5,12 +5,11 @@
 //   K = sum_dense-blocks D_ts  +  sum_levels sum_coupling-blocks U_t S_ts V_s^T.
 // Row and column bases are the same (V = U, stored once): with interpolation the bases
 // only depend on the cluster, whatever the kernel; a symmetric kernel additionally has
-// S_st = S_ts^T and D_st = D_ts^T.  Couplings are stored for both (t, s) and (s, t) (small:
-// the apply streams them row by row).  The dense near field -- 80% of a compressed
-// matrix -- is stored ONCE per symmetric pair (issue 4 item 4): block (t, s) with s < t
-// reads the storage of D_st transposed.  The apply stays one team per block row with no
-// atomics: the row team of t reads D_st^T column-wise (an axpy over the rows of D_st, so
-// still contiguous), at the price of streaming each off-diagonal dense block twice.
+// S_st = S_ts^T and D_st = D_ts^T, and both are stored ONCE per pair (issue 4 item 4): block
+// (t, s) with s < t reads the storage of (s, t) transposed.  The apply stays one team per
+// block row with no atomics (detail::addBlockProduct): the row team of t reads the stored
+// block column-wise (axpys over its rows, still contiguous), at the price of streaming each
+// off-diagonal block twice per apply -- the same traffic as storing both, half the memory.
 //
 // Storage (all in Device's memory space, flat Views, 64-bit offsets):
 //   rank(t)                  rank of node t (per node: compression will make it vary)
@@ -21,7 +20,9 @@
 //   per level l:
 //     coupling(l)             all coupling blocks of level l, block b at couplingOffset(l)(b),
 //                             rank(t) x rank(s) row-major; rows in CSR couplingRowPtr(l)
-//                             over the nodes of the level, columns couplingCol(l) (node ids)
+//                             over the nodes of the level, columns couplingCol(l) (node ids).
+//                             Symmetric: (t, s) with s < t shares the storage of (s, t),
+//                             as the dense blocks below
 //   dense, denseOffset(b)     near-field blocks |t| x |s| row-major, CSR denseRowPtr over
 //                             the leaves, columns denseCol (node ids).  Symmetric: block
 //                             b = (t, s) with s < t has no storage of its own,
@@ -58,6 +59,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -83,9 +85,15 @@ struct H2MemoryEstimate {
 H2MemoryEstimate estimateH2Memory(const ClusterTree& tree, const BlockTree& blocks,
                                   const std::vector<double>& rank_per_node, bool symmetric);
 
-/// Storage offset of every dense block of `blocks` (in its CSR order), plus the total
-/// stored size as the last entry.  pairs_once (symmetric kernels): block (t, s) with
+/// Storage offset of every block of a block-row CSR (ptr over rows row0, row0+1, ...,
+/// node ids in col), in CSR order, plus the total stored size as the last entry; block
+/// (t, s) holds size(t, s) values.  pairs_once (symmetric kernels): block (t, s) with
 /// s < t shares the storage of (s, t) -- see the layout above.
+std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& ptr,
+                                             const std::vector<std::int64_t>& col, std::int64_t row0,
+                                             bool pairs_once,
+                                             const std::function<std::int64_t(std::int64_t, std::int64_t)>& size);
+/// pairedBlockOffsets of the dense near field (|t| x |s| blocks).
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& tree, const BlockTree& blocks,
                                             bool pairs_once);
 
@@ -361,6 +369,96 @@ KOKKOS_INLINE_FUNCTION void blockTimesVectors8(const Member& team, const double*
   });
 }
 
+/// out[a + v*ldo] += sum_j M(a, j) x[j + v*ldx] for a < nr, v < nv: the product of one
+/// stored block with nv vectors, by a whole team, no atomics.  M is the nr x nc row-major
+/// block at Mp, or (transposed) the TRANSPOSE of the nc x nr row-major block at Mp -- the
+/// mirror of a symmetric pair stored once.  XT: host scratch of nc x kVecBlock (or null),
+/// MT: host scratch of nr x nc for a transposed block (or null).
+template <bool HostExec, class Member>
+KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp, bool transposed, int nr,
+                                            int nc, const double* x, std::ptrdiff_t ldx, int nv, double* out,
+                                            std::ptrdiff_t ldo, double* XT, double* MT) {
+  using idx = std::ptrdiff_t;
+  if (transposed) {
+    if constexpr (HostExec) {
+      if (MT != nullptr && XT != nullptr && nv >= kVecBlock) {
+        // Many vectors: transpose the block into scratch (from cache; cheap next to nv
+        // products) and take the register-blocked direct path below.
+        team.team_barrier();
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
+          for (int j = 0; j < nc; ++j) MT[static_cast<idx>(a) * nc + j] = Mp[static_cast<idx>(j) * nr + a];
+        });
+        team.team_barrier();
+        Mp = MT;
+        transposed = false;
+      } else {
+        // Few vectors: axpys with each row of the stored block (contiguous, vectorised),
+        // one thread per group of up to 4 vectors (the row is loaded once per group).
+        team.team_barrier();
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, (nv + 3) / 4), [&](const int g) {
+          const int v0 = 4 * g, nvg = nv - v0 < 4 ? nv - v0 : 4;
+          if (nvg == 4) {
+            double* z0 = out + v0 * ldo;
+            double* z1 = z0 + ldo;
+            double* z2 = z1 + ldo;
+            double* z3 = z2 + ldo;
+            for (int j = 0; j < nc; ++j) {
+              const double x0 = x[j + v0 * ldx], x1 = x[j + (v0 + 1) * ldx];
+              const double x2 = x[j + (v0 + 2) * ldx], x3 = x[j + (v0 + 3) * ldx];
+              const double* row = Mp + static_cast<idx>(j) * nr;
+              for (int a = 0; a < nr; ++a) {
+                const double m = row[a];
+                z0[a] += m * x0;
+                z1[a] += m * x1;
+                z2[a] += m * x2;
+                z3[a] += m * x3;
+              }
+            }
+          } else {
+            for (int v = v0; v < v0 + nvg; ++v) {
+              double* z = out + v * ldo;
+              for (int j = 0; j < nc; ++j) {
+                const double xj = x[j + v * ldx];
+                const double* row = Mp + static_cast<idx>(j) * nr;
+                for (int a = 0; a < nr; ++a) z[a] += row[a] * xj;
+              }
+            }
+          }
+        });
+        team.team_barrier();
+        return;
+      }
+    } else {
+      // Device: one thread per output row (coalesced across threads), lanes over j.
+      Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
+        for (int v = 0; v < nv; ++v) {
+          double r = 0.0;
+          Kokkos::parallel_reduce(
+              Kokkos::ThreadVectorRange(team, nc),
+              [&](const int j, double& acc) { acc += Mp[static_cast<idx>(j) * nr + a] * x[j + v * ldx]; }, r);
+          Kokkos::single(Kokkos::PerThread(team), [&]() { out[a + v * ldo] += r; });
+        }
+      });
+      return;
+    }
+  }
+  (void)MT;
+  int v0 = 0;
+  if constexpr (HostExec) {
+    if (XT != nullptr)
+      for (; v0 + kVecBlock <= nv; v0 += kVecBlock)
+        blockTimesVectors8(team, Mp, nr, nc, x, ldx, v0, XT,
+                           [&](const int a, const int v, const double val) { out[a + v * ldo] += val; });
+  }
+  if (v0 < nv) {
+    Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
+      const double* row = Mp + static_cast<idx>(a) * nc;
+      rowDots<HostExec>(team, row, nc, x + v0 * ldx, ldx, nv - v0,
+                        [&](const int v, const double val) { out[a + (v0 + v) * ldo] += val; });
+    });
+  }
+}
+
 template <class MemSpace>
 Kokkos::View<std::int64_t*, MemSpace> toDevice(const std::vector<std::int64_t>& v,
                                                const std::string& label) {
@@ -447,10 +545,8 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     const auto& ptr = B.couplingRowPtr(l);
     const auto& col = B.couplingCol(l);
     const index_type b0 = ClusterTree::levelBegin(l);
-    std::vector<index_type> off(col.size() + 1, 0);
-    for (index_type i = 0; i + 1 < static_cast<index_type>(ptr.size()); ++i)
-      for (index_type b = ptr[i]; b < ptr[i + 1]; ++b)
-        off[b + 1] = off[b] + index_type(rank_h_[b0 + i]) * rank_h_[col[b]];
+    const std::vector<index_type> off = pairedBlockOffsets(
+        ptr, col, b0, symmetric_, [&](index_type t, index_type s) { return index_type(rank_h_[t]) * rank_h_[s]; });
     if (!col.empty() && top_ < 0) top_ = l;
     cpl_off_h_[l] = off;
     cpl_off_[l] = detail::toDevice<memory_space>(off, "frach2::coupling_offset");
@@ -535,9 +631,12 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
     if (use_scratch) pol.set_scratch_size(0, Kokkos::PerTeam(scratch_bytes + extra));
     return pol;
   };
-  // ... and, for the leaves phase of a symmetric matrix, one transposed dense block.
+  // ... and, for a symmetric matrix, one transposed dense / coupling block.
+  const bool pairs_once = symmetric_;  // (t, s), s < t: stored as the block (s, t), read transposed
   const std::size_t dense_scratch_bytes =
-      use_scratch && symmetric_ ? sizeof(double) * static_cast<std::size_t>(max_leaf_ * max_leaf_) : 0;
+      use_scratch && pairs_once ? sizeof(double) * static_cast<std::size_t>(max_leaf_ * max_leaf_) : 0;
+  const std::size_t coupling_scratch_bytes =
+      use_scratch && pairs_once ? sizeof(double) * static_cast<std::size_t>(max_rank_ * max_rank_) : 0;
 
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t
@@ -598,7 +697,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       auto off = cpl_off_[l];
       const index_type b0 = ClusterTree::levelBegin(l);
       Kokkos::parallel_for(
-          "frach2::coupling", withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO)),
+          "frach2::coupling",
+          withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO), coupling_scratch_bytes),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type i = team.league_rank();
             const index_type t = b0 + i;
@@ -606,11 +706,13 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const index_type o = hoff(t);
             const index_type bb0 = ptr(i), bb1 = ptr(i + 1);
             double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
-            (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)xhat; (void)ldh;
+            double* ST = nullptr;  // host scratch for one transposed coupling block
+            (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)coupling_scratch_bytes; (void)xhat; (void)ldh;
             if constexpr (kHost) {
               if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
+              if (coupling_scratch_bytes > 0)
+                ST = static_cast<double*>(team.team_shmem().get_shmem(coupling_scratch_bytes));
             }
-            (void)XT;
             // Block-major: each block's rows are streamed in order (one sequential stream
             // per block, good for prefetching); every thread owns the same rows a in
             // every block, so the accumulation into y^_t needs no barrier.
@@ -620,25 +722,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             });
             for (index_type bb = bb0; bb < bb1; ++bb) {
               const index_type s = col(bb);
-              const int rs = rank(s);
-              const index_type os = hoff(s);
-              const double* Sb = S.data() + off(bb);
-              int v0 = 0;
-              if constexpr (kHost) {
-                if (XT != nullptr) {
-                  for (; v0 + detail::kVecBlock <= nv; v0 += detail::kVecBlock)
-                    detail::blockTimesVectors8(
-                        team, Sb, r, rs, &xhat(os, 0), ldh, v0, XT,
-                        [&](const int a, const int v, const double val) { yhat(o + a, v) += val; });
-                }
-              }
-              if (v0 < nv) {
-                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
-                  const double* row = Sb + static_cast<index_type>(a) * rs;
-                  detail::rowDots<kHost>(team, row, rs, &xhat(os, v0), ldh, nv - v0,
-                                         [&](const int v, const double val) { yhat(o + a, v0 + v) += val; });
-                });
-              }
+              detail::addBlockProduct<kHost>(team, S.data() + off(bb), pairs_once && s < t, r, rank(s),
+                                             &xhat(hoff(s), 0), ldh, nv, &yhat(o, 0), ldh, XT, ST);
             }
           });
     }
@@ -672,7 +757,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
     auto dcol = dense_col_;
     auto doff = dense_off_;
     const bool lowrank = top >= 0;
-    const bool pairs_once = symmetric_;  // (t, s), s < t: stored as D_st, read transposed
+    const std::ptrdiff_t ldz = static_cast<std::ptrdiff_t>(Z.stride(1));
     Kokkos::parallel_for(
         "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO), dense_scratch_bytes),
         KOKKOS_LAMBDA(const member_type& team) {
@@ -701,94 +786,12 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) = z; });
             }
           });
-          // Dense blocks block-major (sequential streams), same row ownership as above.
+          // Dense blocks block-major (sequential streams).
           for (index_type bb = bb0; bb < bb1; ++bb) {
             const index_type s = dcol(bb);
-            const index_type bs = nbeg(s);
-            const int ns = static_cast<int>(nend(s) - bs);
-            const double* Db = D.data() + doff(bb);
-            if (pairs_once && s < t) {
-              // z_t += D_st^T x_s, D_st |s| x |t| row-major.
-              if constexpr (kHost) {
-                if (DT != nullptr) {
-                  // >= kVecBlock vectors: transpose the block into scratch (from cache;
-                  // cheap next to nv products) and take the register-blocked path below.
-                  team.team_barrier();
-                  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
-                    for (int q = 0; q < ns; ++q) DT[static_cast<index_type>(p) * ns + q] = Db[static_cast<index_type>(q) * n + p];
-                  });
-                  team.team_barrier();
-                  Db = DT;
-                }
-              }
-            }
-            if (pairs_once && s < t && Db != DT) {
-              if constexpr (kHost) {
-                // One thread per group of up to 4 vectors: axpys with each row of D_st
-                // (contiguous, vectorised; the row is loaded once per group).
-                team.team_barrier();
-                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, (nv + 3) / 4), [&](const int g) {
-                  const int v0 = 4 * g, nvg = nv - v0 < 4 ? nv - v0 : 4;
-                  if (nvg == 4) {
-                    double* z0 = &Z(b, v0);
-                    double* z1 = &Z(b, v0 + 1);
-                    double* z2 = &Z(b, v0 + 2);
-                    double* z3 = &Z(b, v0 + 3);
-                    for (int q = 0; q < ns; ++q) {
-                      const double x0 = Xc(bs + q, v0), x1 = Xc(bs + q, v0 + 1);
-                      const double x2 = Xc(bs + q, v0 + 2), x3 = Xc(bs + q, v0 + 3);
-                      const double* row = Db + static_cast<index_type>(q) * n;
-                      for (int p = 0; p < n; ++p) {
-                        const double a = row[p];
-                        z0[p] += a * x0;
-                        z1[p] += a * x1;
-                        z2[p] += a * x2;
-                        z3[p] += a * x3;
-                      }
-                    }
-                  } else {
-                    for (int v = v0; v < v0 + nvg; ++v) {
-                      double* z = &Z(b, v);
-                      for (int q = 0; q < ns; ++q) {
-                        const double xq = Xc(bs + q, v);
-                        const double* row = Db + static_cast<index_type>(q) * n;
-                        for (int p = 0; p < n; ++p) z[p] += row[p] * xq;
-                      }
-                    }
-                  }
-                });
-                team.team_barrier();
-              } else {
-                // One thread per output row (coalesced across threads), lanes over q.
-                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
-                  for (int v = 0; v < nv; ++v) {
-                    double r = 0.0;
-                    Kokkos::parallel_reduce(
-                        Kokkos::ThreadVectorRange(team, ns),
-                        [&](const int q, double& acc) { acc += Db[static_cast<index_type>(q) * n + p] * Xc(bs + q, v); },
-                        r);
-                    Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) += r; });
-                  }
-                });
-              }
-              continue;
-            }
-            int v0 = 0;
-            if constexpr (kHost) {
-              if (XT != nullptr) {
-                for (; v0 + detail::kVecBlock <= nv; v0 += detail::kVecBlock)
-                  detail::blockTimesVectors8(
-                      team, Db, n, ns, &Xc(bs, 0), ldx, v0, XT,
-                      [&](const int p, const int v, const double val) { Z(b + p, v) += val; });
-              }
-            }
-            if (v0 < nv) {
-              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
-                const double* row = Db + static_cast<index_type>(p) * ns;
-                detail::rowDots<kHost>(team, row, ns, &Xc(bs, v0), ldx, nv - v0,
-                                       [&](const int v, const double val) { Z(b + p, v0 + v) += val; });
-              });
-            }
+            detail::addBlockProduct<kHost>(team, D.data() + doff(bb), pairs_once && s < t, n,
+                                           static_cast<int>(nend(s) - nbeg(s)), &Xc(nbeg(s), 0), ldx, nv,
+                                           &Z(b, 0), ldz, XT, DT);
           }
         });
   }
@@ -867,6 +870,17 @@ H2MemoryStats H2Matrix<Device>::memoryStats() const {
             cpl_col_[l].extent(0)) *
            sizeof(index_type);
   m.index_bytes = idx;
+  if (symmetric_) {
+    // Shared pairs: all stored couplings, and the stored dense blocks minus the diagonal ones.
+    index_type diag = 0;
+    const auto& dp = blocks_->denseRowPtr();
+    const auto& dc = blocks_->denseCol();
+    const index_type lb = ClusterTree::levelBegin(tree_->leafLevel());
+    for (index_type i = 0; i + 1 < static_cast<index_type>(dp.size()); ++i)
+      for (index_type b = dp[i]; b < dp[i + 1]; ++b)
+        if (dc[b] == lb + i) diag += tree_->size(lb + i) * tree_->size(lb + i);
+    m.shared_pair_bytes = m.coupling_bytes + m.dense_bytes - diag * static_cast<index_type>(sizeof(double));
+  }
   return m;
 }
 

@@ -15,6 +15,11 @@ struct H2MemoryStats {
   std::int64_t transfer_bytes = 0;  ///< transfer matrices E_t
   std::int64_t coupling_bytes = 0;  ///< coupling blocks S_ts
   std::int64_t index_bytes = 0;     ///< offsets / block lists / permutation (device)
+  /// Symmetric pairs stored once: the bytes of the blocks that serve two block rows
+  /// (off-diagonal dense + couplings), which one apply therefore reads twice.
+  std::int64_t shared_pair_bytes = 0;
+  /// Bytes one single-vector apply reads from the representation (stored + shared pairs).
+  std::int64_t streamedBytes() const { return totalBytes() + shared_pair_bytes; }
   std::int64_t lowRankBytes() const { return basis_bytes + transfer_bytes + coupling_bytes; }
   /// dense + low rank (the bytes one apply has to stream at least once).
   std::int64_t totalBytes() const { return dense_bytes + lowRankBytes(); }

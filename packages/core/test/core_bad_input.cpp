@@ -109,8 +109,9 @@ TEST(CoreBadInput, ChebPointsTooLargeForMemory) {
       if (B.denseCol()[b] == lb + i) diag += sz;
     }
   EXPECT_DOUBLE_EQ(e.dense, 8.0 * all);
-  EXPECT_DOUBLE_EQ(estimateH2Memory(T, B, std::vector<double>(T.numNodes(), 100.0), true).dense,
-                   8.0 * (diag + 0.5 * (all - diag)));
+  const auto es = estimateH2Memory(T, B, std::vector<double>(T.numNodes(), 100.0), true);
+  EXPECT_DOUBLE_EQ(es.dense, 8.0 * (diag + 0.5 * (all - diag)));
+  EXPECT_DOUBLE_EQ(es.coupling, 0.5 * e.coupling);  // no admissible pair is diagonal
   EXPECT_DOUBLE_EQ(e.coupling, 8.0 * 100 * 100 * B.numCouplingTotal());
   EXPECT_GT(e.total(), e.coupling + e.basis + e.dense + e.transfer);
 }

@@ -218,7 +218,14 @@ TEST(CoreH2Apply, MemoryAndStructure) {
   const auto mem = A.memoryStats();
   EXPECT_EQ(mem.basis_bytes, P.n * r * 8);
   EXPECT_EQ(mem.transfer_bytes, (T.numNodes() - 1) * r * r * 8);
-  EXPECT_EQ(mem.coupling_bytes, B.numCouplingTotal() * r * r * 8);
+  // Symmetric kernel: each coupling pair (t, s), s >= t, stored once.
+  std::int64_t cplOnce = 0;
+  for (int l = 0; l < T.numLevels(); ++l)
+    for (std::int64_t i = 0; i < ClusterTree::levelSize(l); ++i)
+      for (auto b = B.couplingRowPtr(l)[i]; b < B.couplingRowPtr(l)[i + 1]; ++b)
+        cplOnce += B.couplingCol(l)[b] >= ClusterTree::levelBegin(l) + i;
+  EXPECT_EQ(2 * cplOnce, B.numCouplingTotal());  // admissible pairs are never diagonal
+  EXPECT_EQ(mem.coupling_bytes, cplOnce * r * r * 8);
   // Symmetric kernel: each dense pair (t, s), s >= t, stored once.
   std::int64_t dense = 0, all = 0;
   const auto& dp = B.denseRowPtr();
@@ -236,6 +243,7 @@ TEST(CoreH2Apply, MemoryAndStructure) {
     TestNonsymKernel ks(2);
     auto N = buildH2Matrix<Device>(P.x.data(), P.n, 2, ks, params(m, 64));
     EXPECT_EQ(N.memoryStats().dense_bytes, all * 8);
+    EXPECT_EQ(N.memoryStats().coupling_bytes, B.numCouplingTotal() * r * r * 8);
   }
   EXPECT_EQ(mem.totalBytes(), mem.dense_bytes + mem.lowRankBytes());
   EXPECT_GT(mem.index_bytes, 0);
