@@ -129,7 +129,7 @@ std::string ranksString(const std::vector<int>& v) {
 
 int main(int argc, char** argv) {
   std::vector<std::int64_t> Ns;
-  int m = 10, reps = 3;
+  int m = 10, reps = 3, passes = 1;
   double eta = 0.8, alpha = 1.5, eps = 1e-5;
   std::int64_t leaf = 64, two_phase_max = 65536, fig6 = 0;
   std::string csv;
@@ -145,12 +145,13 @@ int main(int argc, char** argv) {
     else if (a == "--alpha") alpha = std::atof(next());
     else if (a == "--eps") eps = std::atof(next());
     else if (a == "--reps") reps = std::atoi(next());
+    else if (a == "--passes") passes = std::atoi(next());
     else if (a == "--two-phase-max") two_phase_max = std::atoll(next());
     else if (a == "--fig6") fig6 = std::atoll(next());
     else if (a == "--csv") csv = next();
     else if (a == "--help" || a == "-h") {
       std::printf("usage: %s [N ...] [--eps E] [--m M] [--eta E] [--leaf L] [--alpha A] [--reps R] "
-                  "[--two-phase-max N] [--fig6 N] [--csv PREFIX]\n", argv[0]);
+                  "[--two-phase-max N] [--fig6 N] [--passes P (refinement passes, 1)] [--csv PREFIX]\n", argv[0]);
       return 0;
     } else Ns.push_back(std::atoll(a.c_str()));
   }
@@ -200,7 +201,10 @@ int main(int argc, char** argv) {
         const double ti = now() - t0;
         CompressionStats st;
         t0 = now();
-        auto C = compress(A, eps, &st);
+        CompressionParams cp2;
+        cp2.eps = eps;
+        cp2.max_refinement_passes = passes;
+        auto C = compress(A, cp2, &st);
         const double tc = now() - t0;
         const double cpu = cpuSeconds() - c0, wall = now() - w0;
         const auto before = A.memoryStats();
@@ -219,6 +223,7 @@ int main(int argc, char** argv) {
       // Memory-lean construction.
       CompressionParams cp;
       cp.eps = eps;
+      cp.max_refinement_passes = passes;
       cp.check_rows = nrows;
       CompressionStats st;
       const double c0 = cpuSeconds();

@@ -97,6 +97,10 @@ struct CompressionParams {
   std::int64_t check_rows = 64;     ///< buildCompressedH2Matrix: rows sampled for the measured error (0: none)
   bool print_warning = true;        ///< print the warning (tolerance not reached) to stderr
   double kappa = 8.0;               ///< threshold constant of the rank criterion (> 0; see the top)
+  /// Recompression passes at the same threshold until no rank changes (>= 0): each pass
+  /// sees the already truncated bases and drops a little more (memory), at ~1/4 of the
+  /// first pass's time each (benchmarks/compression.md measures the trade).
+  int max_refinement_passes = 1;
 };
 
 /// What compression did: ranks per level, memory before/after per part, error bound, times.
@@ -196,6 +200,14 @@ inline void checkKappa(double kappa) {
   if (!(kappa > 0.0) || !std::isfinite(kappa)) {
     std::ostringstream os;
     os << "frach2::compress: CompressionParams::kappa = " << kappa << ", expected a finite number > 0";
+    throw std::invalid_argument(os.str());
+  }
+}
+
+inline void checkRefinementPasses(int passes) {
+  if (passes < 0) {
+    std::ostringstream os;
+    os << "frach2::compress: CompressionParams::max_refinement_passes = " << passes << ", expected an integer >= 0";
     throw std::invalid_argument(os.str());
   }
 }
@@ -914,7 +926,7 @@ H2Matrix<Device> refineToFixedPoint(H2Matrix<Device> C, const CompressionParams&
   const double norm2 = st.norm_fro * st.norm_fro;
   const double tau = st.threshold;
   st.refinement_passes = 0;
-  for (int it = 0; it < 4 && tau > 0; ++it) {
+  for (int it = 0; it < params.max_refinement_passes && tau > 0; ++it) {
     CompressionStats s2;
     H2Matrix<Device> C2 = compressPass(C, params, s2, tau, norm2);
     st.t_ortho += s2.t_ortho;
@@ -950,6 +962,7 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& pa
   using namespace detail;
   checkCompressionTolerance(params.eps);
   checkKappa(params.kappa);
+  checkRefinementPasses(params.max_refinement_passes);
   if (A.numRows() == 0) throw std::invalid_argument("frach2::compress: the matrix is empty");
   CompressionStats st;
   st.eps = params.eps;
@@ -1030,6 +1043,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   using member_type = typename team_policy::member_type;
   checkCompressionTolerance(cp.eps);
   checkKappa(cp.kappa);
+  checkRefinementPasses(cp.max_refinement_passes);
   checkChebPoints(hp.cheb_points);
   if (!(hp.eta > 0.0) || !std::isfinite(hp.eta)) {
     std::ostringstream os;

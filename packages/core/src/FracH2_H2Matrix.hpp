@@ -615,7 +615,14 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   auto U = basis_;
   auto uoff = basis_off_;
   const int top = top_;
+  // FRACH2_DEVICE_PATHS_ON_HOST (tests only): take the GPU branches on the host too, so
+  // that their logic is checked against the dense product on a machine without a GPU
+  // (test core_h2_apply_device_paths).
+#if defined(FRACH2_DEVICE_PATHS_ON_HOST) && FRACH2_DEVICE_PATHS_ON_HOST
+  constexpr bool kHost = false;
+#else
   constexpr bool kHost = std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value;
+#endif
   // Column strides of the LayoutLeft multivectors (column v of x^ starts at &xhat(0, v)).
   // (View::stride, not element addresses: this runs on the host for device Views too.)
   const std::ptrdiff_t ldh = static_cast<std::ptrdiff_t>(xhat.stride(1));

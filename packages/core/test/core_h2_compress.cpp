@@ -239,6 +239,17 @@ TEST(CoreH2Compress, BadInput) {
     EXPECT_NE(msg.find("Compression tolerance"), std::string::npos) << "eps " << eps << ": " << msg;
   }
   EXPECT_THROW((void)compress(H2Matrix<Device>(), 1e-3), std::invalid_argument);
+  {
+    CompressionParams cp;
+    cp.max_refinement_passes = -1;
+    std::string msg = "NO EXCEPTION";
+    try {
+      (void)compress(A, cp);
+    } catch (const std::invalid_argument& e) {
+      msg = e.what();
+    }
+    EXPECT_NE(msg.find("max_refinement_passes = -1, expected an integer >= 0"), std::string::npos) << msg;
+  }
   // Out of memory: estimated first, a clear error instead of a crash (rank 60^2 = 3600 on
   // N = 16384 needs ~50 GB of transfers alone).
   {
@@ -256,6 +267,31 @@ TEST(CoreH2Compress, BadInput) {
       EXPECT_NE(msg.find("needs an estimated"), std::string::npos) << msg;
       EXPECT_NE(msg.find("available"), std::string::npos) << msg;
     }
+  }
+}
+
+// Refinement passes (recompressing at the same threshold) only trade time for memory:
+// every pass count meets the bound, and more passes never store more.
+TEST(CoreH2Compress, RefinementPassesTradeTimeForMemory) {
+  const Points P = uniformGrid(2, -1, 1, 64);
+  DDKernelForTests k(2, 1.5, 2.0 * P.h);
+  const auto R = reference(k, P, 0.2);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(10, 0.8));
+  std::int64_t prev = -1;
+  for (int passes : {0, 1, 4}) {
+    CompressionParams cp;
+    cp.eps = 1e-5;
+    cp.max_refinement_passes = passes;
+    CompressionStats st;
+    auto C = compress(A, cp, &st);
+    const double err = applyError(C, R);
+    std::printf("  passes %d (used %d): low rank %.2f MB, error %.2e, bound %.2e\n", passes, st.refinement_passes,
+                st.after.lowRankBytes() / 1e6, err, st.error_bound);
+    EXPECT_LE(st.refinement_passes, passes);
+    EXPECT_LE(err, 2e-5);
+    EXPECT_LE(st.error_bound, 1e-5);
+    if (prev >= 0) EXPECT_LE(st.after.lowRankBytes(), prev) << passes << " passes";
+    prev = st.after.lowRankBytes();
   }
 }
 
