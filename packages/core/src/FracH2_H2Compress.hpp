@@ -66,6 +66,11 @@
 #define FRACH2_H2COMPRESS_HPP
 
 #include <algorithm>
+#include <thread>
+#include <mutex>
+#include <exception>
+#include <cstdlib>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -189,7 +194,6 @@ using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
 using MapM = Eigen::Map<RowMat>;
 using CMapM = Eigen::Map<const RowMat>;
 using HostVals = Kokkos::View<double*, Kokkos::HostSpace>;
-using HostExec = Kokkos::DefaultHostExecutionSpace;
 using i64 = std::int64_t;
 
 inline double compressClock() {
@@ -236,6 +240,59 @@ inline void growHost(HostVals& v, i64 n, const char* label) {
   const i64 cap = std::max<i64>(n, static_cast<i64>(1.25 * double(v.extent(0))));
   v = HostVals();
   v = hostAlloc(label, cap);
+}
+
+/// Host threads for the compression's small dense linear algebra: FRACH2_HOST_THREADS if
+/// set (>= 1), else the hardware threads (at most 16).
+inline int hostThreads() {
+  static const int n = [] {
+    if (const char* e = std::getenv("FRACH2_HOST_THREADS")) {
+      const int v = std::atoi(e);
+      if (v >= 1) return v;
+    }
+    const unsigned h = std::thread::hardware_concurrency();
+    return static_cast<int>(std::min(16u, std::max(1u, h)));
+  }();
+  return n;
+}
+
+/// f(i) for i in [b, e) on hostThreads() threads, dynamically scheduled (per-node work
+/// varies with the ranks).  Only for host-only loops whose iterations write disjoint
+/// outputs (Eigen per node / block; scratch() is thread-local): Debian's Kokkos has only
+/// the Serial backend, so these loops would otherwise use one of the machine's cores.
+/// An exception in any iteration is rethrown here after all threads have joined.
+template <class F>
+void hostParallelFor(i64 b, i64 e, const F& f) {
+  const int nt = hostThreads();
+  if (nt <= 1 || e - b < 2) {
+    for (i64 i = b; i < e; ++i) f(i);
+    return;
+  }
+  const i64 grain = std::max<i64>(1, (e - b) / (16 * nt));
+  std::atomic<i64> next(b);
+  std::mutex err_mutex;
+  std::exception_ptr err;
+  auto work = [&]() {
+    try {
+      for (;;) {
+        const i64 i0 = next.fetch_add(grain);
+        if (i0 >= e) break;
+        const i64 i1 = std::min(e, i0 + grain);
+        for (i64 i = i0; i < i1; ++i) f(i);
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(err_mutex);
+      if (!err) err = std::current_exception();
+      next.store(e);
+    }
+  };
+  std::vector<std::thread> pool;
+  const int extra = static_cast<int>(std::min<i64>(nt - 1, e - b - 1));
+  pool.reserve(extra);
+  for (int k = 0; k < extra; ++k) pool.emplace_back(work);
+  work();
+  for (auto& th : pool) th.join();
+  if (err) std::rethrow_exception(err);
 }
 
 /// Per-thread scratch for the per-node stacks (up to a few MB each): allocating them per
@@ -343,8 +400,7 @@ struct CompressCore {
     E1 = hostAlloc("frach2::compress::E1", E1_off[nn]);
     // Leaves.
     const i64 lb = leafBegin();
-    Kokkos::parallel_for(
-        "frach2::compress::ortho_leaves", Kokkos::RangePolicy<HostExec>(0, T->numLeaves()),
+    hostParallelFor(0, T->numLeaves(),
         [&](const i64 i) {
           const i64 t = lb + i;
           const int n = static_cast<int>(T->size(t)), a = r0[t], b = r1[t];
@@ -359,9 +415,7 @@ struct CompressCore {
     // Upsweep.
     for (int l = L - 1; l >= top; --l) {
       prepareTransfers(l + 1);
-      Kokkos::parallel_for(
-          "frach2::compress::ortho_transfer",
-          Kokkos::RangePolicy<HostExec>(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l)),
+      hostParallelFor(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l),
           [&](const i64 p) {
             const i64 c1 = 2 * p + 1, c2 = 2 * p + 2;
             const int m1 = r1[c1], m2 = r1[c2], a = r0[p], b = r1[p];
@@ -466,8 +520,7 @@ struct CompressCore {
           toff[q + 1] = toff[q] + i64(r1[reqs[q].row]) * r1[reqs[q].col];
         growHost(til, toff.back(), "frach2::compress::tilde");
         std::vector<double> nrm(reqs.size(), 0.0);
-        Kokkos::parallel_for(
-            "frach2::compress::tilde", Kokkos::RangePolicy<HostExec>(0, static_cast<i64>(reqs.size())),
+        hostParallelFor(0, static_cast<i64>(reqs.size()),
             [&](const i64 q) {
               const BlockReq& rq = reqs[q];
               const i64 r = rq.row, c = rq.col;
@@ -481,8 +534,7 @@ struct CompressCore {
         for (std::size_t q = 0; q < reqs.size(); ++q)
           norm2_far += nrm[q] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
         // Z_t for the rows of the chunk.
-        Kokkos::parallel_for(
-            "frach2::compress::weights", Kokkos::RangePolicy<HostExec>(ta, te), [&](const i64 t) {
+        hostParallelFor(ta, te, [&](const i64 t) {
               const int rt = r1[t];
               if (rt == 0 || w[t] == 0) return;
               const i64 p = ClusterTree::parent(t);
@@ -533,9 +585,7 @@ struct CompressCore {
     std::vector<double> drop(nn, 0.0);
     const double tau2 = tau * tau;
     for (int l = L; l >= top; --l) {
-      Kokkos::parallel_for(
-          "frach2::compress::truncate",
-          Kokkos::RangePolicy<HostExec>(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l)),
+      hostParallelFor(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l),
           [&](const i64 t) {
             const int rt = r1[t], wt = w[t];
             if (rt == 0) return;
@@ -646,7 +696,7 @@ struct CompressCore {
     H_off.assign(nn + 1, 0);
     for (i64 t = 0; t < nn; ++t) H_off[t + 1] = H_off[t] + (active(t) ? i64(k[t]) * r0[t] : 0);
     H = hostAlloc("frach2::compress::H", H_off[nn]);
-    Kokkos::parallel_for("frach2::compress::projectors", Kokkos::RangePolicy<HostExec>(0, nn), [&](const i64 t) {
+    hostParallelFor(0, nn, [&](const i64 t) {
       if (!active(t) || k[t] == 0) return;
       MapM(H.data() + H_off[t], k[t], r0[t]) =
           CMapM(G.data() + G_off[t], k[t], r1[t]) * CMapM(R.data() + R_off[t], r1[t], r0[t]);
@@ -664,7 +714,7 @@ struct CompressCore {
       auto Uo = Kokkos::create_mirror_view(out.basis());
       auto uoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), out.basisOffset());
       const i64 lb = leafBegin();
-      Kokkos::parallel_for("frach2::compress::out_bases", Kokkos::RangePolicy<HostExec>(0, T->numLeaves()),
+      hostParallelFor(0, T->numLeaves(),
                            [&](const i64 i) {
                              const i64 t = lb + i;
                              const int kt = k[t], n = static_cast<int>(T->size(t));
@@ -725,7 +775,7 @@ struct CompressCore {
         fetch(l, reqs, raw.data());
         t_kernel += compressClock() - tk;
         tk = compressClock();
-        Kokkos::parallel_for("frach2::compress::project", Kokkos::RangePolicy<HostExec>(0, e - a), [&](const i64 q) {
+        hostParallelFor(0, e - a, [&](const i64 q) {
           const BlockReq& rq = reqs[q];
           const i64 t = rq.row, s = rq.col;
           const int kt = k[t], ks = k[s];
@@ -890,7 +940,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   const bool symmetric = A.isSymmetric();
   auto fetch = [&](int l, const std::vector<BlockReq>& reqs, double* out) {
     const auto& off = A.couplingOffsetHost(l);
-    Kokkos::parallel_for("frach2::compress::fetch", Kokkos::RangePolicy<HostExec>(0, static_cast<i64>(reqs.size())),
+    hostParallelFor(0, static_cast<i64>(reqs.size()),
                          [&](const i64 q) {
                            const BlockReq& rq = reqs[q];
                            const int rt = core.r0[rq.row], rs = core.r0[rq.col];
