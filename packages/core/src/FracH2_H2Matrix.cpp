@@ -36,6 +36,34 @@ std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& pt
   return off;
 }
 
+std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
+                                    std::int64_t row0, bool pairs_once,
+                                    const std::function<std::int64_t(std::int64_t)>& colsize) {
+  const std::int64_t nb = static_cast<std::int64_t>(col.size());
+  std::vector<std::int64_t> slot(nb + 1, -1);
+  std::int64_t next = 0;
+  if (pairs_once) {
+    std::vector<std::int64_t> off;
+    for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
+        if (col[b] > row0 + i) {
+          slot[b] = next;
+          next += colsize(col[b]);
+        }
+    for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
+        const std::int64_t t = row0 + i, s = col[b];
+        if (s >= t) continue;
+        const std::int64_t j = s - row0;
+        for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
+          if (col[c] == t) { slot[b] = slot[c]; break; }
+        if (slot[b] < 0) throw std::logic_error("frach2: the block structure is not symmetric");
+      }
+  }
+  slot[nb] = next;
+  return slot;
+}
+
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {
   return pairedBlockOffsets(B.denseRowPtr(), B.denseCol(), ClusterTree::levelBegin(T.leafLevel()), pairs_once,
                             [&](std::int64_t t, std::int64_t s) { return T.size(t) * T.size(s); });

@@ -6,10 +6,11 @@
 // Row and column bases are the same (V = U, stored once): with interpolation the bases
 // only depend on the cluster, whatever the kernel; a symmetric kernel additionally has
 // S_st = S_ts^T and D_st = D_ts^T, and both are stored ONCE per pair (issue 4 item 4): block
-// (t, s) with s < t reads the storage of (s, t) transposed.  The apply stays one team per
-// block row with no atomics (detail::addBlockProduct): the row team of t reads the stored
-// block column-wise (axpys over its rows, still contiguous), at the price of streaming each
-// off-diagonal block twice per apply -- the same traffic as storing both, half the memory.
+// (t, s) with s < t is the storage of (s, t) read transposed.  The apply reads every stored
+// block ONCE and needs no atomics: the row team of s, with the block (s, t) in cache, adds
+// S x^_t to its own rows and writes S^T x^_s into a small per-pair slot of the buffer w_
+// (rank(t) or |t| values per vector); a gather phase then adds each slot to row t
+// (detail::addBlockProduct does both products).
 //
 // Storage (all in Device's memory space, flat Views, 64-bit offsets):
 //   rank(t)                  rank of node t (per node: compression will make it vary)
@@ -93,6 +94,12 @@ std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& pt
                                              const std::vector<std::int64_t>& col, std::int64_t row0,
                                              bool pairs_once,
                                              const std::function<std::int64_t(std::int64_t, std::int64_t)>& size);
+/// Slots of the single-read apply (see H2Matrix::cpl_wslot_): for a symmetric CSR, the
+/// stored entry (t, s), s > t, gets a slot of colsize(s) values, its mirror (s, t) the same
+/// slot; every other entry -1.  Returns the slots and their total length (last entry).
+std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
+                                    std::int64_t row0, bool pairs_once,
+                                    const std::function<std::int64_t(std::int64_t)>& colsize);
 /// pairedBlockOffsets of the dense near field (|t| x |s| blocks).
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& tree, const BlockTree& blocks,
                                             bool pairs_once);
@@ -203,8 +210,15 @@ class H2Matrix {
   values_type dense_;
   offsets_type dense_off_, dense_ptr_, dense_col_;
   std::vector<index_type> dense_off_h_;
+  // Single-read apply of symmetric pairs: per CSR entry the offset of its slot in the
+  // pair buffer w_ (stored off-diagonal entry: where it writes M^T x_t for the other row;
+  // mirror entry: where it reads that; -1 otherwise), and the slots' total length.
+  std::vector<offsets_type> cpl_wslot_;
+  std::vector<index_type> cpl_wsize_;
+  offsets_type dense_wslot_;
+  index_type dense_wsize_ = 0, max_wsize_ = 0;
   // apply work arrays (capacity grows with the number of vectors)
-  mutable multivector_type xhat_, yhat_, xc_, z_;
+  mutable multivector_type xhat_, yhat_, xc_, z_, w_;
 };
 
 // =====================================================================================
@@ -392,37 +406,42 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
         Mp = MT;
         transposed = false;
       } else {
-        // Few vectors: axpys with each row of the stored block (contiguous, vectorised),
-        // one thread per group of up to 4 vectors (the row is loaded once per group).
+        // Few vectors: column sums of the stored block in register blocks of 8 output
+        // rows (one contiguous 8-wide load per row of the block and 8 accumulators; no
+        // stores until the end), one thread per vector.
         team.team_barrier();
-        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, (nv + 3) / 4), [&](const int g) {
-          const int v0 = 4 * g, nvg = nv - v0 < 4 ? nv - v0 : 4;
-          if (nvg == 4) {
-            double* z0 = out + v0 * ldo;
-            double* z1 = z0 + ldo;
-            double* z2 = z1 + ldo;
-            double* z3 = z2 + ldo;
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nv), [&](const int v) {
+          double* z = out + v * ldo;
+          const double* xv = x + v * ldx;
+          int a0 = 0;
+          for (; a0 + 8 <= nr; a0 += 8) {
+            double c0 = 0, c1 = 0, c2 = 0, c3 = 0, c4 = 0, c5 = 0, c6 = 0, c7 = 0;
+            const double* col = Mp + a0;
             for (int j = 0; j < nc; ++j) {
-              const double x0 = x[j + v0 * ldx], x1 = x[j + (v0 + 1) * ldx];
-              const double x2 = x[j + (v0 + 2) * ldx], x3 = x[j + (v0 + 3) * ldx];
-              const double* row = Mp + static_cast<idx>(j) * nr;
-              for (int a = 0; a < nr; ++a) {
-                const double m = row[a];
-                z0[a] += m * x0;
-                z1[a] += m * x1;
-                z2[a] += m * x2;
-                z3[a] += m * x3;
-              }
+              const double xj = xv[j];
+              const double* m = col + static_cast<idx>(j) * nr;
+              c0 += m[0] * xj;
+              c1 += m[1] * xj;
+              c2 += m[2] * xj;
+              c3 += m[3] * xj;
+              c4 += m[4] * xj;
+              c5 += m[5] * xj;
+              c6 += m[6] * xj;
+              c7 += m[7] * xj;
             }
-          } else {
-            for (int v = v0; v < v0 + nvg; ++v) {
-              double* z = out + v * ldo;
-              for (int j = 0; j < nc; ++j) {
-                const double xj = x[j + v * ldx];
-                const double* row = Mp + static_cast<idx>(j) * nr;
-                for (int a = 0; a < nr; ++a) z[a] += row[a] * xj;
-              }
-            }
+            z[a0] += c0;
+            z[a0 + 1] += c1;
+            z[a0 + 2] += c2;
+            z[a0 + 3] += c3;
+            z[a0 + 4] += c4;
+            z[a0 + 5] += c5;
+            z[a0 + 6] += c6;
+            z[a0 + 7] += c7;
+          }
+          for (int a = a0; a < nr; ++a) {
+            double c = 0;
+            for (int j = 0; j < nc; ++j) c += Mp[static_cast<idx>(j) * nr + a] * xv[j];
+            z[a] += c;
           }
         });
         team.team_barrier();
@@ -540,6 +559,9 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   cpl_off_h_.resize(num_levels_);
   cpl_ptr_.resize(num_levels_);
   cpl_col_.resize(num_levels_);
+  cpl_wslot_.resize(num_levels_);
+  cpl_wsize_.assign(num_levels_, 0);
+  max_wsize_ = 0;
   top_ = -1;
   for (int l = 0; l <= L; ++l) {
     const auto& ptr = B.couplingRowPtr(l);
@@ -553,6 +575,12 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     cpl_ptr_[l] = detail::toDevice<memory_space>(ptr, "frach2::coupling_rowptr");
     cpl_col_[l] = detail::toDevice<memory_space>(col, "frach2::coupling_col");
     coupling_[l] = alloc("frach2::coupling", off.back());
+    std::vector<index_type> slots =
+        pairSlots(ptr, col, b0, symmetric_, [&](index_type c) { return index_type(rank_h_[c]); });
+    cpl_wsize_[l] = slots.back();
+    max_wsize_ = std::max(max_wsize_, slots.back());
+    slots.pop_back();
+    cpl_wslot_[l] = detail::toDevice<memory_space>(slots, "frach2::coupling_pair_slot");
   }
 
   // Dense near field (symmetric: each pair once).
@@ -565,6 +593,11 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     dense_ptr_ = detail::toDevice<memory_space>(ptr, "frach2::dense_rowptr");
     dense_col_ = detail::toDevice<memory_space>(col, "frach2::dense_col");
     dense_ = alloc("frach2::dense", off.back());
+    std::vector<index_type> slots = pairSlots(ptr, col, lb, symmetric_, [&](index_type c) { return T.size(c); });
+    dense_wsize_ = slots.back();
+    max_wsize_ = std::max(max_wsize_, slots.back());
+    slots.pop_back();
+    dense_wslot_ = detail::toDevice<memory_space>(slots, "frach2::dense_pair_slot");
   }
 }
 
@@ -581,6 +614,8 @@ void H2Matrix<Device>::ensureWorkspace(int nv) const {
     xc_ = multivector_type(Kokkos::view_alloc("frach2::xc", Kokkos::WithoutInitializing), n, nv);
     z_ = multivector_type(Kokkos::view_alloc("frach2::z", Kokkos::WithoutInitializing), n, nv);
   }
+  if (static_cast<int>(w_.extent(1)) < nv || w_.extent(0) != static_cast<size_t>(max_wsize_))
+    w_ = multivector_type(Kokkos::view_alloc("frach2::pair_buffer", Kokkos::WithoutInitializing), max_wsize_, nv);
 }
 
 template <class Device>
@@ -608,6 +643,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   const index_type nleaves = T.numLeaves();
   auto xhat = xhat_;
   auto yhat = yhat_;
+  auto W = w_;  // pair buffer of the single-read apply of symmetric pairs
+  const std::ptrdiff_t ldw = static_cast<std::ptrdiff_t>(W.stride(1));
   auto rank = rank_;
   auto hoff = hat_off_;
   auto nbeg = node_begin_;
@@ -702,6 +739,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       auto ptr = cpl_ptr_[l];
       auto col = cpl_col_[l];
       auto off = cpl_off_[l];
+      auto wslot = cpl_wslot_[l];
       const index_type b0 = ClusterTree::levelBegin(l);
       Kokkos::parallel_for(
           "frach2::coupling",
@@ -729,10 +767,41 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             });
             for (index_type bb = bb0; bb < bb1; ++bb) {
               const index_type s = col(bb);
-              detail::addBlockProduct<kHost>(team, S.data() + off(bb), pairs_once && s < t, r, rank(s),
-                                             &xhat(hoff(s), 0), ldh, nv, &yhat(o, 0), ldh, XT, ST);
+              if (pairs_once && s < t) continue;  // the pair (s, t) was read by row s: gathered below
+              const double* Sb = S.data() + off(bb);
+              const int rs = rank(s);
+              detail::addBlockProduct<kHost>(team, Sb, false, r, rs, &xhat(hoff(s), 0), ldh, nv, &yhat(o, 0), ldh,
+                                             XT, ST);
+              if (pairs_once && s > t) {
+                // The same block (still in cache) for row s: w = S_ts^T x^_t into its slot.
+                const index_type ws = wslot(bb);
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rs), [&](const int a) {
+                  for (int v = 0; v < nv; ++v)
+                    Kokkos::single(Kokkos::PerThread(team), [&]() { W(ws + a, v) = 0.0; });
+                });
+                detail::addBlockProduct<kHost>(team, Sb, true, rs, r, &xhat(o, 0), ldh, nv, &W(ws, 0), ldw, XT, ST);
+              }
             }
           });
+      if (pairs_once && cpl_wsize_[l] > 0) {
+        // Gather: y^_t += w of every pair (s, t), s < t, computed by row s above.
+        Kokkos::parallel_for(
+            "frach2::coupling_pairs", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+            KOKKOS_LAMBDA(const member_type& team) {
+              const index_type i = team.league_rank();
+              const index_type t = b0 + i;
+              const int r = rank(t);
+              const index_type o = hoff(t);
+              for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb) {
+                if (col(bb) >= t) continue;
+                const index_type ws = wslot(bb);
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
+                  for (int v = 0; v < nv; ++v)
+                    Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) += W(ws + a, v); });
+                });
+              }
+            });
+      }
     }
     // 4. downsweep: y^_c += E_c y^_parent
     for (int l = top + 1; l <= L; ++l) {
@@ -763,6 +832,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
     auto dptr = dense_ptr_;
     auto dcol = dense_col_;
     auto doff = dense_off_;
+    auto dwslot = dense_wslot_;
     const bool lowrank = top >= 0;
     const std::ptrdiff_t ldz = static_cast<std::ptrdiff_t>(Z.stride(1));
     Kokkos::parallel_for(
@@ -793,14 +863,42 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) = z; });
             }
           });
-          // Dense blocks block-major (sequential streams).
+          // Dense blocks block-major (sequential streams), each stored block read once.
           for (index_type bb = bb0; bb < bb1; ++bb) {
             const index_type s = dcol(bb);
-            detail::addBlockProduct<kHost>(team, D.data() + doff(bb), pairs_once && s < t, n,
-                                           static_cast<int>(nend(s) - nbeg(s)), &Xc(nbeg(s), 0), ldx, nv,
-                                           &Z(b, 0), ldz, XT, DT);
+            if (pairs_once && s < t) continue;  // read by row s: gathered below
+            const double* Db = D.data() + doff(bb);
+            const int ns = static_cast<int>(nend(s) - nbeg(s));
+            detail::addBlockProduct<kHost>(team, Db, false, n, ns, &Xc(nbeg(s), 0), ldx, nv, &Z(b, 0), ldz, XT, DT);
+            if (pairs_once && s > t) {
+              // The same block (still in cache) for row s: w = D_ts^T x_t into its slot.
+              const index_type ws = dwslot(bb);
+              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, ns), [&](const int p) {
+                for (int v = 0; v < nv; ++v)
+                  Kokkos::single(Kokkos::PerThread(team), [&]() { W(ws + p, v) = 0.0; });
+              });
+              detail::addBlockProduct<kHost>(team, Db, true, ns, n, &Xc(b, 0), ldx, nv, &W(ws, 0), ldw, XT, DT);
+            }
           }
         });
+    if (pairs_once && dense_wsize_ > 0) {
+      // Gather: z_t += w of every pair (s, t), s < t, computed by row s above.
+      Kokkos::parallel_for(
+          "frach2::dense_pairs", team_policy(nleaves, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
+            const index_type i = team.league_rank();
+            const index_type t = lb + i;
+            const index_type b = nbeg(t);
+            const int n = static_cast<int>(nend(t) - b);
+            for (index_type bb = dptr(i); bb < dptr(i + 1); ++bb) {
+              if (dcol(bb) >= t) continue;
+              const index_type ws = dwslot(bb);
+              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+                for (int v = 0; v < nv; ++v)
+                  Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) += W(ws + p, v); });
+              });
+            }
+          });
+    }
   }
 }
 
@@ -877,17 +975,7 @@ H2MemoryStats H2Matrix<Device>::memoryStats() const {
             cpl_col_[l].extent(0)) *
            sizeof(index_type);
   m.index_bytes = idx;
-  if (symmetric_) {
-    // Shared pairs: all stored couplings, and the stored dense blocks minus the diagonal ones.
-    index_type diag = 0;
-    const auto& dp = blocks_->denseRowPtr();
-    const auto& dc = blocks_->denseCol();
-    const index_type lb = ClusterTree::levelBegin(tree_->leafLevel());
-    for (index_type i = 0; i + 1 < static_cast<index_type>(dp.size()); ++i)
-      for (index_type b = dp[i]; b < dp[i + 1]; ++b)
-        if (dc[b] == lb + i) diag += tree_->size(lb + i) * tree_->size(lb + i);
-    m.shared_pair_bytes = m.coupling_bytes + m.dense_bytes - diag * static_cast<index_type>(sizeof(double));
-  }
+  m.shared_pair_bytes = 0;  // the apply reads every stored pair once (pair buffer w_)
   return m;
 }
 
