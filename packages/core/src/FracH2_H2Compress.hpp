@@ -60,8 +60,9 @@
 // EXECUTION: kernel evaluations (grids, bases, transfers, coupling blocks, dense blocks)
 // run as Kokkos kernels in Device's execution space.  The small dense QR/SVD per node
 // run on the HOST through Eigen in this first version, batched per level (or per chunk of
-// a level) as Kokkos::parallel_for over a host RangePolicy; their data live in host Views
-// (Device data are mirrored).  A GPU version would call batched QR/SVD instead.
+// a level) as hostParallelFor over all host cores (std::thread: Debian's Kokkos has only the
+// Serial backend); their data live in host Views (Device data are mirrored).  A GPU version
+// would call batched QR/SVD instead.
 #ifndef FRACH2_H2COMPRESS_HPP
 #define FRACH2_H2COMPRESS_HPP
 
