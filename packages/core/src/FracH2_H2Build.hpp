@@ -8,7 +8,8 @@
 //   D_ts (|t| x |s|):         (D_ts)_{p,q} = k(x_p, x_q)                near field
 // so that U_t = [U_t1 E_t1; U_t2 E_t2] (nested) and K_ts ~ U_t S_ts U_s^T.
 // A symmetric kernel (Kernel::is_symmetric == true) is evaluated once per pair of blocks
-// (t,s)/(s,t); the transposed block is written at the same time.
+// (t,s)/(s,t), and only the block with s >= t is stored (the H2Matrix reads it transposed
+// for the other; see FracH2_H2Matrix.hpp).
 //
 // Everything after the tree construction runs as Kokkos kernels in Device's execution
 // space (kernel functor copied by value), so the same code builds on a GPU.
