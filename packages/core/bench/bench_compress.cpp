@@ -173,14 +173,14 @@ int main(int argc, char** argv) {
       if (ft)
         std::fprintf(ft, "N,levels,path,t_interp_s,t_compress_s,dense_before_GB,lowrank_before_GB,dense_after_GB,"
                          "lowrank_after_GB,total_after_GB,paper_GB,ratio_to_paper,rel_error,error_bound,rows,"
-                         "apply1_s,apply16_s,apply_floor_ratio,peak_rss_GB,wall_s,cpu_s,apply_streamed_floor_ratio\n");
+                         "apply1_s,apply16_s,apply_floor_ratio,peak_rss_GB,wall_s,cpu_s\n");
       if (fr) std::fprintf(fr, "N,eps,level,rank_min,rank_max,rank_mean\n");
     }
     struct Line {
       std::int64_t n;
       std::string path;
       double ti, tc, db, lb, da, la, err, bound, a1, a16, floor_ratio, rss;
-      double cpu, wall, floor_streamed;
+      double cpu, wall;
       std::int64_t rows;
       int levels;
     };
@@ -215,7 +215,7 @@ int main(int argc, char** argv) {
         lines.push_back({P.n, "two-phase", ti, tc, before.dense_bytes / 1e9, before.lowRankBytes() / 1e9,
                          st.after.dense_bytes / 1e9, st.after.lowRankBytes() / 1e9, me.first, st.error_bound, a1,
                          a16, a1 / (bytes / (bw * 1e9)), peakResidentBytes() / 1e9, cpu, wall,
-                         a1 / (double(st.after.streamedBytes()) / (bw * 1e9)), me.second, C.clusterTree().numLevels()});
+                         me.second, C.clusterTree().numLevels()});
         std::printf("# N = %lld two-phase: interpolation %.2f s, compress %.2f s, error %.2e\n%s", (long long)P.n, ti,
                     tc, me.first, st.summary().c_str());
         std::fflush(stdout);
@@ -237,7 +237,6 @@ int main(int argc, char** argv) {
                        st.before.dense_bytes / 1e9, st.before.lowRankBytes() / 1e9, st.after.dense_bytes / 1e9,
                        st.after.lowRankBytes() / 1e9, st.measured_error, st.error_bound, a1, a16,
                        a1 / (bytes / (bw * 1e9)), st.peak_rss_bytes / 1e9, cpu, tt,
-                       a1 / (double(st.after.streamedBytes()) / (bw * 1e9)),
                        st.measured_rows, C.clusterTree().numLevels()});
       std::printf("# N = %lld lean: total %.2f s (interpolation %.2f, compression %.2f, check %.2f), error %.2e\n%s",
                   (long long)P.n, tt, st.interpolationSeconds(), tt - st.interpolationSeconds() - st.t_check,
@@ -251,20 +250,20 @@ int main(int argc, char** argv) {
     if (!lines.empty()) {
       std::printf("\n| N | path | interp s | compress s | dense GB before | low-rank GB before | dense GB after | "
                   "low-rank GB after | total GB after | paper GB | ratio | rel. error | bound | apply1 ms | "
-                  "apply16 ms (/vec) | apply/floor | apply/floor streamed | peak RSS GB | wall s | CPU s |\n");
-      std::printf("|--:|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|\n");
+                  "apply16 ms (/vec) | apply/floor | peak RSS GB | wall s | CPU s |\n");
+      std::printf("|--:|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|\n");
       for (const auto& r : lines) {
         const double tot = r.da + r.la, pg = paperGB(r.n);
         std::printf("| %lld | %s | %.2f | %.2f | %.3f | %.3f | %.3f | %.4f | %.3f | %.3f | %.2f | %.2e | %.2e | "
-                    "%.2f | %.1f (%.2f) | %.2f | %.2f | %.2f | %.1f | %.1f |\n",
+                    "%.2f | %.1f (%.2f) | %.2f | %.2f | %.1f | %.1f |\n",
                     (long long)r.n, r.path.c_str(), r.ti, r.tc, r.db, r.lb, r.da, r.la, tot, pg,
                     pg > 0 ? tot / pg : 0.0, r.err, r.bound, 1e3 * r.a1, 1e3 * r.a16, 1e3 * r.a16 / 16,
-                    r.floor_ratio, r.floor_streamed, r.rss, r.wall, r.cpu);
+                    r.floor_ratio, r.rss, r.wall, r.cpu);
         if (ft)
-          std::fprintf(ft, "%lld,%d,%s,%.4f,%.4f,%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.4f,%.4e,%.4e,%lld,%.6f,%.6f,%.4f,%.4f,%.3f,%.3f,%.4f\n",
+          std::fprintf(ft, "%lld,%d,%s,%.4f,%.4f,%.6f,%.6f,%.6f,%.6f,%.6f,%.3f,%.4f,%.4e,%.4e,%lld,%.6f,%.6f,%.4f,%.4f,%.3f,%.3f\n",
                        (long long)r.n, r.levels, r.path.c_str(), r.ti, r.tc, r.db, r.lb, r.da, r.la, tot, pg,
                        pg > 0 ? tot / pg : 0.0, r.err, r.bound, (long long)r.rows, r.a1, r.a16, r.floor_ratio,
-                       r.rss, r.wall, r.cpu, r.floor_streamed);
+                       r.rss, r.wall, r.cpu);
       }
     }
     if (ft) std::fclose(ft);

@@ -229,10 +229,10 @@ int main(int argc, char** argv) {
   auto mb = [](std::int64_t b) { return double(b) / 1e6; };
   std::printf("\n|       N | lev | coupling | dense | C_sp | tree s | build s | apply1 ms | apply16 ms (/vec) |"
               " dense MB | bases MB | transf MB | coupl MB | total MB | peak RSS MB | eff GB/s |"
-              " apply/floor | apply/floor streamed | rel.error |\n");
+              " apply/floor | rel.error |\n");
   std::printf("|--------:|----:|---------:|------:|-----:|-------:|--------:|----------:|------------------:|"
               "---------:|---------:|----------:|---------:|---------:|------------:|---------:|"
-              "------------:|--------------------:|----------:|\n");
+              "------------:|----------:|\n");
   for (const auto& r : rows) {
     if (r.skipped) {
       std::printf("| %7lld | %3d | %8lld | %5lld | %4lld | %6.2f | skipped: estimate %.1f GB > limit |\n",
@@ -244,16 +244,14 @@ int main(int argc, char** argv) {
     const double eff = bytes / r.t_apply1 / 1e9;
     const double floor_s = bytes / (bw.read_gbs * 1e9);
     std::printf("| %7lld | %3d | %8lld | %5lld | %4lld | %6.2f | %7.2f | %9.2f | %8.1f (%6.2f) |"
-                " %8.1f | %8.1f | %9.1f | %8.1f | %8.1f | %11.1f | %8.2f | %11.2f | %19.2f | %9.2e |\n",
+                " %8.1f | %8.1f | %9.1f | %8.1f | %8.1f | %11.1f | %8.2f | %11.2f | %9.2e |\n",
                 (long long)r.n, r.levels, (long long)r.cpl, (long long)r.dense_blocks,
                 (long long)r.sparsity, r.t_tree, r.t_tree + r.t_fill, 1e3 * r.t_apply1,
                 1e3 * r.t_apply16, 1e3 * r.t_apply16 / 16, mb(r.mem.dense_bytes),
                 mb(r.mem.basis_bytes), mb(r.mem.transfer_bytes), mb(r.mem.coupling_bytes),
-                mb(r.mem.totalBytes()), r.rss / 1e6, eff, r.t_apply1 / floor_s,
-                r.t_apply1 / (double(r.mem.streamedBytes()) / (bw.read_gbs * 1e9)), r.err);
+                mb(r.mem.totalBytes()), r.rss / 1e6, eff, r.t_apply1 / floor_s, r.err);
   }
-  std::printf("\nstreaming bandwidth: triad %.2f GB/s, read-only %.2f GB/s (floor = stored bytes / read-only;"
-              " streamed: + the symmetric pairs stored once, read by both block rows)\n",
+  std::printf("\nstreaming bandwidth: triad %.2f GB/s, read-only %.2f GB/s (floor = stored bytes / read-only)\n",
               bw.triad_gbs, bw.read_gbs);
   std::printf("first touch of fresh memory (THP advised): %.2f GB/s -> bytes/touch-rate of the"
               " largest N built: %.1f s of its construction\n",

@@ -7,61 +7,62 @@
 
 namespace frach2 {
 
+namespace {
+/// For every entry (t, s) of a block-row CSR with s < t, the index of its partner entry
+/// (s, t); -1 for the others.  Throws if a partner is missing.
+std::vector<std::int64_t> pairPartners(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
+                                       std::int64_t row0) {
+  std::vector<std::int64_t> partner(col.size(), -1);
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+    for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
+      const std::int64_t t = row0 + i, s = col[b];
+      if (s >= t) continue;
+      const std::int64_t j = s - row0;
+      for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
+        if (col[c] == t) { partner[b] = c; break; }
+      if (partner[b] < 0) throw std::logic_error("frach2: the block structure is not symmetric");
+    }
+  return partner;
+}
+
+/// Per entry: a run of size(t, s) values for the entries `own` selects, in CSR order;
+/// with pairs, entries s < t then take their partner's value.  Last entry: the total.
+std::vector<std::int64_t> layOut(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
+                                 std::int64_t row0, bool pairs,
+                                 const std::function<bool(std::int64_t, std::int64_t)>& own,
+                                 const std::function<std::int64_t(std::int64_t, std::int64_t)>& size) {
+  const std::int64_t nb = static_cast<std::int64_t>(col.size());
+  std::vector<std::int64_t> off(nb + 1, -1);
+  std::int64_t next = 0;
+  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+    for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
+      if (own(row0 + i, col[b])) {
+        off[b] = next;
+        next += size(row0 + i, col[b]);
+      }
+  if (pairs) {
+    const std::vector<std::int64_t> partner = pairPartners(ptr, col, row0);
+    for (std::int64_t b = 0; b < nb; ++b)
+      if (partner[b] >= 0) off[b] = off[partner[b]];
+  }
+  off[nb] = next;
+  return off;
+}
+}  // namespace
+
 std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& ptr,
                                              const std::vector<std::int64_t>& col, std::int64_t row0,
                                              bool pairs_once,
                                              const std::function<std::int64_t(std::int64_t, std::int64_t)>& size) {
-  const std::int64_t nb = static_cast<std::int64_t>(col.size());
-  std::vector<std::int64_t> off(nb + 1, -1);
-  std::int64_t next = 0;
-  // Pass 1: blocks with storage (all, or s >= t), in CSR order.
-  for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
-    for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
-      if (!pairs_once || col[b] >= row0 + i) {
-        off[b] = next;
-        next += size(row0 + i, col[b]);
-      }
-  // Pass 2: mirrors (s < t) point at (s, t).
-  if (pairs_once)
-    for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
-      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
-        const std::int64_t t = row0 + i, s = col[b];
-        if (s >= t) continue;
-        const std::int64_t j = s - row0;
-        for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
-          if (col[c] == t) { off[b] = off[c]; break; }
-        if (off[b] < 0) throw std::logic_error("frach2: the block structure is not symmetric");
-      }
-  off[nb] = next;
-  return off;
+  return layOut(ptr, col, row0, pairs_once,
+                [&](std::int64_t t, std::int64_t s) { return !pairs_once || s >= t; }, size);
 }
 
 std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
                                     std::int64_t row0, bool pairs_once,
                                     const std::function<std::int64_t(std::int64_t)>& colsize) {
-  const std::int64_t nb = static_cast<std::int64_t>(col.size());
-  std::vector<std::int64_t> slot(nb + 1, -1);
-  std::int64_t next = 0;
-  if (pairs_once) {
-    std::vector<std::int64_t> off;
-    for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
-      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b)
-        if (col[b] > row0 + i) {
-          slot[b] = next;
-          next += colsize(col[b]);
-        }
-    for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
-      for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
-        const std::int64_t t = row0 + i, s = col[b];
-        if (s >= t) continue;
-        const std::int64_t j = s - row0;
-        for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
-          if (col[c] == t) { slot[b] = slot[c]; break; }
-        if (slot[b] < 0) throw std::logic_error("frach2: the block structure is not symmetric");
-      }
-  }
-  slot[nb] = next;
-  return slot;
+  return layOut(ptr, col, row0, pairs_once, [&](std::int64_t t, std::int64_t s) { return pairs_once && s > t; },
+                [&](std::int64_t, std::int64_t s) { return colsize(s); });
 }
 
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {

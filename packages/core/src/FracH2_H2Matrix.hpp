@@ -478,6 +478,43 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
   }
 }
 
+/// out = M^T x (overwritten, not added): the product one row team writes into a pair
+/// slot for the other row of a symmetric pair (see addBlockProduct, transposed).
+template <bool HostExec, class Member>
+KOKKOS_INLINE_FUNCTION void setTransposedBlockProduct(const Member& team, const double* Mp, int nr, int nc,
+                                                      const double* x, std::ptrdiff_t ldx, int nv, double* out,
+                                                      std::ptrdiff_t ldo, double* XT, double* MT) {
+  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
+    for (int v = 0; v < nv; ++v) Kokkos::single(Kokkos::PerThread(team), [&]() { out[a + v * ldo] = 0.0; });
+  });
+  addBlockProduct<HostExec>(team, Mp, true, nr, nc, x, ldx, nv, out, ldo, XT, MT);
+}
+
+/// Gather phase of the single-read apply: for every entry (t, s), s < t, of a block-row
+/// CSR over rows row0, row0 + 1, ... (nrows of them), out(begin(t) + a, v) += W(wslot(b) + a, v)
+/// for a < end(t) - begin(t).  One team per row: no atomics.
+template <class ExecSpace, class Offsets, class Begin, class End, class MV>
+void gatherPairSlots(const char* label, std::int64_t nrows, std::int64_t row0, const Offsets& ptr,
+                     const Offsets& col, const Offsets& wslot, const Begin& begin, const End& end, const MV& W,
+                     const MV& out, int nv) {
+  using policy = Kokkos::TeamPolicy<ExecSpace>;
+  Kokkos::parallel_for(
+      label, policy(nrows, Kokkos::AUTO), KOKKOS_LAMBDA(const typename policy::member_type& team) {
+        const std::int64_t i = team.league_rank();
+        const std::int64_t t = row0 + i;
+        const std::int64_t o = begin(t);
+        const int n = static_cast<int>(end(t) - o);
+        for (std::int64_t bb = ptr(i); bb < ptr(i + 1); ++bb) {
+          if (col(bb) >= t) continue;
+          const std::int64_t ws = wslot(bb);
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int a) {
+            for (int v = 0; v < nv; ++v)
+              Kokkos::single(Kokkos::PerThread(team), [&]() { out(o + a, v) += W(ws + a, v); });
+          });
+        }
+      });
+}
+
 template <class MemSpace>
 Kokkos::View<std::int64_t*, MemSpace> toDevice(const std::vector<std::int64_t>& v,
                                                const std::string& label) {
@@ -772,36 +809,18 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               const int rs = rank(s);
               detail::addBlockProduct<kHost>(team, Sb, false, r, rs, &xhat(hoff(s), 0), ldh, nv, &yhat(o, 0), ldh,
                                              XT, ST);
-              if (pairs_once && s > t) {
-                // The same block (still in cache) for row s: w = S_ts^T x^_t into its slot.
-                const index_type ws = wslot(bb);
-                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rs), [&](const int a) {
-                  for (int v = 0; v < nv; ++v)
-                    Kokkos::single(Kokkos::PerThread(team), [&]() { W(ws + a, v) = 0.0; });
-                });
-                detail::addBlockProduct<kHost>(team, Sb, true, rs, r, &xhat(o, 0), ldh, nv, &W(ws, 0), ldw, XT, ST);
-              }
+              if (pairs_once && s > t)  // the same block (still in cache) for row s, into its slot
+                detail::setTransposedBlockProduct<kHost>(team, Sb, rs, r, &xhat(o, 0), ldh, nv, &W(wslot(bb), 0),
+                                                         ldw, XT, ST);
             }
           });
-      if (pairs_once && cpl_wsize_[l] > 0) {
-        // Gather: y^_t += w of every pair (s, t), s < t, computed by row s above.
-        Kokkos::parallel_for(
-            "frach2::coupling_pairs", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
-            KOKKOS_LAMBDA(const member_type& team) {
-              const index_type i = team.league_rank();
-              const index_type t = b0 + i;
-              const int r = rank(t);
-              const index_type o = hoff(t);
-              for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb) {
-                if (col(bb) >= t) continue;
-                const index_type ws = wslot(bb);
-                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int a) {
-                  for (int v = 0; v < nv; ++v)
-                    Kokkos::single(Kokkos::PerThread(team), [&]() { yhat(o + a, v) += W(ws + a, v); });
-                });
-              }
-            });
-      }
+      // Gather: y^_t += the slot of every pair (s, t), s < t, written by row s above
+      // (rows of y^_t: hoff(t) .. hoff(t + 1)).
+      if (pairs_once && cpl_wsize_[l] > 0)
+        detail::gatherPairSlots<execution_space>(
+            "frach2::coupling_pairs", ClusterTree::levelSize(l), b0, ptr, col, wslot, hoff,
+            Kokkos::subview(hoff, std::make_pair(index_type(1), static_cast<index_type>(hoff.extent(0)))), W, yhat,
+            nv);
     }
     // 4. downsweep: y^_c += E_c y^_parent
     for (int l = top + 1; l <= L; ++l) {
@@ -870,35 +889,15 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const double* Db = D.data() + doff(bb);
             const int ns = static_cast<int>(nend(s) - nbeg(s));
             detail::addBlockProduct<kHost>(team, Db, false, n, ns, &Xc(nbeg(s), 0), ldx, nv, &Z(b, 0), ldz, XT, DT);
-            if (pairs_once && s > t) {
-              // The same block (still in cache) for row s: w = D_ts^T x_t into its slot.
-              const index_type ws = dwslot(bb);
-              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, ns), [&](const int p) {
-                for (int v = 0; v < nv; ++v)
-                  Kokkos::single(Kokkos::PerThread(team), [&]() { W(ws + p, v) = 0.0; });
-              });
-              detail::addBlockProduct<kHost>(team, Db, true, ns, n, &Xc(b, 0), ldx, nv, &W(ws, 0), ldw, XT, DT);
-            }
+            if (pairs_once && s > t)  // the same block (still in cache) for row s, into its slot
+              detail::setTransposedBlockProduct<kHost>(team, Db, ns, n, &Xc(b, 0), ldx, nv, &W(dwslot(bb), 0),
+                                                       ldw, XT, DT);
           }
         });
-    if (pairs_once && dense_wsize_ > 0) {
-      // Gather: z_t += w of every pair (s, t), s < t, computed by row s above.
-      Kokkos::parallel_for(
-          "frach2::dense_pairs", team_policy(nleaves, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
-            const index_type i = team.league_rank();
-            const index_type t = lb + i;
-            const index_type b = nbeg(t);
-            const int n = static_cast<int>(nend(t) - b);
-            for (index_type bb = dptr(i); bb < dptr(i + 1); ++bb) {
-              if (dcol(bb) >= t) continue;
-              const index_type ws = dwslot(bb);
-              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
-                for (int v = 0; v < nv; ++v)
-                  Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) += W(ws + p, v); });
-              });
-            }
-          });
-    }
+    // Gather: z_t += the slot of every pair (s, t), s < t, written by row s above.
+    if (pairs_once && dense_wsize_ > 0)
+      detail::gatherPairSlots<execution_space>("frach2::dense_pairs", nleaves, lb, dptr, dcol, dwslot, nbeg, nend,
+                                               W, Z, nv);
   }
 }
 
@@ -975,7 +974,6 @@ H2MemoryStats H2Matrix<Device>::memoryStats() const {
             cpl_col_[l].extent(0)) *
            sizeof(index_type);
   m.index_bytes = idx;
-  m.shared_pair_bytes = 0;  // the apply reads every stored pair once (pair buffer w_)
   return m;
 }
 

@@ -15,11 +15,7 @@ struct H2MemoryStats {
   std::int64_t transfer_bytes = 0;  ///< transfer matrices E_t
   std::int64_t coupling_bytes = 0;  ///< coupling blocks S_ts
   std::int64_t index_bytes = 0;     ///< offsets / block lists / permutation (device)
-  /// Bytes that one apply reads a second time (0: every stored block, including the
-  /// symmetric pairs stored once, is read once; kept so benchmarks can report both floors).
-  std::int64_t shared_pair_bytes = 0;
-  /// Bytes one single-vector apply reads from the representation (stored + shared pairs).
-  std::int64_t streamedBytes() const { return totalBytes() + shared_pair_bytes; }
+
   std::int64_t lowRankBytes() const { return basis_bytes + transfer_bytes + coupling_bytes; }
   /// dense + low rank (the bytes one apply has to stream at least once).
   std::int64_t totalBytes() const { return dense_bytes + lowRankBytes(); }
