@@ -18,6 +18,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -110,8 +111,30 @@ double slope(const std::vector<Row>& rows, double (*f)(const Row&)) {
 
 }  // namespace
 
+// --phases: time of each labelled Kokkos kernel of the single-vector apply, through the
+// Kokkos Tools callbacks (kernels are synchronous on the host, so end - begin is the
+// kernel's time).
+struct PhaseTimer {
+  static std::map<std::string, double>& total() { static std::map<std::string, double> t; return t; }
+  static std::vector<std::pair<std::string, double>>& open() { static std::vector<std::pair<std::string, double>> o; return o; }
+  static bool& on() { static bool b = false; return b; }
+  static void begin(const char* name, const std::uint32_t, std::uint64_t* id) {
+    *id = open().size();
+    open().emplace_back(name, now());
+  }
+  static void end(const std::uint64_t id) {
+    if (on() && id < open().size()) total()[open()[id].first] += now() - open()[id].second;
+    if (id + 1 == open().size()) open().pop_back();
+  }
+  static void install() {
+    Kokkos::Tools::Experimental::set_begin_parallel_for_callback(&begin);
+    Kokkos::Tools::Experimental::set_end_parallel_for_callback(&end);
+  }
+};
+
 int main(int argc, char** argv) {
   std::vector<std::int64_t> Ns;
+  bool phases = false;
   int m = 10, reps = 5;
   double eta = 0.8, alpha = 1.5, max_gb = 18.0;
   std::int64_t leaf = 64;
@@ -129,14 +152,16 @@ int main(int argc, char** argv) {
     else if (a == "--reps") reps = std::atoi(next());
     else if (a == "--max-gb") max_gb = std::atof(next());
     else if (a == "--png") png = next();
+    else if (a == "--phases") phases = true;
     else if (a == "--help" || a == "-h") {
-      std::printf("usage: %s [N ...] [--m M] [--eta E] [--leaf L] [--alpha A] [--reps R] [--max-gb G]\n", argv[0]);
+      std::printf("usage: %s [N ...] [--m M] [--eta E] [--leaf L] [--alpha A] [--reps R] [--max-gb G] [--phases]\n", argv[0]);
       return 0;
     } else Ns.push_back(std::atoll(a.c_str()));
   }
   if (Ns.empty()) Ns = {4096, 16384, 65536, 262144};
 
   Kokkos::initialize(argc, argv);
+  if (phases) PhaseTimer::install();
   std::vector<Row> rows;
   Bandwidth bw;
   double touch_gbs = 0;
@@ -197,6 +222,15 @@ int main(int argc, char** argv) {
         best = std::min(best, now() - s);
       }
       r.t_apply1 = best;
+      if (phases) {
+        PhaseTimer::total().clear();
+        PhaseTimer::on() = true;
+        for (int q = 0; q < reps; ++q) A.apply(X1, Y1);
+        PhaseTimer::on() = false;
+        std::printf("# N = %lld single-vector apply by kernel (mean of %d, ms):", (long long)P.n, reps);
+        for (const auto& kv : PhaseTimer::total()) std::printf(" %s %.2f", kv.first.c_str(), 1e3 * kv.second / reps);
+        std::printf("\n");
+      }
       A.apply(X, Y);
       best = 1e30;
       for (int q = 0; q < std::max(1, reps / 2); ++q) {

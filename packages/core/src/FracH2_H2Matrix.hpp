@@ -478,6 +478,110 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
   }
 }
 
+#if defined(__GNUC__) && !defined(__CUDACC__)
+#define FRACH2_HOST_VECTOR_EXTENSIONS 1  // GCC/Clang vector types in the host kernels below
+#endif
+
+/// Host, one vector, one pass over a stored block (M: nr x nc, row-major, at Mp):
+///   y[a] += sum_j M(a, j) xc[j]        (a < nr: the direct product)
+/// and, if WithTranspose (the stored block of a symmetric pair (t, s): row s needs M^T),
+///   w[j]  = sum_a M(a, j) xr[a]        (j < nc: the transposed product, overwritten).
+/// Why one pass: the two-pass form (direct dots, then column sums of the same block from
+/// cache) is bound by multiply-adds and cache traffic, not by the memory stream; here
+/// every loaded element of M feeds both products, four rows at a time, so w is loaded and
+/// stored once per four rows, and the direct product keeps four vector accumulators.
+#ifndef FRACH2_PF
+#define FRACH2_PF 1024
+#endif
+constexpr int kPrefetchDoubles = FRACH2_PF;
+template <bool WithTranspose>
+KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, const double* xc, double* y,
+                          const double* xr = nullptr, double* w = nullptr) {
+  using idx = std::ptrdiff_t;
+  if constexpr (WithTranspose)
+    for (int j = 0; j < nc; ++j) w[j] = 0.0;
+  int a = 0;
+#if defined(FRACH2_HOST_VECTOR_EXTENSIONS)
+#if defined(__AVX__)
+  constexpr int VW = 4;
+#else
+  constexpr int VW = 2;
+#endif
+  typedef double vd __attribute__((vector_size(8 * VW)));
+  const int ncv = nc - nc % VW;
+  auto load = [](const double* p) {
+    vd v;
+    __builtin_memcpy(&v, p, sizeof(vd));
+    return v;
+  };
+  auto splat = [](const double x) {
+    vd v;
+    for (int q = 0; q < VW; ++q) v[q] = x;
+    return v;
+  };
+  auto hsum = [](const vd& v) {
+    double r = 0;
+    for (int q = 0; q < VW; ++q) r += v[q];
+    return r;
+  };
+  for (; a + 4 <= nr; a += 4) {
+    const double* m0 = Mp + static_cast<idx>(a) * nc;
+    const double* m1 = m0 + nc;
+    const double* m2 = m1 + nc;
+    const double* m3 = m2 + nc;
+    double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    if constexpr (WithTranspose) {
+      s0 = xr[a];
+      s1 = xr[a + 1];
+      s2 = xr[a + 2];
+      s3 = xr[a + 3];
+    }
+    const vd b0 = splat(s0), b1 = splat(s1), b2 = splat(s2), b3 = splat(s3);
+    vd c0 = splat(0.0), c1 = c0, c2 = c0, c3 = c0;
+    int j = 0;
+    // Software prefetch of the stream FRACH2_PF doubles ahead of these four rows (one
+    // request per iteration = 4*VW doubles): the hardware prefetcher alone leaves the
+    // single-core product at ~40 % of the streaming bandwidth.
+    const double* pf = m0 + kPrefetchDoubles;
+    for (; j < ncv; j += VW) {
+      __builtin_prefetch(pf + 4 * j);
+      const vd x = load(xc + j);
+      const vd r0 = load(m0 + j), r1 = load(m1 + j), r2 = load(m2 + j), r3 = load(m3 + j);
+      c0 += r0 * x;
+      c1 += r1 * x;
+      c2 += r2 * x;
+      c3 += r3 * x;
+      if constexpr (WithTranspose) {
+        vd wv = load(w + j);
+        wv += (r0 * b0 + r1 * b1) + (r2 * b2 + r3 * b3);
+        __builtin_memcpy(w + j, &wv, sizeof(vd));
+      }
+    }
+    double d0 = hsum(c0), d1 = hsum(c1), d2 = hsum(c2), d3 = hsum(c3);
+    for (; j < nc; ++j) {
+      const double x = xc[j];
+      d0 += m0[j] * x;
+      d1 += m1[j] * x;
+      d2 += m2[j] * x;
+      d3 += m3[j] * x;
+      if constexpr (WithTranspose) w[j] += (m0[j] * s0 + m1[j] * s1) + (m2[j] * s2 + m3[j] * s3);
+    }
+    y[a] += d0;
+    y[a + 1] += d1;
+    y[a + 2] += d2;
+    y[a + 3] += d3;
+  }
+#endif
+  for (; a < nr; ++a) {
+    const double* m = Mp + static_cast<idx>(a) * nc;
+    if constexpr (WithTranspose) {
+      const double s = xr[a];
+      for (int j = 0; j < nc; ++j) w[j] += m[j] * s;
+    }
+    y[a] += dot8(m, xc, nc);
+  }
+}
+
 /// out = M^T x (overwritten, not added): the product one row team writes into a pair
 /// slot for the other row of a symmetric pair (see addBlockProduct, transposed).
 template <bool HostExec, class Member>
@@ -807,6 +911,18 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               if (pairs_once && s < t) continue;  // the pair (s, t) was read by row s: gathered below
               const double* Sb = S.data() + off(bb);
               const int rs = rank(s);
+              if constexpr (kHost) {
+                if (nv < detail::kVecBlock && team.team_size() == 1) {  // few vectors: one pass per block and vector
+                  for (int v = 0; v < nv; ++v) {
+                    if (pairs_once && s > t)
+                      detail::blockProduct1<true>(Sb, r, rs, &xhat(hoff(s), v), &yhat(o, v), &xhat(o, v),
+                                                  &W(wslot(bb), v));
+                    else
+                      detail::blockProduct1<false>(Sb, r, rs, &xhat(hoff(s), v), &yhat(o, v));
+                  }
+                  continue;
+                }
+              }
               detail::addBlockProduct<kHost>(team, Sb, false, r, rs, &xhat(hoff(s), 0), ldh, nv, &yhat(o, 0), ldh,
                                              XT, ST);
               if (pairs_once && s > t)  // the same block (still in cache) for row s, into its slot
@@ -888,6 +1004,17 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             if (pairs_once && s < t) continue;  // read by row s: gathered below
             const double* Db = D.data() + doff(bb);
             const int ns = static_cast<int>(nend(s) - nbeg(s));
+            if constexpr (kHost) {
+              if (nv < detail::kVecBlock && team.team_size() == 1) {  // few vectors: one pass per block and vector
+                for (int v = 0; v < nv; ++v) {
+                  if (pairs_once && s > t)
+                    detail::blockProduct1<true>(Db, n, ns, &Xc(nbeg(s), v), &Z(b, v), &Xc(b, v), &W(dwslot(bb), v));
+                  else
+                    detail::blockProduct1<false>(Db, n, ns, &Xc(nbeg(s), v), &Z(b, v));
+                }
+                continue;
+              }
+            }
             detail::addBlockProduct<kHost>(team, Db, false, n, ns, &Xc(nbeg(s), 0), ldx, nv, &Z(b, 0), ldz, XT, DT);
             if (pairs_once && s > t)  // the same block (still in cache) for row s, into its slot
               detail::setTransposedBlockProduct<kHost>(team, Db, ns, n, &Xc(b, 0), ldx, nv, &W(dwslot(bb), 0),

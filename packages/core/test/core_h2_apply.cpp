@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "FracH2_H2Build.hpp"
 #include "core_test_env.hpp"
@@ -52,6 +53,40 @@ TEST(CoreH2Apply, SmallExactAgainstDense) {
               (long long)A.blockTree().numCouplingTotal());
   EXPECT_LT(err, 1e-6);
   EXPECT_GT(A.blockTree().numCouplingTotal(), 0);
+}
+
+// The host single-vector block kernel (four rows per pass, vector lanes, a scalar tail,
+// the transposed product of a symmetric pair in the same pass) against the naive sums,
+// for block shapes that exercise every tail: rows not a multiple of 4, columns not a
+// multiple of the vector width, single rows and columns.
+TEST(CoreH2Apply, HostSingleVectorBlockKernel) {
+  std::uint64_t seed = 12345;
+  auto rnd = [&seed]() {
+    seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+    return double(seed >> 11) / double(1ULL << 53) - 0.5;
+  };
+  for (int nr : {1, 3, 4, 5, 7, 64, 100})
+    for (int nc : {1, 2, 3, 5, 8, 63, 100}) {
+      std::vector<double> M(std::size_t(nr) * nc), xc(nc), xr(nr), y(nr), w(nc, 7.0), y2(nr);
+      for (auto& v : M) v = rnd();
+      for (auto& v : xc) v = rnd();
+      for (auto& v : xr) v = rnd();
+      for (auto& v : y) v = rnd();
+      y2 = y;
+      std::vector<double> yref(y), wref(nc, 0.0);
+      for (int a = 0; a < nr; ++a)
+        for (int j = 0; j < nc; ++j) {
+          yref[a] += M[std::size_t(a) * nc + j] * xc[j];
+          wref[j] += M[std::size_t(a) * nc + j] * xr[a];
+        }
+      detail::blockProduct1<true>(M.data(), nr, nc, xc.data(), y.data(), xr.data(), w.data());
+      detail::blockProduct1<false>(M.data(), nr, nc, xc.data(), y2.data());
+      for (int a = 0; a < nr; ++a) {
+        ASSERT_NEAR(y[a], yref[a], 1e-13) << nr << "x" << nc << " row " << a;
+        ASSERT_NEAR(y2[a], yref[a], 1e-13) << nr << "x" << nc << " row " << a << " (direct only)";
+      }
+      for (int j = 0; j < nc; ++j) ASSERT_NEAR(w[j], wref[j], 1e-13) << nr << "x" << nc << " column " << j;
+    }
 }
 
 TEST(CoreH2Apply, MultiVectorEqualsColumnByColumn) {
