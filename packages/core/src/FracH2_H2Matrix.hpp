@@ -490,10 +490,9 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
 /// cache) is bound by multiply-adds and cache traffic, not by the memory stream; here
 /// every loaded element of M feeds both products, four rows at a time, so w is loaded and
 /// stored once per four rows, and the direct product keeps four vector accumulators.
-#ifndef FRACH2_PF
-#define FRACH2_PF 1024
-#endif
-constexpr int kPrefetchDoubles = FRACH2_PF;
+/// Software prefetch distance of the host block kernel: 8 KB ahead of the stream (the
+/// best of 0-32 KB in a micro-benchmark on the 2-core EPYC VM, packages/core/bench/RESULTS.md).
+constexpr int kPrefetchDoubles = 1024;
 template <bool WithTranspose>
 KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, const double* xc, double* y,
                           const double* xr = nullptr, double* w = nullptr) {
@@ -539,7 +538,7 @@ KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, cons
     const vd b0 = splat(s0), b1 = splat(s1), b2 = splat(s2), b3 = splat(s3);
     vd c0 = splat(0.0), c1 = c0, c2 = c0, c3 = c0;
     int j = 0;
-    // Software prefetch of the stream FRACH2_PF doubles ahead of these four rows (one
+    // Software prefetch of the stream kPrefetchDoubles ahead of these four rows (one
     // request per iteration = 4*VW doubles): the hardware prefetcher alone leaves the
     // single-core product at ~40 % of the streaming bandwidth.
     const double* pf = m0 + kPrefetchDoubles;
