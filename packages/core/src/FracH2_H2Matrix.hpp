@@ -539,11 +539,11 @@ KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, cons
     vd c0 = splat(0.0), c1 = c0, c2 = c0, c3 = c0;
     int j = 0;
     // Software prefetch of the stream kPrefetchDoubles ahead of these four rows (one
-    // request per iteration = 4*VW doubles): the hardware prefetcher alone leaves the
+    // request per 64-byte line: an iteration reads 4*VW doubles): the hardware prefetcher alone leaves the
     // single-core product at ~40 % of the streaming bandwidth.
     const double* pf = m0 + kPrefetchDoubles;
     for (; j < ncv; j += VW) {
-      __builtin_prefetch(pf + 4 * j);
+      for (int q = 0; q < 4 * VW; q += 8) __builtin_prefetch(pf + 4 * j + q);  // every 64-byte line
       const vd x = load(xc + j);
       const vd r0 = load(m0 + j), r1 = load(m1 + j), r2 = load(m2 + j), r3 = load(m3 + j);
       c0 += r0 * x;
