@@ -222,15 +222,16 @@ int main(int argc, char** argv) {
         best = std::min(best, now() - s);
       }
       r.t_apply1 = best;
-      if (phases) {
+      auto phaseTimes = [&](const MV& Xp, const MV& Yp, int nrep) {
         PhaseTimer::total().clear();
         PhaseTimer::on() = true;
-        for (int q = 0; q < reps; ++q) A.apply(X1, Y1);
+        for (int q = 0; q < nrep; ++q) A.apply(Xp, Yp);
         PhaseTimer::on() = false;
-        std::printf("# N = %lld single-vector apply by kernel (mean of %d, ms):", (long long)P.n, reps);
-        for (const auto& kv : PhaseTimer::total()) std::printf(" %s %.2f", kv.first.c_str(), 1e3 * kv.second / reps);
+        std::printf("# N = %lld %d-vector apply by kernel (mean of %d, ms):", (long long)P.n, int(Xp.extent(1)), nrep);
+        for (const auto& kv : PhaseTimer::total()) std::printf(" %s %.2f", kv.first.c_str(), 1e3 * kv.second / nrep);
         std::printf("\n");
-      }
+      };
+      if (phases) phaseTimes(X1, Y1, reps);
       A.apply(X, Y);
       best = 1e30;
       for (int q = 0; q < std::max(1, reps / 2); ++q) {
@@ -239,6 +240,7 @@ int main(int argc, char** argv) {
         best = std::min(best, now() - s);
       }
       r.t_apply16 = best;
+      if (phases) phaseTimes(X, Y, std::max(1, reps / 2));
       (void)y1;
       // Accuracy on sampled rows.
       const double frac = P.n <= 65536 ? 0.05 : 1000.0 / double(P.n);
