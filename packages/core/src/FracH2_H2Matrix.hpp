@@ -10,7 +10,8 @@
 // block ONCE and needs no atomics: the row team of s, with the block (s, t) in cache, adds
 // S x^_t to its own rows and writes S^T x^_s into a small per-pair slot of the buffer w_
 // (rank(t) or |t| values per vector); a gather phase then adds each slot to row t
-// (detail::addBlockProduct does both products).
+// (detail::addBlockProduct does both products; on the host, for fewer than 8 vectors,
+// detail::blockProduct1 does both in one prefetching pass over the block).
 //
 // Storage (all in Device's memory space, flat Views, 64-bit offsets):
 //   rank(t)                  rank of node t (per node: compression will make it vary)
