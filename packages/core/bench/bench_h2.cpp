@@ -111,7 +111,7 @@ double slope(const std::vector<Row>& rows, double (*f)(const Row&)) {
 
 }  // namespace
 
-// --phases: time of each labelled Kokkos kernel of the single-vector apply, through the
+// --phases: time of each labelled Kokkos kernel of the 1- and 16-vector applies, through the
 // Kokkos Tools callbacks (kernels are synchronous on the host, so end - begin is the
 // kernel's time).
 struct PhaseTimer {

@@ -483,20 +483,21 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
 #define FRACH2_HOST_VECTOR_EXTENSIONS 1  // GCC/Clang vector types in the host kernels below
 #endif
 
+/// Software prefetch distance of the host block kernel: 8 KB ahead of the stream (the
+/// best of 0-32 KB in a micro-benchmark on the 2-core EPYC VM, packages/core/bench/RESULTS.md).
+constexpr int kPrefetchDoubles = 1024;
+
 /// Host, one vector, one pass over a stored block (M: nr x nc, row-major, at Mp):
 ///   y[a] += sum_j M(a, j) xc[j]        (a < nr: the direct product)
 /// and, if WithTranspose (the stored block of a symmetric pair (t, s): row s needs M^T),
 ///   w[j]  = sum_a M(a, j) xr[a]        (j < nc: the transposed product, overwritten).
-/// Why one pass: the two-pass form (direct dots, then column sums of the same block from
-/// cache) is bound by multiply-adds and cache traffic, not by the memory stream; here
-/// every loaded element of M feeds both products, four rows at a time, so w is loaded and
-/// stored once per four rows, and the direct product keeps four vector accumulators.
-/// Software prefetch distance of the host block kernel: 8 KB ahead of the stream (the
-/// best of 0-32 KB in a micro-benchmark on the 2-core EPYC VM, packages/core/bench/RESULTS.md).
-constexpr int kPrefetchDoubles = 1024;
+/// Why: the two-pass form (direct dots, then column sums of the same block from cache)
+/// ran at ~40 % of the memory stream, latency-bound; here every loaded element of M feeds
+/// both products, four rows at a time (w loaded and stored once per four rows, four vector
+/// accumulators for the direct product), and the stream is prefetched ahead.
 template <bool WithTranspose>
 KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, const double* xc, double* y,
-                          const double* xr = nullptr, double* w = nullptr) {
+                                          const double* xr = nullptr, double* w = nullptr) {
   using idx = std::ptrdiff_t;
   if constexpr (WithTranspose)
     for (int j = 0; j < nc; ++j) w[j] = 0.0;
@@ -540,8 +541,8 @@ KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, cons
     vd c0 = splat(0.0), c1 = c0, c2 = c0, c3 = c0;
     int j = 0;
     // Software prefetch of the stream kPrefetchDoubles ahead of these four rows (one
-    // request per 64-byte line: an iteration reads 4*VW doubles): the hardware prefetcher alone leaves the
-    // single-core product at ~40 % of the streaming bandwidth.
+    // request per 64-byte line: an iteration reads 4*VW doubles): the hardware prefetcher
+    // alone leaves the single-core product at ~40 % of the streaming bandwidth.
     const double* pf = m0 + kPrefetchDoubles;
     for (; j < ncv; j += VW) {
       for (int q = 0; q < 4 * VW; q += 8) __builtin_prefetch(pf + 4 * j + q);  // every 64-byte line
@@ -579,6 +580,20 @@ KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, cons
       for (int j = 0; j < nc; ++j) w[j] += m[j] * s;
     }
     y[a] += dot8(m, xc, nc);
+  }
+}
+
+/// Host, nv < kVecBlock vectors, team of one thread: blockProduct1 for each vector (the
+/// block stays in cache after the first).  xr == nullptr: the direct product only; else
+/// also the transposed product into the slot w (column strides ldx, ldy, ldw).
+KOKKOS_INLINE_FUNCTION void blockProducts(const double* Mp, int nr, int nc, const double* xc, std::ptrdiff_t ldx,
+                                          double* y, std::ptrdiff_t ldy, int nv, const double* xr = nullptr,
+                                          double* w = nullptr, std::ptrdiff_t ldw = 0) {
+  for (int v = 0; v < nv; ++v) {
+    if (xr != nullptr)
+      blockProduct1<true>(Mp, nr, nc, xc + v * ldx, y + v * ldy, xr + v * ldx, w + v * ldw);
+    else
+      blockProduct1<false>(Mp, nr, nc, xc + v * ldx, y + v * ldy);
   }
 }
 
@@ -914,13 +929,9 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               const int rs = rank(s);
               if constexpr (kHost) {
                 if (nv < detail::kVecBlock && team.team_size() == 1) {  // few vectors: one pass per block and vector
-                  for (int v = 0; v < nv; ++v) {
-                    if (pairs_once && s > t)
-                      detail::blockProduct1<true>(Sb, r, rs, &xhat(hoff(s), v), &yhat(o, v), &xhat(o, v),
-                                                  &W(wslot(bb), v));
-                    else
-                      detail::blockProduct1<false>(Sb, r, rs, &xhat(hoff(s), v), &yhat(o, v));
-                  }
+                  const bool pair = pairs_once && s > t;
+                  detail::blockProducts(Sb, r, rs, &xhat(hoff(s), 0), ldh, &yhat(o, 0), ldh, nv,
+                                        pair ? &xhat(o, 0) : nullptr, pair ? &W(wslot(bb), 0) : nullptr, ldw);
                   continue;
                 }
               }
@@ -1008,12 +1019,9 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             const int ns = static_cast<int>(nend(s) - nbeg(s));
             if constexpr (kHost) {
               if (nv < detail::kVecBlock && team.team_size() == 1) {  // few vectors: one pass per block and vector
-                for (int v = 0; v < nv; ++v) {
-                  if (pairs_once && s > t)
-                    detail::blockProduct1<true>(Db, n, ns, &Xc(nbeg(s), v), &Z(b, v), &Xc(b, v), &W(dwslot(bb), v));
-                  else
-                    detail::blockProduct1<false>(Db, n, ns, &Xc(nbeg(s), v), &Z(b, v));
-                }
+                const bool pair = pairs_once && s > t;
+                detail::blockProducts(Db, n, ns, &Xc(nbeg(s), 0), ldx, &Z(b, 0), ldz, nv, pair ? &Xc(b, 0) : nullptr,
+                                      pair ? &W(dwslot(bb), 0) : nullptr, ldw);
                 continue;
               }
             }
