@@ -909,7 +909,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
             double* ST = nullptr;  // host scratch for one transposed coupling block
             (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)coupling_scratch_bytes; (void)xhat; (void)ldh;
-            (void)W; (void)wslot;  // nvcc: no first capture inside if constexpr
+            (void)W; (void)wslot; (void)ldw;  // nvcc: no first capture inside if constexpr
             if constexpr (kHost) {
               if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
               if (coupling_scratch_bytes > 0)
@@ -996,7 +996,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           double* XT = nullptr;  // host multi-vector scratch (acquired once per team)
           double* DT = nullptr;  // host scratch for one transposed dense block (multi-vector)
           (void)kHost; (void)use_scratch; (void)scratch_bytes; (void)dense_scratch_bytes; (void)Xc; (void)ldx;
-          (void)W; (void)dwslot;  // nvcc: no first capture inside if constexpr
+          (void)W; (void)dwslot; (void)ldw; (void)ldz;  // nvcc: no first capture inside if constexpr
           if constexpr (kHost) {
             if (use_scratch) XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
             if (dense_scratch_bytes > 0)
