@@ -85,8 +85,8 @@ Points benchGrid(std::int64_t N) {
   const double y0 = -0.5 * P.h * double(ny - 1);
   for (std::int64_t j = 0; j < ny; ++j)
     for (std::int64_t i = 0; i < nx; ++i) {
-      P.x[2 * (j * nx + i)] = -1.0 + P.h * double(i);
-      P.x[2 * (j * nx + i) + 1] = y0 + P.h * double(j);
+      P.x[2 * (j * nx + i)] = gridCoordinate(-1.0, P.h, double(i));
+      P.x[2 * (j * nx + i) + 1] = gridCoordinate(y0, P.h, double(j));
     }
   return P;
 }

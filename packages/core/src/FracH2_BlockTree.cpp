@@ -25,8 +25,13 @@ bool BlockTree::admissible(const ClusterTree& tree, index_type t, index_type s, 
   double d2 = 0.0;
   for (int k = 0; k < tree.dim(); ++k) d2 += (ct[k] - cs[k]) * (ct[k] - cs[k]);
   const double dist = std::sqrt(d2), avg_diam = 0.5 * (tree.diameter(t) + tree.diameter(s));
-  if (form == Admissibility::EtaTimesDistance) return eta * dist > avg_diam;
-  return dist > eta * avg_diam;
+  // Regular point sets (uniform grids) meet exact ties, eta dist == avg_diam in real
+  // arithmetic; rounding (and whether the compiler contracts d2 into FMAs) would decide
+  // them either way, so the block structure would depend on the ISA flags.  A tie within
+  // kAdmissibilityTieTolerance (relative) is inadmissible on every machine.
+  const double margin = 1.0 + kAdmissibilityTieTolerance;
+  if (form == Admissibility::EtaTimesDistance) return eta * dist > avg_diam * margin;
+  return dist > eta * avg_diam * margin;
 }
 
 BlockTree::BlockTree(const ClusterTree& tree, const BlockTreeParams& params) {

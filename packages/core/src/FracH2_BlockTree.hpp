@@ -41,6 +41,10 @@ enum class Admissibility {
   DistanceGreaterEtaDiam  ///< ||c_t - c_s|| > eta (D_t + D_s)/2   (paper's printed formula)
 };
 
+/// Relative margin by which the admissibility inequality must hold: exact ties (common
+/// on uniform grids) are inadmissible independently of rounding and FMA contraction.
+inline constexpr double kAdmissibilityTieTolerance = 1e-12;
+
 struct BlockTreeParams {
   double eta = 0.8;  ///< admissibility parameter ("Eta"), > 0
   Admissibility admissibility = Admissibility::EtaTimesDistance;

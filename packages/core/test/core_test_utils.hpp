@@ -30,6 +30,16 @@ struct Points {
   double h = 0.0;  // grid spacing (or a typical spacing)
 };
 
+/// lo + h i with the product rounded before the sum, on every ISA: a compiler that
+/// contracts it into one FMA (-march=native) moves grid points by an ulp, and a uniform
+/// grid's cluster tree and block tree are made of exact ties, so the structure (and the
+/// benchmark tables) would depend on the build flags.  The volatile store forbids the
+/// contraction; the point sets are built once, so its cost does not matter.
+inline double gridCoordinate(double lo, double h, double i) {
+  volatile double step = h * i;
+  return lo + step;
+}
+
 /// n^d uniform grid on [lo, hi]^d (nodal: spacing (hi-lo)/(n-1)).
 inline Points uniformGrid(int d, double lo, double hi, int n) {
   Points P;
@@ -42,7 +52,7 @@ inline Points uniformGrid(int d, double lo, double hi, int n) {
   for (std::int64_t i = 0; i < total; ++i) {
     std::int64_t r = i;
     for (int k = 0; k < d; ++k) {
-      P.x[i * d + k] = lo + P.h * double(r % n);
+      P.x[i * d + k] = gridCoordinate(lo, P.h, double(r % n));
       r /= n;
     }
   }
@@ -56,7 +66,7 @@ inline Points diskGrid(double R, int n) {
   P.h = 2 * R / (n - 1);
   for (int j = 0; j < n; ++j)
     for (int i = 0; i < n; ++i) {
-      const double x = -R + P.h * i, y = -R + P.h * j;
+      const double x = gridCoordinate(-R, P.h, i), y = gridCoordinate(-R, P.h, j);
       if (x * x + y * y <= R * R * (1 + 1e-12)) { P.x.push_back(x); P.x.push_back(y); }
     }
   P.n = static_cast<std::int64_t>(P.x.size() / 2);

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <set>
 
 #include "FracH2_BlockTree.hpp"
@@ -219,6 +220,20 @@ TEST(CoreBlockTree, AdmissibilityForms) {
   EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::DistanceGreaterEtaDiam));  // 2 > 0.8
   EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 2.5, Admissibility::DistanceGreaterEtaDiam)); // 2 < 2.5
   EXPECT_FALSE(BlockTree::admissible(T, 1, 1, 100.0, Admissibility::EtaTimesDistance));
+  // Ties: at eta_tie = avg_diam / dist the condition holds with equality in real
+  // arithmetic; an eta a few ulps off the tie (what rounding, or FMA contraction of the
+  // distance, can produce) stays inadmissible, a relative 1e-9 beyond it is admissible.
+  // Same for the printed form at its tie dist / avg_diam.
+  const double dist = std::hypot(T.center(2)[0] - T.center(1)[0], T.center(2)[1] - T.center(1)[1]);
+  const double avg_diam = 0.5 * (T.diameter(1) + T.diameter(2));
+  const double ulps = 1.0 + 8 * std::numeric_limits<double>::epsilon();
+  const double tie1 = avg_diam / dist, tie2 = dist / avg_diam;
+  for (const double e : {tie1, tie1 * ulps, tie1 / ulps})
+    EXPECT_FALSE(BlockTree::admissible(T, 1, 2, e, Admissibility::EtaTimesDistance)) << e;
+  EXPECT_TRUE(BlockTree::admissible(T, 1, 2, tie1 * (1 + 1e-9), Admissibility::EtaTimesDistance));
+  for (const double e : {tie2, tie2 * ulps, tie2 / ulps})
+    EXPECT_FALSE(BlockTree::admissible(T, 1, 2, e, Admissibility::DistanceGreaterEtaDiam)) << e;
+  EXPECT_TRUE(BlockTree::admissible(T, 1, 2, tie2 * (1 - 1e-9), Admissibility::DistanceGreaterEtaDiam));
   // Minimum gap: the boxes are 2 apart (x = 0 and x = 2), so a gap below 2 changes
   // nothing and a gap above 2 makes the pair inadmissible whatever eta says.
   EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::EtaTimesDistance, 1.99));
