@@ -45,6 +45,10 @@ if(FRACH2_ENABLE_TESTS)
       target_compile_definitions(${t} PRIVATE FRACH2_CORE_HAVE_FRACDIFF=1)
     endif()
   endforeach()
+  # The same apply tests with the host's runtime ISA dispatch off (the baseline SSE2
+  # kernels), so that both host paths are checked on a machine with AVX2/FMA.
+  add_test(NAME core_h2_apply_generic_isa COMMAND core_h2_apply)
+  set_tests_properties(core_h2_apply_generic_isa PROPERTIES LABELS core ENVIRONMENT FRACH2_HOST_ISA=generic)
   # The same apply tests through the apply's device (GPU) branches, run on the host.
   frach2_add_gtest(core_h2_apply_device_paths SOURCES test/core_h2_apply.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
   target_include_directories(core_h2_apply_device_paths PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)

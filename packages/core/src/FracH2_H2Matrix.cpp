@@ -1,11 +1,89 @@
 // FracH2_H2Matrix.cpp -- host-side helpers of the H2 matrix (memory estimate).
 #include "FracH2_H2Matrix.hpp"
 
+#include <cstdlib>
 #include <functional>
 #include <sstream>
 #include <stdexcept>
+#include <string>
+
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+#include <immintrin.h>
+#endif
 
 namespace frach2 {
+
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+namespace detail {
+
+bool hostHasAvx2Fma() {
+  static const bool yes = [] {
+    if (const char* e = std::getenv("FRACH2_HOST_ISA"))
+      if (std::string(e) == "generic") return false;
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  }();
+  return yes;
+}
+
+__attribute__((target("avx2,fma"))) void blockTimesVectors8Avx2(const double* B, std::ptrdiff_t rs,
+                                                                std::ptrdiff_t cs, int nr, int nc,
+                                                                const double* XT, double* out,
+                                                                std::ptrdiff_t ldo) {
+  static_assert(kVecBlock == 8, "two 4-wide halves per row");
+  int a = 0;
+  // Four rows: per column j, two loads of XT, four broadcasts of M, eight FMAs.
+  for (; a + 4 <= nr; a += 4) {
+    const double* b0 = B + a * rs;
+    const double* b1 = b0 + rs;
+    const double* b2 = b1 + rs;
+    const double* b3 = b2 + rs;
+    __m256d c00 = _mm256_setzero_pd(), c01 = c00, c10 = c00, c11 = c00, c20 = c00, c21 = c00, c30 = c00,
+            c31 = c00;
+    for (int j = 0; j < nc; ++j) {
+      const __m256d x0 = _mm256_loadu_pd(XT + j * kVecBlock), x1 = _mm256_loadu_pd(XT + j * kVecBlock + 4);
+      __m256d m = _mm256_broadcast_sd(b0 + j * cs);
+      c00 = _mm256_fmadd_pd(m, x0, c00);
+      c01 = _mm256_fmadd_pd(m, x1, c01);
+      m = _mm256_broadcast_sd(b1 + j * cs);
+      c10 = _mm256_fmadd_pd(m, x0, c10);
+      c11 = _mm256_fmadd_pd(m, x1, c11);
+      m = _mm256_broadcast_sd(b2 + j * cs);
+      c20 = _mm256_fmadd_pd(m, x0, c20);
+      c21 = _mm256_fmadd_pd(m, x1, c21);
+      m = _mm256_broadcast_sd(b3 + j * cs);
+      c30 = _mm256_fmadd_pd(m, x0, c30);
+      c31 = _mm256_fmadd_pd(m, x1, c31);
+    }
+    alignas(32) double r[4][kVecBlock];
+    _mm256_store_pd(r[0], c00);
+    _mm256_store_pd(r[0] + 4, c01);
+    _mm256_store_pd(r[1], c10);
+    _mm256_store_pd(r[1] + 4, c11);
+    _mm256_store_pd(r[2], c20);
+    _mm256_store_pd(r[2] + 4, c21);
+    _mm256_store_pd(r[3], c30);
+    _mm256_store_pd(r[3] + 4, c31);
+    for (int q = 0; q < kVecBlock; ++q)
+      for (int k = 0; k < 4; ++k) out[a + k + q * ldo] += r[k][q];
+  }
+  for (; a < nr; ++a) {
+    const double* b0 = B + a * rs;
+    __m256d c0 = _mm256_setzero_pd(), c1 = c0;
+    for (int j = 0; j < nc; ++j) {
+      const __m256d m = _mm256_broadcast_sd(b0 + j * cs);
+      c0 = _mm256_fmadd_pd(m, _mm256_loadu_pd(XT + j * kVecBlock), c0);
+      c1 = _mm256_fmadd_pd(m, _mm256_loadu_pd(XT + j * kVecBlock + 4), c1);
+    }
+    alignas(32) double r[kVecBlock];
+    _mm256_store_pd(r, c0);
+    _mm256_store_pd(r + 4, c1);
+    for (int q = 0; q < kVecBlock; ++q) out[a + q * ldo] += r[q];
+  }
+}
+
+}  // namespace detail
+#endif
 
 namespace {
 /// For every entry (t, s) of a block-row CSR with s < t, the index of its partner entry

@@ -331,6 +331,23 @@ KOKKOS_INLINE_FUNCTION void rowDots(const Member& team, const double* row, int n
 /// Number of vectors handled together by the host multi-vector kernel below.
 constexpr int kVecBlock = 8;
 
+#if defined(__GNUC__) && !defined(__CUDACC__) && defined(__x86_64__)
+#define FRACH2_HOST_AVX2_DISPATCH 1
+/// Does the CPU running this have AVX2 and FMA (checked once; FRACH2_HOST_ISA=generic in the
+/// environment says no, for comparisons and tests)?  The library is compiled for baseline
+/// x86-64 (SSE2, no FMA) so that one build runs everywhere; the many-vector product is
+/// compute-bound (each loaded block element feeds 8 vectors), so it picks its ISA at run time.
+bool hostHasAvx2Fma();
+/// out[a + q*ldo] += sum_j M(a, j) XT[j*kVecBlock + q] for a < nr, j < nc, q < kVecBlock,
+/// with M(a, j) = B[a*rs + j*cs] (rs = nc, cs = 1: the stored row-major block; rs = 1,
+/// cs = nr: its transpose, the mirror of a symmetric pair, read in place): the product of
+/// blockTimesVectors8 below, compiled for AVX2/FMA (FracH2_H2Matrix.cpp), four rows of M
+/// at a time so that each load of XT feeds four rows (8 FMA accumulators).
+/// Call only if hostHasAvx2Fma().
+void blockTimesVectors8Avx2(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
+                            const double* XT, double* out, std::ptrdiff_t ldo);
+#endif
+
 /// Host multi-vector block product, columns [v0, v0 + kVecBlock):
 ///   out(a, v) += sum_j B[a*nc + j] * x[j + v*ldx]      for a < nr,
 /// where out(a, v) is `add(a, v, value)`.  x is first transposed into the team scratch
@@ -394,6 +411,25 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
                                             int nc, const double* x, std::ptrdiff_t ldx, int nv, double* out,
                                             std::ptrdiff_t ldo, double* XT, double* MT) {
   using idx = std::ptrdiff_t;
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+  if constexpr (HostExec) {
+    if (XT != nullptr && nv >= kVecBlock && team.team_size() == 1 && hostHasAvx2Fma()) {
+      // Blocks of kVecBlock vectors by the AVX2/FMA kernel (a transposed block read in
+      // place, no scratch transpose); the nv % kVecBlock left over by the paths below.
+      int v0 = 0;
+      for (; v0 + kVecBlock <= nv; v0 += kVecBlock) {
+        const double* xv = x + v0 * ldx;
+        for (int j = 0; j < nc; ++j)
+          for (int q = 0; q < kVecBlock; ++q) XT[j * kVecBlock + q] = xv[j + q * ldx];
+        blockTimesVectors8Avx2(Mp, transposed ? 1 : nc, transposed ? nr : 1, nr, nc, XT, out + v0 * ldo, ldo);
+      }
+      if (v0 == nv) return;
+      x += v0 * ldx;
+      out += v0 * ldo;
+      nv -= v0;
+    }
+  }
+#endif
   if (transposed) {
     if constexpr (HostExec) {
       if (MT != nullptr && XT != nullptr && nv >= kVecBlock) {
@@ -838,10 +874,19 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   const std::size_t coupling_scratch_bytes =
       use_scratch && pairs_once ? sizeof(double) * static_cast<std::size_t>(max_rank_ * max_rank_) : 0;
 
+  // Host, >= kVecBlock vectors, CPU with AVX2/FMA: the basis and transfer products of the
+  // sweeps as block products too (detail::addBlockProduct: kVecBlock vectors per pass over
+  // each matrix, compute-bound); otherwise one vector at a time (an axpy or dot per row).
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+  const bool sweep_blocks = use_scratch && detail::hostHasAvx2Fma();
+#else
+  const bool sweep_blocks = false;
+#endif
+
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t
     Kokkos::parallel_for(
-        "frach2::upsweep_leaves", team_policy(nleaves, Kokkos::AUTO),
+        "frach2::upsweep_leaves", withScratch(team_policy(nleaves, Kokkos::AUTO)),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type i = team.league_rank();
           const index_type t = lb + i;
@@ -849,6 +894,17 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           const index_type o = hoff(t), b = nbeg(t);
           const int n = static_cast<int>(nend(t) - b);
           const double* Ut = U.data() + uoff(i);
+          (void)kHost; (void)sweep_blocks; (void)scratch_bytes; (void)ldx; (void)ldh; (void)nv; (void)xhat; (void)Xc;
+          // (nvcc: no first capture inside if constexpr)
+          if constexpr (kHost) {
+            if (sweep_blocks) {  // U_t is n x r row-major: U_t^T is its transpose, read in place
+              double* XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
+              for (int v = 0; v < nv; ++v)
+                for (int k = 0; k < r; ++k) xhat(o + k, v) = 0.0;
+              detail::addBlockProduct<kHost>(team, Ut, true, r, n, &Xc(b, 0), ldx, nv, &xhat(o, 0), ldh, XT, nullptr);
+              return;
+            }
+          }
           for (int v = 0; v < nv; ++v) {
             Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
                                  [&](const int k) { xhat(o + k, v) = 0.0; });
@@ -866,11 +922,26 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       auto eoff = transfer_off_[l + 1];
       const index_type b0 = ClusterTree::levelBegin(l), bc = ClusterTree::levelBegin(l + 1);
       Kokkos::parallel_for(
-          "frach2::upsweep_transfer", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+          "frach2::upsweep_transfer", withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO)),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type t = b0 + team.league_rank();
             const int r = rank(t);
             const index_type o = hoff(t);
+            (void)kHost; (void)sweep_blocks; (void)scratch_bytes; (void)ldh; (void)nv; (void)xhat; (void)E;
+            (void)eoff; (void)bc; (void)hoff; (void)rank;  // nvcc: no first capture inside if constexpr
+            if constexpr (kHost) {
+              if (sweep_blocks) {  // E_c is r_c x r row-major: E_c^T read in place
+                double* XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
+                for (int v = 0; v < nv; ++v)
+                  for (int j = 0; j < r; ++j) xhat(o + j, v) = 0.0;
+                for (int c = 0; c < 2; ++c) {
+                  const index_type ch = 2 * t + 1 + c;
+                  detail::addBlockProduct<kHost>(team, E.data() + eoff(ch - bc), true, r, rank(ch),
+                                                 &xhat(hoff(ch), 0), ldh, nv, &xhat(o, 0), ldh, XT, nullptr);
+                }
+                return;
+              }
+            }
             for (int v = 0; v < nv; ++v) {
               Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
                                    [&](const int j) { xhat(o + j, v) = 0.0; });
@@ -956,13 +1027,23 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       auto eoff = transfer_off_[l];
       const index_type b0 = ClusterTree::levelBegin(l);
       Kokkos::parallel_for(
-          "frach2::downsweep", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+          "frach2::downsweep", withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO)),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type c = b0 + team.league_rank();
             const index_type p = (c - 1) / 2;
             const int rc = rank(c), rp = rank(p);
             const index_type oc = hoff(c), op = hoff(p);
             const double* Ec = E.data() + eoff(team.league_rank());
+            (void)kHost; (void)sweep_blocks; (void)scratch_bytes; (void)ldh; (void)nv; (void)yhat;
+            // (nvcc: no first capture inside if constexpr)
+            if constexpr (kHost) {
+              if (sweep_blocks) {  // y^_c += E_c y^_p, E_c: r_c x r_p row-major
+                double* XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
+                detail::addBlockProduct<kHost>(team, Ec, false, rc, rp, &yhat(op, 0), ldh, nv, &yhat(oc, 0), ldh, XT,
+                                               nullptr);
+                return;
+              }
+            }
             Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rc), [&](const int k) {
               const double* row = Ec + static_cast<index_type>(k) * rp;
               for (int v = 0; v < nv; ++v) {
@@ -1004,13 +1085,26 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           }
           (void)XT;
           (void)DT;
-          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
-            const double* row = Ut + static_cast<index_type>(p) * r;
-            for (int v = 0; v < nv; ++v) {
-              const double z = lowrank ? detail::threadDot<kHost>(team, row, &yhat(o, v), r) : 0.0;
-              Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) = z; });
+          (void)sweep_blocks; (void)ldh; (void)nv; (void)Z; (void)lowrank; (void)yhat;  // nvcc: as above
+          bool leaf_done = false;
+          if constexpr (kHost) {
+            if (sweep_blocks) {  // z_t = U_t y^_t, U_t: n x r row-major
+              for (int v = 0; v < nv; ++v)
+                for (int p = 0; p < n; ++p) Z(b + p, v) = 0.0;
+              if (lowrank)
+                detail::addBlockProduct<kHost>(team, Ut, false, n, r, &yhat(o, 0), ldh, nv, &Z(b, 0), ldz, XT, nullptr);
+              leaf_done = true;
             }
-          });
+          }
+          if (!leaf_done) {
+            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+              const double* row = Ut + static_cast<index_type>(p) * r;
+              for (int v = 0; v < nv; ++v) {
+                const double z = lowrank ? detail::threadDot<kHost>(team, row, &yhat(o, v), r) : 0.0;
+                Kokkos::single(Kokkos::PerThread(team), [&]() { Z(b + p, v) = z; });
+              }
+            });
+          }
           // Dense blocks block-major (sequential streams), each stored block read once.
           for (index_type bb = bb0; bb < bb1; ++bb) {
             const index_type s = dcol(bb);

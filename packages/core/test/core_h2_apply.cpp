@@ -89,12 +89,50 @@ TEST(CoreH2Apply, HostSingleVectorBlockKernel) {
     }
 }
 
+// The host many-vector kernel for CPUs with AVX2/FMA (run-time dispatch) against the naive
+// sums: the stored block and its transpose read in place (strides), rows not a multiple of
+// four, any column count.  Skipped where the CPU (or FRACH2_HOST_ISA=generic) says no.
+TEST(CoreH2Apply, HostAvx2MultiVectorKernel) {
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+  if (!detail::hostHasAvx2Fma()) GTEST_SKIP() << "no AVX2/FMA on this CPU (or FRACH2_HOST_ISA=generic)";
+  constexpr int K = detail::kVecBlock;
+  std::uint64_t seed = 777;
+  auto rnd = [&seed]() {
+    seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+    return double(seed >> 11) / double(1ULL << 53) - 0.5;
+  };
+  for (const bool transposed : {false, true})
+    for (int nr : {1, 3, 4, 5, 7, 64, 100})
+      for (int nc : {1, 2, 5, 63, 100}) {
+        // M(a, j) = B[a*nc + j] (stored block nr x nc) or B[j*nr + a] (stored nc x nr, read transposed).
+        std::vector<double> B(std::size_t(nr) * nc), XT(std::size_t(nc) * K);
+        for (auto& v : B) v = rnd();
+        for (auto& v : XT) v = rnd();
+        const std::ptrdiff_t ldo = nr + 3;
+        std::vector<double> out(std::size_t(ldo) * K);
+        for (auto& v : out) v = rnd();
+        std::vector<double> ref(out);
+        for (int a = 0; a < nr; ++a)
+          for (int q = 0; q < K; ++q)
+            for (int j = 0; j < nc; ++j)
+              ref[a + q * ldo] += (transposed ? B[std::size_t(j) * nr + a] : B[std::size_t(a) * nc + j]) * XT[j * K + q];
+        detail::blockTimesVectors8Avx2(B.data(), transposed ? 1 : nc, transposed ? nr : 1, nr, nc, XT.data(),
+                                       out.data(), ldo);
+        for (std::size_t i = 0; i < out.size(); ++i)
+          ASSERT_NEAR(out[i], ref[i], 1e-13) << nr << "x" << nc << (transposed ? " transposed" : "") << " entry " << i;
+      }
+#else
+  GTEST_SKIP() << "no run-time ISA dispatch in this build";
+#endif
+}
+
 TEST(CoreH2Apply, MultiVectorEqualsColumnByColumn) {
   Points P = uniformGrid(2, -1, 1, 45);
   TestGaussianKernel k(2, 0.3);
   auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6));
-  // nv = 19: two blocks of 8 vectors (host multi-vector kernel) + 3 by dot products;
-  // then nv = 5 (dot products only, after a larger apply: reused work arrays).
+  // nv = 19: two blocks of 8 vectors (host multi-vector kernel; with AVX2/FMA also for the
+  // sweeps) + 3 by the few-vector paths; then nv = 5 (few-vector paths only, after a larger
+  // apply: reused work arrays).  The columns by the single-vector kernels: a second method.
   for (int nv : {19, 5}) {
     MV X = randomMV(P.n, nv, 9), Y("Y", P.n, nv);
     A.apply(X, Y);
