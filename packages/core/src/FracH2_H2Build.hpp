@@ -31,6 +31,7 @@
 #include "FracH2_Chebyshev.hpp"
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_H2Matrix.hpp"
+#include "FracH2_HostParallel.hpp"
 
 namespace frach2 {
 
@@ -85,6 +86,35 @@ inline PrimaryBlocks primaryBlocks(const std::vector<std::int64_t>& ptr,
     }
   return P;
 }
+template <class Exec>
+struct is_serial : std::false_type {};
+#if defined(KOKKOS_ENABLE_SERIAL)
+template <>
+struct is_serial<Kokkos::Serial> : std::true_type {};
+#endif
+
+/// body(q, a) for every block q < nblocks and row a < rows(q): the kernel evaluations of
+/// the construction (most of its time).  On a Serial host the blocks are spread over
+/// hostThreads() std::threads (Debian's Kokkos has only the Serial backend, which would use
+/// one core); elsewhere one team per block, rows over its threads.  The kernel functor is
+/// called concurrently either way, as any Kokkos backend does.
+template <class Exec, class Rows, class Body>
+void forBlockRows(const char* label, std::int64_t nblocks, const Rows& rows, const Body& body) {
+  if (is_serial<Exec>::value) {  // (not if constexpr: nvcc's extended lambdas, below)
+    hostParallelFor(0, nblocks, [&](const std::int64_t q) {
+      const int n = rows(q);
+      for (int a = 0; a < n; ++a) body(q, a);
+    });
+    return;
+  }
+  using team_policy = Kokkos::TeamPolicy<Exec>;
+  Kokkos::parallel_for(
+      label, team_policy(nblocks, Kokkos::AUTO), KOKKOS_LAMBDA(const typename team_policy::member_type& team) {
+        const std::int64_t q = team.league_rank();
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rows(q)), [&](const int a) { body(q, a); });
+      });
+}
+
 /// Kernel values of the dense near field into D, laid out by denseBlockOffsets(T, B,
 /// pairs_once) (`off`): one team per stored block; with pairs_once only blocks (t, s) with
 /// s >= t have storage (the rest read it transposed).  X: the points in cluster order,
@@ -95,8 +125,6 @@ void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree
                        const Kokkos::View<std::int64_t*, Mem>& nbeg, const Kokkos::View<std::int64_t*, Mem>& nend,
                        const Kokkos::View<double*, Mem>& D) {
   using i64 = std::int64_t;
-  using team_policy = Kokkos::TeamPolicy<Exec>;
-  using member_type = typename team_policy::member_type;
   if (B.numDense() == 0) return;
   const auto& ptr = B.denseRowPtr();
   const auto& col = B.denseCol();
@@ -113,18 +141,16 @@ void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree
   auto doff = toDevice<Mem>(off, "frach2::dense_offset");
   auto dcol = toDevice<Mem>(col, "frach2::dense_col");
   const int d = T.dim();
-  Kokkos::parallel_for(
-      "frach2::build_dense", team_policy(static_cast<i64>(sb.size()), Kokkos::AUTO),
-      KOKKOS_LAMBDA(const member_type& team) {
-        const i64 q = team.league_rank();
+  forBlockRows<Exec>(
+      "frach2::build_dense", static_cast<i64>(sb.size()),
+      KOKKOS_LAMBDA(const i64 q) { return static_cast<int>(nend(pr(q)) - nbeg(pr(q))); },
+      KOKKOS_LAMBDA(const i64 q, const int p) {
         const i64 b = pb(q), t = pr(q), s = dcol(b);
-        const i64 bt = nbeg(t), bs = nbeg(s);
-        const int nt = static_cast<int>(nend(t) - bt), ns = static_cast<int>(nend(s) - bs);
-        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nt), [&](const int p) {
-          const double* xp = &X((bt + p) * d);
-          double* row = &D(doff(b) + static_cast<i64>(p) * ns);
-          for (int j = 0; j < ns; ++j) row[j] = kernel(xp, &X((bs + j) * d));
-        });
+        const i64 bs = nbeg(s);
+        const int ns = static_cast<int>(nend(s) - bs);
+        const double* xp = &X((nbeg(t) + p) * d);
+        double* row = &D(doff(b) + static_cast<i64>(p) * ns);
+        for (int j = 0; j < ns; ++j) row[j] = kernel(xp, &X((bs + j) * d));
       });
 }
 
@@ -284,19 +310,17 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
     auto S = A.coupling(l);
     auto off = A.couplingOffset(l);
     auto col = A.couplingCol(l);
-    Kokkos::parallel_for(
-        "frach2::build_couplings", team_policy(static_cast<index_type>(P.block.size()), Kokkos::AUTO),
-        KOKKOS_LAMBDA(const member_type& team) {
-          const index_type q = team.league_rank();
-          // Symmetric: only (t, s) with s >= t has storage (the mirror shares it).
-          const index_type b = pb(q), t = pr(q), s = col(b);
-          const int rt = rank(t), rs = rank(s);
-          const index_type ot = hoff(t), os = hoff(s);
-          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rt), [&](const int a) {
-            const double* xa = &G((ot + a) * d);
-            double* row = &S(off(b) + static_cast<index_type>(a) * rs);
-            for (int j = 0; j < rs; ++j) row[j] = kernel(xa, &G((os + j) * d));
-          });
+    // Symmetric: only (t, s) with s >= t has storage (the mirror shares it).
+    detail::forBlockRows<exec>(
+        "frach2::build_couplings", static_cast<index_type>(P.block.size()),
+        KOKKOS_LAMBDA(const index_type q) { return rank(pr(q)); },
+        KOKKOS_LAMBDA(const index_type q, const int a) {
+          const index_type b = pb(q), s = col(b);
+          const int rs = rank(s);
+          const index_type os = hoff(s);
+          const double* xa = &G((hoff(pr(q)) + a) * d);
+          double* row = &S(off(b) + static_cast<index_type>(a) * rs);
+          for (int j = 0; j < rs; ++j) row[j] = kernel(xa, &G((os + j) * d));
         });
   }
   lap(tm.couplings);

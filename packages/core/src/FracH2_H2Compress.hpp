@@ -92,6 +92,7 @@
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Matrix.hpp"
+#include "FracH2_HostParallel.hpp"
 #include "FracH2_Memory.hpp"
 
 namespace frach2 {
@@ -241,59 +242,6 @@ inline void growHost(HostVals& v, i64 n, const char* label) {
   const i64 cap = std::max<i64>(n, static_cast<i64>(1.25 * double(v.extent(0))));
   v = HostVals();
   v = hostAlloc(label, cap);
-}
-
-/// Host threads for the compression's small dense linear algebra: FRACH2_HOST_THREADS if
-/// set (>= 1), else the hardware threads (at most 16).
-inline int hostThreads() {
-  static const int n = [] {
-    if (const char* e = std::getenv("FRACH2_HOST_THREADS")) {
-      const int v = std::atoi(e);
-      if (v >= 1) return v;
-    }
-    const unsigned h = std::thread::hardware_concurrency();
-    return static_cast<int>(std::min(16u, std::max(1u, h)));
-  }();
-  return n;
-}
-
-/// f(i) for i in [b, e) on hostThreads() threads, dynamically scheduled (per-node work
-/// varies with the ranks).  Only for host-only loops whose iterations write disjoint
-/// outputs (Eigen per node / block; scratch() is thread-local): Debian's Kokkos has only
-/// the Serial backend, so these loops would otherwise use one of the machine's cores.
-/// An exception in any iteration is rethrown here after all threads have joined.
-template <class F>
-void hostParallelFor(i64 b, i64 e, const F& f) {
-  const int nt = hostThreads();
-  if (nt <= 1 || e - b < 2) {
-    for (i64 i = b; i < e; ++i) f(i);
-    return;
-  }
-  const i64 grain = std::max<i64>(1, (e - b) / (16 * nt));
-  std::atomic<i64> next(b);
-  std::mutex err_mutex;
-  std::exception_ptr err;
-  auto work = [&]() {
-    try {
-      for (;;) {
-        const i64 i0 = next.fetch_add(grain);
-        if (i0 >= e) break;
-        const i64 i1 = std::min(e, i0 + grain);
-        for (i64 i = i0; i < i1; ++i) f(i);
-      }
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(err_mutex);
-      if (!err) err = std::current_exception();
-      next.store(e);
-    }
-  };
-  std::vector<std::thread> pool;
-  const int extra = static_cast<int>(std::min<i64>(nt - 1, e - b - 1));
-  pool.reserve(extra);
-  for (int k = 0; k < extra; ++k) pool.emplace_back(work);
-  work();
-  for (auto& th : pool) th.join();
-  if (err) std::rethrow_exception(err);
 }
 
 /// Per-thread scratch for the per-node stacks (up to a few MB each): allocating them per
