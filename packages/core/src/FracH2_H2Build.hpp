@@ -12,7 +12,9 @@
 // for the other; see FracH2_H2Matrix.hpp).
 //
 // Everything after the tree construction runs as Kokkos kernels in Device's execution
-// space (kernel functor copied by value), so the same code builds on a GPU.
+// space (kernel functor copied by value), so the same code builds on a GPU; on a Serial
+// host the kernel evaluations run on all host cores (detail::forBlockRows).  Either way the
+// functor's const operator() is called concurrently: it must not modify shared state.
 #ifndef FRACH2_H2BUILD_HPP
 #define FRACH2_H2BUILD_HPP
 
