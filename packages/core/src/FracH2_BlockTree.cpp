@@ -18,7 +18,9 @@ bool BlockTree::admissible(const ClusterTree& tree, index_type t, index_type s, 
       const double gap = std::max({0.0, tree.boxLo(s)[k] - tree.boxHi(t)[k], tree.boxLo(t)[k] - tree.boxHi(s)[k]});
       g2 += gap * gap;
     }
-    if (g2 < min_gap * min_gap) return false;
+    // Ties (a gap equal to min_gap in real arithmetic, common on grids) are inadmissible,
+    // as for eta below, whatever the rounding of g2.
+    if (g2 < min_gap * min_gap * (1.0 + 2.0 * kAdmissibilityTieTolerance)) return false;
   }
   const double* ct = tree.center(t);
   const double* cs = tree.center(s);

@@ -103,10 +103,12 @@ struct is_serial<Kokkos::Serial> : std::true_type {};
 template <class Exec, class Rows, class Body>
 void forBlockRows(const char* label, std::int64_t nblocks, const Rows& rows, const Body& body) {
   if (is_serial<Exec>::value) {  // (not if constexpr: nvcc's extended lambdas, below)
+    Kokkos::Profiling::pushRegion(label);  // (profiling tools still see the phase)
     hostParallelFor(0, nblocks, [&](const std::int64_t q) {
       const int n = rows(q);
       for (int a = 0; a < n; ++a) body(q, a);
     });
+    Kokkos::Profiling::popRegion();
     return;
   }
   using team_policy = Kokkos::TeamPolicy<Exec>;

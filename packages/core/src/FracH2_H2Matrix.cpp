@@ -1,6 +1,7 @@
 // FracH2_H2Matrix.cpp -- host-side helpers of the H2 matrix (memory estimate).
 #include "FracH2_H2Matrix.hpp"
 
+#include <cstdio>
 #include <cstdlib>
 #include <functional>
 #include <sstream>
@@ -18,8 +19,12 @@ namespace detail {
 
 bool hostHasAvx2Fma() {
   static const bool yes = [] {
-    if (const char* e = std::getenv("FRACH2_HOST_ISA"))
-      if (std::string(e) == "generic") return false;
+    if (const char* e = std::getenv("FRACH2_HOST_ISA")) {
+      const std::string v(e);
+      if (v == "generic") return false;
+      if (!v.empty() && v != "auto")  // (an environment variable: a warning, not an abort)
+        std::fprintf(stderr, "frach2: FRACH2_HOST_ISA=\"%s\" not understood (expected \"generic\" or \"auto\"); using auto\n", e);
+    }
     __builtin_cpu_init();
     return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   }();

@@ -897,7 +897,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           (void)kHost; (void)sweep_blocks; (void)scratch_bytes; (void)ldx; (void)ldh; (void)nv; (void)xhat; (void)Xc;
           // (nvcc: no first capture inside if constexpr)
           if constexpr (kHost) {
-            if (sweep_blocks) {  // U_t is n x r row-major: U_t^T is its transpose, read in place
+            if (sweep_blocks && team.team_size() == 1) {  // U_t is n x r row-major: U_t^T is its transpose, read in place
               double* XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
               for (int v = 0; v < nv; ++v)
                 for (int k = 0; k < r; ++k) xhat(o + k, v) = 0.0;
@@ -930,7 +930,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             (void)kHost; (void)sweep_blocks; (void)scratch_bytes; (void)ldh; (void)nv; (void)xhat; (void)E;
             (void)eoff; (void)bc; (void)hoff; (void)rank;  // nvcc: no first capture inside if constexpr
             if constexpr (kHost) {
-              if (sweep_blocks) {  // E_c is r_c x r row-major: E_c^T read in place
+              if (sweep_blocks && team.team_size() == 1) {  // E_c is r_c x r row-major: E_c^T read in place
                 double* XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
                 for (int v = 0; v < nv; ++v)
                   for (int j = 0; j < r; ++j) xhat(o + j, v) = 0.0;
@@ -1037,7 +1037,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             (void)kHost; (void)sweep_blocks; (void)scratch_bytes; (void)ldh; (void)nv; (void)yhat;
             // (nvcc: no first capture inside if constexpr)
             if constexpr (kHost) {
-              if (sweep_blocks) {  // y^_c += E_c y^_p, E_c: r_c x r_p row-major
+              if (sweep_blocks && team.team_size() == 1) {  // y^_c += E_c y^_p, E_c: r_c x r_p row-major
                 double* XT = static_cast<double*>(team.team_shmem().get_shmem(scratch_bytes));
                 detail::addBlockProduct<kHost>(team, Ec, false, rc, rp, &yhat(op, 0), ldh, nv, &yhat(oc, 0), ldh, XT,
                                                nullptr);
@@ -1088,7 +1088,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           (void)sweep_blocks; (void)ldh; (void)nv; (void)Z; (void)lowrank; (void)yhat;  // nvcc: as above
           bool leaf_done = false;
           if constexpr (kHost) {
-            if (sweep_blocks) {  // z_t = U_t y^_t, U_t: n x r row-major
+            if (sweep_blocks && team.team_size() == 1) {  // z_t = U_t y^_t, U_t: n x r row-major
               for (int v = 0; v < nv; ++v)
                 for (int p = 0; p < n; ++p) Z(b + p, v) = 0.0;
               if (lowrank)

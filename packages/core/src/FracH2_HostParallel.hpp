@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <exception>
 #include <mutex>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -62,7 +63,15 @@ void hostParallelFor(std::int64_t b, std::int64_t e, const F& f) {
   std::vector<std::thread> pool;
   const int extra = static_cast<int>(std::min<std::int64_t>(nt - 1, e - b - 1));
   pool.reserve(extra);
-  for (int k = 0; k < extra; ++k) pool.emplace_back(work);
+  // A thread that cannot be created (std::system_error: a process limit, say) only means
+  // fewer workers: the calling thread and the others take its share of the iterations.
+  for (int k = 0; k < extra; ++k) {
+    try {
+      pool.emplace_back(work);
+    } catch (const std::system_error&) {
+      break;
+    }
+  }
   work();
   for (auto& th : pool) th.join();
   if (err) std::rethrow_exception(err);

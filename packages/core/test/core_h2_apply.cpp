@@ -156,6 +156,41 @@ TEST(CoreH2Apply, MultiVectorEqualsColumnByColumn) {
   }
 }
 
+// Many vectors (>= 8: the host block kernels, AVX2/FMA where the CPU has it, sweeps
+// included) on the shapes the test above does not reach: rank 4 below the leaf size (the
+// scratch of the transposed vectors sized by the leaves), a rank not a multiple of 4, a
+// non-symmetric kernel (no pairs stored once), and a matrix of dense blocks only.
+TEST(CoreH2Apply, MultiVectorOtherShapes) {
+  Points P = randomCloud(2, 1500, -1, 1, 4);
+  TestGaussianKernel k(2, 0.3);
+  TestNonsymKernel kn(2);
+  Points few = randomCloud(2, 20, -1, 1, 5);
+  struct Case {
+    const char* what;
+    H2Matrix<Device> A;
+    std::int64_t n;
+  };
+  std::vector<Case> cases;
+  cases.push_back({"rank 4 < leaf 32", buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(2)), P.n});
+  cases.push_back({"rank 25, leaf 20", buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(5, 20)), P.n});
+  cases.push_back({"non-symmetric", buildH2Matrix<Device>(P.x.data(), P.n, 2, kn, params(6)), P.n});
+  cases.push_back({"dense only", buildH2Matrix<Device>(few.x.data(), few.n, 2, k, params(4)), few.n});
+  for (const auto& c : cases)
+    for (int nv : {8, 13}) {
+      MV X = randomMV(c.n, nv, 17), Y("Y", c.n, nv);
+      c.A.apply(X, Y);
+      const double scale = maxAbs(Y);
+      ASSERT_GT(scale, 0.0) << c.what;
+      for (int v = 0; v < nv; ++v) {
+        MV x1("x1", c.n, 1), y1("y1", c.n, 1);
+        for (std::int64_t i = 0; i < c.n; ++i) x1(i, 0) = X(i, v);
+        c.A.apply(x1, y1);
+        for (std::int64_t i = 0; i < c.n; ++i)
+          ASSERT_NEAR(Y(i, v), y1(i, 0), 1e-13 * scale) << c.what << ", nv " << nv << " column " << v << " row " << i;
+      }
+    }
+}
+
 TEST(CoreH2Apply, AlphaBetaSemantics) {
   Points P = randomCloud(3, 1500, -1, 1, 4);
   TestGaussianKernel k(3, 0.7);

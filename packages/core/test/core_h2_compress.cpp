@@ -196,6 +196,39 @@ TEST(CoreH2Compress, LeanBuildMatchesTwoPhase) {
   std::printf("%s", s2.summary().c_str());
 }
 
+// Compressed matrices have ranks that vary per cluster (down to 0) and are not multiples
+// of 4: the many-vector apply (>= 8 vectors, host block kernels) equals column by column.
+TEST(CoreH2Compress, MultiVectorApplyOfCompressed) {
+  const Points P = uniformGrid(2, -1, 1, 50);
+  TestGaussianKernel k(2, 0.3);
+  H2Params p;
+  p.cheb_points = 7;
+  p.leaf_size = 20;
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, p);
+  for (double eps : {1e-2, 1e-9}) {
+    auto C = compress(A, eps);
+    int rmin = 1 << 30, rmax = 0;
+    for (int r : C.rankHost()) { rmin = std::min(rmin, r); rmax = std::max(rmax, r); }
+    EXPECT_LT(rmin, rmax);
+    for (int nv : {8, 19}) {
+      MV X = randomMV(P.n, nv, 99), Y("Y", P.n, nv);
+      C.apply(X, Y);
+      double err = 0, scale = 0;
+      for (int v = 0; v < nv; ++v) {
+        MV x1("x1", P.n, 1), y1("y1", P.n, 1);
+        for (std::int64_t i = 0; i < P.n; ++i) x1(i, 0) = X(i, v);
+        C.apply(x1, y1);
+        for (std::int64_t i = 0; i < P.n; ++i) {
+          err = std::max(err, std::fabs(Y(i, v) - y1(i, 0)));
+          scale = std::max(scale, std::fabs(y1(i, 0)));
+        }
+      }
+      ASSERT_GT(scale, 0.0);
+      EXPECT_LT(err, 1e-13 * scale) << "eps " << eps << " ranks " << rmin << ".." << rmax << " nv " << nv;
+    }
+  }
+}
+
 TEST(CoreH2Compress, NonSymmetricKernel) {
   const Points P = uniformGrid(2, -1, 1, 48);
   TestNonsymKernel k(2);

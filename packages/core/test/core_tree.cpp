@@ -240,6 +240,11 @@ TEST(CoreBlockTree, AdmissibilityForms) {
   EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::EtaTimesDistance, 2.01));
   EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 0.1, Admissibility::DistanceGreaterEtaDiam, 2.01));
   EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.1, Admissibility::DistanceGreaterEtaDiam, 1.99));
+  // A gap tie is inadmissible too, a few ulps either side; a relative 1e-9 below it is not.
+  const double gap = T.boxLo(2)[0] - T.boxHi(1)[0];
+  for (const double g : {gap, gap * ulps, gap / ulps})
+    EXPECT_FALSE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::EtaTimesDistance, g)) << g;
+  EXPECT_TRUE(BlockTree::admissible(T, 1, 2, 0.8, Admissibility::EtaTimesDistance, gap * (1 - 1e-9)));
 }
 
 TEST(CoreBlockTree, MinimumGap) {
