@@ -17,18 +17,15 @@ namespace frach2 {
 #if defined(FRACH2_HOST_AVX2_DISPATCH)
 namespace detail {
 
-bool hostHasAvx2Fma() {
-  static const bool yes = [] {
-    if (const char* e = std::getenv("FRACH2_HOST_ISA")) {
-      const std::string v(e);
-      if (v == "generic") return false;
-      if (!v.empty() && v != "auto")  // (an environment variable: a warning, not an abort)
-        std::fprintf(stderr, "frach2: FRACH2_HOST_ISA=\"%s\" not understood (expected \"generic\" or \"auto\"); using auto\n", e);
-    }
-    __builtin_cpu_init();
-    return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  }();
-  return yes;
+bool detectHostAvx2Fma() {
+  if (const char* e = std::getenv("FRACH2_HOST_ISA")) {
+    const std::string v(e);
+    if (v == "generic") return false;
+    if (!v.empty() && v != "auto")  // (an environment variable: a warning, not an abort)
+      std::fprintf(stderr, "frach2: FRACH2_HOST_ISA=\"%s\" not understood (expected \"generic\" or \"auto\"); using auto\n", e);
+  }
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 }
 
 __attribute__((target("avx2,fma"))) void blockTimesVectors8Avx2(const double* B, std::ptrdiff_t rs,

@@ -337,7 +337,12 @@ constexpr int kVecBlock = 8;
 /// environment says no, for comparisons and tests)?  The library is compiled for baseline
 /// x86-64 (SSE2, no FMA) so that one build runs everywhere; the many-vector product is
 /// compute-bound (each loaded block element feeds 8 vectors), so it picks its ISA at run time.
-bool hostHasAvx2Fma();
+/// (Inline and cached: it is asked once per block product.)
+bool detectHostAvx2Fma();
+inline bool hostHasAvx2Fma() {
+  static const bool yes = detectHostAvx2Fma();
+  return yes;
+}
 /// out[a + q*ldo] += sum_j M(a, j) XT[j*kVecBlock + q] for a < nr, j < nc, q < kVecBlock,
 /// with M(a, j) = B[a*rs + j*cs] (rs = nc, cs = 1: the stored row-major block; rs = 1,
 /// cs = nr: its transpose, the mirror of a symmetric pair, read in place): the product of
