@@ -1,0 +1,352 @@
+// FracH2_Hyperpower.hpp -- an H^2 approximate inverse by hyperpower iterations (paper §3.5).
+//
+//   H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale,
+//                                      const HyperpowerParams&, HyperpowerStats* = nullptr);
+//
+// returns X ~ At^{-1} for the SPD matrix At = scale * K + sigma * I (the matrix a Krylov
+// solver sees: for the fractional operator A = h^d K, CG runs on -A, so scale = -h^d; the
+// sign is handled here, not by a wrapper).  X is an H^2 matrix on K's cluster and block
+// trees, symmetric (V = U, pairs stored once), in the CLUSTER order of K (apply() takes the
+// input order, as K's does).
+//
+// ITERATION (order v; v = 2 is Newton-Schulz):
+//   X_0 = I / lambda,   lambda >= lambda_max(At) (power iteration, times 1.02 for safety;
+//                       the paper's ||At||_inf is a cruder bound of the same quantity),
+//   X_{p+1} = X_p (I + R_p + ... + R_p^{v-1}),   R_p = I - At X_p.
+// Every iterate is a polynomial in At, hence symmetric, and R_{p+1} = R_p^v in exact
+// arithmetic: the residual's eigenvalues 1 - lambda_i/lambda start in [0, 1) and are
+// raised to the power v each iteration.  X_{p+1} is built from products (Horner:
+// W <- Omega + R_p W, v - 1 times, then X_p W: v - 1 products with At and v with X_p per
+// column) by sampleH2InBases in fixed orthonormal nested bases, the bases of
+// compress(K, basis_eps) (FracH2_H2Sampling.hpp says why fixed bases suffice), and
+// recompressed to iterate_eps (the last one to final_eps).
+// STOP when the power-iteration estimate of ||At X_p - I||_2 is below `tolerance`, or after
+// max_iterations.  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
+// of At or of lambda I - At, which is what a negative sigma or a wrong sign of scale gives)
+// and a diverging iteration (the estimate above 1.5, or growing twice in a row above 1:
+// the sampled iterates are too inaccurate) stop with std::runtime_error naming sigma and
+// the tolerances.
+#ifndef FRACH2_HYPERPOWER_HPP
+#define FRACH2_HYPERPOWER_HPP
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <iomanip>
+#include <ostream>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <Kokkos_Core.hpp>
+
+#include "FracH2_H2Compress.hpp"
+#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Sampling.hpp"
+
+namespace frach2 {
+
+/// Parameters of hyperpowerInverse; names as in the XML sublist "Approximate inverse".
+struct HyperpowerParams {
+  int order = 16;                ///< "Order" v >= 2 (2: Newton-Schulz; the paper uses 8 and 16)
+  double sigma = 1e-4;           ///< "Regularization" sigma >= 0: At = scale K + sigma I
+  int max_iterations = 5;        ///< "Iterations": at most this many (>= 1)
+  double tolerance = 0.0;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
+  double iterate_eps = 1e-5;     ///< "Iterate tolerance" in (0, 1): compression of each iterate
+  double final_eps = 1e-5;       ///< "Final tolerance" in (0, 1): compression of the last iterate
+  double basis_eps = 1e-10;      ///< "Basis tolerance" in (0, 1): the bases are those of compress(K, basis_eps)
+  int block_size = 64;           ///< "Sample block size" >= 1: columns per product
+  unsigned seed = 1;             ///< "Random seed": power-iteration start vectors, probes
+  int power_iterations = 20;     ///< "Power iterations" >= 2: for lambda_max and the residual estimate
+  std::ostream* log = nullptr;   ///< per-iteration progress lines (null: silent)
+};
+
+struct HyperpowerIterationInfo {
+  int iteration = 0;           ///< p + 1
+  double residual = 0;         ///< estimate of ||At X_{p+1} - I||_2
+  double seconds = 0;          ///< whole iteration
+  double sampling_seconds = 0; ///< of which products with the polynomial
+  double compress_seconds = 0;
+  double sampling_error = 0;   ///< a-posteriori estimate of the sampled iterate (probes)
+  std::int64_t product_columns = 0;
+  std::int64_t bytes = 0;      ///< memory of the compressed iterate
+  std::vector<int> max_rank_per_level;
+};
+
+struct HyperpowerStats {
+  double lambda_max = 0;       ///< power-iteration estimate of lambda_max(At)
+  double lambda_min_bound = 0; ///< Rayleigh-quotient estimate of lambda_min(At) (indefiniteness check)
+  double x0_scale = 0;         ///< X_0 = x0_scale * I
+  double basis_seconds = 0;
+  double total_seconds = 0;
+  bool converged = false;      ///< tolerance > 0 and reached
+  std::vector<HyperpowerIterationInfo> iterations;
+  H2MemoryStats memory;        ///< of the returned inverse
+};
+
+namespace detail {
+
+inline void checkHyperpowerParams(const HyperpowerParams& p) {
+  auto bad = [](const std::string& what) { throw std::invalid_argument("Approximate inverse: " + what); };
+  if (p.order < 2) bad("\"Order\" = " + std::to_string(p.order) + " must be >= 2 (2 = Newton-Schulz)");
+  if (!(p.sigma >= 0) || !std::isfinite(p.sigma))
+    bad("\"Regularization\" = " + std::to_string(p.sigma) + " must be a finite number >= 0");
+  if (p.max_iterations < 1) bad("\"Iterations\" = " + std::to_string(p.max_iterations) + " must be >= 1");
+  if (!(p.tolerance >= 0 && p.tolerance < 1))
+    bad("\"Residual tolerance\" = " + std::to_string(p.tolerance) + " must be in [0, 1) (0: run all iterations)");
+  auto unit = [&](double v, const char* name) {
+    if (!(v > 0 && v < 1)) {
+      std::ostringstream os;
+      os << "\"" << name << "\" = " << v << " must be in (0, 1)";
+      bad(os.str());
+    }
+  };
+  unit(p.iterate_eps, "Iterate tolerance");
+  unit(p.final_eps, "Final tolerance");
+  unit(p.basis_eps, "Basis tolerance");
+  if (p.block_size < 1) bad("\"Sample block size\" = " + std::to_string(p.block_size) + " must be >= 1");
+  if (p.power_iterations < 2) bad("\"Power iterations\" = " + std::to_string(p.power_iterations) + " must be >= 2");
+}
+
+inline double hpClock() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+}  // namespace detail
+
+template <class Device>
+H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, const HyperpowerParams& params,
+                                   HyperpowerStats* stats = nullptr) {
+  using namespace detail;
+  using MV = typename H2Matrix<Device>::multivector_type;
+  using CMV = typename H2Matrix<Device>::const_multivector_type;
+  using exec = typename Device::execution_space;
+  using i64 = std::int64_t;
+  checkHyperpowerParams(params);
+  if (K.numRows() == 0) throw std::invalid_argument("Approximate inverse: the operator is empty");
+  if (!K.isSymmetric())
+    throw std::invalid_argument("Approximate inverse: the operator's H2 matrix is not symmetric (hyperpower "
+                                "iterations need a symmetric positive definite operator)");
+  if (!(scale != 0) || !std::isfinite(scale))
+    throw std::invalid_argument("Approximate inverse: the operator scale must be finite and nonzero");
+  const double t_start = hpClock();
+  const i64 N = K.numRows();
+  const double sigma = params.sigma;
+  HyperpowerStats st;
+  auto say = [&](const std::string& s) {
+    if (params.log) *params.log << s << std::flush;
+  };
+
+  // At Z = scale K Z + sigma Z (cluster order).
+  auto applyAt = [&](const CMV& Z, const MV& Y) {
+    K.applyClusterOrder(Z, Y, scale, 0.0);
+    const int nv = static_cast<int>(Z.extent(1));
+    Kokkos::parallel_for(
+        "frach2::hyperpower::shift", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
+          for (int v = 0; v < nv; ++v) Y(i, v) += sigma * Z(i, v);
+        });
+  };
+  auto dot = [&](const MV& a, const MV& b) {
+    double r = 0;
+    Kokkos::parallel_reduce(
+        "frach2::hyperpower::dot", Kokkos::RangePolicy<exec>(0, N),
+        KOKKOS_LAMBDA(const i64 i, double& acc) { acc += a(i, 0) * b(i, 0); }, r);
+    return r;
+  };
+  auto randomVector = [&](unsigned seed) {
+    MV v("frach2::hyperpower::v", N, 1);
+    auto h = Kokkos::create_mirror_view(v);
+    std::mt19937_64 g(seed);
+    std::normal_distribution<double> nd;
+    for (i64 i = 0; i < N; ++i) h(i, 0) = nd(g);
+    Kokkos::deep_copy(v, h);
+    return v;
+  };
+  auto scaleTo = [&](const MV& v, double s) {
+    Kokkos::parallel_for(
+        "frach2::hyperpower::scale", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) { v(i, 0) *= s; });
+  };
+  // Power iteration for the dominant eigenvalue of op (symmetric): Rayleigh quotient.
+  auto powerIteration = [&](const std::function<void(const CMV&, const MV&)>& op, unsigned seed) {
+    MV v = randomVector(seed), w("frach2::hyperpower::w", N, 1);
+    scaleTo(v, 1.0 / std::sqrt(dot(v, v)));
+    double rq = 0;
+    for (int k = 0; k < params.power_iterations; ++k) {
+      op(v, w);
+      rq = dot(v, w);
+      const double nw = std::sqrt(dot(w, w));
+      if (!(nw > 0) || !std::isfinite(nw)) return std::make_pair(rq, nw);
+      Kokkos::deep_copy(v, w);
+      scaleTo(v, 1.0 / nw);
+    }
+    op(v, w);
+    return std::make_pair(dot(v, w), std::sqrt(dot(w, w)));
+  };
+
+  // lambda_max(At), and positive definiteness: lambda_max(lambda I - At) < lambda.
+  const auto pmax = powerIteration(applyAt, params.seed);
+  st.lambda_max = pmax.first;
+  std::ostringstream sig;
+  sig << "Regularization sigma = " << sigma;
+  if (!(st.lambda_max > 0) || !std::isfinite(st.lambda_max)) {
+    std::ostringstream os;
+    os << "Approximate inverse: the operator is not positive definite (Rayleigh quotient " << st.lambda_max
+       << " of scale*K + sigma I; " << sig.str() << ", scale = " << scale << ": a symmetric positive definite "
+       << "operator is needed, -A for the fractional Laplacian)";
+    throw std::runtime_error(os.str());
+  }
+  const double lam = 1.02 * std::max(st.lambda_max, pmax.second);
+  {
+    MV tmp("frach2::hyperpower::tmp", N, 1);
+    const auto pm = powerIteration(
+        [&](const CMV& Z, const MV& Y) {
+          applyAt(Z, tmp);
+          const double l = lam;
+          Kokkos::parallel_for(
+              "frach2::hyperpower::shifted", Kokkos::RangePolicy<exec>(0, N),
+              KOKKOS_LAMBDA(const i64 i) { Y(i, 0) = l * Z(i, 0) - tmp(i, 0); });
+        },
+        params.seed + 1);
+    st.lambda_min_bound = lam - pm.first;
+    if (st.lambda_min_bound < -1e-8 * lam) {
+      std::ostringstream os;
+      os << "Approximate inverse: the operator is indefinite (an eigenvalue near " << st.lambda_min_bound
+         << " < 0 against lambda_max " << st.lambda_max << "; " << sig.str()
+         << "): raise sigma or use a more accurate operator (its compression error can make -A indefinite)";
+      throw std::runtime_error(os.str());
+    }
+  }
+  st.x0_scale = 1.0 / lam;
+  {
+    std::ostringstream os;
+    os << std::setprecision(4) << "approximate inverse: lambda_max(At) ~ " << st.lambda_max << ", lambda_min >~ "
+       << std::max(0.0, st.lambda_min_bound) << ", X_0 = I / " << lam << ", order " << params.order << ", "
+       << sig.str() << "\n";
+    say(os.str());
+  }
+
+  // Fixed orthonormal nested bases for every iterate.
+  double t0 = hpClock();
+  CompressionParams bp;
+  bp.eps = params.basis_eps;
+  const H2Matrix<Device> bases = compress(K, bp);
+  st.basis_seconds = hpClock() - t0;
+
+  H2Matrix<Device> X;       // current iterate (empty: X_0 = x0_scale I)
+  bool haveX = false;
+  const double x0 = st.x0_scale;
+  const int bs = params.block_size;
+  MV T1("frach2::hyperpower::T1", N, bs), T2("frach2::hyperpower::T2", N, bs), W("frach2::hyperpower::W", N, bs);
+  auto applyX = [&](const CMV& Z, const MV& Y) {
+    if (haveX) {
+      X.applyClusterOrder(Z, Y);
+    } else {
+      const int nv = static_cast<int>(Z.extent(1));
+      Kokkos::parallel_for(
+          "frach2::hyperpower::x0", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
+            for (int v = 0; v < nv; ++v) Y(i, v) = x0 * Z(i, v);
+          });
+    }
+  };
+  // Y = X_p sum_{i<v} R_p^i Omega by Horner.
+  auto polynomial = [&](const CMV& Om, const MV& Y) {
+    const int nv = static_cast<int>(Om.extent(1));
+    auto t1 = Kokkos::subview(T1, Kokkos::ALL(), std::make_pair(0, nv));
+    auto t2 = Kokkos::subview(T2, Kokkos::ALL(), std::make_pair(0, nv));
+    auto w = Kokkos::subview(W, Kokkos::ALL(), std::make_pair(0, nv));
+    Kokkos::deep_copy(w, Om);
+    for (int i = 1; i < params.order; ++i) {
+      applyX(w, t1);
+      applyAt(t1, t2);
+      Kokkos::parallel_for(
+          "frach2::hyperpower::horner", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 r) {
+            for (int v = 0; v < nv; ++v) w(r, v) = Om(r, v) + w(r, v) - t2(r, v);
+          });
+    }
+    applyX(w, Y);
+  };
+  // ||At X - I||_2 estimate: power iteration on E = I - At X (symmetric up to the
+  // iterate's approximation error); the norm of the last image of a unit vector.
+  auto residualEstimate = [&]() {
+    MV t("frach2::hyperpower::t", N, 1);
+    auto E = [&](const CMV& Z, const MV& Y) {
+      applyX(Z, t);
+      applyAt(t, Y);
+      Kokkos::parallel_for(
+          "frach2::hyperpower::residual", Kokkos::RangePolicy<exec>(0, N),
+          KOKKOS_LAMBDA(const i64 i) { Y(i, 0) = Z(i, 0) - Y(i, 0); });
+    };
+    const auto r = powerIteration(E, params.seed + 7);
+    return r.second;
+  };
+
+  SamplingParams sp;
+  sp.block_size = bs;
+  sp.symmetric = true;
+  sp.seed = params.seed + 11;
+  double prev = 1.0;
+  int grew = 0;
+  for (int p = 0; p < params.max_iterations; ++p) {
+    HyperpowerIterationInfo it;
+    it.iteration = p + 1;
+    const double ti = hpClock();
+    SamplingStats ss;
+    H2Matrix<Device> Xs = sampleH2InBases(bases, polynomial, sp, &ss);
+    it.sampling_seconds = ss.t_products + ss.t_other;
+    it.sampling_error = ss.estimated_error;
+    it.product_columns = ss.product_columns;
+    const bool last_allowed = p + 1 == params.max_iterations;
+    const double tc = hpClock();
+    CompressionParams cp;
+    cp.eps = last_allowed ? params.final_eps : params.iterate_eps;
+    X = compress(Xs, cp);
+    haveX = true;
+    it.compress_seconds = hpClock() - tc;
+    it.residual = residualEstimate();
+    it.seconds = hpClock() - ti;
+    it.bytes = X.memoryStats().totalBytes();
+    it.max_rank_per_level = X.structure().max_rank_per_level;
+    st.iterations.push_back(it);
+    {
+      std::ostringstream os;
+      os << std::setprecision(3) << "approximate inverse: iteration " << it.iteration << ": ||At X - I||_2 ~ "
+         << it.residual << ", " << std::fixed << std::setprecision(1) << it.seconds << " s (products "
+         << ss.t_products << " s, " << it.product_columns << " columns; compression " << it.compress_seconds
+         << " s), " << it.bytes / 1e6 << " MB" << std::defaultfloat << std::setprecision(2)
+         << ", sampled-iterate error ~ " << it.sampling_error << "\n";
+      say(os.str());
+    }
+    if (!std::isfinite(it.residual) || it.residual > 1.5 || (it.residual > 1.0 && it.residual > prev && ++grew >= 2)) {
+      std::ostringstream os;
+      os << std::setprecision(3) << "Approximate inverse: the hyperpower iteration diverges (||At X - I||_2 ~ "
+         << it.residual << " after iteration " << it.iteration << "; " << sig.str() << ", Iterate tolerance = "
+         << params.iterate_eps << ", Basis tolerance = " << params.basis_eps
+         << "): raise sigma or tighten the tolerances";
+      throw std::runtime_error(os.str());
+    }
+    if (it.residual <= prev) grew = 0;
+    prev = it.residual;
+    if (params.tolerance > 0 && it.residual < params.tolerance) {
+      st.converged = true;
+      if (!last_allowed) {  // recompress the final iterate to its own tolerance
+        const double tf = hpClock();
+        CompressionParams fp;
+        fp.eps = params.final_eps;
+        X = compress(X, fp);
+        st.iterations.back().compress_seconds += hpClock() - tf;
+      }
+      break;
+    }
+  }
+  st.memory = X.memoryStats();
+  st.total_seconds = hpClock() - t_start;
+  if (stats) *stats = st;
+  return X;
+}
+
+}  // namespace frach2
+
+#endif
