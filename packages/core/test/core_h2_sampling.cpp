@@ -184,3 +184,64 @@ TEST(H2Sampling, BadInput) {
     EXPECT_NE(std::string(e.what()).find("orthonormal"), std::string::npos) << e.what();
   }
 }
+
+// ---- sampleH2: bases found from the samples --------------------------------------------
+
+namespace {
+template <class F>
+H2Matrix<Device> adaptive(const Problem& p, double eps, const F& M, SamplingStats* st = nullptr) {
+  SamplingParams sp;
+  sp.eps = eps;
+  return sampleH2<Device>(p.A.clusterTreePtr(), p.A.blockTreePtr(), M, sp, st);
+}
+}  // namespace
+
+// A rebuilt from its products with bases found from Gaussian samples: error vs the exact
+// kernel matrix <= ~2 eps and ranks <= 1.3x those of compress(A, eps).
+TEST(H2SamplingAdaptive, RebuildsTheOperatorToTolerance) {
+  const Problem p = gridProblem(40);
+  for (double eps : {1e-4, 1e-6, 1e-8}) {
+    SamplingStats st;
+    const auto X = adaptive(p, eps, [&](const CMV& Xin, const MV& Y) { p.A.applyClusterOrder(Xin, Y); }, &st);
+    const auto Xc = compress(X, eps);
+    const auto Ac = compress(p.A, eps);
+    const double e = relErrorVs(Xc, p.Kc), eraw = relErrorVs(X, p.Kc);
+    std::printf("  eps %.0e: sampled error %.2e (compressed %.2e; compress(A) %.2e), max rank %d -> %d vs %d, %lld columns, batches",
+                eps, eraw, e, relErrorVs(Ac, p.Kc), maxRank(X), maxRank(Xc), maxRank(Ac), (long long)st.product_columns);
+    for (int b : st.batches_per_level) std::printf(" %d", b);
+    std::printf("\n");
+    EXPECT_LT(e, 2 * eps + 2e-8);
+    EXPECT_LE(maxRank(Xc), 1.3 * maxRank(Ac) + 1);
+    EXPECT_NEAR(st.estimated_error, eraw, 0.5 * eraw + 2e-8);
+  }
+}
+
+TEST(H2SamplingAdaptive, ProductAndInverse) {
+  const Problem p = gridProblem(40);
+  const std::int64_t n = p.P.n;
+  {
+    MV T("T", n, 64);
+    SamplingStats st;
+    const auto X = adaptive(p, 1e-7, [&](const CMV& Xin, const MV& Y) {
+      auto t = Kokkos::subview(T, Kokkos::ALL(), std::make_pair(0, int(Xin.extent(1))));
+      p.A.applyClusterOrder(Xin, t);
+      p.A.applyClusterOrder(t, Y);
+    }, &st);
+    const double e = relErrorVs(X, p.Kc * p.Kc);
+    std::printf("  A*A: error %.2e (%lld columns)\n", e, (long long)st.product_columns);
+    EXPECT_LT(e, 1e-6);
+  }
+  const double vol = p.h * p.h;
+  for (double sigma : {1e-2, 1e-4}) {
+    const Eigen::MatrixXd At = -vol * p.Kc + sigma * Eigen::MatrixXd::Identity(n, n);
+    const Eigen::MatrixXd Ainv = At.llt().solve(Eigen::MatrixXd::Identity(n, n));
+    for (double eps : {1e-4, 1e-6}) {
+      SamplingStats st;
+      const auto X = adaptive(p, eps, [&](const CMV& Xin, const MV& Y) { fromEigen(Ainv * toEigen(Xin), Y); }, &st);
+      const double e = relErrorVs(X, Ainv);
+      std::printf("  inverse sigma %.0e eps %.0e: error %.2e (estimate %.2e), max rank %d, %lld columns\n", sigma, eps, e,
+                  st.estimated_error, maxRank(X), (long long)st.product_columns);
+      EXPECT_LT(e, 3 * eps);
+    }
+  }
+}
