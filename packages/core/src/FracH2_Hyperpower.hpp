@@ -17,9 +17,10 @@
 // arithmetic: the residual's eigenvalues 1 - lambda_i/lambda start in [0, 1) and are
 // raised to the power v each iteration.  X_{p+1} is built from products (Horner:
 // W <- Omega + R_p W, v - 1 times, then X_p W: v - 1 products with At and v with X_p per
-// column) by sampleH2InBases in fixed orthonormal nested bases, the bases of
-// compress(K, basis_eps) (FracH2_H2Sampling.hpp says why fixed bases suffice), and
-// recompressed to iterate_eps (the last one to final_eps).
+// column) by sampleH2 (adaptive bases found from Gaussian sketches, FracH2_H2Sampling.hpp)
+// to iterate_eps and recompressed to iterate_eps (the last one to final_eps).  Fixed bases
+// (those of K) do not carry the inverse: measured, they leave the dense inverse of a
+// 1,600-point operator at 1e-3 whatever their rank, and the iteration then stalls.
 // STOP when the power-iteration estimate of ||At X_p - I||_2 is below `tolerance`, or after
 // max_iterations.  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
 // of At or of lambda I - At, which is what a negative sigma or a wrong sign of scale gives)
@@ -57,7 +58,6 @@ struct HyperpowerParams {
   double tolerance = 0.0;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
   double iterate_eps = 1e-5;     ///< "Iterate tolerance" in (0, 1): compression of each iterate
   double final_eps = 1e-5;       ///< "Final tolerance" in (0, 1): compression of the last iterate
-  double basis_eps = 1e-10;      ///< "Basis tolerance" in (0, 1): the bases are those of compress(K, basis_eps)
   int block_size = 64;           ///< "Sample block size" >= 1: columns per product
   unsigned seed = 1;             ///< "Random seed": power-iteration start vectors, probes
   int power_iterations = 20;     ///< "Power iterations" >= 2: for lambda_max and the residual estimate
@@ -80,9 +80,9 @@ struct HyperpowerStats {
   double lambda_max = 0;       ///< power-iteration estimate of lambda_max(At)
   double lambda_min_bound = 0; ///< Rayleigh-quotient estimate of lambda_min(At) (indefiniteness check)
   double x0_scale = 0;         ///< X_0 = x0_scale * I
-  double basis_seconds = 0;
   double total_seconds = 0;
   bool converged = false;      ///< tolerance > 0 and reached
+  double final_residual = 0;   ///< estimate of ||At X - I||_2 for the returned X (after its last compression)
   std::vector<HyperpowerIterationInfo> iterations;
   H2MemoryStats memory;        ///< of the returned inverse
 };
@@ -106,7 +106,6 @@ inline void checkHyperpowerParams(const HyperpowerParams& p) {
   };
   unit(p.iterate_eps, "Iterate tolerance");
   unit(p.final_eps, "Final tolerance");
-  unit(p.basis_eps, "Basis tolerance");
   if (p.block_size < 1) bad("\"Sample block size\" = " + std::to_string(p.block_size) + " must be >= 1");
   if (p.power_iterations < 2) bad("\"Power iterations\" = " + std::to_string(p.power_iterations) + " must be >= 2");
 }
@@ -228,13 +227,6 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     say(os.str());
   }
 
-  // Fixed orthonormal nested bases for every iterate.
-  double t0 = hpClock();
-  CompressionParams bp;
-  bp.eps = params.basis_eps;
-  const H2Matrix<Device> bases = compress(K, bp);
-  st.basis_seconds = hpClock() - t0;
-
   H2Matrix<Device> X;       // current iterate (empty: X_0 = x0_scale I)
   bool haveX = false;
   const double x0 = st.x0_scale;
@@ -268,19 +260,25 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     }
     applyX(w, Y);
   };
-  // ||At X - I||_2 estimate: power iteration on E = I - At X (symmetric up to the
-  // iterate's approximation error); the norm of the last image of a unit vector.
+  // ||At X - I||_2 estimate: power iteration on E^T E, E = I - At X, E^T = I - X At (X and At
+  // symmetric).  (On E itself it underestimates 10x once the residual is at the level of
+  // the iterate's compression error: E is then not symmetric; measured.)
   auto residualEstimate = [&]() {
-    MV t("frach2::hyperpower::t", N, 1);
-    auto E = [&](const CMV& Z, const MV& Y) {
+    MV t("frach2::hyperpower::t", N, 1), u("frach2::hyperpower::u", N, 1);
+    auto EtE = [&](const CMV& Z, const MV& Y) {
       applyX(Z, t);
-      applyAt(t, Y);
+      applyAt(t, u);  // u = At X z
       Kokkos::parallel_for(
           "frach2::hyperpower::residual", Kokkos::RangePolicy<exec>(0, N),
-          KOKKOS_LAMBDA(const i64 i) { Y(i, 0) = Z(i, 0) - Y(i, 0); });
+          KOKKOS_LAMBDA(const i64 i) { u(i, 0) = Z(i, 0) - u(i, 0); });  // u = E z
+      applyAt(u, t);
+      applyX(t, Y);  // Y = X At E z
+      Kokkos::parallel_for(
+          "frach2::hyperpower::residual_t", Kokkos::RangePolicy<exec>(0, N),
+          KOKKOS_LAMBDA(const i64 i) { Y(i, 0) = u(i, 0) - Y(i, 0); });  // Y = E^T E z
     };
-    const auto r = powerIteration(E, params.seed + 7);
-    return r.second;
+    const auto r = powerIteration(EtE, params.seed + 7);
+    return std::sqrt(std::max(0.0, r.first));
   };
 
   SamplingParams sp;
@@ -294,7 +292,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     it.iteration = p + 1;
     const double ti = hpClock();
     SamplingStats ss;
-    H2Matrix<Device> Xs = sampleH2InBases(bases, polynomial, sp, &ss);
+    sp.eps = params.iterate_eps;
+    H2Matrix<Device> Xs = sampleH2<Device>(K.clusterTreePtr(), K.blockTreePtr(), polynomial, sp, &ss);
     it.sampling_seconds = ss.t_products + ss.t_other;
     it.sampling_error = ss.estimated_error;
     it.product_columns = ss.product_columns;
@@ -323,8 +322,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       std::ostringstream os;
       os << std::setprecision(3) << "Approximate inverse: the hyperpower iteration diverges (||At X - I||_2 ~ "
          << it.residual << " after iteration " << it.iteration << "; " << sig.str() << ", Iterate tolerance = "
-         << params.iterate_eps << ", Basis tolerance = " << params.basis_eps
-         << "): raise sigma or tighten the tolerances";
+         << params.iterate_eps << "): raise sigma or tighten the tolerances";
       throw std::runtime_error(os.str());
     }
     if (it.residual <= prev) grew = 0;
@@ -340,6 +338,16 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       }
       break;
     }
+  }
+  // The residual of what is returned (the last recompression to final_eps moves it).
+  st.final_residual = st.iterations.back().residual;
+  if (params.final_eps != params.iterate_eps && st.converged) st.final_residual = residualEstimate();
+  {
+    std::ostringstream os;
+    os << std::setprecision(3) << "approximate inverse: done, ||At X - I||_2 ~ " << st.final_residual << " ("
+       << st.iterations.size() << " iterations, " << std::fixed << std::setprecision(1) << hpClock() - t_start
+       << " s, " << X.memoryStats().totalBytes() / 1e6 << " MB)\n";
+    say(os.str());
   }
   st.memory = X.memoryStats();
   st.total_seconds = hpClock() - t_start;

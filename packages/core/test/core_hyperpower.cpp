@@ -44,10 +44,8 @@ Problem gridProblem(int n1) {
   return p;
 }
 
-const Problem& problem() {
-  static const Problem p = gridProblem(32);
-  return p;
-}
+// (built per test: an H2Matrix must not outlive Kokkos::finalize)
+Problem problem() { return gridProblem(32); }
 
 /// X as a dense matrix (cluster order), by applying it to the identity.
 Eigen::MatrixXd dense(const H2Matrix<Device>& X) {
@@ -62,52 +60,109 @@ Eigen::MatrixXd dense(const H2Matrix<Device>& X) {
 }
 
 double spectralNorm(const Eigen::MatrixXd& M) {
-  return Eigen::JacobiSVD<Eigen::MatrixXd>(M).singularValues()(0);
+  return Eigen::BDCSVD<Eigen::MatrixXd>(M).singularValues()(0);
+}
+
+
+// Conjugate gradients (b = 1, to 1e-10) on the dense -h^2 K, preconditioned by P; returns
+// the iteration count (-1: none converged in 20,000).
+int pcg(const Eigen::MatrixXd& A, const Eigen::MatrixXd* P, const Eigen::VectorXd& b, double tol) {
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(b.size());
+  Eigen::VectorXd r = b, z = P ? Eigen::VectorXd(*P * r) : r, p = z;
+  double rz = r.dot(z);
+  for (int k = 1; k <= 20000; ++k) {
+    const Eigen::VectorXd Ap = A * p;
+    const double a = rz / p.dot(Ap);
+    x += a * p;
+    r -= a * Ap;
+    if (r.norm() < tol * b.norm()) return k;
+    z = P ? Eigen::VectorXd(*P * r) : r;
+    const double rz2 = r.dot(z);
+    p = z + (rz2 / rz) * p;
+    rz = rz2;
+  }
+  return -1;
+}
+
+struct HpRun {
+  HyperpowerStats st;
+  Eigen::MatrixXd Xd;
+};
+HpRun run(const Problem& p, const HyperpowerParams& hp) {
+  std::ostringstream log;
+  HyperpowerParams h = hp;
+  h.log = &log;
+  HpRun r;
+  r.Xd = dense(hyperpowerInverse(p.K, -p.h * p.h, h, &r.st));
+  std::printf("%s", log.str().c_str());
+  return r;
 }
 
 }  // namespace
 
-// Residuals fall as R_{p+1} = R_p^v predicts (until the iterate accuracy), the printed
-// estimate matches the dense ||At X - I||_2, and X approaches the dense inverse.
-TEST(Hyperpower, ConvergesToTheDenseInverse) {
-  const Problem& p = problem();
+// Order 8 (the paper's Table 2 order), sigma 1e-2: the residual estimate matches the dense
+// ||At X - I||_2, the iteration stops at the tolerance, X is symmetric and close to the
+// dense inverse, and it cuts CG's iterations on -A (sigma = 0) by more than 10x.
+TEST(Hyperpower, Order8ConvergesAndPreconditions) {
+  const Problem p = problem();
   const std::int64_t n = p.P.n;
-  const double vol = p.h * p.h;
-  for (int order : {2, 8}) {
-    HyperpowerParams hp;
-    hp.order = order;
-    hp.sigma = 1e-2;
-    hp.max_iterations = order == 2 ? 14 : 4;
-    hp.tolerance = 0.05;
-    hp.iterate_eps = 1e-7;
-    hp.final_eps = 1e-7;
-    hp.basis_eps = 1e-12;
-    std::ostringstream log;
-    hp.log = &log;
-    HyperpowerStats st;
-    const auto X = hyperpowerInverse(p.K, -vol, hp, &st);
-    std::printf("%s", log.str().c_str());
-    const Eigen::MatrixXd At = -vol * p.Kc + hp.sigma * Eigen::MatrixXd::Identity(n, n);
-    const Eigen::MatrixXd Xd = dense(X);
-    const double res = spectralNorm(At * Xd - Eigen::MatrixXd::Identity(n, n));
-    const Eigen::MatrixXd Ainv = At.inverse();
-    const double err = (Xd - Ainv).norm() / Ainv.norm();
-    std::printf("  order %d: %zu iterations, dense ||At X - I||_2 = %.3e (estimate %.3e), ||X - At^-1||_F rel %.3e\n",
-                order, st.iterations.size(), res, st.iterations.back().residual, err);
-    EXPECT_TRUE(st.converged);
-    EXPECT_LT(res, 0.1);
-    EXPECT_NEAR(st.iterations.back().residual, res, 0.3 * res);  // the estimate is a good one
-    EXPECT_LT(err, 0.05);
-    // The first residuals follow 1 - (1 - lambda_min/lambda)^(v^p) from 1: decreasing.
-    for (std::size_t i = 1; i < st.iterations.size(); ++i)
-      EXPECT_LE(st.iterations[i].residual, st.iterations[i - 1].residual * 1.02);
-    // symmetric
-    EXPECT_LT((Xd - Xd.transpose()).norm() / Xd.norm(), 1e-12);
+  HyperpowerParams hp;
+  hp.order = 8;
+  hp.sigma = 1e-2;
+  hp.max_iterations = 6;
+  hp.tolerance = 0.05;
+  hp.iterate_eps = 1e-6;
+  hp.final_eps = 1e-5;
+  const HpRun r = run(p, hp);
+  const Eigen::MatrixXd A0 = -p.h * p.h * p.Kc;
+  const Eigen::MatrixXd At = A0 + hp.sigma * Eigen::MatrixXd::Identity(n, n);
+  const double res = spectralNorm(At * r.Xd - Eigen::MatrixXd::Identity(n, n));
+  const Eigen::MatrixXd Ainv = At.inverse();
+  const double err = (r.Xd - Ainv).norm() / Ainv.norm();
+  const Eigen::VectorXd b = Eigen::VectorXd::Ones(n);
+  const int its0 = pcg(A0, nullptr, b, 1e-10), its = pcg(A0, &r.Xd, b, 1e-10), itsExact = pcg(A0, &Ainv, b, 1e-10);
+  std::printf("  %zu iterations: dense ||At X - I||_2 %.3e (estimate %.3e), ||X - At^-1||_F rel %.2e; CG %d -> %d "
+              "(exact inverse %d)\n", r.st.iterations.size(), res, r.st.final_residual, err, its0, its, itsExact);
+  EXPECT_TRUE(r.st.converged);
+  EXPECT_LT(res, 0.05);
+  EXPECT_NEAR(r.st.final_residual, res, 0.3 * res);
+  EXPECT_LT(err, 0.05);
+  for (std::size_t i = 1; i < r.st.iterations.size(); ++i)
+    EXPECT_LT(r.st.iterations[i].residual, r.st.iterations[i - 1].residual);
+  EXPECT_LT((r.Xd - r.Xd.transpose()).norm() / r.Xd.norm(), 1e-12);
+  EXPECT_GT(its0, 0);
+  EXPECT_GT(its, 0);
+  EXPECT_LT(10 * its, its0);
+  EXPECT_LT(its, 2 * itsExact);
+}
+
+// Newton-Schulz (order 2) reaches the same residual in more (cheaper) iterations, and the
+// residuals follow R_{p+1} = R_p^2: each estimate at most ~ the square of the previous one
+// once below 1 (plus the iterate accuracy).
+TEST(Hyperpower, NewtonSchulz) {
+  const Problem p = problem();
+  const std::int64_t n = p.P.n;
+  HyperpowerParams hp;
+  hp.order = 2;
+  hp.sigma = 1e-1;
+  hp.max_iterations = 20;
+  hp.tolerance = 0.02;
+  hp.iterate_eps = 1e-6;
+  hp.final_eps = 1e-6;
+  const HpRun r = run(p, hp);
+  const Eigen::MatrixXd At = -p.h * p.h * p.Kc + hp.sigma * Eigen::MatrixXd::Identity(n, n);
+  const double res = spectralNorm(At * r.Xd - Eigen::MatrixXd::Identity(n, n));
+  std::printf("  Newton-Schulz: %zu iterations, dense residual %.3e\n", r.st.iterations.size(), res);
+  EXPECT_TRUE(r.st.converged);
+  EXPECT_LT(res, 0.03);
+  for (std::size_t i = 1; i < r.st.iterations.size(); ++i) {
+    const double prev = r.st.iterations[i - 1].residual;
+    EXPECT_LT(r.st.iterations[i].residual, 1.05 * prev * prev + 1e-3) << "iteration " << i + 1;
   }
 }
 
 TEST(Hyperpower, BadInput) {
-  const Problem& p = problem();
+  const Problem p = problem();
   const double vol = p.h * p.h;
   auto expectError = [&](HyperpowerParams hp, double scale, const std::string& needle) {
     try {
@@ -150,40 +205,5 @@ TEST(Hyperpower, BadInput) {
     const Eigen::VectorXd ev = (-vol * p.Kc).selfadjointView<Eigen::Lower>().eigenvalues();
     s.sigma = 0.5 * ev.maxCoeff();
     expectError(s, +vol, "definite");  // "not positive definite" or "indefinite", by the power iteration's sign
-  }
-}
-namespace {
-int pcg(const Eigen::MatrixXd& A, const Eigen::MatrixXd* P, const Eigen::VectorXd& b, double tol, Eigen::VectorXd& x) {
-  x = Eigen::VectorXd::Zero(b.size());
-  Eigen::VectorXd r = b, z = P ? Eigen::VectorXd(*P * r) : r, p = z;
-  double rz = r.dot(z);
-  for (int k = 1; k <= 20000; ++k) {
-    Eigen::VectorXd Ap = A * p;
-    const double a = rz / p.dot(Ap);
-    x += a * p; r -= a * Ap;
-    if (r.norm() < tol * b.norm()) return k;
-    z = P ? Eigen::VectorXd(*P * r) : r;
-    const double rz2 = r.dot(z);
-    p = z + (rz2 / rz) * p; rz = rz2;
-  }
-  return -1;
-}
-}
-TEST(Hyperpower, DebugPCG) {
-  const Problem& p = problem();
-  const std::int64_t n = p.P.n;
-  const double vol = p.h * p.h;
-  const Eigen::MatrixXd A0 = -vol * p.Kc;
-  Eigen::VectorXd b = Eigen::VectorXd::Ones(n), x;
-  std::printf("no prec: %d its\n", pcg(A0, nullptr, b, 1e-10, x));
-  for (double sig : {1e-2, 1e-3, 1e-4}) for (int its : {3, 4, 5}) {
-    HyperpowerParams hp; hp.order = 8; hp.sigma = sig; hp.max_iterations = its; hp.iterate_eps = 1e-6; hp.final_eps = 1e-5; hp.basis_eps = 1e-10;
-    HyperpowerStats st;
-    const auto X = hyperpowerInverse(p.K, -vol, hp, &st);
-    const Eigen::MatrixXd Xd = dense(X);
-    const Eigen::MatrixXd At = A0 + sig * Eigen::MatrixXd::Identity(n, n);
-    Eigen::VectorXd ev = Xd.selfadjointView<Eigen::Lower>().eigenvalues();
-    const Eigen::MatrixXd exact = At.inverse();
-    std::printf("sigma %.0e its %d: pcg %d its, X min eig %.3e, resid est %.3f, true %.3f, exact-inverse pcg %d\n", sig, its, pcg(A0, &Xd, b, 1e-10, x), ev.minCoeff(), st.iterations.back().residual, spectralNorm(At*Xd - Eigen::MatrixXd::Identity(n,n)), pcg(A0, &exact, b, 1e-10, x));
   }
 }

@@ -41,6 +41,9 @@ class H2Operator : public ReplicatedInputOperator<SC, LO, GO, NO> {
 
   std::string operatorName() const override { return "H2 operator"; }
   const matrix_type& matrix() const { return *K_; }
+  std::shared_ptr<const matrix_type> matrixPtr() const { return K_; }
+  /// V_j, input order.
+  const std::vector<double>& volumes() const { return volumes_; }
 
  protected:
   void applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,

@@ -3,6 +3,7 @@
 #include "FracH2_DenseOperator_def.hpp"
 #include "FracH2_H2Operator_def.hpp"
 #include "FracH2_BlockJacobi_def.hpp"
+#include "FracH2_ApproximateInverse_def.hpp"
 
 #include <string>
 
@@ -14,6 +15,12 @@ template class DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+template class ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+
+Teuchos::RCP<const operator_type> negatedOperator(const Teuchos::RCP<const operator_type>& A) {
+  if (A.is_null()) throw std::invalid_argument("negatedOperator: the operator is null");
+  return Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(A, -1.0));
+}
 template void requireSameMap<LocalOrdinal, GlobalOrdinal, Node>(
     const map_type&, const map_type&, const std::string&);
 

@@ -1,0 +1,162 @@
+#pragma once
+
+#include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_H2Operator_def.hpp"
+
+#include "FracH2_H2Compress.hpp"
+#include "FracH2_Hyperpower.hpp"
+
+#include <Teuchos_StandardParameterEntryValidators.hpp>
+#include <Tpetra_Map.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <iostream>
+#include <sstream>
+#include <stdexcept>
+
+namespace frach2 {
+
+template <class SC, class LO, class GO, class NO>
+ApproximateInverse<SC, LO, GO, NO>::ApproximateInverse(const Teuchos::RCP<const h2_operator_type>& A)
+    : base_type(A.is_null() ? Teuchos::null : A->getDomainMap()), A_(A), params_(*getValidParameters()) {
+  if (A_.is_null()) throw std::invalid_argument("Approximate inverse: the operator is null");
+}
+
+template <class SC, class LO, class GO, class NO>
+ApproximateInverse<SC, LO, GO, NO>::~ApproximateInverse() = default;
+
+template <class SC, class LO, class GO, class NO>
+Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::getValidParameters() {
+  auto p = Teuchos::rcp(new Teuchos::ParameterList("Approximate inverse"));
+  auto intRange = [](int lo, int hi) { return Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(lo, hi)); };
+  auto dblRange = [](double lo, double hi) { return Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(lo, hi)); };
+  p->set("Order", 16, "Hyperpower order v >= 2 (2 = Newton-Schulz; the paper uses 8 and 16)", intRange(2, 64));
+  p->set("Regularization", 1e-4, "sigma >= 0: the inverse is that of -A + sigma I (the paper's 1e-4)",
+         dblRange(0.0, 1e300));
+  p->set("Iterations", 5, "At most this many hyperpower iterations (>= 1)", intRange(1, 1000));
+  p->set("Residual tolerance", 0.0,
+         "Stop when the estimate of ||(-A + sigma I) X - I||_2 is below this (in [0, 1); 0 = run all Iterations)",
+         dblRange(0.0, 1.0));
+  p->set("Iterate tolerance", 1e-5, "Relative accuracy of each iterate (sampling and compression), in (0, 1)",
+         dblRange(0.0, 1.0));
+  p->set("Final tolerance", 1e-5, "Relative accuracy the last iterate is compressed to, in (0, 1)",
+         dblRange(0.0, 1.0));
+  p->set("Operator tolerance", 1e-6,
+         "The operator's H2 matrix is recompressed to this (relative) for the products of the iterations, "
+         "in (0, 1); the Krylov solver still uses the operator itself",
+         dblRange(0.0, 1.0));
+  p->set("Sample block size", 64, "Columns per product of the sampling (>= 1)", intRange(1, 1 << 20));
+  p->set("Random seed", 1, "Seed of the Gaussian samples and the power iterations", intRange(0, 1 << 30));
+  p->set("Verbose", false, "Print one line per hyperpower iteration (residual estimate, time) on rank 0");
+  return p;
+}
+
+template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::setParameters(const Teuchos::ParameterList& params) {
+  Teuchos::ParameterList p(params);
+  try {
+    p.validateParametersAndSetDefaults(*getValidParameters());
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(std::string("Approximate inverse: ") + e.what());
+  }
+  auto open01 = [&](const char* name) {
+    const double v = p.get<double>(name);
+    if (!(v > 0 && v < 1)) {
+      std::ostringstream os;
+      os << "Approximate inverse: \"" << name << "\" = " << v << " must be in (0, 1)";
+      throw std::invalid_argument(os.str());
+    }
+  };
+  open01("Iterate tolerance");
+  open01("Final tolerance");
+  open01("Operator tolerance");
+  const double rt = p.get<double>("Residual tolerance");
+  if (!(rt >= 0 && rt < 1)) {
+    std::ostringstream os;
+    os << "Approximate inverse: \"Residual tolerance\" = " << rt << " must be in [0, 1) (0: run all Iterations)";
+    throw std::invalid_argument(os.str());
+  }
+  params_ = p;
+  computed_ = false;
+}
+
+template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::initialize() {
+  const auto& v = A_->volumes();
+  volume_ = v.empty() ? 0.0 : v[0];
+  for (std::size_t i = 1; i < v.size(); ++i)
+    if (std::fabs(v[i] - volume_) > 1e-12 * std::fabs(volume_)) {
+      std::ostringstream os;
+      os << "Approximate inverse: the particle volumes are not uniform (V_0 = " << volume_ << ", V_" << i << " = "
+         << v[i] << "): -A = -K diag(V) is then not symmetric and hyperpower iterations for an SPD operator "
+         << "do not apply; use Solver = GMRES with Preconditioner = Block Jacobi";
+      throw std::invalid_argument(os.str());
+    }
+  if (!(volume_ > 0)) throw std::invalid_argument("Approximate inverse: the particle volume must be > 0");
+  if (!A_->matrix().isSymmetric())
+    throw std::invalid_argument("Approximate inverse: the operator's kernel is not symmetric");
+  initialized_ = true;
+}
+
+template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::compute() {
+  if (!initialized_) initialize();
+  const auto t0 = std::chrono::steady_clock::now();
+  HyperpowerParams hp;
+  hp.order = params_.get<int>("Order");
+  hp.sigma = params_.get<double>("Regularization");
+  hp.max_iterations = params_.get<int>("Iterations");
+  hp.tolerance = params_.get<double>("Residual tolerance");
+  hp.iterate_eps = params_.get<double>("Iterate tolerance");
+  hp.final_eps = params_.get<double>("Final tolerance");
+  hp.block_size = params_.get<int>("Sample block size");
+  hp.seed = static_cast<unsigned>(params_.get<int>("Random seed"));
+  const bool verbose = params_.get<bool>("Verbose") && this->rowMap_->getComm()->getRank() == 0;
+  if (verbose) hp.log = &std::cout;
+  // The products run on a cheaper copy of the operator (the answer does not depend on it).
+  CompressionParams cp;
+  cp.eps = params_.get<double>("Operator tolerance");
+  const matrix_type Kp = compress(A_->matrix(), cp);
+  auto st = std::make_shared<HyperpowerStats>();
+  X_ = std::make_shared<const matrix_type>(hyperpowerInverse(Kp, -volume_, hp, st.get()));
+  stats_ = st;
+  computed_ = true;
+  compute_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+template <class SC, class LO, class GO, class NO>
+const HyperpowerStats& ApproximateInverse<SC, LO, GO, NO>::stats() const {
+  if (!computed_) throw std::logic_error("Approximate inverse: stats() before compute()");
+  return *stats_;
+}
+
+template <class SC, class LO, class GO, class NO>
+const typename ApproximateInverse<SC, LO, GO, NO>::matrix_type& ApproximateInverse<SC, LO, GO, NO>::inverse() const {
+  if (!computed_) throw std::logic_error("Approximate inverse: inverse() before compute()");
+  return *X_;
+}
+
+template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal,
+                                                        std::size_t ldy, std::size_t nv) const {
+  if (!computed_)
+    throw std::logic_error("Approximate inverse: apply() before compute() (Ifpack2 life cycle: setParameters, "
+                           "initialize, compute, apply)");
+  const std::int64_t n = static_cast<std::int64_t>(this->globalSize());
+  using mv = typename matrix_type::multivector_type;
+  using cmv = typename matrix_type::const_multivector_type;
+  mv x(Kokkos::view_alloc("frach2::ApproximateInverse::x", Kokkos::WithoutInitializing), n, nv);
+  for (std::size_t c = 0; c < nv; ++c)
+    for (std::int64_t j = 0; j < n; ++j) x(j, c) = xFull[j + c * ldx];
+  mv y(Kokkos::view_alloc("frach2::ApproximateInverse::y", Kokkos::WithoutInitializing), n, nv);
+  X_->apply(cmv(x), y, 1.0, 0.0);
+  const auto& map = *this->rowMap_;
+  const std::size_t nLocal = map.getNodeNumElements();
+  for (std::size_t i = 0; i < nLocal; ++i) {
+    const auto g = map.getGlobalElement(static_cast<LO>(i));
+    for (std::size_t c = 0; c < nv; ++c) yLocal[i + c * ldy] = y(g, c);
+  }
+}
+
+}  // namespace frach2
