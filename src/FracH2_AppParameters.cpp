@@ -1,6 +1,10 @@
 #include "FracH2_AppParameters.hpp"
 
+#include "FracH2_ApproximateInverse_decl.hpp"
 #include "FracH2_BelosSolve.hpp"
+#include "FracH2_TpetraTypes.hpp"
+
+#include <Teuchos_StandardParameterEntryValidators.hpp>
 
 #include <Teuchos_FileInputSource.hpp>
 #include <Teuchos_XMLObject.hpp>
@@ -10,6 +14,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <iomanip>
 #include <map>
 #include <set>
 #include <sstream>
@@ -130,9 +135,37 @@ std::vector<ParamSpec> makeSpecs() {
   add("Case 2 steady/Solver", T::String, "CG",
       "Belos solver (Belos::SolverFactory name) for -A U = -q");
   add("Case 2 steady/Preconditioner", T::String, "Block Jacobi",
-      "Preconditioner: None, Diagonal (point Jacobi) or Block Jacobi (exact inverses of the "
-      "diagonal blocks of the k-d tree's leaf clusters of 'Block size' points)")
-      .choices = {"None", "Diagonal", "Block Jacobi"};
+      "Preconditioner: None, Diagonal (point Jacobi), Block Jacobi (exact inverses of the "
+      "diagonal blocks of the k-d tree's leaf clusters of 'Block size' points) or Approximate "
+      "inverse (the paper's hyperpower H2 inverse of -A + sigma I, sublist 'Approximate inverse'; "
+      "with Operator/Type = Dense it is built from an H2 matrix of the same kernel with the "
+      "Operator/H2 parameters)")
+      .choices = {"None", "Diagonal", "Block Jacobi", "Approximate inverse"};
+  // The approximate inverse's parameters: the library's own list (one meaning, one place).
+  {
+    const auto valid = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters();
+    for (auto it = valid->begin(); it != valid->end(); ++it) {
+      const std::string& name = valid->name(it);
+      const auto& e = valid->entry(it);
+      const std::string path = "Case 2 steady/Approximate inverse/" + name;
+      std::ostringstream def;
+      def << std::setprecision(17);
+      ParamSpec* ps = nullptr;
+      if (e.isType<int>()) {
+        def << Teuchos::getValue<int>(e);
+        ps = &add(path, T::Int, def.str(), e.docString());
+        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::EnhancedNumberValidator<int>>(e.validator()))
+          range(*ps, v->getMin(), false, v->getMax(), false);
+      } else if (e.isType<double>()) {
+        def << Teuchos::getValue<double>(e);
+        ps = &add(path, T::Double, def.str(), e.docString());
+        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::EnhancedNumberValidator<double>>(e.validator()))
+          range(*ps, v->getMin(), false, v->getMax(), false);
+      } else if (e.isType<bool>()) {
+        ps = &add(path, T::Bool, Teuchos::getValue<bool>(e) ? "true" : "false", e.docString());
+      }
+    }
+  }
   range(add("Case 2 steady/Block size", T::Int, "256",
             "Block Jacobi: maximum points per block (leaf size of the k-d tree that defines the blocks)"),
         1, false, 100000, false);

@@ -2,7 +2,11 @@
 // own) is where Tpetra's headers are compiled; keep the rest of src/ free of them.
 #include "FracH2_Problems.hpp"
 
+#include "FracH2_ApproximateInverse_decl.hpp"
 #include "FracH2_BelosSolve.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_H2Matrix.hpp"
+#include "FracH2_Hyperpower.hpp"
 #include "FracH2_BlockJacobi_decl.hpp"
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_Collective.hpp"
@@ -483,6 +487,45 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
               }));
         });
         js.set("preconditioner_blocks", static_cast<long long>(blocks.size()));
+      } else if (c.get<std::string>("Preconditioner") == "Approximate inverse") {
+        using H2Op = H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+        using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+        // The inverse needs an H2 matrix of the kernel: the operator's own, or (dense operator)
+        // one built with the Operator/H2 parameters.
+        auto h2 = Teuchos::rcp_dynamic_cast<const H2Op>(op.A);
+        if (h2.is_null()) {
+          Teuchos::ParameterList q(p);
+          q.sublist("Operator").set("Type", std::string("H2"));
+          const OperatorBundle hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
+          h2 = Teuchos::rcp_dynamic_cast<const H2Op>(hb.A, true);
+        }
+        const auto tInv = Clock::now();
+        auto inv = collectively(*comm, [&] {
+          auto P = Teuchos::rcp(new Inverse(h2));
+          P->setParameters(c.sublist("Approximate inverse"));
+          P->initialize();
+          P->compute();
+          return P;
+        });
+        const double tInverse = secondsSince(tInv);
+        const auto& hs = inv->stats();
+        const auto mem = inv->inverse().memoryStats();
+        timings.set("approximate_inverse", tInverse);
+        auto& ji = js.object("approximate_inverse");
+        ji.set("iterations", static_cast<long long>(hs.iterations.size()))
+            .set("residual_estimate", hs.final_residual)
+            .set("lambda_max", hs.lambda_max)
+            .set("seconds", tInverse)
+            .set("dense_bytes", static_cast<long long>(mem.dense_bytes))
+            .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()));
+        std::string res;
+        for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
+        ji.set("residual_per_iteration", res);
+        table.row("approximate inverse", std::to_string(hs.iterations.size()) + " hyperpower iterations, ||(-A + sigma I) X - I||_2 ~ " +
+                                             fmt(hs.final_residual, 3) + ", " + fmt(tInverse, 4) + " s, " +
+                                             fmt(mem.totalBytes() / 1e6, 4) + " MB (dense " + fmt(mem.dense_bytes / 1e6, 4) +
+                                             ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")");
+        prec = inv;
       }
       auto B = Teuchos::rcp(new MV(rowMap, 1));
       B->update(-1.0, q, 0.0);
