@@ -47,45 +47,9 @@
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_H2Sampling.hpp"
+#include "FracH2_HyperpowerStats.hpp"
 
 namespace frach2 {
-
-/// Parameters of hyperpowerInverse; names as in the XML sublist "Approximate inverse".
-struct HyperpowerParams {
-  int order = 16;                ///< "Order" v >= 2 (2: Newton-Schulz; the paper uses 8 and 16)
-  double sigma = 1e-4;           ///< "Regularization" sigma >= 0: At = scale K + sigma I
-  int max_iterations = 5;        ///< "Iterations": at most this many (>= 1)
-  double tolerance = 0.0;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
-  double iterate_eps = 1e-5;     ///< "Iterate tolerance" in (0, 1): compression of each iterate
-  double final_eps = 1e-5;       ///< "Final tolerance" in (0, 1): compression of the last iterate
-  int block_size = 64;           ///< "Sample block size" >= 1: columns per product
-  unsigned seed = 1;             ///< "Random seed": power-iteration start vectors, probes
-  int power_iterations = 20;     ///< "Power iterations" >= 2: for lambda_max and the residual estimate
-  std::ostream* log = nullptr;   ///< per-iteration progress lines (null: silent)
-};
-
-struct HyperpowerIterationInfo {
-  int iteration = 0;           ///< p + 1
-  double residual = 0;         ///< estimate of ||At X_{p+1} - I||_2
-  double seconds = 0;          ///< whole iteration
-  double sampling_seconds = 0; ///< of which products with the polynomial
-  double compress_seconds = 0;
-  double sampling_error = 0;   ///< a-posteriori estimate of the sampled iterate (probes)
-  std::int64_t product_columns = 0;
-  std::int64_t bytes = 0;      ///< memory of the compressed iterate
-  std::vector<int> max_rank_per_level;
-};
-
-struct HyperpowerStats {
-  double lambda_max = 0;       ///< power-iteration estimate of lambda_max(At)
-  double lambda_min_bound = 0; ///< Rayleigh-quotient estimate of lambda_min(At) (indefiniteness check)
-  double x0_scale = 0;         ///< X_0 = x0_scale * I
-  double total_seconds = 0;
-  bool converged = false;      ///< tolerance > 0 and reached
-  double final_residual = 0;   ///< estimate of ||At X - I||_2 for the returned X (after its last compression)
-  std::vector<HyperpowerIterationInfo> iterations;
-  H2MemoryStats memory;        ///< of the returned inverse
-};
 
 namespace detail {
 

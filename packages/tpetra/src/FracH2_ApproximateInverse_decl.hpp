@@ -19,6 +19,7 @@
 #pragma once
 
 #include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_HyperpowerStats.hpp"
 #include "FracH2_ReplicatedApply_decl.hpp"
 
 #include <Teuchos_ParameterList.hpp>
@@ -28,8 +29,6 @@
 #include <vector>
 
 namespace frach2 {
-
-struct HyperpowerStats;
 
 template <class SC, class LO, class GO, class NO>
 class ApproximateInverse : public ReplicatedInputOperator<SC, LO, GO, NO> {

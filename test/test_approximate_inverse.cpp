@@ -1,0 +1,123 @@
+// The approximate-inverse preconditioner (Tpetra, Ifpack2 life cycle) in Belos CG on -A,
+// on any number of ranks: fewer iterations than without, the same answer as the dense
+// operator's solve, and its bad input.
+#include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_BelosSolve.hpp"
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_ParticleSet.hpp"
+
+#include <Tpetra_Core.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+namespace {
+using namespace frach2;
+using H2Op = H2Operator<double, int, long long, Node>;
+using Dense = DenseOperator<double, int, long long, Node>;
+using Inverse = ApproximateInverse<double, int, long long, Node>;
+
+struct Fixture {
+  ParticleSet ps;
+  Teuchos::RCP<const map_type> map;
+  Teuchos::RCP<H2Op> h2;
+  Teuchos::RCP<Dense> dense;
+  explicit Fixture(ParticleSet p) : ps(std::move(p)), map(Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()))) {
+    const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+    H2Params hp;
+    hp.cheb_points = 10;
+    hp.min_gap = 4 * 2 * ps.spacing;
+    auto K = std::make_shared<const H2Matrix<HostDevice>>(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp));
+    h2 = Teuchos::rcp(new H2Op(map, K, ps.volumes));
+    const int d = 2;
+    dense = Teuchos::rcp(new Dense(map, [&](long long i, double* row) {
+      for (long long j = 0; j < ps.size(); ++j) row[j] = k(&ps.coords[d * i], &ps.coords[d * j]) * ps.volumes[j];
+    }));
+  }
+};
+
+// CG to 1e-10 on -A U = 1 (Case 2's operator on a 32 x 32 grid of [-4, 4]^2).
+TEST(ApproximateInverseMpi, PreconditionsCGAndKeepsTheAnswer) {
+  Fixture S(makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {32, 32, 1}));
+  auto P = Teuchos::rcp(new Inverse(S.h2));
+  Teuchos::ParameterList pl;
+  pl.set("Order", 8).set("Regularization", 1e-3).set("Iterations", 5).set("Residual tolerance", 0.5);
+  P->setParameters(pl);
+  P->initialize();
+  P->compute();
+  EXPECT_LT(P->stats().final_residual, 0.5);
+  auto B = Teuchos::rcp(new multivector_type(S.map, 1));
+  B->putScalar(1.0);
+  Teuchos::ParameterList belos;
+  belos.set("Convergence Tolerance", 1e-10).set("Maximum Iterations", 20000);
+  auto solve = [&](const Teuchos::RCP<const operator_type>& A, const Teuchos::RCP<const operator_type>& M,
+                   Teuchos::RCP<multivector_type>& X) {
+    X = Teuchos::rcp(new multivector_type(S.map, 1));
+    X->putScalar(0.0);
+    return solveWithBelos(A, M, B, X, "CG", belos);
+  };
+  Teuchos::RCP<multivector_type> Xp, Xn, Xd;
+  const SolveResult rp = solve(negatedOperator(S.h2), P, Xp);
+  const SolveResult rn = solve(negatedOperator(S.h2), Teuchos::null, Xn);
+  const SolveResult rd = solve(negatedOperator(S.dense), P, Xd);  // the dense operator, same preconditioner
+  std::printf("  CG iterations: none %d, approximate inverse %d (dense operator %d)\n", rn.iterations, rp.iterations,
+              rd.iterations);
+  EXPECT_TRUE(rp.converged && rn.converged && rd.converged);
+  EXPECT_LT(5 * rp.iterations, rn.iterations);
+  // the preconditioner does not move the answer: H2 solve vs dense solve (the operators
+  // differ by ~1e-8, amplified by the condition number ~1e6)
+  Teuchos::Array<double> nd(1), ne(1);
+  Xd->norm2(nd());
+  Xp->update(-1.0, *Xd, 1.0);
+  Xp->norm2(ne());
+  EXPECT_LT(ne[0] / nd[0], 2e-3);
+  Xn->update(-1.0, *Xd, 1.0);
+  Xn->norm2(ne());
+  EXPECT_LT(ne[0] / nd[0], 2e-3);
+}
+
+TEST(ApproximateInverseMpi, BadInput) {
+  Fixture S(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {12, 12, 1}));
+  auto expectError = [](const std::function<void()>& f, const std::string& needle) {
+    try {
+      f();
+      ADD_FAILURE() << "accepted; expected an error naming " << needle;
+    } catch (const std::exception& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  Inverse P(S.h2);
+  Teuchos::ParameterList bad;
+  bad.set("Ordr", 8);
+  expectError([&] { P.setParameters(bad); }, "Ordr");
+  Teuchos::ParameterList neg;
+  neg.set("Regularization", -1e-3);
+  expectError([&] { P.setParameters(neg); }, "Regularization");
+  Teuchos::ParameterList order;
+  order.set("Order", 1);
+  expectError([&] { P.setParameters(order); }, "Order");
+  Teuchos::ParameterList tol;
+  tol.set("Iterate tolerance", 0.0);
+  expectError([&] { P.setParameters(tol); }, "Iterate tolerance");
+  Teuchos::ParameterList bs;
+  bs.set("Sample block size", 0);
+  expectError([&] { P.setParameters(bs); }, "Sample block size");
+  multivector_type X(S.map, 1), Y(S.map, 1);
+  expectError([&] { P.apply(X, Y); }, "before compute");
+  // non-uniform volumes: -A is not symmetric
+  ParticleSet ps = S.ps;
+  ps.volumes[3] *= 2;
+  const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+  auto K = std::make_shared<const H2Matrix<HostDevice>>(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, H2Params{}));
+  auto h2 = Teuchos::rcp(new H2Op(S.map, K, ps.volumes));
+  Inverse Q(h2);
+  expectError([&] { Q.initialize(); }, "GMRES");
+}
+
+}  // namespace
