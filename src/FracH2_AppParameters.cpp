@@ -88,13 +88,14 @@ std::vector<ParamSpec> makeSpecs() {
             "the DD kernel varies on the scale s, which eta cannot see; 0 = eta alone (the paper)"),
         0, false, 1e300, false);
   range(add("Operator/H2/Chebyshev points per dimension", T::Int, "10",
-            "Chebyshev interpolation points m per dimension (rank m^d)"),
+            "Chebyshev interpolation points m per dimension (rank m^d); Case 2 steady: 14 unless given "
+            "(the steady solve amplifies operator errors ~1e5, see README 'Accuracy')"),
         1, false, 1000, false);
   {
     auto& p = add("Operator/H2/Compression tolerance", T::Double, "0",
                   "Algebraic compression (the paper's §3.3) to this relative tolerance eps, "
                   "0 < eps < 1; the interpolation is never held uncompressed. Not given: no "
-                  "compression (rank m^d everywhere)");
+                  "compression (rank m^d everywhere), except Case 2 steady: 1e-11");
     range(p, 0, true, 1, true);
     p.defaultDoc = "none (no compression)";
     p.setByDefault = false;
@@ -527,7 +528,25 @@ Teuchos::RCP<Teuchos::ParameterList> validateAndFill(const Teuchos::ParameterLis
   validateList(user, "", user);
   auto full = defaultParameters();
   full->setParameters(user);
+  applySteadyAccuracyRule(user, *full);
   return full;
+}
+
+bool applySteadyAccuracyRule(const Teuchos::ParameterList& user, Teuchos::ParameterList& full) {
+  if (full.get<std::string>("Problem") != "Case 2 steady" ||
+      full.sublist("Operator").get<std::string>("Type") != "H2")
+    return false;
+  bool changed = false;
+  auto& h2 = full.sublist("Operator").sublist("H2");
+  if (!userGave(user, "Operator/H2/Chebyshev points per dimension")) {
+    h2.set("Chebyshev points per dimension", kSteadyChebyshevPoints);
+    changed = true;
+  }
+  if (!userGave(user, "Operator/H2/Compression tolerance")) {
+    h2.set("Compression tolerance", kSteadyCompressionTolerance);
+    changed = true;
+  }
+  return changed;
 }
 
 std::string parameterHelp() {

@@ -352,6 +352,14 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   const OperatorBundle op = makeOperator(p, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
   const double tOperator = secondsSince(t0);
   timings.set("operator_construction", tOperator);
+  if (problem == "Case 2 steady" && p.sublist("Operator").get<std::string>("Type") == "H2") {
+    // The accuracy of u that this operator supports (README "Accuracy"): the steady solve
+    // amplifies the operator's relative error by ~1e5 (measured 4e4 .. 5e5).
+    const double supported = std::max(1e5 * op.sampledRelativeError, 1e-6);
+    table.row("accuracy of u", "~" + fmt(supported, 2) + " relative (operator error " + fmt(op.sampledRelativeError, 2) +
+                                   " x ~1e5, the steady solve's amplification)");
+    js.set("supported_relative_accuracy_of_u", supported);
+  }
   js.set("memory_bytes", static_cast<long long>(op.memoryBytes));
   op.describe(js.object("operator_details"));
   table.row("operator", op.name);
@@ -533,11 +541,12 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       X->putScalar(0.0);
       // The steady solve amplifies operator errors by up to cond(A) (~1e6 here, set by the
       // grid-scale modes): an H2 error of 1e-7 already moves u(0) by percents.
-      if (op.sampledRelativeError > 1e-8) {
+      if (op.sampledRelativeError > 1e-9) {
         std::ostringstream w;
         w << "frach2: warning: the operator's relative error " << std::setprecision(2) << op.sampledRelativeError
           << " is large for a steady solve (cond(A) ~ 1e6 amplifies it; expect u to be off by up to "
-             "percents); use Operator/H2/Eta = 0.5, Operator/H2/Minimum gap = 12 or more Chebyshev points";
+             "percents); leave Operator/H2/Chebyshev points per dimension and Compression tolerance at their "
+             "steady defaults (14, 1e-11) or use the Dense operator";
         if (root) progressOut << w.str() << std::endl;
         js.set("warning", w.str().substr(16));
       }

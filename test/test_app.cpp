@@ -30,8 +30,10 @@ double refNumber(const std::map<std::string, std::string>& row, const std::strin
 }
 
 TEST(Case2Steady41, ReproducesDenseReferenceOrigin) {
+  int checked = 0;
   for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
     if (row.at("grid") != "nodal" || row.at("Nx") != "41") continue;
+    ++checked;
     const std::string alpha = row.at("alpha");
     const auto out = runFrach2({"Discretization/Alpha=" + alpha, "Discretization/Nx=41",
                                 "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
@@ -40,17 +42,58 @@ TEST(Case2Steady41, ReproducesDenseReferenceOrigin) {
     EXPECT_LT(out.summary.number("final_relative_residual"), 1e-12);
     EXPECT_EQ(out.summary.number("N"), 41 * 41);
   }
+  EXPECT_EQ(checked, 3) << "reference rows for alpha 1.1, 1.5, 1.9";
 }
 
 TEST(Case2Steady81, ReproducesDenseReferenceOrigin) {
+  int checked = 0;
   for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
     if (row.at("grid") != "nodal" || row.at("Nx") != "81" || row.at("alpha") == "1.5") continue;  // 1.5: cli_default_problem
+    ++checked;
     const std::string alpha = row.at("alpha");
     const auto out = runFrach2({"Discretization/Alpha=" + alpha, "Discretization/Nx=81",
                                 "Case 2 steady/Block size=1024", "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
     const double u0 = out.summary.number("u_origin"), ref = refNumber(row, "u_origin");
     EXPECT_NEAR(u0, ref, 1e-8 * std::abs(ref)) << "alpha = " << alpha;
   }
+  EXPECT_EQ(checked, 2) << "reference rows for alpha 1.1, 1.9";
+}
+
+// The H2 operator with frach2's steady defaults (m = 14, compressed to 1e-11: the accuracy
+// rule) gives u(0) within 1e-4 of the dense discrete solution without any tuning.
+TEST(Case2SteadyH2, DefaultsReproduceTheDenseSolutionTo1e4) {
+  int checked = 0;
+  for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
+    if (row.at("grid") != "nodal") continue;
+    if (row.at("Nx") == "81" && row.at("alpha") != "1.1") continue;  // 81: the hardest alpha only (time)
+    ++checked;
+    const std::string alpha = row.at("alpha"), nx = row.at("Nx");
+    const auto out = runFrach2({"Discretization/Alpha=" + alpha, "Discretization/Nx=" + nx, "Operator/Type=H2",
+                                "Case 2 steady/Block size=1024"});
+    const double u0 = out.summary.number("u_origin"), ref = refNumber(row, "u_origin");
+    std::printf("  alpha %s Nx %s: u(0) %.12f vs dense %.12f: %.2e\n", alpha.c_str(), nx.c_str(), u0, ref,
+                std::abs(u0 / ref - 1));
+    EXPECT_NEAR(u0, ref, 1e-4 * std::abs(ref)) << "alpha = " << alpha << ", Nx = " << nx;
+    EXPECT_LT(out.summary.number("supported_relative_accuracy_of_u"), 1e-4);
+  }
+  EXPECT_EQ(checked, 4);
+}
+
+// The approximate inverse in frach2: the same u(0) as block Jacobi (same operator), fewer
+// CG iterations than block Jacobi.
+TEST(Case2SteadyH2, ApproximateInversePreconditioner) {
+  std::vector<double> u, its;
+  for (const std::string prec : {"Block Jacobi", "Approximate inverse"}) {
+    const auto out = runFrach2({"Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Preconditioner=" + prec,
+                                "Case 2 steady/Approximate inverse/Order=8", "Case 2 steady/Approximate inverse/Iterations=5",
+                                "Case 2 steady/Approximate inverse/Regularization=1e-3",
+                                "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
+    u.push_back(out.summary.number("u_origin"));
+    its.push_back(out.summary.number("iterations"));
+  }
+  std::printf("  CG iterations: block Jacobi %.0f, approximate inverse %.0f\n", its[0], its[1]);
+  EXPECT_NEAR(u[1], u[0], 1e-9 * std::abs(u[0]));
+  EXPECT_LT(3 * its[1], its[0]);
 }
 
 TEST(Case2Steady41, PreconditionersGiveTheSameSolution) {

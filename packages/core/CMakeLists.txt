@@ -100,4 +100,7 @@ if(FRACH2_ENABLE_BENCHMARKS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_c
   add_executable(frach2_bench_compress bench/bench_compress.cpp)
   target_link_libraries(frach2_bench_compress PRIVATE ${FRACH2_CORE_TEST_LIBS})
   frach2_compress_target_options(frach2_bench_compress)
+  add_executable(frach2_bench_inverse bench/bench_inverse.cpp)
+  target_link_libraries(frach2_bench_inverse PRIVATE ${FRACH2_CORE_TEST_LIBS})
+  frach2_compress_target_options(frach2_bench_inverse)
 endif()

@@ -21,8 +21,9 @@
 // to iterate_eps and recompressed to iterate_eps (the last one to final_eps).  Fixed bases
 // (those of K) do not carry the inverse: measured, they leave the dense inverse of a
 // 1,600-point operator at 1e-3 whatever their rank, and the iteration then stalls.
-// STOP when the power-iteration estimate of ||At X_p - I||_2 is below `tolerance`, or after
-// max_iterations.  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
+// STOP when the power-iteration estimate of ||At X_p - I||_2 is below `tolerance`, after
+// max_iterations, or when it stalls (below 0.5 but not 10% below the previous estimate: the
+// floor that iterate_eps sets; HyperpowerStats::stalled).  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
 // of At or of lambda I - At, which is what a negative sigma or a wrong sign of scale gives)
 // and a diverging iteration (the estimate above 1.5, or growing twice in a row above 1:
 // the sampled iterates are too inaccurate) stop with std::runtime_error naming sigma and
@@ -290,6 +291,21 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       throw std::runtime_error(os.str());
     }
     if (it.residual <= prev) grew = 0;
+    // Stalled at the iterates' accuracy floor (the residual is in the regime where it
+    // should square, yet barely moves): further iterations cost time and change nothing.
+    if (it.residual < 0.5 && it.residual > 0.9 * prev) {
+      st.stalled = true;
+      std::ostringstream os;
+      os << std::setprecision(3) << "approximate inverse: stalled at ||At X - I||_2 ~ " << it.residual
+         << " (the accuracy floor of Iterate tolerance = " << params.iterate_eps << "); stopping\n";
+      say(os.str());
+      if (!last_allowed) {
+        CompressionParams fp;
+        fp.eps = params.final_eps;
+        X = compress(X, fp);
+      }
+      break;
+    }
     prev = it.residual;
     if (params.tolerance > 0 && it.residual < params.tolerance) {
       st.converged = true;
@@ -305,7 +321,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   }
   // The residual of what is returned (the last recompression to final_eps moves it).
   st.final_residual = st.iterations.back().residual;
-  if (params.final_eps != params.iterate_eps && st.converged) st.final_residual = residualEstimate();
+  if (params.final_eps != params.iterate_eps && (st.converged || st.stalled)) st.final_residual = residualEstimate();
   {
     std::ostringstream os;
     os << std::setprecision(3) << "approximate inverse: done, ||At X - I||_2 ~ " << st.final_residual << " ("

@@ -44,6 +44,7 @@ struct HyperpowerStats {
   double x0_scale = 0;         ///< X_0 = x0_scale * I
   double total_seconds = 0;
   bool converged = false;      ///< tolerance > 0 and reached
+  bool stalled = false;        ///< stopped at the accuracy floor (see FracH2_Hyperpower.hpp)
   double final_residual = 0;   ///< estimate of ||At X - I||_2 for the returned X (after its last compression)
   std::vector<HyperpowerIterationInfo> iterations;
   H2MemoryStats memory;        ///< of the returned inverse

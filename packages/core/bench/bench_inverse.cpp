@@ -1,0 +1,164 @@
+// bench_inverse.cpp -- the hyperpower approximate inverse as a CG preconditioner (paper §4,
+// Table 2 and Fig. 8 / 9).
+//
+//   frach2_bench_inverse [N ...]      (default 1024 2048 4096 8192)
+//   --dim D (1)  --alpha A (1.5)  --half-width L (10: [-L, L]^d)  --sigma S (1e-4)
+//   --order V (8)  --eps E (1e-8: the operator)  --iterate-eps E (1e-5)  --leaf L (64)  --m M (12)
+//   --tol T (1e-2: preconditioner 1 iterates until ||At X - I||_2 < T)  --fixed P (5: preconditioner 2 after P iterations)
+//   --cg-tol T (1e-9)  --csv FILE
+//
+// Uniform grid of N points (1D: N points; 2D: sqrt(N)^2) on [-L, L]^d, the DD kernel with
+// s = 2h, the operator compressed to --eps, At = -h^d K + sigma I.  For each N: CG on -A U = 1
+// (b = 1, from 0, to --cg-tol; sigma is only in the preconditioner) with the diagonal
+// (point Jacobi: a scaled identity on a uniform grid), preconditioner 1 (hyperpower until
+// the residual estimate is below --tol) and preconditioner 2 (--fixed iterations): CG
+// iterations, construction time, memory, per-iteration residual estimates and times.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <functional>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
+#include "FracH2_Hyperpower.hpp"
+#include "core_test_utils.hpp"
+
+using namespace frach2;
+using namespace frach2test;
+
+namespace {
+
+double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+/// CG on the operator op (cluster order), preconditioner prec (null: none); b = 1.
+int cg(std::int64_t n, const std::function<void(const MV&, const MV&)>& op,
+       const std::function<void(const MV&, const MV&)>& prec, double tol, int maxit) {
+  MV x("x", n, 1), r("r", n, 1), z("z", n, 1), p("p", n, 1), q("q", n, 1);
+  for (std::int64_t i = 0; i < n; ++i) r(i, 0) = 1.0;
+  auto dot = [&](const MV& a, const MV& b) {
+    double s = 0;
+    for (std::int64_t i = 0; i < n; ++i) s += a(i, 0) * b(i, 0);
+    return s;
+  };
+  const double nb = std::sqrt(dot(r, r));
+  if (prec) prec(r, z); else Kokkos::deep_copy(z, r);
+  Kokkos::deep_copy(p, z);
+  double rz = dot(r, z);
+  for (int k = 1; k <= maxit; ++k) {
+    op(p, q);
+    const double a = rz / dot(p, q);
+    for (std::int64_t i = 0; i < n; ++i) {
+      x(i, 0) += a * p(i, 0);
+      r(i, 0) -= a * q(i, 0);
+    }
+    if (std::sqrt(dot(r, r)) < tol * nb) return k;
+    if (prec) prec(r, z); else Kokkos::deep_copy(z, r);
+    const double rz2 = dot(r, z);
+    for (std::int64_t i = 0; i < n; ++i) p(i, 0) = z(i, 0) + rz2 / rz * p(i, 0);
+    rz = rz2;
+  }
+  return -1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Kokkos::ScopeGuard guard(argc, argv);
+  std::vector<std::int64_t> sizes;
+  int dim = 1, order = 8, fixed = 5, leaf = 64, m = 12;
+  double alpha = 1.5, half = 10, sigma = 1e-4, eps = 1e-8, ieps = 1e-5, tol = 1e-2, cgtol = 1e-9;
+  std::string csv;
+  for (int i = 1; i < argc; ++i) {
+    auto next = [&]() { return std::string(argv[++i]); };
+    const std::string a = argv[i];
+    if (a == "--dim") dim = std::stoi(next());
+    else if (a == "--alpha") alpha = std::stod(next());
+    else if (a == "--half-width") half = std::stod(next());
+    else if (a == "--sigma") sigma = std::stod(next());
+    else if (a == "--order") order = std::stoi(next());
+    else if (a == "--eps") eps = std::stod(next());
+    else if (a == "--iterate-eps") ieps = std::stod(next());
+    else if (a == "--leaf") leaf = std::stoi(next());
+    else if (a == "--m") m = std::stoi(next());
+    else if (a == "--tol") tol = std::stod(next());
+    else if (a == "--fixed") fixed = std::stoi(next());
+    else if (a == "--cg-tol") cgtol = std::stod(next());
+    else if (a == "--csv") csv = next();
+    else if (a[0] != '-') sizes.push_back(std::stoll(a));
+    else {
+      std::fprintf(stderr, "unknown option %s\n", a.c_str());
+      return 2;
+    }
+  }
+  if (sizes.empty()) sizes = {1024, 2048, 4096, 8192};
+  FILE* out = csv.empty() ? nullptr : std::fopen(csv.c_str(), "w");
+  if (out)
+    std::fprintf(out, "N,dim,alpha,sigma,order,build_s,cg_diag,prec1_iterations,prec1_residual,prec1_s,prec1_mb,cg_prec1,"
+                      "prec2_residual,prec2_s,prec2_mb,cg_prec2\n");
+  std::printf("%8s %5s %8s | %8s | %5s %9s %8s %7s %6s | %9s %8s %7s %6s\n", "N", "build", "", "CG diag", "P1 it",
+              "resid", "time s", "MB", "CG", "P2 resid", "time s", "MB", "CG");
+  for (std::int64_t n0 : sizes) {
+    const int n1 = dim == 1 ? static_cast<int>(n0) : static_cast<int>(std::lround(std::pow(double(n0), 1.0 / dim)));
+    const Points P = uniformGrid(dim, -half, half, n1);
+    const double h = 2 * half / (n1 - 1);
+    const double vol = std::pow(h, dim);
+    DDKernelForTests k(dim, alpha, 2 * h);
+    H2Params hp;
+    hp.cheb_points = m;
+    hp.leaf_size = leaf;
+    hp.min_gap = 4 * 2 * h;
+    CompressionParams cp;
+    cp.eps = eps;
+    cp.print_warning = false;
+    double t0 = now();
+    const auto K = buildCompressedH2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>(P.x.data(), P.n, dim, k, hp, cp);
+    const double tb = now() - t0;
+    const std::int64_t n = P.n;
+    MV tmp("tmp", n, 1);
+    auto op = [&](const MV& x, const MV& y) { K.applyClusterOrder(x, y, -vol, 0.0); };
+    const double diag = -vol * k(&P.x[0], &P.x[0]);
+    auto diagPrec = [&](const MV& x, const MV& y) {
+      for (std::int64_t i = 0; i < n; ++i) y(i, 0) = x(i, 0) / diag;
+    };
+    const int itDiag = cg(n, op, diagPrec, cgtol, 100000);
+    HyperpowerParams hpp;
+    hpp.order = order;
+    hpp.sigma = sigma;
+    hpp.iterate_eps = ieps;
+    hpp.final_eps = ieps;
+    hpp.log = &std::cout;
+    // preconditioner 1: until the residual estimate < tol
+    hpp.tolerance = tol;
+    hpp.max_iterations = 30;
+    HyperpowerStats s1, s2;
+    std::printf("-- N = %lld: preconditioner 1\n", (long long)n);
+    const auto X1 = hyperpowerInverse(K, -vol, hpp, &s1);
+    const int it1 = cg(n, op, [&](const MV& x, const MV& y) { X1.applyClusterOrder(x, y); }, cgtol, 100000);
+    // preconditioner 2: a fixed number of iterations
+    hpp.tolerance = 0;
+    hpp.max_iterations = fixed;
+    std::printf("-- N = %lld: preconditioner 2\n", (long long)n);
+    const auto X2 = hyperpowerInverse(K, -vol, hpp, &s2);
+    const int it2 = cg(n, op, [&](const MV& x, const MV& y) { X2.applyClusterOrder(x, y); }, cgtol, 100000);
+    const double mb1 = s1.memory.totalBytes() / 1e6, mb2 = s2.memory.totalBytes() / 1e6;
+    std::printf("%8lld %5.1f %8s | %8d | %5zu %9.2e %8.1f %7.1f %6d | %9.2e %8.1f %7.1f %6d\n", (long long)n, tb, "", itDiag,
+                s1.iterations.size(), s1.final_residual, s1.total_seconds, mb1, it1, s2.final_residual, s2.total_seconds,
+                mb2, it2);
+    std::fflush(stdout);
+    if (out) {
+      std::fprintf(out, "%lld,%d,%g,%g,%d,%.3f,%d,%zu,%.4e,%.2f,%.2f,%d,%.4e,%.2f,%.2f,%d\n", (long long)n, dim, alpha, sigma,
+                   order, tb, itDiag, s1.iterations.size(), s1.final_residual, s1.total_seconds, mb1, it1,
+                   s2.final_residual, s2.total_seconds, mb2, it2);
+      std::fflush(out);
+    }
+  }
+  if (out) std::fclose(out);
+  return 0;
+}
