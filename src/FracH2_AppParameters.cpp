@@ -95,7 +95,7 @@ std::vector<ParamSpec> makeSpecs() {
     auto& p = add("Operator/H2/Compression tolerance", T::Double, "0",
                   "Algebraic compression (the paper's §3.3) to this relative tolerance eps, "
                   "0 < eps < 1; the interpolation is never held uncompressed. Not given: no "
-                  "compression (rank m^d everywhere), except Case 2 steady: 1e-11");
+                  "compression (rank m^d everywhere), except Case 2 steady: 1e-10");
     range(p, 0, true, 1, true);
     p.defaultDoc = "none (no compression)";
     p.setByDefault = false;

@@ -354,10 +354,10 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   timings.set("operator_construction", tOperator);
   if (problem == "Case 2 steady" && p.sublist("Operator").get<std::string>("Type") == "H2") {
     // The accuracy of u that this operator supports (README "Accuracy"): the steady solve
-    // amplifies the operator's relative error by ~1e5 (measured 4e4 .. 5e5).
-    const double supported = std::max(1e5 * op.sampledRelativeError, 1e-6);
+    // amplifies the operator's relative error by ~1e5 (measured 4e4 .. 5e5: the upper end).
+    const double supported = std::max(5e5 * op.sampledRelativeError, 1e-6);
     table.row("accuracy of u", "~" + fmt(supported, 2) + " relative (operator error " + fmt(op.sampledRelativeError, 2) +
-                                   " x ~1e5, the steady solve's amplification)");
+                                   " x 5e5, the steady solve's amplification)");
     js.set("supported_relative_accuracy_of_u", supported);
   }
   js.set("memory_bytes", static_cast<long long>(op.memoryBytes));
@@ -546,7 +546,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         w << "frach2: warning: the operator's relative error " << std::setprecision(2) << op.sampledRelativeError
           << " is large for a steady solve (cond(A) ~ 1e6 amplifies it; expect u to be off by up to "
              "percents); leave Operator/H2/Chebyshev points per dimension and Compression tolerance at their "
-             "steady defaults (14, 1e-11) or use the Dense operator";
+             "steady defaults (14, 1e-10) or use the Dense operator";
         if (root) progressOut << w.str() << std::endl;
         js.set("warning", w.str().substr(16));
       }

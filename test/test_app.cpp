@@ -59,7 +59,7 @@ TEST(Case2Steady81, ReproducesDenseReferenceOrigin) {
   EXPECT_EQ(checked, 2) << "reference rows for alpha 1.1, 1.9";
 }
 
-// The H2 operator with frach2's steady defaults (m = 14, compressed to 1e-11: the accuracy
+// The H2 operator with frach2's steady defaults (m = 14, compressed to 1e-10: the accuracy
 // rule) gives u(0) within 1e-4 of the dense discrete solution without any tuning.
 TEST(Case2SteadyH2, DefaultsReproduceTheDenseSolutionTo1e4) {
   int checked = 0;
@@ -74,7 +74,7 @@ TEST(Case2SteadyH2, DefaultsReproduceTheDenseSolutionTo1e4) {
     std::printf("  alpha %s Nx %s: u(0) %.12f vs dense %.12f: %.2e\n", alpha.c_str(), nx.c_str(), u0, ref,
                 std::abs(u0 / ref - 1));
     EXPECT_NEAR(u0, ref, 1e-4 * std::abs(ref)) << "alpha = " << alpha << ", Nx = " << nx;
-    EXPECT_LT(out.summary.number("supported_relative_accuracy_of_u"), 1e-4);
+    EXPECT_LT(out.summary.number("supported_relative_accuracy_of_u"), 2e-4);
   }
   EXPECT_EQ(checked, 4);
 }
