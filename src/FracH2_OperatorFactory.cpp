@@ -77,7 +77,11 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                                         : measureRelativeError(*K, kernel, particles.coords.data(),
                                                                particles.size(), dim, 64).first;
     const std::string png = hp.get<std::string>("Block structure PNG");
-    if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
+    // Rank 0 writes, every rank learns the outcome (a failed write must not leave the
+    // other ranks waiting in the next collective).
+    collectively(comm, [&] {
+      if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
+    });
     b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
     std::ostringstream eps;
     if (compressed) eps << "compressed to eps = " << hp.get<double>("Compression tolerance") << ", ";

@@ -464,7 +464,11 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       table.row("u(0, t_final)", fmt(uLast, 12));
       table.row("delta u (25) at the end", fmt(deltaLast, 4));
       const std::string historyFile = c.get<std::string>("History file");
-      if (root && !historyFile.empty()) writeFileAtomically(historyFile, history.str());
+      // Written by rank 0, agreed by all: a failed write stops every rank with the same
+      // message (no rank waits in the gather below for one that threw).
+      collectively(*comm, [&] {
+        if (root && !historyFile.empty()) writeFileAtomically(historyFile, history.str());
+      });
       if (!historyFile.empty()) table.row("history", historyFile + " (" + std::to_string(recorded) + " rows)");
       writeFieldFiles(p, disc, u, "FracH2 Case 2 transient u", root);
     } else {

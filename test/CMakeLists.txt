@@ -29,7 +29,7 @@ function(frach2_expect_failure name regex)
                      -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/cli_${name}_np2
                      "-DMPIEXEC=${MPIEXEC_EXECUTABLE};${MPIEXEC_NUMPROC_FLAG};2;${FRACH2_MPIEXEC_EXTRA_FLAGS}"
                      -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_failure.cmake)
-    set_tests_properties(cli_${name}_np2 PROPERTIES PROCESSORS 2)
+    set_tests_properties(cli_${name}_np2 PROPERTIES PROCESSORS 2 TIMEOUT 120)  # a hang fails, not blocks
   endif()
 endfunction()
 include(${CMAKE_CURRENT_SOURCE_DIR}/bad-input/cases.cmake)

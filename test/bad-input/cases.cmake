@@ -58,3 +58,10 @@ frach2_expect_failure(compression_tolerance_zero "\"Operator/H2/Compression tole
   --set "Operator/Type=H2" --set "Operator/H2/Compression tolerance=0")
 frach2_expect_failure(compression_tolerance_one "\"Operator/H2/Compression tolerance\" = 1 is out of range"
   --set "Operator/Type=H2" --set "Operator/H2/Compression tolerance=1")
+# Files written by rank 0 alone: a failed write stops every rank (the _np2 twins, with a
+# timeout, are the hang tests).
+frach2_expect_failure(png_unwritable "nonexistent-dir"
+  --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Block structure PNG=/nonexistent-dir/x.png")
+frach2_expect_failure(history_unwritable "nonexistent-dir"
+  --set "Problem=Case 2 transient" --set "Discretization/Nx=11" --set "Case 2 transient/Final time=0.01"
+  --set "Case 2 transient/History file=/nonexistent-dir/h.csv")

@@ -20,7 +20,7 @@ DenseOperator<SC, LO, GO, NO>::DenseOperator(const Teuchos::RCP<const map_type>&
   const std::size_t nLocal = rowMap->getNodeNumElements();
   const double need = double(n) * double(nLocal) * sizeof(SC);
   const double avail = double(availableHostMemoryBytes());
-  if (need > 0.8 * avail) {
+  if (avail > 0 && need > 0.8 * avail) {  // avail < 0: free memory unknown, as the H2 path: no check
     std::ostringstream msg;
     msg << "Dense operator: N = " << n << " needs " << need / 1e9
         << " GB on this rank for its rows, but only " << avail / 1e9

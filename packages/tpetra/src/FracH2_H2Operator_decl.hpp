@@ -34,9 +34,10 @@ class H2Operator : public ReplicatedInputOperator<SC, LO, GO, NO> {
   H2Operator(const Teuchos::RCP<const map_type>& rowMap, std::shared_ptr<const matrix_type> K,
              std::vector<double> volumes);
 
-  /// "Leaf size" (int, 64), "Eta" (double, 0.8), "Minimum gap" (double, 0: absolute
-  /// box-to-box distance), "Chebyshev points per dimension" (int, 10): the H2Params of
-  /// buildH2Matrix, documented for callers that build K from a parameter list.
+  /// "Leaf size" (int, 64), "Eta" (double, 0.8, eta |c_t - c_s| > (D_t + D_s)/2), "Minimum
+  /// gap" (double, 4: in smoothing lengths s; H2Params::min_gap = value * s),
+  /// "Chebyshev points per dimension" (int, 10): the H2Params of buildH2Matrix, with the
+  /// meanings and defaults frach2's Operator/H2 sublist uses.
   static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();
 
   std::string operatorName() const override { return "H2 operator"; }

@@ -25,10 +25,12 @@ template <class SC, class LO, class GO, class NO>
 Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidParameters() {
   auto p = Teuchos::rcp(new Teuchos::ParameterList("H2"));
   p->set("Leaf size", 64, "Maximum points per leaf cluster of the k-d tree (>= 1)");
-  p->set("Eta", 0.8, "Admissibility ||c_t - c_s|| > eta (D_t + D_s)/2 (> 0)");
-  p->set("Minimum gap", 0.0,
-         "Admissible boxes must also be at least this far apart (absolute length, >= 0; frach2 "
-         "sets 4 smoothing lengths s for the DD kernel, 0 = eta alone)");
+  p->set("Eta", 0.8,
+         "Admissibility eta ||c_t - c_s|| > (D_t + D_s)/2 (box centres and diagonals; H2Opus' form, > 0; "
+         "smaller = stricter)");
+  p->set("Minimum gap", 4.0,
+         "Admissible boxes must also be at least this many smoothing lengths s apart (>= 0; 0 = eta alone, "
+         "the paper): the DD kernel varies on the scale s, which eta cannot see");
   p->set("Chebyshev points per dimension", 10, "Interpolation points m per dimension, rank m^d (>= 1)");
   return p;
 }
