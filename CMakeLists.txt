@@ -8,7 +8,7 @@ option(FRACH2_ENABLE_TRILINOS "Build the Tpetra/Belos adapters and the frach2 ap
 option(FRACH2_ENABLE_TESTS "Build the test suite (ctest)" ON)
 option(FRACH2_ENABLE_BENCHMARKS "Build the benchmark programs" ON)
 option(FRACH2_ENABLE_MPI_TESTS "Run the MPI tests on 1 and 2 ranks" ON)
-option(FRACH2_ENABLE_CUDA "Engine-only mode: the standalone Kokkos has CUDA (DESIGN.md §7)" OFF)
+option(FRACH2_ENABLE_CUDA "Engine-only mode: the standalone Kokkos has CUDA (ARCHITECTURE.md §7)" OFF)
 option(FRACH2_ENABLE_GPU_CHECK "Engine-only mode: build packages/core/gpu (GPU vs host check)" OFF)
 set(FRACH2_MPIEXEC_EXTRA_FLAGS "--allow-run-as-root;--oversubscribe" CACHE STRING
     "Extra flags passed to mpiexec by the MPI tests")

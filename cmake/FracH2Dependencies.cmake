@@ -2,10 +2,10 @@
 # (Kokkos core + containers, with include directories that exist).
 #
 # Trilinos mode (default): Debian's Trilinos 13.2.  Its Kokkos::kokkos target points at
-# a non-existent include directory (DESIGN.md §6), so we wrap the trilinos_kokkos*
+# a non-existent include directory (ARCHITECTURE.md §6), so we wrap the trilinos_kokkos*
 # libraries ourselves and add ${Trilinos_INCLUDE_DIRS}.
 # Engine-only mode (FRACH2_ENABLE_TRILINOS=OFF): a standalone Kokkos (e.g. CUDA) found
-# with find_package(Kokkos); CUDAToolkit first, as CMake >= 4 needs (DESIGN.md §7).
+# with find_package(Kokkos); CUDAToolkit first, as CMake >= 4 needs (ARCHITECTURE.md §7).
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 

@@ -6,7 +6,7 @@ PKGS=(
   build-essential cmake ninja-build pkg-config python3
   # Trilinos 13.2 (Tpetra, Belos, Teuchos, Kokkos).  Its CMake config files include
   # the configs of many sibling packages (Epetra, Thyra, Xpetra, ...) and HDF5, so the
-  # whole -dev set is needed for find_package(Trilinos) to succeed (DESIGN.md §6).
+  # whole -dev set is needed for find_package(Trilinos) to succeed (ARCHITECTURE.md §6).
   trilinos-all-dev libhdf5-openmpi-dev
   libopenmpi-dev openmpi-bin
   libeigen3-dev libgsl-dev libgtest-dev zlib1g-dev

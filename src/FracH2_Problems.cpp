@@ -178,7 +178,7 @@ double spectralRadius(const operator_type& A, int iterations) {
   return lambda;
 }
 
-/// The Fourier-symbol estimate of rho(A) on a uniform grid (DESIGN.md §5).
+/// The Fourier-symbol estimate of rho(A) on a uniform grid (ARCHITECTURE.md §5).
 double uniformGridRadius(double alpha, double s) {
   return std::pow(2 * alpha, alpha / 2) * std::exp(-alpha / 2) * std::pow(s, -alpha);
 }

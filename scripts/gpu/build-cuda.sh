@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build a CUDA Kokkos 3.4.01 (patched, scripts/gpu/fetch-kokkos.sh) and the FracH2 engine
 # against it in engine-only mode (no Trilinos), with the GPU check program.
-# DESIGN.md §7.  Works on the CPU machines (nvcc, no GPU: compile only) and on the GPU
+# ARCHITECTURE.md §7.  Works on the CPU machines (nvcc, no GPU: compile only) and on the GPU
 # machine (no network: carry .gpu/kokkos-3.4.01-src.tar.gz).
 #
 #   scripts/gpu/build-cuda.sh [BUILD_DIR]        (default <repo>/build-cuda)

@@ -2,7 +2,7 @@
 # CI (no GPU, nvcc installed): fetch and patch Kokkos 3.4.01, build it for CUDA (sm_90)
 # and compile the GPU programs of packages/core/gpu (frach2_kokkos_cuda_smoke,
 # frach2_h2_gpu_check) without running them (they run through the device tool,
-# DESIGN.md §7).  Called from .ci/run.
+# ARCHITECTURE.md §7).  Called from .ci/run.
 #
 #   scripts/gpu/ci-compile.sh [BUILD_DIR]     (default <repo>/build-ci-cuda)
 #

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Fetch Kokkos 3.4.01 (packages/kokkos of Debian bookworm's `trilinos` 13.2.0 source
 # package, the only Kokkos source reachable from the project's machines), apply the
-# project's patch for nvcc 13 / sm_90 (kokkos-3.4.01-cuda13.patch, DESIGN.md §7) and
+# project's patch for nvcc 13 / sm_90 (kokkos-3.4.01-cuda13.patch, ARCHITECTURE.md §7) and
 # leave
 #     $FRACH2_GPU_DIR/kokkos-3.4.01-src/          the patched source tree
 #     $FRACH2_GPU_DIR/kokkos-3.4.01-src.tar.gz    the same tree, for `carry` to the GPU

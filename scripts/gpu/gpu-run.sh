@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# On the GPU machine (device tool, DESIGN.md §7): build the CUDA Kokkos and the GPU
+# On the GPU machine (device tool, ARCHITECTURE.md §7): build the CUDA Kokkos and the GPU
 # programs from the carried Kokkos tarball, then run the Kokkos smoke test and the H2
 # GPU-vs-host check.  Logs go to $OUT (or $1, default ./gpu-out).  One call:
 #

@@ -1,5 +1,5 @@
 # packages/core/gpu: programs that run the engine on a CUDA Kokkos (engine-only mode,
-# FRACH2_ENABLE_GPU_CHECK=ON; built by scripts/gpu/build-cuda.sh, DESIGN.md §7).
+# FRACH2_ENABLE_GPU_CHECK=ON; built by scripts/gpu/build-cuda.sh, ARCHITECTURE.md §7).
 # CI compiles them (nvcc, no GPU); they run on the GPU machine through the device tool.
 #
 #   frach2_kokkos_cuda_smoke  the patched Kokkos itself (no FracH2 code)

@@ -1,5 +1,5 @@
 // h2_gpu_check: the H^2 engine on the GPU against the same engine on the host
-// (issue 3 item 7, DESIGN.md §7).
+// (issue 3 item 7, ARCHITECTURE.md §7).
 //
 // Builds the H^2 matrix (tensor Chebyshev interpolation) of the fractional DD kernel on a
 // 2D uniform grid twice in one binary -- on the device execution space (Kokkos::Cuda in
@@ -17,7 +17,7 @@
 //                       [Kokkos options]
 //
 // Defaults: N = 256^2 = 65,536 points on [-1, 1]^2, h = 2/(n_side-1), smoothing length
-// s = 2h (DESIGN.md §4).  Times are wall-clock seconds with Kokkos::fence() around each
+// s = 2h (ARCHITECTURE.md §4).  Times are wall-clock seconds with Kokkos::fence() around each
 // region; apply times are medians over --reps (device) / --host-reps (host) applies after
 // one warm-up apply.
 #include <Kokkos_Core.hpp>

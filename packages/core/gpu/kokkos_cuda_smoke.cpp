@@ -1,4 +1,4 @@
-// Smoke test of the patched CUDA Kokkos 3.4.01 (DESIGN.md §7): initialize on the GPU,
+// Smoke test of the patched CUDA Kokkos 3.4.01 (ARCHITECTURE.md §7): initialize on the GPU,
 // run RangePolicy / TeamPolicy (with scratch) / reduction kernels on Kokkos::Cuda and
 // Kokkos::Serial, a CudaUVMSpace deep_copy (the patched prefetch path) and half_t
 // conversions on the device; compare with the host.  Exit code 0 only if all agree.

@@ -13,7 +13,7 @@
 //       paper's accuracy: DD kernel alpha 1.5 on a 2D grid, m = 10 -> ~1e-8 relative error.
 //       Smaller eta = stricter (fewer, farther coupling blocks).
 //   DistanceGreaterEtaDiam:      ||c_t - c_s|| > eta (D_t + D_s) / 2
-//       The formula as printed in the paper's §4 (and in DESIGN.md / issue 3).  With
+//       The formula as printed in the paper's §4 (and in issue 3).  With
 //       eta = 0.8 it admits clusters separated only by one grid spacing (touching
 //       8x8-point leaves), where a degree-9 interpolant of the DD kernel (length scale
 //       s = 2h, leaf width 3.5 s) is poor: 3e-2 relative error at m = 10 (measured).

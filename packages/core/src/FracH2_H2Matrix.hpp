@@ -41,20 +41,14 @@
 //   6 combine          Y = beta Y + alpha z  (beta == 0 overwrites: NaN in Y is dropped)
 // "top" is the coarsest level holding a coupling block; levels above it are skipped.
 //
-// FUTURE (recorded design decisions for later issues):
-//  - Algebraic compression (§3.3) gives variable ranks per node: everything above is
-//    already indexed by rank(t)/hatOffset(t) and per-block offsets, nothing assumes m^d.
-//    A compressor builds a new H2Matrix on the same trees with the new ranks
-//    (constructor below) and fills the Views.
-//  - Construction from a black-box operator by randomized sampling on a given tree:
-//    same constructor (tree + block tree + ranks), filled by the sampler; the type is not
-//    templated on the kernel for this reason.
-//  - Device-resident apply: the apply below is already device code (Views + TeamPolicy);
-//    the per-call permutation and work arrays live in the device memory space.
-//  - MPI: split the tree at a level into subtrees per rank; each rank owns block rows
-//    (the CSR layout per level is row-distributed already) and needs the x^ of remote
-//    column clusters (an exchange per level of the coupling phase) and of remote dense
-//    columns (halo of x).
+// BUILDERS: interpolation (FracH2_H2Build.hpp), compression (FracH2_H2Compress.hpp) and
+// sampling from products (FracH2_H2Sampling.hpp) all construct an H2Matrix on given trees
+// and per-node ranks (constructor below) and fill its Views; the type is not templated on
+// the kernel for this reason.  apply() reuses per-object work arrays: it is not
+// re-entrant, and shallow copies share them.
+// STILL TO COME: the distributed (MPI) tree -- split at a level into subtrees per rank;
+// each rank owns block rows (the per-level CSR is row-distributed already) and needs the x^
+// of remote column clusters (one exchange per level) and a halo of x for the dense blocks.
 #ifndef FRACH2_H2MATRIX_HPP
 #define FRACH2_H2MATRIX_HPP
 

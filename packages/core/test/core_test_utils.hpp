@@ -153,7 +153,7 @@ struct TestNonsymKernel {
   static constexpr bool is_symmetric = false;
 };
 
-/// Stand-in for fracdiff's DD kernel (same formula, DESIGN.md §4):
+/// Stand-in for fracdiff's DD kernel (same formula, ARCHITECTURE.md §4):
 ///   k(x,y) = s^(-alpha-d) G(|x-y|/s),
 ///   G(r) = -(2^alpha Gamma(a)) / (pi^(d/2) Gamma(b)) M(a, b, -r^2), a = (alpha+d)/2, b = d/2.
 /// M(a,b,-x) by the Kummer-transformed series e^-x M(b-a, b, x) for x < 64 and the

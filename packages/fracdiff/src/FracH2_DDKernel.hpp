@@ -18,7 +18,7 @@
 //  * x >= 2^22: the algebraic asymptotic series of M (3-4 terms there),
 //      M(a, b, -x) ~ Gamma(b)/Gamma(b-a) x^-a sum_s (a)_s (a-b+1)_s / s! x^-s.
 // The builder evaluates x >= 64 with the same asymptotic series (in long double), whose dropped
-// exponentially small part is ~1e-24 relative at x = 64 (DESIGN.md §4: do not switch lower, at
+// exponentially small part is ~1e-24 relative at x = 64 (ARCHITECTURE.md §4: do not switch lower, at
 // x = 45 it reaches 4e-14).
 //
 // Device code rules (this header is compiled by nvcc in the engine-only CUDA build): no
@@ -124,7 +124,7 @@ class DDKernel {
     return scale_ * Gx(r2 * inv_s2_);
   }
 
-  /// Dimensionless G(r) (DESIGN.md §4), r >= 0 (G is even).
+  /// Dimensionless G(r) (ARCHITECTURE.md §4), r >= 0 (G is even).
   KOKKOS_INLINE_FUNCTION double G(double r) const { return Gx(r * r); }
 
   /// G as a function of x = r^2 >= 0 (what the table is built in).

@@ -181,7 +181,7 @@ TEST(DDKernel, DimensionRaisingIdentity) {
 
 #ifdef FRACH2_HAVE_GSL
 TEST(DDKernel, AgreesWithGslHypergeometric) {
-  // GSL's 1F1 loses ~3 digits for 1.5 < r < 10 (DESIGN.md §4): an independent check at 1e-11.
+  // GSL's 1F1 loses ~3 digits for 1.5 < r < 10 (ARCHITECTURE.md §4): an independent check at 1e-11.
   gsl_set_error_handler_off();
   for (int d = 1; d <= 3; ++d)
     for (double alpha : {1.1, 1.5, 1.9}) {

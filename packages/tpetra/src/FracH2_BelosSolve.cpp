@@ -24,7 +24,7 @@ Teuchos::RCP<solver_type> createSolver(const std::string& name) {
     throw std::invalid_argument(msg.str());
   }
   // Created with a null list: Belos validates names only from the second
-  // setParameters call (DESIGN.md §6), so we validate ourselves before setting.
+  // setParameters call (ARCHITECTURE.md §6), so we validate ourselves before setting.
   return factory.create(name, Teuchos::null);
 }
 }  // namespace
