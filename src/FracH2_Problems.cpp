@@ -474,6 +474,17 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
     } else {
       const auto& c = p.sublist("Case 2 steady");
       const std::string solver = c.get<std::string>("Solver");
+      // A = K diag(V) is symmetric only for uniform volumes: CG on a non-symmetric -A
+      // returns a meaningless answer without a word, so it is refused by name.
+      if (solver == "CG") {
+        const auto& vol = disc.particles.volumes;
+        for (std::size_t i = 1; i < vol.size(); ++i)
+          if (std::fabs(vol[i] - vol[0]) > 1e-12 * std::fabs(vol[0]))
+            throw std::invalid_argument(
+                "Case 2 steady/Solver = CG needs a symmetric operator, but the particle volumes differ (V_0 = " +
+                fmt(vol[0], 6) + ", V_" + std::to_string(i) + " = " + fmt(vol[i], 6) +
+                "): -A = -K diag(V) is not symmetric; use Case 2 steady/Solver = GMRES");
+      }
       auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
       Teuchos::RCP<const operator_type> prec;
       if (c.get<std::string>("Preconditioner") == "Diagonal") {

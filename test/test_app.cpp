@@ -96,6 +96,16 @@ TEST(Case2SteadyH2, ApproximateInversePreconditioner) {
   EXPECT_LT(3 * its[1], its[0]);
 }
 
+// Non-uniform volumes: -A is not symmetric; CG is refused (cli_cg_nonuniform_volumes),
+// GMRES solves it to its tolerance.
+TEST(Case2SteadyFile, NonUniformVolumesSolveWithGmres) {
+  const std::string csv = std::string(FRACH2_SOURCE_DIR) + "/test/bad-input/nonuniform-volumes.csv";
+  const auto out = runFrach2({"Discretization/Particles=File", "Discretization/Particle file=" + csv,
+                              "Case 2 steady/Solver=GMRES", "Case 2 steady/Preconditioner=None"});
+  EXPECT_LT(out.summary.number("final_relative_residual"), 1e-9);
+  EXPECT_THROW(runFrach2({"Discretization/Particles=File", "Discretization/Particle file=" + csv}), std::invalid_argument);
+}
+
 TEST(Case2Steady41, PreconditionersGiveTheSameSolution) {
   std::vector<double> u;
   std::vector<double> iterations;

@@ -65,3 +65,6 @@ frach2_expect_failure(png_unwritable "nonexistent-dir"
 frach2_expect_failure(history_unwritable "nonexistent-dir"
   --set "Problem=Case 2 transient" --set "Discretization/Nx=11" --set "Case 2 transient/Final time=0.01"
   --set "Case 2 transient/History file=/nonexistent-dir/h.csv")
+# CG needs a symmetric -A: non-uniform volumes are refused by name (GMRES is accepted).
+frach2_expect_failure(cg_nonuniform_volumes "Solver = CG needs a symmetric operator.*use Case 2 steady/Solver = GMRES"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonuniform-volumes.csv")
