@@ -366,6 +366,7 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   const double t_alloc = detail::wallSeconds() - t0;
   fillByInterpolation(A, kernel, cheb_points, timings);
   if (timings) timings->setup += t_alloc;  // offsets + (lazy) allocation
+  requireFiniteValues(A, "the kernel");
   return A;
 }
 

@@ -971,6 +971,7 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& pa
   Kokkos::fence();
   st.after = out.memoryStats();
   st.peak_rss_bytes = peakResidentBytes();
+  requireFiniteValues(out, "compression");
   if (stats) *stats = st;
   return out;
 }
@@ -1283,6 +1284,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
       if (cp.print_warning) std::fprintf(stderr, "frach2 WARNING: %s\n", st.warning.c_str());
     }
   }
+  requireFiniteValues(out, "the kernel (compressed build)");
   if (stats) *stats = st;
   return out;
 }

@@ -105,6 +105,16 @@ std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& tree, const Block
 void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter);
 
 template <class Device>
+class H2Matrix;
+
+/// Throws std::runtime_error naming `what` (e.g. "the kernel") if any stored value of A
+/// (bases, transfers, couplings, dense blocks) is NaN or infinite: a non-finite kernel
+/// value would otherwise travel silently into every product (and make compression's rank
+/// choice meaningless).  One pass over the stored values.
+template <class Device>
+void requireFiniteValues(const H2Matrix<Device>& A, const std::string& what);
+
+template <class Device>
 class H2Matrix {
  public:
   using execution_space = typename Device::execution_space;
@@ -422,6 +432,29 @@ H2Structure H2Matrix<Device>::structure() const {
   s.sparsity_constant = B.sparsityConstant();
   s.memory = memoryStats();
   return s;
+}
+
+template <class Device>
+void requireFiniteValues(const H2Matrix<Device>& A, const std::string& what) {
+  using exec = typename Device::execution_space;
+  auto count = [](const typename H2Matrix<Device>::values_type& v) {
+    std::int64_t bad = 0;
+    Kokkos::parallel_reduce(
+        "frach2::requireFinite", Kokkos::RangePolicy<exec>(0, static_cast<std::int64_t>(v.extent(0))),
+        KOKKOS_LAMBDA(const std::int64_t i, std::int64_t& b) { b += Kokkos::Experimental::isfinite(v(i)) ? 0 : 1; },
+        bad);
+    return bad;
+  };
+  std::int64_t bad = count(A.dense()) + count(A.basis());
+  const std::string part = bad ? "dense near field or leaf bases" : "";
+  for (int l = 0; l < A.clusterTree().numLevels(); ++l) bad += count(A.coupling(l)) + count(A.transfer(l));
+  if (bad > 0) {
+    std::ostringstream os;
+    os << "frach2: " << what << " produced " << bad << " non-finite (NaN or infinite) values in the H2 matrix"
+       << (part.empty() ? " (couplings or transfers)" : " (" + part + ")")
+       << "; expected finite kernel values at every pair of points";
+    throw std::runtime_error(os.str());
+  }
 }
 
 }  // namespace frach2

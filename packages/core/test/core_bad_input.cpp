@@ -154,3 +154,41 @@ TEST(CoreBadInput, ApplyShapes) {
   H2Matrix<Device> empty;
   EXPECT_INVALID(empty.apply(X, X), "empty");
 }
+
+// A kernel with a NaN at one far pair and one with an infinite self-interaction: a clear
+// error naming the kernel, not a silently wrong matrix.
+namespace {
+struct NanKernel {
+  int dim() const { return 2; }
+  double operator()(const double* x, const double* y) const {
+    const double r2 = (x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]);
+    if (x[0] > 0.9 && y[0] < -0.9) return std::numeric_limits<double>::quiet_NaN();
+    return std::exp(-r2);
+  }
+};
+struct InfKernel {
+  int dim() const { return 2; }
+  double operator()(const double* x, const double* y) const {
+    const double r2 = (x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]);
+    return r2 == 0 ? std::numeric_limits<double>::infinity() : std::exp(-r2);
+  }
+};
+}  // namespace
+
+TEST(CoreBadInput, NonFiniteKernelValues) {
+  const Points P = uniformGrid(2, -1.0, 1.0, 24);
+  H2Params hp;
+  hp.cheb_points = 6;
+  for (int which = 0; which < 2; ++which) {
+    try {
+      if (which == 0)
+        buildH2Matrix<Device>(P.x.data(), P.n, 2, NanKernel{}, hp);
+      else
+        buildH2Matrix<Device>(P.x.data(), P.n, 2, InfKernel{}, hp);
+      ADD_FAILURE() << "a non-finite kernel value was accepted";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("non-finite"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("kernel"), std::string::npos) << e.what();
+    }
+  }
+}
