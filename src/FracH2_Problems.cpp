@@ -178,6 +178,9 @@ double spectralRadius(const operator_type& A, int iterations) {
   return lambda;
 }
 
+/// Safety factor on the power-iteration estimate of rho(A) for non-grid particle sets.
+constexpr double kSpectralRadiusMargin = 1.1;
+
 /// The Fourier-symbol estimate of rho(A) on a uniform grid (ARCHITECTURE.md §5).
 double uniformGridRadius(double alpha, double s) {
   return std::pow(2 * alpha, alpha / 2) * std::exp(-alpha / 2) * std::pow(s, -alpha);
@@ -194,8 +197,14 @@ TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integ
                               bool given, double givenDt, double cap, const operator_type& A,
                               const Discretization& disc) {
   TimeStepChoice c;
+  // Power iteration approaches rho(A) from below; a time step just above the true limit
+  // must not pass.  Grids: the Fourier-symbol value is an upper bound.  Other sets (Disk,
+  // File): a 10 % margin over 40 iterations (on a disk they are within 2 % of rho).
   c.rho = spectralRadius(A, 40);
-  if (disc.particleKind == "Grid") c.rho = std::max(c.rho, uniformGridRadius(disc.alpha, disc.s));
+  if (disc.particleKind == "Grid")
+    c.rho = std::max(c.rho, uniformGridRadius(disc.alpha, disc.s));
+  else
+    c.rho *= kSpectralRadiusMargin;
   const double factor = integrator == "RK4" ? 2.78 : 2.0;
   c.limit = factor / c.rho;
   if (given) {

@@ -15,6 +15,8 @@
 #include <Tpetra_Vector.hpp>
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
+
 #include <cmath>
 #include <limits>
 #include <random>
@@ -244,6 +246,24 @@ TEST(DenseOperatorMpi, MapMismatchIsAClearError) {
 }
 
 // --- Case 2 transient against explicit Euler written out here ------------------------
+// On a disk the stability limit comes from a power iteration (from below) with a margin:
+// the rho(A) frach2 uses must bound the true one (dense eigenvalues of the same matrix).
+TEST(Case2Transient, DiskStabilityLimitIsSafe) {
+  const auto out = runFrach2({"Problem=Case 2 transient", "Discretization/Particles=Disk", "Discretization/Nx=17",
+                              "Case 2 transient/Final time=0.01", "Case 2 transient/Time step=0.0025"});
+  const double rhoUsed = out.summary.number("spectral_radius");
+  const auto ps = makeDiskGrid(2, 4.0, 17);
+  const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+  const long long n = ps.size();
+  Eigen::MatrixXd A(n, n);
+  for (long long i = 0; i < n; ++i)
+    for (long long j = 0; j < n; ++j) A(i, j) = k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
+  const double rhoTrue = A.eigenvalues().cwiseAbs().maxCoeff();
+  std::printf("  disk N = %lld: rho used %.6f, true %.6f\n", n, rhoUsed, rhoTrue);
+  EXPECT_GE(rhoUsed, rhoTrue);
+  EXPECT_LT(rhoUsed, 1.2 * rhoTrue);
+}
+
 TEST(Case2TransientMpi, MatchesHandWrittenEuler) {
   const int nx = 13;
   const double dt = 0.0025, tf = 0.05;
