@@ -201,6 +201,26 @@ inline int colorColumns(std::int64_t n, const std::vector<std::vector<std::int64
   return ncolors;
 }
 
+/// The colouring of a coupling level l (both samplers): Cand(t) = the coupling blocks of row
+/// t plus its near pairs of level l; the sampled columns are those with a coupling block.
+/// Level-local indices; returns the number of colours.
+inline int colorCouplingLevel(const BlockTree& B, const NearPairs& near, int l, std::vector<char>& sampled,
+                              std::vector<int>& color) {
+  const std::int64_t b0 = ClusterTree::levelBegin(l), nlev = ClusterTree::levelSize(l);
+  const auto& cptr = B.couplingRowPtr(l);
+  const auto& ccol = B.couplingCol(l);
+  std::vector<std::vector<std::int64_t>> cand(nlev);
+  sampled.assign(nlev, 0);
+  for (std::int64_t i = 0; i < nlev; ++i) {
+    for (std::int64_t k = cptr[i]; k < cptr[i + 1]; ++k) {
+      cand[i].push_back(ccol[k] - b0);
+      sampled[ccol[k] - b0] = 1;
+    }
+    for (std::int64_t k = near.ptr[l][i]; k < near.ptr[l][i + 1]; ++k) cand[i].push_back(near.col[l][k] - b0);
+  }
+  return colorColumns(nlev, cand, sampled, color);
+}
+
 inline double samplingClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -455,18 +475,9 @@ H2Matrix<Device> sampleH2InBases(const H2Matrix<Device>& bases, const Product& M
       }
       Ql.leftCols(std::min<i64>(rmax, cur.cols())) = cur.leftCols(std::min<i64>(rmax, cur.cols()));
     }
-    // Candidates and colouring (level-local indices).
-    std::vector<std::vector<i64>> cand(nlev);
-    std::vector<char> sampled(nlev, 0);
-    for (i64 i = 0; i < nlev; ++i) {
-      for (i64 k = cptr[i]; k < cptr[i + 1]; ++k) {
-        cand[i].push_back(ccol[k] - b0);
-        sampled[ccol[k] - b0] = 1;
-      }
-      for (i64 k = near.ptr[l][i]; k < near.ptr[l][i + 1]; ++k) cand[i].push_back(near.col[l][k] - b0);
-    }
+    std::vector<char> sampled;
     std::vector<int> color;
-    const int ncol = colorColumns(nlev, cand, sampled, color);
+    const int ncol = colorCouplingLevel(B, near, l, sampled, color);
     st.colors_per_level[l] = ncol;
     // Host couplings of the level (stored layout), accumulated.
     auto Sd = X.coupling(l);
@@ -604,17 +615,9 @@ H2Matrix<Device> sampleH2(std::shared_ptr<const ClusterTree> tree, std::shared_p
       const i64 pb0 = l > 0 ? ClusterTree::levelBegin(l - 1) : 0;
       const auto& cptr = B.couplingRowPtr(l);
       const auto& ccol = B.couplingCol(l);
-      std::vector<std::vector<i64>> cand(nlev);
-      std::vector<char> sampled(nlev, 0);
-      for (i64 i = 0; i < nlev; ++i) {
-        for (i64 k = cptr[i]; k < cptr[i + 1]; ++k) {
-          cand[i].push_back(ccol[k] - b0);
-          sampled[ccol[k] - b0] = 1;
-        }
-        for (i64 k = near.ptr[l][i]; k < near.ptr[l][i + 1]; ++k) cand[i].push_back(near.col[l][k] - b0);
-      }
+      std::vector<char> sampled;
       std::vector<int> color;
-      const int ncol = colorColumns(nlev, cand, sampled, color);
+      const int ncol = colorCouplingLevel(B, near, l, sampled, color);
       st.colors_per_level[l] = ncol;
       // mirror entry of every CSR entry (t, s) -> (s, t)
       std::vector<i64> mirror(ccol.size(), -1);

@@ -17,6 +17,22 @@
 
 namespace frach2 {
 
+namespace detail {
+/// The engine's parameters from a validated "Approximate inverse" list.
+inline HyperpowerParams toHyperpowerParams(const Teuchos::ParameterList& p) {
+  HyperpowerParams hp;
+  hp.order = p.get<int>("Order");
+  hp.sigma = p.get<double>("Regularization");
+  hp.max_iterations = p.get<int>("Iterations");
+  hp.tolerance = p.get<double>("Residual tolerance");
+  hp.iterate_eps = p.get<double>("Iterate tolerance");
+  hp.final_eps = p.get<double>("Final tolerance");
+  hp.block_size = p.get<int>("Sample block size");
+  hp.seed = static_cast<unsigned>(p.get<int>("Random seed"));
+  return hp;
+}
+}  // namespace detail
+
 template <class SC, class LO, class GO, class NO>
 ApproximateInverse<SC, LO, GO, NO>::ApproximateInverse(const Teuchos::RCP<const h2_operator_type>& A)
     : base_type(A.is_null() ? Teuchos::null : A->getDomainMap()), A_(A), params_(*getValidParameters()) {
@@ -60,23 +76,11 @@ void ApproximateInverse<SC, LO, GO, NO>::setParameters(const Teuchos::ParameterL
   } catch (const std::exception& e) {
     throw std::invalid_argument(std::string("Approximate inverse: ") + e.what());
   }
-  auto open01 = [&](const char* name) {
-    const double v = p.get<double>(name);
-    if (!(v > 0 && v < 1)) {
-      std::ostringstream os;
-      os << "Approximate inverse: \"" << name << "\" = " << v << " must be in (0, 1)";
-      throw std::invalid_argument(os.str());
-    }
-  };
-  open01("Iterate tolerance");
-  open01("Final tolerance");
-  open01("Operator tolerance");
-  const double rt = p.get<double>("Residual tolerance");
-  if (!(rt >= 0 && rt < 1)) {
-    std::ostringstream os;
-    os << "Approximate inverse: \"Residual tolerance\" = " << rt << " must be in [0, 1) (0: run all Iterations)";
-    throw std::invalid_argument(os.str());
-  }
+  // The ranges the validators cannot express (open ends) are the engine's own checks.
+  detail::checkHyperpowerParams(detail::toHyperpowerParams(p));
+  if (!(p.get<double>("Operator tolerance") > 0 && p.get<double>("Operator tolerance") < 1))
+    throw std::invalid_argument("Approximate inverse: \"Operator tolerance\" = " +
+                                std::to_string(p.get<double>("Operator tolerance")) + " must be in (0, 1)");
   params_ = p;
   computed_ = false;
 }
@@ -103,15 +107,7 @@ template <class SC, class LO, class GO, class NO>
 void ApproximateInverse<SC, LO, GO, NO>::compute() {
   if (!initialized_) initialize();
   const auto t0 = std::chrono::steady_clock::now();
-  HyperpowerParams hp;
-  hp.order = params_.get<int>("Order");
-  hp.sigma = params_.get<double>("Regularization");
-  hp.max_iterations = params_.get<int>("Iterations");
-  hp.tolerance = params_.get<double>("Residual tolerance");
-  hp.iterate_eps = params_.get<double>("Iterate tolerance");
-  hp.final_eps = params_.get<double>("Final tolerance");
-  hp.block_size = params_.get<int>("Sample block size");
-  hp.seed = static_cast<unsigned>(params_.get<int>("Random seed"));
+  HyperpowerParams hp = detail::toHyperpowerParams(params_);
   const bool verbose = params_.get<bool>("Verbose") && this->rowMap_->getComm()->getRank() == 0;
   if (verbose) hp.log = &std::cout;
   // The products run on a cheaper copy of the operator (the answer does not depend on it).
