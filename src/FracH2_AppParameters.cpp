@@ -164,6 +164,12 @@ std::vector<ParamSpec> makeSpecs() {
           range(*ps, v->getMin(), false, v->getMax(), false);
       } else if (e.isType<bool>()) {
         ps = &add(path, T::Bool, Teuchos::getValue<bool>(e) ? "true" : "false", e.docString());
+      } else if (e.isType<std::string>()) {
+        ps = &add(path, T::String, Teuchos::getValue<std::string>(e), e.docString());
+        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::StringValidator>(e.validator()))
+          ps->choices.assign(v->validStringValues()->begin(), v->validStringValues()->end());
+      } else {
+        throw std::logic_error("parameter table: \"" + path + "\" has a type the table does not know");
       }
     }
   }

@@ -104,6 +104,8 @@ struct SamplingStats {
   std::vector<int> columns_per_level;  ///< product columns per level
   std::vector<int> batches_per_level;  ///< sampleH2: Gaussian batches per level
   std::vector<int> max_rank_per_level; ///< sampleH2: ranks found
+  std::vector<int> capped_levels;      ///< sampleH2: levels that hit max_batches with some block's
+                                       ///< sketch still of full rank (bases there may miss eps)
   double norm_estimate = 0;            ///< sampleH2: ||M||_F estimate behind the threshold
   int dense_colors = 0;
   std::int64_t dense_columns = 0;
@@ -765,6 +767,7 @@ H2Matrix<Device> sampleH2(std::shared_ptr<const ClusterTree> tree, std::shared_p
           maxr = std::max<int>(maxr, static_cast<int>(Ul[i].cols()));
           need |= needMore[i];
         }
+        if (need && batch + 1 >= params.max_batches) st.capped_levels.push_back(l);
         if (!need || batch + 1 >= params.max_batches) break;
       }
       // Ranks, transfers, explicit bases of the level.

@@ -12,15 +12,32 @@
 // ITERATION (order v; v = 2 is Newton-Schulz):
 //   X_0 = I / lambda,   lambda >= lambda_max(At) (power iteration, times 1.02 for safety;
 //                       the paper's ||At||_inf is a cruder bound of the same quantity),
-//   X_{p+1} = X_p (I + R_p + ... + R_p^{v-1}),   R_p = I - At X_p.
-// Every iterate is a polynomial in At, hence symmetric, and R_{p+1} = R_p^v in exact
-// arithmetic: the residual's eigenvalues 1 - lambda_i/lambda start in [0, 1) and are
-// raised to the power v each iteration.  X_{p+1} is built from products (Horner:
-// W <- Omega + R_p W, v - 1 times, then X_p W: v - 1 products with At and v with X_p per
-// column) by sampleH2 (adaptive bases found from Gaussian sketches, FracH2_H2Sampling.hpp)
-// to iterate_eps and recompressed to iterate_eps (the last one to final_eps).  Fixed bases
-// (those of K) do not carry the inverse: measured, they leave the dense inverse of a
-// 1,600-point operator at 1e-3 whatever their rank, and the iteration then stalls.
+//   X_{p+1} = X_p q_p(At X_p),   q_p of degree v - 1,
+// with the residual polynomial r_p(mu) = 1 - mu q_p(mu) (R_{p+1} = r_p(At X_p) in exact
+// arithmetic) one of
+//   Hyperpower (the paper's, the default):  r_p(mu) = (1 - mu)^v,  q_p = I + R_p + ... + R_p^{v-1};
+//   Chebyshev:   r_p(mu) = T_v((b + a - 2 mu)/(b - a)) / T_v((b + a)/(b - a)),
+//                the degree-v polynomial with r(0) = 1 smallest on [a, b].
+// Chebyshev: At X_p is similar to the SPD X_p^{1/2} At X_p^{1/2}, so its spectrum lies
+// in an interval [a, b] that is known: [sigma / lambda, 1] for X_0 (sigma bounds the
+// spectrum of At = -A + sigma I from below), then [1 - r, 1 + r] with r the larger of the
+// previous bound and the measured ||At X_p - I||_2 (x 1.05).  On [a, b] with a << b the
+// hyperpower residual is (1 - a)^v, Chebyshev's ~ 2 exp(-2 v sqrt(a / b)): the first
+// iterations of the paper's method only rescale, these shrink the condition number by ~v^2
+// each.  Same cost per iteration (v - 1 products with At and v with X_p per sampled column,
+// by the Chebyshev semi-iteration's three-term recurrence instead of Horner).  Every iterate
+// is a polynomial in At, hence symmetric.  Measured (core_hyperpower, N = 1,024, sigma 1e-3):
+// the dense residual equals the predicted bound (0.9945, 0.8485 after 1, 2 iterations of
+// order 8, against 0.9996, 0.9972 for Hyperpower).  But why it is not the default: on the
+// ill-conditioned Case 2 operator (kappa ~ 4e4, Nx = 41) its second iterate needs rank 172
+// at the top coupling level (Hyperpower: 38) -- the oscillation of r_p over the spectrum is
+// long-range structure in space -- the sampling hits its batch limit and the iteration
+// diverges.  Hyperpower's iterates are smooth (monotone) functions of At, hence data-sparse.
+// X_{p+1} is built from products by sampleH2 (adaptive bases found from Gaussian sketches,
+// FracH2_H2Sampling.hpp) to iterate_eps and recompressed to iterate_eps (the last one to
+// final_eps).  Fixed bases (those of K) do not carry the inverse: measured, they leave the
+// dense inverse of a 1,600-point operator at 1e-3 whatever their rank, and the iteration
+// then stalls.
 // STOP when the power-iteration estimate of ||At X_p - I||_2 is below `tolerance`, after
 // max_iterations, or when it stalls (below 0.5 but not 10% below the previous estimate: the
 // floor that iterate_eps sets; HyperpowerStats::stalled).  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
@@ -34,6 +51,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <cstdio>
 #include <iomanip>
 #include <ostream>
@@ -57,6 +75,8 @@ namespace detail {
 inline void checkHyperpowerParams(const HyperpowerParams& p) {
   auto bad = [](const std::string& what) { throw std::invalid_argument("Approximate inverse: " + what); };
   if (p.order < 2) bad("\"Order\" = " + std::to_string(p.order) + " must be >= 2 (2 = Newton-Schulz)");
+  if (p.first_order != 0 && p.first_order < 2)
+    bad("\"First order\" = " + std::to_string(p.first_order) + " must be 0 (= Order) or >= 2");
   if (!(p.sigma >= 0) || !std::isfinite(p.sigma))
     bad("\"Regularization\" = " + std::to_string(p.sigma) + " must be a finite number >= 0");
   if (p.max_iterations < 1) bad("\"Iterations\" = " + std::to_string(p.max_iterations) + " must be >= 1");
@@ -187,7 +207,11 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   {
     std::ostringstream os;
     os << std::setprecision(4) << "approximate inverse: lambda_max(At) ~ " << st.lambda_max << ", lambda_min >~ "
-       << std::max(0.0, st.lambda_min_bound) << ", X_0 = I / " << lam << ", order " << params.order << ", "
+       << std::max(0.0, st.lambda_min_bound) << ", X_0 = I / " << lam << ", "
+       << (params.polynomial == InversePolynomial::Chebyshev ? "Chebyshev" : "hyperpower") << " order "
+       << params.order;
+    if (params.first_order > 0 && params.first_order != params.order) os << " (first " << params.first_order << ")";
+    os << ", "
        << sig.str() << "\n";
     say(os.str());
   }
@@ -208,14 +232,18 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
           });
     }
   };
-  // Y = X_p sum_{i<v} R_p^i Omega by Horner.
-  auto polynomial = [&](const CMV& Om, const MV& Y) {
+  auto T3v = MV("frach2::hyperpower::T3", N, bs), T4v = MV("frach2::hyperpower::T4", N, bs);
+  int v_cur = params.order;             // degree of the current iteration's residual polynomial
+  double cheb_a = 0, cheb_b = 0;        // Chebyshev: the interval of the current iteration
+  const bool chebyshev = params.polynomial == InversePolynomial::Chebyshev;
+  // Hyperpower: Y = X_p sum_{i<v} R_p^i Omega by Horner.
+  auto hornerPolynomial = [&](const CMV& Om, const MV& Y) {
     const int nv = static_cast<int>(Om.extent(1));
     auto t1 = Kokkos::subview(T1, Kokkos::ALL(), std::make_pair(0, nv));
     auto t2 = Kokkos::subview(T2, Kokkos::ALL(), std::make_pair(0, nv));
     auto w = Kokkos::subview(W, Kokkos::ALL(), std::make_pair(0, nv));
     Kokkos::deep_copy(w, Om);
-    for (int i = 1; i < params.order; ++i) {
+    for (int i = 1; i < v_cur; ++i) {
       applyX(w, t1);
       applyAt(t1, t2);
       Kokkos::parallel_for(
@@ -224,6 +252,57 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
           });
     }
     applyX(w, Y);
+  };
+  // Chebyshev: Y = X_p z, z = q(B) Omega after v steps of the Chebyshev semi-iteration for
+  // B z = Omega, B = At X_p, on [a, b] (Saad, Iterative Methods for Sparse Linear Systems,
+  // Alg. 12.1): z_0 = 0, r_0 = Omega, d_0 = r_0 / theta; z_{k+1} = z_k + d_k,
+  // r_{k+1} = r_k - B d_k, rho_{k+1} = 1 / (2 s1 - rho_k), d_{k+1} = rho_{k+1} rho_k d_k +
+  // (2 rho_{k+1} / delta) r_{k+1}, theta = (b + a)/2, delta = (b - a)/2, s1 = theta/delta.
+  auto chebyshevPolynomial = [&](const CMV& Om, const MV& Y) {
+    const int nv = static_cast<int>(Om.extent(1));
+    auto t1 = Kokkos::subview(T1, Kokkos::ALL(), std::make_pair(0, nv));
+    auto t2 = Kokkos::subview(T2, Kokkos::ALL(), std::make_pair(0, nv));
+    auto r = Kokkos::subview(W, Kokkos::ALL(), std::make_pair(0, nv));
+    auto d = Kokkos::subview(T3v, Kokkos::ALL(), std::make_pair(0, nv));
+    auto z = Kokkos::subview(T4v, Kokkos::ALL(), std::make_pair(0, nv));
+    const double theta = 0.5 * (cheb_b + cheb_a), delta = 0.5 * (cheb_b - cheb_a), s1 = theta / delta;
+    double rho = 1.0 / s1;
+    Kokkos::parallel_for(
+        "frach2::chebyshev::start", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
+          for (int v = 0; v < nv; ++v) {
+            r(i, v) = Om(i, v);
+            d(i, v) = Om(i, v) / theta;
+            z(i, v) = d(i, v);  // z_1
+          }
+        });
+    for (int k = 1; k < v_cur; ++k) {
+      applyX(d, t1);
+      applyAt(t1, t2);
+      const double rho1 = 1.0 / (2.0 * s1 - rho);
+      const double c1 = rho1 * rho, c2 = 2.0 * rho1 / delta;
+      Kokkos::parallel_for(
+          "frach2::chebyshev::step", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
+            for (int v = 0; v < nv; ++v) {
+              r(i, v) -= t2(i, v);
+              d(i, v) = c1 * d(i, v) + c2 * r(i, v);
+              z(i, v) += d(i, v);  // z_{k+1}
+            }
+          });
+      rho = rho1;
+    }
+    applyX(z, Y);
+  };
+  auto polynomial = [&](const CMV& Om, const MV& Y) {
+    if (chebyshev)
+      chebyshevPolynomial(Om, Y);
+    else
+      hornerPolynomial(Om, Y);
+  };
+  // max |r(mu)| on [a, b] of the Chebyshev residual polynomial of degree v: 1 / T_v(s1).
+  auto chebyshevBound = [](int v, double a, double b) {
+    const double s1 = (b + a) / (b - a);
+    const double x = v * std::acosh(s1);
+    return x > 700 ? 0.0 : 1.0 / std::cosh(x);
   };
   // ||At X - I||_2 estimate: power iteration on E^T E, E = I - At X, E^T = I - X At (X and At
   // symmetric).  (On E itself it underestimates 10x once the residual is at the level of
@@ -252,9 +331,25 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   sp.seed = params.seed + 11;
   double prev = 1.0;
   int grew = 0;
+  // Chebyshev, first interval: the spectrum of At X_0 = At / lambda lies in
+  // [lambda_min(At), lambda_max(At)] / lambda, lambda_min(At) >= sigma (-A is SPD) and
+  // lambda_max(At) <= lambda / 1.02: [sigma / lambda, 1].  Without sigma, the Rayleigh-quotient
+  // estimate of lambda_min (an upper bound: a smaller one only slows the iteration down).
+  cheb_a = (sigma > 0 ? sigma : std::max(st.lambda_min_bound, 1e-12 * lam)) / lam;
+  cheb_b = 1.0;
   for (int p = 0; p < params.max_iterations; ++p) {
     HyperpowerIterationInfo it;
     it.iteration = p + 1;
+    v_cur = (p == 0 && params.first_order > 0) ? params.first_order : params.order;
+    it.order = v_cur;
+    if (chebyshev) {
+      it.interval_low = cheb_a;
+      it.interval_high = cheb_b;
+      it.predicted = chebyshevBound(v_cur, cheb_a, cheb_b);
+    } else {
+      // (1 - mu)^v on [a, 1]: a from the previous residual (X_0: sigma / lambda as above)
+      it.predicted = std::pow(1.0 - std::min(1.0, cheb_a), v_cur);
+    }
     const double ti = hpClock();
     SamplingStats ss;
     sp.eps = params.iterate_eps;
@@ -276,11 +371,26 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     st.iterations.push_back(it);
     {
       std::ostringstream os;
-      os << std::setprecision(3) << "approximate inverse: iteration " << it.iteration << ": ||At X - I||_2 ~ "
-         << it.residual << ", " << std::fixed << std::setprecision(1) << it.seconds << " s (products "
+      os << std::setprecision(3) << "approximate inverse: iteration " << it.iteration << " (order " << v_cur
+         << "): ||At X - I||_2 ~ " << it.residual << " (exact products: " << it.predicted << "), " << std::fixed << std::setprecision(1) << it.seconds << " s (products "
          << ss.t_products << " s, " << it.product_columns << " columns; compression " << it.compress_seconds
          << " s), " << it.bytes / 1e6 << " MB" << std::defaultfloat << std::setprecision(2)
          << ", sampled-iterate error ~ " << it.sampling_error << "\n";
+      if (!ss.capped_levels.empty()) {
+        os << "approximate inverse: warning: iteration " << it.iteration << ": the sampling of level(s)";
+        for (int l : ss.capped_levels) os << " " << l;
+        os << " stopped at its batch limit with ranks still growing (the iterate is not compressible to "
+           << "Iterate tolerance there";
+        if (chebyshev) os << "; Polynomial = Chebyshev makes oscillating, high-rank iterates: try Hyperpower";
+        os << ")\n";
+      }
+      if (std::getenv("FRACH2_DEBUG_SAMPLING")) {
+        os << "   batches/level:";
+        for (int b : ss.batches_per_level) os << " " << b;
+        os << "; max rank/level:";
+        for (int b : ss.max_rank_per_level) os << " " << b;
+        os << "; dense columns " << ss.dense_columns << "\n";
+      }
       say(os.str());
     }
     if (!std::isfinite(it.residual) || it.residual > 1.5 || (it.residual > 1.0 && it.residual > prev && ++grew >= 2)) {
@@ -307,6 +417,14 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       break;
     }
     prev = it.residual;
+    {
+      // The next interval: the spectrum of At X_{p+1} lies in [1 - r, 1 + r], r = ||At X - I||_2
+      // (the measured estimate, from below, or the exact-product bound, whichever is larger).
+      const double r = 1.05 * std::max(it.residual, it.predicted);
+      const double a_next = r < 1 ? 1 - r : 0.5 * (1 - std::min(it.predicted, 1.0));
+      cheb_a = std::max(a_next, cheb_a);
+      cheb_b = 1 + r;
+    }
     if (params.tolerance > 0 && it.residual < params.tolerance) {
       st.converged = true;
       if (!last_allowed) {  // recompress the final iterate to its own tolerance

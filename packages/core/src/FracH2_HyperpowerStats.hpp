@@ -12,9 +12,21 @@
 
 namespace frach2 {
 
+/// The polynomial of each iteration, X_{p+1} = X_p q(At X_p) (FracH2_Hyperpower.hpp).
+enum class InversePolynomial {
+  Hyperpower,  ///< "Hyperpower" (default): q = 1 + R + ... + R^{v-1}, residual (1 - mu)^v (the paper's)
+  Chebyshev    ///< "Chebyshev": the residual polynomial 1 - mu q(mu) of degree v smallest on the
+               ///< interval known to hold the spectrum of At X_p (same cost; far smaller residuals
+               ///< for well-conditioned At, but its iterates oscillate and are not compressible
+               ///< when At is ill-conditioned: measured, FracH2_Hyperpower.hpp)
+};
+
 /// Parameters of hyperpowerInverse; names as in the XML sublist "Approximate inverse".
 struct HyperpowerParams {
+  InversePolynomial polynomial = InversePolynomial::Hyperpower;  ///< "Polynomial"
   int order = 16;                ///< "Order" v >= 2 (2: Newton-Schulz; the paper uses 8 and 16)
+  int first_order = 0;           ///< "First order": v of the first iteration (0: Order); it
+                                 ///< applies only At (X_0 is a multiple of I), so it is cheap
   double sigma = 1e-4;           ///< "Regularization" sigma >= 0: At = scale K + sigma I
   int max_iterations = 5;        ///< "Iterations": at most this many (>= 1)
   double tolerance = 0.0;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
@@ -28,7 +40,11 @@ struct HyperpowerParams {
 
 struct HyperpowerIterationInfo {
   int iteration = 0;           ///< p + 1
+  int order = 0;               ///< v of this iteration
   double residual = 0;         ///< estimate of ||At X_{p+1} - I||_2
+  double interval_low = 0;     ///< Chebyshev: the interval [low, high] assumed to hold the
+  double interval_high = 0;    ///<   spectrum of At X_p (0, 0 for Hyperpower)
+  double predicted = 0;        ///< the residual exact products would give (max |1 - mu q(mu)| there)
   double seconds = 0;          ///< whole iteration
   double sampling_seconds = 0; ///< of which products with the polynomial
   double compress_seconds = 0;

@@ -107,6 +107,7 @@ TEST(Hyperpower, Order8ConvergesAndPreconditions) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
   HyperpowerParams hp;
+  hp.polynomial = InversePolynomial::Hyperpower;
   hp.order = 8;
   hp.sigma = 1e-2;
   hp.max_iterations = 6;
@@ -143,6 +144,7 @@ TEST(Hyperpower, NewtonSchulz) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
   HyperpowerParams hp;
+  hp.polynomial = InversePolynomial::Hyperpower;
   hp.order = 2;
   hp.sigma = 1e-1;
   hp.max_iterations = 20;
@@ -161,6 +163,55 @@ TEST(Hyperpower, NewtonSchulz) {
   }
 }
 
+// Chebyshev residual polynomials (the default) on the interval that holds the spectrum:
+// after each iteration the dense ||At X - I||_2 is at most the exact-product bound the
+// iteration predicts (plus the iterates' accuracy), and the bottom of the spectrum of At X
+// (1 - the residual) is 10x higher than after the paper's hyperpower iterations of the same
+// order and number of products per sampled column.
+TEST(Hyperpower, ChebyshevBeatsHyperpowerAtEqualCost) {
+  const Problem p = problem();
+  const std::int64_t n = p.P.n;
+  const Eigen::MatrixXd At = -p.h * p.h * p.Kc + 1e-3 * Eigen::MatrixXd::Identity(n, n);
+  const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
+  for (int its = 1; its <= 2; ++its) {
+    HyperpowerParams hp;
+    hp.order = 8;
+    hp.sigma = 1e-3;
+    hp.max_iterations = its;
+    hp.iterate_eps = 1e-6;
+    hp.final_eps = 1e-6;
+    hp.polynomial = InversePolynomial::Chebyshev;
+    const HpRun c = run(p, hp);
+    hp.polynomial = InversePolynomial::Hyperpower;
+    const HpRun h = run(p, hp);
+    const double rc = spectralNorm(At * c.Xd - I), rh = spectralNorm(At * h.Xd - I);
+    const auto& last = c.st.iterations.back();
+    std::printf("  %d iteration(s) of order 8: dense residual Chebyshev %.4f (bound %.4f on [%.3g, %.3g]), "
+                "hyperpower %.4f (columns %lld / %lld)\n", its, rc, last.predicted, last.interval_low,
+                last.interval_high, rh, (long long)last.product_columns,
+                (long long)h.st.iterations.back().product_columns);
+    EXPECT_LT(rc, 1.02 * last.predicted + 1e-3);
+    EXPECT_NEAR(c.st.final_residual, rc, 0.1 * rc + 1e-3);
+    // 1 - r: the bottom of the spectrum of At X, what CG's iteration count depends on
+    EXPECT_GT(1 - rc, 10 * (1 - rh)) << "iterations " << its;
+    EXPECT_LT((c.Xd - c.Xd.transpose()).norm() / c.Xd.norm(), 1e-12);
+  }
+  // First order: a cheap high-degree first step (only At products) lands lower still.
+  HyperpowerParams hp;
+  hp.polynomial = InversePolynomial::Chebyshev;
+  hp.order = 8;
+  hp.first_order = 24;
+  hp.sigma = 1e-3;
+  hp.max_iterations = 1;
+  hp.iterate_eps = 1e-6;
+  hp.final_eps = 1e-6;
+  const HpRun f = run(p, hp);
+  const double rf = spectralNorm(At * f.Xd - I);
+  std::printf("  first order 24: dense residual %.4f (bound %.4f)\n", rf, f.st.iterations[0].predicted);
+  EXPECT_EQ(f.st.iterations[0].order, 24);
+  EXPECT_LT(rf, 1.02 * f.st.iterations[0].predicted + 1e-3);
+}
+
 TEST(Hyperpower, BadInput) {
   const Problem p = problem();
   const double vol = p.h * p.h;
@@ -177,6 +228,9 @@ TEST(Hyperpower, BadInput) {
   HyperpowerParams b = hp;
   b.order = 1;
   expectError(b, -vol, "Order");
+  b = hp;
+  b.first_order = 1;
+  expectError(b, -vol, "First order");
   b = hp;
   b.sigma = -1e-3;
   expectError(b, -vol, "Regularization");

@@ -21,7 +21,10 @@ namespace detail {
 /// The engine's parameters from a validated "Approximate inverse" list.
 inline HyperpowerParams toHyperpowerParams(const Teuchos::ParameterList& p) {
   HyperpowerParams hp;
+  hp.polynomial = p.get<std::string>("Polynomial") == "Chebyshev" ? InversePolynomial::Chebyshev
+                                                                   : InversePolynomial::Hyperpower;
   hp.order = p.get<int>("Order");
+  hp.first_order = p.get<int>("First order");
   hp.sigma = p.get<double>("Regularization");
   hp.max_iterations = p.get<int>("Iterations");
   hp.tolerance = p.get<double>("Residual tolerance");
@@ -47,7 +50,16 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
   auto p = Teuchos::rcp(new Teuchos::ParameterList("Approximate inverse"));
   auto intRange = [](int lo, int hi) { return Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(lo, hi)); };
   auto dblRange = [](double lo, double hi) { return Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(lo, hi)); };
-  p->set("Order", 16, "Hyperpower order v >= 2 (2 = Newton-Schulz; the paper uses 8 and 16)", intRange(2, 64));
+  p->set("Polynomial", std::string("Hyperpower"),
+         "The polynomial of each iteration X <- X q(At X): \"Hyperpower\" (the paper's q = I + R + ... + "
+         "R^(v-1)) or \"Chebyshev\" (residual polynomial smallest on the interval holding the spectrum: same "
+         "cost, far smaller residuals when -A + sigma I is well conditioned, but oscillating high-rank iterates "
+         "that the sampling cannot compress when it is not, as for the fractional Laplacian with small sigma)",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Chebyshev", "Hyperpower"))));
+  p->set("Order", 16, "Degree v >= 2 of the residual polynomial per iteration (2 = Newton-Schulz for Hyperpower; the "
+         "paper uses 8 and 16)", intRange(2, 64));
+  p->set("First order", 0, "Degree of the first iteration (0 = Order); it multiplies by At only, so a higher "
+         "degree there is cheap", intRange(0, 1024));
   p->set("Regularization", 1e-4, "sigma >= 0: the inverse is that of -A + sigma I (the paper's 1e-4)",
          dblRange(0.0, 1e300));
   p->set("Iterations", 5, "At most this many hyperpower iterations (>= 1)", intRange(1, 1000));
