@@ -6,6 +6,10 @@
 //   --order V (8)  --eps E (1e-8: the operator)  --iterate-eps E (1e-5)  --leaf L (64)  --m M (12)
 //   --tol T (1e-2: preconditioner 1 iterates until ||At X - I||_2 < T)  --fixed P (5: preconditioner 2 after P iterations)
 //   --cg-tol T (1e-9)  --csv FILE
+//   --rates: also the many-vector apply rate (vectors / s, GFLOP/s) of the operator, of its
+//            1e-6 copy (the products' operator) and of preconditioner 2, for 1 ... 64 vectors
+//   --rates-only: only the rates of the operator and its 1e-6 copy (no inverse, no CG)
+//   (FRACH2_HOST_THREADS=1 in the environment: the one-thread apply, for the comparison)
 //
 // Uniform grid of N points (1D: N points; 2D: sqrt(N)^2) on [-L, L]^d, the DD kernel with
 // s = 2h, the operator compressed to --eps, At = -h^d K + sigma I.  For each N: CG on -A U = 1
@@ -35,6 +39,35 @@ namespace {
 
 double now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+/// Many-vector apply rate of A: vectors per second and GFLOP/s (2 flops per stored double per
+/// vector) for nv = 1, 8, 16, 32, 64, best of a few repetitions of at least ~0.3 s.
+void applyRates(const H2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>& A, const char* what) {
+  const std::int64_t n = A.numRows();
+  const double stored = A.memoryStats().totalBytes() / 8.0;
+  std::printf("   apply rate of %s (N = %lld, %.1f MB):", what, (long long)n, stored * 8 / 1e6);
+  for (int nv : {1, 8, 16, 32, 64}) {
+    MV X("X", n, nv), Y("Y", n, nv);
+    for (int v = 0; v < nv; ++v)
+      for (std::int64_t i = 0; i < n; ++i) X(i, v) = std::sin(0.37 * i + v);
+    A.applyClusterOrder(X, Y);  // warm-up (work arrays)
+    double best = 1e300;
+    for (int rep = 0; rep < 3; ++rep) {
+      int calls = 0;
+      const double t0 = now();
+      double t = 0;
+      do {
+        A.applyClusterOrder(X, Y);
+        ++calls;
+        t = now() - t0;
+      } while (t < 0.3);
+      best = std::min(best, t / calls);
+    }
+    std::printf(" | nv %d: %.2f ms, %.0f vec/s, %.1f GFLOP/s", nv, best * 1e3, nv / best, 2 * stored * nv / best / 1e9);
+  }
+  std::printf("\n");
+  std::fflush(stdout);
 }
 
 /// CG on the operator op (cluster order), preconditioner prec (null: none); b = 1.
@@ -75,6 +108,7 @@ int main(int argc, char** argv) {
   int dim = 1, order = 8, fixed = 5, leaf = 64, m = 12;
   double alpha = 1.5, half = 10, sigma = 1e-4, eps = 1e-8, ieps = 1e-5, tol = 1e-2, cgtol = 1e-9;
   std::string csv;
+  bool rates = false, rates_only = false;
   for (int i = 1; i < argc; ++i) {
     auto next = [&]() { return std::string(argv[++i]); };
     const std::string a = argv[i];
@@ -91,6 +125,8 @@ int main(int argc, char** argv) {
     else if (a == "--fixed") fixed = std::stoi(next());
     else if (a == "--cg-tol") cgtol = std::stod(next());
     else if (a == "--csv") csv = next();
+    else if (a == "--rates") rates = true;
+    else if (a == "--rates-only") rates = rates_only = true;
     else if (a[0] != '-') sizes.push_back(std::stoll(a));
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
@@ -121,6 +157,14 @@ int main(int argc, char** argv) {
     const auto K = buildCompressedH2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>(P.x.data(), P.n, dim, k, hp, cp);
     const double tb = now() - t0;
     const std::int64_t n = P.n;
+    if (rates) {
+      applyRates(K, "the operator");
+      CompressionParams c6;
+      c6.eps = 1e-6;
+      c6.print_warning = false;
+      applyRates(compress(K, c6), "the operator at 1e-6");
+      if (rates_only) continue;
+    }
     MV tmp("tmp", n, 1);
     auto op = [&](const MV& x, const MV& y) { K.applyClusterOrder(x, y, -vol, 0.0); };
     const double diag = -vol * k(&P.x[0], &P.x[0]);
@@ -147,6 +191,7 @@ int main(int argc, char** argv) {
     std::printf("-- N = %lld: preconditioner 2\n", (long long)n);
     const auto X2 = hyperpowerInverse(K, -vol, hpp, &s2);
     const int it2 = cg(n, op, [&](const MV& x, const MV& y) { X2.applyClusterOrder(x, y); }, cgtol, 100000);
+    if (rates) applyRates(X2, "preconditioner 2");
     const double mb1 = s1.memory.totalBytes() / 1e6, mb2 = s2.memory.totalBytes() / 1e6;
     std::printf("%8lld %5.1f %8s | %8d | %5zu %9.2e %8.1f %7.1f %6d | %9.2e %8.1f %7.1f %6d\n", (long long)n, tb, "", itDiag,
                 s1.iterations.size(), s1.final_residual, s1.total_seconds, mb1, it1, s2.final_residual, s2.total_seconds,

@@ -6,6 +6,7 @@
 
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_H2BlockKernels.hpp"
+#include "FracH2_H2ApplyHost.hpp"
 
 namespace frach2 {
 
@@ -36,6 +37,17 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   constexpr bool kHost = false;
 #else
   constexpr bool kHost = std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value;
+#endif
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+  // Host, >= 2 kVecBlock vectors, more than one host thread: column ranges on host threads
+  // (FracH2_H2ApplyHost.hpp says why).
+  if constexpr (kHost) {
+    if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1 && detail::hostHasAvx2Fma()) {
+      detail::hostColumnThreads(nv, detail::hostThreads(),
+                                [&](int v0, int v1) { multiplyClusterOrderHostColumns(Xc, Z, v0, v1); });
+      return;
+    }
+  }
 #endif
   // Column strides of the LayoutLeft multivectors (column v of x^ starts at &xhat(0, v)).
   // (View::stride, not element addresses: this runs on the host for device Views too.)

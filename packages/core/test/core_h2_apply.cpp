@@ -130,10 +130,13 @@ TEST(CoreH2Apply, MultiVectorEqualsColumnByColumn) {
   Points P = uniformGrid(2, -1, 1, 45);
   TestGaussianKernel k(2, 0.3);
   auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6));
-  // nv = 19: two blocks of 8 vectors (host multi-vector kernel; with AVX2/FMA also for the
-  // sweeps) + 3 by the few-vector paths; then nv = 5 (few-vector paths only, after a larger
-  // apply: reused work arrays).  The columns by the single-vector kernels: a second method.
-  for (int nv : {19, 5}) {
+  // nv = 43 and 19: with AVX2/FMA and more than one host thread, column ranges of whole
+  // 8-vector blocks on host threads (FracH2_H2ApplyHost.hpp; 43 = 24 + 19, 19 = 16 + 3: a
+  // range with a remainder and one of 3 vectors), else blocks of 8 vectors by the Kokkos
+  // host kernels + the rest by the few-vector paths; nv = 11 (one block of 8 by the Kokkos
+  // host multi-vector kernel + 3); nv = 5 (few-vector paths only, after larger applies:
+  // reused work arrays).  The columns by the single-vector kernels: a second method.
+  for (int nv : {43, 19, 11, 5}) {
     MV X = randomMV(P.n, nv, 9), Y("Y", P.n, nv);
     A.apply(X, Y);
     const double scale = maxAbs(Y);
@@ -176,7 +179,7 @@ TEST(CoreH2Apply, MultiVectorOtherShapes) {
   cases.push_back({"non-symmetric", buildH2Matrix<Device>(P.x.data(), P.n, 2, kn, params(6)), P.n});
   cases.push_back({"dense only", buildH2Matrix<Device>(few.x.data(), few.n, 2, k, params(4)), few.n});
   for (const auto& c : cases)
-    for (int nv : {8, 13}) {
+    for (int nv : {8, 13, 37}) {  // 37: the host-thread path where it applies (see above)
       MV X = randomMV(c.n, nv, 17), Y("Y", c.n, nv);
       c.A.apply(X, Y);
       const double scale = maxAbs(Y);
