@@ -5,11 +5,18 @@
 //   discretised by the DD particle scheme: A U = q with A_ij = V_j s^(-alpha-2) G(|x_i - x_j|/s).
 //
 // -A is symmetric positive definite on a uniform grid, so we solve (-A) U = -q with
-// Belos' CG.  Run:  fractional_poisson [Nx] [alpha] [Dense|H2]   (defaults 41 1.5 H2)
+// Belos' CG.  H2: one call (frach2::createFractionalSystem) builds the H2 operator at the
+// steady solve's accuracy, -A and the approximate-inverse preconditioner from a
+// ParameterList; Dense: the exact operator, -A by frach2::negatedOperator, no preconditioner.
+//
+//   fractional_poisson [Nx] [alpha] [Dense|H2] [u0_reference]   (defaults 41 1.5 H2)
+//
+// With u0_reference (e.g. the dense discrete solution's u(0)), the exit code says whether
+// u(0) is within 1e-4 (relative) of it.
+#include <FracH2_ApproximateInverse_decl.hpp>
 #include <FracH2_DDKernel.hpp>
 #include <FracH2_DenseOperator_decl.hpp>
-#include <FracH2_H2Build.hpp>
-#include <FracH2_H2Operator_decl.hpp>
+#include <FracH2_FractionalSystem.hpp>
 #include <FracH2_ParticleSet.hpp>
 
 #include <BelosLinearProblem.hpp>
@@ -37,23 +44,30 @@ int main(int argc, char** argv) {
     // 1. Particles: a nodal grid on [-4, 4]^2 (boundary particles are unknowns too).
     const ParticleSet ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {nx, nx, 1});
     const long long n = ps.size();
-    // 2. The kernel, smoothing length s = 2h.
-    const DDKernel<> kernel(2, alpha, 2 * ps.spacing);
-    // 3. The operator A on a Tpetra map of the points (rows spread over the ranks).
+    const double s = 2 * ps.spacing;  // smoothing length s = 2h
+    // 2. The operator -A (what CG solves with) and a preconditioner, on a Tpetra map of the
+    //    points (rows spread over the ranks).
     auto map = Teuchos::rcp(new map_type(n, 0, comm));
-    Teuchos::RCP<operator_type> A;
+    Teuchos::RCP<const operator_type> negA, prec;
     if (type == "Dense") {
-      A = Teuchos::rcp(new DenseOperator<double, int, long long, Node>(map, [&](long long i, double* row) {
+      const DDKernel<> kernel(2, alpha, s);
+      auto A = Teuchos::rcp(new DenseOperator<double, int, long long, Node>(map, [&](long long i, double* row) {
         for (long long j = 0; j < n; ++j) row[j] = kernel(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
       }));
+      negA = negatedOperator(A);
     } else {
-      H2Params h2;  // leaf 64, eta 0.8, m = 10 Chebyshev points per dimension
-      h2.min_gap = 4 * kernel.smoothingLength();  // as frach2: no low-rank pair closer than 4 s
-      auto K = std::make_shared<const H2Matrix<HostDevice>>(
-          buildH2Matrix<HostDevice>(ps.coords.data(), n, 2, kernel, h2));
-      A = Teuchos::rcp(new H2Operator<double, int, long long, Node>(map, K, ps.volumes));
+      Teuchos::ParameterList params;  // defaults: H2 at 1e-10, "Approximate inverse" (5 iterations)
+      params.sublist("Approximate inverse").set("Verbose", true);
+      const FractionalSystem sys = createFractionalSystem(map, ps, alpha, s, params);
+      negA = sys.negA;
+      prec = sys.preconditioner;
+      if (comm->getRank() == 0)
+        std::cout << "H2 operator " << sys.operatorMemory.totalBytes() / 1e6 << " MB (error "
+                  << sys.operatorSampledError << "), built in " << sys.operatorSeconds
+                  << " s; approximate inverse " << sys.approximateInverse->stats().memory.totalBytes() / 1e6
+                  << " MB in " << sys.preconditionerSeconds << " s\n";
     }
-    // 4. Right-hand side -q and the initial guess 0.
+    // 3. Right-hand side -q and the initial guess 0.
     auto B = Teuchos::rcp(new multivector_type(map, 1));
     auto X = Teuchos::rcp(new multivector_type(map, 1));
     {
@@ -65,37 +79,35 @@ int main(int argc, char** argv) {
       }
     }
     X->putScalar(0.0);
-    // 5. -A as an operator: a Tpetra::Operator that negates A's apply.
-    struct Negated : operator_type {
-      Teuchos::RCP<const operator_type> A;
-      Teuchos::RCP<const map_type> getDomainMap() const override { return A->getDomainMap(); }
-      Teuchos::RCP<const map_type> getRangeMap() const override { return A->getRangeMap(); }
-      void apply(const multivector_type& x, multivector_type& y, Teuchos::ETransp mode, double a,
-                 double b) const override { A->apply(x, y, mode, -a, b); }
-    };
-    auto negA = Teuchos::rcp(new Negated);
-    negA->A = A;
-    // 6. Belos CG from the solver factory.
+    // 4. Belos CG from the solver factory, right-preconditioned (any Belos solver works the same way).
     Belos::SolverFactory<double, multivector_type, operator_type> factory;
     auto params = Teuchos::rcp(new Teuchos::ParameterList);
     params->set("Convergence Tolerance", 1e-10);
     params->set("Maximum Iterations", 20000);
     auto solver = factory.create("CG", params);
     auto problem = Teuchos::rcp(new Belos::LinearProblem<double, multivector_type, operator_type>(negA, X, B));
+    if (!prec.is_null()) problem->setRightPrec(prec);
     problem->setProblem();
     solver->setProblem(problem);
     const bool converged = solver->solve() == Belos::Converged;
-    // 7. u at the origin (the grid's centre point for odd Nx).
+    // 5. u at the origin (the grid's centre point for odd Nx).
     const long long centre = (n - 1) / 2;
     double u0 = 0, local = 0;
     const int l = map->getLocalElement(centre);
     if (l >= 0) local = X->getLocalViewHost(Tpetra::Access::ReadOnly)(l, 0);
     Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, local, Teuchos::outArg(u0));
-    if (comm->getRank() == 0)
+    bool matches = true;
+    if (argc > 4) matches = std::fabs(u0 - std::stod(argv[4])) <= 1e-4 * std::fabs(std::stod(argv[4]));
+    if (comm->getRank() == 0) {
+      std::cout.precision(15);
       std::cout << type << " operator, N = " << n << ", alpha = " << alpha << ": CG "
                 << (converged ? "converged" : "did NOT converge") << " in " << solver->getNumIters()
                 << " iterations, u(0) = " << u0 << "\n";
-    status = converged ? 0 : 1;
+      if (argc > 4)
+        std::cout << "u(0) " << (matches ? "matches" : "does NOT match") << " the reference " << argv[4]
+                  << " to 1e-4\n";
+    }
+    status = converged && matches ? 0 : 1;
   }
   return status;
 }

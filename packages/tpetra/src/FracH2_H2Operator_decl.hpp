@@ -36,8 +36,9 @@ class H2Operator : public ReplicatedInputOperator<SC, LO, GO, NO> {
 
   /// "Leaf size" (int, 64), "Eta" (double, 0.8, eta |c_t - c_s| > (D_t + D_s)/2), "Minimum
   /// gap" (double, 4: in smoothing lengths s; H2Params::min_gap = value * s),
-  /// "Chebyshev points per dimension" (int, 10): the H2Params of buildH2Matrix, with the
-  /// meanings and defaults frach2's Operator/H2 sublist uses.
+  /// "Chebyshev points per dimension" (int, 10): the H2Params of buildH2Matrix, and
+  /// "Compression tolerance" (double, 0 = none): CompressionParams::eps, with the meanings
+  /// and defaults frach2's Operator/H2 sublist uses (createFractionalSystem builds from it).
   static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();
 
   std::string operatorName() const override { return "H2 operator"; }

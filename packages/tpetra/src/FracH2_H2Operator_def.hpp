@@ -1,6 +1,8 @@
 #pragma once
 
 #include "FracH2_H2Operator_decl.hpp"
+
+#include <Teuchos_StandardParameterEntryValidators.hpp>
 #include "FracH2_ReplicatedApply_def.hpp"
 
 #include "FracH2_H2Matrix.hpp"
@@ -24,14 +26,20 @@ H2Operator<SC, LO, GO, NO>::H2Operator(const Teuchos::RCP<const map_type>& rowMa
 template <class SC, class LO, class GO, class NO>
 Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidParameters() {
   auto p = Teuchos::rcp(new Teuchos::ParameterList("H2"));
-  p->set("Leaf size", 64, "Maximum points per leaf cluster of the k-d tree (>= 1)");
+  auto intRange = [](int lo, int hi) { return Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(lo, hi)); };
+  auto dblRange = [](double lo, double hi) { return Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(lo, hi)); };
+  p->set("Leaf size", 64, "Maximum points per leaf cluster of the k-d tree (>= 1)", intRange(1, 1 << 30));
   p->set("Eta", 0.8,
          "Admissibility eta ||c_t - c_s|| > (D_t + D_s)/2 (box centres and diagonals; H2Opus' form, > 0; "
-         "smaller = stricter)");
+         "smaller = stricter)", dblRange(0.0, 1e300));
   p->set("Minimum gap", 4.0,
          "Admissible boxes must also be at least this many smoothing lengths s apart (>= 0; 0 = eta alone, "
-         "the paper): the DD kernel varies on the scale s, which eta cannot see");
-  p->set("Chebyshev points per dimension", 10, "Interpolation points m per dimension, rank m^d (>= 1)");
+         "the paper): the DD kernel varies on the scale s, which eta cannot see", dblRange(0.0, 1e300));
+  p->set("Chebyshev points per dimension", 10, "Interpolation points m per dimension, rank m^d (>= 1)",
+         intRange(1, 1000));
+  p->set("Compression tolerance", 0.0,
+         "Algebraic compression (the paper's §3.3) to this relative tolerance, in [0, 1); 0 = none (rank m^d "
+         "everywhere)", dblRange(0.0, 1.0));
   return p;
 }
 

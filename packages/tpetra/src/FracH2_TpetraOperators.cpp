@@ -4,7 +4,17 @@
 #include "FracH2_H2Operator_def.hpp"
 #include "FracH2_BlockJacobi_def.hpp"
 #include "FracH2_ApproximateInverse_def.hpp"
+#include "FracH2_FractionalSystem.hpp"
 
+#include "FracH2_ClusterTree.hpp"
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
+
+#include <Teuchos_StandardParameterEntryValidators.hpp>
+
+#include <chrono>
+#include <cmath>
 #include <string>
 
 namespace frach2 {
@@ -21,6 +31,146 @@ Teuchos::RCP<const operator_type> negatedOperator(const Teuchos::RCP<const opera
   if (A.is_null()) throw std::invalid_argument("negatedOperator: the operator is null");
   return Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(A, -1.0));
 }
+// ---- createFractionalSystem (FracH2_FractionalSystem.hpp) ----------------------------
+
+Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() {
+  auto p = Teuchos::rcp(new Teuchos::ParameterList("Fractional system"));
+  Teuchos::ParameterList h2(*H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
+  // The steady solve's accuracy (README "Accuracy"): u moves by ~1e5 x the operator's error.
+  h2.set("Chebyshev points per dimension", 14,
+         "Interpolation points m per dimension, rank m^d (>= 1); 14 here: a steady solve amplifies the "
+         "operator's error ~1e5, so it needs ~1e-10",
+         Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1000)));
+  h2.set("Compression tolerance", 1e-10,
+         "Algebraic compression to this relative tolerance, in [0, 1); 0 = none; 1e-10 here (see Chebyshev "
+         "points)", Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(0.0, 1.0)));
+  p->set("H2", h2, "The H2 operator A (H2Operator::getValidParameters, steady-solve defaults)");
+  p->set("Preconditioner", std::string("Approximate inverse"),
+         "Preconditioner of -A: \"Approximate inverse\" (hyperpower H2 inverse of -A + sigma I, sublist "
+         "\"Approximate inverse\"), \"Block Jacobi\" (exact inverses of k-d tree blocks of \"Block size\" "
+         "points), \"Diagonal\" or \"None\"",
+         Teuchos::rcp(new Teuchos::StringValidator(
+             Teuchos::tuple<std::string>("Approximate inverse", "Block Jacobi", "Diagonal", "None"))));
+  p->set("Approximate inverse", *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
+         "Parameters of the approximate inverse (ApproximateInverse::getValidParameters)");
+  p->set("Block size", 256, "Block Jacobi: maximum points per block (>= 1)",
+         Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1 << 30)));
+  return p;
+}
+
+namespace {
+Teuchos::ParameterList validatedSystemParameters(const Teuchos::ParameterList& params) {
+  Teuchos::ParameterList p(params);
+  try {
+    p.validateParametersAndSetDefaults(*getValidFractionalSystemParameters());
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(std::string("createFractionalSystem: ") + e.what());
+  }
+  return p;
+}
+double secondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+void checkParticles(const Teuchos::RCP<const map_type>& map, const ParticleSet& ps) {
+  if (map.is_null()) throw std::invalid_argument("createFractionalSystem: the map is null");
+  if (ps.size() == 0) throw std::invalid_argument("createFractionalSystem: the particle set is empty");
+  if (ps.dim < 1 || ps.dim > 3)
+    throw std::invalid_argument("createFractionalSystem: particle dimension " + std::to_string(ps.dim) +
+                                " (expected 1, 2 or 3)");
+  if (ps.coords.size() != static_cast<std::size_t>(ps.size()) * static_cast<std::size_t>(ps.dim))
+    throw std::invalid_argument("createFractionalSystem: " + std::to_string(ps.coords.size()) +
+                                " coordinates for " + std::to_string(ps.size()) + " particles in " +
+                                std::to_string(ps.dim) + "D");
+  if (map->getGlobalNumElements() != static_cast<Tpetra::global_size_t>(ps.size()) || map->getMinAllGlobalIndex() != 0)
+    throw std::invalid_argument("createFractionalSystem: the map has " + std::to_string(map->getGlobalNumElements()) +
+                                " global indices from " + std::to_string(map->getMinAllGlobalIndex()) +
+                                "; expected the " + std::to_string(ps.size()) + " particles 0 .. N-1");
+}
+}  // namespace
+
+void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
+                          const Teuchos::ParameterList& params) {
+  using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  if (sys.A.is_null()) throw std::invalid_argument("createPreconditioner: the operator is null");
+  const Teuchos::ParameterList p = validatedSystemParameters(params);
+  const auto map = sys.A->getRangeMap();
+  checkParticles(map, particles);
+  const std::string which = p.get<std::string>("Preconditioner");
+  const auto t0 = std::chrono::steady_clock::now();
+  sys.preconditioner = Teuchos::null;
+  sys.approximateInverse = Teuchos::null;
+  if (which == "Approximate inverse") {
+    auto P = Teuchos::rcp(new Inverse(sys.A));
+    P->setParameters(p.sublist("Approximate inverse"));
+    P->initialize();
+    P->compute();
+    sys.approximateInverse = P;
+    sys.preconditioner = P;
+  } else if (which == "Block Jacobi" || which == "Diagonal") {
+    const DDKernel<> kernel(particles.dim, alpha, smoothingLength);
+    const int d = particles.dim;
+    const double* x = particles.coords.data();
+    const auto& V = particles.volumes;
+    if (which == "Diagonal") {
+      std::vector<double> diag(map->getNodeNumElements());
+      for (std::size_t i = 0; i < diag.size(); ++i) {
+        const auto g = map->getGlobalElement(static_cast<LocalOrdinal>(i));
+        diag[i] = -kernel(x + g * d, x + g * d) * V[g];
+      }
+      sys.preconditioner = Teuchos::rcp(new DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, diag));
+    } else {
+      ClusterTreeParams tp;
+      tp.leaf_size = p.get<int>("Block size");
+      const ClusterTree tree(x, particles.size(), d, tp);
+      std::vector<std::vector<GlobalOrdinal>> blocks;
+      for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
+        blocks.emplace_back();
+        for (auto k = tree.begin(t); k < tree.end(t); ++k) blocks.back().push_back(tree.perm()[k]);
+      }
+      sys.preconditioner = Teuchos::rcp(new BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(
+          map, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) { return -kernel(x + i * d, x + j * d) * V[j]; }));
+    }
+  }
+  sys.preconditionerSeconds = secondsSince(t0);
+}
+
+FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map, const ParticleSet& particles,
+                                        double alpha, double smoothingLength, const Teuchos::ParameterList& params) {
+  const Teuchos::ParameterList p = validatedSystemParameters(params);
+  checkParticles(map, particles);
+  const DDKernel<> kernel(particles.dim, alpha, smoothingLength);  // checks alpha, s
+  const auto& hp = p.sublist("H2");
+  H2Params h2;
+  h2.leaf_size = hp.get<int>("Leaf size");
+  h2.eta = hp.get<double>("Eta");
+  h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
+  h2.min_gap = hp.get<double>("Minimum gap") * smoothingLength;
+  const double eps = hp.get<double>("Compression tolerance");
+  FractionalSystem sys;
+  const auto t0 = std::chrono::steady_clock::now();
+  std::shared_ptr<const H2Matrix<HostDevice>> K;
+  if (eps > 0) {
+    CompressionParams cp;
+    cp.eps = eps;
+    cp.print_warning = false;
+    CompressionStats cs;
+    K = std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
+        particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, &cs));
+    sys.operatorSampledError = cs.measured_error;
+  } else {
+    K = std::make_shared<const H2Matrix<HostDevice>>(
+        buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), particles.dim, kernel, h2));
+    sys.operatorSampledError =
+        measureRelativeError(*K, kernel, particles.coords.data(), particles.size(), particles.dim, 64).first;
+  }
+  sys.operatorMemory = K->memoryStats();
+  sys.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, K, particles.volumes));
+  sys.negA = negatedOperator(sys.A);
+  sys.operatorSeconds = secondsSince(t0);
+  createPreconditioner(sys, particles, alpha, smoothingLength, params);
+  return sys;
+}
+
 template void requireSameMap<LocalOrdinal, GlobalOrdinal, Node>(
     const map_type&, const map_type&, const std::string&);
 

@@ -1,0 +1,65 @@
+// FracH2_FractionalSystem.hpp -- one call from particles, the fractional kernel and a
+// Teuchos::ParameterList to the operator a Krylov solver needs and its preconditioner, as
+// Ifpack2::Factory does for preconditioners:
+//
+//   auto sys = frach2::createFractionalSystem(map, particles, alpha, s, params);
+//   // sys.A: the H2 operator A = K diag(V) (the DD fractional Laplacian, ARCHITECTURE.md §4)
+//   // sys.negA: -A, symmetric positive definite on uniform volumes: give it to Belos CG
+//   // sys.preconditioner: for Belos' setRightPrec / setLeftPrec (null for "None")
+//
+// The parameters (getValidFractionalSystemParameters(), validated: a misspelt name or a
+// value out of range is an std::invalid_argument naming it):
+//   "H2" sublist:   H2Operator::getValidParameters(), with the steady solve's accuracy as the
+//                   default here (Chebyshev points 14, Compression tolerance 1e-10: the steady
+//                   solve amplifies the operator's error ~1e5, README "Accuracy");
+//   "Preconditioner": "Approximate inverse" (default; the hyperpower H2 inverse of
+//                   -A + sigma I), "Block Jacobi", "Diagonal" or "None";
+//   "Approximate inverse" sublist: ApproximateInverse::getValidParameters();
+//   "Block size":   Block Jacobi's points per block (256).
+// Declarations only: defined and instantiated for FracH2's Tpetra types in
+// FracH2_TpetraOperators.cpp (Tpetra headers stay in few translation units).
+#pragma once
+
+#include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_H2Stats.hpp"
+#include "FracH2_ParticleSet.hpp"
+#include "FracH2_TpetraTypes.hpp"
+
+#include <Teuchos_ParameterList.hpp>
+#include <Teuchos_RCP.hpp>
+
+#include <functional>
+
+namespace frach2 {
+
+struct FractionalSystem {
+  using h2_operator_type = H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  using inverse_type = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  Teuchos::RCP<const h2_operator_type> A;            ///< A = K diag(V)
+  Teuchos::RCP<const operator_type> negA;            ///< -A (what CG solves with)
+  Teuchos::RCP<const operator_type> preconditioner;  ///< approximates (-A)^{-1}; null for "None"
+  Teuchos::RCP<const inverse_type> approximateInverse;  ///< the same, when it is the approximate inverse (stats)
+  double operatorSeconds = 0;        ///< construction (and compression) of A
+  double preconditionerSeconds = 0;  ///< initialize + compute of the preconditioner
+  double operatorSampledError = 0;   ///< ||A - A_exact|| / ||A_exact|| measured on 64 sampled rows
+  H2MemoryStats operatorMemory;      ///< of A's H2 matrix (every rank holds all of it today)
+};
+
+/// The valid parameters of createFractionalSystem, with their defaults and documentation.
+Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters();
+
+/// The H2 operator of the DD kernel (alpha in (0, 2), smoothing length s > 0) on the
+/// particles, -A and the preconditioner the parameters name.  map: the rows of this rank
+/// (global indices 0 .. N-1 over the particles).  Collective over map's communicator.
+FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map, const ParticleSet& particles,
+                                        double alpha, double smoothingLength, const Teuchos::ParameterList& params);
+
+/// The preconditioner of -A alone, for an H2 operator A of the same kernel built otherwise
+/// ("Preconditioner", "Approximate inverse", "Block size" as above; params is validated
+/// against getValidFractionalSystemParameters(), the "H2" sublist is not used).  Fills
+/// sys.preconditioner, sys.approximateInverse and sys.preconditionerSeconds.
+void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
+                          const Teuchos::ParameterList& params);
+
+}  // namespace frach2

@@ -1,0 +1,199 @@
+// The library's Tpetra API as a Trilinos application uses it: createFractionalSystem (one
+// call from particles + ParameterList to -A and a preconditioner) in Belos CG against a
+// dense Eigen solve of the same system; the Block Jacobi and diagonal preconditioners
+// against their dense definitions; the factory's bad input.  Runs on 1 and 2 ranks.
+#include "FracH2_BelosSolve.hpp"
+#include "FracH2_ClusterTree.hpp"
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_FractionalSystem.hpp"
+#include "FracH2_ParticleSet.hpp"
+
+#include <Eigen/Dense>
+#include <Teuchos_CommHelpers.hpp>
+#include <Tpetra_Core.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <string>
+
+namespace {
+using namespace frach2;
+
+constexpr double kAlpha = 1.5;
+
+struct Problem {
+  ParticleSet ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {21, 21, 1});
+  double s = 2 * ps.spacing;
+  Teuchos::RCP<const map_type> map = Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()));
+  /// The dense -A (the exact kernel; global indices).
+  Eigen::MatrixXd negA() const {
+    const DDKernel<> k(2, kAlpha, s);
+    const auto n = ps.size();
+    Eigen::MatrixXd M(n, n);
+    for (std::int64_t i = 0; i < n; ++i)
+      for (std::int64_t j = 0; j < n; ++j) M(i, j) = -k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
+    return M;
+  }
+  /// b = -q of the paper's Case 2 (q = exp(-|x|^2/2) / (2 pi)), global.
+  Eigen::VectorXd rhs() const {
+    Eigen::VectorXd b(ps.size());
+    for (std::int64_t i = 0; i < ps.size(); ++i) {
+      const double r2 = ps.coords[2 * i] * ps.coords[2 * i] + ps.coords[2 * i + 1] * ps.coords[2 * i + 1];
+      b(i) = -std::exp(-0.5 * r2) / (2 * M_PI);
+    }
+    return b;
+  }
+  Teuchos::RCP<multivector_type> distributed(const Eigen::VectorXd& v) const {
+    auto X = Teuchos::rcp(new multivector_type(map, 1));
+    auto h = X->getLocalViewHost(Tpetra::Access::OverwriteAll);
+    for (std::size_t i = 0; i < map->getNodeNumElements(); ++i) h(i, 0) = v(map->getGlobalElement(i));
+    return X;
+  }
+  /// The whole vector on every rank.
+  Eigen::VectorXd gathered(const multivector_type& X) const {
+    Eigen::VectorXd local = Eigen::VectorXd::Zero(ps.size()), all(ps.size());
+    auto h = X.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (std::size_t i = 0; i < map->getNodeNumElements(); ++i) local(map->getGlobalElement(i)) = h(i, 0);
+    Teuchos::reduceAll(*map->getComm(), Teuchos::REDUCE_SUM, static_cast<int>(ps.size()), local.data(), all.data());
+    return all;
+  }
+};
+
+Teuchos::ParameterList systemParams(const std::string& prec) {
+  Teuchos::ParameterList p;
+  p.set("Preconditioner", prec);
+  return p;
+}
+
+SolveResult cg(const FractionalSystem& sys, const Problem& pb, Teuchos::RCP<multivector_type>& X) {
+  auto B = pb.distributed(pb.rhs());
+  X = Teuchos::rcp(new multivector_type(pb.map, 1));
+  X->putScalar(0.0);
+  Teuchos::ParameterList bp;
+  bp.set("Convergence Tolerance", 1e-10);
+  bp.set("Maximum Iterations", 5000);
+  return solveWithBelos(sys.negA, sys.preconditioner, B, X, "CG", bp);
+}
+
+}  // namespace
+
+// One call with the defaults (steady-solve accuracy, approximate inverse): the CG answer is
+// the dense solve's to 1e-6 (the operator error 1e-10 x the amplification ~1e4 at this
+// size), and the preconditioners order as they should: approximate inverse < Block Jacobi <
+// diagonal in iterations, every one converging to the same u.
+TEST(FractionalSystem, DefaultsSolveLikeTheDenseSystem) {
+  const Problem pb;
+  const Eigen::MatrixXd M = pb.negA();
+  const Eigen::VectorXd uref = M.partialPivLu().solve(pb.rhs());
+  int its[3] = {0, 0, 0};
+  const char* names[3] = {"Approximate inverse", "Block Jacobi", "Diagonal"};
+  for (int k = 0; k < 3; ++k) {
+    Teuchos::ParameterList p = systemParams(names[k]);
+    if (k == 0) p.sublist("Approximate inverse").set("Iterations", 4);
+    const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, p);
+    ASSERT_FALSE(sys.preconditioner.is_null()) << names[k];
+    EXPECT_LT(sys.operatorSampledError, 1e-9) << names[k];
+    EXPECT_EQ(k == 0, !sys.approximateInverse.is_null());
+    Teuchos::RCP<multivector_type> X;
+    const SolveResult r = cg(sys, pb, X);
+    ASSERT_TRUE(r.converged) << names[k];
+    its[k] = r.iterations;
+    const Eigen::VectorXd u = pb.gathered(*X);
+    const double err = (u - uref).norm() / uref.norm();
+    if (pb.map->getComm()->getRank() == 0)
+      std::printf("  %s: CG %d iterations, ||u - u_dense|| / ||u_dense|| = %.2e, operator %.2f s, "
+                  "preconditioner %.2f s\n", names[k], r.iterations, err, sys.operatorSeconds, sys.preconditionerSeconds);
+    EXPECT_LT(err, 1e-6) << names[k];
+  }
+  EXPECT_LT(its[0], its[1]);
+  EXPECT_LT(its[1], its[2]);
+  // "None": no preconditioner object.
+  const FractionalSystem none = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, systemParams("None"));
+  EXPECT_TRUE(none.preconditioner.is_null());
+}
+
+// Block Jacobi and Diagonal against their definitions: y = blockdiag(B_tt)^{-1} x with the
+// blocks the leaves of a k-d tree ("Block size" points at most), and y = x / diag(-A).
+TEST(FractionalSystem, BlockJacobiAndDiagonalMatchTheirDenseDefinitions) {
+  const Problem pb;
+  const Eigen::MatrixXd M = pb.negA();
+  const auto n = pb.ps.size();
+  Eigen::VectorXd x(n);
+  for (std::int64_t i = 0; i < n; ++i) x(i) = std::sin(0.7 * i) + 0.1;
+  auto X = pb.distributed(x);
+  // Diagonal
+  {
+    const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, systemParams("Diagonal"));
+    multivector_type Y(pb.map, 1);
+    sys.preconditioner->apply(*X, Y);
+    const Eigen::VectorXd y = pb.gathered(Y);
+    for (std::int64_t i = 0; i < n; ++i) EXPECT_NEAR(y(i), x(i) / M(i, i), 1e-13 * std::fabs(x(i) / M(i, i)));
+  }
+  // Block Jacobi with 64-point blocks: the blocks are the leaves of the k-d tree (input
+  // order); their union is every row once, and on each y_t = B_tt^{-1} x_t.
+  {
+    Teuchos::ParameterList p = systemParams("Block Jacobi");
+    p.set("Block size", 64);
+    const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, p);
+    multivector_type Y(pb.map, 1);
+    sys.preconditioner->apply(*X, Y);
+    const Eigen::VectorXd y = pb.gathered(Y);
+    ClusterTreeParams tp;
+    tp.leaf_size = 64;
+    const ClusterTree tree(pb.ps.coords.data(), n, 2, tp);
+    std::int64_t covered = 0;
+    for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
+      const auto nt = tree.end(t) - tree.begin(t);
+      ASSERT_LE(nt, 64);
+      Eigen::MatrixXd Btt(nt, nt);
+      Eigen::VectorXd xt(nt), yt(nt);
+      for (std::int64_t a = 0; a < nt; ++a) {
+        const auto ia = tree.perm()[tree.begin(t) + a];
+        xt(a) = x(ia);
+        yt(a) = y(ia);
+        for (std::int64_t b = 0; b < nt; ++b) Btt(a, b) = M(ia, tree.perm()[tree.begin(t) + b]);
+      }
+      const Eigen::VectorXd ref = Btt.partialPivLu().solve(xt);
+      EXPECT_LT((yt - ref).norm(), 1e-12 * ref.norm()) << "block " << t;
+      covered += nt;
+    }
+    EXPECT_EQ(covered, n);
+  }
+}
+
+// Bad input: each an std::invalid_argument that names what is wrong (on every rank).
+TEST(FractionalSystem, BadInputIsNamed) {
+  const Problem pb;
+  auto expectError = [&](const std::function<void()>& f, const std::string& needle) {
+    try {
+      f();
+      ADD_FAILURE() << "accepted; expected an error naming \"" << needle << "\"";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  Teuchos::ParameterList typo;
+  typo.set("Preconditoner", std::string("None"));
+  expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, typo); }, "Preconditoner");
+  Teuchos::ParameterList bad = systemParams("Jacobi");
+  expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, bad); }, "Jacobi");
+  Teuchos::ParameterList eps = systemParams("None");
+  eps.sublist("H2").set("Compression tolerance", 2.0);
+  expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, eps); }, "Compression tolerance");
+  Teuchos::ParameterList order = systemParams("Approximate inverse");
+  order.sublist("Approximate inverse").set("Order", 1);
+  expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, order); }, "Order");
+  expectError([&] { createFractionalSystem(pb.map, pb.ps, 2.5, pb.s, systemParams("None")); }, "alpha");
+  auto small = Teuchos::rcp(new map_type(pb.ps.size() - 1, 0, pb.map->getComm()));
+  expectError([&] { createFractionalSystem(small, pb.ps, kAlpha, pb.s, systemParams("None")); }, "map");
+  ParticleSet empty;
+  empty.dim = 2;
+  expectError([&] { createFractionalSystem(pb.map, empty, kAlpha, pb.s, systemParams("None")); }, "empty");
+  ParticleSet nan = pb.ps;
+  nan.coords[5] = std::numeric_limits<double>::quiet_NaN();
+  expectError([&] { createFractionalSystem(pb.map, nan, kAlpha, pb.s, systemParams("None")); }, "finite");
+}
