@@ -34,13 +34,36 @@ function(frach2_expect_failure name regex)
 endfunction()
 include(${CMAKE_CURRENT_SOURCE_DIR}/bad-input/cases.cmake)
 
-# --- the shipped XML files parse and validate --------------------------------------
+# --- the shipped XML files: each parses and validates, and runs at a small size with its
+# numbers checked against an independent reference (reference/*.csv, or a second operator)
 file(GLOB FRACH2_XML_FILES ${FRACH2_SOURCE_DIR}/xml-params/*.xml)
 foreach(xml ${FRACH2_XML_FILES})
   get_filename_component(stem ${xml} NAME_WE)
   add_test(NAME xml_${stem} COMMAND frach2 ${xml} --print-parameters)
-  set_tests_properties(xml_${stem} PROPERTIES PASS_REGULAR_EXPRESSION "ParameterList")
+  # the printed list is the validated one: the file's own Problem entry must be in it
+  set_tests_properties(xml_${stem} PROPERTIES PASS_REGULAR_EXPRESSION "name=\"Problem\"")
 endforeach()
+function(frach2_xml_run stem)
+  cmake_parse_arguments(ARG "" "SETS;EXPECT;SECOND_SETS;SECOND_KEY;SECOND_DIGITS" "" ${ARGN})
+  add_test(NAME xml_run_${stem}
+           COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:frach2> -DXML=${FRACH2_SOURCE_DIR}/xml-params/${stem}.xml
+                   -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/xml_run_${stem} "-DSETS=${ARG_SETS}" "-DEXPECT=${ARG_EXPECT}"
+                   "-DSECOND_SETS=${ARG_SECOND_SETS}" "-DSECOND_KEY=${ARG_SECOND_KEY}"
+                   "-DSECOND_DIGITS=${ARG_SECOND_DIGITS}" -P ${CMAKE_CURRENT_SOURCE_DIR}/run_xml.cmake)
+endfunction()
+# Case 1, alpha 1.5, Nx 41, RK4 dt 0.01: the L1 error (21) and u(0, t_f) of
+# case1_dense_reference.csv (0.139902938008, 0.10588957329)
+frach2_xml_run(case1-transient SETS "Discretization/Nx=41" EXPECT "l1_error=0.1399029380|u_origin=0.105889573")
+# Case 2 steady, alpha 1.5, Nx 41, dense: u(0) of case2_dense_summary.csv (-0.214082835697)
+frach2_xml_run(case2-steady SETS "Discretization/Nx=41" EXPECT "u_origin=-0.21408283")
+# Case 2 transient to t = 1 (400 steps): the dense and the H2 operator agree to 6 digits
+frach2_xml_run(case2-transient SETS "Discretization/Nx=21|Case 2 transient/Final time=1" EXPECT "steps=400"
+               SECOND_SETS "Operator/Type=H2" SECOND_KEY u_origin SECOND_DIGITS 9)
+# Disk, steady: the dense and the H2 operator (steady accuracy rule) agree in u(0)
+frach2_xml_run(disk-steady SETS "Discretization/Nx=31" EXPECT "converged=ON"
+               SECOND_SETS "Operator/Type=H2" SECOND_KEY u_origin SECOND_DIGITS 7)
+# Operator check: the dense operator against the direct sum (rounding only)
+frach2_xml_run(operator-check SETS "Discretization/Nx=32" EXPECT "relative_error~e-1[3-9]$")
 
 # --- the default problem runs and reproduces the dense reference ---------------------
 add_test(NAME cli_default_problem
