@@ -1,6 +1,7 @@
 #include "FracH2_AppParameters.hpp"
 
 #include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_BelosSolve.hpp"
 #include "FracH2_TpetraTypes.hpp"
 
@@ -33,6 +34,51 @@ std::vector<ParamSpec> makeSpecs() {
   };
   auto range = [](ParamSpec& p, double lo, bool loOpen, double hi, bool hiOpen) {
     p.lo = lo; p.loOpen = loOpen; p.hi = hi; p.hiOpen = hiOpen;
+  };
+  // A library class's own parameter list (one meaning, one place): names, types, defaults,
+  // docs, ranges and choices of its validators, under prefix.
+  auto addLibraryList = [&](const std::string& prefix, const Teuchos::ParameterList& valid) {
+    for (auto it = valid.begin(); it != valid.end(); ++it) {
+      const std::string& name = valid.name(it);
+      const auto& e = valid.entry(it);
+      const std::string path = prefix + name;
+      std::ostringstream def;
+      def << std::setprecision(17);
+      ParamSpec* ps = nullptr;
+      if (e.isType<int>()) {
+        def << Teuchos::getValue<int>(e);
+        ps = &add(path, T::Int, def.str(), e.docString());
+        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::EnhancedNumberValidator<int>>(e.validator()))
+          range(*ps, v->getMin(), false, v->getMax(), false);
+      } else if (e.isType<double>()) {
+        // the shortest text that reads back as the same double (0.8, not 0.80000000000000004)
+        const double v = Teuchos::getValue<double>(e);
+        for (int digits = 6; digits <= 17; ++digits) {
+          std::ostringstream t;
+          t << std::setprecision(digits) << v;
+          if (std::stod(t.str()) == v || digits == 17) {
+            def.str(t.str());
+            break;
+          }
+        }
+        ps = &add(path, T::Double, def.str(), e.docString());
+        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::EnhancedNumberValidator<double>>(e.validator()))
+          range(*ps, v->getMin(), false, v->getMax(), false);
+      } else if (e.isType<bool>()) {
+        ps = &add(path, T::Bool, Teuchos::getValue<bool>(e) ? "true" : "false", e.docString());
+      } else if (e.isType<std::string>()) {
+        ps = &add(path, T::String, Teuchos::getValue<std::string>(e), e.docString());
+        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::StringValidator>(e.validator()))
+          ps->choices.assign(v->validStringValues()->begin(), v->validStringValues()->end());
+      } else {
+        throw std::logic_error("parameter table: \"" + path + "\" has a type the table does not know");
+      }
+    }
+  };
+  auto spec = [&](const std::string& path) -> ParamSpec& {
+    for (auto& p : s)
+      if (p.path == path) return p;
+    throw std::logic_error("parameter table: no \"" + path + "\"");
   };
   add("Problem", T::String, "Case 2 steady",
       "Which problem to run: the paper's Case 1 (transient, fundamental-solution initial "
@@ -78,27 +124,17 @@ std::vector<ParamSpec> makeSpecs() {
   add("Operator/Type", T::String, "Dense",
       "The operator A: Dense (exact N x N reference, small N) or H2 (hierarchical)")
       .choices = {"Dense", "H2"};
-  range(add("Operator/H2/Leaf size", T::Int, "64", "Maximum points per leaf cluster of the k-d tree"),
-        1, false, 1e9, false);
-  range(add("Operator/H2/Eta", T::Double, "0.8",
-            "Admissibility: cluster pairs with eta ||c_t - c_s|| > (D_t + D_s)/2 (box centres, box diagonals) are low rank; smaller eta: more accurate, more memory"),
-        0, true, 1e300, false);
-  range(add("Operator/H2/Minimum gap", T::Double, "4",
-            "Admissible pairs must also be at least this many smoothing lengths s apart (box to box): "
-            "the DD kernel varies on the scale s, which eta cannot see; 0 = eta alone (the paper)"),
-        0, false, 1e300, false);
-  range(add("Operator/H2/Chebyshev points per dimension", T::Int, "10",
-            "Chebyshev interpolation points m per dimension (rank m^d); Case 2 steady: 14 unless given "
-            "(the steady solve amplifies operator errors ~1e5, see README 'Accuracy')"),
-        1, false, 1000, false);
+  // Operator/H2: the library's list (H2Operator::getValidParameters), with the open range
+  // ends its validators cannot express and the steady solve's accuracy rule.
+  addLibraryList("Operator/H2/", *H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
+  range(spec("Operator/H2/Eta"), 0, true, 1e300, false);
+  spec("Operator/H2/Chebyshev points per dimension").doc +=
+      "; Case 2 steady: 14 unless given (the steady solve amplifies operator errors ~1e5, see README 'Accuracy')";
   {
-    auto& p = add("Operator/H2/Compression tolerance", T::Double, "0",
-                  "Algebraic compression (the paper's §3.3) to this relative tolerance eps, "
-                  "0 < eps < 1; the interpolation is never held uncompressed. Not given: no "
-                  "compression (rank m^d everywhere), except Case 2 steady: 1e-10");
-    range(p, 0, true, 1, true);
-    p.defaultDoc = "none (no compression)";
-    p.setByDefault = false;
+    auto& p = spec("Operator/H2/Compression tolerance");
+    range(p, 0, false, 1, true);
+    p.doc += "; the interpolation is never held uncompressed. Case 2 steady: 1e-10 unless given";
+    p.defaultDoc = "0 (no compression)";
   }
   add("Operator/H2/Block structure PNG", T::String, "",
       "Write the block structure (dense and low-rank blocks per level, like the paper's Fig. 4) "
@@ -143,36 +179,8 @@ std::vector<ParamSpec> makeSpecs() {
       "Operator/H2 parameters)")
       .choices = {"None", "Diagonal", "Block Jacobi", "Approximate inverse"};
   // The approximate inverse's parameters: the library's own list (one meaning, one place).
-  {
-    const auto valid = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters();
-    for (auto it = valid->begin(); it != valid->end(); ++it) {
-      const std::string& name = valid->name(it);
-      const auto& e = valid->entry(it);
-      const std::string path = "Case 2 steady/Approximate inverse/" + name;
-      std::ostringstream def;
-      def << std::setprecision(17);
-      ParamSpec* ps = nullptr;
-      if (e.isType<int>()) {
-        def << Teuchos::getValue<int>(e);
-        ps = &add(path, T::Int, def.str(), e.docString());
-        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::EnhancedNumberValidator<int>>(e.validator()))
-          range(*ps, v->getMin(), false, v->getMax(), false);
-      } else if (e.isType<double>()) {
-        def << Teuchos::getValue<double>(e);
-        ps = &add(path, T::Double, def.str(), e.docString());
-        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::EnhancedNumberValidator<double>>(e.validator()))
-          range(*ps, v->getMin(), false, v->getMax(), false);
-      } else if (e.isType<bool>()) {
-        ps = &add(path, T::Bool, Teuchos::getValue<bool>(e) ? "true" : "false", e.docString());
-      } else if (e.isType<std::string>()) {
-        ps = &add(path, T::String, Teuchos::getValue<std::string>(e), e.docString());
-        if (auto v = Teuchos::rcp_dynamic_cast<const Teuchos::StringValidator>(e.validator()))
-          ps->choices.assign(v->validStringValues()->begin(), v->validStringValues()->end());
-      } else {
-        throw std::logic_error("parameter table: \"" + path + "\" has a type the table does not know");
-      }
-    }
-  }
+  addLibraryList("Case 2 steady/Approximate inverse/",
+                 *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
   range(add("Case 2 steady/Block size", T::Int, "256",
             "Block Jacobi: maximum points per block (leaf size of the k-d tree that defines the blocks)"),
         1, false, 100000, false);

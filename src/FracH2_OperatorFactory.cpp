@@ -57,7 +57,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
     h2.min_gap = hp.get<double>("Minimum gap") * s;
     // Every rank builds the whole matrix (the distributed tree comes later).
-    const bool compressed = hp.isParameter("Compression tolerance");
+    const bool compressed = hp.isParameter("Compression tolerance") && hp.get<double>("Compression tolerance") > 0;
     auto cstats = std::make_shared<CompressionStats>();
     auto K = collectively(comm, [&] {
       if (!compressed)

@@ -1,6 +1,9 @@
 // frach2's parameter handling: defaults, documentation, strict XML reading, --set,
 // validation messages that name the input and list what is valid.
 #include "FracH2_AppParameters.hpp"
+#include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_TpetraTypes.hpp"
 
 #include <gtest/gtest.h>
 
@@ -43,6 +46,39 @@ TEST(Parameters, HelpDocumentsEveryParameter) {
     const std::string name = slash == std::string::npos ? s.path : s.path.substr(slash + 1);
     EXPECT_NE(help.find("  " + name + "  ("), std::string::npos) << s.path;
     EXPECT_FALSE(s.doc.empty()) << s.path;
+  }
+}
+
+// One parameter list, one meaning: frach2's Operator/H2 and Case 2 steady/Approximate
+// inverse entries are the library's getValidParameters() (same names, defaults and
+// documentation; frach2 only appends notes), and frach2's default list holds the library's
+// defaults.
+TEST(Parameters, LibraryListsAreTheAppTable) {
+  using namespace frach2;
+  const auto p = defaultParameters();
+  struct L {
+    const char* prefix;
+    Teuchos::RCP<const Teuchos::ParameterList> valid;
+    const Teuchos::ParameterList* app;
+  } lists[] = {
+      {"Operator/H2/", H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
+       &p->sublist("Operator").sublist("H2")},
+      {"Case 2 steady/Approximate inverse/", ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
+       &p->sublist("Case 2 steady").sublist("Approximate inverse")}};
+  for (const auto& l : lists) {
+    int n = 0;
+    for (auto it = l.valid->begin(); it != l.valid->end(); ++it, ++n) {
+      const std::string path = l.prefix + l.valid->name(it);
+      const ParamSpec* spec = nullptr;
+      for (const auto& s : parameterSpecs())
+        if (s.path == path) spec = &s;
+      ASSERT_NE(spec, nullptr) << path << " is in the library's list but not in frach2's";
+      EXPECT_EQ(spec->doc.rfind(l.valid->entry(it).docString(), 0), 0u) << path << ": " << spec->doc;
+      EXPECT_TRUE(l.app->getEntry(l.valid->name(it)) == l.valid->entry(it) ||
+                  l.app->getEntry(l.valid->name(it)).getAny(false) == l.valid->entry(it).getAny(false))
+          << path << ": frach2's default differs from the library's";
+    }
+    EXPECT_GT(n, 3) << l.prefix;
   }
 }
 

@@ -54,8 +54,8 @@ frach2_expect_failure(csv_all_identical "identical|duplicate"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/identical.csv" --set "Operator/Type=H2")
 frach2_expect_failure(case1_alpha_below_one "R_alpha: alpha = 0.5 is outside \\(1, 2\\]"
   --set "Problem=Case 1 transient" --set "Discretization/Alpha=0.5" --set "Discretization/Nx=21")
-frach2_expect_failure(compression_tolerance_zero "\"Operator/H2/Compression tolerance\" = 0 is out of range: expected 0 < value < 1"
-  --set "Operator/Type=H2" --set "Operator/H2/Compression tolerance=0")
+frach2_expect_failure(compression_tolerance_negative "\"Operator/H2/Compression tolerance\" = -1 is out of range: expected 0 <= value < 1"
+  --set "Operator/Type=H2" --set "Operator/H2/Compression tolerance=-1")
 frach2_expect_failure(compression_tolerance_one "\"Operator/H2/Compression tolerance\" = 1 is out of range"
   --set "Operator/Type=H2" --set "Operator/H2/Compression tolerance=1")
 # Files written by rank 0 alone: a failed write stops every rank (the _np2 twins, with a
