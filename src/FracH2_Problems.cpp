@@ -339,7 +339,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
 
   // --- particles ---------------------------------------------------------------
   auto t0 = Clock::now();
-  const Discretization disc = makeDiscretization(p);
+  // (every rank reads a particle file: the outcome is agreed on, see FracH2_Collective.hpp)
+  const Discretization disc = collectively(*comm, [&] { return makeDiscretization(p); });
   const auto N = static_cast<GlobalOrdinal>(disc.particles.size());
   const double tParticles = secondsSince(t0);
   timings.set("particles", tParticles);

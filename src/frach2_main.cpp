@@ -4,6 +4,7 @@
 //   frach2 [file.xml] [--set "Sublist/Name=value"]... [--summary out.json]
 //   frach2 --help-parameters
 #include "FracH2_AppParameters.hpp"
+#include "FracH2_Collective.hpp"
 #include "FracH2_Problems.hpp"
 
 #include <Teuchos_XMLParameterListHelpers.hpp>
@@ -59,11 +60,15 @@ int main(int argc, char** argv) {
           throw std::invalid_argument("more than one XML file given: \"" + xmlFile + "\" and \"" + a + "\"");
         }
       }
-      auto user = xmlFile.empty() ? Teuchos::rcp(new Teuchos::ParameterList("FracH2"))
-                                  : frach2::app::readParameterFile(xmlFile);
-      for (const auto& s : sets) frach2::app::applySetOption(*user, s);
-      if (!summaryFile.empty()) user->sublist("Output").set("Summary file", summaryFile);
-      auto params = frach2::app::validateAndFill(*user);
+      // Every rank reads the XML file: one that cannot (a file visible on some nodes only)
+      // must not leave the others waiting in the problem's first collective.
+      auto params = frach2::app::collectively(*comm, [&] {
+        auto user = xmlFile.empty() ? Teuchos::rcp(new Teuchos::ParameterList("FracH2"))
+                                    : frach2::app::readParameterFile(xmlFile);
+        for (const auto& s : sets) frach2::app::applySetOption(*user, s);
+        if (!summaryFile.empty()) user->sublist("Output").set("Summary file", summaryFile);
+        return frach2::app::validateAndFill(*user);
+      });
       if (printParams) {
         if (root) Teuchos::writeParameterListToXmlOStream(*params, std::cout);
         return 0;

@@ -43,7 +43,7 @@ frach2_expect_failure(csv_missing "missing.csv"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/missing.csv")
 frach2_expect_failure(csv_without_file "Particles = File needs Discretization/Particle file"
   --set "Discretization/Particles=File")
-frach2_expect_failure(dense_too_large "Dense operator: N = 4000000 needs .* GB on this rank.*use Operator/Type = \"H2\""
+frach2_expect_failure(dense_too_large "Dense operator: N = 4000000 \\(the rows of this rank\\) needs .* but only .*use Operator/Type = \"H2\""
   --set "Discretization/Nx=2000")
 frach2_expect_failure(h2_rank_too_large "\"Chebyshev points per dimension\" m = 300 .*needs an estimated .*but only .* is available"
   --set "Problem=Operator check" --set "Operator/Type=H2" --set "Operator/H2/Chebyshev points per dimension=300" --set "Discretization/Nx=64")

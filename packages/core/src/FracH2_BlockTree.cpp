@@ -136,17 +136,22 @@ BlockTree::index_type BlockTree::sparsityConstant() const {
 // ---------------------------------------------------------------------------------
 namespace {
 
-std::uint32_t crc32(const unsigned char* p, std::size_t n, std::uint32_t crc = 0) {
-  static std::uint32_t table[256];
-  static bool init = false;
-  if (!init) {
+struct Crc32Table {
+  std::uint32_t v[256];
+  Crc32Table() {
     for (std::uint32_t i = 0; i < 256; ++i) {
       std::uint32_t c = i;
       for (int k = 0; k < 8; ++k) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      table[i] = c;
+      v[i] = c;
     }
-    init = true;
   }
+};
+
+std::uint32_t crc32(const unsigned char* p, std::size_t n, std::uint32_t crc = 0) {
+  // A function-local static object: C++11 initialises it exactly once, thread-safely (the
+  // old lazily filled array with a bool flag raced when two threads wrote PNGs at once).
+  static const Crc32Table tableObject;
+  const std::uint32_t* table = tableObject.v;
   crc = ~crc;
   for (std::size_t i = 0; i < n; ++i) crc = table[(crc ^ p[i]) & 0xFFu] ^ (crc >> 8);
   return ~crc;

@@ -1097,15 +1097,12 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     const double peak = std::max(est.dense + 3.5 * est.transfer + 2.0 * est.basis + 3.0 * cp.chunk_bytes,
                                  2.0 * est.dense + est.basis) +
                         est.workspace;
-    const std::int64_t avail = availableHostMemoryBytes();
-    if (avail > 0 && peak > double(avail)) {
-      std::ostringstream os;
-      os << "frach2::buildCompressedH2Matrix: needs an estimated " << formatBytes(peak) << " (dense "
-         << formatBytes(est.dense) << " twice while the output is assembled, bases/transfers/weights "
-         << formatBytes(3.0 * est.transfer + 2.0 * est.basis) << "), but only " << formatBytes(double(avail))
-         << " is available; expected fewer points or a smaller \"Chebyshev points per dimension\"";
-      throw std::invalid_argument(os.str());
-    }
+    std::ostringstream what;
+    what << "frach2::buildCompressedH2Matrix (dense " << formatBytes(est.dense)
+         << " twice while the output is assembled, bases/transfers/weights "
+         << formatBytes(3.0 * est.transfer + 2.0 * est.basis) << ")";
+    requireHostMemory(peak, what.str(), "expected fewer points or a smaller \"Chebyshev points per dimension\"",
+                      1.0, true);
   }
   CompressCore core;
   core.chunk_bytes = cp.chunk_bytes;

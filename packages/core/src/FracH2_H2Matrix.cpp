@@ -182,17 +182,11 @@ H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,
 }
 
 void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter) {
-  const std::int64_t avail = availableHostMemoryBytes();
-  if (avail < 0) return;
-  if (est.total() > double(avail)) {
-    std::ostringstream os;
-    os << "frach2::buildH2Matrix: " << parameter << " needs an estimated "
-       << formatBytes(est.total()) << " (couplings " << formatBytes(est.coupling) << ", bases "
+  std::ostringstream what;
+  what << "frach2::buildH2Matrix: " << parameter << " (couplings " << formatBytes(est.coupling) << ", bases "
        << formatBytes(est.basis) << ", transfers " << formatBytes(est.transfer) << ", dense "
-       << formatBytes(est.dense) << "), but only " << formatBytes(double(avail))
-       << " is available (MemAvailable in /proc/meminfo); expected a smaller value";
-    throw std::invalid_argument(os.str());
-  }
+       << formatBytes(est.dense) << ")";
+  requireHostMemory(est.total(), what.str(), "expected a smaller value", 1.0, true);
 }
 
 }  // namespace frach2

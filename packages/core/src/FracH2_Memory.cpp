@@ -8,6 +8,7 @@
 #include <cstring>
 #include <iomanip>
 #include <sstream>
+#include <stdexcept>
 
 namespace frach2 {
 
@@ -25,6 +26,18 @@ std::int64_t availableHostMemoryBytes() {
   }
   std::fclose(f);
   return result;
+}
+
+void requireHostMemory(double bytes, const std::string& what, const std::string& remedy, double fraction,
+                       bool estimated) {
+  const std::int64_t avail = availableHostMemoryBytes();
+  if (avail < 0 || !(bytes > fraction * double(avail))) return;
+  std::ostringstream os;
+  os << what << " needs " << (estimated ? "an estimated " : "") << formatBytes(bytes) << ", but only " << formatBytes(double(avail))
+     << " is available (MemAvailable in /proc/meminfo";
+  if (fraction != 1.0) os << "; at most " << 100 * fraction << " % of it is used";
+  os << "); " << remedy;
+  throw std::invalid_argument(os.str());
 }
 
 std::int64_t peakResidentBytes() {

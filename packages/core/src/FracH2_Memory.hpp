@@ -11,6 +11,14 @@ namespace frach2 {
 /// MemAvailable from /proc/meminfo in bytes; -1 if it cannot be read.
 std::int64_t availableHostMemoryBytes();
 
+/// The one pre-allocation check: throws std::invalid_argument "<what> needs <bytes>, but only
+/// <MemAvailable> is available (MemAvailable in /proc/meminfo); <remedy>" if bytes exceeds
+/// fraction x the available host memory.  No check when it cannot be read (-1: a container
+/// without /proc, say): the allocation itself then reports a failure.
+/// (estimated: "needs an estimated <bytes>".)
+void requireHostMemory(double bytes, const std::string& what, const std::string& remedy, double fraction = 1.0,
+                       bool estimated = false);
+
 /// Peak resident set size of this process (getrusage ru_maxrss) in bytes.
 std::int64_t peakResidentBytes();
 

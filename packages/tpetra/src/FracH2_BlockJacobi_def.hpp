@@ -1,6 +1,9 @@
 #pragma once
 
 #include "FracH2_BlockJacobi_decl.hpp"
+#include "FracH2_Memory.hpp"
+
+#include <algorithm>
 #include "FracH2_ReplicatedApply_def.hpp"
 
 #include <Teuchos_LAPACK.hpp>
@@ -17,6 +20,20 @@ BlockJacobiOperator<SC, LO, GO, NO>::BlockJacobiOperator(const Teuchos::RCP<cons
     : base_type(rowMap) {
   const GO n = this->globalSize();
   std::vector<char> seen(static_cast<std::size_t>(n), 0);
+  {
+    // the LU factors of this rank's blocks (a "Block size" of 100,000 would be 80 GB)
+    double need = 0;
+    std::size_t largest = 0;
+    for (const auto& rows : blocks) {
+      bool mine = false;
+      for (GO g : rows) mine = mine || (g >= 0 && g < n && rowMap->isNodeGlobalElement(g));
+      if (mine) need += double(rows.size()) * double(rows.size()) * sizeof(SC);
+      largest = std::max(largest, rows.size());
+    }
+    requireHostMemory(need, "Block Jacobi preconditioner: the LU factors of " + std::to_string(blocks.size()) +
+                                " blocks of up to " + std::to_string(largest) + " points",
+                      "expected a smaller \"Block size\"", 0.8);
+  }
   Teuchos::LAPACK<int, SC> lapack;
   for (std::size_t b = 0; b < blocks.size(); ++b) {
     const auto& rows = blocks[b];

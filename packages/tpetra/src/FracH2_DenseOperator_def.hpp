@@ -19,14 +19,8 @@ DenseOperator<SC, LO, GO, NO>::DenseOperator(const Teuchos::RCP<const map_type>&
   const std::size_t n = static_cast<std::size_t>(this->globalSize());
   const std::size_t nLocal = rowMap->getNodeNumElements();
   const double need = double(n) * double(nLocal) * sizeof(SC);
-  const double avail = double(availableHostMemoryBytes());
-  if (avail > 0 && need > 0.8 * avail) {  // avail < 0: free memory unknown, as the H2 path: no check
-    std::ostringstream msg;
-    msg << "Dense operator: N = " << n << " needs " << need / 1e9
-        << " GB on this rank for its rows, but only " << avail / 1e9
-        << " GB are available; use Operator/Type = \"H2\" for problems this large";
-    throw std::runtime_error(msg.str());
-  }
+  requireHostMemory(need, "Dense operator: N = " + std::to_string(n) + " (the rows of this rank)",
+                    "use Operator/Type = \"H2\" for problems this large", 0.8);
   rowsT_.resize(n * nLocal);
   for (std::size_t i = 0; i < nLocal; ++i)
     fillRow(rowMap->getGlobalElement(static_cast<LO>(i)), rowsT_.data() + i * n);

@@ -3,6 +3,7 @@
 // dense Eigen solve of the same system; the Block Jacobi and diagonal preconditioners
 // against their dense definitions; the factory's bad input.  Runs on 1 and 2 ranks.
 #include "FracH2_BelosSolve.hpp"
+#include "FracH2_BlockJacobi_decl.hpp"
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_FractionalSystem.hpp"
@@ -163,6 +164,27 @@ TEST(FractionalSystem, BlockJacobiAndDiagonalMatchTheirDenseDefinitions) {
     }
     EXPECT_EQ(covered, n);
   }
+}
+
+// Block Jacobi refuses blocks whose LU factors cannot fit, before allocating anything
+// (one block of 60,000 points: 28.8 GB), naming "Block size".
+TEST(FractionalSystem, BlockJacobiChecksMemoryFirst) {
+  const long long n = 60000;
+  auto map = Teuchos::rcp(new map_type(n, 0, Tpetra::getDefaultComm()));
+  std::vector<std::vector<long long>> one(1);
+  for (long long i = 0; i < n; ++i) one[0].push_back(i);
+  bool called = false;
+  try {
+    BlockJacobiOperator<double, int, long long, Node> P(map, one, [&](long long, long long) {
+      called = true;
+      return 1.0;
+    });
+    ADD_FAILURE() << "a 60,000-point block was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("Block size"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("MemAvailable"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(called);
 }
 
 // Bad input: each an std::invalid_argument that names what is wrong (on every rank).
