@@ -384,6 +384,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
         if (chebyshev) os << "; Polynomial = Chebyshev makes oscillating, high-rank iterates: try Hyperpower";
         os << ")\n";
       }
+      // FRACH2_DEBUG_SAMPLING=1 in the environment (diagnosis): per-level batches and ranks of
+      // the sampled iterate (how the Chebyshev negative result was found, benchmarks/inverse.md)
       if (std::getenv("FRACH2_DEBUG_SAMPLING")) {
         os << "   batches/level:";
         for (int b : ss.batches_per_level) os << " " << b;
