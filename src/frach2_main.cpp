@@ -10,6 +10,7 @@
 #include <Teuchos_XMLParameterListHelpers.hpp>
 #include <Tpetra_Core.hpp>
 
+#include <cstdlib>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -23,6 +24,18 @@ const char* kUsage =
 }
 
 int main(int argc, char** argv) {
+  // --help is answered before Kokkos starts: Kokkos::initialize would print its own help
+  // first (Kokkos' options: --kokkos-help).  MPI is not up yet: print on the launcher's rank 0.
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      const char* rank = std::getenv("OMPI_COMM_WORLD_RANK");
+      if (!rank) rank = std::getenv("PMI_RANK");
+      if (!rank || std::string(rank) == "0")
+        std::cout << kUsage << "Kokkos' own options: frach2 --kokkos-help\n";
+      return 0;
+    }
+  }
   Tpetra::ScopeGuard guard(&argc, &argv);
   int status = 0;
   {
@@ -38,10 +51,7 @@ int main(int argc, char** argv) {
           if (i + 1 >= argc) throw std::invalid_argument(opt + " needs a value");
           return argv[++i];
         };
-        if (a == "--help" || a == "-h") {
-          if (root) std::cout << kUsage;
-          return 0;
-        } else if (a == "--help-parameters") {
+        if (a == "--help-parameters") {
           if (root) std::cout << frach2::app::parameterHelp();
           return 0;
         } else if (a == "--print-parameters") {

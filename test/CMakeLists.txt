@@ -65,6 +65,11 @@ frach2_xml_run(disk-steady SETS "Discretization/Nx=31" EXPECT "converged=ON"
 # Operator check: the dense operator against the direct sum (rounding only)
 frach2_xml_run(operator-check SETS "Discretization/Nx=32" EXPECT "relative_error~e-1[3-9]$")
 
+# --- frach2 --help prints frach2's usage first (not Kokkos' help) ------------------------
+add_test(NAME cli_help COMMAND frach2 --help)
+set_tests_properties(cli_help PROPERTIES PASS_REGULAR_EXPRESSION "^usage: frach2"
+                     FAIL_REGULAR_EXPRESSION "Kokkos command line arguments")
+
 # --- the default problem runs and reproduces the dense reference ---------------------
 add_test(NAME cli_default_problem
          COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:frach2> -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/cli_default
