@@ -16,6 +16,7 @@
 
 #include <cstddef>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "FracH2_H2BlockKernels.hpp"
@@ -104,6 +105,23 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
                          static_cast<std::size_t>(std::max<index_type>(std::max<index_type>(max_rank_, max_leaf_), 1)));
   double* xt = XT.data();
   const int top = top_;
+  // Gather of the single-read apply: out rows rows(t) = (first, count) of every row t of a
+  // block-row CSR (nrows rows from row0) += the slot W(wslot(b)) of each entry (t, s), s < t,
+  // written by row s (the host twin of detail::gatherPairSlots).
+  auto gatherPairSlots = [&](index_type nrows, index_type row0, const auto& ptr, const auto& col,
+                             const auto& wslot, double* out, idx ldo, const auto& rows) {
+    for (index_type i = 0; i < nrows; ++i) {
+      const index_type t = row0 + i;
+      const auto fr = rows(t);
+      double* o = out + fr.first;
+      for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb) {
+        if (col(bb) >= t) continue;
+        const double* w = W + wslot(bb);
+        for (int v = 0; v < nv; ++v)
+          for (index_type a = 0; a < fr.second; ++a) o[a + v * ldo] += w[a + v * ldw];
+      }
+    }
+  };
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t (U_t: n x r row-major, its transpose read in place)
     for (index_type i = 0; i < nleaves; ++i) {
@@ -157,17 +175,8 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
         }
       }
       if (pairs_once)
-        for (index_type i = 0; i < nlev; ++i) {
-          const index_type t = b0 + i;
-          const int r = rank(t);
-          double* y = yhat + hoff(t);
-          for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb) {
-            if (col(bb) >= t) continue;
-            const double* w = W + wslot(bb);
-            for (int v = 0; v < nv; ++v)
-              for (int a = 0; a < r; ++a) y[a + v * ldh] += w[a + v * ldw];
-          }
-        }
+        gatherPairSlots(nlev, b0, ptr, col, wslot, yhat, ldh,
+                        [&](index_type t) { return std::make_pair(hoff(t), static_cast<index_type>(rank(t))); });
     }
     // 4. downsweep: y^_c += E_c y^_parent
     for (int l = top + 1; l <= L; ++l) {
@@ -206,17 +215,8 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
     }
   }
   if (pairs_once)
-    for (index_type i = 0; i < nleaves; ++i) {
-      const index_type t = lb + i;
-      const index_type b = nbeg(t);
-      const int n = static_cast<int>(nend(t) - b);
-      for (index_type bb = dense_ptr_(i); bb < dense_ptr_(i + 1); ++bb) {
-        if (dense_col_(bb) >= t) continue;
-        const double* w = W + dense_wslot_(bb);
-        for (int v = 0; v < nv; ++v)
-          for (int a = 0; a < n; ++a) Zp[b + a + v * ldz] += w[a + v * ldw];
-      }
-    }
+    gatherPairSlots(nleaves, lb, dense_ptr_, dense_col_, dense_wslot_, Zp, ldz,
+                    [&](index_type t) { return std::make_pair(nbeg(t), nend(t) - nbeg(t)); });
 }
 #endif
 

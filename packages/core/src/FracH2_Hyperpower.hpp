@@ -232,10 +232,15 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
           });
     }
   };
-  auto T3v = MV("frach2::hyperpower::T3", N, bs), T4v = MV("frach2::hyperpower::T4", N, bs);
   int v_cur = params.order;             // degree of the current iteration's residual polynomial
   double cheb_a = 0, cheb_b = 0;        // Chebyshev: the interval of the current iteration
   const bool chebyshev = params.polynomial == InversePolynomial::Chebyshev;
+  // The Chebyshev recurrence's two extra blocks (d, z): allocated only when it runs.
+  MV T3v, T4v;
+  if (chebyshev) {
+    T3v = MV("frach2::hyperpower::T3", N, bs);
+    T4v = MV("frach2::hyperpower::T4", N, bs);
+  }
   // Hyperpower: Y = X_p sum_{i<v} R_p^i Omega by Horner.
   auto hornerPolynomial = [&](const CMV& Om, const MV& Y) {
     const int nv = static_cast<int>(Om.extent(1));
