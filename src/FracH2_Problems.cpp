@@ -7,8 +7,7 @@
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_Hyperpower.hpp"
-#include "FracH2_BlockJacobi_decl.hpp"
-#include "FracH2_ClusterTree.hpp"
+#include "FracH2_FractionalSystem.hpp"
 #include "FracH2_Collective.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_OperatorFactory.hpp"
@@ -498,28 +497,15 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
       Teuchos::RCP<const operator_type> prec;
       if (c.get<std::string>("Preconditioner") == "Diagonal") {
-        std::vector<double> d(rowMap->getNodeNumElements());
-        for (std::size_t i = 0; i < d.size(); ++i)
-          d[i] = -op.diagonal(rowMap->getGlobalElement(static_cast<LocalOrdinal>(i)));
-        prec = Teuchos::rcp(new DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, d));
+        prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
       } else if (c.get<std::string>("Preconditioner") == "Block Jacobi") {
-        // Blocks: the leaves of a k-d tree of the points (spatially compact clusters).
-        ClusterTreeParams tp;
-        tp.leaf_size = c.get<int>("Block size");
-        const ClusterTree tree(disc.particles.coords.data(), N, disc.dim, tp);
-        std::vector<std::vector<GlobalOrdinal>> blocks;
-        for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
-          blocks.emplace_back();
-          for (auto k = tree.begin(t); k < tree.end(t); ++k) blocks.back().push_back(tree.perm()[k]);
-        }
-        const DDKernel<> kernel(disc.dim, disc.alpha, disc.s);
+        std::int64_t nBlocks = 0;
+        // The LU memory check may fail on some ranks only: all stop with its message.
         prec = collectively(*comm, [&] {
-          return Teuchos::RCP<const operator_type>(new BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(
-              rowMap, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) {
-                return -kernel(point(disc, i), point(disc, j)) * disc.particles.volumes[j];
-              }));
+          return createBlockJacobiPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, c.get<int>("Block size"),
+                                                 &nBlocks);
         });
-        js.set("preconditioner_blocks", static_cast<long long>(blocks.size()));
+        js.set("preconditioner_blocks", static_cast<long long>(nBlocks));
       } else if (c.get<std::string>("Preconditioner") == "Approximate inverse") {
         using H2Op = H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
         using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;

@@ -38,13 +38,15 @@ endif()
 find_package(ZLIB QUIET)
 
 if(FRACH2_ENABLE_TESTS)
-  foreach(t core_tree core_h2_apply core_h2_accuracy core_bad_input)
+  foreach(t core_tree core_host_parallel core_h2_apply core_h2_accuracy core_bad_input)
     frach2_add_gtest(${t} SOURCES test/${t}.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
     target_include_directories(${t} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
     if(FRACH2_CORE_HAVE_FRACDIFF)
       target_compile_definitions(${t} PRIVATE FRACH2_CORE_HAVE_FRACDIFF=1)
     endif()
   endforeach()
+  # More pool threads than this machine's cores: the pool's scheduling, not the hardware's.
+  set_tests_properties(core_host_parallel PROPERTIES ENVIRONMENT FRACH2_HOST_THREADS=3 TIMEOUT 120)
   # The same apply tests with the host's runtime ISA dispatch off (the baseline SSE2
   # kernels), so that both host paths are checked on a machine with AVX2/FMA.
   add_test(NAME core_h2_apply_generic_isa COMMAND core_h2_apply)

@@ -62,4 +62,18 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
                           const Teuchos::ParameterList& params);
 
+/// Point Jacobi for -A: the inverse of -diag(A) = -K(x_i, x_i) V_i on map's rows.
+Teuchos::RCP<const operator_type> createDiagonalPreconditioner(const Teuchos::RCP<const map_type>& map,
+                                                               const ParticleSet& particles, double alpha,
+                                                               double smoothingLength);
+
+/// Block Jacobi for -A: exact (LU) inverses of the diagonal blocks of -A on the leaves of a
+/// k-d tree of the particles with at most blockSize points each (spatially compact
+/// clusters).  Checks the LU memory before it factors (std::runtime_error naming
+/// "Block size").  numBlocks, if given, receives the number of blocks.
+Teuchos::RCP<const operator_type> createBlockJacobiPreconditioner(const Teuchos::RCP<const map_type>& map,
+                                                                  const ParticleSet& particles, double alpha,
+                                                                  double smoothingLength, int blockSize,
+                                                                  std::int64_t* numBlocks = nullptr);
+
 }  // namespace frach2

@@ -88,6 +88,45 @@ void checkParticles(const Teuchos::RCP<const map_type>& map, const ParticleSet& 
 }
 }  // namespace
 
+Teuchos::RCP<const operator_type> createDiagonalPreconditioner(const Teuchos::RCP<const map_type>& map,
+                                                               const ParticleSet& particles, double alpha,
+                                                               double smoothingLength) {
+  checkParticles(map, particles);
+  const DDKernel<> kernel(particles.dim, alpha, smoothingLength);
+  const int d = particles.dim;
+  const double* x = particles.coords.data();
+  std::vector<double> diag(map->getNodeNumElements());
+  for (std::size_t i = 0; i < diag.size(); ++i) {
+    const auto g = map->getGlobalElement(static_cast<LocalOrdinal>(i));
+    diag[i] = -kernel(x + g * d, x + g * d) * particles.volumes[g];
+  }
+  return Teuchos::rcp(new DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, diag));
+}
+
+Teuchos::RCP<const operator_type> createBlockJacobiPreconditioner(const Teuchos::RCP<const map_type>& map,
+                                                                  const ParticleSet& particles, double alpha,
+                                                                  double smoothingLength, int blockSize,
+                                                                  std::int64_t* numBlocks) {
+  checkParticles(map, particles);
+  if (blockSize < 1)
+    throw std::invalid_argument("Block Jacobi: \"Block size\" must be at least 1, got " + std::to_string(blockSize));
+  const DDKernel<> kernel(particles.dim, alpha, smoothingLength);
+  const int d = particles.dim;
+  const double* x = particles.coords.data();
+  const auto& V = particles.volumes;
+  ClusterTreeParams tp;
+  tp.leaf_size = blockSize;
+  const ClusterTree tree(x, particles.size(), d, tp);
+  std::vector<std::vector<GlobalOrdinal>> blocks;
+  for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
+    blocks.emplace_back();
+    for (auto k = tree.begin(t); k < tree.end(t); ++k) blocks.back().push_back(tree.perm()[k]);
+  }
+  if (numBlocks) *numBlocks = static_cast<std::int64_t>(blocks.size());
+  return Teuchos::rcp(new BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(
+      map, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) { return -kernel(x + i * d, x + j * d) * V[j]; }));
+}
+
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
                           const Teuchos::ParameterList& params) {
   using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
@@ -106,30 +145,11 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     P->compute();
     sys.approximateInverse = P;
     sys.preconditioner = P;
-  } else if (which == "Block Jacobi" || which == "Diagonal") {
-    const DDKernel<> kernel(particles.dim, alpha, smoothingLength);
-    const int d = particles.dim;
-    const double* x = particles.coords.data();
-    const auto& V = particles.volumes;
-    if (which == "Diagonal") {
-      std::vector<double> diag(map->getNodeNumElements());
-      for (std::size_t i = 0; i < diag.size(); ++i) {
-        const auto g = map->getGlobalElement(static_cast<LocalOrdinal>(i));
-        diag[i] = -kernel(x + g * d, x + g * d) * V[g];
-      }
-      sys.preconditioner = Teuchos::rcp(new DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, diag));
-    } else {
-      ClusterTreeParams tp;
-      tp.leaf_size = p.get<int>("Block size");
-      const ClusterTree tree(x, particles.size(), d, tp);
-      std::vector<std::vector<GlobalOrdinal>> blocks;
-      for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
-        blocks.emplace_back();
-        for (auto k = tree.begin(t); k < tree.end(t); ++k) blocks.back().push_back(tree.perm()[k]);
-      }
-      sys.preconditioner = Teuchos::rcp(new BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(
-          map, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) { return -kernel(x + i * d, x + j * d) * V[j]; }));
-    }
+  } else if (which == "Diagonal") {
+    sys.preconditioner = createDiagonalPreconditioner(map, particles, alpha, smoothingLength);
+  } else if (which == "Block Jacobi") {
+    sys.preconditioner =
+        createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
   }
   sys.preconditionerSeconds = secondsSince(t0);
 }
