@@ -7,14 +7,18 @@
 // is many products with blocks of 16-64 vectors (FracH2_H2Sampling.hpp), so here the vectors
 // are split into column ranges of whole kVecBlock blocks, one per host thread
 // (detail::hostThreads()), and each thread runs all the phases for its columns with plain
-// loops and its own scratch: no synchronisation between phases, every stored block still
-// read once per kVecBlock vectors per thread (compute-bound at these widths: each loaded
-// element feeds 8 vectors).  Column ranges of x^, y^, the pair slots W and Z are disjoint.
+// loops and its own scratch: no synchronisation between phases, every stored block read
+// once per thread and applied to all of the thread's panels while it is in cache.  The
+// thread's x, z, x^, y^ and pair slots W are row-major (detail::Panels; x is transposed in
+// and z out once per apply), so the block products need no per-block transposition
+// (measured in benchmarks/inverse.md, "Row-major many-vector apply").
 // Tested against one-vector applies and the dense product (core_h2_apply).
 #ifndef FRACH2_H2APPLY_HOST_HPP
 #define FRACH2_H2APPLY_HOST_HPP
 
+#include <algorithm>
 #include <cstddef>
+#include <cstdint>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -26,35 +30,43 @@ namespace frach2 {
 namespace detail {
 
 #if defined(FRACH2_HOST_AVX2_DISPATCH)
-/// out[a + v*ldo] += sum_j M(a, j) x[j + v*ldx], a < nr, v < nv, M(a, j) = B[a*rs + j*cs]
-/// (rs = nc, cs = 1: a stored row-major block; rs = 1, cs = nr: its transpose read in
-/// place).  kVecBlock vectors at a time by the AVX2/FMA kernel (x transposed into XT, which
-/// holds nc * kVecBlock doubles), the rest one vector at a time.  Host only.
-inline void hostBlockProduct(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc, const double* x,
-                             std::ptrdiff_t ldx, int nv, double* out, std::ptrdiff_t ldo, double* XT) {
-  int v0 = 0;
-  for (; v0 + kVecBlock <= nv; v0 += kVecBlock) {
-    const double* xv = x + v0 * ldx;
-    for (int j = 0; j < nc; ++j)
-      for (int q = 0; q < kVecBlock; ++q) XT[j * kVecBlock + q] = xv[j + q * ldx];
-    blockTimesVectors8Avx2(B, rs, cs, nr, nc, XT, out + v0 * ldo, ldo);
-  }
-  for (; v0 < nv; ++v0) {
-    const double* xv = x + v0 * ldx;
-    double* o = out + v0 * ldo;
-    for (int a = 0; a < nr; ++a) {
-      double s = 0;
-      const double* b = B + a * rs;
-      for (int j = 0; j < nc; ++j) s += b[j * cs] * xv[j];
-      o[a] += s;
-    }
-  }
+/// Row-major layout of a thread's vectors: np * kVecBlock vectors (nv rounded up; the extra
+/// ones are zeros), row i at p + i*ld, ld = np * kVecBlock, its vectors contiguous.  A
+/// stored block times these vectors then needs no transposition of its input, reads its
+/// input rows as one contiguous piece and adds to contiguous outputs
+/// (blockTimesPanelsAvx2); for the small blocks of an H2 matrix (ranks 10-40) the
+/// transposition and the strided scatter of the column-major layout cost more than the
+/// block's own multiply-adds.
+struct Panels {
+  double* p = nullptr;
+  std::ptrdiff_t ld = 0;  ///< row stride = np * kVecBlock
+  int np = 0;
+  double* row(std::int64_t i) const { return p + i * ld; }
+  /// Zero rows [r0, r0 + n).
+  void zero(std::int64_t r0, std::int64_t n) const { std::fill_n(p + r0 * ld, n * ld, 0.0); }
+};
+
+/// Per-thread scratch for the row-major blocks (kept across applies: the pool's threads persist).
+inline Panels panelScratch(int slot, std::int64_t rows, int np) {
+  thread_local std::vector<double> buf[5];
+  const std::size_t need = static_cast<std::size_t>(std::max<std::int64_t>(rows, 1)) * kVecBlock * np;
+  if (buf[slot].size() < need) buf[slot].resize(need);
+  return Panels{buf[slot].data(), static_cast<std::ptrdiff_t>(kVecBlock) * np, np};
 }
 
-/// Zero rows [r0, r0 + n) of columns [0, nv) of a column-major block (leading dimension ld).
-inline void hostZeroRows(double* p, std::ptrdiff_t ld, std::int64_t n, int nv) {
-  for (int v = 0; v < nv; ++v)
-    for (std::int64_t a = 0; a < n; ++a) p[a + v * ld] = 0.0;
+/// out(a, v) += sum_j M(a, j) x(j, v): M(a, j) = B[a*rs + j*cs] (rs = nc, cs = 1: the stored
+/// row-major block; rs = 1, cs = nr: its transpose, read in place), x = rows [xr, xr + nc)
+/// of X, out = rows [orow, orow + nr) of O.
+inline void panelBlockProduct(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
+                              const Panels& X, std::int64_t xr, const Panels& O, std::int64_t orow) {
+  blockTimesPanelsAvx2(B, rs, cs, nr, nc, X.row(xr), X.ld, O.row(orow), O.ld, X.np);
+}
+
+/// O rows [r0, r0 + n) += W rows [w0, w0 + n).
+inline void panelAddRows(const Panels& O, std::int64_t r0, const Panels& Wp, std::int64_t w0, std::int64_t n) {
+  double* o = O.row(r0);
+  const double* w = Wp.row(w0);
+  for (std::int64_t a = 0; a < n * O.ld; ++a) o[a] += w[a];
 }
 
 /// Run f(v0, v1) on column ranges [v0, v1) of whole kVecBlock blocks, one per host thread
@@ -80,19 +92,19 @@ void hostColumnThreads(int nv, int nthreads, const F& f) {
 template <class Device>
 void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_type& Xc, const multivector_type& Z,
                                                        int v0, int v1) const {
-  using detail::hostBlockProduct;
-  using detail::hostZeroRows;
+  using detail::kVecBlock;
+  using detail::panelAddRows;
+  using detail::panelBlockProduct;
+  using detail::Panels;
   using idx = std::ptrdiff_t;
   const int nv = v1 - v0;
+  const int np = (nv + kVecBlock - 1) / kVecBlock;
   const ClusterTree& T = *tree_;
   const int L = T.leafLevel();
   const index_type lb = ClusterTree::levelBegin(L);
   const index_type nleaves = T.numLeaves();
-  const idx ldh = static_cast<idx>(xhat_.stride(1)), ldx = static_cast<idx>(Xc.stride(1));
-  const idx ldw = static_cast<idx>(w_.stride(1)), ldz = static_cast<idx>(Z.stride(1));
-  double* xhat = xhat_.data() + v0 * ldh;
-  double* yhat = yhat_.data() + v0 * ldh;
-  double* W = w_.data() + v0 * ldw;
+  const index_type n_all = T.numPoints();
+  const idx ldx = static_cast<idx>(Xc.stride(1)), ldz = static_cast<idx>(Z.stride(1));
   const double* X = Xc.data() + v0 * ldx;
   double* Zp = Z.data() + v0 * ldz;
   const auto& rank = rank_;
@@ -101,25 +113,30 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
   const auto& nend = node_end_;
   const double* U = basis_.data();
   const bool pairs_once = symmetric_;
-  std::vector<double> XT(static_cast<std::size_t>(detail::kVecBlock) *
-                         static_cast<std::size_t>(std::max<index_type>(std::max<index_type>(max_rank_, max_leaf_), 1)));
-  double* xt = XT.data();
   const int top = top_;
-  // Gather of the single-read apply: out rows rows(t) = (first, count) of every row t of a
+  // This thread's panels: x and z (points), x^ and y^ (hat rows), W (pair slots).
+  const Panels XP = detail::panelScratch(0, n_all, np);
+  const Panels ZP = detail::panelScratch(1, n_all, np);
+  const Panels HX = detail::panelScratch(2, hat_size_, np);
+  const Panels HY = detail::panelScratch(3, hat_size_, np);
+  const Panels WP = detail::panelScratch(4, max_wsize_, np);
+  // x -> row-major (the vectors past nv are zeros).
+  const int w = np * kVecBlock;
+  for (index_type i = 0; i < n_all; ++i) {
+    double* r = XP.row(i);
+    for (int q = 0; q < nv; ++q) r[q] = X[i + q * ldx];
+    for (int q = nv; q < w; ++q) r[q] = 0.0;
+  }
+  // Gather of the single-read apply: rows rows(t) = (first, count) of every row t of a
   // block-row CSR (nrows rows from row0) += the slot W(wslot(b)) of each entry (t, s), s < t,
   // written by row s (the host twin of detail::gatherPairSlots).
   auto gatherPairSlots = [&](index_type nrows, index_type row0, const auto& ptr, const auto& col,
-                             const auto& wslot, double* out, idx ldo, const auto& rows) {
+                             const auto& wslot, const Panels& out, const auto& rows) {
     for (index_type i = 0; i < nrows; ++i) {
       const index_type t = row0 + i;
       const auto fr = rows(t);
-      double* o = out + fr.first;
-      for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb) {
-        if (col(bb) >= t) continue;
-        const double* w = W + wslot(bb);
-        for (int v = 0; v < nv; ++v)
-          for (index_type a = 0; a < fr.second; ++a) o[a + v * ldo] += w[a + v * ldw];
-      }
+      for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb)
+        if (col(bb) < t) panelAddRows(out, fr.first, WP, wslot(bb), fr.second);
     }
   };
   if (top >= 0) {
@@ -129,8 +146,8 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
       const int r = rank(t);
       const index_type o = hoff(t), b = nbeg(t);
       const int n = static_cast<int>(nend(t) - b);
-      hostZeroRows(xhat + o, ldh, r, nv);
-      hostBlockProduct(U + basis_off_(i), 1, r, r, n, X + b, ldx, nv, xhat + o, ldh, xt);
+      HX.zero(o, r);
+      panelBlockProduct(U + basis_off_(i), 1, r, r, n, XP, b, HX, o);
     }
     // 2. transfer upsweep: x^_t = sum_c E_c^T x^_c (E_c: r_c x r row-major)
     for (int l = L - 1; l >= top; --l) {
@@ -140,10 +157,10 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
       for (index_type t = b0; t < b0 + ClusterTree::levelSize(l); ++t) {
         const int r = rank(t);
         const index_type o = hoff(t);
-        hostZeroRows(xhat + o, ldh, r, nv);
+        HX.zero(o, r);
         for (int c = 0; c < 2; ++c) {
           const index_type ch = 2 * t + 1 + c;
-          hostBlockProduct(E + eoff(ch - bc), 1, r, r, rank(ch), xhat + hoff(ch), ldh, nv, xhat + o, ldh, xt);
+          panelBlockProduct(E + eoff(ch - bc), 1, r, r, rank(ch), HX, hoff(ch), HX, o);
         }
       }
     }
@@ -160,22 +177,21 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
         const index_type t = b0 + i;
         const int r = rank(t);
         const index_type o = hoff(t);
-        hostZeroRows(yhat + o, ldh, r, nv);
+        HY.zero(o, r);
         for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb) {
           const index_type s = col(bb);
           if (pairs_once && s < t) continue;
           const double* Sb = S + off(bb);
           const int rs = rank(s);
-          hostBlockProduct(Sb, rs, 1, r, rs, xhat + hoff(s), ldh, nv, yhat + o, ldh, xt);
+          panelBlockProduct(Sb, rs, 1, r, rs, HX, hoff(s), HY, o);
           if (pairs_once && s > t) {
-            double* w = W + wslot(bb);
-            hostZeroRows(w, ldw, rs, nv);
-            hostBlockProduct(Sb, 1, rs, rs, r, xhat + o, ldh, nv, w, ldw, xt);
+            WP.zero(wslot(bb), rs);
+            panelBlockProduct(Sb, 1, rs, rs, r, HX, o, WP, wslot(bb));
           }
         }
       }
       if (pairs_once)
-        gatherPairSlots(nlev, b0, ptr, col, wslot, yhat, ldh,
+        gatherPairSlots(nlev, b0, ptr, col, wslot, HY,
                         [&](index_type t) { return std::make_pair(hoff(t), static_cast<index_type>(rank(t))); });
     }
     // 4. downsweep: y^_c += E_c y^_parent
@@ -186,7 +202,7 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
       for (index_type k = 0; k < ClusterTree::levelSize(l); ++k) {
         const index_type c = b0 + k, p = (c - 1) / 2;
         const int rc = rank(c), rp = rank(p);
-        hostBlockProduct(E + eoff(k), rp, 1, rc, rp, yhat + hoff(p), ldh, nv, yhat + hoff(c), ldh, xt);
+        panelBlockProduct(E + eoff(k), rp, 1, rc, rp, HY, hoff(p), HY, hoff(c));
       }
     }
   }
@@ -196,27 +212,31 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
     const index_type t = lb + i;
     const index_type b = nbeg(t);
     const int n = static_cast<int>(nend(t) - b);
-    hostZeroRows(Zp + b, ldz, n, nv);
+    ZP.zero(b, n);
     if (top >= 0) {
       const int r = rank(t);
-      hostBlockProduct(U + basis_off_(i), r, 1, n, r, yhat + hoff(t), ldh, nv, Zp + b, ldz, xt);
+      panelBlockProduct(U + basis_off_(i), r, 1, n, r, HY, hoff(t), ZP, b);
     }
     for (index_type bb = dense_ptr_(i); bb < dense_ptr_(i + 1); ++bb) {
       const index_type s = dense_col_(bb);
       if (pairs_once && s < t) continue;
       const double* Db = D + dense_off_(bb);
       const int ns = static_cast<int>(nend(s) - nbeg(s));
-      hostBlockProduct(Db, ns, 1, n, ns, X + nbeg(s), ldx, nv, Zp + b, ldz, xt);
+      panelBlockProduct(Db, ns, 1, n, ns, XP, nbeg(s), ZP, b);
       if (pairs_once && s > t) {
-        double* w = W + dense_wslot_(bb);
-        hostZeroRows(w, ldw, ns, nv);
-        hostBlockProduct(Db, 1, ns, ns, n, X + b, ldx, nv, w, ldw, xt);
+        WP.zero(dense_wslot_(bb), ns);
+        panelBlockProduct(Db, 1, ns, ns, n, XP, b, WP, dense_wslot_(bb));
       }
     }
   }
   if (pairs_once)
-    gatherPairSlots(nleaves, lb, dense_ptr_, dense_col_, dense_wslot_, Zp, ldz,
+    gatherPairSlots(nleaves, lb, dense_ptr_, dense_col_, dense_wslot_, ZP,
                     [&](index_type t) { return std::make_pair(nbeg(t), nend(t) - nbeg(t)); });
+  // row-major -> z
+  for (index_type i = 0; i < n_all; ++i) {
+    const double* r = ZP.row(i);
+    for (int q = 0; q < nv; ++q) Zp[i + q * ldz] = r[q];
+  }
 }
 #endif
 

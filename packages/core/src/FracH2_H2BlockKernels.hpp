@@ -148,6 +148,12 @@ inline bool hostHasAvx2Fma() {
 /// Call only if hostHasAvx2Fma().
 void blockTimesVectors8Avx2(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
                             const double* XT, double* out, std::ptrdiff_t ldo);
+/// The same product in the ROW-MAJOR layout of the host many-vector apply
+/// (FracH2_H2ApplyHost.hpp), np * kVecBlock vectors taken kVecBlock at a time:
+///   OP[a*old + k*kVecBlock + q] += sum_j M(a, j) XP[j*xld + k*kVecBlock + q],  k < np,
+/// so no transposition and contiguous loads and stores.
+void blockTimesPanelsAvx2(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
+                          const double* XP, std::ptrdiff_t xld, double* OP, std::ptrdiff_t old, int np);
 #endif
 
 /// Host multi-vector block product, columns [v0, v0 + kVecBlock):

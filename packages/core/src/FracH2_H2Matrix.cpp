@@ -28,13 +28,32 @@ bool detectHostAvx2Fma() {
   return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
 }
 
-__attribute__((target("avx2,fma"))) void blockTimesVectors8Avx2(const double* B, std::ptrdiff_t rs,
-                                                                std::ptrdiff_t cs, int nr, int nc,
-                                                                const double* XT, double* out,
-                                                                std::ptrdiff_t ldo) {
-  static_assert(kVecBlock == 8, "two 4-wide halves per row");
+namespace {
+/// Row a's eight sums (lo: vectors 0-3, hi: 4-7) added to the output: out[a*ldo + q] in the
+/// panel layout (ldo: its row stride), out[a + q*ldo] in the column-major one.
+template <bool Panel>
+__attribute__((target("avx2,fma"), always_inline)) inline void addRow(double* out, std::ptrdiff_t ldo, int a,
+                                                                      __m256d lo, __m256d hi) {
+  if (Panel) {
+    double* oa = out + a * ldo;
+    _mm256_storeu_pd(oa, _mm256_add_pd(_mm256_loadu_pd(oa), lo));
+    _mm256_storeu_pd(oa + 4, _mm256_add_pd(_mm256_loadu_pd(oa + 4), hi));
+  } else {
+    alignas(32) double r[kVecBlock];
+    _mm256_store_pd(r, lo);
+    _mm256_store_pd(r + 4, hi);
+    for (int q = 0; q < kVecBlock; ++q) out[a + q * ldo] += r[q];
+  }
+}
+
+/// The register-blocked core of both kernels below: sum_j M(a, j) XT[j*xld + q] for four
+/// rows a at a time (per column j: two loads of XT, four broadcasts of M, eight FMAs).
+template <bool Panel>
+__attribute__((target("avx2,fma"), always_inline)) inline void rowsTimesXT(const double* B, std::ptrdiff_t rs,
+                                                                           std::ptrdiff_t cs, int nr, int nc,
+                                                                           const double* XT, std::ptrdiff_t xld,
+                                                                           double* out, std::ptrdiff_t ldo) {
   int a = 0;
-  // Four rows: per column j, two loads of XT, four broadcasts of M, eight FMAs.
   for (; a + 4 <= nr; a += 4) {
     const double* b0 = B + a * rs;
     const double* b1 = b0 + rs;
@@ -43,7 +62,7 @@ __attribute__((target("avx2,fma"))) void blockTimesVectors8Avx2(const double* B,
     __m256d c00 = _mm256_setzero_pd(), c01 = c00, c10 = c00, c11 = c00, c20 = c00, c21 = c00, c30 = c00,
             c31 = c00;
     for (int j = 0; j < nc; ++j) {
-      const __m256d x0 = _mm256_loadu_pd(XT + j * kVecBlock), x1 = _mm256_loadu_pd(XT + j * kVecBlock + 4);
+      const __m256d x0 = _mm256_loadu_pd(XT + j * xld), x1 = _mm256_loadu_pd(XT + j * xld + 4);
       __m256d m = _mm256_broadcast_sd(b0 + j * cs);
       c00 = _mm256_fmadd_pd(m, x0, c00);
       c01 = _mm256_fmadd_pd(m, x1, c01);
@@ -57,31 +76,39 @@ __attribute__((target("avx2,fma"))) void blockTimesVectors8Avx2(const double* B,
       c30 = _mm256_fmadd_pd(m, x0, c30);
       c31 = _mm256_fmadd_pd(m, x1, c31);
     }
-    alignas(32) double r[4][kVecBlock];
-    _mm256_store_pd(r[0], c00);
-    _mm256_store_pd(r[0] + 4, c01);
-    _mm256_store_pd(r[1], c10);
-    _mm256_store_pd(r[1] + 4, c11);
-    _mm256_store_pd(r[2], c20);
-    _mm256_store_pd(r[2] + 4, c21);
-    _mm256_store_pd(r[3], c30);
-    _mm256_store_pd(r[3] + 4, c31);
-    for (int q = 0; q < kVecBlock; ++q)
-      for (int k = 0; k < 4; ++k) out[a + k + q * ldo] += r[k][q];
+    addRow<Panel>(out, ldo, a, c00, c01);
+    addRow<Panel>(out, ldo, a + 1, c10, c11);
+    addRow<Panel>(out, ldo, a + 2, c20, c21);
+    addRow<Panel>(out, ldo, a + 3, c30, c31);
   }
   for (; a < nr; ++a) {
     const double* b0 = B + a * rs;
     __m256d c0 = _mm256_setzero_pd(), c1 = c0;
     for (int j = 0; j < nc; ++j) {
       const __m256d m = _mm256_broadcast_sd(b0 + j * cs);
-      c0 = _mm256_fmadd_pd(m, _mm256_loadu_pd(XT + j * kVecBlock), c0);
-      c1 = _mm256_fmadd_pd(m, _mm256_loadu_pd(XT + j * kVecBlock + 4), c1);
+      c0 = _mm256_fmadd_pd(m, _mm256_loadu_pd(XT + j * xld), c0);
+      c1 = _mm256_fmadd_pd(m, _mm256_loadu_pd(XT + j * xld + 4), c1);
     }
-    alignas(32) double r[kVecBlock];
-    _mm256_store_pd(r, c0);
-    _mm256_store_pd(r + 4, c1);
-    for (int q = 0; q < kVecBlock; ++q) out[a + q * ldo] += r[q];
+    addRow<Panel>(out, ldo, a, c0, c1);
   }
+}
+}  // namespace
+
+__attribute__((target("avx2,fma"))) void blockTimesVectors8Avx2(const double* B, std::ptrdiff_t rs,
+                                                                std::ptrdiff_t cs, int nr, int nc,
+                                                                const double* XT, double* out,
+                                                                std::ptrdiff_t ldo) {
+  static_assert(kVecBlock == 8, "two 4-wide halves per row");
+  rowsTimesXT<false>(B, rs, cs, nr, nc, XT, kVecBlock, out, ldo);
+}
+
+__attribute__((target("avx2,fma"))) void blockTimesPanelsAvx2(const double* B, std::ptrdiff_t rs,
+                                                              std::ptrdiff_t cs, int nr, int nc,
+                                                              const double* XP, std::ptrdiff_t xld, double* OP,
+                                                              std::ptrdiff_t old, int np) {
+  static_assert(kVecBlock == 8, "two 4-wide halves per row");
+  for (int k = 0; k < np; ++k)
+    rowsTimesXT<true>(B, rs, cs, nr, nc, XP + k * kVecBlock, xld, OP + k * kVecBlock, old);
 }
 
 }  // namespace detail
