@@ -3,9 +3,13 @@
 //
 // Builds the H^2 matrix (tensor Chebyshev interpolation) of the fractional DD kernel on a
 // 2D uniform grid twice in one binary -- on the device execution space (Kokkos::Cuda in
-// the CUDA build) and on Kokkos::Serial -- applies both to the same random X (1 and 16
-// vectors) and prints the relative difference ||Y_gpu - Y_host||_F / ||Y_host||_F, the
-// construction and apply times.  Exit code 1 if a difference exceeds the tolerance
+// the CUDA build) and on Kokkos::Serial -- compresses both to --compress-eps (the
+// compression's small dense algebra runs on the host, ARCHITECTURE.md §7), applies the
+// interpolation and the compressed matrices to the same random X (1, 16 and 64 vectors)
+// and prints the relative difference ||Y_gpu - Y_host||_F / ||Y_host||_F, the
+// construction, compression and apply times, the device's measured read bandwidth and the
+// compressed apply's bandwidth floor (stored bytes / bandwidth).  --no-host skips the host
+// side (timings only, for sizes whose host build is too slow).  Exit code 1 if a difference exceeds the tolerance
 // (default 1e-12), if the host result is zero / not finite, or if the host H2 result
 // misses the direct kernel sum on sampled rows by more than --accuracy-tol (default 1e-5;
 // a guard against both sides being wrong the same way, not the engine's accuracy test;
@@ -13,7 +17,7 @@
 //
 //   frach2_h2_gpu_check [--n-side 256] [--alpha 1.5] [--m 10] [--eta 0.8] [--leaf 64]
 //                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]
-//                       [--seed 1]
+//                       [--seed 1] [--compress-eps 1e-5 (0: none)] [--no-host]
 //                       [Kokkos options]
 //
 // Defaults: N = 256^2 = 65,536 points on [-1, 1]^2, h = 2/(n_side-1), smoothing length
@@ -34,6 +38,7 @@
 #include <vector>
 
 #include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_Kernels.hpp"
 #include "FracH2_ParticleSet.hpp"
@@ -60,6 +65,8 @@ struct Options {
   double tol = 1e-12;
   double accuracy_tol = 1e-5;  // H2 (host) vs direct sum guard; <= 0: report only
   unsigned seed = 1;
+  double compress_eps = 1e-5;  // 0: no compression
+  bool host = true;            // --no-host: device timings only
 };
 
 Options parse(int argc, char** argv) {
@@ -76,6 +83,8 @@ Options parse(int argc, char** argv) {
     else if (is("--tol")) o.tol = std::atof(argv[++i]);
     else if (is("--accuracy-tol")) o.accuracy_tol = std::atof(argv[++i]);
     else if (is("--seed")) o.seed = static_cast<unsigned>(std::atol(argv[++i]));
+    else if (is("--compress-eps")) o.compress_eps = std::atof(argv[++i]);
+    else if (std::strcmp(argv[i], "--no-host") == 0) o.host = false;
     // anything else is left to Kokkos (it ignores what it does not know)
   }
   return o;
@@ -94,13 +103,57 @@ double median(std::vector<double> v) {
 
 using HostMV = Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace>;
 
+constexpr int kWidths = 3;  // X with 1, 16 and 64 vectors
+
 template <class Device>
 struct Run {
-  double kernel_s = 0, build_s = 0;
-  double apply_s[2] = {0, 0};  // nv = 1, 16
-  HostMV y[2];
-  frach2::H2MemoryStats mem;
+  double kernel_s = 0, build_s = 0, compress_s = 0;
+  double apply_s[kWidths] = {0, 0, 0};   // interpolation matrix
+  double capply_s[kWidths] = {0, 0, 0};  // compressed matrix
+  HostMV y[kWidths], cy[kWidths];
+  frach2::H2MemoryStats mem, cmem;
 };
+
+// Median seconds of reps applies Y = A X (after one warm-up) and Y copied to the host.
+template <class Device, class MV>
+double timeApply(const frach2::H2Matrix<Device>& A, const MV& X, const MV& Y, int reps, HostMV& yh) {
+  Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());  // beta = 0 overwrites
+  A.apply(X, Y, 1.0, 0.0);  // warm-up (allocates the work arrays, loads the kernels)
+  Kokkos::fence();
+  std::vector<double> ts;
+  for (int rep = 0; rep < std::max(1, reps); ++rep) {
+    Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());
+    Kokkos::fence();
+    const double a0 = now();
+    A.apply(X, Y, 1.0, 0.0);
+    Kokkos::fence();
+    ts.push_back(now() - a0);
+  }
+  yh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y);
+  return median(ts);
+}
+
+// Read bandwidth of Device's memory: a sum over a 1 GiB array (median of 10 after a warm-up).
+template <class Device>
+double readBandwidth() {
+  using exec = typename Device::execution_space;
+  const std::int64_t n = (std::int64_t(1) << 30) / 8;
+  Kokkos::View<double*, typename Device::memory_space> a("bw", n);
+  Kokkos::deep_copy(a, 1.0);
+  std::vector<double> ts;
+  for (int rep = 0; rep < 11; ++rep) {
+    double sum = 0;
+    Kokkos::fence();
+    const double t0 = now();
+    Kokkos::parallel_reduce(
+        "frach2::bandwidth", Kokkos::RangePolicy<exec>(0, n),
+        KOKKOS_LAMBDA(const std::int64_t i, double& acc) { acc += a(i); }, sum);
+    Kokkos::fence();
+    if (rep > 0) ts.push_back(now() - t0);
+    if (sum != double(n)) std::printf("bandwidth probe: wrong sum %.17g\n", sum);
+  }
+  return 8.0 * n / median(ts);
+}
 
 // Build + apply on Device; Y copied back to the host.
 template <class Device>
@@ -134,26 +187,33 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
                 r.mem.dense_bytes / 1048576.0, r.mem.lowRankBytes() / 1048576.0);
   }
 
-  for (int k = 0; k < 2; ++k) {
+  frach2::H2Matrix<Device> C;
+  if (o.compress_eps > 0) {
+    Kokkos::fence();
+    t0 = now();
+    C = frach2::compress(A, o.compress_eps);
+    Kokkos::fence();
+    r.compress_s = now() - t0;
+    r.cmem = C.memoryStats();
+    int max_rank = 0;
+    for (int v : C.structure().max_rank_per_level) max_rank = std::max(max_rank, v);
+    std::printf("[%s] compression to %.0e: %.3f s, %.1f MiB (dense %.1f, low rank %.1f), max rank %d\n", name,
+                o.compress_eps, r.compress_s, r.cmem.totalBytes() / 1048576.0, r.cmem.dense_bytes / 1048576.0,
+                r.cmem.lowRankBytes() / 1048576.0,
+                max_rank);
+  }
+  for (int k = 0; k < kWidths; ++k) {
     const int nv = static_cast<int>(xs[k].extent(1));
     auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
     MV Y("Y", n, nv);
-    Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());  // beta = 0 overwrites
-    A.apply(X, Y, 1.0, 0.0);  // warm-up (allocates the work arrays, loads the kernels)
-    Kokkos::fence();
-    std::vector<double> ts;
-    for (int rep = 0; rep < std::max(1, reps); ++rep) {
-      Kokkos::deep_copy(Y, std::numeric_limits<double>::quiet_NaN());
-      Kokkos::fence();
-      const double a0 = now();
-      A.apply(X, Y, 1.0, 0.0);
-      Kokkos::fence();
-      ts.push_back(now() - a0);
+    r.apply_s[k] = timeApply(A, X, Y, reps, r.y[k]);
+    std::printf("[%s] apply nv = %2d: median %.6f s over %d\n", name, nv, r.apply_s[k], std::max(1, reps));
+    if (o.compress_eps > 0) {
+      r.capply_s[k] = timeApply(C, X, Y, reps, r.cy[k]);
+      const double gflops = 2.0 * (r.cmem.totalBytes() / 8.0) * nv / r.capply_s[k] / 1e9;
+      std::printf("[%s] compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s on the stored entries)\n", name,
+                  nv, r.capply_s[k], gflops);
     }
-    r.apply_s[k] = median(ts);
-    r.y[k] = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y);
-    std::printf("[%s] apply nv = %2d: median %.6f s over %d (min %.6f)\n", name, nv,
-                r.apply_s[k], static_cast<int>(ts.size()), *std::min_element(ts.begin(), ts.end()));
   }
   return r;
 }
@@ -199,38 +259,55 @@ int main(int argc, char** argv) {
     }
 #endif
     // Random X (the same for both), uniform in [-1, 1].
-    HostMV xs[2] = {HostMV("X1", n, 1), HostMV("X16", n, 16)};
+    HostMV xs[kWidths] = {HostMV("X1", n, 1), HostMV("X16", n, 16), HostMV("X64", n, 64)};
     std::mt19937_64 gen(o.seed);
     std::uniform_real_distribution<double> U(-1.0, 1.0);
-    for (int k = 0; k < 2; ++k)
+    for (int k = 0; k < kWidths; ++k)
       for (size_t j = 0; j < xs[k].extent(1); ++j)
         for (std::int64_t i = 0; i < n; ++i) xs[k](i, j) = U(gen);
 
     // The device builds twice: the first includes loading the kernels' modules.
     auto g = runOn<GpuDevice>("device", coords, n, s, o, xs, o.reps, 2);
+    const double bw = readBandwidth<GpuDevice>();
+    std::printf("[device] read bandwidth (sum over 1 GiB): %.1f GB/s", bw / 1e9);
+    if (o.compress_eps > 0)
+      std::printf("; compressed apply floor (%.1f MiB / bandwidth): %.6f s", g.cmem.totalBytes() / 1048576.0,
+                  g.cmem.totalBytes() / bw);
+    std::printf("\n");
+    if (!o.host) {
+      std::printf("\nSUMMARY  N %lld | device only (--no-host) | construction %.3f s | compression %.3f s | "
+                  "apply nv=1 %.6f s, compressed %.6f s (floor %.6f s) | nv=64 compressed %.6f s\n",
+                  static_cast<long long>(n), g.build_s, g.compress_s, g.apply_s[0], g.capply_s[0],
+                  g.cmem.totalBytes() / bw, g.capply_s[2]);
+      Kokkos::finalize();
+      std::printf("h2_gpu_check: OK (device only)\n");
+      return EXIT_SUCCESS;
+    }
     auto hr = runOn<HostDevice>("host  ", coords, n, s, o, xs, o.host_reps, 1);
 
-    // GPU vs host.
+    // GPU vs host (interpolation and compressed matrices).
     double worst = 0;
-    for (int k = 0; k < 2; ++k) {
-      const double rd = relDiff(g.y[k], hr.y[k]);
+    auto compare = [&](const char* what, const HostMV& gy, const HostMV& hy) {
+      const double rd = relDiff(gy, hy);
       double col_worst = 0;  // worst single column
-      for (size_t j = 0; j < hr.y[k].extent(1); ++j) {
-        auto a = Kokkos::subview(g.y[k], Kokkos::ALL(), std::make_pair(j, j + 1));
-        auto b = Kokkos::subview(hr.y[k], Kokkos::ALL(), std::make_pair(j, j + 1));
+      for (size_t j = 0; j < hy.extent(1); ++j) {
         double num = 0, den = 0;
         for (std::int64_t i = 0; i < n; ++i) {
-          num += (a(i, 0) - b(i, 0)) * (a(i, 0) - b(i, 0));
-          den += b(i, 0) * b(i, 0);
+          num += (gy(i, j) - hy(i, j)) * (gy(i, j) - hy(i, j));
+          den += hy(i, j) * hy(i, j);
         }
         const double c = std::sqrt(num / den);
         col_worst = (c > col_worst || std::isnan(c)) ? c : col_worst;
       }
       const bool ok = rd <= o.tol && col_worst <= o.tol;  // false for NaN
-      std::printf("rel. difference GPU vs host, nv = %2zu: %.3e (worst column %.3e) %s\n",
-                  hr.y[k].extent(1), rd, col_worst, ok ? "OK" : "FAIL");
+      std::printf("rel. difference GPU vs host, %s, nv = %2zu: %.3e (worst column %.3e) %s\n", what, hy.extent(1),
+                  rd, col_worst, ok ? "OK" : "FAIL");
       if (!ok) ++failures;
       worst = std::isnan(rd) ? rd : std::max(worst, rd);
+    };
+    for (int k = 0; k < kWidths; ++k) {
+      compare("interpolation", g.y[k], hr.y[k]);
+      if (o.compress_eps > 0) compare("compressed   ", g.cy[k], hr.cy[k]);
     }
     // The host results must be finite and non-zero.
     {
@@ -262,11 +339,13 @@ int main(int argc, char** argv) {
                   samples, err, !ok ? "FAIL" : enforce ? "OK" : "(not enforced)");
       if (!ok) ++failures;
     }
-    std::printf("\nSUMMARY  N %lld | construction: device %.3f s, host %.3f s | apply nv=1: "
-                "device %.6f s, host %.6f s | apply nv=16: device %.6f s, host %.6f s | "
-                "H2 bytes %.1f MiB | rel.diff %.3e (tol %.0e)\n",
-                static_cast<long long>(n), g.build_s, hr.build_s, g.apply_s[0], hr.apply_s[0],
-                g.apply_s[1], hr.apply_s[1], g.mem.totalBytes() / 1048576.0, worst, o.tol);
+    std::printf("\nSUMMARY  N %lld | construction: device %.3f s, host %.3f s | compression: device %.3f s, "
+                "host %.3f s | apply nv=1: device %.6f s, host %.6f s | apply nv=16: device %.6f s, host %.6f s | "
+                "compressed apply nv=1: device %.6f s (floor %.6f s), host %.6f s | H2 bytes %.1f MiB, "
+                "compressed %.1f MiB | rel.diff %.3e (tol %.0e)\n",
+                static_cast<long long>(n), g.build_s, hr.build_s, g.compress_s, hr.compress_s, g.apply_s[0],
+                hr.apply_s[0], g.apply_s[1], hr.apply_s[1], g.capply_s[0], g.cmem.totalBytes() / bw,
+                hr.capply_s[0], g.mem.totalBytes() / 1048576.0, g.cmem.totalBytes() / 1048576.0, worst, o.tol);
   }
   Kokkos::finalize();
   std::printf("h2_gpu_check: %s\n", failures ? "FAILED" : "OK");
