@@ -4,6 +4,8 @@
 set -euo pipefail
 PKGS=(
   build-essential cmake ninja-build pkg-config python3
+  # The paper driver's figures (scripts/paper/plots.py)
+  python3-matplotlib
   # Trilinos 13.2 (Tpetra, Belos, Teuchos, Kokkos).  Its CMake config files include
   # the configs of many sibling packages (Epetra, Thyra, Xpetra, ...) and HDF5, so the
   # whole -dev set is needed for find_package(Trilinos) to succeed (ARCHITECTURE.md §6).

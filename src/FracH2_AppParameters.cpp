@@ -198,7 +198,7 @@ std::vector<ParamSpec> makeSpecs() {
 
   add("Output/Summary file", T::String, "", "JSON summary file (also --summary); empty: none");
   add("Output/Profile file", T::String, "frach2-profile.csv",
-      "CSV profile of the solution along y = 0; empty: none");
+      "CSV profile of the solution along y = 0 (x,u; Case 1 adds the analytic solution as \"exact\"); empty: none");
   add("Output/VTK file", T::String, "frach2-field.vtk",
       "VTK (legacy, ParaView) file of the particle field; empty: none");
   add("Output/Progress", T::Bool, "true", "Print progress lines during long time integrations");

@@ -127,11 +127,11 @@ void writeFileAtomically(const std::string& path, const std::string& content) {
   }
 }
 
-std::string profileCsv(int dim, const std::vector<double>& coords, const std::vector<double>& u,
-                       double h) {
+std::string profileCsv(int dim, const std::vector<double>& coords, const std::vector<double>& u, double h,
+                       const std::function<double(const double*)>& exact) {
   // Points on the line y = 0 (and z = 0): within half a spacing of it, sorted by x.
   const std::size_t n = u.size();
-  std::vector<std::pair<double, double>> rows;
+  std::vector<std::pair<double, std::size_t>> rows;  // (x, point)
   double best = std::numeric_limits<double>::infinity();
   for (std::size_t i = 0; i < n; ++i) {
     double off = 0;
@@ -141,12 +141,16 @@ std::string profileCsv(int dim, const std::vector<double>& coords, const std::ve
   for (std::size_t i = 0; i < n; ++i) {
     double off = 0;
     for (int k = 1; k < dim; ++k) off = std::max(off, std::abs(coords[i * dim + k]));
-    if (off <= best + 0.25 * h) rows.emplace_back(coords[i * dim], u[i]);
+    if (off <= best + 0.25 * h) rows.emplace_back(coords[i * dim], i);
   }
   std::sort(rows.begin(), rows.end());
   std::ostringstream o;
-  o << "x,u\n" << std::setprecision(17);
-  for (const auto& r : rows) o << r.first << "," << r.second << "\n";
+  o << (exact ? "x,u,exact\n" : "x,u\n") << std::setprecision(17);
+  for (const auto& r : rows) {
+    o << r.first << "," << u[r.second];
+    if (exact) o << "," << exact(&coords[r.second * dim]);
+    o << "\n";
+  }
   return o.str();
 }
 

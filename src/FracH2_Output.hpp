@@ -6,6 +6,7 @@
 
 #include <deque>
 #include <map>
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -38,9 +39,11 @@ class JsonObject {
 /// Writes `content` to `path` atomically (temporary file + rename).
 void writeFileAtomically(const std::string& path, const std::string& content);
 
-/// Particle field on rank 0: coords point-major (N x dim), values per point.
-std::string profileCsv(int dim, const std::vector<double>& coords, const std::vector<double>& u,
-                       double h);
+/// The field along the line y = 0 (z = 0) as CSV "x,u" on rank 0: coords point-major (N x dim),
+/// values per point; with `exact` (a function of the point), a third column "exact" (Case 1:
+/// the fundamental solution at t_f, for the paper's Fig. 10).
+std::string profileCsv(int dim, const std::vector<double>& coords, const std::vector<double>& u, double h,
+                       const std::function<double(const double*)>& exact = nullptr);
 std::string fieldVtk(int dim, const std::vector<double>& coords,
                      const std::vector<std::pair<std::string, std::vector<double>>>& fields,
                      const std::string& title);

@@ -312,14 +312,16 @@ class Table {
 };
 
 void writeFieldFiles(const Teuchos::ParameterList& p, const Discretization& disc, const MV& u,
-                     const std::string& title, bool root) {
+                     const std::string& title, bool root,
+                     const std::function<double(const double*)>& exact = nullptr) {
   const auto& out = p.sublist("Output");
   const std::string profile = out.get<std::string>("Profile file");
   const std::string vtk = out.get<std::string>("VTK file");
   if (profile.empty() && vtk.empty()) return;
   const auto all = gatherToRoot(u);
   if (!root) return;
-  if (!profile.empty()) writeFileAtomically(profile, profileCsv(disc.dim, disc.particles.coords, all, disc.h));
+  if (!profile.empty())
+    writeFileAtomically(profile, profileCsv(disc.dim, disc.particles.coords, all, disc.h, exact));
   if (!vtk.empty())
     writeFileAtomically(vtk, fieldVtk(disc.dim, disc.particles.coords, {{"u", all}}, title));
 }
@@ -427,7 +429,9 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
     table.row("time integration", fmt(tSolve, 4) + " s");
     table.row("L1 error (21)", fmt(l1, 12));
     table.row("u(0, tf)", fmt(uCenter, 12));
-    writeFieldFiles(p, disc, u, "FracH2 Case 1 u(tf)", root);
+    writeFieldFiles(p, disc, u, "FracH2 Case 1 u(tf)", root, [&](const double* x) {
+      return fundamentalSolution(disc.dim, disc.alpha, norm2(x, disc.dim), tFinal);
+    });
   } else if (problem == "Case 2 transient" || problem == "Case 2 steady") {
     MV q(rowMap, 1);
     const double qNorm = std::pow(2 * M_PI, -0.5 * disc.dim);

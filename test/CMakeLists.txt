@@ -43,6 +43,17 @@ foreach(xml ${FRACH2_XML_FILES})
   # the printed list is the validated one: the file's own Problem entry must be in it
   set_tests_properties(xml_${stem} PROPERTIES PASS_REGULAR_EXPRESSION "name=\"Problem\"")
 endforeach()
+# The paper driver's small configuration (scripts/paper/paper.py --quick, issue 10): Case 1 at
+# Nx = 41, 81, dense and H2, three alpha; the dense L1 errors against
+# case1_dense_reference.csv (1e-6) and H2 within 1 % of them (exit code 1 otherwise).
+find_package(Python3 COMPONENTS Interpreter QUIET)
+if(Python3_Interpreter_FOUND)
+  add_test(NAME paper_quick
+           COMMAND ${Python3_EXECUTABLE} ${FRACH2_SOURCE_DIR}/scripts/paper/paper.py --quick --fresh
+                   --out ${CMAKE_CURRENT_BINARY_DIR}/paper-quick --frach2 $<TARGET_FILE:frach2>
+                   --check ${FRACH2_SOURCE_DIR}/test/reference/case1_dense_reference.csv)
+  set_tests_properties(paper_quick PROPERTIES TIMEOUT 900 LABELS app)
+endif()
 function(frach2_xml_run stem)
   cmake_parse_arguments(ARG "" "SETS;EXPECT;SECOND_SETS;SECOND_KEY;SECOND_DIGITS" "" ${ARGN})
   add_test(NAME xml_run_${stem}
