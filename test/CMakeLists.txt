@@ -45,13 +45,16 @@ foreach(xml ${FRACH2_XML_FILES})
 endforeach()
 # The paper driver's small configuration (scripts/paper/paper.py --quick, issue 10): Case 1 at
 # Nx = 41, 81, dense and H2, three alpha; the dense L1 errors against
-# case1_dense_reference.csv (1e-6) and H2 within 1 % of them (exit code 1 otherwise).
+# case1_dense_reference.csv (1e-6) and H2 within 1 % of them; Case 2 at Nx = 41 (25,600
+# pseudo-transient steps and the steady solve, three alpha), the steady u(0) against
+# case2_dense_summary.csv (1e-4).  Exit code 1 if any check fails.
 find_package(Python3 COMPONENTS Interpreter QUIET)
 if(Python3_Interpreter_FOUND)
   add_test(NAME paper_quick
            COMMAND ${Python3_EXECUTABLE} ${FRACH2_SOURCE_DIR}/scripts/paper/paper.py --quick --fresh
                    --out ${CMAKE_CURRENT_BINARY_DIR}/paper-quick --frach2 $<TARGET_FILE:frach2>
-                   --check ${FRACH2_SOURCE_DIR}/test/reference/case1_dense_reference.csv)
+                   --check ${FRACH2_SOURCE_DIR}/test/reference/case1_dense_reference.csv
+                   --check-case2 ${FRACH2_SOURCE_DIR}/test/reference/case2_dense_summary.csv)
   set_tests_properties(paper_quick PROPERTIES TIMEOUT 900 LABELS app)
 endif()
 function(frach2_xml_run stem)

@@ -47,13 +47,17 @@ PAPER_TABLE3 = {
 # H2 Case 1 ~ 3.6e-4 s per particle (Nx = 641: 149 s), dense ~ 3e-7 s per matrix entry.
 RATE_H2_CASE1 = 3.6e-4
 RATE_DENSE_CASE1 = 3.0e-7
+# Case 2 pseudo-transient (25,600 explicit Euler steps, H2 at 1e-6): ~1.2e-7 s per particle
+# and step; the steady solve (H2 at 1e-10, block Jacobi CG): ~1e-3 s per particle.
+RATE_H2_CASE2_STEP = 1.2e-7
+RATE_H2_CASE2_STEADY = 1e-3
 
 
 class Case:
     """One frach2 run: a name, its --set overrides, and a time estimate."""
 
-    def __init__(self, name, sets, estimate_s):
-        self.name, self.sets, self.estimate_s = name, sets, estimate_s
+    def __init__(self, name, sets, estimate_s, history=False):
+        self.name, self.sets, self.estimate_s, self.history = name, sets, estimate_s, history
 
 
 def case1(op, alpha, nx):
@@ -79,6 +83,39 @@ def case1_grid(quick):
         cases += [case1("dense", a, nx) for nx in dense]
         cases += [case1("h2", a, nx) for nx in h2]
     return cases
+
+
+def case2_transient(alpha, nx):
+    """The paper's Section 5.2.1 run: explicit Euler, dt = 2.5e-3 to t = 64 (Figs. 12, 13)."""
+    sets = {
+        "Problem": "Case 2 transient",
+        "Discretization/Nx": str(nx),
+        "Discretization/Alpha": str(alpha),
+        "Operator/Type": "H2",
+        "Operator/H2/Compression tolerance": "1e-6",
+        "Case 2 transient/Final time": "64",
+        "Case 2 transient/Time step": "0.0025",
+        "Output/Progress": "false",
+    }
+    name = "case2t_h2_a%.1f_nx%d" % (alpha, nx)
+    return Case(name, sets, RATE_H2_CASE2_STEP * nx * nx * 25600, history=True)
+
+
+def case2_steady(alpha, nx):
+    """The steady solve of the same problem with frach2's steady defaults (Fig. 14)."""
+    sets = {
+        "Problem": "Case 2 steady",
+        "Discretization/Nx": str(nx),
+        "Discretization/Alpha": str(alpha),
+        "Operator/Type": "H2",
+        "Output/Progress": "false",
+    }
+    return Case("case2s_h2_a%.1f_nx%d" % (alpha, nx), sets, RATE_H2_CASE2_STEADY * nx * nx)
+
+
+def case2_grid(quick):
+    nx = 41 if quick else 161
+    return [case2_transient(a, nx) for a in ALPHAS] + [case2_steady(a, nx) for a in ALPHAS]
 
 
 class Runner:
@@ -118,6 +155,8 @@ class Runner:
         sets = dict(case.sets)
         sets.setdefault("Output/Profile file", base + ".profile.csv")
         sets.setdefault("Output/VTK file", "")
+        if case.history:
+            sets.setdefault("Case 2 transient/History file", base + ".history.csv")
         for k, v in sets.items():
             cmd += ["--set", "%s=%s" % (k, v)]
         with open(base + ".log", "w") as log:
@@ -273,6 +312,68 @@ def check_case1(runner, cases, reference):
     return not bad
 
 
+# ---------------------------------------------------------------------------------------
+# Case 2: Figs. 12-14
+
+
+def case2_figures(runner, cases, items):
+    by = {}
+    for c in cases:
+        by[(c.sets["Problem"], float(c.sets["Discretization/Alpha"]))] = c
+    rows = []
+    for a in ALPHAS:
+        t = runner.load(by[("Case 2 transient", a)])
+        st = runner.load(by[("Case 2 steady", a)])
+        rel = abs(t["u_origin"] - st["u_origin"]) / abs(st["u_origin"])
+        rows.append([a, t["N"], "%.10g" % t["u_origin"], "%.3e" % t["final_delta_u"], t["steps"],
+                     round(t["timings"]["time_integration"], 2), "%.10g" % st["u_origin"], "%.2e" % rel,
+                     st.get("iterations", "")])
+    write_table(os.path.join(runner.out, "case2"),
+                ["alpha", "N", "u(0, t=64) pseudo-transient", "delta u (25) at t = 64", "steps", "integrate s",
+                 "u(0) steady", "|transient - steady| / steady", "steady CG iterations"], rows)
+    try:
+        import plots
+    except ImportError as e:
+        print("paper: Case 2 figures not drawn (%s; apt-get install python3-matplotlib)" % e)
+        return
+    tr = {a: (int(by[("Case 2 transient", a)].sets["Discretization/Nx"]),
+              os.path.join(runner.runs, by[("Case 2 transient", a)].name)) for a in ALPHAS}
+    if "fig12" in items:
+        plots.histories({a: f + ".history.csv" for a, (nx, f) in tr.items()}, os.path.join(runner.out, "fig12.png"))
+    if "fig13" in items:
+        plots.profiles({a: (nx, f + ".profile.csv") for a, (nx, f) in tr.items()},
+                       os.path.join(runner.out, "fig13.png"), "Case 2: pseudo-transient u(x, 0) at t = 64")
+    if "fig14" in items:
+        st = {a: os.path.join(runner.runs, by[("Case 2 steady", a)].name) + ".profile.csv" for a in ALPHAS}
+        plots.transient_vs_steady({a: f + ".profile.csv" for a, (nx, f) in tr.items()}, st,
+                                  os.path.join(runner.out, "fig14.png"))
+
+
+def check_case2(runner, cases, reference):
+    """Steady u(0) against case2_dense_summary.csv (1e-4, the steady accuracy rule)."""
+    ref = {}
+    with open(reference) as f:
+        for r in csv.DictReader(f):
+            if r["grid"] == "nodal":
+                ref[(float(r["alpha"]), int(r["Nx"]))] = float(r["u_origin"])
+    checked, bad = 0, []
+    for c in cases:
+        if c.sets["Problem"] != "Case 2 steady":
+            continue
+        key = (float(c.sets["Discretization/Alpha"]), int(c.sets["Discretization/Nx"]))
+        if key not in ref:
+            continue
+        u = runner.load(c)["u_origin"]
+        rel = abs(u - ref[key]) / abs(ref[key])
+        checked += 1
+        if not rel <= 1e-4:
+            bad.append("%s: u(0) %.10g, reference %.10g (rel. %.2e > 1e-4)" % (c.name, u, ref[key], rel))
+    print("paper: check: %d Case 2 steady runs against %s, %d off" % (checked, os.path.basename(reference), len(bad)))
+    for b in bad:
+        print("paper: check FAILED: " + b)
+    return checked > 0 and not bad
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[1], formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("items", nargs="*", default=["all"])
@@ -281,9 +382,10 @@ def main():
     ap.add_argument("--frach2", default=os.path.join(REPO, "build", "src", "frach2"))
     ap.add_argument("--dry-run", action="store_true", help="list the cases to run and their estimate, run nothing")
     ap.add_argument("--check", metavar="CSV", help="check the Case 1 runs against this case1_dense_reference.csv")
+    ap.add_argument("--check-case2", metavar="CSV", help="check the steady runs against this case2_dense_summary.csv")
     ap.add_argument("--fresh", action="store_true", help="forget the finished cases of DIR/runs (no resume)")
     args = ap.parse_args()
-    known = ("table3", "fig10", "fig11")
+    known = ("table3", "fig10", "fig11", "fig12", "fig13", "fig14")
     items = known if "all" in args.items else args.items
     for it in items:
         if it not in known:
@@ -311,6 +413,15 @@ def main():
             fig10(runner, cases)
         if args.check:
             ok &= check_case1(runner, cases, args.check)
+    case2_items = [it for it in items if it in ("fig12", "fig13", "fig14")]
+    if case2_items:
+        cases = case2_grid(args.quick)
+        runner.run_all(cases)
+        if args.dry_run:
+            return 0
+        case2_figures(runner, cases, case2_items)
+        if args.check_case2:
+            ok &= check_case2(runner, cases, args.check_case2)
     return 0 if ok else 1
 
 

@@ -68,3 +68,36 @@ def profiles(profiles, path, title):
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     _save(fig, path)
+
+
+def histories(files, path):
+    """Fig. 12: the relative change (25) of u at the origin against pseudo-time, log scale.
+    files: {alpha: history CSV (step, t, u_origin, delta_u)}."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for a, f in sorted(files.items()):
+        h = read_profile(f)
+        pts = [(t, abs(d)) for t, d in zip(h["t"], h["delta_u"]) if d == d and 0 < abs(d) < float("inf")]
+        ax.semilogy([p[0] for p in pts], [p[1] for p in pts], "-", color=COLOURS.get(a), label="alpha = %.1f" % a)
+    ax.set_xlabel("pseudo-time t")
+    ax.set_ylabel("|relative change (25)| of u(0)")
+    ax.set_title("Case 2: convergence of the pseudo-transient run")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    _save(fig, path)
+
+
+def transient_vs_steady(transient, steady, path):
+    """Fig. 14: the pseudo-transient profiles at t = 64 (points) beside the steady solution (lines)."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for a in sorted(transient):
+        p = read_profile(transient[a])
+        q = read_profile(steady[a])
+        ax.plot(p["x"], p["u"], MARKERS.get(a, "x"), color=COLOURS.get(a), ms=3, mfc="none",
+                label="alpha = %.1f, pseudo-transient" % a)
+        ax.plot(q["x"], q["u"], "-", color=COLOURS.get(a), lw=0.8, label="alpha = %.1f, steady (CG)" % a)
+    ax.set_xlabel("x")
+    ax.set_ylabel("u(x, 0)")
+    ax.set_title("Case 2: pseudo-transient (t = 64) and steady solutions", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    _save(fig, path)
