@@ -68,10 +68,6 @@ Discretization makeDiscretization(const Teuchos::ParameterList& p) {
   if (disc.domainHalfWidth == 0) disc.domainHalfWidth = automaticHalfWidth(problem, p, disc.alpha);
   const double D = disc.domainHalfWidth;
   const std::int64_t nx = d.get<int>("Nx");
-  if ((problem == "Case 1 transient") && disc.dim > 2)
-    throw std::invalid_argument("Case 1 transient needs Discretization/Dimension = 1 or 2 "
-                                "(its fundamental solution is implemented for d = 1, 2), got " +
-                                std::to_string(disc.dim));
   std::array<double, 3> lo{-D, -D, -D}, hi{D, D, D};
   std::array<std::int64_t, 3> n{nx, nx, nx};
   if (disc.particleKind == "Grid") {
@@ -537,6 +533,9 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         auto& ji = js.object("approximate_inverse");
         ji.set("iterations", static_cast<long long>(hs.iterations.size()))
             .set("residual_estimate", hs.final_residual)
+            .set("returned_iteration", static_cast<long long>(hs.returned_iteration))
+            .set("diverged", hs.diverged)
+            .set("final_tolerance_rejected", hs.final_tolerance_rejected)
             .set("lambda_max", hs.lambda_max)
             .set("seconds", tInverse)
             .set("dense_bytes", static_cast<long long>(mem.dense_bytes))

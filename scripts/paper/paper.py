@@ -4,7 +4,9 @@
     python3 scripts/paper/paper.py [ITEM ...] [--quick] [--out DIR] [--frach2 PATH] [--dry-run]
                                    [--fresh] [--check case1_dense_reference.csv]
 
-ITEM: table3, fig10, fig11 (Case 1), fig12, fig13, fig14 (Case 2), or all (the default).
+ITEM: table3, fig10, fig11 (Case 1), fig12, fig13, fig14 (Case 2), 3d (Case 1 in three
+dimensions, past the paper), nx1281 (Case 1 at Nx = 1,281, N = 1,640,961, past the paper), or
+all (the default: the paper's items, not the two past it).
 Each item runs the frach2 cases it needs (one process per case, its JSON summary, profile
 CSV and log under DIR/runs/), skips the cases whose summary is already there (so a stopped
 run resumes where it stopped), and writes its table as CSV and Markdown under DIR with the
@@ -60,8 +62,8 @@ class Case:
         self.name, self.sets, self.estimate_s, self.history = name, sets, estimate_s, history
 
 
-def case1(op, alpha, nx):
-    n = nx * nx
+def case1(op, alpha, nx, dim=2):
+    n = nx ** dim
     sets = {
         "Problem": "Case 1 transient",
         "Discretization/Nx": str(nx),
@@ -72,7 +74,13 @@ def case1(op, alpha, nx):
     if op == "h2":
         sets["Operator/H2/Compression tolerance"] = "1e-6"
     est = RATE_DENSE_CASE1 * n * n if op == "dense" else RATE_H2_CASE1 * n
-    return Case("case1_%s_a%.1f_nx%d" % (op, alpha, nx), sets, est)
+    if dim == 3:
+        # m = 6 (216 interpolation points per box) keeps the 3D operator error below 1e-6
+        # (3.6e-7 measured at Nx = 13); m = 10 would mean ranks of 1,000 before compression.
+        sets["Discretization/Dimension"] = "3"
+        sets["Operator/H2/Chebyshev points per dimension"] = "6"
+        est *= 3
+    return Case("case1_%s%s_a%.1f_nx%d" % (op, "_3d" if dim == 3 else "", alpha, nx), sets, est)
 
 
 def case1_grid(quick):
@@ -83,6 +91,16 @@ def case1_grid(quick):
         cases += [case1("dense", a, nx) for nx in dense]
         cases += [case1("h2", a, nx) for nx in h2]
     return cases
+
+
+def case1_3d_grid(quick):
+    dense = (9, 13) if quick else (9, 13, 17, 21, 25)
+    h2 = (9, 13) if quick else (9, 13, 17, 21, 25, 33, 41)
+    return [case1("dense", 1.5, nx, 3) for nx in dense] + [case1("h2", 1.5, nx, 3) for nx in h2]
+
+
+def case1_1281_grid():
+    return [case1("h2", a, 1281) for a in ALPHAS]
 
 
 def case2_transient(alpha, nx):
@@ -217,7 +235,7 @@ def git_commit():
 # Case 1: Table 3, Fig. 10, Fig. 11
 
 
-def table3(runner, cases):
+def table3(runner, cases, name="table3"):
     rows = []
     for c in cases:
         js = runner.load(c)
@@ -231,7 +249,7 @@ def table3(runner, cases):
                      round(js["memory_bytes"] / 1e9, 4), round(js["peak_rss_bytes"] / 1e9, 4),
                      "%.10g" % js["l1_error"], paper["form_s"], paper["integrate_s"], paper["workspace_GB"]])
     rows.sort(key=lambda r: (r[3] != "dense", r[0], r[1]))
-    write_table(os.path.join(runner.out, "table3"),
+    write_table(os.path.join(runner.out, name),
                 ["alpha", "Nx", "N", "operator", "form s", "integrate s", "operator GB", "peak RSS GB", "L1 error",
                  "paper form s", "paper integrate s", "paper workspace GB"], rows)
     return rows
@@ -312,6 +330,31 @@ def check_case1(runner, cases, reference):
     return not bad
 
 
+def table_3d(runner, cases):
+    """Case 1 in 3D: L1 error against the analytic solution and its observed order per Nx."""
+    res = {}
+    for c in cases:
+        js = runner.load(c)
+        op = "dense" if "_dense_" in c.name else "h2"
+        res[(op, int(c.sets["Discretization/Nx"]))] = js
+    rows = []
+    for op in ("dense", "h2"):
+        prev = None
+        for nx in sorted(nx for (o, nx) in res if o == op):
+            js = res[(op, nx)]
+            e = js["l1_error"]
+            order = "" if prev is None else "%.2f" % (math.log(prev[1] / e) / math.log(nx / prev[0]))
+            dense = res.get(("dense", nx))
+            vs = "" if op == "dense" or dense is None else "%.2e" % (abs(e - dense["l1_error"]) / dense["l1_error"])
+            rows.append([op, nx, js["N"], round(js["timings"]["operator_construction"], 3),
+                         round(js["timings"]["time_integration"], 3), round(js["memory_bytes"] / 1e9, 4),
+                         round(js["peak_rss_bytes"] / 1e9, 4), "%.6g" % e, order, vs])
+            prev = (nx, e)
+    write_table(os.path.join(runner.out, "case1_3d"),
+                ["operator", "Nx", "N", "form s", "integrate s", "operator GB", "peak RSS GB", "L1 error (21)",
+                 "observed order", "|H2 - dense| / dense"], rows)
+
+
 # ---------------------------------------------------------------------------------------
 # Case 2: Figs. 12-14
 
@@ -385,8 +428,9 @@ def main():
     ap.add_argument("--check-case2", metavar="CSV", help="check the steady runs against this case2_dense_summary.csv")
     ap.add_argument("--fresh", action="store_true", help="forget the finished cases of DIR/runs (no resume)")
     args = ap.parse_args()
-    known = ("table3", "fig10", "fig11", "fig12", "fig13", "fig14")
-    items = known if "all" in args.items else args.items
+    paper_items = ("table3", "fig10", "fig11", "fig12", "fig13", "fig14")
+    known = paper_items + ("3d", "nx1281")
+    items = paper_items if "all" in args.items else args.items
     for it in items:
         if it not in known:
             ap.error("unknown item %r: expected one of %s or all" % (it, ", ".join(known)))
@@ -413,6 +457,16 @@ def main():
             fig10(runner, cases)
         if args.check:
             ok &= check_case1(runner, cases, args.check)
+    if "3d" in items:
+        cases = case1_3d_grid(args.quick)
+        runner.run_all(cases)
+        if not args.dry_run:
+            table_3d(runner, cases)
+    if "nx1281" in items:
+        cases = case1_1281_grid()
+        runner.run_all(cases)
+        if not args.dry_run:
+            table3(runner, cases, "case1_nx1281")
     case2_items = [it for it in items if it in ("fig12", "fig13", "fig14")]
     if case2_items:
         cases = case2_grid(args.quick)

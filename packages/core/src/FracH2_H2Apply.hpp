@@ -43,8 +43,11 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   // (FracH2_H2ApplyHost.hpp says why).
   if constexpr (kHost) {
     if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1 && detail::hostHasAvx2Fma()) {
-      detail::hostColumnThreads(nv, detail::hostThreads(),
-                                [&](int v0, int v1) { multiplyClusterOrderHostColumns(Xc, Z, v0, v1); });
+      if (detail::hostApplyByRows())
+        multiplyClusterOrderHost(Xc, Z, 0, nv, true);
+      else
+        detail::hostColumnThreads(nv, detail::hostThreads(),
+                                  [&](int v0, int v1) { multiplyClusterOrderHost(Xc, Z, v0, v1, false); });
       return;
     }
   }

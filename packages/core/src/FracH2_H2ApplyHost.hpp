@@ -19,6 +19,8 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <cstdlib>
+#include <string>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -69,6 +71,19 @@ inline void panelAddRows(const Panels& O, std::int64_t r0, const Panels& Wp, std
   for (std::int64_t a = 0; a < n * O.ld; ++a) o[a] += w[a];
 }
 
+/// The threads' split of a many-vector apply: by column ranges (each thread reads every
+/// stored block for its vectors; the default) or, FRACH2_HOST_APPLY=rows, by rows (the loops
+/// over clusters on the threads, every block read once per apply for all vectors).  Measured
+/// equal (20-23 GFLOP/s on 2 threads, benchmarks/inverse.md): the block kernel is not waiting
+/// on the blocks' memory traffic.  Both are tested (core_h2_apply, core_h2_apply_rows).
+inline bool hostApplyByRows() {
+  static const bool rows = [] {
+    const char* e = std::getenv("FRACH2_HOST_APPLY");
+    return e && std::string(e) == "rows";
+  }();
+  return rows;
+}
+
 /// Run f(v0, v1) on column ranges [v0, v1) of whole kVecBlock blocks, one per host thread
 /// (the calling thread takes the first).  Exceptions are rethrown after all have joined.
 template <class F>
@@ -90,8 +105,8 @@ void hostColumnThreads(int nv, int nthreads, const F& f) {
 
 #if defined(FRACH2_HOST_AVX2_DISPATCH)
 template <class Device>
-void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_type& Xc, const multivector_type& Z,
-                                                       int v0, int v1) const {
+void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0,
+                                                int v1, bool parallel_rows) const {
   using detail::kVecBlock;
   using detail::panelAddRows;
   using detail::panelBlockProduct;
@@ -114,7 +129,16 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
   const double* U = basis_.data();
   const bool pairs_once = symmetric_;
   const int top = top_;
-  // This thread's panels: x and z (points), x^ and y^ (hat rows), W (pair slots).
+  // The loops over clusters / rows: on the host threads (parallel_rows: every iteration
+  // writes its own rows and pair slots) or on this thread alone (one column range per thread).
+  auto loop = [&](index_type b, index_type e, const auto& f) {
+    if (parallel_rows)
+      detail::hostParallelFor(b, e, [&](std::int64_t i) { f(static_cast<index_type>(i)); });
+    else
+      for (index_type i = b; i < e; ++i) f(i);
+  };
+  // The panels (the calling thread's scratch; with parallel_rows all threads work in them):
+  // x and z (points), x^ and y^ (hat rows), W (pair slots).
   const Panels XP = detail::panelScratch(0, n_all, np);
   const Panels ZP = detail::panelScratch(1, n_all, np);
   const Panels HX = detail::panelScratch(2, hat_size_, np);
@@ -122,39 +146,39 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
   const Panels WP = detail::panelScratch(4, max_wsize_, np);
   // x -> row-major (the vectors past nv are zeros).
   const int w = np * kVecBlock;
-  for (index_type i = 0; i < n_all; ++i) {
+  loop(0, n_all, [&](index_type i) {
     double* r = XP.row(i);
     for (int q = 0; q < nv; ++q) r[q] = X[i + q * ldx];
     for (int q = nv; q < w; ++q) r[q] = 0.0;
-  }
+  });
   // Gather of the single-read apply: rows rows(t) = (first, count) of every row t of a
   // block-row CSR (nrows rows from row0) += the slot W(wslot(b)) of each entry (t, s), s < t,
   // written by row s (the host twin of detail::gatherPairSlots).
   auto gatherPairSlots = [&](index_type nrows, index_type row0, const auto& ptr, const auto& col,
                              const auto& wslot, const Panels& out, const auto& rows) {
-    for (index_type i = 0; i < nrows; ++i) {
+    loop(0, nrows, [&](index_type i) {
       const index_type t = row0 + i;
       const auto fr = rows(t);
       for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb)
         if (col(bb) < t) panelAddRows(out, fr.first, WP, wslot(bb), fr.second);
-    }
+    });
   };
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t (U_t: n x r row-major, its transpose read in place)
-    for (index_type i = 0; i < nleaves; ++i) {
+    loop(0, nleaves, [&](index_type i) {
       const index_type t = lb + i;
       const int r = rank(t);
       const index_type o = hoff(t), b = nbeg(t);
       const int n = static_cast<int>(nend(t) - b);
       HX.zero(o, r);
       panelBlockProduct(U + basis_off_(i), 1, r, r, n, XP, b, HX, o);
-    }
+    });
     // 2. transfer upsweep: x^_t = sum_c E_c^T x^_c (E_c: r_c x r row-major)
     for (int l = L - 1; l >= top; --l) {
       const double* E = transfer_[l + 1].data();
       const auto& eoff = transfer_off_[l + 1];
       const index_type b0 = ClusterTree::levelBegin(l), bc = ClusterTree::levelBegin(l + 1);
-      for (index_type t = b0; t < b0 + ClusterTree::levelSize(l); ++t) {
+      loop(b0, b0 + ClusterTree::levelSize(l), [&](index_type t) {
         const int r = rank(t);
         const index_type o = hoff(t);
         HX.zero(o, r);
@@ -162,7 +186,7 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
           const index_type ch = 2 * t + 1 + c;
           panelBlockProduct(E + eoff(ch - bc), 1, r, r, rank(ch), HX, hoff(ch), HX, o);
         }
-      }
+      });
     }
     // 3. coupling: y^_t = sum_s S_ts x^_s; a pair (t, s), s > t, stored once: S^T x^_t into its slot
     for (int l = top; l <= L; ++l) {
@@ -173,7 +197,7 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
       const auto& wslot = cpl_wslot_[l];
       const index_type b0 = ClusterTree::levelBegin(l);
       const index_type nlev = ClusterTree::levelSize(l);
-      for (index_type i = 0; i < nlev; ++i) {
+      loop(0, nlev, [&](index_type i) {
         const index_type t = b0 + i;
         const int r = rank(t);
         const index_type o = hoff(t);
@@ -189,7 +213,7 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
             panelBlockProduct(Sb, 1, rs, rs, r, HX, o, WP, wslot(bb));
           }
         }
-      }
+      });
       if (pairs_once)
         gatherPairSlots(nlev, b0, ptr, col, wslot, HY,
                         [&](index_type t) { return std::make_pair(hoff(t), static_cast<index_type>(rank(t))); });
@@ -199,16 +223,16 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
       const double* E = transfer_[l].data();
       const auto& eoff = transfer_off_[l];
       const index_type b0 = ClusterTree::levelBegin(l);
-      for (index_type k = 0; k < ClusterTree::levelSize(l); ++k) {
+      loop(0, ClusterTree::levelSize(l), [&](index_type k) {
         const index_type c = b0 + k, p = (c - 1) / 2;
         const int rc = rank(c), rp = rank(p);
         panelBlockProduct(E + eoff(k), rp, 1, rc, rp, HY, hoff(p), HY, hoff(c));
-      }
+      });
     }
   }
   // 5. leaves: z_t = U_t y^_t + sum_s D_ts x_s (pairs as in 3.)
   const double* D = dense_.data();
-  for (index_type i = 0; i < nleaves; ++i) {
+  loop(0, nleaves, [&](index_type i) {
     const index_type t = lb + i;
     const index_type b = nbeg(t);
     const int n = static_cast<int>(nend(t) - b);
@@ -228,15 +252,15 @@ void H2Matrix<Device>::multiplyClusterOrderHostColumns(const const_multivector_t
         panelBlockProduct(Db, 1, ns, ns, n, XP, b, WP, dense_wslot_(bb));
       }
     }
-  }
+  });
   if (pairs_once)
     gatherPairSlots(nleaves, lb, dense_ptr_, dense_col_, dense_wslot_, ZP,
                     [&](index_type t) { return std::make_pair(nbeg(t), nend(t) - nbeg(t)); });
   // row-major -> z
-  for (index_type i = 0; i < n_all; ++i) {
+  loop(0, n_all, [&](index_type i) {
     const double* r = ZP.row(i);
     for (int q = 0; q < nv; ++q) Zp[i + q * ldz] = r[q];
-  }
+  });
 }
 #endif
 

@@ -194,10 +194,11 @@ class H2Matrix {
                bool permute) const;
 
  private:
-  /// Host, many vectors: columns [v0, v1) of multiplyClusterOrder with plain loops on the
-  /// calling thread (FracH2_H2ApplyHost.hpp; one column range per host thread).
-  void multiplyClusterOrderHostColumns(const const_multivector_type& Xc, const multivector_type& Z, int v0,
-                                       int v1) const;
+  /// Host, many vectors: columns [v0, v1) of multiplyClusterOrder with plain loops
+  /// (FracH2_H2ApplyHost.hpp), on the calling thread (one column range per host thread) or,
+  /// parallel_rows, all columns with the loops over clusters on the host threads.
+  void multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0, int v1,
+                                bool parallel_rows) const;
   void ensureWorkspace(int nv) const;
   void checkShapes(const const_multivector_type& X, const multivector_type& Y) const;
 

@@ -43,8 +43,16 @@
 // floor that iterate_eps sets; HyperpowerStats::stalled).  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
 // of At or of lambda I - At, which is what a negative sigma or a wrong sign of scale gives)
 // and a diverging iteration (the estimate above 1.5, or growing twice in a row above 1:
-// the sampled iterates are too inaccurate) stop with std::runtime_error naming sigma and
-// the tolerances.
+// the sampled iterates are too inaccurate) stop the iteration: with "On divergence" = "Best
+// iterate" (default) the earlier iterate with the smallest estimate is returned if that is
+// < 1 (then At X is similar to an SPD matrix with spectrum in [1 - r, 1 + r]: a valid
+// preconditioner), with a warning; otherwise, or with "Error", std::runtime_error naming
+// sigma and the tolerances.
+// FINAL RECOMPRESSION: every iterate is compressed to iterate_eps; the returned one is then
+// recompressed to final_eps and its residual estimated again.  If that pushes the estimate
+// past max(1, 1.5 x the iterate's), the iterate at iterate_eps is kept (a warning): the
+// error a recompression adds to At X is ~ kappa(At) x final_eps, which at N = 25,921 with
+// sigma = 1e-4 (kappa ~ 3e5) and final_eps = 1e-5 is ~ 2 (measured, benchmarks/inverse.md).
 #ifndef FRACH2_HYPERPOWER_HPP
 #define FRACH2_HYPERPOWER_HPP
 
@@ -54,6 +62,7 @@
 #include <cstdlib>
 #include <cstdio>
 #include <iomanip>
+#include <limits>
 #include <ostream>
 #include <random>
 #include <sstream>
@@ -336,6 +345,9 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   sp.seed = params.seed + 11;
   double prev = 1.0;
   int grew = 0;
+  H2Matrix<Device> best;  // the iterate with the smallest residual estimate so far
+  double best_residual = std::numeric_limits<double>::infinity();
+  int best_iteration = 0;
   // Chebyshev, first interval: the spectrum of At X_0 = At / lambda lies in
   // [lambda_min(At), lambda_max(At)] / lambda, lambda_min(At) >= sigma (-A is SPD) and
   // lambda_max(At) <= lambda / 1.02: [sigma / lambda, 1].  Without sigma, the Rayleigh-quotient
@@ -362,10 +374,9 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     it.sampling_seconds = ss.t_products + ss.t_other;
     it.sampling_error = ss.estimated_error;
     it.product_columns = ss.product_columns;
-    const bool last_allowed = p + 1 == params.max_iterations;
     const double tc = hpClock();
     CompressionParams cp;
-    cp.eps = last_allowed ? params.final_eps : params.iterate_eps;
+    cp.eps = params.iterate_eps;
     X = compress(Xs, cp);
     haveX = true;
     it.compress_seconds = hpClock() - tc;
@@ -402,10 +413,21 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     }
     if (!std::isfinite(it.residual) || it.residual > 1.5 || (it.residual > 1.0 && it.residual > prev && ++grew >= 2)) {
       std::ostringstream os;
-      os << std::setprecision(3) << "Approximate inverse: the hyperpower iteration diverges (||At X - I||_2 ~ "
-         << it.residual << " after iteration " << it.iteration << "; " << sig.str() << ", Iterate tolerance = "
+      os << std::setprecision(3) << "the hyperpower iteration diverges (||At X - I||_2 ~ " << it.residual
+         << " after iteration " << it.iteration << "; " << sig.str() << ", Iterate tolerance = "
          << params.iterate_eps << "): raise sigma or tighten the tolerances";
-      throw std::runtime_error(os.str());
+      if (params.error_on_divergence || !(best_residual < 1.0))
+        throw std::runtime_error("Approximate inverse: " + os.str());
+      os << "; returning iterate " << best_iteration << " (||At X - I||_2 ~ " << best_residual << ")";
+      say("approximate inverse: warning: " + os.str() + "\n");
+      X = best;
+      st.diverged = true;
+      break;
+    }
+    if (it.residual < best_residual) {
+      best = X;
+      best_residual = it.residual;
+      best_iteration = it.iteration;
     }
     if (it.residual <= prev) grew = 0;
     // Stalled at the iterates' accuracy floor (the residual is in the regime where it
@@ -416,11 +438,6 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       os << std::setprecision(3) << "approximate inverse: stalled at ||At X - I||_2 ~ " << it.residual
          << " (the accuracy floor of Iterate tolerance = " << params.iterate_eps << "); stopping\n";
       say(os.str());
-      if (!last_allowed) {
-        CompressionParams fp;
-        fp.eps = params.final_eps;
-        X = compress(X, fp);
-      }
       break;
     }
     prev = it.residual;
@@ -434,19 +451,34 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     }
     if (params.tolerance > 0 && it.residual < params.tolerance) {
       st.converged = true;
-      if (!last_allowed) {  // recompress the final iterate to its own tolerance
-        const double tf = hpClock();
-        CompressionParams fp;
-        fp.eps = params.final_eps;
-        X = compress(X, fp);
-        st.iterations.back().compress_seconds += hpClock() - tf;
-      }
       break;
     }
   }
-  // The residual of what is returned (the last recompression to final_eps moves it).
-  st.final_residual = st.iterations.back().residual;
-  if (params.final_eps != params.iterate_eps && (st.converged || st.stalled)) st.final_residual = residualEstimate();
+  // The returned iterate, recompressed to final_eps unless that spoils it (see FINAL
+  // RECOMPRESSION above).
+  st.returned_iteration = st.diverged ? best_iteration : static_cast<int>(st.iterations.size());
+  st.final_residual = st.diverged ? best_residual : st.iterations.back().residual;
+  if (params.final_eps != params.iterate_eps) {
+    const double tf = hpClock();
+    CompressionParams fp;
+    fp.eps = params.final_eps;
+    H2Matrix<Device> kept = X;
+    X = compress(kept, fp);
+    const double r = residualEstimate();
+    st.iterations.back().compress_seconds += hpClock() - tf;
+    if (std::isfinite(r) && r <= std::max(1.0, 1.5 * st.final_residual)) {
+      st.final_residual = r;
+    } else {
+      std::ostringstream os;
+      os << std::setprecision(3) << "approximate inverse: warning: the recompression to Final tolerance = "
+         << params.final_eps << " gives ||At X - I||_2 ~ " << r << " (at Iterate tolerance: " << st.final_residual
+         << "); keeping the iterate at Iterate tolerance = " << params.iterate_eps
+         << " (the error a recompression adds is ~ cond(At) x its tolerance)\n";
+      say(os.str());
+      X = kept;
+      st.final_tolerance_rejected = true;
+    }
+  }
   {
     std::ostringstream os;
     os << std::setprecision(3) << "approximate inverse: done, ||At X - I||_2 ~ " << st.final_residual << " ("

@@ -35,6 +35,9 @@ struct HyperpowerParams {
   int block_size = 64;           ///< "Sample block size" >= 1: columns per product
   unsigned seed = 1;             ///< "Random seed": power-iteration start vectors, probes
   int power_iterations = 20;     ///< "Power iterations" >= 2: for lambda_max and the residual estimate
+  bool error_on_divergence = false;  ///< "On divergence" = "Error"; default "Best iterate": return the
+                                     ///< iterate with the smallest residual estimate if it is < 1
+                                     ///< (a warning), an error only if none is
   std::ostream* log = nullptr;   ///< per-iteration progress lines (null: silent)
 };
 
@@ -61,6 +64,10 @@ struct HyperpowerStats {
   double total_seconds = 0;
   bool converged = false;      ///< tolerance > 0 and reached
   bool stalled = false;        ///< stopped at the accuracy floor (see FracH2_Hyperpower.hpp)
+  bool diverged = false;       ///< the iteration diverged; the best earlier iterate was returned
+  int returned_iteration = 0;  ///< which iterate is returned (1-based)
+  bool final_tolerance_rejected = false;  ///< the recompression to final_eps pushed the residual
+                                          ///< past 1: the iterate at iterate_eps was kept
   double final_residual = 0;   ///< estimate of ||At X - I||_2 for the returned X (after its last compression)
   std::vector<HyperpowerIterationInfo> iterations;
   H2MemoryStats memory;        ///< of the returned inverse

@@ -212,6 +212,67 @@ TEST(Hyperpower, ChebyshevBeatsHyperpowerAtEqualCost) {
   EXPECT_LT(rf, 1.02 * f.st.iterations[0].predicted + 1e-3);
 }
 
+// A Final tolerance too loose for the conditioning (its recompression adds ~ cond(At) x
+// final_eps to At X): the estimate after recompression passes 1, so the iterate at
+// Iterate tolerance is returned, with its residual; the dense residual confirms both.
+TEST(Hyperpower, FinalToleranceThatSpoilsTheIterateIsRejected) {
+  const Problem p = problem();
+  const std::int64_t n = p.P.n;
+  HyperpowerParams hp;
+  hp.order = 8;
+  hp.sigma = 1e-2;
+  hp.max_iterations = 6;
+  hp.tolerance = 0.05;
+  hp.iterate_eps = 1e-6;
+  hp.final_eps = 0.3;
+  const HpRun r = run(p, hp);
+  const Eigen::MatrixXd At = -p.h * p.h * p.Kc + hp.sigma * Eigen::MatrixXd::Identity(n, n);
+  const double res = spectralNorm(At * r.Xd - Eigen::MatrixXd::Identity(n, n));
+  std::printf("  final tolerance 0.3: rejected %d, returned residual estimate %.3e, dense %.3e\n",
+              int(r.st.final_tolerance_rejected), r.st.final_residual, res);
+  EXPECT_TRUE(r.st.final_tolerance_rejected);
+  EXPECT_LT(res, 0.05);
+  EXPECT_NEAR(r.st.final_residual, res, 0.3 * res);
+  EXPECT_EQ(r.st.final_residual, r.st.iterations.back().residual);
+}
+
+// Iterates far too inaccurate for sigma = 1e-4 (Iterate tolerance 1e-3): the iteration
+// diverges.  "Best iterate" returns the earlier iterate with the smallest estimate (< 1: a
+// valid preconditioner, checked on the dense residual and by CG), "Error" stops naming sigma.
+TEST(Hyperpower, DivergenceReturnsTheBestIterateOrStops) {
+  const Problem p = problem();
+  const std::int64_t n = p.P.n;
+  HyperpowerParams hp;
+  hp.order = 16;
+  hp.sigma = 1e-4;
+  hp.max_iterations = 8;
+  hp.iterate_eps = 1e-3;
+  hp.final_eps = hp.iterate_eps;
+  const HpRun r = run(p, hp);
+  const Eigen::MatrixXd A0 = -p.h * p.h * p.Kc;
+  const Eigen::MatrixXd At = A0 + hp.sigma * Eigen::MatrixXd::Identity(n, n);
+  const double res = spectralNorm(At * r.Xd - Eigen::MatrixXd::Identity(n, n));
+  const Eigen::VectorXd b = Eigen::VectorXd::Ones(n);
+  const int its0 = pcg(A0, nullptr, b, 1e-10), its = pcg(A0, &r.Xd, b, 1e-10);
+  std::printf("  diverged %d after %zu iterations, returned iterate %d (estimate %.3e, dense %.3e); CG %d -> %d\n",
+              int(r.st.diverged), r.st.iterations.size(), r.st.returned_iteration, r.st.final_residual, res, its0, its);
+  ASSERT_TRUE(r.st.diverged);
+  EXPECT_LT(r.st.returned_iteration, static_cast<int>(r.st.iterations.size()));
+  EXPECT_EQ(r.st.final_residual, r.st.iterations[r.st.returned_iteration - 1].residual);
+  EXPECT_LT(res, 1.0);
+  EXPECT_GT(its, 0);
+  EXPECT_LT(its, its0);
+  HyperpowerParams e = hp;
+  e.error_on_divergence = true;
+  try {
+    hyperpowerInverse(p.K, -p.h * p.h, e);
+    ADD_FAILURE() << "On divergence = Error accepted a diverging iteration";
+  } catch (const std::runtime_error& ex) {
+    EXPECT_NE(std::string(ex.what()).find("diverges"), std::string::npos) << ex.what();
+    EXPECT_NE(std::string(ex.what()).find("sigma"), std::string::npos) << ex.what();
+  }
+}
+
 TEST(Hyperpower, BadInput) {
   const Problem p = problem();
   const double vol = p.h * p.h;

@@ -45,7 +45,8 @@ class ApproximateInverse : public ReplicatedInputOperator<SC, LO, GO, NO> {
   ///   "Order" (int, 16), "Regularization" (double, 1e-4), "Iterations" (int, 5),
   ///   "Residual tolerance" (double, 0: run all iterations), "Iterate tolerance" (double,
   ///   1e-5), "Final tolerance" (double, 1e-5), "Operator tolerance" (double, 1e-6),
-  ///   "Sample block size" (int, 64), "Random seed" (int, 1), "Verbose" (bool, false).
+  ///   "Sample block size" (int, 64), "Random seed" (int, 1), "On divergence" ("Best
+  ///   iterate" | "Error"), "Verbose" (bool, false); the documentation of each in the list.
   static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();
   /// Validates (unknown names, types, ranges are errors naming the parameter) and stores.
   void setParameters(const Teuchos::ParameterList& params);

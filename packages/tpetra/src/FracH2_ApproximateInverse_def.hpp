@@ -32,6 +32,7 @@ inline HyperpowerParams toHyperpowerParams(const Teuchos::ParameterList& p) {
   hp.final_eps = p.get<double>("Final tolerance");
   hp.block_size = p.get<int>("Sample block size");
   hp.seed = static_cast<unsigned>(p.get<int>("Random seed"));
+  hp.error_on_divergence = p.get<std::string>("On divergence") == "Error";
   return hp;
 }
 }  // namespace detail
@@ -68,7 +69,10 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
          dblRange(0.0, 1.0));
   p->set("Iterate tolerance", 1e-5, "Relative accuracy of each iterate (sampling and compression), in (0, 1)",
          dblRange(0.0, 1.0));
-  p->set("Final tolerance", 1e-5, "Relative accuracy the last iterate is compressed to, in (0, 1)",
+  p->set("Final tolerance", 1e-5,
+         "Relative accuracy the returned iterate is recompressed to, in (0, 1); if that pushes "
+         "||(-A + sigma I) X - I||_2 past max(1, 1.5 x its value at Iterate tolerance), the iterate at Iterate "
+         "tolerance is kept (a warning: the error a recompression adds is ~ cond x its tolerance)",
          dblRange(0.0, 1.0));
   p->set("Operator tolerance", 1e-6,
          "The operator's H2 matrix is recompressed to this (relative) for the products of the iterations, "
@@ -76,6 +80,11 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
          dblRange(0.0, 1.0));
   p->set("Sample block size", 64, "Columns per product of the sampling (>= 1)", intRange(1, 1 << 20));
   p->set("Random seed", 1, "Seed of the Gaussian samples and the power iterations", intRange(0, 1 << 30));
+  p->set("On divergence", std::string("Best iterate"),
+         "When the iteration diverges (the residual estimate above 1.5, or growing above 1): \"Best iterate\" "
+         "returns the earlier iterate with the smallest estimate if that is < 1 (a valid preconditioner; a "
+         "warning), else an error; \"Error\" always stops with an error naming sigma and the tolerances",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Best iterate", "Error"))));
   p->set("Verbose", false, "Print one line per hyperpower iteration (residual estimate, time) on rank 0");
   return p;
 }
