@@ -47,11 +47,12 @@ endforeach()
 # Nx = 41, 81, dense and H2, three alpha; the dense L1 errors against
 # case1_dense_reference.csv (1e-6) and H2 within 1 % of them; Case 2 at Nx = 41 (25,600
 # pseudo-transient steps and the steady solve, three alpha), the steady u(0) against
-# case2_dense_summary.csv (1e-4).  Exit code 1 if any check fails.
+# case2_dense_summary.csv (1e-4); Case 1 in 3D at Nx = 9, 13 (H2 within 1e-6 of dense, the L1
+# error against the analytic solution falling with Nx).  Exit code 1 if any check fails.
 find_package(Python3 COMPONENTS Interpreter QUIET)
 if(Python3_Interpreter_FOUND)
   add_test(NAME paper_quick
-           COMMAND ${Python3_EXECUTABLE} ${FRACH2_SOURCE_DIR}/scripts/paper/paper.py --quick --fresh
+           COMMAND ${Python3_EXECUTABLE} ${FRACH2_SOURCE_DIR}/scripts/paper/paper.py all 3d --quick --fresh
                    --out ${CMAKE_CURRENT_BINARY_DIR}/paper-quick --frach2 $<TARGET_FILE:frach2>
                    --check ${FRACH2_SOURCE_DIR}/test/reference/case1_dense_reference.csv
                    --check-case2 ${FRACH2_SOURCE_DIR}/test/reference/case2_dense_summary.csv)

@@ -353,6 +353,20 @@ def table_3d(runner, cases):
     write_table(os.path.join(runner.out, "case1_3d"),
                 ["operator", "Nx", "N", "form s", "integrate s", "operator GB", "peak RSS GB", "L1 error (21)",
                  "observed order", "|H2 - dense| / dense"], rows)
+    # Checks: H2 within 1e-6 of dense where both ran, and the error falls with Nx (each op).
+    bad = []
+    for (op, nx), js in res.items():
+        d = res.get(("dense", nx))
+        if op == "h2" and d is not None and not abs(js["l1_error"] - d["l1_error"]) <= 1e-6 * d["l1_error"]:
+            bad.append("Nx = %d: H2 L1 error %.10g vs dense %.10g" % (nx, js["l1_error"], d["l1_error"]))
+    for op in ("dense", "h2"):
+        errs = [res[(op, nx)]["l1_error"] for nx in sorted(nx for (o, nx) in res if o == op)]
+        if any(b >= a for a, b in zip(errs, errs[1:])):
+            bad.append("%s: the L1 error does not fall with Nx: %s" % (op, errs))
+    print("paper: 3d: %d runs, %d checks failed" % (len(res), len(bad)))
+    for b in bad:
+        print("paper: check FAILED: " + b)
+    return not bad
 
 
 # ---------------------------------------------------------------------------------------
@@ -430,7 +444,9 @@ def main():
     args = ap.parse_args()
     paper_items = ("table3", "fig10", "fig11", "fig12", "fig13", "fig14")
     known = paper_items + ("3d", "nx1281")
-    items = paper_items if "all" in args.items else args.items
+    items = [it for it in args.items if it != "all"]
+    if "all" in args.items:
+        items = list(paper_items) + [it for it in items if it not in paper_items]
     for it in items:
         if it not in known:
             ap.error("unknown item %r: expected one of %s or all" % (it, ", ".join(known)))
@@ -461,7 +477,7 @@ def main():
         cases = case1_3d_grid(args.quick)
         runner.run_all(cases)
         if not args.dry_run:
-            table_3d(runner, cases)
+            ok &= table_3d(runner, cases)
     if "nx1281" in items:
         cases = case1_1281_grid()
         runner.run_all(cases)
