@@ -24,6 +24,7 @@ import csv
 import json
 import math
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -62,15 +63,20 @@ class Case:
         self.name, self.sets, self.estimate_s, self.history = name, sets, estimate_s, history
 
 
-def case1(op, alpha, nx, dim=2):
-    n = nx ** dim
-    sets = {
-        "Problem": "Case 1 transient",
+def base_sets(problem, alpha, nx, operator):
+    """The --set overrides every case shares."""
+    return {
+        "Problem": problem,
         "Discretization/Nx": str(nx),
         "Discretization/Alpha": str(alpha),
-        "Operator/Type": "Dense" if op == "dense" else "H2",
+        "Operator/Type": operator,
         "Output/Progress": "false",
     }
+
+
+def case1(op, alpha, nx, dim=2):
+    n = nx ** dim
+    sets = base_sets("Case 1 transient", alpha, nx, "Dense" if op == "dense" else "H2")
     if op == "h2":
         sets["Operator/H2/Compression tolerance"] = "1e-6"
     est = RATE_DENSE_CASE1 * n * n if op == "dense" else RATE_H2_CASE1 * n
@@ -105,29 +111,19 @@ def case1_1281_grid():
 
 def case2_transient(alpha, nx):
     """The paper's Section 5.2.1 run: explicit Euler, dt = 2.5e-3 to t = 64 (Figs. 12, 13)."""
-    sets = {
-        "Problem": "Case 2 transient",
-        "Discretization/Nx": str(nx),
-        "Discretization/Alpha": str(alpha),
-        "Operator/Type": "H2",
+    sets = base_sets("Case 2 transient", alpha, nx, "H2")
+    sets.update({
         "Operator/H2/Compression tolerance": "1e-6",
         "Case 2 transient/Final time": "64",
         "Case 2 transient/Time step": "0.0025",
-        "Output/Progress": "false",
-    }
+    })
     name = "case2t_h2_a%.1f_nx%d" % (alpha, nx)
     return Case(name, sets, RATE_H2_CASE2_STEP * nx * nx * 25600, history=True)
 
 
 def case2_steady(alpha, nx):
     """The steady solve of the same problem with frach2's steady defaults (Fig. 14)."""
-    sets = {
-        "Problem": "Case 2 steady",
-        "Discretization/Nx": str(nx),
-        "Discretization/Alpha": str(alpha),
-        "Operator/Type": "H2",
-        "Output/Progress": "false",
-    }
+    sets = base_sets("Case 2 steady", alpha, nx, "H2")
     return Case("case2s_h2_a%.1f_nx%d" % (alpha, nx), sets, RATE_H2_CASE2_STEADY * nx * nx)
 
 
@@ -178,7 +174,7 @@ class Runner:
         for k, v in sets.items():
             cmd += ["--set", "%s=%s" % (k, v)]
         with open(base + ".log", "w") as log:
-            log.write("$ " + " ".join(shlex_quote(c) for c in cmd) + "\n")
+            log.write("$ " + " ".join(shlex.quote(c) for c in cmd) + "\n")
             log.flush()
             proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
             # wait4: this child's own peak resident memory (the workspace column).
@@ -196,11 +192,6 @@ class Runner:
     def load(self, case):
         with open(self.summary_path(case)) as f:
             return json.load(f)
-
-
-def shlex_quote(s):
-    import shlex
-    return shlex.quote(s)
 
 
 def fmt_duration(s):
