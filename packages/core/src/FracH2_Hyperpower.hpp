@@ -48,7 +48,17 @@
 // < 1 (then At X is similar to an SPD matrix with spectrum in [1 - r, 1 + r]: a valid
 // preconditioner), with a warning; otherwise, or with "Error", std::runtime_error naming
 // sigma and the tolerances.
-// FINAL RECOMPRESSION: every iterate is compressed to iterate_eps; the returned one is then
+// GRADED TOLERANCES: lambda ||X_p|| <= kappa_p = min(v_1 ... v_p, lambda / sigma) (X_0 = I / lambda;
+// X_p is the hyperpower sum of v_1 ... v_p terms, each <= 1 / lambda; and ||At^{-1}|| <= 1 / sigma),
+// so a relative error eps in iterate p moves At X_p by <= eps kappa_p.  While the residual stays
+// near 1 (exact products would leave prev^v > 1/2), such an error is squared away by the later
+// iterations (R_{p+1} = R_p^v: an error c < 1 in R_p becomes c^v), so iterate p is built to
+// min(loosest_iterate_eps, max(iterate_eps, 0.1 / kappa_p)): fewer sampled columns, smaller
+// products for the next iteration.  Once the residual falls (prev^v <= 1/2), and for the last
+// allowed iteration, every iterate is built to iterate_eps, which sets the final residual.
+// Measured (Case 2 steady, N = 6,561, order 4, 10 iterations): 134 s -> 91 s, the same
+// residuals (0.996 ... 0.577), 44 -> 46 CG iterations.
+// FINAL RECOMPRESSION: every iterate is compressed to its tolerance; the returned one is then
 // recompressed to final_eps and its residual estimated again.  If that pushes the estimate
 // past max(1, 1.5 x the iterate's), the iterate at iterate_eps is kept (a warning): the
 // error a recompression adds to At X is ~ kappa(At) x final_eps, which at N = 25,921 with
@@ -99,10 +109,17 @@ inline void checkHyperpowerParams(const HyperpowerParams& p) {
     }
   };
   unit(p.iterate_eps, "Iterate tolerance");
+  unit(p.loosest_iterate_eps, "Loosest iterate tolerance");
   unit(p.final_eps, "Final tolerance");
   if (p.block_size < 1) bad("\"Sample block size\" = " + std::to_string(p.block_size) + " must be >= 1");
   if (p.power_iterations < 2) bad("\"Power iterations\" = " + std::to_string(p.power_iterations) + " must be >= 2");
 }
+
+/// The constants of the graded iterate tolerances (GRADED TOLERANCES above): eps_p = c / kappa_p
+/// moves At X by <= c in norm; used while exact products would leave a residual above
+/// kGradedResidual after the iteration (later iterations square that error away).
+constexpr double kGradedTolerance = 0.1;
+constexpr double kGradedResidual = 0.5;
 
 inline double hpClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -244,6 +261,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   int v_cur = params.order;             // degree of the current iteration's residual polynomial
   double cheb_a = 0, cheb_b = 0;        // Chebyshev: the interval of the current iteration
   const bool chebyshev = params.polynomial == InversePolynomial::Chebyshev;
+  double prev = 1.0;  // the last residual estimate (X_0: ~1)
   // The Chebyshev recurrence's two extra blocks (d, z): allocated only when it runs.
   MV T3v, T4v;
   if (chebyshev) {
@@ -343,22 +361,32 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   sp.block_size = bs;
   sp.symmetric = true;
   sp.seed = params.seed + 11;
-  double prev = 1.0;
   int grew = 0;
   H2Matrix<Device> best;  // the iterate with the smallest residual estimate so far
   double best_residual = std::numeric_limits<double>::infinity();
   int best_iteration = 0;
+  double best_eps = params.iterate_eps;
   // Chebyshev, first interval: the spectrum of At X_0 = At / lambda lies in
   // [lambda_min(At), lambda_max(At)] / lambda, lambda_min(At) >= sigma (-A is SPD) and
   // lambda_max(At) <= lambda / 1.02: [sigma / lambda, 1].  Without sigma, the Rayleigh-quotient
   // estimate of lambda_min (an upper bound: a smaller one only slows the iteration down).
   cheb_a = (sigma > 0 ? sigma : std::max(st.lambda_min_bound, 1e-12 * lam)) / lam;
   cheb_b = 1.0;
+  // GRADED TOLERANCES (see the top of the file).
+  double degree = 1;  // v_1 ... v_p: the exact-product bound of lambda ||X_p||
   for (int p = 0; p < params.max_iterations; ++p) {
     HyperpowerIterationInfo it;
     it.iteration = p + 1;
     v_cur = (p == 0 && params.first_order > 0) ? params.first_order : params.order;
     it.order = v_cur;
+    degree *= v_cur;
+    it.eps = params.iterate_eps;
+    // (Hyperpower only: the bound of ||X_p|| is the hyperpower sum's; Chebyshev iterates
+    // oscillate and measured worse with loose early iterates.)
+    if (!chebyshev && p + 1 < params.max_iterations && std::pow(prev, v_cur) > kGradedResidual) {
+      const double kappa = sigma > 0 ? std::min(degree, lam / sigma) : degree;
+      it.eps = std::max(params.iterate_eps, std::min(params.loosest_iterate_eps, kGradedTolerance / kappa));
+    }
     if (chebyshev) {
       it.interval_low = cheb_a;
       it.interval_high = cheb_b;
@@ -369,14 +397,14 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     }
     const double ti = hpClock();
     SamplingStats ss;
-    sp.eps = params.iterate_eps;
+    sp.eps = it.eps;
     H2Matrix<Device> Xs = sampleH2<Device>(K.clusterTreePtr(), K.blockTreePtr(), polynomial, sp, &ss);
     it.sampling_seconds = ss.t_products + ss.t_other;
     it.sampling_error = ss.estimated_error;
     it.product_columns = ss.product_columns;
     const double tc = hpClock();
     CompressionParams cp;
-    cp.eps = params.iterate_eps;
+    cp.eps = it.eps;
     X = compress(Xs, cp);
     haveX = true;
     it.compress_seconds = hpClock() - tc;
@@ -391,7 +419,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
          << "): ||At X - I||_2 ~ " << it.residual << " (exact products: " << it.predicted << "), " << std::fixed << std::setprecision(1) << it.seconds << " s (products "
          << ss.t_products << " s, " << it.product_columns << " columns; compression " << it.compress_seconds
          << " s), " << it.bytes / 1e6 << " MB" << std::defaultfloat << std::setprecision(2)
-         << ", sampled-iterate error ~ " << it.sampling_error << "\n";
+         << ", built to " << it.eps << ", sampled-iterate error ~ " << it.sampling_error << "\n";
       if (!ss.capped_levels.empty()) {
         os << "approximate inverse: warning: iteration " << it.iteration << ": the sampling of level(s)";
         for (int l : ss.capped_levels) os << " " << l;
@@ -428,15 +456,18 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       best = X;
       best_residual = it.residual;
       best_iteration = it.iteration;
+      best_eps = it.eps;
     }
     if (it.residual <= prev) grew = 0;
-    // Stalled at the iterates' accuracy floor (the residual is in the regime where it
-    // should square, yet barely moves): further iterations cost time and change nothing.
-    if (it.residual < 0.5 && it.residual > 0.9 * prev) {
+    // Stalled at the iterates' accuracy floor (the residual is in the regime where exact
+    // products would take it to prev^v, yet it barely moves): further iterations cost time and
+    // change nothing.  (Measured with order 4 at N = 6,561: 0.593, 0.576, 0.674 at 1e-5.)
+    if (prev < 0.9 && it.residual > 0.9 * prev) {
       st.stalled = true;
       std::ostringstream os;
       os << std::setprecision(3) << "approximate inverse: stalled at ||At X - I||_2 ~ " << it.residual
-         << " (the accuracy floor of Iterate tolerance = " << params.iterate_eps << "); stopping\n";
+         << " (the accuracy floor of Iterate tolerance = " << params.iterate_eps << "); stopping with iterate "
+         << best_iteration << " (" << best_residual << ")\n";
       say(os.str());
       break;
     }
@@ -454,11 +485,15 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       break;
     }
   }
-  // The returned iterate, recompressed to final_eps unless that spoils it (see FINAL
-  // RECOMPRESSION above).
-  st.returned_iteration = st.diverged ? best_iteration : static_cast<int>(st.iterations.size());
-  st.final_residual = st.diverged ? best_residual : st.iterations.back().residual;
-  if (params.final_eps != params.iterate_eps) {
+  // The returned iterate: the one with the smallest residual estimate (the last, unless the
+  // iteration diverged or stalled above an earlier one), recompressed to final_eps unless
+  // that spoils it (see FINAL RECOMPRESSION above).
+  if (!st.diverged && best_iteration > 0 && best_iteration < static_cast<int>(st.iterations.size()))
+    X = best;
+  st.returned_iteration = best_iteration > 0 ? best_iteration : static_cast<int>(st.iterations.size());
+  st.final_residual = best_iteration > 0 ? best_residual : st.iterations.back().residual;
+  best = H2Matrix<Device>();  // (its memory: X shares it, or it is no longer needed)
+  if (params.final_eps > best_eps) {
     const double tf = hpClock();
     CompressionParams fp;
     fp.eps = params.final_eps;

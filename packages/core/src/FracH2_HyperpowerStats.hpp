@@ -31,6 +31,11 @@ struct HyperpowerParams {
   int max_iterations = 5;        ///< "Iterations": at most this many (>= 1)
   double tolerance = 0.0;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
   double iterate_eps = 1e-5;     ///< "Iterate tolerance" in (0, 1): compression of each iterate
+                                 ///< (the tightest; early iterates get the graded one below)
+  double loosest_iterate_eps = 1e-3;  ///< "Loosest iterate tolerance" in (0, 1): iterate p is built to
+                                      ///< min(this, max(iterate_eps, 0.1 / kappa_p)), kappa_p =
+                                      ///< min(v_1 ... v_p, lambda / sigma) bounds lambda ||X_p||
+                                      ///< (FracH2_Hyperpower.hpp, GRADED TOLERANCES); <= iterate_eps: fixed
   double final_eps = 1e-5;       ///< "Final tolerance" in (0, 1): compression of the last iterate
   int block_size = 64;           ///< "Sample block size" >= 1: columns per product
   unsigned seed = 1;             ///< "Random seed": power-iteration start vectors, probes
@@ -52,6 +57,7 @@ struct HyperpowerIterationInfo {
   double sampling_seconds = 0; ///< of which products with the polynomial
   double compress_seconds = 0;
   double sampling_error = 0;   ///< a-posteriori estimate of the sampled iterate (probes)
+  double eps = 0;              ///< the tolerance this iterate was sampled and compressed to
   std::int64_t product_columns = 0;
   std::int64_t bytes = 0;      ///< memory of the compressed iterate
   std::vector<int> max_rank_per_level;

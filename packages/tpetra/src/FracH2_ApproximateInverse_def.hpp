@@ -29,6 +29,7 @@ inline HyperpowerParams toHyperpowerParams(const Teuchos::ParameterList& p) {
   hp.max_iterations = p.get<int>("Iterations");
   hp.tolerance = p.get<double>("Residual tolerance");
   hp.iterate_eps = p.get<double>("Iterate tolerance");
+  hp.loosest_iterate_eps = p.get<double>("Loosest iterate tolerance");
   hp.final_eps = p.get<double>("Final tolerance");
   hp.block_size = p.get<int>("Sample block size");
   hp.seed = static_cast<unsigned>(p.get<int>("Random seed"));
@@ -67,7 +68,13 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
   p->set("Residual tolerance", 0.0,
          "Stop when the estimate of ||(-A + sigma I) X - I||_2 is below this (in [0, 1); 0 = run all Iterations)",
          dblRange(0.0, 1.0));
-  p->set("Iterate tolerance", 1e-5, "Relative accuracy of each iterate (sampling and compression), in (0, 1)",
+  p->set("Iterate tolerance", 1e-5, "Relative accuracy of the iterates (sampling and compression), in (0, 1): "
+         "the tightest; early iterates, small in norm, get a looser one (see Loosest iterate tolerance)",
+         dblRange(0.0, 1.0));
+  p->set("Loosest iterate tolerance", 1e-3,
+         "Graded tolerances: iterate p is built to min(this, max(Iterate tolerance, 0.1 / kappa_p)), kappa_p = "
+         "min(v_1 v_2 ... v_p, lambda_max / sigma) the bound of lambda_max ||X_p||, so that its error moves "
+         "(-A + sigma I) X by <= 0.1; in (0, 1); <= Iterate tolerance: every iterate at Iterate tolerance",
          dblRange(0.0, 1.0));
   p->set("Final tolerance", 1e-5,
          "Relative accuracy the returned iterate is recompressed to, in (0, 1); if that pushes "
