@@ -54,6 +54,9 @@ if(FRACH2_ENABLE_TESTS)
   set_tests_properties(core_h2_apply_rows PROPERTIES LABELS core ENVIRONMENT "FRACH2_HOST_APPLY=rows;FRACH2_HOST_THREADS=2")
   add_test(NAME core_h2_apply_generic_isa COMMAND core_h2_apply)
   set_tests_properties(core_h2_apply_generic_isa PROPERTIES LABELS core ENVIRONMENT FRACH2_HOST_ISA=generic)
+  # ... and with AVX2 but not AVX-512 (the 256-bit panel kernels on a CPU that has both).
+  add_test(NAME core_h2_apply_avx2_isa COMMAND core_h2_apply)
+  set_tests_properties(core_h2_apply_avx2_isa PROPERTIES LABELS core ENVIRONMENT "FRACH2_HOST_ISA=avx2;FRACH2_HOST_THREADS=2")
   # The same apply tests through the apply's device (GPU) branches, run on the host.
   frach2_add_gtest(core_h2_apply_device_paths SOURCES test/core_h2_apply.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
   target_include_directories(core_h2_apply_device_paths PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)

@@ -61,7 +61,10 @@ inline Panels panelScratch(int slot, std::int64_t rows, int np) {
 /// of X, out = rows [orow, orow + nr) of O.
 inline void panelBlockProduct(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
                               const Panels& X, std::int64_t xr, const Panels& O, std::int64_t orow) {
-  blockTimesPanelsAvx2(B, rs, cs, nr, nc, X.row(xr), X.ld, O.row(orow), O.ld, X.np);
+  if (hostHasAvx512())
+    blockTimesPanelsAvx512(B, rs, cs, nr, nc, X.row(xr), X.ld, O.row(orow), O.ld, X.np);
+  else
+    blockTimesPanelsAvx2(B, rs, cs, nr, nc, X.row(xr), X.ld, O.row(orow), O.ld, X.np);
 }
 
 /// O rows [r0, r0 + n) += W rows [w0, w0 + n).

@@ -131,7 +131,8 @@ constexpr int kVecBlock = 8;
 #if defined(__GNUC__) && !defined(__CUDACC__) && defined(__x86_64__)
 #define FRACH2_HOST_AVX2_DISPATCH 1
 /// Does the CPU running this have AVX2 and FMA (checked once; FRACH2_HOST_ISA=generic in the
-/// environment says no, for comparisons and tests)?  The library is compiled for baseline
+/// environment says no, FRACH2_HOST_ISA=avx2 keeps AVX2 but not AVX-512, for comparisons and
+/// tests)?  The library is compiled for baseline
 /// x86-64 (SSE2, no FMA) so that one build runs everywhere; the many-vector product is
 /// compute-bound (each loaded block element feeds 8 vectors), so it picks its ISA at run time.
 /// (Inline and cached: it is asked once per block product.)
@@ -154,6 +155,19 @@ void blockTimesVectors8Avx2(const double* B, std::ptrdiff_t rs, std::ptrdiff_t c
 /// so no transposition and contiguous loads and stores.
 void blockTimesPanelsAvx2(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
                           const double* XP, std::ptrdiff_t xld, double* OP, std::ptrdiff_t old, int np);
+/// Does the CPU have AVX-512F (checked once; FRACH2_HOST_ISA=avx2 or generic says no)?
+bool detectHostAvx512();
+inline bool hostHasAvx512() {
+  static const bool yes = hostHasAvx2Fma() && detectHostAvx512();
+  return yes;
+}
+/// blockTimesPanelsAvx2's product with 512-bit registers: four rows of M times 32 vectors
+/// (four panels, 16 accumulators) at a time, then 16 and 8.  Measured on this project's
+/// VM (Xeon with AVX-512, one core, 64 vectors): 42 -> 69 GFLOP/s on a 44 x 44 block in
+/// cache, 26 -> 37 streaming blocks and panels from memory (benchmarks/inverse.md).
+/// Call only if hostHasAvx512().
+void blockTimesPanelsAvx512(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
+                            const double* XP, std::ptrdiff_t xld, double* OP, std::ptrdiff_t old, int np);
 #endif
 
 /// Host multi-vector block product, columns [v0, v0 + kVecBlock):

@@ -17,15 +17,32 @@ namespace frach2 {
 #if defined(FRACH2_HOST_AVX2_DISPATCH)
 namespace detail {
 
+namespace {
+/// FRACH2_HOST_ISA: "generic" (baseline x86-64 kernels), "avx2" (no AVX-512), "auto" or unset.
+std::string hostIsaRequest() {
+  const char* e = std::getenv("FRACH2_HOST_ISA");
+  if (!e) return "auto";
+  const std::string v(e);
+  if (v == "generic" || v == "avx2" || v == "auto") return v;
+  if (!v.empty())  // (an environment variable: a warning, not an abort)
+    std::fprintf(stderr,
+                 "frach2: FRACH2_HOST_ISA=\"%s\" not understood (expected \"generic\", \"avx2\" or \"auto\"); "
+                 "using auto\n",
+                 e);
+  return "auto";
+}
+}  // namespace
+
 bool detectHostAvx2Fma() {
-  if (const char* e = std::getenv("FRACH2_HOST_ISA")) {
-    const std::string v(e);
-    if (v == "generic") return false;
-    if (!v.empty() && v != "auto")  // (an environment variable: a warning, not an abort)
-      std::fprintf(stderr, "frach2: FRACH2_HOST_ISA=\"%s\" not understood (expected \"generic\" or \"auto\"); using auto\n", e);
-  }
+  if (hostIsaRequest() == "generic") return false;
   __builtin_cpu_init();
   return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+
+bool detectHostAvx512() {
+  if (hostIsaRequest() != "auto") return false;
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx512f");
 }
 
 namespace {
@@ -109,6 +126,79 @@ __attribute__((target("avx2,fma"))) void blockTimesPanelsAvx2(const double* B, s
   static_assert(kVecBlock == 8, "two 4-wide halves per row");
   for (int k = 0; k < np; ++k)
     rowsTimesXT<true>(B, rs, cs, nr, nc, XP + k * kVecBlock, xld, OP + k * kVecBlock, old);
+}
+
+namespace {
+/// Four rows of M times W * 8 vectors (W zmm registers per row, 4 W accumulators), then
+/// single rows: rowsTimesXT's scheme with 512-bit registers.
+template <int W>
+__attribute__((target("avx512f"), always_inline)) inline void rowsTimesPanels512(const double* B, std::ptrdiff_t rs,
+                                                                               std::ptrdiff_t cs, int nr, int nc,
+                                                                               const double* XT, std::ptrdiff_t xld,
+                                                                               double* out, std::ptrdiff_t ldo) {
+  int a = 0;
+  for (; a + 4 <= nr; a += 4) {
+    const double* b0 = B + a * rs;
+    const double* b1 = b0 + rs;
+    const double* b2 = b1 + rs;
+    const double* b3 = b2 + rs;
+    __m512d c0[W], c1[W], c2[W], c3[W];
+#pragma GCC unroll 4
+    for (int w = 0; w < W; ++w) c0[w] = c1[w] = c2[w] = c3[w] = _mm512_setzero_pd();
+    for (int j = 0; j < nc; ++j) {
+      __m512d x[W];
+#pragma GCC unroll 4
+      for (int w = 0; w < W; ++w) x[w] = _mm512_loadu_pd(XT + j * xld + 8 * w);
+      __m512d m = _mm512_set1_pd(b0[j * cs]);
+#pragma GCC unroll 4
+      for (int w = 0; w < W; ++w) c0[w] = _mm512_fmadd_pd(m, x[w], c0[w]);
+      m = _mm512_set1_pd(b1[j * cs]);
+#pragma GCC unroll 4
+      for (int w = 0; w < W; ++w) c1[w] = _mm512_fmadd_pd(m, x[w], c1[w]);
+      m = _mm512_set1_pd(b2[j * cs]);
+#pragma GCC unroll 4
+      for (int w = 0; w < W; ++w) c2[w] = _mm512_fmadd_pd(m, x[w], c2[w]);
+      m = _mm512_set1_pd(b3[j * cs]);
+#pragma GCC unroll 4
+      for (int w = 0; w < W; ++w) c3[w] = _mm512_fmadd_pd(m, x[w], c3[w]);
+    }
+#pragma GCC unroll 4
+    for (int w = 0; w < W; ++w) {
+      double* o = out + a * ldo + 8 * w;
+      _mm512_storeu_pd(o, _mm512_add_pd(_mm512_loadu_pd(o), c0[w]));
+      _mm512_storeu_pd(o + ldo, _mm512_add_pd(_mm512_loadu_pd(o + ldo), c1[w]));
+      _mm512_storeu_pd(o + 2 * ldo, _mm512_add_pd(_mm512_loadu_pd(o + 2 * ldo), c2[w]));
+      _mm512_storeu_pd(o + 3 * ldo, _mm512_add_pd(_mm512_loadu_pd(o + 3 * ldo), c3[w]));
+    }
+  }
+  for (; a < nr; ++a) {
+    const double* b0 = B + a * rs;
+    __m512d c0[W];
+#pragma GCC unroll 4
+    for (int w = 0; w < W; ++w) c0[w] = _mm512_setzero_pd();
+    for (int j = 0; j < nc; ++j) {
+      const __m512d m = _mm512_set1_pd(b0[j * cs]);
+#pragma GCC unroll 4
+      for (int w = 0; w < W; ++w) c0[w] = _mm512_fmadd_pd(m, _mm512_loadu_pd(XT + j * xld + 8 * w), c0[w]);
+    }
+#pragma GCC unroll 4
+    for (int w = 0; w < W; ++w) {
+      double* o = out + a * ldo + 8 * w;
+      _mm512_storeu_pd(o, _mm512_add_pd(_mm512_loadu_pd(o), c0[w]));
+    }
+  }
+}
+}  // namespace
+
+__attribute__((target("avx512f"))) void blockTimesPanelsAvx512(const double* B, std::ptrdiff_t rs,
+                                                               std::ptrdiff_t cs, int nr, int nc,
+                                                               const double* XP, std::ptrdiff_t xld, double* OP,
+                                                               std::ptrdiff_t old, int np) {
+  static_assert(kVecBlock == 8, "one zmm register per panel row");
+  int k = 0;
+  for (; k + 4 <= np; k += 4) rowsTimesPanels512<4>(B, rs, cs, nr, nc, XP + k * 8, xld, OP + k * 8, old);
+  for (; k + 2 <= np; k += 2) rowsTimesPanels512<2>(B, rs, cs, nr, nc, XP + k * 8, xld, OP + k * 8, old);
+  if (k < np) rowsTimesPanels512<1>(B, rs, cs, nr, nc, XP + k * 8, xld, OP + k * 8, old);
 }
 
 }  // namespace detail

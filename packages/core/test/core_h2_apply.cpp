@@ -126,6 +126,53 @@ TEST(CoreH2Apply, HostAvx2MultiVectorKernel) {
 #endif
 }
 
+// The row-major panel kernels of the host many-vector apply (AVX2, and AVX-512 where the
+// CPU has it) against the naive sums: 1-5 panels (the 512-bit kernel's 4-, 2- and 1-panel
+// paths), the stored block and its transpose, rows not a multiple of four, padded rows.
+TEST(CoreH2Apply, HostPanelKernels) {
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+  if (!detail::hostHasAvx2Fma()) GTEST_SKIP() << "no AVX2/FMA on this CPU (or FRACH2_HOST_ISA=generic)";
+  constexpr int K = detail::kVecBlock;
+  std::uint64_t seed = 4242;
+  auto rnd = [&seed]() {
+    seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+    return double(seed >> 11) / double(1ULL << 53) - 0.5;
+  };
+  int checked512 = 0;
+  for (const bool wide : {false, true}) {
+    if (wide && !detail::hostHasAvx512()) continue;
+    for (const bool transposed : {false, true})
+      for (int np : {1, 2, 3, 4, 5})
+        for (int nr : {1, 3, 4, 6, 45})
+          for (int nc : {1, 7, 44}) {
+            const std::ptrdiff_t xld = np * K + 8, old = np * K + 16;  // padded row strides
+            std::vector<double> B(std::size_t(nr) * nc), XP(std::size_t(nc) * xld), OP(std::size_t(nr) * old);
+            for (auto& v : B) v = rnd();
+            for (auto& v : XP) v = rnd();
+            for (auto& v : OP) v = rnd();
+            std::vector<double> ref(OP);
+            for (int a = 0; a < nr; ++a)
+              for (int q = 0; q < np * K; ++q)
+                for (int j = 0; j < nc; ++j)
+                  ref[a * old + q] += (transposed ? B[std::size_t(j) * nr + a] : B[std::size_t(a) * nc + j]) *
+                                      XP[j * xld + q];
+            const std::ptrdiff_t rs = transposed ? 1 : nc, cs = transposed ? nr : 1;
+            if (wide)
+              detail::blockTimesPanelsAvx512(B.data(), rs, cs, nr, nc, XP.data(), xld, OP.data(), old, np);
+            else
+              detail::blockTimesPanelsAvx2(B.data(), rs, cs, nr, nc, XP.data(), xld, OP.data(), old, np);
+            checked512 += wide;
+            for (std::size_t i = 0; i < OP.size(); ++i)
+              ASSERT_NEAR(OP[i], ref[i], 1e-12) << (wide ? "avx512 " : "avx2 ") << np << " panels, " << nr << "x"
+                                                << nc << (transposed ? " transposed" : "") << " entry " << i;
+          }
+  }
+  if (detail::hostHasAvx512()) EXPECT_GT(checked512, 0);
+#else
+  GTEST_SKIP() << "no run-time ISA dispatch in this build";
+#endif
+}
+
 TEST(CoreH2Apply, MultiVectorEqualsColumnByColumn) {
   Points P = uniformGrid(2, -1, 1, 45);
   TestGaussianKernel k(2, 0.3);
