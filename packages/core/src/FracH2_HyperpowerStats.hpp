@@ -24,11 +24,12 @@ enum class InversePolynomial {
 /// Parameters of hyperpowerInverse; names as in the XML sublist "Approximate inverse".
 struct HyperpowerParams {
   InversePolynomial polynomial = InversePolynomial::Hyperpower;  ///< "Polynomial"
-  int order = 16;                ///< "Order" v >= 2 (2: Newton-Schulz; the paper uses 8 and 16)
+  int order = 4;                 ///< "Order" v >= 2 (2: Newton-Schulz; the paper uses 8 and 16;
+                                 ///< two iterations of 4 = one of 16 at 7 / 31 of the products)
   int first_order = 0;           ///< "First order": v of the first iteration (0: Order); it
                                  ///< applies only At (X_0 is a multiple of I), so it is cheap
   double sigma = 1e-4;           ///< "Regularization" sigma >= 0: At = scale K + sigma I
-  int max_iterations = 5;        ///< "Iterations": at most this many (>= 1)
+  int max_iterations = 10;       ///< "Iterations": at most this many (>= 1)
   double tolerance = 0.0;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
   double iterate_eps = 1e-5;     ///< "Iterate tolerance" in (0, 1): compression of each iterate
                                  ///< (the tightest; early iterates get the graded one below)

@@ -42,9 +42,9 @@ class ApproximateInverse : public ReplicatedInputOperator<SC, LO, GO, NO> {
   ~ApproximateInverse() override;
 
   /// The parameters and their defaults (sublist "Approximate inverse" of frach2):
-  ///   "Order" (int, 16), "Regularization" (double, 1e-4), "Iterations" (int, 5),
+  ///   "Order" (int, 4), "Regularization" (double, 1e-4), "Iterations" (int, 10),
   ///   "Residual tolerance" (double, 0: run all iterations), "Iterate tolerance" (double,
-  ///   1e-5), "Final tolerance" (double, 1e-5), "Operator tolerance" (double, 1e-6),
+  ///   1e-5), "Loosest iterate tolerance" (double, 1e-3), "Final tolerance" (double, 1e-5), "Operator tolerance" (double, 1e-6),
   ///   "Sample block size" (int, 64), "Random seed" (int, 1), "On divergence" ("Best
   ///   iterate" | "Error"), "Verbose" (bool, false); the documentation of each in the list.
   static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();

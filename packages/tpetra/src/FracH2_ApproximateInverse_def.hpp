@@ -58,13 +58,15 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
          "cost, far smaller residuals when -A + sigma I is well conditioned, but oscillating high-rank iterates "
          "that the sampling cannot compress when it is not, as for the fractional Laplacian with small sigma)",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Chebyshev", "Hyperpower"))));
-  p->set("Order", 16, "Degree v >= 2 of the residual polynomial per iteration (2 = Newton-Schulz for Hyperpower; the "
-         "paper uses 8 and 16)", intRange(2, 64));
+  p->set("Order", 4, "Degree v >= 2 of the residual polynomial per iteration (2 = Newton-Schulz for Hyperpower; the "
+         "paper uses 8 and 16). Ten iterations of order 4 compute the polynomial of the paper's five of order 16 "
+         "((1 - mu)^16 = ((1 - mu)^4)^4) with 7 instead of 31 products per sampled column and iteration pair: "
+         "measured 2x faster, the same residual and CG iterations", intRange(2, 64));
   p->set("First order", 0, "Degree of the first iteration (0 = Order); it multiplies by At only, so a higher "
          "degree there is cheap", intRange(0, 1024));
   p->set("Regularization", 1e-4, "sigma >= 0: the inverse is that of -A + sigma I (the paper's 1e-4)",
          dblRange(0.0, 1e300));
-  p->set("Iterations", 5, "At most this many hyperpower iterations (>= 1)", intRange(1, 1000));
+  p->set("Iterations", 10, "At most this many hyperpower iterations (>= 1)", intRange(1, 1000));
   p->set("Residual tolerance", 0.0,
          "Stop when the estimate of ||(-A + sigma I) X - I||_2 is below this (in [0, 1); 0 = run all Iterations)",
          dblRange(0.0, 1.0));

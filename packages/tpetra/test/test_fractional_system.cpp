@@ -94,7 +94,7 @@ TEST(FractionalSystem, DefaultsSolveLikeTheDenseSystem) {
   const char* names[3] = {"Approximate inverse", "Block Jacobi", "Diagonal"};
   for (int k = 0; k < 3; ++k) {
     Teuchos::ParameterList p = systemParams(names[k]);
-    if (k == 0) p.sublist("Approximate inverse").set("Iterations", 4);
+    if (k == 0) p.sublist("Approximate inverse").set("Iterations", 8);  // = 4 of order 16
     const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, p);
     ASSERT_FALSE(sys.preconditioner.is_null()) << names[k];
     EXPECT_LT(sys.operatorSampledError, 1e-9) << names[k];
