@@ -6,6 +6,8 @@
 //   --order V (8)  --eps E (1e-8: the operator)  --iterate-eps E (1e-5)  --leaf L (64)  --m M (12)
 //   --tol T (1e-2: preconditioner 1 iterates until ||At X - I||_2 < T)  --fixed P (5: preconditioner 2 after P iterations)
 //   --cg-tol T (1e-9)  --csv FILE
+//   --only-fixed: preconditioner 2 only (Fig. 8: one inverse per sigma)
+//   --history FILE: CG's relative residual per iteration (diagonal and preconditioners; Fig. 9)
 //   --rates: also the many-vector apply rate (vectors / s, GFLOP/s) of the operator, of its
 //            1e-6 copy (the products' operator) and of preconditioner 2, for 1 ... 64 vectors
 //   --rates-only: only the rates of the operator and its 1e-6 copy (no inverse, no CG)
@@ -72,7 +74,8 @@ void applyRates(const H2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>& 
 
 /// CG on the operator op (cluster order), preconditioner prec (null: none); b = 1.
 int cg(std::int64_t n, const std::function<void(const MV&, const MV&)>& op,
-       const std::function<void(const MV&, const MV&)>& prec, double tol, int maxit) {
+       const std::function<void(const MV&, const MV&)>& prec, double tol, int maxit,
+       std::vector<double>* history = nullptr) {
   MV x("x", n, 1), r("r", n, 1), z("z", n, 1), p("p", n, 1), q("q", n, 1);
   for (std::int64_t i = 0; i < n; ++i) r(i, 0) = 1.0;
   auto dot = [&](const MV& a, const MV& b) {
@@ -91,6 +94,7 @@ int cg(std::int64_t n, const std::function<void(const MV&, const MV&)>& op,
       x(i, 0) += a * p(i, 0);
       r(i, 0) -= a * q(i, 0);
     }
+    if (history) history->push_back(std::sqrt(dot(r, r)) / nb);
     if (std::sqrt(dot(r, r)) < tol * nb) return k;
     if (prec) prec(r, z); else Kokkos::deep_copy(z, r);
     const double rz2 = dot(r, z);
@@ -108,7 +112,8 @@ int main(int argc, char** argv) {
   int dim = 1, order = 8, fixed = 5, leaf = 64, m = 12;
   double alpha = 1.5, half = 10, sigma = 1e-4, eps = 1e-8, ieps = 1e-5, tol = 1e-2, cgtol = 1e-9;
   std::string csv;
-  bool rates = false, rates_only = false;
+  bool rates = false, rates_only = false, only_fixed = false;
+  std::string history_file;
   for (int i = 1; i < argc; ++i) {
     auto next = [&]() { return std::string(argv[++i]); };
     const std::string a = argv[i];
@@ -126,6 +131,8 @@ int main(int argc, char** argv) {
     else if (a == "--cg-tol") cgtol = std::stod(next());
     else if (a == "--csv") csv = next();
     else if (a == "--rates") rates = true;
+    else if (a == "--only-fixed") only_fixed = true;
+    else if (a == "--history") history_file = next();
     else if (a == "--rates-only") rates = rates_only = true;
     else if (a[0] != '-') sizes.push_back(std::stoll(a));
     else {
@@ -171,7 +178,8 @@ int main(int argc, char** argv) {
     auto diagPrec = [&](const MV& x, const MV& y) {
       for (std::int64_t i = 0; i < n; ++i) y(i, 0) = x(i, 0) / diag;
     };
-    const int itDiag = cg(n, op, diagPrec, cgtol, 100000);
+    std::vector<double> hDiag, h1, h2;
+    const int itDiag = cg(n, op, diagPrec, cgtol, 100000, &hDiag);
     HyperpowerParams hpp;
     hpp.order = order;
     hpp.sigma = sigma;
@@ -183,15 +191,35 @@ int main(int argc, char** argv) {
     hpp.max_iterations = 30;
     HyperpowerStats s1, s2;
     std::printf("-- N = %lld: preconditioner 1\n", (long long)n);
-    const auto X1 = hyperpowerInverse(K, -vol, hpp, &s1);
-    const int it1 = cg(n, op, [&](const MV& x, const MV& y) { X1.applyClusterOrder(x, y); }, cgtol, 100000);
+    int it1 = 0;
+    if (!only_fixed) {
+      const auto X1 = hyperpowerInverse(K, -vol, hpp, &s1);
+      it1 = cg(n, op, [&](const MV& x, const MV& y) { X1.applyClusterOrder(x, y); }, cgtol, 100000, &h1);
+    }
     // preconditioner 2: a fixed number of iterations
     hpp.tolerance = 0;
     hpp.max_iterations = fixed;
     std::printf("-- N = %lld: preconditioner 2\n", (long long)n);
     const auto X2 = hyperpowerInverse(K, -vol, hpp, &s2);
-    const int it2 = cg(n, op, [&](const MV& x, const MV& y) { X2.applyClusterOrder(x, y); }, cgtol, 100000);
+    const int it2 = cg(n, op, [&](const MV& x, const MV& y) { X2.applyClusterOrder(x, y); }, cgtol, 100000, &h2);
     if (rates) applyRates(X2, "preconditioner 2");
+    std::printf("   preconditioner 2: max rank per level");
+    for (int r : X2.structure().max_rank_per_level) std::printf(" %d", r);
+    std::printf("\n");
+    if (!history_file.empty()) {
+      FILE* hf = std::fopen(history_file.c_str(), "w");
+      if (!hf) {
+        std::fprintf(stderr, "--history %s: cannot write\n", history_file.c_str());
+        return 1;
+      }
+      std::fprintf(hf, "N,sigma,preconditioner,iteration,relative_residual\n");
+      const std::pair<const char*, const std::vector<double>*> hs[] = {
+          {"diagonal", &hDiag}, {"preconditioner 1", &h1}, {"preconditioner 2", &h2}};
+      for (const auto& h : hs)
+        for (std::size_t k = 0; k < h.second->size(); ++k)
+          std::fprintf(hf, "%lld,%g,%s,%zu,%.6e\n", (long long)n, sigma, h.first, k + 1, (*h.second)[k]);
+      std::fclose(hf);
+    }
     const double mb1 = s1.memory.totalBytes() / 1e6, mb2 = s2.memory.totalBytes() / 1e6;
     std::printf("%8lld %5.1f %8s | %8d | %5zu %9.2e %8.1f %7.1f %6d | %9.2e %8.1f %7.1f %6d\n", (long long)n, tb, "", itDiag,
                 s1.iterations.size(), s1.final_residual, s1.total_seconds, mb1, it1, s2.final_residual, s2.total_seconds,

@@ -223,6 +223,18 @@ inline int colorCouplingLevel(const BlockTree& B, const NearPairs& near, int l, 
   return colorColumns(nlev, cand, sampled, color);
 }
 
+/// Singular values of a (tall) sketch: Householder QR, then the divide-and-conquer SVD of
+/// the small R (measured: Eigen's JacobiSVD on the sketches was 11 % of an inversion's time).
+inline Eigen::VectorXd singularValuesOf(const Eigen::MatrixXd& Y) {
+  if (Y.rows() == 0 || Y.cols() == 0) return Eigen::VectorXd();
+  if (Y.rows() > Y.cols()) {
+    Eigen::HouseholderQR<Eigen::MatrixXd> qr(Y);
+    const Eigen::MatrixXd R = qr.matrixQR().topRows(Y.cols()).template triangularView<Eigen::Upper>();
+    return Eigen::BDCSVD<Eigen::MatrixXd>(R).singularValues();
+  }
+  return Eigen::BDCSVD<Eigen::MatrixXd>(Y).singularValues();
+}
+
 inline double samplingClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -734,9 +746,9 @@ H2Matrix<Device> sampleH2(std::shared_ptr<const ClusterTree> tree, std::shared_p
           for (i64 k = cptr[i]; k < cptr[i + 1]; ++k) {
             Bt.middleCols(rp + (k - cptr[i]) * ktot, ktot) = sk * Ysk[k];
             // adaptivity: this block's sketch must not be of full numerical rank
-            Eigen::JacobiSVD<ColMat> sv(sk * Ysk[k]);
+            const Eigen::VectorXd sv = singularValuesOf(sk * Ysk[k]);
             int r = 0;
-            for (int q = 0; q < sv.singularValues().size(); ++q) r += sv.singularValues()(q) > tau;
+            for (int q = 0; q < sv.size(); ++q) r += sv(q) > tau;
             if (r > ktot - params.oversampling) needMore[i] = 1;
           }
           ColMat Ut;
@@ -752,7 +764,7 @@ H2Matrix<Device> sampleH2(std::shared_ptr<const ClusterTree> tree, std::shared_p
           } else {  // QR, then the SVD of R
             Eigen::HouseholderQR<ColMat> qr(Bt);
             const ColMat R = qr.matrixQR().topRows(Bt.cols()).template triangularView<Eigen::Upper>();
-            Eigen::JacobiSVD<ColMat> sv(R, Eigen::ComputeThinU);
+            Eigen::BDCSVD<ColMat> sv(R, Eigen::ComputeThinU);
             const ColMat Q = qr.householderQ() * ColMat::Identity(nt, Bt.cols());
             Ut = Q * sv.matrixU();
             sig = sv.singularValues();
@@ -792,7 +804,7 @@ H2Matrix<Device> sampleH2(std::shared_ptr<const ClusterTree> tree, std::shared_p
           const i64 s2 = ccol[k] - b0;
           const ColMat& Yts = Ysk[k];
           const ColMat& Yst = Ysk[mirror[k]];
-          Eigen::JacobiSVD<ColMat> sv(Yts, Eigen::ComputeThinU);
+          Eigen::BDCSVD<ColMat> sv(Yts, Eigen::ComputeThinU);
           const auto& sg = sv.singularValues();
           int q = 0;
           // q <= k - oversampling: G_t^T Q is then a tall Gaussian-like matrix (well
