@@ -57,6 +57,14 @@ if(Python3_Interpreter_FOUND)
                    --check ${FRACH2_SOURCE_DIR}/test/reference/case1_dense_reference.csv
                    --check-case2 ${FRACH2_SOURCE_DIR}/test/reference/case2_dense_summary.csv)
   set_tests_properties(paper_quick PROPERTIES TIMEOUT 900 LABELS app)
+  # Figs. 8 / 9 of the paper (the approximate inverse on a 2D grid) at N = 4,096: both sigma
+  # converge to an inverse with ||At X - I|| < 1 that beats the diagonal in CG, figures written.
+  if(TARGET frach2_bench_inverse)
+    add_test(NAME paper_fig8_9_quick
+             COMMAND ${Python3_EXECUTABLE} ${FRACH2_SOURCE_DIR}/scripts/paper/fig8_9.py --quick --fresh --check
+                     --bench $<TARGET_FILE:frach2_bench_inverse> --out ${CMAKE_CURRENT_BINARY_DIR}/fig8_9-quick)
+    set_tests_properties(paper_fig8_9_quick PROPERTIES TIMEOUT 600 LABELS app)
+  endif()
 endif()
 function(frach2_xml_run stem)
   cmake_parse_arguments(ARG "" "SETS;EXPECT;SECOND_SETS;SECOND_KEY;SECOND_DIGITS" "" ${ARGN})

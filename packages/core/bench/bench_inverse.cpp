@@ -7,6 +7,7 @@
 //   --tol T (1e-2: preconditioner 1 iterates until ||At X - I||_2 < T)  --fixed P (5: preconditioner 2 after P iterations)
 //   --cg-tol T (1e-9)  --csv FILE
 //   --only-fixed: preconditioner 2 only (Fig. 8: one inverse per sigma)
+//   --diag-maxit K (100000): at most K CG iterations with the diagonal (-1 printed if not converged)
 //   --history FILE: CG's relative residual per iteration (diagonal and preconditioners; Fig. 9)
 //   --rates: also the many-vector apply rate (vectors / s, GFLOP/s) of the operator, of its
 //            1e-6 copy (the products' operator) and of preconditioner 2, for 1 ... 64 vectors
@@ -113,6 +114,7 @@ int main(int argc, char** argv) {
   double alpha = 1.5, half = 10, sigma = 1e-4, eps = 1e-8, ieps = 1e-5, tol = 1e-2, cgtol = 1e-9;
   std::string csv;
   bool rates = false, rates_only = false, only_fixed = false;
+  int diag_maxit = 100000;
   std::string history_file;
   for (int i = 1; i < argc; ++i) {
     auto next = [&]() { return std::string(argv[++i]); };
@@ -132,6 +134,7 @@ int main(int argc, char** argv) {
     else if (a == "--csv") csv = next();
     else if (a == "--rates") rates = true;
     else if (a == "--only-fixed") only_fixed = true;
+    else if (a == "--diag-maxit") diag_maxit = std::stoi(next());
     else if (a == "--history") history_file = next();
     else if (a == "--rates-only") rates = rates_only = true;
     else if (a[0] != '-') sizes.push_back(std::stoll(a));
@@ -179,7 +182,7 @@ int main(int argc, char** argv) {
       for (std::int64_t i = 0; i < n; ++i) y(i, 0) = x(i, 0) / diag;
     };
     std::vector<double> hDiag, h1, h2;
-    const int itDiag = cg(n, op, diagPrec, cgtol, 100000, &hDiag);
+    const int itDiag = cg(n, op, diagPrec, cgtol, diag_maxit, &hDiag);
     HyperpowerParams hpp;
     hpp.order = order;
     hpp.sigma = sigma;

@@ -506,8 +506,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     } else {
       std::ostringstream os;
       os << std::setprecision(3) << "approximate inverse: warning: the recompression to Final tolerance = "
-         << params.final_eps << " gives ||At X - I||_2 ~ " << r << " (at Iterate tolerance: " << st.final_residual
-         << "); keeping the iterate at Iterate tolerance = " << params.iterate_eps
+         << params.final_eps << " gives ||At X - I||_2 ~ " << r << " (before: " << st.final_residual
+         << "); keeping the iterate at its tolerance " << best_eps
          << " (the error a recompression adds is ~ cond(At) x its tolerance)\n";
       say(os.str());
       X = kept;
