@@ -5,7 +5,7 @@ iterate built to 1e-5, and CG on -A U = 1 with the diagonal and the two inverses
 
     scripts/paper/fig8_9.py [--bench build/packages/core/frach2_bench_inverse]
                             [--out benchmarks/inverse/fig8_9] [--n 65536]
-                            [--quick] [--fresh] [--check]
+                            [--sigmas 1e-3,1e-4] [--quick] [--fresh] [--check]
 
 Runs frach2_bench_inverse once per sigma (skipped when its log is already
 complete: --fresh reruns), then writes
@@ -80,6 +80,8 @@ def main():
     ap.add_argument("--bench", default=os.path.join(REPO, "build", "packages", "core", "frach2_bench_inverse"))
     ap.add_argument("--out", default=None)
     ap.add_argument("--n", type=int, default=65536)
+    ap.add_argument("--sigmas", default=",".join(repr(x) for x in SIGMAS),
+                    help="comma-separated regularizations (default both of the paper's)")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--fresh", action="store_true")
     ap.add_argument("--check", action="store_true")
@@ -88,7 +90,8 @@ def main():
     out = a.out or os.path.join(REPO, "benchmarks", "inverse", "fig8_9" + ("_quick" if a.quick else ""))
     os.makedirs(out, exist_ok=True)
     runs = {}
-    for sigma in SIGMAS:
+    sigmas = [float(x) for x in a.sigmas.split(",") if x]
+    for sigma in sigmas:
         tag = "N%d_sigma%g" % (n, sigma)
         log, hist = os.path.join(out, tag + ".log"), os.path.join(out, tag + "_cg.csv")
         if a.fresh or not (os.path.exists(log) and os.path.exists(hist) and parse(log)[1] is not None):
@@ -129,7 +132,8 @@ def main():
     for sigma, r in runs.items():
         x = [it["iteration"] for it in r["its"]]
         ax[0].semilogy(x, [it["residual"] for it in r["its"]], marker="o", label="sigma = %g" % sigma)
-        ax[1].bar([xi + (0.2 if sigma == SIGMAS[1] else -0.2) for xi in x], [it["seconds"] for it in r["its"]],
+        ax[1].bar([xi + (0.2 if sigma == min(sigmas) and len(sigmas) > 1 else -0.2) for xi in x],
+                  [it["seconds"] for it in r["its"]],
                   width=0.4, label="sigma = %g" % sigma)
     ax[0].set_xlabel("iteration (order 4; two = one of the paper's order 16)")
     ax[0].set_ylabel("||At X_p - I||_2 (estimate)")
@@ -159,7 +163,7 @@ def main():
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    first = runs[SIGMAS[0]]["cg"].get("diagonal", [])
+    first = runs[sigmas[0]]["cg"].get("diagonal", [])
     ax.semilogy(range(1, len(first) + 1), first, label="diagonal")
     for sigma, r in runs.items():
         h = r["cg"].get("preconditioner 2", [])

@@ -193,9 +193,9 @@ int main(int argc, char** argv) {
     hpp.tolerance = tol;
     hpp.max_iterations = 30;
     HyperpowerStats s1, s2;
-    std::printf("-- N = %lld: preconditioner 1\n", (long long)n);
     int it1 = 0;
     if (!only_fixed) {
+      std::printf("-- N = %lld: preconditioner 1\n", (long long)n);
       const auto X1 = hyperpowerInverse(K, -vol, hpp, &s1);
       it1 = cg(n, op, [&](const MV& x, const MV& y) { X1.applyClusterOrder(x, y); }, cgtol, 100000, &h1);
     }

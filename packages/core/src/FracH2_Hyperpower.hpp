@@ -39,8 +39,9 @@
 // dense inverse of a 1,600-point operator at 1e-3 whatever their rank, and the iteration
 // then stalls.
 // STOP when the power-iteration estimate of ||At X_p - I||_2 is below `tolerance`, after
-// max_iterations, or when it stalls (below 0.5 but not 10% below the previous estimate: the
-// floor that iterate_eps sets; HyperpowerStats::stalled).  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
+// max_iterations, or when it stalls (the previous estimate below 0.9, the new one neither 10%
+// below it nor within 2x of what exact products give, prev^v: the floor that iterate_eps
+// sets; HyperpowerStats::stalled; the best iterate is returned).  ERRORS: an At that is not positive definite (a negative Rayleigh quotient
 // of At or of lambda I - At, which is what a negative sigma or a wrong sign of scale gives)
 // and a diverging iteration (the estimate above 1.5, or growing twice in a row above 1:
 // the sampled iterates are too inaccurate) stop the iteration: with "On divergence" = "Best
@@ -60,9 +61,12 @@
 // residuals (0.996 ... 0.577), 44 -> 46 CG iterations.
 // FINAL RECOMPRESSION: every iterate is compressed to its tolerance; the returned one is then
 // recompressed to final_eps and its residual estimated again.  If that pushes the estimate
-// past max(1, 1.5 x the iterate's), the iterate at iterate_eps is kept (a warning): the
-// error a recompression adds to At X is ~ kappa(At) x final_eps, which at N = 25,921 with
-// sigma = 1e-4 (kappa ~ 3e5) and final_eps = 1e-5 is ~ 2 (measured, benchmarks/inverse.md).
+// past max(0.1, 1.5 x the iterate's) (or to 1), the iterate is kept (a warning): the error a
+// recompression adds to At X is ~ kappa(At) x final_eps, which at N = 25,921 with sigma = 1e-4
+// (kappa ~ 3e5) and final_eps = 1e-5 is ~ 2 at alpha = 1.5, and at alpha = 1.1 took the
+// estimate from 0.161 to 0.911 (CG 63 iterations instead of ~30, for 58 MB less; measured,
+// benchmarks/inverse.md): the recompression saves memory only where it keeps the
+// preconditioner's quality.
 #ifndef FRACH2_HYPERPOWER_HPP
 #define FRACH2_HYPERPOWER_HPP
 
@@ -120,6 +124,9 @@ inline void checkHyperpowerParams(const HyperpowerParams& p) {
 /// kGradedResidual after the iteration (later iterations square that error away).
 constexpr double kGradedTolerance = 0.1;
 constexpr double kGradedResidual = 0.5;
+/// The final recompression is accepted while the residual estimate stays below
+/// max(this, 1.5 x the iterate's) (FINAL RECOMPRESSION above).
+constexpr double kFinalResidualFloor = 0.1;
 
 inline double hpClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -461,8 +468,9 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     if (it.residual <= prev) grew = 0;
     // Stalled at the iterates' accuracy floor (the residual is in the regime where exact
     // products would take it to prev^v, yet it barely moves): further iterations cost time and
-    // change nothing.  (Measured with order 4 at N = 6,561: 0.593, 0.576, 0.674 at 1e-5.)
-    if (prev < 0.9 && it.residual > 0.9 * prev) {
+    // change nothing.  (Measured with order 4 at N = 6,561: 0.593, 0.576, 0.674 at 1e-5.)  The
+    // second bound keeps a low order (Newton-Schulz near 0.9: 0.89 -> 0.79) from stopping early.
+    if (prev < 0.9 && it.residual > std::max(0.9 * prev, 2.0 * std::pow(prev, v_cur))) {
       st.stalled = true;
       std::ostringstream os;
       os << std::setprecision(3) << "approximate inverse: stalled at ||At X - I||_2 ~ " << it.residual
@@ -501,7 +509,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     X = compress(kept, fp);
     const double r = residualEstimate();
     st.iterations.back().compress_seconds += hpClock() - tf;
-    if (std::isfinite(r) && r <= std::max(1.0, 1.5 * st.final_residual)) {
+    if (std::isfinite(r) && r < 1.0 && r <= std::max(kFinalResidualFloor, 1.5 * st.final_residual)) {
       st.final_residual = r;
     } else {
       std::ostringstream os;

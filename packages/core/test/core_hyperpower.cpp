@@ -236,6 +236,32 @@ TEST(Hyperpower, FinalToleranceThatSpoilsTheIterateIsRejected) {
   EXPECT_EQ(r.st.final_residual, r.st.iterations.back().residual);
 }
 
+// A Final tolerance the inverse tolerates (sigma = 1e-2: well conditioned): the recompression
+// is accepted, the returned inverse is the smaller one, and its residual (dense) is the
+// estimate's and stays below max(0.1, 1.5 x the iterate's).
+TEST(Hyperpower, HarmlessFinalRecompressionIsAccepted) {
+  const Problem p = problem();
+  const std::int64_t n = p.P.n;
+  HyperpowerParams hp;
+  hp.order = 8;
+  hp.sigma = 1e-2;
+  hp.max_iterations = 6;
+  hp.tolerance = 0.05;
+  hp.iterate_eps = 1e-7;
+  hp.final_eps = 1e-5;  // (1e-4 gives 0.146 here: ~cond x eps, rejected)
+  const HpRun r = run(p, hp);
+  const Eigen::MatrixXd At = -p.h * p.h * p.Kc + hp.sigma * Eigen::MatrixXd::Identity(n, n);
+  const double res = spectralNorm(At * r.Xd - Eigen::MatrixXd::Identity(n, n));
+  const double before = r.st.iterations.back().residual;
+  std::printf("  final tolerance 1e-5: rejected %d, residual %.3e -> %.3e (dense %.3e), %lld -> %lld bytes\n",
+              int(r.st.final_tolerance_rejected), before, r.st.final_residual, res,
+              (long long)r.st.iterations.back().bytes, (long long)r.st.memory.totalBytes());
+  EXPECT_FALSE(r.st.final_tolerance_rejected);
+  EXPECT_LT(r.st.memory.totalBytes(), r.st.iterations.back().bytes);
+  EXPECT_LE(r.st.final_residual, std::max(0.1, 1.5 * before));
+  EXPECT_NEAR(r.st.final_residual, res, 0.3 * res);
+}
+
 // Iterates far too inaccurate for sigma = 1e-4 (Iterate tolerance 1e-3): the iteration
 // diverges.  "Best iterate" returns the earlier iterate with the smallest estimate (< 1: a
 // valid preconditioner, checked on the dense residual and by CG), "Error" stops naming sigma.

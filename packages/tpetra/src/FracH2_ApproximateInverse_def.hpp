@@ -80,8 +80,8 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
          dblRange(0.0, 1.0));
   p->set("Final tolerance", 1e-5,
          "Relative accuracy the returned iterate is recompressed to, in (0, 1); if that pushes "
-         "||(-A + sigma I) X - I||_2 past max(1, 1.5 x its value at Iterate tolerance), the iterate at Iterate "
-         "tolerance is kept (a warning: the error a recompression adds is ~ cond x its tolerance)",
+         "||(-A + sigma I) X - I||_2 past max(0.1, 1.5 x its value before) or to 1, the iterate is kept (a "
+         "warning: the error a recompression adds is ~ cond x its tolerance)",
          dblRange(0.0, 1.0));
   p->set("Operator tolerance", 1e-6,
          "The operator's H2 matrix is recompressed to this (relative) for the products of the iterations, "
