@@ -124,10 +124,21 @@ def main():
               "max rank per level %s" % (sigma, d.get("iterations"), d.get("residual"), d.get("seconds"),
                                          PAPER["total_s"], cg, r["ranks"]))
 
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as e:  # the numbers and the check do not need it
+        print("fig8_9: figures not drawn (%s; apt-get install python3-matplotlib)" % e)
+        plt = None
+    if plt is not None:
+        draw(plt, runs, sigmas, n, out)
+    if a.check:
+        check(runs)
 
+
+def draw(plt, runs, sigmas, n, out):
+    """fig8a.png, fig8b.png and fig9.png in out."""
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for sigma, r in runs.items():
         x = [it["iteration"] for it in r["its"]]
@@ -179,18 +190,20 @@ def main():
     plt.close(fig)
     print("fig8_9: wrote fig8a.png, fig8b.png, fig9.png in %s" % out)
 
-    if a.check:
-        bad = []
-        for sigma, r in runs.items():
-            d, cg = r["done"], r["cg"]
-            if not d or not d["residual"] < 1:
-                bad.append("sigma %g: no inverse with ||At X - I|| < 1" % sigma)
-            nd, ni = len(cg.get("diagonal", [])), len(cg.get("preconditioner 2", []))
-            if not (0 < ni < nd):
-                bad.append("sigma %g: CG with the inverse (%d) not below the diagonal (%d)" % (sigma, ni, nd))
-        if bad:
-            sys.exit("fig8_9: check failed: " + "; ".join(bad))
-        print("fig8_9: check passed")
+
+def check(runs):
+    """Exit 1 unless every sigma gave an inverse with ||At X - I|| < 1 that beats the diagonal in CG."""
+    bad = []
+    for sigma, r in runs.items():
+        d, cg = r["done"], r["cg"]
+        if not d or not d["residual"] < 1:
+            bad.append("sigma %g: no inverse with ||At X - I|| < 1" % sigma)
+        nd, ni = len(cg.get("diagonal", [])), len(cg.get("preconditioner 2", []))
+        if not (0 < ni < nd):
+            bad.append("sigma %g: CG with the inverse (%d) not below the diagonal (%d)" % (sigma, ni, nd))
+    if bad:
+        sys.exit("fig8_9: check failed: " + "; ".join(bad))
+    print("fig8_9: check passed")
 
 
 if __name__ == "__main__":
