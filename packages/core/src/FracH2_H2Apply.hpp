@@ -39,16 +39,22 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   constexpr bool kHost = std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value;
 #endif
 #if defined(FRACH2_HOST_AVX2_DISPATCH)
-  // Host, >= 2 kVecBlock vectors, more than one host thread: column ranges on host threads
-  // (FracH2_H2ApplyHost.hpp says why).
+  // Host with AVX2/FMA: >= 2 kVecBlock vectors and more than one host thread, column ranges
+  // on the host threads; fewer vectors (one: CG, time steps, power iterations), the loops
+  // over clusters on the host threads (FracH2_H2ApplyHost.hpp says why).  Debian's Serial
+  // Kokkos would run the kernels below on one core (measured: Case 1 at N = 410,881, 0.23 s
+  // per one-vector apply, 123 % CPU).
   if constexpr (kHost) {
-    if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1 && detail::hostHasAvx2Fma()) {
-      if (detail::hostApplyByRows())
-        multiplyClusterOrderHost(Xc, Z, 0, nv, true);
-      else
+    if (detail::hostHasAvx2Fma()) {
+      if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1 && !detail::hostApplyByRows()) {
         detail::hostColumnThreads(nv, detail::hostThreads(),
                                   [&](int v0, int v1) { multiplyClusterOrderHost(Xc, Z, v0, v1, false); });
-      return;
+        return;
+      }
+      if (nv > 0 && (nv < 2 * detail::kVecBlock || detail::hostApplyByRows())) {
+        multiplyClusterOrderHost(Xc, Z, 0, nv, true);
+        return;
+      }
     }
   }
 #endif

@@ -1,5 +1,7 @@
-// FracH2_H2ApplyHost.hpp -- the many-vector apply on host threads (H2Matrix's host path for
-// >= 2 kVecBlock vectors; the phases are those of multiplyClusterOrder, FracH2_H2Apply.hpp).
+// FracH2_H2ApplyHost.hpp -- the apply on host threads (H2Matrix's host path on CPUs with
+// AVX2/FMA; the phases are those of multiplyClusterOrder, FracH2_H2Apply.hpp): >= 2 kVecBlock
+// vectors by column ranges per thread, fewer (one vector: the Krylov solvers' and time
+// steppers' apply) by the loops over clusters on the threads.
 //
 // Why a path of its own: Debian's Kokkos has only the Serial backend, so the Kokkos kernels
 // of the apply run on one core, and two Serial dispatches at once are not safe (Kokkos 3.4
@@ -39,9 +41,10 @@ namespace detail {
 /// (blockTimesPanelsAvx2); for the small blocks of an H2 matrix (ranks 10-40) the
 /// transposition and the strided scatter of the column-major layout cost more than the
 /// block's own multiply-adds.
+/// np = 0: ONE vector, ld = 1 (the one-vector apply: blockTimesVectorAvx2, no padding).
 struct Panels {
   double* p = nullptr;
-  std::ptrdiff_t ld = 0;  ///< row stride = np * kVecBlock
+  std::ptrdiff_t ld = 0;  ///< row stride = np * kVecBlock (1 if np = 0)
   int np = 0;
   double* row(std::int64_t i) const { return p + i * ld; }
   /// Zero rows [r0, r0 + n).
@@ -51,9 +54,10 @@ struct Panels {
 /// Per-thread scratch for the row-major blocks (kept across applies: the pool's threads persist).
 inline Panels panelScratch(int slot, std::int64_t rows, int np) {
   thread_local std::vector<double> buf[5];
-  const std::size_t need = static_cast<std::size_t>(std::max<std::int64_t>(rows, 1)) * kVecBlock * np;
+  const std::ptrdiff_t ld = np > 0 ? static_cast<std::ptrdiff_t>(kVecBlock) * np : 1;
+  const std::size_t need = static_cast<std::size_t>(std::max<std::int64_t>(rows, 1)) * ld;
   if (buf[slot].size() < need) buf[slot].resize(need);
-  return Panels{buf[slot].data(), static_cast<std::ptrdiff_t>(kVecBlock) * np, np};
+  return Panels{buf[slot].data(), ld, np};
 }
 
 /// out(a, v) += sum_j M(a, j) x(j, v): M(a, j) = B[a*rs + j*cs] (rs = nc, cs = 1: the stored
@@ -61,7 +65,9 @@ inline Panels panelScratch(int slot, std::int64_t rows, int np) {
 /// of X, out = rows [orow, orow + nr) of O.
 inline void panelBlockProduct(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
                               const Panels& X, std::int64_t xr, const Panels& O, std::int64_t orow) {
-  if (hostHasAvx512())
+  if (X.np == 0)
+    blockTimesVectorAvx2(B, rs, cs, nr, nc, X.row(xr), O.row(orow));
+  else if (hostHasAvx512())
     blockTimesPanelsAvx512(B, rs, cs, nr, nc, X.row(xr), X.ld, O.row(orow), O.ld, X.np);
   else
     blockTimesPanelsAvx2(B, rs, cs, nr, nc, X.row(xr), X.ld, O.row(orow), O.ld, X.np);
@@ -116,7 +122,7 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   using detail::Panels;
   using idx = std::ptrdiff_t;
   const int nv = v1 - v0;
-  const int np = (nv + kVecBlock - 1) / kVecBlock;
+  const int np = nv == 1 ? 0 : (nv + kVecBlock - 1) / kVecBlock;  // 0: one vector (Panels)
   const ClusterTree& T = *tree_;
   const int L = T.leafLevel();
   const index_type lb = ClusterTree::levelBegin(L);
@@ -135,7 +141,7 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   // The loops over clusters / rows: on the host threads (parallel_rows: every iteration
   // writes its own rows and pair slots) or on this thread alone (one column range per thread).
   auto loop = [&](index_type b, index_type e, const auto& f) {
-    if (parallel_rows)
+    if (parallel_rows && e - b >= 32)  // (a dispatch costs ~10 us: small levels on this thread)
       detail::hostParallelFor(b, e, [&](std::int64_t i) { f(static_cast<index_type>(i)); });
     else
       for (index_type i = b; i < e; ++i) f(i);
@@ -148,7 +154,7 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   const Panels HY = detail::panelScratch(3, hat_size_, np);
   const Panels WP = detail::panelScratch(4, max_wsize_, np);
   // x -> row-major (the vectors past nv are zeros).
-  const int w = np * kVecBlock;
+  const int w = static_cast<int>(XP.ld);
   loop(0, n_all, [&](index_type i) {
     double* r = XP.row(i);
     for (int q = 0; q < nv; ++q) r[q] = X[i + q * ldx];

@@ -168,7 +168,23 @@ inline bool hostHasAvx512() {
 /// Call only if hostHasAvx512().
 void blockTimesPanelsAvx512(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
                             const double* XP, std::ptrdiff_t xld, double* OP, std::ptrdiff_t old, int np);
+/// y[a] += sum_j M(a, j) x[j], M(a, j) = B[a*rs + j*cs]: the one-vector product of the host
+/// apply (FracH2_H2ApplyHost.hpp), for the stored block (cs = 1: four dot products at a time)
+/// and its transpose read in place (rs = 1: axpys into 16 outputs held in registers).  A
+/// one-vector apply is bandwidth-bound on blocks streamed from memory; this keeps it so for
+/// blocks in cache too.  Call only if hostHasAvx2Fma().
+void blockTimesVectorAvx2(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc, const double* x,
+                          double* y);
 #endif
+/// blockTimesVectorAvx2's product in plain loops (any CPU; the reference in tests).
+inline void blockTimesVectorGeneric(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
+                                    const double* x, double* y) {
+  for (int a = 0; a < nr; ++a) {
+    double s = 0.0;
+    for (int j = 0; j < nc; ++j) s += B[a * rs + j * cs] * x[j];
+    y[a] += s;
+  }
+}
 
 /// Host multi-vector block product, columns [v0, v0 + kVecBlock):
 ///   out(a, v) += sum_j B[a*nc + j] * x[j + v*ldx]      for a < nr,

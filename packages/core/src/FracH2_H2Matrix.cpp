@@ -201,6 +201,87 @@ __attribute__((target("avx512f"))) void blockTimesPanelsAvx512(const double* B, 
   if (k < np) rowsTimesPanels512<1>(B, rs, cs, nr, nc, XP + k * 8, xld, OP + k * 8, old);
 }
 
+namespace {
+__attribute__((target("avx2,fma"), always_inline)) inline double sum4(__m256d v) {
+  const __m128d h = _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
+  return _mm_cvtsd_f64(_mm_add_sd(h, _mm_unpackhi_pd(h, h)));
+}
+}  // namespace
+
+__attribute__((target("avx2,fma"))) void blockTimesVectorAvx2(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs,
+                                                              int nr, int nc, const double* x, double* y) {
+  if (cs == 1) {
+    // Rows of M contiguous: dot products, four rows at a time sharing each load of x.
+    int a = 0;
+    for (; a + 4 <= nr; a += 4) {
+      const double* b0 = B + a * rs;
+      const double* b1 = b0 + rs;
+      const double* b2 = b1 + rs;
+      const double* b3 = b2 + rs;
+      __m256d c0 = _mm256_setzero_pd(), c1 = c0, c2 = c0, c3 = c0;
+      int j = 0;
+      for (; j + 4 <= nc; j += 4) {
+        const __m256d xv = _mm256_loadu_pd(x + j);
+        c0 = _mm256_fmadd_pd(_mm256_loadu_pd(b0 + j), xv, c0);
+        c1 = _mm256_fmadd_pd(_mm256_loadu_pd(b1 + j), xv, c1);
+        c2 = _mm256_fmadd_pd(_mm256_loadu_pd(b2 + j), xv, c2);
+        c3 = _mm256_fmadd_pd(_mm256_loadu_pd(b3 + j), xv, c3);
+      }
+      double s0 = sum4(c0), s1 = sum4(c1), s2 = sum4(c2), s3 = sum4(c3);
+      for (; j < nc; ++j) {
+        s0 += b0[j] * x[j];
+        s1 += b1[j] * x[j];
+        s2 += b2[j] * x[j];
+        s3 += b3[j] * x[j];
+      }
+      y[a] += s0;
+      y[a + 1] += s1;
+      y[a + 2] += s2;
+      y[a + 3] += s3;
+    }
+    for (; a < nr; ++a) {
+      const double* b0 = B + a * rs;
+      __m256d c0 = _mm256_setzero_pd();
+      int j = 0;
+      for (; j + 4 <= nc; j += 4) c0 = _mm256_fmadd_pd(_mm256_loadu_pd(b0 + j), _mm256_loadu_pd(x + j), c0);
+      double s0 = sum4(c0);
+      for (; j < nc; ++j) s0 += b0[j] * x[j];
+      y[a] += s0;
+    }
+  } else if (rs == 1) {
+    // Columns of M contiguous (the transpose of a stored block): axpys, 16 outputs in registers.
+    int a = 0;
+    for (; a + 16 <= nr; a += 16) {
+      __m256d c0 = _mm256_loadu_pd(y + a), c1 = _mm256_loadu_pd(y + a + 4), c2 = _mm256_loadu_pd(y + a + 8),
+              c3 = _mm256_loadu_pd(y + a + 12);
+      for (int j = 0; j < nc; ++j) {
+        const double* bj = B + j * cs + a;
+        const __m256d xv = _mm256_broadcast_sd(x + j);
+        c0 = _mm256_fmadd_pd(_mm256_loadu_pd(bj), xv, c0);
+        c1 = _mm256_fmadd_pd(_mm256_loadu_pd(bj + 4), xv, c1);
+        c2 = _mm256_fmadd_pd(_mm256_loadu_pd(bj + 8), xv, c2);
+        c3 = _mm256_fmadd_pd(_mm256_loadu_pd(bj + 12), xv, c3);
+      }
+      _mm256_storeu_pd(y + a, c0);
+      _mm256_storeu_pd(y + a + 4, c1);
+      _mm256_storeu_pd(y + a + 8, c2);
+      _mm256_storeu_pd(y + a + 12, c3);
+    }
+    for (; a + 4 <= nr; a += 4) {
+      __m256d c0 = _mm256_loadu_pd(y + a);
+      for (int j = 0; j < nc; ++j) c0 = _mm256_fmadd_pd(_mm256_loadu_pd(B + j * cs + a), _mm256_broadcast_sd(x + j), c0);
+      _mm256_storeu_pd(y + a, c0);
+    }
+    for (; a < nr; ++a) {
+      double s0 = y[a];
+      for (int j = 0; j < nc; ++j) s0 += B[j * cs + a] * x[j];
+      y[a] = s0;
+    }
+  } else {
+    blockTimesVectorGeneric(B, rs, cs, nr, nc, x, y);
+  }
+}
+
 }  // namespace detail
 #endif
 

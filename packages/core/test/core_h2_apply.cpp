@@ -168,6 +168,24 @@ TEST(CoreH2Apply, HostPanelKernels) {
           }
   }
   if (detail::hostHasAvx512()) EXPECT_GT(checked512, 0);
+  // The one-vector kernel (the host apply of one vector), both orientations, against naive sums;
+  // sizes across its 4-row, 16- and 4-output and scalar remainders, strided blocks (rs > nc).
+  for (const bool transposed : {false, true})
+    for (int nr : {1, 3, 4, 7, 16, 21, 45, 64})
+      for (int nc : {1, 3, 5, 44, 64}) {
+        const std::ptrdiff_t pad = 3, rs = transposed ? 1 : nc + pad, cs = transposed ? nr + pad : 1;
+        std::vector<double> B(std::size_t(std::max<std::ptrdiff_t>(nr * rs, nc * cs)) + 8), x(nc), y(nr);
+        for (auto& v : B) v = rnd();
+        for (auto& v : x) v = rnd();
+        for (auto& v : y) v = rnd();
+        std::vector<double> ref(y);
+        for (int a = 0; a < nr; ++a)
+          for (int j = 0; j < nc; ++j) ref[a] += B[a * rs + j * cs] * x[j];
+        detail::blockTimesVectorAvx2(B.data(), rs, cs, nr, nc, x.data(), y.data());
+        for (int a = 0; a < nr; ++a)
+          ASSERT_NEAR(y[a], ref[a], 1e-12) << "one vector, " << nr << "x" << nc << (transposed ? " transposed" : "")
+                                           << " row " << a;
+      }
 #else
   GTEST_SKIP() << "no run-time ISA dispatch in this build";
 #endif
