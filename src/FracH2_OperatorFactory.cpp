@@ -51,11 +51,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
   }
   if (type == "H2") {
     const auto& hp = params.sublist("Operator").sublist("H2");
-    H2Params h2;
-    h2.leaf_size = hp.get<int>("Leaf size");
-    h2.eta = hp.get<double>("Eta");
-    h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
-    h2.min_gap = hp.get<double>("Minimum gap") * s;
+    const H2Params h2 = h2ParamsFromList(hp, s);
     // Every rank builds the whole matrix (the distributed tree comes later).
     const bool compressed = hp.isParameter("Compression tolerance") && hp.get<double>("Compression tolerance") > 0;
     auto cstats = std::make_shared<CompressionStats>();
@@ -88,7 +84,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     b.name = "H2 (" + eps.str() + "Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
              ", leaf " + std::to_string(h2.leaf_size) + ", " + std::to_string(st.num_levels) + " levels)";
     b.memoryBytes = static_cast<std::size_t>(st.memory.totalBytes());
-    b.memoryDetail = " (dense " + std::to_string(st.memory.dense_bytes / 1000000) + " MB, low rank " +
+    b.memoryDetail = " (dense " + std::to_string(st.memory.dense_bytes / 1000000) + " MB in " +
+                     std::to_string(st.num_dense_stored_blocks) + " stored of " + std::to_string(st.num_dense_blocks) +
+                     " blocks, low rank " +
                      std::to_string(st.memory.lowRankBytes() / 1000000) + " MB: bases " +
                      std::to_string(st.memory.basis_bytes / 1000000) + ", transfers " +
                      std::to_string(st.memory.transfer_bytes / 1000000) + ", couplings " +
@@ -103,6 +101,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
           .set("chebyshev_points", st.cheb_points).set("eta", st.eta)
           .set("coupling_blocks", static_cast<long long>(st.num_coupling_blocks))
           .set("dense_blocks", static_cast<long long>(st.num_dense_blocks))
+          .set("dense_stored_blocks", static_cast<long long>(st.num_dense_stored_blocks))
           .set("sparsity_constant", static_cast<long long>(st.sparsity_constant))
           .set("dense_bytes", static_cast<long long>(st.memory.dense_bytes))
           .set("basis_bytes", static_cast<long long>(st.memory.basis_bytes))

@@ -95,7 +95,9 @@ TEST(Case2SteadyH2, ApproximateInversePreconditioner) {
   }
   std::printf("  CG iterations: block Jacobi %.0f, approximate inverse %.0f\n", its[0], its[1]);
   EXPECT_NEAR(u[1], u[0], 1e-9 * std::abs(u[0]));
-  EXPECT_LT(3 * its[1], its[0]);
+  // Measured: 148 against 271 (460 before grid leaves became whole rectangles of grid points,
+  // which block Jacobi's leaf blocks profit from; sigma = 1e-3 limits the inverse here).
+  EXPECT_LT(1.5 * its[1], its[0]);
 }
 
 // Non-uniform volumes: -A is not symmetric; CG is refused (cli_cg_nonuniform_volumes),

@@ -157,7 +157,9 @@ TEST(H2SteadySolve, AccurateOperatorReproducesDenseReferenceAndLooseOneWarns) {
   EXPECT_NEAR(gap.summary.number("u_origin"), ref, 2e-5 * std::abs(ref));
   EXPECT_THROW(gap.summary.encoded("warning"), std::out_of_range);
   const auto loose = runFrach2({"Operator/Type=H2", "Operator/H2/Minimum gap=0"});
-  EXPECT_GT(loose.summary.number("operator_details/sampled_relative_error"), 1e-8);
+  // (5e-9 with whole-rectangle grid leaves, above 1e-8 before them; eta = 0.5: ~4e-10)
+  EXPECT_GT(loose.summary.number("operator_details/sampled_relative_error"),
+            10 * good.summary.number("operator_details/sampled_relative_error"));
   EXPECT_NE(loose.summary.encoded("warning").find("large for a steady solve"), std::string::npos);
 }
 

@@ -133,10 +133,13 @@ void ClusterTree::build(const double* coords, index_type n, int dim,
 
   for (int l = 0; l < L; ++l) {
     for (index_type t = levelBegin(l); t < levelEnd(l); ++t) {
-      const index_type b = begin_[t], e = end_[t], m = (e - b) / 2;
-      // Split along the longest edge of the tight box of the points (not the padded one).
+      const index_type b = begin_[t], e = end_[t];
+      // Split along the longest edge of the tight box of the points (not the padded one);
+      // edges within 10 % of the longest count as equally long, and of those the axis
+      // l mod dim is taken, so that nearly square nodes of a grid (321 x 320 points) are
+      // split in the same alternation everywhere and the leaves all have one orientation.
       int axis = 0;
-      double best = -1.0;
+      double best = -1.0, ext[3] = {0.0, 0.0, 0.0};
       for (int k = 0; k < dim; ++k) {
         double lo = INFINITY, hi = -INFINITY;
         for (index_type c = b; c < e; ++c) {
@@ -144,14 +147,43 @@ void ClusterTree::build(const double* coords, index_type n, int dim,
           lo = std::min(lo, v);
           hi = std::max(hi, v);
         }
+        ext[k] = e > b ? hi - lo : 0.0;
         if (e > b && hi - lo > best) { best = hi - lo; axis = k; }
       }
+      if (best > 0.0 && ext[l % dim] >= 0.9 * best) axis = l % dim;
+      index_type m = (e - b) / 2;
       if (m > 0 && e - b > 1) {
         std::nth_element(perm_.begin() + b, perm_.begin() + b + m, perm_.begin() + e,
                          [&](index_type i, index_type j) {
                            const double vi = coords[i * dim + axis], vj = coords[j * dim + axis];
                            return vi < vj || (vi == vj && i < j);
                          });
+        // The median may cut through points of equal coordinate (a grid column): then split
+        // beside that group instead, if both children still fit (at most leaf_size x 2^(levels
+        // below) points, so that balanced splits below keep every leaf <= leaf_size).  On a
+        // uniform grid this makes leaves whole rectangles of grid points, translates of each
+        // other, whose dense blocks share storage (congruentDenseBlockOffsets).
+        const double v = coords[perm_[b + m] * dim + axis];
+        index_type nless = 0, nleq = 0;
+        for (index_type c = b; c < e; ++c) {
+          const double x = coords[perm_[c] * dim + axis];
+          nless += x < v;
+          nleq += x <= v;
+        }
+        if (nless < m && m < nleq) {
+          const int below = L - l - 1;
+          const index_type cap = below >= 40 ? e - b : leaf_size_ * (index_type(1) << below);
+          auto fits = [&](index_type k) { return k >= 1 && k <= e - b - 1 && k <= cap && e - b - k <= cap; };
+          const bool left_ok = fits(nless), right_ok = fits(nleq);
+          if (left_ok || right_ok) {
+            const bool use_less = left_ok && (!right_ok || m - nless <= nleq - m);
+            m = use_less ? nless : nleq;
+            std::partition(perm_.begin() + b, perm_.begin() + e, [&](index_type i) {
+              const double x = coords[i * dim + axis];
+              return use_less ? x < v : x <= v;
+            });
+          }
+        }
       }
       const index_type c0 = 2 * t + 1, c1 = 2 * t + 2;
       begin_[c0] = b;
@@ -164,6 +196,19 @@ void ClusterTree::build(const double* coords, index_type n, int dim,
       finishBox(c1);
     }
   }
+
+  // Within a leaf, the points in lexicographic order of their coordinates (nth_element left
+  // them in no particular order): two leaves that are translates of each other then list
+  // their points in the same order, which is what lets congruent dense blocks share storage
+  // (congruentDenseBlockOffsets).  Boxes and ranges do not change.
+  for (index_type t = levelBegin(L); t < levelEnd(L); ++t)
+    std::sort(perm_.begin() + begin_[t], perm_.begin() + end_[t], [&](index_type i, index_type j) {
+      for (int k = 0; k < dim; ++k) {
+        const double vi = coords[i * dim + k], vj = coords[j * dim + k];
+        if (vi != vj) return vi < vj;
+      }
+      return i < j;
+    });
 
   iperm_.resize(n);
   for (index_type c = 0; c < n; ++c) iperm_[perm_[c]] = c;

@@ -8,8 +8,14 @@
 // smallest L with ceil(N / 2^L) <= leaf_size, and every node above level L is split,
 // even one that is already small enough, so that all leaves sit on level L.  A node of
 // n points gets floor(n/2) points in its first child and n - floor(n/2) in its second,
-// so all clusters of one level have sizes within one of each other (floor/ceil of
-// N/2^l).  Only for leaf_size == 1 can a leaf be empty (N < 2^L); empty clusters get
+// unless that median cuts through a group of points with equal coordinate along the split
+// axis (a column of a grid): then the split goes beside the group, if both children keep
+// at most leaf_size x 2^(levels below them) points (so every leaf stays <= leaf_size).
+// On a uniform grid the leaves are then whole rectangles of grid points, nearly all
+// translates of each other (their dense blocks are stored once: FracH2_H2Matrix.hpp,
+// congruentDenseBlockOffsets); elsewhere sizes of one level stay within one of each other.
+// Within a leaf the points are in lexicographic order of their coordinates.  Only for
+// leaf_size == 1 can a leaf be empty (N < 2^L); empty clusters get
 // their parent's box and take part in no block.
 //
 // Node numbering: heap order.  Level l holds nodes [2^l - 1, 2^(l+1) - 1); the children

@@ -25,6 +25,8 @@
 #include <sstream>
 #include <stdexcept>
 #include <type_traits>
+#include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 #include <Kokkos_Core.hpp>
@@ -44,6 +46,11 @@ struct H2Params {
   int cheb_points = 10;         ///< "Chebyshev points per dimension" m (>= 1), rank m^d
   Admissibility admissibility = Admissibility::EtaTimesDistance;  ///< see FracH2_BlockTree.hpp
   double min_gap = 0.0;  ///< "Minimum gap" between admissible boxes (absolute; see FracH2_BlockTree.hpp)
+  /// "Share congruent dense blocks": for a kernel k(x - y) (Kernel::is_translation_invariant),
+  /// near-field blocks whose point sets are one translation of another's are stored once
+  /// (congruentDenseBlockOffsets).  On a uniform grid this is nearly the whole near field
+  /// (Case 1 at N = 410,881: 1,376 MB -> a few MB).  Ignored for other kernels.
+  bool share_congruent_dense = true;
 };
 
 /// Seconds spent in each phase of fillByInterpolation (fenced).
@@ -61,6 +68,23 @@ struct kernel_is_symmetric : std::false_type {};
 template <class K>
 struct kernel_is_symmetric<K, std::void_t<decltype(K::is_symmetric)>>
     : std::integral_constant<bool, static_cast<bool>(K::is_symmetric)> {};
+/// Kernel::is_translation_invariant == true: k(x, y) depends on x - y alone (then congruent
+/// dense blocks may share storage, H2Params::share_congruent_dense).
+template <class K, class = void>
+struct kernel_is_translation_invariant : std::false_type {};
+template <class K>
+struct kernel_is_translation_invariant<K, std::void_t<decltype(K::is_translation_invariant)>>
+    : std::integral_constant<bool, static_cast<bool>(K::is_translation_invariant)> {};
+
+/// The dense layout of a new matrix built from `Kernel` on (T, B): congruent blocks shared
+/// when allowed and the kernel is translation-invariant (else the plain layout).
+template <class Kernel>
+std::vector<std::int64_t> denseLayoutFor(const ClusterTree& T, const BlockTree& B, bool share_congruent) {
+  constexpr bool sym = kernel_is_symmetric<Kernel>::value;
+  if (share_congruent && kernel_is_translation_invariant<Kernel>::value)
+    return congruentDenseBlockOffsets(T, B, sym);
+  return denseBlockOffsets(T, B, sym);
+}
 
 inline void checkChebPoints(int m) {
   if (m < 1) {
@@ -119,10 +143,11 @@ void forBlockRows(const char* label, std::int64_t nblocks, const Rows& rows, con
       });
 }
 
-/// Kernel values of the dense near field into D, laid out by denseBlockOffsets(T, B,
-/// pairs_once) (`off`): one team per stored block; with pairs_once only blocks (t, s) with
-/// s >= t have storage (the rest read it transposed).  X: the points in cluster order,
-/// point-major; nbeg/nend: the node ranges.
+/// Kernel values of the dense near field into D, laid out by `off` (denseBlockOffsets(T, B,
+/// pairs_once) or congruentDenseBlockOffsets): one team per block with storage of its own;
+/// with pairs_once only blocks (t, s) with s >= t have storage (the rest read it
+/// transposed), and a block whose offset an earlier one holds (congruent) is not evaluated
+/// again.  X: the points in cluster order, point-major; nbeg/nend: the node ranges.
 template <class Exec, class Mem, class Kernel>
 void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree& B, bool pairs_once,
                        const std::vector<std::int64_t>& off, const Kokkos::View<double*, Mem>& X,
@@ -134,9 +159,11 @@ void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree
   const auto& col = B.denseCol();
   const i64 lb = ClusterTree::levelBegin(T.leafLevel());
   std::vector<i64> sb, sr;  // stored blocks and their rows
+  std::unordered_set<i64> filled;  // offsets already claimed
   for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
     for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
       if (pairs_once && col[b] < lb + i) continue;
+      if (!filled.insert(off[b]).second) continue;
       sb.push_back(b);
       sr.push_back(lb + i);
     }
@@ -158,36 +185,47 @@ void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree
       });
 }
 
-/// ||K_near||_F^2 over ALL dense blocks of storage D laid out as in fillDenseBlocks
-/// (stored off-diagonal pairs count twice when pairs_once).
+/// ||K_near||_F^2 over ALL dense blocks of storage D laid out by `off` as in fillDenseBlocks:
+/// each stored block counts once per block that reads it (a symmetric pair twice, a block
+/// shared by congruent ones once for each).
 template <class Exec, class Mem>
 double denseNormSquared(const ClusterTree& T, const BlockTree& B, bool pairs_once,
                         const std::vector<std::int64_t>& off, const Kokkos::View<std::int64_t*, Mem>& nbeg,
                         const Kokkos::View<std::int64_t*, Mem>& nend, const Kokkos::View<double*, Mem>& D) {
   using i64 = std::int64_t;
-  double all = 0.0, dg = 0.0;
-  Kokkos::parallel_reduce(
-      "frach2::dense_norm", Kokkos::RangePolicy<Exec>(0, static_cast<i64>(D.extent(0))),
-      KOKKOS_LAMBDA(const i64 i, double& acc) { acc += D(i) * D(i); }, all);
-  if (!pairs_once || B.numDense() == 0) return all;
+  (void)pairs_once;
+  (void)nbeg;
+  (void)nend;
+  if (B.numDense() == 0) return 0.0;
   const auto& ptr = B.denseRowPtr();
   const auto& col = B.denseCol();
   const i64 lb = ClusterTree::levelBegin(T.leafLevel());
-  std::vector<i64> diag, diag_off;  // the leaves' diagonal blocks and their offsets
+  std::unordered_map<i64, i64> slot;  // storage offset -> index into the lists below
+  std::vector<i64> so, sz;             // each distinct storage block: offset, size
+  std::vector<i64> w;                  // ... and the number of blocks reading it
   for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
-    for (i64 b = ptr[i]; b < ptr[i + 1]; ++b)
-      if (col[b] == lb + i) { diag.push_back(lb + i); diag_off.push_back(off[b]); }
-  auto pd = toDevice<Mem>(diag, "frach2::dense_diag_leaf");
-  auto po = toDevice<Mem>(diag_off, "frach2::dense_diag_offset");
+    for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
+      auto it = slot.emplace(off[b], static_cast<i64>(so.size()));
+      if (it.second) {
+        so.push_back(off[b]);
+        sz.push_back(T.size(lb + i) * T.size(col[b]));
+        w.push_back(0);
+      }
+      w[it.first->second] += 1;
+    }
+  auto po = toDevice<Mem>(so, "frach2::dense_norm_offset");
+  auto ps = toDevice<Mem>(sz, "frach2::dense_norm_size");
+  auto pw = toDevice<Mem>(w, "frach2::dense_norm_weight");
+  double all = 0.0;
   Kokkos::parallel_reduce(
-      "frach2::dense_norm_diag", Kokkos::RangePolicy<Exec>(0, static_cast<i64>(diag.size())),
+      "frach2::dense_norm", Kokkos::RangePolicy<Exec>(0, static_cast<i64>(so.size())),
       KOKKOS_LAMBDA(const i64 q, double& acc) {
-        const i64 t = pd(q), o = po(q);
-        const i64 n = nend(t) - nbeg(t);
-        for (i64 k = 0; k < n * n; ++k) acc += D(o + k) * D(o + k);
+        double a = 0.0;
+        for (i64 k = 0; k < ps(q); ++k) a += D(po(q) + k) * D(po(q) + k);
+        acc += static_cast<double>(pw(q)) * a;
       },
-      dg);
-  return 2.0 * all - dg;
+      all);
+  return all;
 }
 
 }  // namespace detail
@@ -338,7 +376,8 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
 template <class Device, class Kernel>
 H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
                                std::shared_ptr<const BlockTree> blocks, const Kernel& kernel,
-                               int cheb_points, H2BuildTimings* timings = nullptr) {
+                               int cheb_points, H2BuildTimings* timings = nullptr,
+                               bool share_congruent_dense = true) {
   detail::checkChebPoints(cheb_points);
   if (!tree || !blocks) throw std::invalid_argument("frach2::buildH2Matrix: null tree");
   if (kernel.dim() != tree->dim()) {
@@ -362,7 +401,7 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   // build time at N = 16384).
   const double t0 = detail::wallSeconds();
   H2Matrix<Device> A(tree, blocks, ranks, detail::kernel_is_symmetric<Kernel>::value, cheb_points,
-                     /*zero_fill=*/false);
+                     /*zero_fill=*/false, detail::denseLayoutFor<Kernel>(*tree, *blocks, share_congruent_dense));
   const double t_alloc = detail::wallSeconds() - t0;
   fillByInterpolation(A, kernel, cheb_points, timings);
   if (timings) timings->setup += t_alloc;  // offsets + (lazy) allocation
@@ -388,7 +427,7 @@ H2Matrix<Device> buildH2Matrix(const double* coords, std::int64_t n, int dim,
   }
   auto tree = std::make_shared<const ClusterTree>(coords, n, dim, tp);
   auto blocks = std::make_shared<const BlockTree>(*tree, bp);
-  return buildH2Matrix<Device>(tree, blocks, kernel, params.cheb_points);
+  return buildH2Matrix<Device>(tree, blocks, kernel, params.cheb_points, nullptr, params.share_congruent_dense);
 }
 
 /// Build from an N x d host View of points (LayoutRight), in input order.

@@ -909,7 +909,8 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   st.t_truncate += compressClock() - t0;
   core.Z = HostVals();
   H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
-                       A.chebPoints(), /*zero_fill=*/false);  // dense: allocated, not touched here
+                       A.chebPoints(), /*zero_fill=*/false,  // dense: allocated (A's layout), not touched here
+                       A.denseOffsetHost());
   core.fillOutput(out, fetch, st.t_project_kernel, st.t_project_la);
   core.rankStats(st);
   return out;
@@ -1082,9 +1083,12 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   const int r = static_cast<int>(rd);
   const i64 nn = T.numNodes();
   const int L = T.leafLevel();
+  // The dense layout (congruent blocks shared where the kernel allows it).
+  const std::vector<i64> dense_layout = denseLayoutFor<Kernel>(T, B, hp.share_congruent_dense);
   // Memory: estimate of the uncompressed matrix ("before") and of this construction's peak.
   {
-    const auto est = estimateH2Memory(T, B, std::vector<double>(nn, rd), symmetric);
+    auto est = estimateH2Memory(T, B, std::vector<double>(nn, rd), symmetric);
+    est.dense = 8.0 * static_cast<double>(dense_layout.back());
     st.before.dense_bytes = static_cast<i64>(est.dense);
     st.before.basis_bytes = static_cast<i64>(est.basis);
     st.before.transfer_bytes = static_cast<i64>(est.transfer);
@@ -1180,7 +1184,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   t0 = compressClock();
   Kokkos::View<double*, mem> Dtmp;
   {
-    const std::vector<i64> off = denseBlockOffsets(T, B, symmetric);
+    const std::vector<i64>& off = dense_layout;
     Dtmp = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::dense", Kokkos::WithoutInitializing),
                                       off.back());
     if (std::is_same<mem, Kokkos::HostSpace>::value)
@@ -1246,7 +1250,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   st.t_truncate = compressClock() - t0;
   core.Z = HostVals();
 
-  H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false);
+  H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout);
   core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la);
   src.buf = Kokkos::View<double*, mem>();
   core.rankStats(st);

@@ -1,7 +1,10 @@
 // FracH2_H2Matrix.cpp -- host-side helpers of the H2 matrix (memory estimate).
 #include "FracH2_H2Matrix.hpp"
 
+#include <cmath>
 #include <cstdio>
+#include <limits>
+#include <unordered_map>
 #include <cstdlib>
 #include <functional>
 #include <sstream>
@@ -346,6 +349,79 @@ std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const 
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {
   return pairedBlockOffsets(B.denseRowPtr(), B.denseCol(), ClusterTree::levelBegin(T.leafLevel()), pairs_once,
                             [&](std::int64_t t, std::int64_t s) { return T.size(t) * T.size(s); });
+}
+
+std::vector<std::int64_t> congruentDenseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once,
+                                                     std::int64_t* shared_blocks) {
+  using i64 = std::int64_t;
+  const auto& ptr = B.denseRowPtr();
+  const auto& col = B.denseCol();
+  const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  const i64 nb = static_cast<i64>(col.size());
+  const int d = T.dim();
+  const std::vector<double>& X = T.clusterCoords();
+  // Scales: coordinates that differ by a few roundings of the largest one are equal (a
+  // shifted grid point x0 + i h computed twice), the hash buckets are 1e6 times coarser so
+  // that such a pair never straddles a bucket boundary in practice (a straddle only loses a
+  // share; the test below decides).
+  double xmax = 0.0, extent = 0.0;
+  for (double v : X) xmax = std::max(xmax, std::fabs(v));
+  for (int k = 0; k < d; ++k) extent = std::max(extent, T.boxHi(0)[k] - T.boxLo(0)[k]);
+  const double tol = 64.0 * std::numeric_limits<double>::epsilon() * std::max(xmax, extent);
+  const double quantum = std::max(1e-6 * extent, 1e6 * tol);
+  auto mix = [](std::uint64_t h, std::uint64_t v) {
+    v *= 0x9E3779B97F4A7C15ULL;
+    v ^= v >> 29;
+    return (h ^ v) * 0xBF58476D1CE4E5B9ULL + 0x94D049BB133111EBULL;
+  };
+  // (t, s) ~ (t2, s2): same sizes, and one shift c with x[t2_i] = x[t_i] + c, x[s2_j] = x[s_j] + c.
+  auto congruent = [&](i64 t, i64 s, i64 t2, i64 s2) {
+    if (T.size(t) != T.size(t2) || T.size(s) != T.size(s2)) return false;
+    const double* r = &X[T.begin(t) * d];
+    const double* r2 = &X[T.begin(t2) * d];
+    auto same = [&](i64 a, i64 a2, i64 n) {
+      for (i64 p = 0; p < n; ++p)
+        for (int k = 0; k < d; ++k)
+          if (std::fabs((X[(a2 + p) * d + k] - r2[k]) - (X[(a + p) * d + k] - r[k])) > tol) return false;
+      return true;
+    };
+    return same(T.begin(t), T.begin(t2), T.size(t)) && same(T.begin(s), T.begin(s2), T.size(s));
+  };
+  std::unordered_map<std::uint64_t, std::vector<i64>> classes;  // hash -> representative blocks
+  std::vector<i64> off(nb + 1, -1), row(nb);
+  i64 next = 0, shared = 0;
+  for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
+    for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
+      const i64 t = lb + i, s = col[b];
+      row[b] = t;
+      if (pairs_once && s < t) continue;
+      std::uint64_t h = mix(mix(0, static_cast<std::uint64_t>(T.size(t))), static_cast<std::uint64_t>(T.size(s)));
+      const double* r = &X[T.begin(t) * d];
+      for (const i64 c : {t, s})
+        for (i64 p = T.begin(c); p < T.end(c); ++p)
+          for (int k = 0; k < d; ++k)
+            h = mix(h, static_cast<std::uint64_t>(std::llround((X[p * d + k] - r[k]) / quantum)));
+      auto& reps = classes[h];
+      for (const i64 c : reps)
+        if (congruent(t, s, row[c], col[c])) {
+          off[b] = off[c];
+          ++shared;
+          break;
+        }
+      if (off[b] < 0) {
+        off[b] = next;
+        next += T.size(t) * T.size(s);
+        reps.push_back(b);
+      }
+    }
+  if (pairs_once) {
+    const std::vector<i64> partner = pairPartners(ptr, col, lb);
+    for (i64 b = 0; b < nb; ++b)
+      if (partner[b] >= 0) off[b] = off[partner[b]];
+  }
+  off[nb] = next;
+  if (shared_blocks) *shared_blocks = shared;
+  return off;
 }
 
 H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,

@@ -99,6 +99,17 @@ std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const 
 /// pairedBlockOffsets of the dense near field (|t| x |s| blocks).
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& tree, const BlockTree& blocks,
                                             bool pairs_once);
+/// Dense-block offsets in which blocks congruent under a translation share storage: (t, s)
+/// and (t2, s2) with |t| = |t2|, |s| = |s2| and one shift c such that x[t2_i] = x[t_i] + c and
+/// x[s2_j] = x[s_j] + c for all points in cluster order (to 64 roundings of the largest
+/// coordinate), found by hashing the points relative to the first of t.  For a kernel
+/// k(x - y) (Kernel::is_translation_invariant) such blocks hold the same values: on a uniform
+/// grid, the paper's particle sets, nearly all of the near field is a few hundred distinct
+/// blocks (N = 410,881: 128,604 blocks).  Same format as denseBlockOffsets (pairs_once
+/// mirrors included); `shared_blocks` (optional) receives the number of stored blocks that
+/// share another's storage.
+std::vector<std::int64_t> congruentDenseBlockOffsets(const ClusterTree& tree, const BlockTree& blocks,
+                                                     bool pairs_once, std::int64_t* shared_blocks = nullptr);
 
 /// Throws std::invalid_argument naming `parameter` if the estimate exceeds the host's
 /// MemAvailable (when that can be read).
@@ -133,10 +144,13 @@ class H2Matrix {
 
   /// Allocate storage for the given trees and per-node ranks (zero-filled unless
   /// zero_fill is false: then the builder must write every entry).  Builders
-  /// (interpolation, later compression and sampling) fill the Views.
+  /// (interpolation, later compression and sampling) fill the Views.  dense_offsets: the
+  /// dense layout (denseBlockOffsets' format, e.g. congruentDenseBlockOffsets: blocks may
+  /// share storage); empty: denseBlockOffsets(tree, blocks, symmetric).  A matrix derived
+  /// from another on the same trees (compression) passes the other's denseOffsetHost().
   H2Matrix(std::shared_ptr<const ClusterTree> tree, std::shared_ptr<const BlockTree> blocks,
            const std::vector<int>& rank_per_node, bool symmetric, int cheb_points = 0,
-           bool zero_fill = true);
+           bool zero_fill = true, std::vector<index_type> dense_offsets = {});
 
   index_type numRows() const { return tree_ ? tree_->numPoints() : 0; }
   index_type numCols() const { return numRows(); }
@@ -237,7 +251,7 @@ template <class Device>
 H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
                            std::shared_ptr<const BlockTree> blocks,
                            const std::vector<int>& rank_per_node, bool symmetric,
-                           int cheb_points, bool zero_fill)
+                           int cheb_points, bool zero_fill, std::vector<index_type> dense_offsets)
     : tree_(std::move(tree)), blocks_(std::move(blocks)), symmetric_(symmetric),
       cheb_points_(cheb_points) {
   if (!tree_ || !blocks_) throw std::invalid_argument("frach2::H2Matrix: null tree");
@@ -330,7 +344,10 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   {
     const auto& ptr = B.denseRowPtr();
     const auto& col = B.denseCol();
-    const std::vector<index_type> off = denseBlockOffsets(T, B, symmetric_);
+    if (dense_offsets.empty()) dense_offsets = denseBlockOffsets(T, B, symmetric_);
+    if (static_cast<index_type>(dense_offsets.size()) != B.numDense() + 1)
+      throw std::invalid_argument("frach2::H2Matrix: dense_offsets must have one entry per dense block plus the size");
+    const std::vector<index_type>& off = dense_offsets;
     dense_off_h_ = off;
     dense_off_ = detail::toDevice<memory_space>(off, "frach2::dense_offset");
     dense_ptr_ = detail::toDevice<memory_space>(ptr, "frach2::dense_rowptr");
@@ -432,6 +449,11 @@ H2Structure H2Matrix<Device>::structure() const {
   s.dense_blocks_per_level[s.num_levels - 1] = B.numDense();
   s.num_coupling_blocks = B.numCouplingTotal();
   s.num_dense_blocks = B.numDense();
+  {  // blocks with storage of their own (pairs_once mirrors and congruent blocks share)
+    std::vector<index_type> o(dense_off_h_.begin(), dense_off_h_.end() - (dense_off_h_.empty() ? 0 : 1));
+    std::sort(o.begin(), o.end());
+    s.num_dense_stored_blocks = std::unique(o.begin(), o.end()) - o.begin();
+  }
   s.max_coupling_per_row = B.maxCouplingPerRow();
   s.max_dense_per_row = B.maxDensePerRow();
   s.sparsity_constant = B.sparsityConstant();

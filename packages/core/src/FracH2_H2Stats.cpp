@@ -48,7 +48,8 @@ std::string H2Structure::summary() const {
   os << "H2 matrix: N = " << num_points << ", d = " << dim << ", leaf size " << leaf_size
      << ", eta " << eta << " (" << admissibility << "), m " << cheb_points << (symmetric ? ", symmetric" : "") << "\n"
      << "  levels " << num_levels << ", leaves " << num_leaves << ", coupling blocks "
-     << num_coupling_blocks << ", dense blocks " << num_dense_blocks << "\n"
+     << num_coupling_blocks << ", dense blocks " << num_dense_blocks << " ("
+     << num_dense_stored_blocks << " stored)\n"
      << "  max coupling/row " << max_coupling_per_row << ", max dense/row " << max_dense_per_row
      << ", sparsity constant " << sparsity_constant << "\n"
      << "  level  coupling  dense  rank(min..max)\n";
@@ -73,6 +74,7 @@ std::string H2Structure::json() const {
      << ",\"min_rank_per_level\":" << jsonArray(min_rank_per_level)
      << ",\"num_coupling_blocks\":" << num_coupling_blocks
      << ",\"num_dense_blocks\":" << num_dense_blocks
+     << ",\"num_dense_stored_blocks\":" << num_dense_stored_blocks
      << ",\"max_coupling_per_row\":" << max_coupling_per_row
      << ",\"max_dense_per_row\":" << max_dense_per_row
      << ",\"sparsity_constant\":" << sparsity_constant << ",\"memory\":" << memory.json() << "}";

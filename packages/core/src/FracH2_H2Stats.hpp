@@ -40,6 +40,7 @@ struct H2Structure {
   std::vector<int> min_rank_per_level;                  ///< size num_levels
   std::int64_t num_coupling_blocks = 0;
   std::int64_t num_dense_blocks = 0;
+  std::int64_t num_dense_stored_blocks = 0;  ///< distinct storage (symmetric mirrors and congruent blocks share)
   std::int64_t max_coupling_per_row = 0;
   std::int64_t max_dense_per_row = 0;
   std::int64_t sparsity_constant = 0;  ///< max over block rows of coupling + dense blocks

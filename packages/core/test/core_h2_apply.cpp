@@ -3,7 +3,9 @@
 // matrices, non-symmetric kernels, memory accounting, structure report.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <vector>
 
@@ -387,7 +389,9 @@ TEST(CoreH2Apply, MemoryAndStructure) {
   Points P = uniformGrid(2, -1, 1, 64);  // 4096 points
   TestGaussianKernel k(2, 0.5);
   const int m = 5;
-  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(m, 64));
+  H2Params hp = params(m, 64);
+  hp.share_congruent_dense = false;  // the pair storage (sharing: CongruentDenseBlocksShareStorage)
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, hp);
   const auto& T = A.clusterTree();
   const auto& B = A.blockTree();
   const std::int64_t r = m * m;
@@ -436,4 +440,63 @@ TEST(CoreH2Apply, MemoryAndStructure) {
   EXPECT_NE(js.find("\"coupling_blocks_per_level\":["), std::string::npos);
   EXPECT_NE(js.find("\"coupling_bytes\":" + std::to_string(mem.coupling_bytes)), std::string::npos);
   std::printf("%s%s\n", s.summary().c_str(), js.c_str());
+}
+
+// Congruent dense blocks share storage (H2Params::share_congruent_dense, the default): on a
+// grid whose median splits would cut columns (81 x 81: leaves of 10 x 5 and 11 x 5 grid
+// points), nearly every leaf is a whole rectangle and nearly all dense blocks are translates
+// of a few; the apply equals the unshared one and the exact dense product, in one vector
+// and many, and the dense storage shrinks.  A kernel that is not translation-invariant, and
+// share_congruent_dense = false, keep one storage per symmetric pair.
+TEST(CoreH2Apply, CongruentDenseBlocksShareStorage) {
+  Points P = uniformGrid(2, -1, 1, 81);
+  TestGaussianKernel k(2, 0.5);
+  H2Params shared = params(10, 64), plain = shared;
+  plain.share_congruent_dense = false;
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, shared);
+  auto B = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, plain);
+  const auto sa = A.structure(), sb = B.structure();
+  std::printf("81 x 81 grid: %lld dense blocks, stored %lld shared / %lld plain, dense %.2f / %.2f MB\n",
+              (long long)sa.num_dense_blocks, (long long)sa.num_dense_stored_blocks,
+              (long long)sb.num_dense_stored_blocks, sa.memory.dense_bytes / 1e6, sb.memory.dense_bytes / 1e6);
+  EXPECT_EQ(sa.num_dense_blocks, sb.num_dense_blocks);
+  EXPECT_LT(sa.num_dense_stored_blocks * 5, sb.num_dense_stored_blocks);
+  EXPECT_LT(sa.memory.dense_bytes * 5, sb.memory.dense_bytes);
+  // Leaves: whole rectangles of grid points (distinct x times distinct y = size) but where
+  // the leaf-size bound forbade moving a split (the 11 x 6 corner would hold 66 > 64).
+  {
+    const ClusterTree& T = A.clusterTree();
+    std::int64_t rect = 0;
+    for (std::int64_t t = ClusterTree::levelBegin(T.leafLevel()); t < T.numNodes(); ++t) {
+      std::vector<double> xs, ys;
+      for (std::int64_t c = T.begin(t); c < T.end(t); ++c) {
+        xs.push_back(T.clusterCoords()[2 * c]);
+        ys.push_back(T.clusterCoords()[2 * c + 1]);
+      }
+      for (auto* v : {&xs, &ys}) {
+        std::sort(v->begin(), v->end());
+        v->erase(std::unique(v->begin(), v->end()), v->end());
+      }
+      rect += static_cast<std::int64_t>(xs.size() * ys.size()) == T.size(t);
+    }
+    EXPECT_GT(rect * 10, 9 * T.numLeaves()) << rect << " of " << T.numLeaves() << " leaves are rectangles";
+  }
+  std::vector<std::int64_t> rows;
+  for (std::int64_t i = 0; i < P.n; i += 37) rows.push_back(i);
+  for (int nv : {1, 3, 20}) {
+    MV X = randomMV(P.n, nv, 29), YA("YA", P.n, nv), YB("YB", P.n, nv);
+    A.apply(X, YA);
+    B.apply(X, YB);
+    EXPECT_LE(maxAbsDiff(YA, YB), 1e-13 * maxAbs(YB)) << nv << " vectors";
+    EXPECT_LT(relError(YA, exactRows(k, P, X, rows), rows), 1e-6) << nv << " vectors";
+  }
+  // Not translation-invariant: no sharing.
+  TestNonsymKernel kn(2);
+  auto N = buildH2Matrix<Device>(P.x.data(), P.n, 2, kn, shared);
+  EXPECT_EQ(N.structure().num_dense_stored_blocks, N.blockTree().numDense());
+  // Scattered points: nothing congruent, every pair stored.
+  Points R = randomCloud(2, 4000, -1, 1, 8);
+  auto C = buildH2Matrix<Device>(R.x.data(), R.n, 2, k, shared);
+  auto D = buildH2Matrix<Device>(R.x.data(), R.n, 2, k, plain);
+  EXPECT_EQ(C.structure().num_dense_stored_blocks, D.structure().num_dense_stored_blocks);
 }

@@ -196,6 +196,44 @@ TEST(CoreH2Compress, LeanBuildMatchesTwoPhase) {
   std::printf("%s", s2.summary().c_str());
 }
 
+// Shared congruent dense blocks (the default) against one storage per pair: the same
+// Frobenius norm (so the same ranks from the same tolerance), the same product, less
+// dense storage; in the lean build and in compress() of an interpolated matrix.
+TEST(CoreH2Compress, SharedDenseBlocksChangeNothingButMemory) {
+  const Points P = uniformGrid(2, -1, 1, 81);
+  DDKernelForTests k(2, 1.5, 2.0 * P.h);
+  H2Params shared = h2params(8, 0.8), plain = shared;
+  plain.share_congruent_dense = false;
+  CompressionParams cp;
+  cp.eps = 1e-6;
+  CompressionStats ss, sp;
+  auto CS = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, shared, cp, &ss);
+  auto CP = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, plain, cp, &sp);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, shared);
+  CompressionStats sa;
+  auto CA = compress(A, 1e-6, &sa);
+  EXPECT_NEAR(ss.norm_fro, sp.norm_fro, 1e-12 * sp.norm_fro);
+  EXPECT_NEAR(sa.norm_fro, sp.norm_fro, 1e-12 * sp.norm_fro);
+  EXPECT_EQ(CS.rankHost(), CP.rankHost());
+  EXPECT_EQ(CA.structure().num_dense_stored_blocks, CS.structure().num_dense_stored_blocks);
+  EXPECT_LT(CS.memoryStats().dense_bytes * 5, CP.memoryStats().dense_bytes);
+  std::printf("81 x 81, DD kernel: dense %.2f MB shared, %.2f MB plain\n", CS.memoryStats().dense_bytes / 1e6,
+              CP.memoryStats().dense_bytes / 1e6);
+  MV X = randomMV(P.n, 2, 4), YS("YS", P.n, 2), YP("YP", P.n, 2), YA("YA", P.n, 2);
+  CS.apply(X, YS);
+  CP.apply(X, YP);
+  CA.apply(X, YA);
+  double num = 0, numa = 0, den = 0;
+  for (int v = 0; v < 2; ++v)
+    for (std::int64_t i = 0; i < P.n; ++i) {
+      num += (YS(i, v) - YP(i, v)) * (YS(i, v) - YP(i, v));
+      numa += (YA(i, v) - YP(i, v)) * (YA(i, v) - YP(i, v));
+      den += YP(i, v) * YP(i, v);
+    }
+  EXPECT_LT(std::sqrt(num / den), 1e-12);
+  EXPECT_LT(std::sqrt(numa / den), 3e-6);
+}
+
 // Compressed matrices have ranks that vary per cluster (down to 0) and are not multiples
 // of 4: the many-vector apply (>= 8 vectors, host block kernels) equals column by column.
 TEST(CoreH2Compress, MultiVectorApplyOfCompressed) {

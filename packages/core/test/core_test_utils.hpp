@@ -138,6 +138,7 @@ struct TestGaussianKernel {
     return exp(-r2 * inv_l2);
   }
   static constexpr bool is_symmetric = true;
+  static constexpr bool is_translation_invariant = true;
 };
 
 /// A deliberately non-symmetric smooth kernel (for the non-symmetric path).
@@ -248,6 +249,7 @@ struct TestDDKernel {
     return scale * M(r2 / (s * s));
   }
   static constexpr bool is_symmetric = true;
+  static constexpr bool is_translation_invariant = true;
 };
 
 /// The DD kernel the accuracy tests use: fracdiff's when that package is built,

@@ -56,7 +56,13 @@ void checkTree(const Points& P, std::int64_t leaf) {
       EXPECT_EQ(T.end(c1), T.end(t));
       EXPECT_EQ(ClusterTree::parent(c0), t);
       EXPECT_EQ(ClusterTree::parent(c1), t);
-      EXPECT_LE(std::abs(T.size(c0) - T.size(c1)), 1);
+      // Balanced (the median) unless the split moved beside equal coordinates: then both
+      // children fit the capacity that keeps every leaf <= leaf size.
+      const std::int64_t cap = leaf * (std::int64_t(1) << (L - ClusterTree::levelOf(c0)));
+      if (std::abs(T.size(c0) - T.size(c1)) > 1) {
+        EXPECT_LE(T.size(c0), cap) << "node " << c0;
+        EXPECT_LE(T.size(c1), cap) << "node " << c1;
+      }
       // Nested boxes.
       for (int c = 0; c < 2; ++c)
         for (int k = 0; k < P.dim; ++k) {

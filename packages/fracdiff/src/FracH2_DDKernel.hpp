@@ -91,6 +91,7 @@ class DDKernel {
   using memory_space = MemorySpace;
   using layout = detail::DDTableLayout;
   static constexpr bool is_symmetric = true;
+  static constexpr bool is_translation_invariant = true;  ///< k(x, y) = k(x - y): congruent dense blocks shared
 
   DDKernel() = default;
 

@@ -6,7 +6,12 @@
 //     KOKKOS_INLINE_FUNCTION int dim() const;                                  // 1, 2 or 3
 //     KOKKOS_INLINE_FUNCTION double operator()(const double* x, const double* y) const;  // k(x, y)
 //     static constexpr bool is_symmetric = true;
+//     static constexpr bool is_translation_invariant = true;  // optional: k depends on x - y alone
 //   };
+//
+// is_translation_invariant lets the H^2 build store near-field blocks that are translates of
+// each other once (H2Params::share_congruent_dense); leave it out (false) for a kernel with
+// position-dependent factors.
 //
 // Kernels are copied by value into Kokkos kernels: they hold scalars (and, for DDKernel, one
 // Kokkos::View), never std containers.  Constructors run on the host and validate their
@@ -49,6 +54,7 @@ KOKKOS_INLINE_FUNCTION double squaredDistance(const double* x, const double* y, 
 class GaussianKernel {
  public:
   static constexpr bool is_symmetric = true;
+  static constexpr bool is_translation_invariant = true;
   GaussianKernel() = default;
   GaussianKernel(int dim, double length) : dim_(dim), length_(length) {
     detail::validateKernelDim("GaussianKernel", dim);
@@ -70,6 +76,7 @@ class GaussianKernel {
 class ExponentialKernel {
  public:
   static constexpr bool is_symmetric = true;
+  static constexpr bool is_translation_invariant = true;
   ExponentialKernel() = default;
   ExponentialKernel(int dim, double length) : dim_(dim), length_(length) {
     detail::validateKernelDim("ExponentialKernel", dim);
@@ -92,6 +99,7 @@ class ExponentialKernel {
 class InversePowerKernel {
  public:
   static constexpr bool is_symmetric = true;
+  static constexpr bool is_translation_invariant = true;
   InversePowerKernel() = default;
   InversePowerKernel(int dim, double gamma, double softening)
       : dim_(dim), gamma_(gamma), delta_(softening) {

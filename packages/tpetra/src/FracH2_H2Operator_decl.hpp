@@ -18,6 +18,12 @@ namespace frach2 {
 
 template <class Device>
 class H2Matrix;
+struct H2Params;
+
+/// The H2Params of a validated "H2" parameter list (H2Operator::getValidParameters; frach2's
+/// Operator/H2): the one place where the list's names become the engine's fields
+/// ("Minimum gap" is in smoothing lengths: min_gap = value * smoothingLength).
+H2Params h2ParamsFromList(const Teuchos::ParameterList& h2List, double smoothingLength);
 
 /// The device the host H^2 engine runs on inside the Tpetra adapter.
 using HostDevice = Kokkos::Device<Kokkos::DefaultHostExecutionSpace, Kokkos::HostSpace>;
@@ -36,7 +42,9 @@ class H2Operator : public ReplicatedInputOperator<SC, LO, GO, NO> {
 
   /// "Leaf size" (int, 64), "Eta" (double, 0.8, eta |c_t - c_s| > (D_t + D_s)/2), "Minimum
   /// gap" (double, 4: in smoothing lengths s; H2Params::min_gap = value * s),
-  /// "Chebyshev points per dimension" (int, 10): the H2Params of buildH2Matrix, and
+  /// "Chebyshev points per dimension" (int, 10), "Share congruent dense blocks" (bool, true:
+  /// near-field blocks that are translates of each other stored once): the H2Params of
+  /// buildH2Matrix (h2ParamsFromList), and
   /// "Compression tolerance" (double, 0 = none): CompressionParams::eps, with the meanings
   /// and defaults frach2's Operator/H2 sublist uses (createFractionalSystem builds from it).
   static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();

@@ -37,6 +37,10 @@ Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidP
          "the paper): the DD kernel varies on the scale s, which eta cannot see", dblRange(0.0, 1e300));
   p->set("Chebyshev points per dimension", 10, "Interpolation points m per dimension, rank m^d (>= 1)",
          intRange(1, 1000));
+  p->set("Share congruent dense blocks", true,
+         "Store near-field blocks whose points are a translate of another block's once (the kernel depends "
+         "on x - y only): on a uniform grid nearly the whole near field is a few hundred distinct blocks, "
+         "so its memory and most of its share of an apply vanish; no effect on scattered points");
   p->set("Compression tolerance", 0.0,
          "Algebraic compression (the paper's §3.3) to this relative tolerance, in [0, 1); 0 = none (rank m^d "
          "everywhere)", dblRange(0.0, 1.0));

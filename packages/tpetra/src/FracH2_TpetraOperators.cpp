@@ -154,17 +154,24 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   sys.preconditionerSeconds = secondsSince(t0);
 }
 
+H2Params h2ParamsFromList(const Teuchos::ParameterList& hp, double smoothingLength) {
+  H2Params h2;
+  h2.leaf_size = hp.get<int>("Leaf size");
+  h2.eta = hp.get<double>("Eta");
+  h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
+  h2.min_gap = hp.get<double>("Minimum gap") * smoothingLength;
+  h2.share_congruent_dense =
+      !hp.isParameter("Share congruent dense blocks") || hp.get<bool>("Share congruent dense blocks");
+  return h2;
+}
+
 FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map, const ParticleSet& particles,
                                         double alpha, double smoothingLength, const Teuchos::ParameterList& params) {
   const Teuchos::ParameterList p = validatedSystemParameters(params);
   checkParticles(map, particles);
   const DDKernel<> kernel(particles.dim, alpha, smoothingLength);  // checks alpha, s
   const auto& hp = p.sublist("H2");
-  H2Params h2;
-  h2.leaf_size = hp.get<int>("Leaf size");
-  h2.eta = hp.get<double>("Eta");
-  h2.cheb_points = hp.get<int>("Chebyshev points per dimension");
-  h2.min_gap = hp.get<double>("Minimum gap") * smoothingLength;
+  const H2Params h2 = h2ParamsFromList(hp, smoothingLength);
   const double eps = hp.get<double>("Compression tolerance");
   FractionalSystem sys;
   const auto t0 = std::chrono::steady_clock::now();
