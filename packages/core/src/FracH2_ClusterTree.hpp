@@ -1,8 +1,8 @@
 // FracH2_ClusterTree.hpp -- binary k-d cluster tree over N points in 1, 2 or 3 D.
 //
 // Construction (paper §3.2): the point set is split at the median along the longest
-// edge of its bounding box, recursively, until clusters hold at most `leaf_size`
-// points.
+// edge of its bounding box (edges within 10 % of the longest count as equal; then axis
+// l mod d), recursively, until clusters hold at most `leaf_size` points.
 //
 // Shape (our choice, documented): the tree is a COMPLETE binary tree.  The depth is the
 // smallest L with ceil(N / 2^L) <= leaf_size, and every node above level L is split,

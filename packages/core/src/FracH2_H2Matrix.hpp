@@ -29,7 +29,10 @@
 //                             the leaves, columns denseCol (node ids).  Symmetric: block
 //                             b = (t, s) with s < t has no storage of its own,
 //                             denseOffset(b) is that of (s, t) (|s| x |t|, read transposed);
-//                             denseOffset(numDense) = the stored size (denseBlockOffsets)
+//                             denseOffset(numDense) = the stored size (denseBlockOffsets).
+//                             Blocks may share storage beyond that: congruent blocks of a
+//                             kernel of x - y (congruentDenseBlockOffsets); nothing writes
+//                             one block's storage after the build
 //
 // Apply (Y = beta Y + alpha K X), phases, each a Kokkos TeamPolicy with one team per
 // output node, so no two teams write the same entries (no atomics):
