@@ -189,13 +189,9 @@ void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree
 /// each stored block counts once per block that reads it (a symmetric pair twice, a block
 /// shared by congruent ones once for each).
 template <class Exec, class Mem>
-double denseNormSquared(const ClusterTree& T, const BlockTree& B, bool pairs_once,
-                        const std::vector<std::int64_t>& off, const Kokkos::View<std::int64_t*, Mem>& nbeg,
-                        const Kokkos::View<std::int64_t*, Mem>& nend, const Kokkos::View<double*, Mem>& D) {
+double denseNormSquared(const ClusterTree& T, const BlockTree& B, const std::vector<std::int64_t>& off,
+                        const Kokkos::View<double*, Mem>& D) {
   using i64 = std::int64_t;
-  (void)pairs_once;
-  (void)nbeg;
-  (void)nend;
   if (B.numDense() == 0) return 0.0;
   const auto& ptr = B.denseRowPtr();
   const auto& col = B.denseCol();

@@ -876,7 +876,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   core.init(T, B, A.isSymmetric(), A.rankHost());
   if (tau_fixed <= 0) {
     core.norm2_dense = denseNormSquared<typename Device::execution_space, typename Device::memory_space>(
-        T, B, A.isSymmetric(), A.denseOffsetHost(), A.nodeBegin(), A.nodeEnd(), A.dense());
+        T, B, A.denseOffsetHost(), A.dense());
   }
   double t0 = compressClock();
   const i64 lb = ClusterTree::levelBegin(T.leafLevel());
@@ -1190,7 +1190,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     if (std::is_same<mem, Kokkos::HostSpace>::value)
       adviseHugePages(Dtmp.data(), static_cast<std::size_t>(off.back()) * sizeof(double));
     fillDenseBlocks<exec, mem>(kernel, T, B, symmetric, off, X, nbeg, nend, Dtmp);
-    core.norm2_dense = denseNormSquared<exec, mem>(T, B, symmetric, off, nbeg, nend, Dtmp);
+    core.norm2_dense = denseNormSquared<exec, mem>(T, B, off, Dtmp);
   }
   Kokkos::fence();
   st.t_dense = compressClock() - t0;
