@@ -8,4 +8,4 @@ bash scripts/build.sh
 mkdir -p out
 cd out
 ../build/src/frach2 --summary frach2-summary.json
-echo "outputs in $(pwd): frach2-summary.json frach2-profile.csv frach2-field.vtk"
+echo "outputs in $(pwd): frach2-summary.json frach2-profile.csv frach2-field.vtk frach2-field.png"

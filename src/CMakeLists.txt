@@ -3,6 +3,7 @@
 add_library(frach2_app STATIC
   FracH2_AppParameters.cpp
   FracH2_Output.cpp
+  FracH2_HeatMap.cpp
   FracH2_OperatorFactory.cpp
   FracH2_Problems.cpp)
 target_include_directories(frach2_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -201,6 +201,9 @@ std::vector<ParamSpec> makeSpecs() {
       "CSV profile of the solution along y = 0 (x,u; Case 1 adds the analytic solution as \"exact\"); empty: none");
   add("Output/VTK file", T::String, "frach2-field.vtk",
       "VTK (legacy, ParaView) file of the particle field; empty: none");
+  add("Output/PNG file", T::String, "frach2-field.png",
+      "PNG heat map of the solution field (viridis, minimum dark blue, maximum yellow, colour bar at the right; "
+      "3D runs: the plane of particles nearest z = 0; 1D runs: none); empty: none");
   add("Output/Progress", T::Bool, "true", "Print progress lines during long time integrations");
   return s;
 }

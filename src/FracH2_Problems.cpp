@@ -8,6 +8,7 @@
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_Hyperpower.hpp"
 #include "FracH2_FractionalSystem.hpp"
+#include "FracH2_HeatMap.hpp"
 #include "FracH2_Collective.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_OperatorFactory.hpp"
@@ -308,18 +309,25 @@ class Table {
 };
 
 void writeFieldFiles(const Teuchos::ParameterList& p, const Discretization& disc, const MV& u,
-                     const std::string& title, bool root,
+                     const std::string& title, bool root, Table& table,
                      const std::function<double(const double*)>& exact = nullptr) {
   const auto& out = p.sublist("Output");
   const std::string profile = out.get<std::string>("Profile file");
   const std::string vtk = out.get<std::string>("VTK file");
-  if (profile.empty() && vtk.empty()) return;
+  // A heat map needs a plane: 1D runs write none (documented with the parameter).
+  const std::string png = disc.dim >= 2 ? out.get<std::string>("PNG file") : std::string();
+  if (profile.empty() && vtk.empty() && png.empty()) return;
   const auto all = gatherToRoot(u);
   if (!root) return;
   if (!profile.empty())
     writeFileAtomically(profile, profileCsv(disc.dim, disc.particles.coords, all, disc.h, exact));
   if (!vtk.empty())
     writeFileAtomically(vtk, fieldVtk(disc.dim, disc.particles.coords, {{"u", all}}, title));
+  if (!png.empty()) {
+    std::string note;
+    writeFileAtomically(png, fieldPng(disc.dim, disc.particles.coords, all, disc.h, "u", &note));
+    table.row("heat map", png + ": " + note);
+  }
 }
 
 }  // namespace
@@ -425,7 +433,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
     table.row("time integration", fmt(tSolve, 4) + " s");
     table.row("L1 error (21)", fmt(l1, 12));
     table.row("u(0, tf)", fmt(uCenter, 12));
-    writeFieldFiles(p, disc, u, "FracH2 Case 1 u(tf)", root, [&](const double* x) {
+    writeFieldFiles(p, disc, u, "FracH2 Case 1 u(tf)", root, table, [&](const double* x) {
       return fundamentalSolution(disc.dim, disc.alpha, norm2(x, disc.dim), tFinal);
     });
   } else if (problem == "Case 2 transient" || problem == "Case 2 steady") {
@@ -479,7 +487,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         if (root && !historyFile.empty()) writeFileAtomically(historyFile, history.str());
       });
       if (!historyFile.empty()) table.row("history", historyFile + " (" + std::to_string(recorded) + " rows)");
-      writeFieldFiles(p, disc, u, "FracH2 Case 2 transient u", root);
+      writeFieldFiles(p, disc, u, "FracH2 Case 2 transient u", root, table);
     } else {
       const auto& c = p.sublist("Case 2 steady");
       const std::string solver = c.get<std::string>("Solver");
@@ -584,7 +592,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       table.row("||A U - q|| / ||q||", fmt(rel, 4));
       table.row("solve", fmt(tSolve, 4) + " s");
       table.row("u(0)", fmt(u0, 15));
-      writeFieldFiles(p, disc, *X, "FracH2 Case 2 steady u", root);
+      writeFieldFiles(p, disc, *X, "FracH2 Case 2 steady u", root, table);
       if (!sr.converged)
         throw std::runtime_error("Belos " + solver + " did not converge in " + std::to_string(sr.iterations) +
                                  " iterations (relative residual " + fmt(rel, 3) +

@@ -17,6 +17,7 @@ inline frach2::app::RunOutput runFrach2(const std::vector<std::string>& sets) {
   for (const auto& s : sets) frach2::app::applySetOption(user, s);
   user.sublist("Output").set("Profile file", std::string());
   user.sublist("Output").set("VTK file", std::string());
+  user.sublist("Output").set("PNG file", std::string());
   user.sublist("Output").set("Progress", false);
   if (!user.sublist("Case 2 transient").isParameter("History file"))
     user.sublist("Case 2 transient").set("History file", std::string());

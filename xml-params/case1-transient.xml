@@ -21,5 +21,6 @@
     <Parameter name="Summary file" type="string" value="case1-summary.json"/>
     <Parameter name="Profile file" type="string" value="case1-profile.csv"/>
     <Parameter name="VTK file" type="string" value="case1-field.vtk"/>
+    <Parameter name="PNG file" type="string" value="case1-field.png"/>
   </ParameterList>
 </ParameterList>

@@ -25,5 +25,6 @@
     <Parameter name="Summary file" type="string" value="case2-steady-summary.json"/>
     <Parameter name="Profile file" type="string" value="case2-steady-profile.csv"/>
     <Parameter name="VTK file" type="string" value="case2-steady-field.vtk"/>
+    <Parameter name="PNG file" type="string" value="case2-steady-field.png"/>
   </ParameterList>
 </ParameterList>

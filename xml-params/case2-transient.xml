@@ -18,5 +18,6 @@
     <Parameter name="Summary file" type="string" value="case2-transient-summary.json"/>
     <Parameter name="Profile file" type="string" value="case2-transient-profile.csv"/>
     <Parameter name="VTK file" type="string" value="case2-transient-field.vtk"/>
+    <Parameter name="PNG file" type="string" value="case2-transient-field.png"/>
   </ParameterList>
 </ParameterList>

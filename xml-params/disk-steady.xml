@@ -11,5 +11,6 @@
     <Parameter name="Summary file" type="string" value="disk-summary.json"/>
     <Parameter name="Profile file" type="string" value="disk-profile.csv"/>
     <Parameter name="VTK file" type="string" value="disk-field.vtk"/>
+    <Parameter name="PNG file" type="string" value="disk-field.png"/>
   </ParameterList>
 </ParameterList>
