@@ -2,6 +2,9 @@
 #include "FracH2_ClusterTree.hpp"
 
 #include <algorithm>
+#include <cstdint>
+#include <limits>
+#include <unordered_map>
 #include <cmath>
 #include <numeric>
 #include <sstream>
@@ -225,6 +228,77 @@ void ClusterTree::toClusterOrder(const double* in, double* out, int nv) const {
 void ClusterTree::toInputOrder(const double* in, double* out, int nv) const {
   for (int v = 0; v < nv; ++v)
     for (index_type c = 0; c < n_; ++c) out[v * n_ + perm_[c]] = in[v * n_ + c];
+}
+
+CongruenceScale::CongruenceScale(const ClusterTree& T) {
+  double xmax = 0.0, extent = 0.0;
+  for (double v : T.clusterCoords()) xmax = std::max(xmax, std::fabs(v));
+  for (int k = 0; k < T.dim(); ++k) {
+    extent = std::max(extent, T.boxHi(0)[k] - T.boxLo(0)[k]);
+    xmax = std::max({xmax, std::fabs(T.boxHi(0)[k]), std::fabs(T.boxLo(0)[k])});
+  }
+  tol = 64.0 * std::numeric_limits<double>::epsilon() * std::max(xmax, extent);
+  quantum = std::max(1e-6 * extent, 1e6 * tol);
+}
+
+std::vector<ClusterTree::index_type> congruentNodes(const ClusterTree& T) {
+  using i64 = ClusterTree::index_type;
+  const i64 nn = T.numNodes();
+  const int d = T.dim(), L = T.leafLevel();
+  const std::vector<double>& X = T.clusterCoords();
+  const CongruenceScale scale(T);
+  const double tol = scale.tol;
+  auto mix = [](std::uint64_t h, std::uint64_t v) { return CongruenceScale::mix(h, v); };
+  // The numbers that must agree between congruent nodes, relative to the node's box corner:
+  // a leaf's points and upper corner; an internal node's upper corner and its children's corners.
+  std::vector<double> sig;
+  auto signature = [&](i64 t) {
+    sig.clear();
+    const double* lo = T.boxLo(t);
+    const double* hi = T.boxHi(t);
+    for (int k = 0; k < d; ++k) sig.push_back(hi[k] - lo[k]);
+    if (ClusterTree::levelOf(t) == L) {
+      for (i64 p = T.begin(t); p < T.end(t); ++p)
+        for (int k = 0; k < d; ++k) sig.push_back(X[p * d + k] - lo[k]);
+    } else {
+      for (const i64 c : {2 * t + 1, 2 * t + 2})
+        for (int k = 0; k < d; ++k) sig.push_back(T.boxLo(c)[k] - lo[k]), sig.push_back(T.boxHi(c)[k] - lo[k]);
+    }
+  };
+  std::vector<i64> rep(nn);
+  std::vector<std::vector<double>> sigOf(nn);  // signatures of representatives only
+  for (int l = L; l >= 0; --l) {
+    std::unordered_map<std::uint64_t, std::vector<i64>> classes;
+    for (i64 t = ClusterTree::levelBegin(l); t < ClusterTree::levelEnd(l); ++t) {
+      rep[t] = t;
+      if (T.size(t) == 0) continue;
+      signature(t);
+      std::uint64_t h = mix(0, static_cast<std::uint64_t>(T.size(t)));
+      if (l < L) h = mix(mix(h, static_cast<std::uint64_t>(rep[2 * t + 1])), static_cast<std::uint64_t>(rep[2 * t + 2]));
+      for (double v : sig) h = scale.mix(h, v);
+      auto& reps = classes[h];
+      for (const i64 c : reps) {
+        if (T.size(c) != T.size(t)) continue;
+        if (l < L && (rep[2 * c + 1] != rep[2 * t + 1] || rep[2 * c + 2] != rep[2 * t + 2])) continue;
+        const std::vector<double>& sc = sigOf[c];
+        bool same = sc.size() == sig.size();
+        for (std::size_t i = 0; same && i < sig.size(); ++i) same = std::fabs(sc[i] - sig[i]) <= tol;
+        if (same) {
+          rep[t] = c;
+          break;
+        }
+      }
+      if (rep[t] == t) {
+        reps.push_back(t);
+        sigOf[t] = sig;
+      }
+    }
+    // Children's signatures are no longer needed once their parents are classified.
+    if (l < L)
+      for (i64 c = ClusterTree::levelBegin(l + 1); c < ClusterTree::levelEnd(l + 1); ++c)
+        std::vector<double>().swap(sigOf[c]);
+  }
+  return rep;
 }
 
 }  // namespace frach2

@@ -35,6 +35,7 @@
 #ifndef FRACH2_CLUSTERTREE_HPP
 #define FRACH2_CLUSTERTREE_HPP
 
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -124,6 +125,35 @@ class ClusterTree {
   std::vector<index_type> begin_, end_;
   std::vector<double> lo_, hi_, center_, diam_;
 };
+
+/// Scales for deciding that point sets are translates of each other (congruentNodes,
+/// congruentDenseBlockOffsets): coordinates that differ by <= tol (64 roundings of the largest
+/// coordinate: a shifted grid point x0 + i h computed twice) are equal; hash buckets are
+/// `quantum` wide, 1e6 times coarser, so that such a pair never straddles a bucket boundary in
+/// practice (a straddle only loses a share; an exact comparison to tol decides).
+struct CongruenceScale {
+  double tol = 0, quantum = 0;
+  explicit CongruenceScale(const ClusterTree& tree);
+  /// One step of the hash of a sequence of quantised numbers.
+  static std::uint64_t mix(std::uint64_t h, std::uint64_t v) {
+    v *= 0x9E3779B97F4A7C15ULL;
+    v ^= v >> 29;
+    return (h ^ v) * 0xBF58476D1CE4E5B9ULL + 0x94D049BB133111EBULL;
+  }
+  std::uint64_t mix(std::uint64_t h, double x) const {
+    return mix(h, static_cast<std::uint64_t>(std::llround(x / quantum)));
+  }
+};
+
+/// Congruent subtrees: rep[t] is the first node (in heap order, so rep[t] <= t) whose subtree
+/// is a translate of t's -- the same number of points, each point and every box of the subtree
+/// shifted by one vector (to 64 roundings of the largest coordinate), children in the same
+/// order.  Everything an interpolation basis depends on (the points relative to their box, the
+/// child boxes relative to the parent's) is then the same, whatever the kernel: compression
+/// orthogonalises such bases once per class (FracH2_H2Compress.hpp).  On a uniform grid nearly
+/// all nodes of a level are congruent; for scattered points rep[t] == t.  Empty nodes
+/// (leaf_size 1) are their own class.
+std::vector<ClusterTree::index_type> congruentNodes(const ClusterTree& tree);
 
 }  // namespace frach2
 

@@ -67,6 +67,7 @@
 #define FRACH2_H2COMPRESS_HPP
 
 #include <algorithm>
+#include <numeric>
 #include <thread>
 #include <mutex>
 #include <exception>
@@ -100,7 +101,7 @@ namespace frach2 {
 /// Parameters of the algebraic compression (names as in the XML parameter lists).
 struct CompressionParams {
   double eps = 1e-5;                ///< "Compression tolerance", 0 < eps < 1 (relative, Frobenius)
-  double chunk_bytes = 512e6;       ///< working buffer for (re)generated coupling blocks
+  double chunk_bytes = 256e6;       ///< working buffer for (re)generated coupling blocks
   std::int64_t check_rows = 64;     ///< buildCompressedH2Matrix: rows sampled for the measured error (0: none)
   bool print_warning = true;        ///< print the warning (tolerance not reached) to stderr
   double kappa = 8.0;               ///< threshold constant of the rank criterion (> 0; see the top)
@@ -108,6 +109,9 @@ struct CompressionParams {
   /// sees the already truncated bases and drops a little more (memory), at ~1/4 of the
   /// first pass's time each (benchmarks/compression.md measures the trade).
   int max_refinement_passes = 1;
+  /// buildCompressedH2Matrix: orthogonalise the interpolation bases of congruent subtrees once
+  /// (congruentNodes; the same result to rounding, less memory on grids).  false: per node.
+  bool share_congruent_bases = true;
 };
 
 /// What compression did: ranks per level, memory before/after per part, error bound, times.
@@ -129,6 +133,8 @@ struct CompressionStats {
   H2MemoryStats before, after;
   bool before_estimated = false;  ///< lean build: "before" is the (never allocated) estimate
   std::int64_t peak_rss_bytes = 0;
+  /// lean build: nodes whose orthogonalised basis (Q, R, E') is a congruent node's (congruentNodes)
+  std::int64_t congruent_nodes_shared = 0;
   // seconds (fenced)
   double t_tree = 0, t_bases = 0, t_dense = 0;        // (lean build) interpolation parts
   double t_ortho = 0;                                 // orthogonalisation
@@ -153,6 +159,9 @@ struct CompressionStats {
        << "), tau " << threshold << " (" << threshold_tries << " tr" << (threshold_tries == 1 ? "y" : "ies")
        << ", " << refinement_passes << " refinement pass" << (refinement_passes == 1 ? "" : "es")
        << "), error bound " << error_bound << "\n";
+    if (congruent_nodes_shared > 0)
+      os << "  orthogonalised bases of " << congruent_nodes_shared
+         << " nodes shared with congruent nodes (translates)\n";
     if (measured_error >= 0)
       os << "  measured relative error " << measured_error << " on " << measured_rows
          << " rows vs direct kernel sums" << (tolerance_reached ? "" : "  ** TOLERANCE NOT REACHED **")
@@ -197,6 +206,18 @@ using MapM = Eigen::Map<RowMat>;
 using CMapM = Eigen::Map<const RowMat>;
 using HostVals = Kokkos::View<double*, Kokkos::HostSpace>;
 using i64 = std::int64_t;
+
+/// FRACH2_TRACE_MEMORY=1: the resident and peak memory after each phase of a compression
+/// (stderr), to see which workspace sets the peak (benchmarks/paper/README.md).
+inline void traceMemory(const char* phase) {
+  static const bool on = [] {
+    const char* v = std::getenv("FRACH2_TRACE_MEMORY");
+    return v != nullptr && v[0] == '1';
+  }();
+  if (on)
+    std::fprintf(stderr, "frach2 memory: %-28s resident %8.1f MB, peak %8.1f MB\n", phase,
+                 currentResidentBytes() / 1e6, peakResidentBytes() / 1e6);
+}
 
 inline double compressClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -300,8 +321,16 @@ struct CompressCore {
   int L = 0, top = -1;
   i64 nn = 0;
   std::vector<int> r0, r1, w, k;
-  std::vector<i64> q_off, R_off, E1_off, Z_off, G_off, P_off;  // per node (size nn+1)
-  HostVals Q, R, E1, Z;
+  std::vector<i64> q_off, R_off, E1_off, G_off, P_off;  // per node (size nn+1)
+  /// Block-row weights Z_t (r1_t x w_t, row-major) per node, from the downsweep.
+  std::vector<std::vector<double>> Zn;
+  /// > 0: each Z_t is cut to the columns of a pivoted QR whose remainder has Frobenius norm
+  /// <= z_drop (memory: Z is the largest workspace).  The singular values the truncation
+  /// compares with tau then move by <= z_drop^2 / (2 tau) and D by <= r1_t z_drop^2 per node;
+  /// buildCompressedH2Matrix sets z_drop = 1e-3 x a lower bound of every tau it may try.
+  double z_drop = 0;
+  i64 shared_nodes = 0;  // nodes whose Q/R live in a congruent node's storage (orthogonalize)
+  HostVals Q, R, E1;
   HostVals G, P, raw, til;
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
@@ -326,24 +355,61 @@ struct CompressCore {
                        : std::min(r1[2 * t + 1] + r1[2 * t + 2], r0[t]);
   }
   bool active(i64 t) const { return top >= 0 && ClusterTree::levelOf(t) >= top; }
+  /// Frees the factors and buffers of the four stages (the ranks stay, for rankStats).
+  void releaseWorkspace() {
+    Q = R = E1 = G = P = H = raw = til = HostVals();
+    std::vector<std::vector<double>>().swap(Zn);
+    releaseFreedHeap();
+  }
   i64 leafBegin() const { return ClusterTree::levelBegin(L); }
 
   // ---------------------------------------------------------------- 1 orthogonalise
   /// leafBasis(t): const double* to U_t (|t| x r0_t); transfers(l) prepares level l and
   /// transfer(c): const double* to E_c (r0_c x r0_parent) of node c at level l.
+  /// congruent (optional, congruentNodes): nodes whose input bases and transfers are equal
+  /// because their subtrees are translates (interpolation bases); Q_t, R_t and the new
+  /// transfers E'_c of t's children are then computed and stored once per class: the offsets
+  /// of a node point to its representative's storage.  Only valid where the input bases
+  /// depend on geometry alone (buildCompressedH2Matrix), not for compress(A).
   template <class LeafFn, class PrepFn, class TransferFn>
-  void orthogonalize(LeafFn&& leafBasis, PrepFn&& prepareTransfers, TransferFn&& transfer) {
+  void orthogonalize(LeafFn&& leafBasis, PrepFn&& prepareTransfers, TransferFn&& transfer,
+                     const std::vector<i64>* congruent = nullptr) {
     if (top < 0) return;
+    const bool share = congruent != nullptr && static_cast<i64>(congruent->size()) == nn;
+    auto owner = [&](i64 t) { return share ? (*congruent)[t] : t; };
+    // E'_c is a row block of its parent's QR: shared when the parent is.
+    auto e1Owner = [&](i64 c) {
+      if (!share || c == 0) return c;
+      const i64 p = ClusterTree::parent(c), rp = (*congruent)[p];
+      return rp == p ? c : c - (2 * p + 1) + (2 * rp + 1);
+    };
     q_off.assign(nn + 1, 0);
     R_off.assign(nn + 1, 0);
     E1_off.assign(nn + 1, 0);
+    i64 nq = 0, nr = 0, ne = 0;
+    shared_nodes = 0;
     for (i64 t = 0; t < nn; ++t) {
       const bool leaf = T->isLeaf(t);
-      q_off[t + 1] = q_off[t] + (leaf && active(t) ? T->size(t) * r1[t] : 0);
-      R_off[t + 1] = R_off[t] + (active(t) ? i64(r1[t]) * r0[t] : 0);
-      E1_off[t + 1] = E1_off[t] + (t > 0 && ClusterTree::levelOf(t) > top
-                                       ? i64(r1[t]) * r1[ClusterTree::parent(t)] : 0);
+      if (owner(t) == t) {
+        q_off[t] = nq;
+        R_off[t] = nr;
+        nq += leaf && active(t) ? T->size(t) * r1[t] : 0;
+        nr += active(t) ? i64(r1[t]) * r0[t] : 0;
+      } else {
+        q_off[t] = q_off[owner(t)];
+        R_off[t] = R_off[owner(t)];
+        shared_nodes += active(t) ? 1 : 0;
+      }
+      if (e1Owner(t) == t) {
+        E1_off[t] = ne;
+        ne += t > 0 && ClusterTree::levelOf(t) > top ? i64(r1[t]) * r1[ClusterTree::parent(t)] : 0;
+      } else {
+        E1_off[t] = E1_off[e1Owner(t)];
+      }
     }
+    q_off[nn] = nq;
+    R_off[nn] = nr;
+    E1_off[nn] = ne;
     Q = hostAlloc("frach2::compress::Q", q_off[nn]);
     R = hostAlloc("frach2::compress::R", R_off[nn]);
     E1 = hostAlloc("frach2::compress::E1", E1_off[nn]);
@@ -353,7 +419,7 @@ struct CompressCore {
         [&](const i64 i) {
           const i64 t = lb + i;
           const int n = static_cast<int>(T->size(t)), a = r0[t], b = r1[t];
-          if (b == 0) return;
+          if (b == 0 || owner(t) != t) return;
           ColMat U = CMapM(leafBasis(t), n, a);
           Eigen::HouseholderQR<Eigen::Ref<ColMat>> qr(U);
           MapM Qt(Q.data() + q_off[t], n, b);
@@ -368,7 +434,7 @@ struct CompressCore {
           [&](const i64 p) {
             const i64 c1 = 2 * p + 1, c2 = 2 * p + 2;
             const int m1 = r1[c1], m2 = r1[c2], a = r0[p], b = r1[p];
-            if (b == 0) return;
+            if (b == 0 || owner(p) != p) return;
             MapCol M(scratch(0, std::size_t(m1 + m2) * a), m1 + m2, a);
             M.topRows(m1).noalias() = CMapM(R.data() + R_off[c1], m1, r0[c1]) * CMapM(transfer(c1), r0[c1], a);
             M.bottomRows(m2).noalias() = CMapM(R.data() + R_off[c2], m2, r0[c2]) * CMapM(transfer(c2), r0[c2], a);
@@ -390,7 +456,6 @@ struct CompressCore {
   void weights(FetchFn&& fetch, double& t_kernel, double& t_la) {
     if (top < 0) return;
     // Stack heights -> widths w_t.
-    Z_off.assign(nn + 1, 0);
     for (int l = top; l <= L; ++l) {
       const auto& ptr = B->couplingRowPtr(l);
       const auto& col = B->couplingCol(l);
@@ -402,8 +467,7 @@ struct CompressCore {
         w[t] = static_cast<int>(std::min<i64>(m, r1[t]));
       }
     }
-    for (i64 t = 0; t < nn; ++t) Z_off[t + 1] = Z_off[t] + (active(t) ? i64(r1[t]) * w[t] : 0);
-    Z = hostAlloc("frach2::compress::Z", Z_off[nn]);
+    Zn.assign(nn, std::vector<double>());
 
     for (int l = top; l <= L; ++l) {
       const auto& ptr = B->couplingRowPtr(l);
@@ -496,7 +560,7 @@ struct CompressCore {
               MapCol M(scratch(0, std::size_t(m) * rt), m, rt);
               i64 row = 0;
               if (wp > 0) {
-                M.topRows(wp).noalias() = (CMapM(Z.data() + Z_off[p], r1[p], wp).transpose() *
+                M.topRows(wp).noalias() = (CMapM(Zn[p].data(), r1[p], wp).transpose() *
                                            CMapM(E1.data() + E1_off[t], rt, r1[p]).transpose());
                 row = wp;
               }
@@ -511,11 +575,34 @@ struct CompressCore {
                   row += r1[rq.row];
                 }
               }
-              const int wt = w[t];
-              MapM Zt(Z.data() + Z_off[t], rt, wt);
-              if (m == 0) { Zt.setZero(); return; }
+              if (m == 0) { w[t] = 0; return; }
+              const int wt = static_cast<int>(std::min<i64>(m, rt));
               Eigen::HouseholderQR<Eigen::Ref<ColMat>> qr(M);
-              Zt = qr.matrixQR().topRows(wt).template triangularView<Eigen::Upper>().toDenseMatrix().transpose();
+              const RowMat Rt = qr.matrixQR().topRows(wt).template triangularView<Eigen::Upper>();
+              if (!(z_drop > 0)) {
+                w[t] = wt;
+                Zn[t].resize(std::size_t(rt) * wt);
+                MapM(Zn[t].data(), rt, wt) = Rt.transpose();
+                return;
+              }
+              // Z_t only matters through Z_t Z_t^T = Rt^T Rt: keep the leading rows of a pivoted
+              // QR of Rt (Rt P = Q2 R2) whose trailing rows have Frobenius norm <= z_drop, so
+              // that Z' Z'^T differs from Z Z^T by <= z_drop^2 in norm (see z_drop).
+              Eigen::ColPivHouseholderQR<RowMat> pqr(Rt);
+              const RowMat R2 = pqr.matrixR().topRows(wt).template triangularView<Eigen::Upper>();
+              int kp = wt;
+              double tail = 0;
+              const double drop2 = z_drop * z_drop;
+              while (kp > 0) {
+                const double rn = R2.row(kp - 1).squaredNorm();
+                if (tail + rn > drop2) break;
+                tail += rn;
+                --kp;
+              }
+              w[t] = kp;
+              Zn[t].resize(std::size_t(rt) * kp);
+              if (kp > 0)
+                MapM(Zn[t].data(), rt, kp) = (R2.topRows(kp) * pqr.colsPermutation().transpose()).transpose();
             });
         t_la += compressClock() - tk;
         a = e;
@@ -556,7 +643,7 @@ struct CompressCore {
             int kt = 0;
             Eigen::MatrixXd Ukeep;
             if (wt > 0 && mrows > 0) {
-              Eigen::MatrixXd W = Ehat * CMapM(Z.data() + Z_off[t], rt, wt);
+              Eigen::MatrixXd W = Ehat * CMapM(Zn[t].data(), rt, wt);
               Eigen::BDCSVD<Eigen::MatrixXd> svd(W, Eigen::ComputeThinU);
               const auto& sv = svd.singularValues();
               double d = 0;
@@ -591,10 +678,13 @@ struct CompressCore {
     P = HostVals();
     G = hostAlloc("frach2::compress::G", G_off[nn]);
     P = hostAlloc("frach2::compress::P", P_off[nn]);
-    for (i64 t = 0; t < nn; ++t) {
+    for (i64 t = 0; t < nn; ++t) {  // freeing as we go: G and P are never held twice
       std::copy(Gn[t].begin(), Gn[t].end(), G.data() + G_off[t]);
       std::copy(Pn[t].begin(), Pn[t].end(), P.data() + P_off[t]);
+      std::vector<double>().swap(Gn[t]);
+      std::vector<double>().swap(Pn[t]);
     }
+    releaseFreedHeap();
     return D;
   }
 
@@ -695,7 +785,8 @@ struct CompressCore {
     Q = HostVals();
     R = HostVals();
     E1 = HostVals();
-    Z = HostVals();
+    std::vector<std::vector<double>>().swap(Zn);
+    releaseFreedHeap();
     t_la += compressClock() - tk;
     // Couplings.
     for (int l = top < 0 ? L + 1 : top; l <= L; ++l) {
@@ -907,7 +998,8 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   t0 = compressClock();
   core.chooseRanks(params.eps, st, tau_fixed, norm2_fixed);
   st.t_truncate += compressClock() - t0;
-  core.Z = HostVals();
+  std::vector<std::vector<double>>().swap(core.Zn);
+  releaseFreedHeap();
   H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
                        A.chebPoints(), /*zero_fill=*/false,  // dense: allocated (A's layout), not touched here
                        A.denseOffsetHost());
@@ -1085,6 +1177,13 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   const int L = T.leafLevel();
   // The dense layout (congruent blocks shared where the kernel allows it).
   const std::vector<i64> dense_layout = denseLayoutFor<Kernel>(T, B, hp.share_congruent_dense);
+  // Interpolation bases depend on the geometry alone: congruent subtrees are orthogonalised
+  // once (any kernel).  owned: the fraction of nodes that keep their own Q, R and E'.
+  std::vector<i64> congruent = congruentNodes(T);
+  if (!cp.share_congruent_bases) std::iota(congruent.begin(), congruent.end(), i64(0));
+  double owned = 0;
+  for (i64 t = 0; t < nn; ++t) owned += congruent[t] == t ? 1.0 : 0.0;
+  owned /= std::max<double>(1.0, static_cast<double>(nn));
   // Memory: estimate of the uncompressed matrix ("before") and of this construction's peak.
   {
     auto est = estimateH2Memory(T, B, std::vector<double>(nn, rd), symmetric);
@@ -1095,16 +1194,16 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     st.before.coupling_bytes = static_cast<i64>(est.coupling);
     st.before.index_bytes = static_cast<i64>(est.index);
     st.before_estimated = true;
-    // Peak: during the weights dense + R, E', Z (each <= the transfers) + bases and
-    // generated transfers of one level + block buffers; at the end dense twice (temporary
-    // and output) + the compressed low-rank part (<= the bases).
-    const double peak = std::max(est.dense + 3.5 * est.transfer + 2.0 * est.basis + 3.0 * cp.chunk_bytes,
-                                 2.0 * est.dense + est.basis) +
+    // Peak: during the weights dense + Z (<= the transfers) + R, E' (each <= the transfers,
+    // times the fraction of nodes that own theirs) + truncation factors + bases and generated
+    // transfers of one level + block buffers; at the end dense twice (temporary and output)
+    // + the compressed low-rank part (<= the bases).
+    const double lowrank = (1.5 + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
+    const double peak = std::max(est.dense + lowrank + 3.0 * cp.chunk_bytes, 2.0 * est.dense + est.basis) +
                         est.workspace;
     std::ostringstream what;
     what << "frach2::buildCompressedH2Matrix (dense " << formatBytes(est.dense)
-         << " twice while the output is assembled, bases/transfers/weights "
-         << formatBytes(3.0 * est.transfer + 2.0 * est.basis) << ")";
+         << " twice while the output is assembled, bases/transfers/weights " << formatBytes(lowrank) << ")";
     requireHostMemory(peak, what.str(), "expected fewer points or a smaller \"Chebyshev points per dimension\"",
                       1.0, true);
   }
@@ -1155,8 +1254,9 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
         });
       });
   const i64 lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
+  // Leaf bases of the classes' representatives only (the others are never read).
   std::vector<i64> uoff_h(nl + 1, 0);
-  for (i64 i = 0; i < nl; ++i) uoff_h[i + 1] = uoff_h[i] + T.size(lb + i) * r;
+  for (i64 i = 0; i < nl; ++i) uoff_h[i + 1] = uoff_h[i] + (congruent[lb + i] == lb + i ? T.size(lb + i) * r : 0);
   Kokkos::View<double*, mem> U;
   if (top >= 0) {
     auto uoff = toDevice<mem>(uoff_h, "frach2::compress::u_off");
@@ -1166,6 +1266,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     Kokkos::parallel_for(
         "frach2::compress::bases", team_policy(nl, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
           const i64 i = team.league_rank();
+          if (uoff(i + 1) == uoff(i)) return;  // shares a congruent leaf's basis (or empty)
           const i64 t = lb + i;
           const i64 b = nbeg(t);
           const int np = static_cast<int>(nend(t) - b);
@@ -1194,27 +1295,43 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   }
   Kokkos::fence();
   st.t_dense = compressClock() - t0;
+  traceMemory("bases and dense");
 
   // ---- Orthogonalise (transfers generated level by level, then dropped).
   t0 = compressClock();
   double t_gen = 0;
   Kokkos::View<double*, mem> Elev;
   typename Kokkos::View<double*, mem>::HostMirror Elev_h;
+  std::vector<i64> elev_slot;  // level's child -> slot in Elev (-1: its parent shares a congruent one's)
   int elev_l = -1;
   auto prep = [&](int l) {
     const double tg = compressClock();
     const i64 b0 = ClusterTree::levelBegin(l), ns = ClusterTree::levelSize(l);
-    if (static_cast<i64>(Elev.extent(0)) < ns * r * r)
+    // Transfers only of the children of representative parents (the only ones read).
+    elev_slot.assign(ns, -1);
+    std::vector<i64> gen;
+    for (i64 i = 0; i < ns; ++i) {
+      const i64 p = ClusterTree::parent(b0 + i);
+      if (congruent[p] == p) {
+        elev_slot[i] = static_cast<i64>(gen.size());
+        gen.push_back(b0 + i);
+      }
+    }
+    const i64 ng = static_cast<i64>(gen.size());
+    elev_l = l;
+    if (ng == 0) return;
+    auto genv = toDevice<mem>(gen, "frach2::compress::transfer_nodes");
+    if (static_cast<i64>(Elev.extent(0)) < ng * r * r)
     {
       Elev = Kokkos::View<double*, mem>();
       Elev = Kokkos::View<double*, mem>(Kokkos::view_alloc("frach2::compress::E", Kokkos::WithoutInitializing),
-                                        ns * r * r);
+                                        ng * r * r);
       if (std::is_same<mem, Kokkos::HostSpace>::value) adviseHugePages(Elev.data(), Elev.extent(0) * sizeof(double));
     }
     auto E = Elev;
     Kokkos::parallel_for(
-        "frach2::compress::transfers", team_policy(ns, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
-          const i64 c = b0 + team.league_rank();
+        "frach2::compress::transfers", team_policy(ng, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
+          const i64 c = genv(team.league_rank());
           const i64 p = (c - 1) / 2;
           const i64 oc = goff(c);
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int q) {
@@ -1229,12 +1346,15 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     t_gen += compressClock() - tg;
   };
   core.orthogonalize([&](i64 t) { return Uh.data() + uoff_h[t - lb]; }, prep,
-                     [&](i64 c) { return Elev_h.data() + (c - ClusterTree::levelBegin(elev_l)) * i64(r) * r; });
+                     [&](i64 c) { return Elev_h.data() + elev_slot[c - ClusterTree::levelBegin(elev_l)] * i64(r) * r; },
+                     &congruent);
+  st.congruent_nodes_shared = core.shared_nodes;
   Elev = Kokkos::View<double*, mem>();
   Elev_h = decltype(Elev_h)();
   U = Kokkos::View<double*, mem>();
   Uh = decltype(Uh)();
   st.t_ortho = compressClock() - t0 - t_gen;
+  traceMemory("orthogonalised");
   st.t_bases += t_gen;
 
   // ---- Weights with regenerated couplings.
@@ -1244,17 +1364,35 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     Kokkos::deep_copy(rk, r);
     src.rank = rk;
   }
+  {
+    // Every tau chooseRanks tries is >= 0.9 tau_strict (it lowers tau only while D > budget,
+    // and D <= sum r1 tau^2), and tau_strict = sqrt(eps^2 ||A||_F^2 / (c sum r1)) >= the same
+    // with the dense part's norm alone (known now): 1e-3 of that bound makes the weights'
+    // truncation invisible next to tau (see CompressCore::z_drop).
+    double sum_r1 = 0;
+    for (i64 t = 0; t < nn; ++t)
+      if (core.active(t)) sum_r1 += core.r1[t];
+    const double c = symmetric ? 2.0 : 1.0;
+    core.z_drop = sum_r1 > 0 ? 1e-3 * 0.9 * std::sqrt(cp.eps * cp.eps * core.norm2_dense / (c * sum_r1)) : 0.0;
+  }
   core.weights(src, st.t_weights_kernel, st.t_weights_la);
+  core.raw = core.til = HostVals();  // the block buffers are regrown by the projection
+  traceMemory("weights");
   t0 = compressClock();
   core.chooseRanks(cp.eps, st);
+  traceMemory("truncated");
   st.t_truncate = compressClock() - t0;
-  core.Z = HostVals();
+  std::vector<std::vector<double>>().swap(core.Zn);
+  releaseFreedHeap();
 
   H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout);
   core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la);
+  traceMemory("projected");
   src.buf = Kokkos::View<double*, mem>();
+  core.releaseWorkspace();  // before the refinement passes build their own
   core.rankStats(st);
   H2Matrix<Device> out = refineToFixedPoint(std::move(out1), cp, st);
+  traceMemory("refined");
   t0 = compressClock();
   Kokkos::deep_copy(out.dense(), Dtmp);
   Dtmp = Kokkos::View<double*, mem>();

@@ -360,20 +360,9 @@ std::vector<std::int64_t> congruentDenseBlockOffsets(const ClusterTree& T, const
   const i64 nb = static_cast<i64>(col.size());
   const int d = T.dim();
   const std::vector<double>& X = T.clusterCoords();
-  // Scales: coordinates that differ by a few roundings of the largest one are equal (a
-  // shifted grid point x0 + i h computed twice), the hash buckets are 1e6 times coarser so
-  // that such a pair never straddles a bucket boundary in practice (a straddle only loses a
-  // share; the test below decides).
-  double xmax = 0.0, extent = 0.0;
-  for (double v : X) xmax = std::max(xmax, std::fabs(v));
-  for (int k = 0; k < d; ++k) extent = std::max(extent, T.boxHi(0)[k] - T.boxLo(0)[k]);
-  const double tol = 64.0 * std::numeric_limits<double>::epsilon() * std::max(xmax, extent);
-  const double quantum = std::max(1e-6 * extent, 1e6 * tol);
-  auto mix = [](std::uint64_t h, std::uint64_t v) {
-    v *= 0x9E3779B97F4A7C15ULL;
-    v ^= v >> 29;
-    return (h ^ v) * 0xBF58476D1CE4E5B9ULL + 0x94D049BB133111EBULL;
-  };
+  const CongruenceScale scale(T);  // equal to 64 roundings, hashed 1e6 times coarser
+  const double tol = scale.tol;
+  auto mix = [](std::uint64_t h, std::uint64_t v) { return CongruenceScale::mix(h, v); };
   // (t, s) ~ (t2, s2): same sizes, and one shift c with x[t2_i] = x[t_i] + c, x[s2_j] = x[s_j] + c.
   auto congruent = [&](i64 t, i64 s, i64 t2, i64 s2) {
     if (T.size(t) != T.size(t2) || T.size(s) != T.size(s2)) return false;
@@ -400,7 +389,7 @@ std::vector<std::int64_t> congruentDenseBlockOffsets(const ClusterTree& T, const
       for (const i64 c : {t, s})
         for (i64 p = T.begin(c); p < T.end(c); ++p)
           for (int k = 0; k < d; ++k)
-            h = mix(h, static_cast<std::uint64_t>(std::llround((X[p * d + k] - r[k]) / quantum)));
+            h = scale.mix(h, X[p * d + k] - r[k]);
       auto& reps = classes[h];
       for (const i64 c : reps)
         if (congruent(t, s, row[c], col[c])) {

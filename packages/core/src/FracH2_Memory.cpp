@@ -2,7 +2,11 @@
 #include "FracH2_Memory.hpp"
 
 #include <sys/mman.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <cstring>
@@ -45,6 +49,22 @@ std::int64_t peakResidentBytes() {
   std::memset(&ru, 0, sizeof ru);
   if (getrusage(RUSAGE_SELF, &ru) != 0) return -1;
   return static_cast<std::int64_t>(ru.ru_maxrss) * 1024;  // Linux: kilobytes
+}
+
+std::int64_t currentResidentBytes() {
+  std::FILE* f = std::fopen("/proc/self/statm", "r");
+  if (f == nullptr) return -1;
+  long long size = 0, resident = 0;
+  const int got = std::fscanf(f, "%lld %lld", &size, &resident);
+  std::fclose(f);
+  if (got != 2) return -1;
+  return static_cast<std::int64_t>(resident) * static_cast<std::int64_t>(sysconf(_SC_PAGESIZE));
+}
+
+void releaseFreedHeap() {
+#ifdef __GLIBC__
+  (void)malloc_trim(0);
+#endif
 }
 
 void adviseHugePages(void* p, std::size_t bytes) {

@@ -22,6 +22,14 @@ void requireHostMemory(double bytes, const std::string& what, const std::string&
 /// Peak resident set size of this process (getrusage ru_maxrss) in bytes.
 std::int64_t peakResidentBytes();
 
+/// Resident set size of this process now (/proc/self/statm) in bytes; -1 where unknown.
+std::int64_t currentResidentBytes();
+
+/// Hands freed heap memory back to the operating system (glibc malloc_trim; a no-op
+/// elsewhere): many per-node std::vectors freed at once otherwise stay resident and the next
+/// large allocation comes on top of them.
+void releaseFreedHeap();
+
 /// Ask the kernel to back [p, p+bytes) with transparent huge pages (madvise
 /// MADV_HUGEPAGE on the 2 MiB-aligned interior).  Host memory only; a no-op elsewhere or
 /// when unsupported.  Cuts page-fault time of the first touch (a large part of the build

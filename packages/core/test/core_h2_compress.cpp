@@ -234,6 +234,39 @@ TEST(CoreH2Compress, SharedDenseBlocksChangeNothingButMemory) {
   EXPECT_LT(std::sqrt(numa / den), 3e-6);
 }
 
+// Orthogonalising the interpolation bases of congruent subtrees once (CompressionParams::
+// share_congruent_bases) changes nothing but the workspace: the same ranks, norm and product
+// as per-node orthogonalisation, on a grid (most nodes shared) and on a disk (boundary leaves).
+TEST(CoreH2Compress, CongruentBasesChangeNothingButWorkspace) {
+  for (const Points& P : {uniformGrid(2, -1, 1, 97), diskGrid(1.0, 90)}) {
+    DDKernelForTests k(2, 1.5, 2.0 * P.h);
+    const H2Params hp = h2params(8, 0.8);
+    CompressionParams on, off;
+    on.eps = off.eps = 1e-6;
+    off.share_congruent_bases = false;
+    CompressionStats son, soff;
+    auto Con = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, hp, on, &son);
+    auto Coff = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, hp, off, &soff);
+    EXPECT_GT(son.congruent_nodes_shared, 0);
+    EXPECT_EQ(soff.congruent_nodes_shared, 0);
+    std::printf("%lld points: orthogonalised bases of %lld of %lld nodes shared\n", static_cast<long long>(P.n),
+                static_cast<long long>(son.congruent_nodes_shared), static_cast<long long>(Con.clusterTree().numNodes()));
+    EXPECT_NEAR(son.norm_fro, soff.norm_fro, 1e-12 * soff.norm_fro);
+    EXPECT_EQ(Con.rankHost(), Coff.rankHost());
+    EXPECT_NEAR(son.measured_error, soff.measured_error, 1e-6 * soff.measured_error);  // m = 8: interpolation-limited
+    MV X = randomMV(P.n, 3, 5), Yon("Yon", P.n, 3), Yoff("Yoff", P.n, 3);
+    Con.apply(X, Yon);
+    Coff.apply(X, Yoff);
+    double num = 0, den = 0;
+    for (int v = 0; v < 3; ++v)
+      for (std::int64_t i = 0; i < P.n; ++i) {
+        num += (Yon(i, v) - Yoff(i, v)) * (Yon(i, v) - Yoff(i, v));
+        den += Yoff(i, v) * Yoff(i, v);
+      }
+    EXPECT_LT(std::sqrt(num / den), 1e-11);
+  }
+}
+
 // Compressed matrices have ranks that vary per cluster (down to 0) and are not multiples
 // of 4: the many-vector apply (>= 8 vectors, host block kernels) equals column by column.
 TEST(CoreH2Compress, MultiVectorApplyOfCompressed) {

@@ -178,6 +178,59 @@ TEST(CoreTree, SmallAndEdgeCases) {
   checkTree(P, 16);
 }
 
+// congruentNodes: every node's representative comes first, is its own representative, and
+// its subtree is a translate of the node's (points, boxes, children's classes); a uniform grid
+// has few classes per level, a random cloud none shared.
+void checkCongruent(const Points& P, std::int64_t leaf, double minSharedFraction, double maxSharedFraction) {
+  ClusterTreeParams tp;
+  tp.leaf_size = leaf;
+  ClusterTree T(P.x.data(), P.n, P.dim, tp);
+  const auto rep = congruentNodes(T);
+  ASSERT_EQ(static_cast<std::int64_t>(rep.size()), T.numNodes());
+  const auto& X = T.clusterCoords();
+  const int d = P.dim;
+  std::int64_t shared = 0;
+  for (std::int64_t t = 0; t < T.numNodes(); ++t) {
+    const std::int64_t r = rep[t];
+    ASSERT_LE(r, t);
+    ASSERT_EQ(rep[r], r);
+    ASSERT_EQ(ClusterTree::levelOf(r), ClusterTree::levelOf(t));
+    if (r == t) continue;
+    ++shared;
+    ASSERT_EQ(T.size(r), T.size(t));
+    // One shift c for all points of the subtree and for the boxes of every node in it.
+    double c[3] = {0, 0, 0};
+    for (int k = 0; k < d; ++k) c[k] = X[T.begin(t) * d + k] - X[T.begin(r) * d + k];
+    for (std::int64_t p = 0; p < T.size(t); ++p)
+      for (int k = 0; k < d; ++k)
+        ASSERT_NEAR(X[(T.begin(t) + p) * d + k] - X[(T.begin(r) + p) * d + k], c[k], 1e-12) << t << " " << r;
+    std::vector<std::pair<std::int64_t, std::int64_t>> stack{{t, r}};
+    while (!stack.empty()) {
+      const auto [a, b] = stack.back();
+      stack.pop_back();
+      for (int k = 0; k < d; ++k) {
+        ASSERT_NEAR(T.boxLo(a)[k] - T.boxLo(b)[k], c[k], 1e-12);
+        ASSERT_NEAR(T.boxHi(a)[k] - T.boxHi(b)[k], c[k], 1e-12);
+      }
+      if (!T.isLeaf(a)) stack.push_back({2 * a + 1, 2 * b + 1}), stack.push_back({2 * a + 2, 2 * b + 2});
+    }
+  }
+  const double frac = double(shared) / double(T.numNodes());
+  std::printf("congruent nodes: %lld of %lld nodes share (%.1f %%)\n", static_cast<long long>(shared),
+              static_cast<long long>(T.numNodes()), 100 * frac);
+  EXPECT_GE(frac, minSharedFraction);
+  EXPECT_LE(frac, maxSharedFraction);
+}
+
+TEST(CoreTree, CongruentNodes) {
+  checkCongruent(uniformGrid(2, -1, 1, 128), 64, 0.9, 1.0);  // 2^14 points: whole 8 x 8 leaves
+  checkCongruent(uniformGrid(2, -1, 1, 81), 64, 0.5, 1.0);
+  checkCongruent(uniformGrid(3, -1, 1, 16), 32, 0.5, 1.0);
+  checkCongruent(uniformGrid(1, 0, 1, 1000), 16, 0.5, 1.0);
+  checkCongruent(randomCloud(2, 3001, -1, 1), 64, 0.0, 0.0);
+  checkCongruent(clusteredCloud(3, 2500), 32, 0.0, 0.0);
+}
+
 TEST(CoreTree, PermutationRoundTrip) {
   Points P = randomCloud(2, 5000, -1, 1, 11);
   ClusterTree T(P.x.data(), P.n, 2);
