@@ -321,7 +321,10 @@ struct CompressCore {
   int L = 0, top = -1;
   i64 nn = 0;
   std::vector<int> r0, r1, w, k;
-  std::vector<i64> q_off, R_off, E1_off, G_off, P_off;  // per node (size nn+1)
+  std::vector<i64> q_off, R_off, E1_off;  // per node (size nn+1)
+  /// Truncation factors per node (row-major): G_t (k_t x r1_t: new basis in the orthonormal
+  /// one) and P_t ((k_c1 + k_c2) x k_t: the new transfers of t's children, stacked).
+  std::vector<std::vector<double>> Gn, Pn;
   /// Block-row weights Z_t (r1_t x w_t, row-major) per node, from the downsweep.
   std::vector<std::vector<double>> Zn;
   /// > 0: each Z_t is cut to the columns of a pivoted QR whose remainder has Frobenius norm
@@ -331,7 +334,7 @@ struct CompressCore {
   double z_drop = 0;
   i64 shared_nodes = 0;  // nodes whose Q/R live in a congruent node's storage (orthogonalize)
   HostVals Q, R, E1;
-  HostVals G, P, raw, til;
+  HostVals raw, til;
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
 
@@ -357,8 +360,10 @@ struct CompressCore {
   bool active(i64 t) const { return top >= 0 && ClusterTree::levelOf(t) >= top; }
   /// Frees the factors and buffers of the four stages (the ranks stay, for rankStats).
   void releaseWorkspace() {
-    Q = R = E1 = G = P = H = raw = til = HostVals();
+    Q = R = E1 = H = raw = til = HostVals();
     std::vector<std::vector<double>>().swap(Zn);
+    std::vector<std::vector<double>>().swap(Gn);
+    std::vector<std::vector<double>>().swap(Pn);
     releaseFreedHeap();
   }
   i64 leafBegin() const { return ClusterTree::levelBegin(L); }
@@ -615,9 +620,10 @@ struct CompressCore {
   double truncate(double tau) {
     k.assign(nn, 0);
     if (top < 0) return 0.0;
-    G_off.assign(nn + 1, 0);
-    P_off.assign(nn + 1, 0);
-    std::vector<std::vector<double>> Gn(nn), Pn(nn);
+    // A previous try's factors go first: G and P are never held twice.
+    std::vector<std::vector<double>>(nn).swap(Gn);
+    std::vector<std::vector<double>>(nn).swap(Pn);
+    releaseFreedHeap();
     std::vector<double> drop(nn, 0.0);
     const double tau2 = tau * tau;
     for (int l = L; l >= top; --l) {
@@ -670,21 +676,6 @@ struct CompressCore {
     }
     double D = 0;
     for (i64 t = 0; t < nn; ++t) D += drop[t];
-    for (i64 t = 0; t < nn; ++t) {
-      G_off[t + 1] = G_off[t] + static_cast<i64>(Gn[t].size());
-      P_off[t + 1] = P_off[t] + static_cast<i64>(Pn[t].size());
-    }
-    G = HostVals();
-    P = HostVals();
-    G = hostAlloc("frach2::compress::G", G_off[nn]);
-    P = hostAlloc("frach2::compress::P", P_off[nn]);
-    for (i64 t = 0; t < nn; ++t) {  // freeing as we go: G and P are never held twice
-      std::copy(Gn[t].begin(), Gn[t].end(), G.data() + G_off[t]);
-      std::copy(Pn[t].begin(), Pn[t].end(), P.data() + P_off[t]);
-      std::vector<double>().swap(Gn[t]);
-      std::vector<double>().swap(Pn[t]);
-    }
-    releaseFreedHeap();
     return D;
   }
 
@@ -738,7 +729,7 @@ struct CompressCore {
     hostParallelFor(0, nn, [&](const i64 t) {
       if (!active(t) || k[t] == 0) return;
       MapM(H.data() + H_off[t], k[t], r0[t]) =
-          CMapM(G.data() + G_off[t], k[t], r1[t]) * CMapM(R.data() + R_off[t], r1[t], r0[t]);
+          CMapM(Gn[t].data(), k[t], r1[t]) * CMapM(R.data() + R_off[t], r1[t], r0[t]);
     });
   }
 
@@ -760,7 +751,7 @@ struct CompressCore {
                              if (kt == 0) return;
                              MapM(Uo.data() + uoff(i), n, kt) =
                                  CMapM(Q.data() + q_off[t], n, r1[t]) *
-                                 CMapM(G.data() + G_off[t], kt, r1[t]).transpose();
+                                 CMapM(Gn[t].data(), kt, r1[t]).transpose();
                            });
       Kokkos::deep_copy(out.basis(), Uo);
     }
@@ -774,13 +765,15 @@ struct CompressCore {
         const int kc = k[c], kp = k[p];
         if (kc == 0 || kp == 0) continue;
         const i64 first = (c == 2 * p + 1) ? 0 : k[2 * p + 1];
-        const double* src = P.data() + P_off[p] + first * kp;
+        const double* src = Pn[p].data() + first * kp;
         std::copy(src, src + i64(kc) * kp, Eo.data() + eoff(c - b0));
       }
       Kokkos::deep_copy(out.transfer(l), Eo);
     }
     makeProjectors();
     // Only H (and the raw blocks) are needed from here on.
+    std::vector<std::vector<double>>().swap(Gn);
+    std::vector<std::vector<double>>().swap(Pn);
     til = HostVals();
     Q = HostVals();
     R = HostVals();
@@ -1194,11 +1187,12 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     st.before.coupling_bytes = static_cast<i64>(est.coupling);
     st.before.index_bytes = static_cast<i64>(est.index);
     st.before_estimated = true;
-    // Peak: during the weights dense + Z (<= the transfers) + R, E' (each <= the transfers,
-    // times the fraction of nodes that own theirs) + truncation factors + bases and generated
-    // transfers of one level + block buffers; at the end dense twice (temporary and output)
-    // + the compressed low-rank part (<= the bases).
-    const double lowrank = (1.5 + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
+    // Peak: during the truncation dense + Z (cut by z_drop: measured ~0.55 x the transfers on
+    // grids, <= 1 x) + G + R, E' (each <= the transfers, times the fraction of nodes that own
+    // theirs) + bases + block buffers; at the end dense twice (temporary and output) + the
+    // compressed low-rank part (<= the bases).  Case 1, Nx = 1,281, 1e-6: 6.3 GB estimated;
+    // peak RSS of the whole run 5.0-6.1 GB (benchmarks/paper/README.md).
+    const double lowrank = (0.8 + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
     const double peak = std::max(est.dense + lowrank + 3.0 * cp.chunk_bytes, 2.0 * est.dense + est.basis) +
                         est.workspace;
     std::ostringstream what;
