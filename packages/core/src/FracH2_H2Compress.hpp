@@ -1191,7 +1191,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     // grids, <= 1 x) + G + R, E' (each <= the transfers, times the fraction of nodes that own
     // theirs) + bases + block buffers; at the end dense twice (temporary and output) + the
     // compressed low-rank part (<= the bases).  Case 1, Nx = 1,281, 1e-6: 6.3 GB estimated;
-    // peak RSS of the whole run 5.0-6.1 GB (benchmarks/paper/README.md).
+    // peak RSS of the whole run 5.0-5.9 GB (benchmarks/paper/README.md).
     const double lowrank = (0.8 + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
     const double peak = std::max(est.dense + lowrank + 3.0 * cp.chunk_bytes, 2.0 * est.dense + est.basis) +
                         est.workspace;
