@@ -142,13 +142,18 @@ std::vector<ParamSpec> makeSpecs() {
 
   range(add("Case 1/Initial time", T::Double, "0.5", "Initial time t0 of Case 1"), 0, true, 1e300, false);
   range(add("Case 1/Final time", T::Double, "1.5", "Final time tf of Case 1"), 0, true, 1e300, false);
-  add("Case 1/Integrator", T::String, "RK4", "Time integrator: RK4 or Explicit Euler")
-      .choices = {"RK4", "Explicit Euler"};
+  add("Case 1/Integrator", T::String, "RK4",
+      "Time integrator: RK4, Explicit Euler, or RKC (second-order Runge-Kutta-Chebyshev, "
+      "s stages of one product each, s the fewest stable for the step: the step is "
+      "set by accuracy, not by rho(A) ~ h^-alpha; fewer products where rho(A) dt is large, "
+      "e.g. alpha = 1.9 on fine grids)")
+      .choices = {"RK4", "Explicit Euler", "RKC"};
   {
     auto& p = add("Case 1/Time step", T::Double, "0",
                   "Time step; when not given: the largest dt <= min(0.01, 0.9 x the "
-                  "stability limit) that divides tf - t0 into whole steps. A given dt above "
-                  "the stability limit is an error");
+                  "stability limit) that divides tf - t0 into whole steps (RKC: the largest "
+                  "dt <= 0.005 that does, with enough stages). A given dt above "
+                  "the stability limit is an error (RK4, Explicit Euler)");
     range(p, 0, true, 1e300, false);
     p.defaultDoc = "automatic";
     p.setByDefault = false;

@@ -26,6 +26,7 @@
 #include <cmath>
 #include <iomanip>
 #include <limits>
+#include <memory>
 #include <ostream>
 #include <random>
 #include <sstream>
@@ -187,6 +188,62 @@ struct TimeStepChoice {
   long long steps = 0;
   double limit = 0;
   double rho = 0;
+  int stages = 0;  ///< RKC: stages per step (chosen for stability); RK4: 4, Euler: 1
+};
+
+/// The second-order Runge-Kutta-Chebyshev method with damping eps = 2/13 (Sommeijer,
+/// Shampine & Verwer, J. Comput. Appl. Math. 88 (1998) 315-326, eqs. (2.1)-(2.6)): s stages,
+/// one product with A each, stable on [-beta(s), 0] with beta(s) ~ 0.65 s^2.  Why: Case 1's
+/// explicit step is bound by rho(A) ~ h^-alpha (at alpha = 1.9 and Nx = 1,281, RK4 needs
+/// 1,087 steps of 4 products for t in [0.5, 1.5]); the solution is smooth in time, so an
+/// accuracy-bound step with s ~ sqrt(dt rho / 0.65) stages costs far fewer products.
+/// RKC's default step (Case 1/Time step not given): second order in time, measured at
+/// Nx = 161 against RK4 at dt = 0.01 (alpha = 1.5 / 1.9): |L1(RKC) - L1(RK4)| = 1.4e-5 / 9.7e-6
+/// at dt = 0.01, 3.5e-6 / 2.5e-6 at 0.005, 8.8e-7 / 6.8e-7 at 0.0025 -- at 0.005 below 0.5 % of
+/// the L1 error down to Nx = 1,281 at alpha = 1.9 (benchmarks/paper/README.md).
+constexpr double kRkcTimeStepCap = 0.005;
+
+struct RkcCoefficients {
+  static constexpr double kDamping = 2.0 / 13.0;
+  int s = 0;
+  double w0 = 0, w1 = 0;
+  // stage j = 1..s (index j; entries 0 unused): Y_j = (1 - mu - nu) Y_0 + mu Y_{j-1} + nu Y_{j-2}
+  //                                                  + mut dt F(Y_{j-1}) + gamt dt F(Y_0)
+  std::vector<double> mu, nu, mut, gamt;
+
+  explicit RkcCoefficients(int stages) : s(stages), mu(s + 1), nu(s + 1), mut(s + 1), gamt(s + 1) {
+    if (s < 2) throw std::invalid_argument("RKC needs at least 2 stages");
+    w0 = 1 + kDamping / (static_cast<double>(s) * s);
+    // Chebyshev T_j(w0) and its first two derivatives, j = 0..s.
+    std::vector<double> T(s + 1), dT(s + 1), ddT(s + 1);
+    T[0] = 1, dT[0] = 0, ddT[0] = 0, T[1] = w0, dT[1] = 1, ddT[1] = 0;
+    for (int j = 2; j <= s; ++j) {
+      T[j] = 2 * w0 * T[j - 1] - T[j - 2];
+      dT[j] = 2 * T[j - 1] + 2 * w0 * dT[j - 1] - dT[j - 2];
+      ddT[j] = 4 * dT[j - 1] + 2 * w0 * ddT[j - 1] - ddT[j - 2];
+    }
+    w1 = dT[s] / ddT[s];
+    std::vector<double> b(s + 1);
+    for (int j = 2; j <= s; ++j) b[j] = ddT[j] / (dT[j] * dT[j]);
+    b[0] = b[1] = b[2];
+    auto a = [&](int j) { return 1 - b[j] * T[j]; };
+    mut[1] = b[1] * w1;
+    for (int j = 2; j <= s; ++j) {
+      mu[j] = 2 * b[j] * w0 / b[j - 1];
+      nu[j] = -b[j] / b[j - 2];
+      mut[j] = 2 * b[j] * w1 / b[j - 1];
+      gamt[j] = -a(j - 1) * mut[j];
+    }
+    beta = (w0 + 1) * ddT[s] / dT[s];
+  }
+  double beta = 0;  ///< the real stability boundary: stable for dt * rho(A) <= beta
+
+  /// The fewest stages (>= 2) stable for dt * rho <= 0.9 beta(s).
+  static int stagesFor(double dtRho) {
+    int s = 2;
+    while (RkcCoefficients(s).beta * 0.9 < dtRho) ++s;
+    return s;
+  }
 };
 
 TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integrator, double duration,
@@ -201,7 +258,23 @@ TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integ
     c.rho = std::max(c.rho, uniformGridRadius(disc.alpha, disc.s));
   else
     c.rho *= kSpectralRadiusMargin;
+  if (integrator == "RKC") {
+    // Stable for any dt with enough stages: dt is the accuracy cap (or the given step).
+    c.steps = given ? static_cast<long long>(std::llround(duration / givenDt))
+                    : static_cast<long long>(std::ceil(duration / cap - 1e-12));
+    if (given && (c.steps < 1 || std::abs(c.steps * givenDt - duration) > 1e-9 * duration)) {
+      std::ostringstream msg;
+      msg << where << "/Time step = " << givenDt << " does not divide the interval " << duration
+          << " into whole steps";
+      throw std::invalid_argument(msg.str());
+    }
+    c.dt = duration / c.steps;
+    c.stages = RkcCoefficients::stagesFor(c.dt * c.rho);
+    c.limit = 0.9 * RkcCoefficients(c.stages).beta / c.rho;
+    return c;
+  }
   const double factor = integrator == "RK4" ? 2.78 : 2.0;
+  c.stages = integrator == "RK4" ? 4 : 1;
   c.limit = factor / c.rho;
   if (given) {
     if (givenDt > c.limit) {
@@ -226,15 +299,21 @@ TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integ
   return c;
 }
 
-/// One step of u' = A u - q (q may be null) by explicit Euler or RK4.
+/// One step of u' = A u - q (q may be null) by explicit Euler, RK4 or RKC (s stages).
 class Integrator {
  public:
-  Integrator(const operator_type& A, const MV* q, const std::string& method)
+  Integrator(const operator_type& A, const MV* q, const std::string& method, int stages = 0)
       : A_(A), q_(q), rk4_(method == "RK4"),
         k1_(A.getDomainMap(), 1), k2_(A.getDomainMap(), 1), k3_(A.getDomainMap(), 1),
-        k4_(A.getDomainMap(), 1), tmp_(A.getDomainMap(), 1) {}
+        k4_(A.getDomainMap(), 1), tmp_(A.getDomainMap(), 1) {
+    if (method == "RKC") rkc_ = std::make_unique<RkcCoefficients>(stages);
+  }
 
   void step(MV& u, double dt) {
+    if (rkc_) {
+      rkcStep(u, dt);
+      return;
+    }
     if (!rk4_) {
       rhs(u, k1_);
       u.update(dt, k1_, 1.0);
@@ -252,6 +331,26 @@ class Integrator {
   }
 
  private:
+  // Y_0 = u; F_0 = F(u) in k1_; the stages rotate through tmp_, k3_, k4_ (Y_{j-1}, Y_{j-2}, Y_j).
+  void rkcStep(MV& u, double dt) {
+    const RkcCoefficients& c = *rkc_;
+    MV* prev2 = &k3_;  // Y_{j-2}
+    MV* prev1 = &tmp_; // Y_{j-1}
+    MV* next = &k4_;   // Y_j
+    rhs(u, k1_);
+    prev2->update(1.0, u, 0.0);
+    prev1->update(1.0, u, c.mut[1] * dt, k1_, 0.0);
+    for (int j = 2; j <= c.s; ++j) {
+      rhs(*prev1, k2_);
+      next->update(1 - c.mu[j] - c.nu[j], u, c.mu[j], *prev1, 0.0);
+      next->update(c.nu[j], *prev2, c.mut[j] * dt, k2_, 1.0);
+      next->update(c.gamt[j] * dt, k1_, 1.0);
+      std::swap(prev2, prev1);  // Y_{j-1} becomes Y_{j-2} ...
+      std::swap(prev1, next);   // ... and Y_j becomes Y_{j-1}
+    }
+    u.update(1.0, *prev1, 0.0);
+  }
+
   void rhs(const MV& u, MV& out) {
     A_.apply(u, out);
     if (q_) out.update(-1.0, *q_, 1.0);
@@ -260,6 +359,7 @@ class Integrator {
   const MV* q_;
   bool rk4_;
   MV k1_, k2_, k3_, k4_, tmp_;
+  std::unique_ptr<RkcCoefficients> rkc_;
 };
 
 class Progress {
@@ -393,12 +493,13 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
                                   " must be larger than Case 1/Initial time = " + fmt(tInit));
     const std::string method = c.get<std::string>("Integrator");
     const auto ts = chooseTimeStep("Case 1", method, tFinal - tInit, c.isParameter("Time step"),
-                                   c.isParameter("Time step") ? c.get<double>("Time step") : 0.0, 0.01, A, disc);
+                                   c.isParameter("Time step") ? c.get<double>("Time step") : 0.0,
+                                   method == "RKC" ? kRkcTimeStepCap : 0.01, A, disc);
     MV u(rowMap, 1);
     fillLocal(u, [&](GlobalOrdinal g) {
       return fundamentalSolution(disc.dim, disc.alpha, norm2(point(disc, g), disc.dim), tInit);
     });
-    Integrator integ(A, nullptr, method);
+    Integrator integ(A, nullptr, method, ts.stages);
     Progress prog(progressOut, p.sublist("Output").get<bool>("Progress"), root, "Case 1");
     for (long long s = 1; s <= ts.steps; ++s) {
       integ.step(u, ts.dt);
@@ -425,11 +526,12 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
     const double uCenter = valueAt(u, origin);
     const double tSolve = secondsSince(t0);
     timings.set("time_integration", tSolve);
-    js.set("integrator", method).set("time_step", ts.dt).set("steps", ts.steps)
+    js.set("integrator", method).set("time_step", ts.dt).set("steps", ts.steps).set("stages", ts.stages)
         .set("spectral_radius", ts.rho).set("stability_limit", ts.limit)
         .set("l1_error", l1).set("u_origin", uCenter);
-    table.row("integrator", method + ", dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) +
-                                " steps (limit " + fmt(ts.limit, 4) + ")");
+    table.row("integrator", method + ", dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) + " steps" +
+                                (method == "RKC" ? " of " + std::to_string(ts.stages) + " stages" : "") +
+                                " (limit " + fmt(ts.limit, 4) + ")");
     table.row("time integration", fmt(tSolve, 4) + " s");
     table.row("L1 error (21)", fmt(l1, 12));
     table.row("u(0, tf)", fmt(uCenter, 12));

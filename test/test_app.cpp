@@ -157,6 +157,67 @@ TEST(Case1, AutomaticTimeStepIsStableAndAccurate) {
   EXPECT_NEAR(out.summary.number("l1_error"), 0.0460652201522, 1e-6 * 0.046);
 }
 
+// RKC (second-order Runge-Kutta-Chebyshev): against the exact-in-time dense reference
+// (matrix exponential), the error at the origin falls 4x when dt halves, and large steps stay
+// stable through more stages.
+double case1RkcOriginError(const std::map<std::string, std::string>& row, const std::string& nx, double dt,
+                           frach2::app::RunOutput* keep = nullptr) {
+  std::ostringstream d;
+  d << dt;
+  auto out = runFrach2({"Problem=Case 1 transient", "Discretization/Alpha=" + row.at("alpha"),
+                        "Discretization/Nx=" + nx, "Case 1/Integrator=RKC", "Case 1/Time step=" + d.str()});
+  EXPECT_LE(out.summary.number("time_step"), out.summary.number("stability_limit") * (1 + 1e-12));
+  EXPECT_GE(out.summary.number("stages"), 2);
+  const double err = std::abs(out.summary.number("u_origin") - refNumber(row, "u_center_tf"));
+  if (keep) *keep = std::move(out);
+  return err;
+}
+
+TEST(Case1, RkcIsSecondOrderAgainstTheExactTimeReference) {
+  int checked = 0;
+  for (const auto& row : frach2test::readCsv("case1_dense_reference.csv")) {
+    if (row.at("Nx") != "41" || row.at("method") != "expm_eigh" || row.at("alpha") == "1.1") continue;
+    const double e1 = case1RkcOriginError(row, "41", 0.02), e2 = case1RkcOriginError(row, "41", 0.01);
+    std::printf("  alpha = %s: |u(0) - exact| = %.3e (dt 0.02), %.3e (dt 0.01)\n", row.at("alpha").c_str(), e1, e2);
+    EXPECT_GT(e1 / e2, 3.0) << "alpha = " << row.at("alpha");
+    EXPECT_LT(e1 / e2, 5.0) << "alpha = " << row.at("alpha");
+    // the default step (0.005): the L1 error (21) within 0.1 % of the exact-in-time one
+    frach2::app::RunOutput out;
+    const auto def = runFrach2({"Problem=Case 1 transient", "Discretization/Alpha=" + row.at("alpha"),
+                                "Discretization/Nx=41", "Case 1/Integrator=RKC"});
+    EXPECT_DOUBLE_EQ(def.summary.number("time_step"), 0.005);
+    EXPECT_NEAR(def.summary.number("l1_error"), refNumber(row, "eps"), 1e-3 * refNumber(row, "eps"));
+    ++checked;
+  }
+  EXPECT_EQ(checked, 2);
+}
+
+TEST(Case1, RkcLargeStepsStayStableWithMoreStages) {
+  // Nx = 161, alpha = 1.9 (rho(A) ~ 52, RK4's limit 0.053): RKC with dt = 0.1 (10 steps)
+  // against RK4 at dt = 0.01 on the same H2 operator.  An unstable step would grow the
+  // grid-scale modes by |R|^10 >> 1 (RK4 at this dt: |R(-5.2)| = 16.4, so by ~1e12).
+  // Stable is not accurate: 10 steps leave a time error of ~17 % of the L1 error (measured).
+  const std::vector<std::string> common = {"Problem=Case 1 transient", "Discretization/Alpha=1.9",
+                                           "Discretization/Nx=161", "Operator/Type=H2",
+                                           "Operator/H2/Compression tolerance=1e-8"};
+  auto with = [&](std::vector<std::string> extra) {
+    extra.insert(extra.begin(), common.begin(), common.end());
+    return runFrach2(extra);
+  };
+  const auto rk4 = with({"Case 1/Time step=0.01"});
+  const auto rkc = with({"Case 1/Integrator=RKC", "Case 1/Time step=0.1"});
+  const double stages = rkc.summary.number("stages"), rho = rkc.summary.number("spectral_radius");
+  const double u4 = rk4.summary.number("u_origin"), uc = rkc.summary.number("u_origin");
+  std::printf("  Nx = 161, alpha = 1.9, dt = 0.1: %g stages, rho %.4g, u(0) RKC %.10f, RK4 %.10f\n", stages, rho,
+              uc, u4);
+  EXPECT_GT(0.1, 1.8 * 2.78 / rho);  // 1.8x RK4's limit
+  EXPECT_GE(stages, 4);
+  EXPECT_LE(0.1, rkc.summary.number("stability_limit") * (1 + 1e-12));
+  EXPECT_LT(std::abs(uc - u4), 1e-2 * std::abs(u4));
+  EXPECT_LT(std::abs(rkc.summary.number("l1_error") - rk4.summary.number("l1_error")),
+            0.25 * rk4.summary.number("l1_error"));
+}
+
 // --- the dense Tpetra operator ------------------------------------------------------
 struct SmallProblem {
   ParticleSet ps = makeDiskGrid(2, 1.0, 17);
