@@ -133,9 +133,17 @@ std::vector<ParamSpec> makeSpecs() {
   {
     auto& p = spec("Operator/H2/Compression tolerance");
     range(p, 0, false, 1, true);
-    p.doc += "; the interpolation is never held uncompressed. Case 2 steady: 1e-10 unless given";
-    p.defaultDoc = "0 (no compression)";
+    p.doc += "; the interpolation is never held uncompressed. Case 2 steady: 1e-10 unless given; "
+             "transient problems: chosen by Operator/Transient accuracy unless given";
+    p.defaultDoc = "0 (no compression; see the rules)";
   }
+  range(add("Operator/Transient accuracy", T::Double, "0.00025",
+            "Transient problems (Case 1, Case 2 transient) with the H2 operator and no Operator/H2/"
+            "Compression tolerance given: compress to eps = min(1e-6, this / (rho(A) T)), rho(A) the "
+            "Fourier-symbol bound of the spectral radius, T the integrated time. Why: the operator's "
+            "error moves u by ~eps rho(A) T (measured, Case 1 alpha = 1.9: eps rho T = 2e-4 / 7e-4 / "
+            "2.7e-3 moved the L1 error by 1 % / 17 % / 76 %); 0: off (the interpolation uncompressed)"),
+        0, false, 1, true);
   add("Operator/H2/Block structure PNG", T::String, "",
       "Write the block structure (dense and low-rank blocks per level, like the paper's Fig. 4) "
       "to this PNG file; empty: none");
@@ -551,6 +559,10 @@ Teuchos::RCP<Teuchos::ParameterList> validateAndFill(const Teuchos::ParameterLis
   auto full = defaultParameters();
   full->setParameters(user);
   applySteadyAccuracyRule(user, *full);
+  // A given compression tolerance wins over the transient rule (runProblem applies the rule,
+  // which needs rho(A) and T; here only whether the user chose is known).
+  if (userGave(user, "Operator/H2/Compression tolerance"))
+    full->sublist("Operator").set("Transient accuracy", 0.0);
   return full;
 }
 

@@ -178,6 +178,10 @@ double spectralRadius(const operator_type& A, int iterations) {
 /// Safety factor on the power-iteration estimate of rho(A) for non-grid particle sets.
 constexpr double kSpectralRadiusMargin = 1.1;
 
+/// The transient accuracy rule's cap: where rho(A) T is small the operator is compressed to
+/// this (the paper's tolerance; Table 3's L1 errors move by < 0.2 % at Nx = 321).
+constexpr double kTransientToleranceCap = 1e-6;
+
 /// The Fourier-symbol estimate of rho(A) on a uniform grid (ARCHITECTURE.md §5).
 double uniformGridRadius(double alpha, double s) {
   return std::pow(2 * alpha, alpha / 2) * std::exp(-alpha / 2) * std::pow(s, -alpha);
@@ -463,8 +467,25 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
 
   // --- operator ----------------------------------------------------------------
   auto rowMap = Teuchos::rcp(new map_type(N, 0, comm));
+  // The transient accuracy rule (Operator/Transient accuracy): eps = min(1e-6, c / (rho(A) T)).
+  Teuchos::ParameterList pOperator = p;
+  if ((problem == "Case 1 transient" || problem == "Case 2 transient") &&
+      p.sublist("Operator").get<std::string>("Type") == "H2" &&
+      p.sublist("Operator").get<double>("Transient accuracy") > 0) {
+    const double c = p.sublist("Operator").get<double>("Transient accuracy");
+    const double T = problem == "Case 1 transient"
+                         ? p.sublist("Case 1").get<double>("Final time") - p.sublist("Case 1").get<double>("Initial time")
+                         : p.sublist("Case 2 transient").get<double>("Final time");
+    const double rhoBound = uniformGridRadius(disc.alpha, disc.s);
+    const double eps = std::min(kTransientToleranceCap, c / (rhoBound * T));
+    pOperator.sublist("Operator").sublist("H2").set("Compression tolerance", eps);
+    js.set("operator_tolerance", eps).set("operator_tolerance_rho_bound", rhoBound);
+    table.row("operator accuracy", "eps = min(1e-6, " + fmt(c, 3) + " / (rho(A) T)) = " + fmt(eps, 3) +
+                                       " (rho(A) <= " + fmt(rhoBound, 4) + ", T = " + fmt(T, 4) +
+                                       "; Operator/Transient accuracy)");
+  }
   t0 = Clock::now();
-  const OperatorBundle op = makeOperator(p, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
+  const OperatorBundle op = makeOperator(pOperator, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
   const double tOperator = secondsSince(t0);
   timings.set("operator_construction", tOperator);
   if (problem == "Case 2 steady" && p.sublist("Operator").get<std::string>("Type") == "H2") {

@@ -218,6 +218,45 @@ TEST(Case1, RkcLargeStepsStayStableWithMoreStages) {
             0.25 * rk4.summary.number("l1_error"));
 }
 
+// The transient accuracy rule: eps = min(1e-6, c / (rho(A) T)) with rho(A) the Fourier-symbol
+// bound, unless Operator/H2/Compression tolerance is given.
+TEST(TransientAccuracyRule, PicksTheToleranceFromRhoAndTime) {
+  const std::vector<std::string> common = {"Problem=Case 2 transient", "Discretization/Nx=41",
+                                           "Discretization/Alpha=1.9", "Operator/Type=H2",
+                                           "Case 2 transient/Time step=0.01", "Case 2 transient/History file="};
+  auto with = [&](std::vector<std::string> extra) {
+    extra.insert(extra.begin(), common.begin(), common.end());
+    return runFrach2(extra);
+  };
+  const auto longRun = with({"Case 2 transient/Final time=64"});
+  const double rhoBound = longRun.summary.number("operator_tolerance_rho_bound");
+  const double eps = longRun.summary.number("operator_tolerance");
+  std::printf("  T = 64: rho bound %.6g, eps %.3e\n", rhoBound, eps);
+  EXPECT_NEAR(eps, 2.5e-4 / (rhoBound * 64), 1e-12 * eps);
+  EXPECT_LT(eps, 1e-6);  // the rule is active here
+  // the bound bounds rho(A), and not by much (the dense matrix's eigenvalues)
+  {
+    const auto ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {41, 41, 1});
+    const DDKernel<> k(2, 1.9, 2 * ps.spacing);
+    const long long n = ps.size();
+    Eigen::MatrixXd A(n, n);
+    for (long long i = 0; i < n; ++i)
+      for (long long j = 0; j < n; ++j) A(i, j) = k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
+    const double rhoTrue = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(A, Eigen::EigenvaluesOnly)
+                               .eigenvalues().cwiseAbs().maxCoeff();
+    std::printf("  rho(A) = %.6g\n", rhoTrue);
+    EXPECT_GE(rhoBound, rhoTrue);
+    EXPECT_LT(rhoBound, 1.5 * rhoTrue);
+  }
+  // short runs get the cap; a custom constant scales it; a given tolerance wins
+  EXPECT_DOUBLE_EQ(with({"Case 2 transient/Final time=1"}).summary.number("operator_tolerance"), 1e-6);
+  const auto custom = with({"Case 2 transient/Final time=64", "Operator/Transient accuracy=1e-5"});
+  EXPECT_NEAR(custom.summary.number("operator_tolerance"), 1e-5 / (rhoBound * 64), 1e-12 * eps);
+  const auto given = with({"Case 2 transient/Final time=1", "Operator/H2/Compression tolerance=1e-4"});
+  EXPECT_THROW(given.summary.number("operator_tolerance"), std::exception);
+  EXPECT_NE(given.table.find("compressed to eps = 0.0001"), std::string::npos) << given.table;
+}
+
 // --- the dense Tpetra operator ------------------------------------------------------
 struct SmallProblem {
   ParticleSet ps = makeDiskGrid(2, 1.0, 17);

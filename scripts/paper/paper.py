@@ -109,7 +109,19 @@ def case1_3d_grid(quick):
 
 
 def case1_1281_grid():
-    return [case1("h2", a, 1281) for a in ALPHAS]
+    """Past the paper: Nx = 1,281. The operator accuracy from frach2's transient rule
+    (Operator/Transient accuracy: eps = min(1e-6, 2.5e-4 / (rho(A) T)); 1e-6 for alpha = 1.1 and
+    1.5, 9.2e-8 for 1.9, where 1e-6 left an L1 error of 5.0e-3 instead of the domain's ~1.2e-3),
+    and for alpha = 1.9 the RKC integrator (RK4's stable step shrinks as h^1.9: 1,087 steps)."""
+    cases = []
+    for a in ALPHAS:
+        c = case1("h2", a, 1281)
+        if a >= 1.9:
+            del c.sets["Operator/H2/Compression tolerance"]
+            c.sets["Case 1/Integrator"] = "RKC"
+            c.name += "_rkc_rule"
+        cases.append(c)
+    return cases
 
 
 def case2_transient(alpha, nx):
