@@ -137,6 +137,11 @@ std::vector<ParamSpec> makeSpecs() {
              "transient problems: chosen by Operator/Transient accuracy unless given";
     p.defaultDoc = "0 (no compression; see the rules)";
   }
+  add("Operator/Automatic m", T::Bool, "true",
+      "With a Compression tolerance eps: when the operator's error measured on 64 rows against "
+      "direct kernel sums exceeds 0.8 eps, rebuild it with Chebyshev points per dimension m + 2, "
+      "at most twice (irregular clouds can need more than m = 10 for 1e-6); for eps >= 1e-9 (the steady "
+      "rule's 1e-10 keeps m = 14); false: keep m and warn");
   range(add("Operator/Transient accuracy", T::Double, "0.00025",
             "Transient problems (Case 1, Case 2 transient) with the H2 operator and no Operator/H2/"
             "Compression tolerance given: compress to eps = min(1e-6, this / (rho(A) T)), rho(A) the "

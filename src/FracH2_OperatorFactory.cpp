@@ -13,12 +13,22 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
 #include <iostream>
 #include <sstream>
 #include <stdexcept>
 
 namespace frach2 {
 namespace app {
+
+/// Operator/Automatic m: rebuild with m + 2 while the measured error > this x eps, at most
+/// this many times (m = 10 -> 14).
+constexpr double kAutomaticMMargin = 0.8;
+constexpr int kAutomaticMTries = 2;
+/// ... for eps >= this only: the steady rule's 1e-10 operator (m = 14) measures ~1.5e-10, within
+/// the library's 2 eps, and is not rebuilt (there the 64-row estimate and the kernel's rounding
+/// are at the level of eps).
+constexpr double kAutomaticMMinTolerance = 1e-9;
 
 OperatorBundle makeOperator(const Teuchos::ParameterList& params, const ParticleSet& particles, int dim,
                             double alpha, double s, const Teuchos::RCP<const map_type>& rowMap) {
@@ -51,21 +61,57 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
   }
   if (type == "H2") {
     const auto& hp = params.sublist("Operator").sublist("H2");
-    const H2Params h2 = h2ParamsFromList(hp, s);
+    H2Params h2 = h2ParamsFromList(hp, s);
     // Every rank builds the whole matrix (the distributed tree comes later).
     const bool compressed = hp.isParameter("Compression tolerance") && hp.get<double>("Compression tolerance") > 0;
     auto cstats = std::make_shared<CompressionStats>();
-    auto K = collectively(comm, [&] {
-      if (!compressed)
-        return std::make_shared<const H2Matrix<HostDevice>>(
-            buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
-      CompressionParams cp;
-      cp.eps = hp.get<double>("Compression tolerance");
-      cp.print_warning = false;  // reported once, below, by rank 0
-      return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
-          particles.coords.data(), particles.size(), dim, kernel, h2, cp, cstats.get()));
-    });
-    if (compressed && !cstats->tolerance_reached && comm.getRank() == 0)
+    auto build = [&] {
+      return collectively(comm, [&] {
+        if (!compressed)
+          return std::make_shared<const H2Matrix<HostDevice>>(
+              buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
+        CompressionParams cp;
+        cp.eps = hp.get<double>("Compression tolerance");
+        cp.print_warning = false;  // reported once, below, by rank 0
+        return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
+            particles.coords.data(), particles.size(), dim, kernel, h2, cp, cstats.get()));
+      });
+    };
+    auto K = build();
+    // The promise of a Compression tolerance eps is a measured error <= eps (the library
+    // guarantees the compression's share, eps, and reports the sum with the interpolation's).
+    // On irregular clouds m = 10 can miss it (a 20,000-point cloud of clusters 1e-4 ... 1 wide:
+    // 1.11e-6 at eps = 1e-6; m = 12: 7.2e-7), so with Operator/Automatic m the build is
+    // repeated with m + 2 while the error measured on 64 rows exceeds kAutomaticMMargin eps
+    // (the 64-row estimate is within ~20 % of a 1,000-row one; measured).
+    if (compressed && params.sublist("Operator").get<bool>("Automatic m") &&
+        hp.get<double>("Compression tolerance") >= kAutomaticMMinTolerance) {
+      const double eps = hp.get<double>("Compression tolerance");
+      const int m0 = h2.cheb_points;
+      for (int tries = 0; tries < kAutomaticMTries && cstats->measured_error > kAutomaticMMargin * eps; ++tries) {
+        std::ostringstream note;
+        note << "m = " << h2.cheb_points << " measured " << std::setprecision(3) << cstats->measured_error
+             << " > " << kAutomaticMMargin << " x eps; ";
+        b.mNote += note.str();
+        h2.cheb_points += 2;
+        K.reset();
+        K = build();
+      }
+      if (h2.cheb_points != m0) {
+        std::ostringstream note;
+        note << "rebuilt with m = " << h2.cheb_points << ": " << std::setprecision(3) << cstats->measured_error
+             << " (Operator/Automatic m)";
+        b.mNote += note.str();
+      }
+    }
+    if (compressed && hp.get<double>("Compression tolerance") >= kAutomaticMMinTolerance &&
+        cstats->measured_error > hp.get<double>("Compression tolerance") && comm.getRank() == 0)
+      std::cerr << "frach2: warning: the H2 operator's measured relative error " << cstats->measured_error
+                << " exceeds Operator/H2/Compression tolerance = " << hp.get<double>("Compression tolerance")
+                << " (m = " << h2.cheb_points << "): raise Operator/H2/Chebyshev points per dimension"
+                << (params.sublist("Operator").get<bool>("Automatic m") ? "" : " or set Operator/Automatic m = true")
+                << std::endl;
+    else if (compressed && !cstats->tolerance_reached && comm.getRank() == 0)
       std::cerr << "frach2: warning: " << cstats->warning << std::endl;
     const auto st = K->structure();
     // Measured on 64 sampled rows (the compressed build measures it itself).

@@ -21,6 +21,8 @@ struct OperatorBundle {
   std::string memoryDetail;     ///< per part, for the human summary
   /// Relative error of A x against direct kernel sums on sampled rows (0 for Dense).
   double sampledRelativeError = 0;
+  /// What Operator/Automatic m did (empty: nothing), for the summary.
+  std::string mNote;
   std::function<double(GlobalOrdinal)> diagonal;    ///< A_ii
   std::function<void(JsonObject&)> describe;        ///< operator statistics for the summary
 };

@@ -502,6 +502,10 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   table.row("operator memory", fmt(op.memoryBytes / 1e6, 4) + " MB" + op.memoryDetail);
   table.row("operator construction", fmt(tOperator, 4) + " s");
   if (op.sampledRelativeError > 0) table.row("operator error (64 rows)", fmt(op.sampledRelativeError, 3));
+  if (!op.mNote.empty()) {
+    table.row("automatic m", op.mNote);
+    js.set("automatic_m", op.mNote);
+  }
   const operator_type& A = *op.A;
   const std::int64_t origin = nearestToOrigin(disc);
 

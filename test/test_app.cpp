@@ -157,6 +157,12 @@ TEST(Case1, AutomaticTimeStepIsStableAndAccurate) {
   EXPECT_NEAR(out.summary.number("l1_error"), 0.0460652201522, 1e-6 * 0.046);
 }
 
+/// frach2 with the settings `common`, then `extra`.
+frach2::app::RunOutput runFrach2With(const std::vector<std::string>& common, std::vector<std::string> extra) {
+  extra.insert(extra.begin(), common.begin(), common.end());
+  return runFrach2(extra);
+}
+
 // RKC (second-order Runge-Kutta-Chebyshev): against the exact-in-time dense reference
 // (matrix exponential), the error at the origin falls 4x when dt halves, and large steps stay
 // stable through more stages.
@@ -200,10 +206,7 @@ TEST(Case1, RkcLargeStepsStayStableWithMoreStages) {
   const std::vector<std::string> common = {"Problem=Case 1 transient", "Discretization/Alpha=1.9",
                                            "Discretization/Nx=161", "Operator/Type=H2",
                                            "Operator/H2/Compression tolerance=1e-8"};
-  auto with = [&](std::vector<std::string> extra) {
-    extra.insert(extra.begin(), common.begin(), common.end());
-    return runFrach2(extra);
-  };
+  auto with = [&](const std::vector<std::string>& extra) { return runFrach2With(common, extra); };
   const auto rk4 = with({"Case 1/Time step=0.01"});
   const auto rkc = with({"Case 1/Integrator=RKC", "Case 1/Time step=0.1"});
   const double stages = rkc.summary.number("stages"), rho = rkc.summary.number("spectral_radius");
@@ -224,10 +227,7 @@ TEST(TransientAccuracyRule, PicksTheToleranceFromRhoAndTime) {
   const std::vector<std::string> common = {"Problem=Case 2 transient", "Discretization/Nx=41",
                                            "Discretization/Alpha=1.9", "Operator/Type=H2",
                                            "Case 2 transient/Time step=0.01", "Case 2 transient/History file="};
-  auto with = [&](std::vector<std::string> extra) {
-    extra.insert(extra.begin(), common.begin(), common.end());
-    return runFrach2(extra);
-  };
+  auto with = [&](const std::vector<std::string>& extra) { return runFrach2With(common, extra); };
   const auto longRun = with({"Case 2 transient/Final time=64"});
   const double rhoBound = longRun.summary.number("operator_tolerance_rho_bound");
   const double eps = longRun.summary.number("operator_tolerance");
@@ -255,6 +255,27 @@ TEST(TransientAccuracyRule, PicksTheToleranceFromRhoAndTime) {
   const auto given = with({"Case 2 transient/Final time=1", "Operator/H2/Compression tolerance=1e-4"});
   EXPECT_THROW(given.summary.number("operator_tolerance"), std::exception);
   EXPECT_NE(given.table.find("compressed to eps = 0.0001"), std::string::npos) << given.table;
+}
+
+// Operator/Automatic m: a Compression tolerance the interpolation cannot reach with the given m
+// is reached by rebuilding with m + 2 (checked by Operator check's own exact rows).
+TEST(AutomaticM, RaisesMUntilTheToleranceIsMeasured) {
+  const std::vector<std::string> common = {"Problem=Operator check", "Discretization/Nx=41", "Operator/Type=H2",
+                                           "Operator/H2/Compression tolerance=1e-7"};
+  auto with = [&](const std::vector<std::string>& extra) { return runFrach2With(common, extra); };
+  const auto raised = with({"Operator/H2/Chebyshev points per dimension=6"});
+  const auto kept = with({"Operator/H2/Chebyshev points per dimension=6", "Operator/Automatic m=false"});
+  const auto plain = with({});
+  std::printf("  m = 6: %.3e; automatic: %.3e; default m = 10: %.3e\n", kept.summary.number("relative_error"),
+              raised.summary.number("relative_error"), plain.summary.number("relative_error"));
+  EXPECT_GT(kept.summary.number("relative_error"), 1e-7);  // m = 6 cannot reach 1e-7 ...
+  EXPECT_LE(raised.summary.number("relative_error"), 1e-7);  // ... the rebuilt operator does
+  EXPECT_NE(raised.table.find("Chebyshev m = 10"), std::string::npos) << raised.table;
+  EXPECT_NE(raised.table.find("automatic m"), std::string::npos);
+  EXPECT_NE(kept.table.find("Chebyshev m = 6"), std::string::npos) << kept.table;
+  EXPECT_EQ(kept.table.find("automatic m"), std::string::npos);
+  EXPECT_EQ(plain.table.find("automatic m"), std::string::npos);  // reached at once: no rebuild
+  EXPECT_LE(plain.summary.number("relative_error"), 1e-7);
 }
 
 // --- the dense Tpetra operator ------------------------------------------------------
