@@ -8,9 +8,11 @@
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "FracH2_Problems.hpp"
+#include "FracH2_TreeMap.hpp"
 #include "test_run_frach2.hpp"
 
 #include <Tpetra_Core.hpp>
+#include <Tpetra_Import.hpp>
 #include <Tpetra_Map.hpp>
 #include <Tpetra_MultiVector.hpp>
 #include <gtest/gtest.h>
@@ -62,6 +64,45 @@ struct Pair {
     return worst;
   }
 };
+
+// The tree Map (whole subtrees per rank) gives the same products as the default contiguous Map,
+// on any number of ranks: the same global rows, compared after an Import into one Map.
+TEST(H2OperatorMpi, TreeMapGivesTheSameProduct) {
+  const ParticleSet ps = makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {60, 60, 1});
+  const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+  H2Params hp;
+  auto K = std::make_shared<const H2Matrix<HostDevice>>(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp));
+  const auto comm = Tpetra::getDefaultComm();
+  TreePartition part;
+  const auto treeMap = makeTreeMap<int, long long, Node>(K->clusterTree(), comm, &part);
+  const auto plainMap = Teuchos::rcp(new map_type(ps.size(), 0, comm));
+  EXPECT_EQ(treeMap->getGlobalNumElements(), static_cast<Tpetra::global_size_t>(ps.size()));
+  EXPECT_EQ(static_cast<long long>(treeMap->getNodeNumElements()), part.numPoints(comm->getRank()));
+  // this rank's points are whole subtrees: its rows are one cluster-order range
+  for (std::size_t i = 0; i < treeMap->getNodeNumElements(); ++i)
+    EXPECT_EQ(K->clusterTree().iperm()[treeMap->getGlobalElement(static_cast<int>(i))],
+              part.point_begin[comm->getRank()] + static_cast<long long>(i));
+  H2Op onTree(treeMap, K, ps.volumes), onPlain(plainMap, K, ps.volumes);
+  const int nv = 3;
+  auto fill = [](multivector_type& X) {
+    auto v = X.getLocalViewHost(Tpetra::Access::OverwriteAll);
+    for (std::size_t i = 0; i < X.getMap()->getNodeNumElements(); ++i)
+      for (int c = 0; c < static_cast<int>(X.getNumVectors()); ++c)
+        v(i, c) = std::cos(0.11 * X.getMap()->getGlobalElement(i) + 1.7 * c);
+  };
+  multivector_type Xt(treeMap, nv), Yt(treeMap, nv), Xp(plainMap, nv), Yp(plainMap, nv), Ytp(plainMap, nv);
+  fill(Xt);
+  fill(Xp);
+  onTree.apply(Xt, Yt);
+  onPlain.apply(Xp, Yp);
+  Tpetra::Import<int, long long, Node> toPlain(treeMap, plainMap);
+  Ytp.doImport(Yt, toPlain, Tpetra::INSERT);
+  Teuchos::Array<double> n(nv), d(nv);
+  Yp.norm2(n());
+  Ytp.update(-1.0, Yp, 1.0);
+  Ytp.norm2(d());
+  for (int c = 0; c < nv; ++c) EXPECT_LT(d[c], 1e-14 * n[c]) << "column " << c;
+}
 
 TEST(H2OperatorMpi, MatchesDenseOperatorOnAGrid) {
   Pair P(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {48, 48, 1}), 1.5, 8);

@@ -7,7 +7,8 @@ add_library(frach2_core STATIC
   src/FracH2_BlockTree.cpp
   src/FracH2_H2Stats.cpp
   src/FracH2_H2Matrix.cpp
-  src/FracH2_Memory.cpp)
+  src/FracH2_Memory.cpp
+  src/FracH2_TreePartition.cpp)
 target_include_directories(frach2_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(frach2_core PUBLIC frach2_kokkos Eigen3::Eigen)

@@ -1,3 +1,6 @@
+# A clustered 2D point cloud for the operator-accuracy check (README "Accuracy", Operator/Automatic m):
+#   /usr/bin/python3 make_cloud.py N SEED OUT.csv MIN_WIDTH   (12 Gaussian clusters MIN_WIDTH ... 1 wide + a background)
+#   seed 2, MIN_WIDTH 1e-4: m = 10 measures 1.11e-6 at Compression tolerance 1e-6.
 import numpy as np, sys
 rng = np.random.default_rng(int(sys.argv[2]) if len(sys.argv) > 2 else 7)
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 20000

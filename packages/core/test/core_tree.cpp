@@ -11,6 +11,7 @@
 
 #include "FracH2_BlockTree.hpp"
 #include "FracH2_ClusterTree.hpp"
+#include "FracH2_TreePartition.hpp"
 #include "core_test_env.hpp"
 #include "core_test_utils.hpp"
 
@@ -246,6 +247,69 @@ TEST(CoreTree, PermutationRoundTrip) {
   Kokkos::View<const double**, Kokkos::LayoutRight, Kokkos::HostSpace> pv(P.x.data(), P.n, 2);
   ClusterTree T2(pv);
   EXPECT_EQ(T2.perm(), T.perm());
+}
+
+// The tree split into parts of whole subtrees (the distribution of the distributed operator):
+// every point owned once, each part a contiguous run of subtrees of the split level whose points
+// are exactly the part's range, balanced within 5 % wherever a level allows it, and ownerOf
+// agreeing with the ranges for every node at or below the split.
+void checkPartition(const Points& P, std::int64_t leaf, int parts) {
+  ClusterTreeParams tp;
+  tp.leaf_size = leaf;
+  ClusterTree T(P.x.data(), P.n, P.dim, tp);
+  const TreePartition part = partitionTree(T, parts);
+  SCOPED_TRACE("N = " + std::to_string(P.n) + ", parts = " + std::to_string(parts) + ", level " +
+               std::to_string(part.level));
+  ASSERT_EQ(part.parts, parts);
+  ASSERT_EQ(part.point_begin.size(), static_cast<std::size_t>(parts + 1));
+  EXPECT_EQ(part.point_begin.front(), 0);
+  EXPECT_EQ(part.point_begin.back(), P.n);
+  EXPECT_EQ(part.node_begin.front(), ClusterTree::levelBegin(part.level));
+  EXPECT_EQ(part.node_begin.back(), ClusterTree::levelEnd(part.level));
+  for (int r = 0; r < parts; ++r) {
+    EXPECT_GT(part.numPoints(r), 0);
+    EXPECT_LT(part.node_begin[r], part.node_begin[r + 1]);
+    // the part's subtrees cover exactly its point range
+    EXPECT_EQ(T.begin(part.node_begin[r]), part.point_begin[r]);
+    EXPECT_EQ(T.end(part.node_begin[r + 1] - 1), part.point_begin[r + 1]);
+  }
+  for (std::int64_t node = 0; node < T.numNodes(); ++node) {
+    const int owner = part.ownerOf(node);
+    if (ClusterTree::levelOf(node) < part.level) {
+      EXPECT_EQ(owner, -1);
+      continue;
+    }
+    ASSERT_GE(owner, 0);
+    if (T.size(node) == 0) continue;
+    EXPECT_GE(T.begin(node), part.point_begin[owner]);
+    EXPECT_LE(T.end(node), part.point_begin[owner + 1]);
+  }
+  if (part.level < T.leafLevel()) EXPECT_LE(part.imbalance(), 1.05);
+  std::printf("  N = %lld, %d parts: level %d, imbalance %.4f\n", static_cast<long long>(P.n), parts, part.level,
+              part.imbalance());
+}
+
+TEST(CoreTree, PartitionIntoWholeSubtrees) {
+  for (int parts : {1, 2, 3, 4, 7, 16}) {
+    checkPartition(uniformGrid(2, -1, 1, 100), 64, parts);
+    checkPartition(clusteredCloud(2, 20000), 64, parts);
+  }
+  checkPartition(uniformGrid(3, -1, 1, 20), 64, 5);
+  // as many parts as leaves: one leaf each
+  const Points small = randomCloud(2, 1000, -1, 1);
+  ClusterTreeParams tp;
+  tp.leaf_size = 64;
+  ClusterTree T(small.x.data(), small.n, small.dim, tp);
+  const TreePartition all = partitionTree(T, static_cast<int>(T.numLeaves()));
+  EXPECT_EQ(all.level, T.leafLevel());
+  // bad input names both numbers
+  try {
+    partitionTree(T, static_cast<int>(T.numLeaves()) + 1);
+    ADD_FAILURE() << "more parts than leaves accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(std::to_string(T.numLeaves()) + " leaves"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(partitionTree(T, 0), std::invalid_argument);
 }
 
 TEST(CoreBlockTree, TilingAndAdmissibility) {

@@ -1,0 +1,84 @@
+#include "FracH2_TreePartition.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace frach2 {
+
+namespace {
+
+// The best contiguous split of the nodes of `level` into `parts` runs: boundary r at the node
+// whose cumulative point count is nearest r N / P, at least one node per run.  Returns the
+// node offsets (relative to the level's first node).
+std::vector<ClusterTree::index_type> splitLevel(const ClusterTree& tree, int level, int parts) {
+  using index_type = ClusterTree::index_type;
+  const index_type first = ClusterTree::levelBegin(level), count = ClusterTree::levelSize(level);
+  std::vector<index_type> cum(count + 1, 0);
+  for (index_type j = 0; j < count; ++j) cum[j + 1] = cum[j] + tree.size(first + j);
+  const double n = static_cast<double>(cum[count]);
+  std::vector<index_type> cut(parts + 1, 0);
+  cut[parts] = count;
+  for (int r = 1; r < parts; ++r) {
+    const double target = n * r / parts;
+    // the first boundary j with cum[j] >= target, or the one before if nearer
+    index_type j = std::lower_bound(cum.begin(), cum.end(), static_cast<index_type>(std::ceil(target))) - cum.begin();
+    if (j > 0 && std::abs(cum[j - 1] - target) <= std::abs(cum[std::min(j, count)] - target)) --j;
+    // at least one node in each run before and after
+    j = std::max<index_type>(j, cut[r - 1] + 1);
+    j = std::min<index_type>(j, count - (parts - r));
+    cut[r] = j;
+  }
+  return cut;
+}
+
+}  // namespace
+
+TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbalance) {
+  using index_type = ClusterTree::index_type;
+  if (parts < 1) throw std::invalid_argument("partitionTree: parts = " + std::to_string(parts) + " must be >= 1");
+  if (parts > tree.numLeaves())
+    throw std::invalid_argument("partitionTree: " + std::to_string(parts) + " parts (ranks) but the cluster tree has only " +
+                                std::to_string(tree.numLeaves()) + " leaves (" + std::to_string(tree.numPoints()) +
+                                " points): use fewer ranks or a smaller leaf size");
+  TreePartition best;
+  for (int level = 0; level <= tree.leafLevel(); ++level) {
+    if (ClusterTree::levelSize(level) < parts) continue;
+    const auto cut = splitLevel(tree, level, parts);
+    TreePartition tp;
+    tp.parts = parts;
+    tp.level = level;
+    const index_type first = ClusterTree::levelBegin(level);
+    for (int r = 0; r <= parts; ++r) {
+      tp.node_begin.push_back(first + cut[r]);
+      tp.point_begin.push_back(r < parts ? tree.begin(first + cut[r]) : tree.numPoints());
+    }
+    best = tp;
+    if (tp.imbalance() <= 1 + max_imbalance) break;
+  }
+  for (int r = 0; r < parts; ++r)
+    if (best.numPoints(r) == 0)
+      throw std::invalid_argument("partitionTree: part " + std::to_string(r) + " of " + std::to_string(parts) +
+                                  " would own no points (N = " + std::to_string(tree.numPoints()) +
+                                  "): use fewer ranks");
+  return best;
+}
+
+int TreePartition::ownerOf(index_type node) const {
+  int l = ClusterTree::levelOf(node);
+  if (l < level) return -1;
+  index_type a = node;
+  for (; l > level; --l) a = ClusterTree::parent(a);
+  const auto it = std::upper_bound(node_begin.begin(), node_begin.end(), a);
+  return static_cast<int>(it - node_begin.begin()) - 1;
+}
+
+double TreePartition::imbalance() const {
+  const double n = static_cast<double>(point_begin.back());
+  index_type mx = 0;
+  for (int r = 0; r < parts; ++r) mx = std::max(mx, numPoints(r));
+  return n > 0 ? mx / (n / parts) : 1.0;
+}
+
+}  // namespace frach2

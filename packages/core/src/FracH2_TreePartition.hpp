@@ -1,0 +1,43 @@
+// FracH2_TreePartition.hpp -- the cluster tree split into P parts of whole subtrees, the
+// distribution of a distributed-memory H^2 operator (issue: each rank owns whole subtrees).
+//
+//   TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbalance = 0.05);
+//
+// Part r owns the subtrees of nodes [node_begin[r], node_begin[r+1]) of level `level`: a
+// contiguous run of nodes in cluster order, hence the contiguous point range
+// [point_begin[r], point_begin[r+1]) of the cluster order (points near each other in space,
+// the k-d tree's order).  Why contiguous runs: the apply's upsweep, downsweep and near field of a
+// part then touch only its own subtrees, and the levels above `level` (at most log2 of the
+// subtree count) are the only shared ones.  The level is the shallowest with at least P nodes
+// whose best split leaves no part above (1 + max_imbalance) N / P points; if none does, the leaf
+// level's best split.  Errors (std::invalid_argument, naming both numbers): parts < 1, more parts
+// than leaves, or a split that would leave a part without points.
+#ifndef FRACH2_TREE_PARTITION_HPP
+#define FRACH2_TREE_PARTITION_HPP
+
+#include <cstdint>
+#include <vector>
+
+#include "FracH2_ClusterTree.hpp"
+
+namespace frach2 {
+
+struct TreePartition {
+  using index_type = ClusterTree::index_type;
+  int parts = 0;
+  int level = 0;                        ///< the split level
+  std::vector<index_type> node_begin;   ///< P + 1 node ids of `level` (node_begin[0] = levelBegin)
+  std::vector<index_type> point_begin;  ///< P + 1 offsets in cluster order (0 ... N)
+
+  index_type numPoints(int part) const { return point_begin[part + 1] - point_begin[part]; }
+  /// The part owning `node` if the node lies at or below the split level, else -1 (shared).
+  int ownerOf(index_type node) const;
+  /// max part / (N / P): 1 is perfect balance.
+  double imbalance() const;
+};
+
+TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbalance = 0.05);
+
+}  // namespace frach2
+
+#endif
