@@ -195,18 +195,21 @@ struct TimeStepChoice {
   int stages = 0;  ///< RKC: stages per step (chosen for stability); RK4: 4, Euler: 1
 };
 
+/// RKC's default step (Case 1/Time step not given): second order in time, measured at
+/// Nx = 161 against RK4 at dt = 0.01 (alpha = 1.5 / 1.9): |L1(RKC) - L1(RK4)| = 1.4e-5 / 9.7e-6
+/// at dt = 0.01, 3.5e-6 / 2.5e-6 at 0.005, 8.8e-7 / 6.8e-7 at 0.0025 -- at 0.005 below 0.5 % of
+/// the L1 error down to Nx = 1,281 at alpha = 1.9 (benchmarks/paper/README.md).
+constexpr double kRkcTimeStepCap = 0.005;
+/// The most RKC stages per step: rho(A) dt up to ~6.5e5.  (More would be a step far too long
+/// for accuracy, and the stage recurrence's rounding grows with s.)
+constexpr int kRkcMaxStages = 1000;
+
 /// The second-order Runge-Kutta-Chebyshev method with damping eps = 2/13 (Sommeijer,
 /// Shampine & Verwer, J. Comput. Appl. Math. 88 (1998) 315-326, eqs. (2.1)-(2.6)): s stages,
 /// one product with A each, stable on [-beta(s), 0] with beta(s) ~ 0.65 s^2.  Why: Case 1's
 /// explicit step is bound by rho(A) ~ h^-alpha (at alpha = 1.9 and Nx = 1,281, RK4 needs
 /// 1,087 steps of 4 products for t in [0.5, 1.5]); the solution is smooth in time, so an
 /// accuracy-bound step with s ~ sqrt(dt rho / 0.65) stages costs far fewer products.
-/// RKC's default step (Case 1/Time step not given): second order in time, measured at
-/// Nx = 161 against RK4 at dt = 0.01 (alpha = 1.5 / 1.9): |L1(RKC) - L1(RK4)| = 1.4e-5 / 9.7e-6
-/// at dt = 0.01, 3.5e-6 / 2.5e-6 at 0.005, 8.8e-7 / 6.8e-7 at 0.0025 -- at 0.005 below 0.5 % of
-/// the L1 error down to Nx = 1,281 at alpha = 1.9 (benchmarks/paper/README.md).
-constexpr double kRkcTimeStepCap = 0.005;
-
 struct RkcCoefficients {
   static constexpr double kDamping = 2.0 / 13.0;
   int s = 0;
@@ -242,11 +245,13 @@ struct RkcCoefficients {
   }
   double beta = 0;  ///< the real stability boundary: stable for dt * rho(A) <= beta
 
-  /// The fewest stages (>= 2) stable for dt * rho <= 0.9 beta(s).
+  /// The fewest stages (>= 2) stable for dt * rho <= 0.9 beta(s); 0 if more than kRkcMaxStages.
   static int stagesFor(double dtRho) {
-    int s = 2;
-    while (RkcCoefficients(s).beta * 0.9 < dtRho) ++s;
-    return s;
+    if (!(dtRho <= 0.9 * 0.6 * kRkcMaxStages * kRkcMaxStages)) return 0;  // beta(s) > 0.6 s^2 (s >= 2)
+    // beta(s) < (2/3) s^2: start just below the answer
+    int s = std::max(2, static_cast<int>(std::sqrt(dtRho / (0.9 * 2.0 / 3.0))) - 1);
+    while (s <= kRkcMaxStages && RkcCoefficients(s).beta * 0.9 < dtRho) ++s;
+    return s <= kRkcMaxStages ? s : 0;
   }
 };
 
@@ -274,6 +279,13 @@ TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integ
     }
     c.dt = duration / c.steps;
     c.stages = RkcCoefficients::stagesFor(c.dt * c.rho);
+    if (c.stages == 0) {
+      std::ostringstream msg;
+      msg << where << "/Time step = " << c.dt << " needs more than " << kRkcMaxStages
+          << " RKC stages (rho(A) dt = " << c.rho * c.dt << "): expected dt <= "
+          << 0.9 * 0.6 * kRkcMaxStages * kRkcMaxStages / c.rho;
+      throw std::invalid_argument(msg.str());
+    }
     c.limit = 0.9 * RkcCoefficients(c.stages).beta / c.rho;
     return c;
   }

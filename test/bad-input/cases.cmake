@@ -54,6 +54,9 @@ frach2_expect_failure(csv_all_identical "identical|duplicate"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/identical.csv" --set "Operator/Type=H2")
 frach2_expect_failure(case1_alpha_below_one "R_alpha: alpha = 0.5 is outside \\(1, 2\\]"
   --set "Problem=Case 1 transient" --set "Discretization/Alpha=0.5" --set "Discretization/Nx=21")
+frach2_expect_failure(case1_rkc_step_too_long "Case 1/Time step = 1 needs more than 1000 RKC stages"
+  --set "Problem=Case 1 transient" --set "Discretization/Alpha=1.9" --set "Discretization/Nx=41"
+  --set "Discretization/Smoothing ratio=0.001" --set "Case 1/Integrator=RKC" --set "Case 1/Time step=1")
 frach2_expect_failure(compression_tolerance_negative "\"Operator/H2/Compression tolerance\" = -1 is out of range: expected 0 <= value < 1"
   --set "Operator/Type=H2" --set "Operator/H2/Compression tolerance=-1")
 frach2_expect_failure(compression_tolerance_one "\"Operator/H2/Compression tolerance\" = 1 is out of range"
