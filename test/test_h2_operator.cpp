@@ -104,6 +104,37 @@ TEST(H2OperatorMpi, TreeMapGivesTheSameProduct) {
   for (int c = 0; c < nv; ++c) EXPECT_LT(d[c], 1e-14 * n[c]) << "column " << c;
 }
 
+// Bad input around the tree Map, on every rank alike (no rank left waiting in a collective):
+// more ranks than leaves, and a Map whose global ids are not 0 .. N-1.
+TEST(H2OperatorMpi, TreeMapBadInputIsAClearErrorOnEveryRank) {
+  const auto comm = Tpetra::getDefaultComm();
+  const ParticleSet ps = makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {6, 6, 1});  // 36 points: one leaf
+  const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+  auto K = std::make_shared<const H2Matrix<HostDevice>>(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, {}));
+  ASSERT_EQ(K->clusterTree().numLeaves(), 1);
+  if (comm->getSize() > 1) {
+    try {
+      makeTreeMap<int, long long, Node>(K->clusterTree(), comm);
+      ADD_FAILURE() << "a tree Map for more ranks than leaves";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("only 1 leaves"), std::string::npos) << e.what();
+    }
+  } else {
+    const auto map = makeTreeMap<int, long long, Node>(K->clusterTree(), comm);
+    EXPECT_EQ(map->getGlobalNumElements(), 36u);
+  }
+  // global ids 1 .. N instead of 0 .. N-1
+  std::vector<long long> mine;
+  for (long long g = comm->getRank(); g < ps.size(); g += comm->getSize()) mine.push_back(g + 1);
+  const auto shifted = Teuchos::rcp(new map_type(ps.size(), Teuchos::ArrayView<const long long>(mine.data(), mine.size()), 0, comm));
+  try {
+    H2Op bad(shifted, K, ps.volumes);
+    ADD_FAILURE() << "a Map with global ids 1 .. N accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("0 .. N-1"), std::string::npos) << e.what();
+  }
+}
+
 TEST(H2OperatorMpi, MatchesDenseOperatorOnAGrid) {
   Pair P(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {48, 48, 1}), 1.5, 8);
   EXPECT_LT(P.relativeError(1), 1e-6);
