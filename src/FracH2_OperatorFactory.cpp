@@ -63,7 +63,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     const auto& hp = params.sublist("Operator").sublist("H2");
     H2Params h2 = h2ParamsFromList(hp, s);
     // Every rank builds the whole matrix (the distributed tree comes later).
-    const bool compressed = hp.isParameter("Compression tolerance") && hp.get<double>("Compression tolerance") > 0;
+    const double eps = hp.isParameter("Compression tolerance") ? hp.get<double>("Compression tolerance") : 0.0;
+    const bool compressed = eps > 0;
+    const bool automaticM = compressed && eps >= kAutomaticMMinTolerance;  // the rule applies (warns)
     auto cstats = std::make_shared<CompressionStats>();
     auto build = [&] {
       return collectively(comm, [&] {
@@ -71,7 +73,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
           return std::make_shared<const H2Matrix<HostDevice>>(
               buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
         CompressionParams cp;
-        cp.eps = hp.get<double>("Compression tolerance");
+        cp.eps = eps;
         cp.print_warning = false;  // reported once, below, by rank 0
         return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
             particles.coords.data(), particles.size(), dim, kernel, h2, cp, cstats.get()));
@@ -84,9 +86,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     // 1.11e-6 at eps = 1e-6; m = 12: 7.2e-7), so with Operator/Automatic m the build is
     // repeated with m + 2 while the error measured on 64 rows exceeds kAutomaticMMargin eps
     // (the 64-row estimate is within ~20 % of a 1,000-row one; measured).
-    if (compressed && params.sublist("Operator").get<bool>("Automatic m") &&
-        hp.get<double>("Compression tolerance") >= kAutomaticMMinTolerance) {
-      const double eps = hp.get<double>("Compression tolerance");
+    if (automaticM && params.sublist("Operator").get<bool>("Automatic m")) {
       const int m0 = h2.cheb_points;
       for (int tries = 0; tries < kAutomaticMTries && cstats->measured_error > kAutomaticMMargin * eps; ++tries) {
         std::ostringstream note;
@@ -104,10 +104,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
         b.mNote += note.str();
       }
     }
-    if (compressed && hp.get<double>("Compression tolerance") >= kAutomaticMMinTolerance &&
-        cstats->measured_error > hp.get<double>("Compression tolerance") && comm.getRank() == 0)
+    if (automaticM && cstats->measured_error > eps && comm.getRank() == 0)
       std::cerr << "frach2: warning: the H2 operator's measured relative error " << cstats->measured_error
-                << " exceeds Operator/H2/Compression tolerance = " << hp.get<double>("Compression tolerance")
+                << " exceeds Operator/H2/Compression tolerance = " << eps
                 << " (m = " << h2.cheb_points << "): raise Operator/H2/Chebyshev points per dimension"
                 << (params.sublist("Operator").get<bool>("Automatic m") ? "" : " or set Operator/Automatic m = true")
                 << std::endl;
@@ -125,9 +124,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
       if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
     });
     b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
-    std::ostringstream eps;
-    if (compressed) eps << "compressed to eps = " << hp.get<double>("Compression tolerance") << ", ";
-    b.name = "H2 (" + eps.str() + "Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
+    std::ostringstream epsText;
+    if (compressed) epsText << "compressed to eps = " << eps << ", ";
+    b.name = "H2 (" + epsText.str() + "Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
              ", leaf " + std::to_string(h2.leaf_size) + ", " + std::to_string(st.num_levels) + " levels)";
     b.memoryBytes = static_cast<std::size_t>(st.memory.totalBytes());
     b.memoryDetail = " (dense " + std::to_string(st.memory.dense_bytes / 1000000) + " MB in " +

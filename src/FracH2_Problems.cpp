@@ -255,6 +255,18 @@ struct RkcCoefficients {
   }
 };
 
+/// The number of steps of a given dt over `duration`; an error if dt does not divide it.
+long long wholeSteps(const std::string& where, double givenDt, double duration) {
+  const auto steps = static_cast<long long>(std::llround(duration / givenDt));
+  if (steps < 1 || std::abs(steps * givenDt - duration) > 1e-9 * duration) {
+    std::ostringstream msg;
+    msg << where << "/Time step = " << givenDt << " does not divide the interval " << duration
+        << " into whole steps";
+    throw std::invalid_argument(msg.str());
+  }
+  return steps;
+}
+
 TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integrator, double duration,
                               bool given, double givenDt, double cap, const operator_type& A,
                               const Discretization& disc) {
@@ -269,14 +281,7 @@ TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integ
     c.rho *= kSpectralRadiusMargin;
   if (integrator == "RKC") {
     // Stable for any dt with enough stages: dt is the accuracy cap (or the given step).
-    c.steps = given ? static_cast<long long>(std::llround(duration / givenDt))
-                    : static_cast<long long>(std::ceil(duration / cap - 1e-12));
-    if (given && (c.steps < 1 || std::abs(c.steps * givenDt - duration) > 1e-9 * duration)) {
-      std::ostringstream msg;
-      msg << where << "/Time step = " << givenDt << " does not divide the interval " << duration
-          << " into whole steps";
-      throw std::invalid_argument(msg.str());
-    }
+    c.steps = given ? wholeSteps(where, givenDt, duration) : static_cast<long long>(std::ceil(duration / cap - 1e-12));
     c.dt = duration / c.steps;
     c.stages = RkcCoefficients::stagesFor(c.dt * c.rho);
     if (c.stages == 0) {
@@ -300,13 +305,7 @@ TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integ
       throw std::invalid_argument(msg.str());
     }
     c.dt = givenDt;
-    c.steps = static_cast<long long>(std::llround(duration / givenDt));
-    if (c.steps < 1 || std::abs(c.steps * givenDt - duration) > 1e-9 * duration) {
-      std::ostringstream msg;
-      msg << where << "/Time step = " << givenDt << " does not divide the interval " << duration
-          << " into whole steps";
-      throw std::invalid_argument(msg.str());
-    }
+    c.steps = wholeSteps(where, givenDt, duration);
   } else {
     const double target = std::min(cap, 0.9 * c.limit);
     c.steps = static_cast<long long>(std::ceil(duration / target - 1e-12));
