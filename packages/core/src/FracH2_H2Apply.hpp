@@ -13,12 +13,26 @@ namespace frach2 {
 template <class Device>
 void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
                                             const multivector_type& Z) const {
+  if (!share_.whole())
+    throw std::logic_error("frach2::H2Matrix: a part of a distributed matrix needs the x^ exchange in its apply");
+  multiplyClusterOrder(Xc, Z, HatExchange());
+}
+
+// A part of a distributed matrix (share_, FracH2_H2Slice.hpp) runs the same phases over its
+// rows of every level; a pair (t, s) is read once only if both rows are its own (ownsRow),
+// and `exchange` brings in the x^ of other parts' nodes after the upsweep of its subtrees,
+// before the shared levels above the split (computed by every part alike) and the couplings.
+template <class Device>
+void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z,
+                                            const HatExchange& exchange) const {
   const int nv = static_cast<int>(Xc.extent(1));
   ensureWorkspace(nv);
   const ClusterTree& T = *tree_;
   const int L = T.leafLevel();
-  const index_type lb = ClusterTree::levelBegin(L);
-  const index_type nleaves = T.numLeaves();
+  const TreeShare& sh = share_;
+  const index_type lb = sh.row_begin[L];
+  const index_type nleaves = sh.numRows(L);
+  const bool distributed = !sh.whole();
   auto xhat = xhat_;
   auto yhat = yhat_;
   auto W = w_;  // pair buffer of the single-read apply of symmetric pairs
@@ -46,6 +60,10 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
   // per one-vector apply, 123 % CPU).
   if constexpr (kHost) {
     if (detail::hostHasAvx2Fma()) {
+      if (distributed) {  // one set of panels (the exchange is one call per apply)
+        multiplyClusterOrderHost(Xc, Z, 0, nv, true, &exchange);
+        return;
+      }
       if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1 && !detail::hostApplyByRows()) {
         detail::hostColumnThreads(nv, detail::hostThreads(),
                                   [&](int v0, int v1) { multiplyClusterOrderHost(Xc, Z, v0, v1, false); });
@@ -122,13 +140,21 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             }
           }
         });
-    // 2. transfer upsweep: x^_t = sum_c E_c^T x^_c
+    // 2. transfer upsweep: x^_t = sum_c E_c^T x^_c (a part: its subtrees, the exchange, the shared levels)
+    bool exchanged = !distributed;
+    auto exchangeOnce = [&]() {
+      if (exchanged) return;
+      Kokkos::fence();
+      exchange(xhat, nv);
+      exchanged = true;
+    };
     for (int l = L - 1; l >= top; --l) {
+      if (l < sh.split) exchangeOnce();
       auto E = transfer_[l + 1];
       auto eoff = transfer_off_[l + 1];
-      const index_type b0 = ClusterTree::levelBegin(l), bc = ClusterTree::levelBegin(l + 1);
+      const index_type b0 = sh.row_begin[l], bc = sh.transfer_begin[l + 1];
       Kokkos::parallel_for(
-          "frach2::upsweep_transfer", withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO)),
+          "frach2::upsweep_transfer", withScratch(team_policy(sh.numRows(l), Kokkos::AUTO)),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type t = b0 + team.league_rank();
             const int r = rank(t);
@@ -166,6 +192,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             }
           });
     }
+    exchangeOnce();
     // 3. coupling: y^_t = sum_s S_ts x^_s, one team per block row
     for (int l = top; l <= L; ++l) {
       auto S = coupling_[l];
@@ -173,10 +200,10 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       auto col = cpl_col_[l];
       auto off = cpl_off_[l];
       auto wslot = cpl_wslot_[l];
-      const index_type b0 = ClusterTree::levelBegin(l);
+      const index_type b0 = sh.row_begin[l], e0 = sh.row_end[l];  // (also the paired columns)
       Kokkos::parallel_for(
           "frach2::coupling",
-          withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO), coupling_scratch_bytes),
+          withScratch(team_policy(sh.numRows(l), Kokkos::AUTO), coupling_scratch_bytes),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type i = team.league_rank();
             const index_type t = b0 + i;
@@ -201,12 +228,13 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
             });
             for (index_type bb = bb0; bb < bb1; ++bb) {
               const index_type s = col(bb);
-              if (pairs_once && s < t) continue;  // the pair (s, t) was read by row s: gathered below
+              const bool paired = pairs_once && s >= b0 && s < e0;
+              if (paired && s < t) continue;  // the pair (s, t) was read by row s: gathered below
               const double* Sb = S.data() + off(bb);
               const int rs = rank(s);
               if constexpr (kHost) {
                 if (nv < detail::kVecBlock && team.team_size() == 1) {  // few vectors: one pass per block and vector
-                  const bool pair = pairs_once && s > t;
+                  const bool pair = paired && s > t;
                   detail::blockProducts(Sb, r, rs, &xhat(hoff(s), 0), ldh, &yhat(o, 0), ldh, nv,
                                         pair ? &xhat(o, 0) : nullptr, pair ? &W(wslot(bb), 0) : nullptr, ldw);
                   continue;
@@ -214,7 +242,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
               }
               detail::addBlockProduct<kHost>(team, Sb, false, r, rs, &xhat(hoff(s), 0), ldh, nv, &yhat(o, 0), ldh,
                                              XT, ST);
-              if (pairs_once && s > t)  // the same block (still in cache) for row s, into its slot
+              if (paired && s > t)  // the same block (still in cache) for row s, into its slot
                 detail::setTransposedBlockProduct<kHost>(team, Sb, rs, r, &xhat(o, 0), ldh, nv, &W(wslot(bb), 0),
                                                          ldw, XT, ST);
             }
@@ -223,7 +251,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
       // (rows of y^_t: hoff(t) .. hoff(t + 1)).
       if (pairs_once && cpl_wsize_[l] > 0)
         detail::gatherPairSlots<execution_space>(
-            "frach2::coupling_pairs", ClusterTree::levelSize(l), b0, ptr, col, wslot, hoff,
+            "frach2::coupling_pairs", sh.numRows(l), b0, ptr, col, wslot, hoff,
             Kokkos::subview(hoff, std::make_pair(index_type(1), static_cast<index_type>(hoff.extent(0)))), W, yhat,
             nv);
     }
@@ -231,15 +259,15 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
     for (int l = top + 1; l <= L; ++l) {
       auto E = transfer_[l];
       auto eoff = transfer_off_[l];
-      const index_type b0 = ClusterTree::levelBegin(l);
+      const index_type b0 = sh.row_begin[l], tb = sh.transfer_begin[l];
       Kokkos::parallel_for(
-          "frach2::downsweep", withScratch(team_policy(ClusterTree::levelSize(l), Kokkos::AUTO)),
+          "frach2::downsweep", withScratch(team_policy(sh.numRows(l), Kokkos::AUTO)),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type c = b0 + team.league_rank();
             const index_type p = (c - 1) / 2;
             const int rc = rank(c), rp = rank(p);
             const index_type oc = hoff(c), op = hoff(p);
-            const double* Ec = E.data() + eoff(team.league_rank());
+            const double* Ec = E.data() + eoff(c - tb);
             (void)kHost; (void)sweep_blocks; (void)scratch_bytes; (void)ldh; (void)nv; (void)yhat;
             // (nvcc: no first capture inside if constexpr)
             if constexpr (kHost) {
@@ -268,6 +296,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
     auto doff = dense_off_;
     auto dwslot = dense_wslot_;
     const bool lowrank = top >= 0;
+    const index_type le = sh.row_end[L];  // (lb .. le: the paired columns)
     const std::ptrdiff_t ldz = static_cast<std::ptrdiff_t>(Z.stride(1));
     Kokkos::parallel_for(
         "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO), dense_scratch_bytes),
@@ -314,19 +343,20 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
           // Dense blocks block-major (sequential streams), each stored block read once.
           for (index_type bb = bb0; bb < bb1; ++bb) {
             const index_type s = dcol(bb);
-            if (pairs_once && s < t) continue;  // read by row s: gathered below
+            const bool paired = pairs_once && s >= lb && s < le;
+            if (paired && s < t) continue;  // read by row s: gathered below
             const double* Db = D.data() + doff(bb);
             const int ns = static_cast<int>(nend(s) - nbeg(s));
             if constexpr (kHost) {
               if (nv < detail::kVecBlock && team.team_size() == 1) {  // few vectors: one pass per block and vector
-                const bool pair = pairs_once && s > t;
+                const bool pair = paired && s > t;
                 detail::blockProducts(Db, n, ns, &Xc(nbeg(s), 0), ldx, &Z(b, 0), ldz, nv, pair ? &Xc(b, 0) : nullptr,
                                       pair ? &W(dwslot(bb), 0) : nullptr, ldw);
                 continue;
               }
             }
             detail::addBlockProduct<kHost>(team, Db, false, n, ns, &Xc(nbeg(s), 0), ldx, nv, &Z(b, 0), ldz, XT, DT);
-            if (pairs_once && s > t)  // the same block (still in cache) for row s, into its slot
+            if (paired && s > t)  // the same block (still in cache) for row s, into its slot
               detail::setTransposedBlockProduct<kHost>(team, Db, ns, n, &Xc(b, 0), ldx, nv, &W(dwslot(bb), 0),
                                                        ldw, XT, DT);
           }

@@ -115,7 +115,7 @@ void hostColumnThreads(int nv, int nthreads, const F& f) {
 #if defined(FRACH2_HOST_AVX2_DISPATCH)
 template <class Device>
 void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0,
-                                                int v1, bool parallel_rows) const {
+                                                int v1, bool parallel_rows, const HatExchange* exchange) const {
   using detail::kVecBlock;
   using detail::panelAddRows;
   using detail::panelBlockProduct;
@@ -125,8 +125,9 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   const int np = nv == 1 ? 0 : (nv + kVecBlock - 1) / kVecBlock;  // 0: one vector (Panels)
   const ClusterTree& T = *tree_;
   const int L = T.leafLevel();
-  const index_type lb = ClusterTree::levelBegin(L);
-  const index_type nleaves = T.numLeaves();
+  const TreeShare& sh = share_;  // a part of a distributed matrix: its rows (see multiplyClusterOrder)
+  const index_type lb = sh.row_begin[L], le = sh.row_end[L];
+  const index_type nleaves = sh.numRows(L);
   const index_type n_all = T.numPoints();
   const idx ldx = static_cast<idx>(Xc.stride(1)), ldz = static_cast<idx>(Z.stride(1));
   const double* X = Xc.data() + v0 * ldx;
@@ -169,8 +170,24 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
       const index_type t = row0 + i;
       const auto fr = rows(t);
       for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb)
-        if (col(bb) < t) panelAddRows(out, fr.first, WP, wslot(bb), fr.second);
+        if (col(bb) < t && col(bb) >= row0) panelAddRows(out, fr.first, WP, wslot(bb), fr.second);
     });
+  };
+  // A part's exchange of x^ (row-major panels here, LayoutLeft x^ in the call): the
+  // coefficients of its halo nodes come in, once per apply.
+  bool exchanged = sh.whole() || exchange == nullptr;
+  auto exchangeOnce = [&]() {
+    if (exchanged) return;
+    exchanged = true;
+    if (!*exchange) throw std::logic_error("frach2::H2Matrix: a part of a distributed matrix needs an x^ exchange");
+    ensureWorkspace(nv);
+    auto xh = xhat_;
+    for (index_type a = 0; a < hat_size_; ++a)
+      for (int q = 0; q < nv; ++q) xh(a, q) = HX.row(a)[q];
+    (*exchange)(xh, nv);
+    for (index_type t : halo_nodes_)
+      for (index_type a = hoff(t); a < hoff(t) + rank(t); ++a)
+        for (int q = 0; q < nv; ++q) HX.row(a)[q] = xh(a, q);
   };
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t (U_t: n x r row-major, its transpose read in place)
@@ -184,10 +201,11 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
     });
     // 2. transfer upsweep: x^_t = sum_c E_c^T x^_c (E_c: r_c x r row-major)
     for (int l = L - 1; l >= top; --l) {
+      if (l < sh.split) exchangeOnce();
       const double* E = transfer_[l + 1].data();
       const auto& eoff = transfer_off_[l + 1];
-      const index_type b0 = ClusterTree::levelBegin(l), bc = ClusterTree::levelBegin(l + 1);
-      loop(b0, b0 + ClusterTree::levelSize(l), [&](index_type t) {
+      const index_type b0 = sh.row_begin[l], bc = sh.transfer_begin[l + 1];
+      loop(b0, sh.row_end[l], [&](index_type t) {
         const int r = rank(t);
         const index_type o = hoff(t);
         HX.zero(o, r);
@@ -197,6 +215,7 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
         }
       });
     }
+    exchangeOnce();
     // 3. coupling: y^_t = sum_s S_ts x^_s; a pair (t, s), s > t, stored once: S^T x^_t into its slot
     for (int l = top; l <= L; ++l) {
       const double* S = coupling_[l].data();
@@ -204,8 +223,8 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
       const auto& col = cpl_col_[l];
       const auto& off = cpl_off_[l];
       const auto& wslot = cpl_wslot_[l];
-      const index_type b0 = ClusterTree::levelBegin(l);
-      const index_type nlev = ClusterTree::levelSize(l);
+      const index_type b0 = sh.row_begin[l], e0 = sh.row_end[l];
+      const index_type nlev = e0 - b0;
       loop(0, nlev, [&](index_type i) {
         const index_type t = b0 + i;
         const int r = rank(t);
@@ -213,11 +232,12 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
         HY.zero(o, r);
         for (index_type bb = ptr(i); bb < ptr(i + 1); ++bb) {
           const index_type s = col(bb);
-          if (pairs_once && s < t) continue;
+          const bool paired = pairs_once && s >= b0 && s < e0;
+          if (paired && s < t) continue;
           const double* Sb = S + off(bb);
           const int rs = rank(s);
           panelBlockProduct(Sb, rs, 1, r, rs, HX, hoff(s), HY, o);
-          if (pairs_once && s > t) {
+          if (paired && s > t) {
             WP.zero(wslot(bb), rs);
             panelBlockProduct(Sb, 1, rs, rs, r, HX, o, WP, wslot(bb));
           }
@@ -231,11 +251,11 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
     for (int l = top + 1; l <= L; ++l) {
       const double* E = transfer_[l].data();
       const auto& eoff = transfer_off_[l];
-      const index_type b0 = ClusterTree::levelBegin(l);
-      loop(0, ClusterTree::levelSize(l), [&](index_type k) {
+      const index_type b0 = sh.row_begin[l], tb = sh.transfer_begin[l];
+      loop(0, sh.numRows(l), [&](index_type k) {
         const index_type c = b0 + k, p = (c - 1) / 2;
         const int rc = rank(c), rp = rank(p);
-        panelBlockProduct(E + eoff(k), rp, 1, rc, rp, HY, hoff(p), HY, hoff(c));
+        panelBlockProduct(E + eoff(c - tb), rp, 1, rc, rp, HY, hoff(p), HY, hoff(c));
       });
     }
   }
@@ -252,11 +272,12 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
     }
     for (index_type bb = dense_ptr_(i); bb < dense_ptr_(i + 1); ++bb) {
       const index_type s = dense_col_(bb);
-      if (pairs_once && s < t) continue;
+      const bool paired = pairs_once && s >= lb && s < le;
+      if (paired && s < t) continue;
       const double* Db = D + dense_off_(bb);
       const int ns = static_cast<int>(nend(s) - nbeg(s));
       panelBlockProduct(Db, ns, 1, n, ns, XP, nbeg(s), ZP, b);
-      if (pairs_once && s > t) {
+      if (paired && s > t) {
         WP.zero(dense_wslot_(bb), ns);
         panelBlockProduct(Db, 1, ns, ns, n, XP, b, WP, dense_wslot_(bb));
       }

@@ -498,7 +498,7 @@ void gatherPairSlots(const char* label, std::int64_t nrows, std::int64_t row0, c
         const std::int64_t o = begin(t);
         const int n = static_cast<int>(end(t) - o);
         for (std::int64_t bb = ptr(i); bb < ptr(i + 1); ++bb) {
-          if (col(bb) >= t) continue;
+          if (col(bb) >= t || col(bb) < row0) continue;  // (below row0: another part's row, not paired)
           const std::int64_t ws = wslot(bb);
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int a) {
             for (int v = 0; v < nv; ++v)

@@ -289,15 +289,15 @@ __attribute__((target("avx2,fma"))) void blockTimesVectorAvx2(const double* B, s
 #endif
 
 namespace {
-/// For every entry (t, s) of a block-row CSR with s < t, the index of its partner entry
-/// (s, t); -1 for the others.  Throws if a partner is missing.
+/// For every entry (t, s) of a block-row CSR with s < t and paired(t, s), the index of its
+/// partner entry (s, t); -1 for the others.  Throws if a partner is missing.
 std::vector<std::int64_t> pairPartners(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
-                                       std::int64_t row0) {
+                                       std::int64_t row0, const std::function<bool(std::int64_t, std::int64_t)>& paired) {
   std::vector<std::int64_t> partner(col.size(), -1);
   for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
     for (std::int64_t b = ptr[i]; b < ptr[i + 1]; ++b) {
       const std::int64_t t = row0 + i, s = col[b];
-      if (s >= t) continue;
+      if (s >= t || !paired(t, s)) continue;
       const std::int64_t j = s - row0;
       for (std::int64_t c = ptr[j]; c < ptr[j + 1]; ++c)
         if (col[c] == t) { partner[b] = c; break; }
@@ -307,9 +307,9 @@ std::vector<std::int64_t> pairPartners(const std::vector<std::int64_t>& ptr, con
 }
 
 /// Per entry: a run of size(t, s) values for the entries `own` selects, in CSR order;
-/// with pairs, entries s < t then take their partner's value.  Last entry: the total.
+/// paired entries s < t then take their partner's value.  Last entry: the total.
 std::vector<std::int64_t> layOut(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
-                                 std::int64_t row0, bool pairs,
+                                 std::int64_t row0, const std::function<bool(std::int64_t, std::int64_t)>& paired,
                                  const std::function<bool(std::int64_t, std::int64_t)>& own,
                                  const std::function<std::int64_t(std::int64_t, std::int64_t)>& size) {
   const std::int64_t nb = static_cast<std::int64_t>(col.size());
@@ -321,8 +321,8 @@ std::vector<std::int64_t> layOut(const std::vector<std::int64_t>& ptr, const std
         off[b] = next;
         next += size(row0 + i, col[b]);
       }
-  if (pairs) {
-    const std::vector<std::int64_t> partner = pairPartners(ptr, col, row0);
+  {
+    const std::vector<std::int64_t> partner = pairPartners(ptr, col, row0, paired);
     for (std::int64_t b = 0; b < nb; ++b)
       if (partner[b] >= 0) off[b] = off[partner[b]];
   }
@@ -333,17 +333,30 @@ std::vector<std::int64_t> layOut(const std::vector<std::int64_t>& ptr, const std
 
 std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& ptr,
                                              const std::vector<std::int64_t>& col, std::int64_t row0,
+                                             const std::function<bool(std::int64_t, std::int64_t)>& paired,
+                                             const std::function<std::int64_t(std::int64_t, std::int64_t)>& size) {
+  return layOut(ptr, col, row0, paired, [&](std::int64_t t, std::int64_t s) { return s >= t || !paired(t, s); },
+                size);
+}
+
+std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& ptr,
+                                             const std::vector<std::int64_t>& col, std::int64_t row0,
                                              bool pairs_once,
                                              const std::function<std::int64_t(std::int64_t, std::int64_t)>& size) {
-  return layOut(ptr, col, row0, pairs_once,
-                [&](std::int64_t t, std::int64_t s) { return !pairs_once || s >= t; }, size);
+  return pairedBlockOffsets(ptr, col, row0, [pairs_once](std::int64_t, std::int64_t) { return pairs_once; }, size);
+}
+
+std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
+                                    std::int64_t row0, const std::function<bool(std::int64_t, std::int64_t)>& paired,
+                                    const std::function<std::int64_t(std::int64_t)>& colsize) {
+  return layOut(ptr, col, row0, paired, [&](std::int64_t t, std::int64_t s) { return s > t && paired(t, s); },
+                [&](std::int64_t, std::int64_t s) { return colsize(s); });
 }
 
 std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
                                     std::int64_t row0, bool pairs_once,
                                     const std::function<std::int64_t(std::int64_t)>& colsize) {
-  return layOut(ptr, col, row0, pairs_once, [&](std::int64_t t, std::int64_t s) { return pairs_once && s > t; },
-                [&](std::int64_t, std::int64_t s) { return colsize(s); });
+  return pairSlots(ptr, col, row0, [pairs_once](std::int64_t, std::int64_t) { return pairs_once; }, colsize);
 }
 
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {
@@ -404,7 +417,7 @@ std::vector<std::int64_t> congruentDenseBlockOffsets(const ClusterTree& T, const
       }
     }
   if (pairs_once) {
-    const std::vector<i64> partner = pairPartners(ptr, col, lb);
+    const std::vector<i64> partner = pairPartners(ptr, col, lb, [](i64, i64) { return true; });
     for (i64 b = 0; b < nb; ++b)
       if (partner[b] >= 0) off[b] = off[partner[b]];
   }

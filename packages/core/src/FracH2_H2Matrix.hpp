@@ -73,6 +73,7 @@
 #include "FracH2_H2Stats.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_H2BlockKernels.hpp"
+#include "FracH2_TreePartition.hpp"
 
 namespace frach2 {
 
@@ -93,6 +94,15 @@ std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& pt
                                              const std::vector<std::int64_t>& col, std::int64_t row0,
                                              bool pairs_once,
                                              const std::function<std::int64_t(std::int64_t, std::int64_t)>& size);
+/// The same, paired(t, s) saying per entry whether (t, s) and (s, t) share storage (a part of a
+/// distributed matrix: only pairs of two rows it holds; sliceH2Matrix).
+std::vector<std::int64_t> pairedBlockOffsets(const std::vector<std::int64_t>& ptr,
+                                             const std::vector<std::int64_t>& col, std::int64_t row0,
+                                             const std::function<bool(std::int64_t, std::int64_t)>& paired,
+                                             const std::function<std::int64_t(std::int64_t, std::int64_t)>& size);
+std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const std::vector<std::int64_t>& col,
+                                    std::int64_t row0, const std::function<bool(std::int64_t, std::int64_t)>& paired,
+                                    const std::function<std::int64_t(std::int64_t)>& colsize);
 /// Slots of the single-read apply (see H2Matrix::cpl_wslot_): for a symmetric CSR, the
 /// stored entry (t, s), s > t, gets a slot of colsize(s) values, its mirror (s, t) the same
 /// slot; every other entry -1.  Returns the slots and their total length (last entry).
@@ -151,9 +161,27 @@ class H2Matrix {
   /// dense layout (denseBlockOffsets' format, e.g. congruentDenseBlockOffsets: blocks may
   /// share storage); empty: denseBlockOffsets(tree, blocks, symmetric).  A matrix derived
   /// from another on the same trees (compression) passes the other's denseOffsetHost().
+  /// share (sliceH2Matrix): hold only that part of a TreePartition's rows (TreeShare); empty
+  /// (no levels): the whole matrix.  A part stores its block rows with pairs of two of its own
+  /// rows once (symmetric) and pairs with a row of another part in full, in its row's
+  /// orientation; dense_offsets is then over the part's dense CSR.
   H2Matrix(std::shared_ptr<const ClusterTree> tree, std::shared_ptr<const BlockTree> blocks,
            const std::vector<int>& rank_per_node, bool symmetric, int cheb_points = 0,
-           bool zero_fill = true, std::vector<index_type> dense_offsets = {});
+           bool zero_fill = true, std::vector<index_type> dense_offsets = {}, TreeShare share = {});
+
+  /// The part of a distributed matrix this object holds (whole(): all of it).
+  const TreeShare& share() const { return share_; }
+  /// A part's halo (empty for the whole matrix): the nodes of other parts whose coefficients
+  /// x^ its apply needs (coupling columns at and below the split, and every subtree root when
+  /// shared levels hold coupling blocks), ascending; and the points of other parts its dense
+  /// blocks read (cluster order, ascending).
+  const std::vector<index_type>& haloNodes() const { return halo_nodes_; }
+  const std::vector<index_type>& haloPoints() const { return halo_points_; }
+  /// Called once per apply of a part, between the upsweep of its own subtrees and the rest:
+  /// it must fill rows [hatOffset(t), hatOffset(t) + rank(t)) of xhat (hatSize() x >= nv,
+  /// LayoutLeft, only its first nv columns) for every t in haloNodes() with the owners' values
+  /// (the distributed apply's exchange; FracH2_H2Slice.hpp, the Tpetra adapter).
+  using HatExchange = std::function<void(const multivector_type& xhat, int nv)>;
 
   index_type numRows() const { return tree_ ? tree_->numPoints() : 0; }
   index_type numCols() const { return numRows(); }
@@ -207,6 +235,11 @@ class H2Matrix {
   /// Z = K X in cluster order (the core of the apply; Z is overwritten).  Public only
   /// because CUDA extended lambdas may not live in private member functions.
   void multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z) const;
+  /// The same for a part of a distributed matrix (share()): Xc holds the part's points and
+  /// its haloPoints() (the other rows are not read), Z receives the part's rows (the others
+  /// are left undefined), `exchange` brings in the halo's x^ (not called for the whole matrix).
+  void multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z,
+                            const HatExchange& exchange) const;
   void combine(const multivector_type& Z, const multivector_type& Y, double alpha, double beta,
                bool permute) const;
 
@@ -215,12 +248,14 @@ class H2Matrix {
   /// (FracH2_H2ApplyHost.hpp), on the calling thread (one column range per host thread) or,
   /// parallel_rows, all columns with the loops over clusters on the host threads.
   void multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0, int v1,
-                                bool parallel_rows) const;
+                                bool parallel_rows, const HatExchange* exchange = nullptr) const;
   void ensureWorkspace(int nv) const;
   void checkShapes(const const_multivector_type& X, const multivector_type& Y) const;
 
   std::shared_ptr<const ClusterTree> tree_;
   std::shared_ptr<const BlockTree> blocks_;
+  TreeShare share_;
+  std::vector<index_type> halo_nodes_, halo_points_;
   bool symmetric_ = true;
   int cheb_points_ = 0;
   int num_levels_ = 0;
@@ -254,8 +289,9 @@ template <class Device>
 H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
                            std::shared_ptr<const BlockTree> blocks,
                            const std::vector<int>& rank_per_node, bool symmetric,
-                           int cheb_points, bool zero_fill, std::vector<index_type> dense_offsets)
-    : tree_(std::move(tree)), blocks_(std::move(blocks)), symmetric_(symmetric),
+                           int cheb_points, bool zero_fill, std::vector<index_type> dense_offsets,
+                           TreeShare share)
+    : tree_(std::move(tree)), blocks_(std::move(blocks)), share_(std::move(share)), symmetric_(symmetric),
       cheb_points_(cheb_points) {
   if (!tree_ || !blocks_) throw std::invalid_argument("frach2::H2Matrix: null tree");
   const ClusterTree& T = *tree_;
@@ -265,6 +301,10 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     throw std::invalid_argument("frach2::H2Matrix: rank_per_node must have one entry per node");
   num_levels_ = T.numLevels();
   const int L = T.leafLevel();
+  if (share_.row_begin.empty()) share_ = wholeTreeShare(T);
+  if (static_cast<int>(share_.row_begin.size()) != num_levels_)
+    throw std::invalid_argument("frach2::H2Matrix: the TreeShare is not of this tree");
+  const TreeShare& sh = share_;
   rank_h_ = rank_per_node;
   max_rank_ = 0;
   for (int r : rank_h_) max_rank_ = std::max<index_type>(max_rank_, r);
@@ -294,8 +334,8 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   node_end_ = detail::toDevice<memory_space>(T.endArray(), "frach2::node_end");
   perm_ = detail::toDevice<memory_space>(T.perm(), "frach2::perm");
 
-  // Leaf bases.
-  const index_type lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
+  // Leaf bases (of the leaves whose rows this part holds).
+  const index_type lb = sh.row_begin[L], nl = sh.numRows(L);
   std::vector<index_type> boff(nl + 1, 0);
   for (index_type i = 0; i < nl; ++i) boff[i + 1] = boff[i] + T.size(lb + i) * rank_h_[lb + i];
   basis_off_ = detail::toDevice<memory_space>(boff, "frach2::basis_offset");
@@ -305,7 +345,7 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   transfer_.resize(num_levels_);
   transfer_off_.resize(num_levels_);
   for (int l = 1; l <= L; ++l) {
-    const index_type b = ClusterTree::levelBegin(l), n = ClusterTree::levelSize(l);
+    const index_type b = sh.transfer_begin[l], n = sh.transfer_end[l] - b;
     std::vector<index_type> off(n + 1, 0);
     for (index_type i = 0; i < n; ++i)
       off[i + 1] = off[i] + index_type(rank_h_[b + i]) * rank_h_[ClusterTree::parent(b + i)];
@@ -323,20 +363,31 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
   cpl_wsize_.assign(num_levels_, 0);
   max_wsize_ = 0;
   top_ = -1;
+  // The rows [row_begin, row_end) of a block-row CSR over the nodes of a level from node
+  // `first`: its row pointers rebased to 0 and its columns.
+  auto rowSlice = [](const std::vector<index_type>& ptr, const std::vector<index_type>& col, index_type first,
+                     index_type rb, index_type re, std::vector<index_type>& p, std::vector<index_type>& c) {
+    const index_type i0 = rb - first, i1 = re - first;
+    p.assign(ptr.begin() + i0, ptr.begin() + i1 + 1);
+    for (auto& v : p) v -= ptr[i0];
+    c.assign(col.begin() + ptr[i0], col.begin() + ptr[i1]);
+  };
   for (int l = 0; l <= L; ++l) {
-    const auto& ptr = B.couplingRowPtr(l);
-    const auto& col = B.couplingCol(l);
-    const index_type b0 = ClusterTree::levelBegin(l);
+    std::vector<index_type> ptr, col;
+    rowSlice(B.couplingRowPtr(l), B.couplingCol(l), ClusterTree::levelBegin(l), sh.row_begin[l], sh.row_end[l], ptr,
+             col);
+    const index_type b0 = sh.row_begin[l];
+    // pairs stored once: both rows held here (the whole matrix: every pair of a symmetric one)
+    auto paired = [&, l](index_type, index_type c) { return symmetric_ && sh.ownsRow(l, c); };
     const std::vector<index_type> off = pairedBlockOffsets(
-        ptr, col, b0, symmetric_, [&](index_type t, index_type s) { return index_type(rank_h_[t]) * rank_h_[s]; });
-    if (!col.empty() && top_ < 0) top_ = l;
+        ptr, col, b0, paired, [&](index_type t, index_type c) { return index_type(rank_h_[t]) * rank_h_[c]; });
+    if (!B.couplingCol(l).empty() && top_ < 0) top_ = l;
     cpl_off_h_[l] = off;
     cpl_off_[l] = detail::toDevice<memory_space>(off, "frach2::coupling_offset");
     cpl_ptr_[l] = detail::toDevice<memory_space>(ptr, "frach2::coupling_rowptr");
     cpl_col_[l] = detail::toDevice<memory_space>(col, "frach2::coupling_col");
     coupling_[l] = alloc("frach2::coupling", off.back());
-    std::vector<index_type> slots =
-        pairSlots(ptr, col, b0, symmetric_, [&](index_type c) { return index_type(rank_h_[c]); });
+    std::vector<index_type> slots = pairSlots(ptr, col, b0, paired, [&](index_type c) { return index_type(rank_h_[c]); });
     cpl_wsize_[l] = slots.back();
     max_wsize_ = std::max(max_wsize_, slots.back());
     slots.pop_back();
@@ -345,10 +396,15 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
 
   // Dense near field (symmetric: each pair once).
   {
-    const auto& ptr = B.denseRowPtr();
-    const auto& col = B.denseCol();
-    if (dense_offsets.empty()) dense_offsets = denseBlockOffsets(T, B, symmetric_);
-    if (static_cast<index_type>(dense_offsets.size()) != B.numDense() + 1)
+    std::vector<index_type> ptr, col;
+    rowSlice(B.denseRowPtr(), B.denseCol(), ClusterTree::levelBegin(L), sh.row_begin[L], sh.row_end[L], ptr, col);
+    auto paired = [&](index_type, index_type c) { return symmetric_ && sh.ownsRow(L, c); };
+    if (dense_offsets.empty()) {
+      if (!sh.whole())
+        throw std::invalid_argument("frach2::H2Matrix: a part of a distributed matrix needs its dense_offsets");
+      dense_offsets = denseBlockOffsets(T, B, symmetric_);
+    }
+    if (static_cast<index_type>(dense_offsets.size()) != static_cast<index_type>(col.size()) + 1)
       throw std::invalid_argument("frach2::H2Matrix: dense_offsets must have one entry per dense block plus the size");
     const std::vector<index_type>& off = dense_offsets;
     dense_off_h_ = off;
@@ -356,11 +412,39 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
     dense_ptr_ = detail::toDevice<memory_space>(ptr, "frach2::dense_rowptr");
     dense_col_ = detail::toDevice<memory_space>(col, "frach2::dense_col");
     dense_ = alloc("frach2::dense", off.back());
-    std::vector<index_type> slots = pairSlots(ptr, col, lb, symmetric_, [&](index_type c) { return T.size(c); });
+    std::vector<index_type> slots = pairSlots(ptr, col, lb, paired, [&](index_type c) { return T.size(c); });
     dense_wsize_ = slots.back();
     max_wsize_ = std::max(max_wsize_, slots.back());
     slots.pop_back();
     dense_wslot_ = detail::toDevice<memory_space>(slots, "frach2::dense_pair_slot");
+    // The halo: the other parts' leaves this part's dense blocks read, as points.
+    if (!sh.whole()) {
+      std::vector<index_type> leaves;
+      for (index_type c : col)
+        if (!sh.ownsRow(L, c)) leaves.push_back(c);
+      std::sort(leaves.begin(), leaves.end());
+      leaves.erase(std::unique(leaves.begin(), leaves.end()), leaves.end());
+      for (index_type c : leaves)
+        for (index_type q = T.begin(c); q < T.end(c); ++q) halo_points_.push_back(q);
+    }
+  }
+  // The halo of x^: coupling columns of other parts (at and below the split), and every
+  // subtree root if the shared levels above the split hold coupling blocks (their upsweep).
+  if (!sh.whole()) {
+    std::vector<index_type> nodes;
+    for (int l = std::max(sh.split, 0); l <= L; ++l) {
+      std::vector<index_type> ptr, col;
+      rowSlice(B.couplingRowPtr(l), B.couplingCol(l), ClusterTree::levelBegin(l), sh.row_begin[l], sh.row_end[l], ptr,
+               col);
+      for (index_type c : col)
+        if (!sh.ownsRow(l, c)) nodes.push_back(c);
+    }
+    if (top_ >= 0 && top_ < sh.split)
+      for (index_type t = ClusterTree::levelBegin(sh.split); t < ClusterTree::levelEnd(sh.split); ++t)
+        if (!sh.ownsRow(sh.split, t)) nodes.push_back(t);
+    std::sort(nodes.begin(), nodes.end());
+    nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
+    halo_nodes_ = std::move(nodes);
   }
 }
 

@@ -81,4 +81,42 @@ double TreePartition::imbalance() const {
   return n > 0 ? mx / (n / parts) : 1.0;
 }
 
+TreeShare wholeTreeShare(const ClusterTree& tree) {
+  TreeShare s;
+  const int nl = tree.numLevels();
+  for (int l = 0; l < nl; ++l) {
+    s.row_begin.push_back(ClusterTree::levelBegin(l));
+    s.row_end.push_back(ClusterTree::levelEnd(l));
+  }
+  s.transfer_begin = s.row_begin;
+  s.transfer_end = s.row_end;
+  s.point_end = tree.numPoints();
+  return s;
+}
+
+TreeShare shareOf(const ClusterTree& tree, const TreePartition& partition, int part) {
+  if (part < 0 || part >= partition.parts)
+    throw std::invalid_argument("frach2::shareOf: part " + std::to_string(part) + " is not in [0, " +
+                                std::to_string(partition.parts) + ")");
+  TreeShare s = wholeTreeShare(tree);
+  if (partition.parts == 1) return s;
+  s.part = part;
+  s.parts = partition.parts;
+  s.split = partition.level;
+  const auto nb = partition.node_begin[part], ne = partition.node_begin[part + 1];
+  for (int l = partition.level; l < tree.numLevels(); ++l) {
+    // descendants of the nodes [nb, ne) at depth d: [(nb + 1) 2^d - 1, (ne + 1) 2^d - 1)
+    const ClusterTree::index_type f = ClusterTree::index_type(1) << (l - partition.level);
+    s.row_begin[l] = (nb + 1) * f - 1;
+    s.row_end[l] = (ne + 1) * f - 1;
+    if (l > partition.level) {
+      s.transfer_begin[l] = s.row_begin[l];
+      s.transfer_end[l] = s.row_end[l];
+    }
+  }
+  s.point_begin = partition.point_begin[part];
+  s.point_end = partition.point_begin[part + 1];
+  return s;
+}
+
 }  // namespace frach2

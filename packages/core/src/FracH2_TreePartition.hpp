@@ -38,6 +38,33 @@ struct TreePartition {
 
 TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbalance = 0.05);
 
+/// What one part of a TreePartition holds of an H^2 matrix on the tree (sliceH2Matrix,
+/// FracH2_H2Slice.hpp), per level l:
+///   rows [row_begin[l], row_end[l]):          the nodes whose block rows it stores and computes:
+///                                             the whole level above the split (the shared top
+///                                             levels, replicated: fewer than 2P nodes in all), its
+///                                             subtrees' nodes at and below it;
+///   transfers [transfer_begin[l], transfer_end[l]): the nodes whose transfer E_t it stores: the whole
+///                                             level at and above the split (the shared upsweep
+///                                             needs every subtree root's), its rows below.
+/// A row range is contiguous at every level (descendants of a contiguous run of nodes).
+/// The whole tree (one part, or no partition): every range the whole level, split = 0.
+struct TreeShare {
+  using index_type = ClusterTree::index_type;
+  int part = 0, parts = 1;
+  int split = 0;  ///< the partition's level (0: nothing shared, one part)
+  std::vector<index_type> row_begin, row_end, transfer_begin, transfer_end;
+  index_type point_begin = 0, point_end = 0;  ///< the part's points, cluster order
+
+  bool whole() const { return parts == 1; }
+  bool ownsRow(int level, index_type node) const { return node >= row_begin[level] && node < row_end[level]; }
+  index_type numRows(int level) const { return row_end[level] - row_begin[level]; }
+};
+
+TreeShare wholeTreeShare(const ClusterTree& tree);
+/// Part `part` of `partition` (std::invalid_argument if part is not in [0, parts)).
+TreeShare shareOf(const ClusterTree& tree, const TreePartition& partition, int part);
+
 }  // namespace frach2
 
 #endif

@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
+#include "FracH2_H2Slice.hpp"
 #include "core_test_env.hpp"
 #include "core_test_utils.hpp"
 
@@ -499,4 +501,106 @@ TEST(CoreH2Apply, CongruentDenseBlocksShareStorage) {
   auto C = buildH2Matrix<Device>(R.x.data(), R.n, 2, k, shared);
   auto D = buildH2Matrix<Device>(R.x.data(), R.n, 2, k, plain);
   EXPECT_EQ(C.structure().num_dense_stored_blocks, D.structure().num_dense_stored_blocks);
+}
+
+// A distributed matrix's parts (sliceH2Matrix), applied in one process: each part's apply
+// reads only its own points and its haloPoints() (the other rows of its input are NaN here),
+// and its exchange brings in the haloNodes()' x^ from their owners (taken from a first pass
+// of every part).  Each part's rows equal the whole matrix's to rounding, for 1-4 parts, a
+// symmetric grid kernel (congruent dense blocks, compressed: variable ranks) and a
+// non-symmetric one, in 1, 3 and 70 vectors (the host's one- and many-vector paths); the
+// parts' storage adds up to the whole's plus the blocks along the boundaries.
+namespace {
+
+void checkSlices(const H2Matrix<Device>& A, int parts, int nv, const char* what) {
+  const ClusterTree& T = A.clusterTree();
+  const std::int64_t n = A.numRows();
+  const TreePartition part = partitionTree(T, parts);
+  MV Xc = randomMV(n, nv, 41), Zref("Zref", n, nv);
+  A.applyClusterOrder(Xc, Zref);
+  std::vector<H2Matrix<Device>> P;
+  for (int r = 0; r < parts; ++r) P.push_back(sliceH2Matrix(A, part, r));
+  // The input each part sees: its points and halo, NaN elsewhere.
+  auto inputOf = [&](int r) {
+    MV X("Xr", n, nv);
+    Kokkos::deep_copy(X, std::numeric_limits<double>::quiet_NaN());
+    std::vector<std::int64_t> rows = P[r].haloPoints();
+    for (std::int64_t c = part.point_begin[r]; c < part.point_begin[r + 1]; ++c) rows.push_back(c);
+    for (std::int64_t c : rows)
+      for (int v = 0; v < nv; ++v) X(c, v) = Xc(c, v);
+    return X;
+  };
+  // Pass 1: every part's x^ after its upsweep.
+  std::vector<MV> hats(parts);
+  for (int r = 0; r < parts; ++r) {
+    MV Z("Z", n, nv);
+    P[r].multiplyClusterOrder(inputOf(r), Z, [&](const MV& xhat, int) {
+      hats[r] = MV("hat", xhat.extent(0), nv);
+      Kokkos::deep_copy(hats[r], Kokkos::subview(xhat, Kokkos::ALL(), std::make_pair(0, nv)));
+    });
+  }
+  // Pass 2: the halo's x^ from the owners; each part's rows against the whole matrix's.
+  const double scale = maxAbs(Zref);
+  std::int64_t halo_values = 0;
+  for (int r = 0; r < parts; ++r) {
+    MV Z("Z", n, nv);
+    const auto hoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.hatOffset());
+    const auto& rank = A.rankHost();
+    P[r].multiplyClusterOrder(inputOf(r), Z, [&](const MV& xhat, int k) {
+      ASSERT_EQ(k, nv);
+      for (std::int64_t t : P[r].haloNodes()) {
+        const int owner = part.ownerOf(t);
+        ASSERT_GE(owner, 0);
+        ASSERT_NE(owner, r);
+        for (std::int64_t a = hoff(t); a < hoff(t) + rank[t]; ++a)
+          for (int v = 0; v < nv; ++v) xhat(a, v) = hats[owner](a, v);
+        halo_values += rank[t];
+      }
+    });
+    double err = 0;
+    for (std::int64_t c = part.point_begin[r]; c < part.point_begin[r + 1]; ++c)
+      for (int v = 0; v < nv; ++v) err = std::max(err, std::fabs(Z(c, v) - Zref(c, v)));
+    EXPECT_LE(err, 1e-13 * scale) << what << ": part " << r << " of " << parts << ", " << nv << " vectors";
+    if (parts == 1) {
+      EXPECT_TRUE(P[r].haloNodes().empty());
+      EXPECT_TRUE(P[r].haloPoints().empty());
+    } else if (A.topCouplingLevel() >= 0) {
+      EXPECT_FALSE(P[r].haloNodes().empty()) << what;
+    }
+  }
+  std::int64_t bytes = 0;
+  for (const auto& p : P) bytes += p.memoryStats().dense_bytes + p.memoryStats().coupling_bytes +
+                                   p.memoryStats().basis_bytes + p.memoryStats().transfer_bytes;
+  const auto m = A.memoryStats();
+  const std::int64_t whole = m.dense_bytes + m.coupling_bytes + m.basis_bytes + m.transfer_bytes;
+  std::printf("%s, %d parts (split level %d), %d vectors: stored %.3f MB in all (whole %.3f MB), halo x^ %lld values\n",
+              what, parts, part.level, nv, bytes / 1e6, whole / 1e6, (long long)halo_values);
+  EXPECT_GE(bytes, parts == 1 ? whole : 0);
+  if (parts == 1) EXPECT_EQ(bytes, whole);
+  EXPECT_LE(bytes, 2 * whole) << what;
+}
+
+}  // namespace
+
+TEST(CoreH2Apply, SlicedPartsGiveTheWholeProduct) {
+  Points G = uniformGrid(2, -1, 1, 72);
+  TestDDKernel dd(2, 1.5, 2.0 * 2.0 / 71);
+  H2Params pg = params(8, 32);
+  auto Ag = compress(buildH2Matrix<Device>(G.x.data(), G.n, 2, dd, pg), 1e-8);
+  Points R = randomCloud(2, 3000, -1, 1, 23);
+  TestNonsymKernel kn(2);
+  auto An = buildH2Matrix<Device>(R.x.data(), R.n, 2, kn, params(6, 32));
+  for (int parts : {1, 2, 3, 4})
+    for (int nv : {1, 3, 70}) {
+      checkSlices(Ag, parts, nv, "grid 72 x 72, DD kernel, compressed to 1e-8");
+      if (nv != 70) checkSlices(An, parts, nv, "random 3000, non-symmetric kernel");
+    }
+  // Bad input: a part outside the partition, a partition of another tree.
+  const TreePartition two = partitionTree(Ag.clusterTree(), 2);
+  EXPECT_THROW(sliceH2Matrix(Ag, two, 2), std::invalid_argument);
+  EXPECT_THROW(sliceH2Matrix(An, two, 0), std::invalid_argument);
+  // A part applied without its exchange is an error, not a wrong product.
+  auto p0 = sliceH2Matrix(Ag, two, 0);
+  MV X = randomMV(Ag.numRows(), 1), Y("Y", Ag.numRows(), 1);
+  EXPECT_THROW(p0.applyClusterOrder(X, Y), std::logic_error);
 }
