@@ -4,6 +4,7 @@
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
+#include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_ParticleSet.hpp"
@@ -123,7 +124,29 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     collectively(comm, [&] {
       if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
     });
-    b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
+    const std::string distribution = params.sublist("Operator").get<std::string>("Distribution");
+    // Automatic: distributed on more than one rank, but for the steady solve with the
+    // approximate inverse (it builds from the whole matrix: one replicated copy, not two).
+    const bool inverseNeedsWhole = params.get<std::string>("Problem") == "Case 2 steady" &&
+                                   params.sublist("Case 2 steady").get<std::string>("Preconditioner") ==
+                                       "Approximate inverse";
+    const bool distributed = distribution == "Distributed" ||
+                             (distribution == "Automatic" && comm.getSize() > 1 && !inverseNeedsWhole);
+    std::string partNote;
+    if (distributed) {
+      // This rank keeps its part; the whole K goes when the bundle is returned.
+      auto D = Teuchos::rcp(new DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, *K,
+                                                                                               particles.volumes));
+      double mine = static_cast<double>(D->exchangeStats().stored_bytes), largest = 0;
+      Teuchos::reduceAll(comm, Teuchos::REDUCE_MAX, 1, &mine, &largest);
+      std::ostringstream os;
+      os << "; distributed over " << comm.getSize() << " ranks: largest part " << std::fixed << std::setprecision(1)
+         << largest / 1e6 << " MB";
+      partNote = os.str();
+      b.A = D;
+    } else {
+      b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
+    }
     std::ostringstream epsText;
     if (compressed) epsText << "compressed to eps = " << eps << ", ";
     b.name = "H2 (" + epsText.str() + "Chebyshev m = " + std::to_string(h2.cheb_points) + ", eta = " + std::to_string(h2.eta).substr(0, 4) +
@@ -139,7 +162,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                      (compressed ? "; low rank before compression " +
                                        std::to_string(cstats->before.lowRankBytes() / 1000000) + " MB, max rank " +
                                        std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))
-                                 : std::string()) + ")";
+                                 : std::string()) + partNote + ")";
     const double sampled = b.sampledRelativeError;
     b.describe = [st, compressed, cstats, sampled](JsonObject& j) {
       j.set("type", "H2").set("sampled_relative_error", sampled).set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))

@@ -658,9 +658,10 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         // The inverse needs an H2 matrix of the kernel: the operator's own, or (dense operator)
         // one built with the Operator/H2 parameters.
         auto h2 = Teuchos::rcp_dynamic_cast<const H2Op>(op.A);
-        if (h2.is_null()) {
+        if (h2.is_null()) {  // (a distributed operator: the inverse builds from a replicated copy)
           Teuchos::ParameterList q(p);
           q.sublist("Operator").set("Type", std::string("H2"));
+          q.sublist("Operator").set("Distribution", std::string("Replicated"));
           const OperatorBundle hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
           h2 = Teuchos::rcp_dynamic_cast<const H2Op>(hb.A, true);
         }

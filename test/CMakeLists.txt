@@ -3,7 +3,7 @@
 # outside project against the install tree.
 
 # --- in-process tests of the application and the adapters (GoogleTest + MPI) -------
-add_executable(test_app test_app.cpp test_heat_map.cpp test_parameters.cpp test_h2_operator.cpp test_approximate_inverse.cpp test_main.cpp)
+add_executable(test_app test_app.cpp test_heat_map.cpp test_parameters.cpp test_h2_operator.cpp test_distributed_h2.cpp test_approximate_inverse.cpp test_main.cpp)
 target_link_libraries(test_app PRIVATE frach2_app GTest::gtest)
 target_compile_definitions(test_app PRIVATE FRACH2_REFERENCE_DIR="${FRACH2_REFERENCE_DIR}" FRACH2_SOURCE_DIR="${FRACH2_SOURCE_DIR}")
 add_test(NAME app_serial COMMAND test_app)
@@ -13,6 +13,13 @@ if(FRACH2_ENABLE_MPI_TESTS)
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${FRACH2_MPIEXEC_EXTRA_FLAGS}
                      $<TARGET_FILE:test_app> --gtest_filter=*Mpi*:Case2Steady41.ReproducesDenseReferenceOrigin:*Transient*)
     set_tests_properties(app_mpi_np${np} PROPERTIES PROCESSORS ${np} ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1")
+  endforeach()
+  # The distributed operator on 3 and 4 ranks as well (oversubscribed on a 2-core machine).
+  foreach(np 3 4)
+    add_test(NAME app_distributed_np${np}
+             COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${FRACH2_MPIEXEC_EXTRA_FLAGS}
+                     $<TARGET_FILE:test_app> --gtest_filter=*DistributedH2OperatorMpi*:*TreeMap*)
+    set_tests_properties(app_distributed_np${np} PROPERTIES PROCESSORS ${np} ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1;FRACH2_HOST_THREADS=1")
   endforeach()
 endif()
 

@@ -16,3 +16,8 @@ install(FILES ${FRACH2_TPETRA_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 if(FRACH2_ENABLE_TESTS)
   add_subdirectory(test)
 endif()
+if(FRACH2_ENABLE_BENCHMARKS)
+  # The distributed operator on P ranks (benchmarks/mpi/README.md).
+  add_executable(frach2_bench_mpi bench/bench_mpi.cpp)
+  target_link_libraries(frach2_bench_mpi PRIVATE frach2_tpetra)
+endif()

@@ -2,6 +2,7 @@
 // Trilinos instantiates (FracH2_TpetraTypes.hpp).  Users include only _decl headers.
 #include "FracH2_DenseOperator_def.hpp"
 #include "FracH2_H2Operator_def.hpp"
+#include "FracH2_DistributedH2Operator_def.hpp"
 #include "FracH2_BlockJacobi_def.hpp"
 #include "FracH2_ApproximateInverse_def.hpp"
 #include "FracH2_FractionalSystem.hpp"
@@ -24,6 +25,7 @@ template class ReplicatedInputOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node
 template class DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class DiagonalInverseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+template class DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 

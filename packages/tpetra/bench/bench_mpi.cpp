@@ -1,0 +1,138 @@
+// frach2_bench_mpi -- the distributed H2 operator (DistributedH2Operator) on P MPI ranks against
+// the replicated one (H2Operator): memory per rank, the exchange per apply, apply time.
+//
+//   mpirun -np P frach2_bench_mpi [--n-side 1024] [--eps 1e-6] [--reps 10] [--vectors 1] [--no-replicated]
+//
+// Case: a uniform n x n grid on [-1, 1]^2 (N = n^2; 1024: N = 1,048,576), the 2D DD kernel,
+// alpha = 1.5, s = 2h, the operator compressed to eps (frach2's defaults: leaf 64, eta 0.8,
+// minimum gap 4 s, m = 10).  Every rank builds the whole matrix (construction is not distributed
+// yet), the distributed operator keeps its part, the whole matrix is then released, and each rank
+// reports: the bytes of its part, its resident memory after the release, its halo (points and x^
+// coefficients received per apply of one vector, and from how many ranks), and the median apply
+// time of the distributed and (unless --no-replicated) the replicated operator.  One line
+// "RANK r ..." per rank, then "SUMMARY ...".  Run with FRACH2_HOST_THREADS=1 when P ranks share
+// P cores.
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_DistributedH2Operator_decl.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_Memory.hpp"
+#include "FracH2_ParticleSet.hpp"
+
+#include <Teuchos_CommHelpers.hpp>
+#include <Tpetra_Core.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+using namespace frach2;
+
+namespace {
+double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+template <class Op>
+double medianApply(const Op& A, const multivector_type& X, multivector_type& Y, int reps,
+                   const Teuchos::Comm<int>& comm) {
+  std::vector<double> t;
+  A.apply(X, Y);  // warm-up (work arrays)
+  for (int k = 0; k < reps; ++k) {
+    comm.barrier();
+    const double t0 = now();
+    A.apply(X, Y);
+    comm.barrier();
+    t.push_back(now() - t0);
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  Tpetra::ScopeGuard guard(&argc, &argv);
+  int nside = 1024, reps = 10, nv = 1;
+  double eps = 1e-6;
+  bool replicated = true;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> const char* {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "frach2_bench_mpi: %s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--n-side") nside = std::atoi(next());
+    else if (a == "--eps") eps = std::atof(next());
+    else if (a == "--reps") reps = std::max(1, std::atoi(next()));
+    else if (a == "--vectors") nv = std::max(1, std::atoi(next()));
+    else if (a == "--no-replicated") replicated = false;
+    else {
+      std::fprintf(stderr, "frach2_bench_mpi: unknown option %s\n", a.c_str());
+      return 2;
+    }
+  }
+  const auto comm = Tpetra::getDefaultComm();
+  const int me = comm->getRank(), P = comm->getSize();
+  const ParticleSet ps = makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {nside, nside, 1});
+  const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+  H2Params hp;
+  hp.min_gap = 4 * 2 * ps.spacing;
+  const double t0 = now();
+  auto K = std::make_shared<const H2Matrix<HostDevice>>(
+      compress(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp), eps));
+  const double t_build = now() - t0;
+  const double whole_bytes = static_cast<double>(K->memoryStats().totalBytes());
+  const auto map = Teuchos::rcp(new map_type(ps.size(), 0, comm));
+  const double t1 = now();
+  auto dist = Teuchos::rcp(new DistributedH2Operator<double, int, long long, Node>(map, *K, ps.volumes));
+  const double t_slice = now() - t1;
+  const auto treeMap = dist->treeMap();
+  // The replicated reference (holds the whole matrix) on the same rows, then the distributed one alone.
+  multivector_type X(treeMap, nv), Y(treeMap, nv), Yr(treeMap, nv);
+  X.randomize();
+  double t_rep = -1, diff = -1;
+  if (replicated) {
+    auto distOnTree = Teuchos::rcp(new DistributedH2Operator<double, int, long long, Node>(treeMap, *K, ps.volumes));
+    H2Operator<double, int, long long, Node> rep(treeMap, K, ps.volumes);
+    t_rep = medianApply(rep, X, Yr, reps, *comm);
+    distOnTree->apply(X, Y);
+    multivector_type d(Y, Teuchos::Copy);
+    d.update(-1.0, Yr, 1.0);
+    Teuchos::Array<double> nd(nv), nr(nv);
+    d.norm2(nd());
+    Yr.norm2(nr());
+    diff = nd[0] / nr[0];
+    dist = distOnTree;
+  }
+  K.reset();  // only the part stays
+  releaseFreedHeap();
+  const double t_dist = medianApply(*dist, X, Y, reps, *comm);
+  const auto& st = dist->exchangeStats();
+  const double rss = static_cast<double>(currentResidentBytes());
+  std::printf("RANK %d of %d: N %lld, points %zu, part %.1f MB (whole %.1f MB), RSS after release %.1f MB, halo %lld points "
+              "from %d ranks, %lld x^ values from %d ranks, apply %.4f s (replicated %.4f s), build %.1f s, slice %.2f s\n",
+              me, P, static_cast<long long>(ps.size()), treeMap->getNodeNumElements(), st.stored_bytes / 1e6,
+              whole_bytes / 1e6, rss / 1e6, static_cast<long long>(st.halo_points), st.point_neighbours,
+              static_cast<long long>(st.halo_coefficients), st.coefficient_neighbours, t_dist, t_rep, t_build, t_slice);
+  std::fflush(stdout);
+  double mx[3] = {static_cast<double>(st.stored_bytes), rss, static_cast<double>(st.halo_points + st.halo_coefficients)};
+  double gmax[3];
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 3, mx, gmax);
+  double sum = static_cast<double>(st.halo_points + st.halo_coefficients), gsum = 0;
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, 1, &sum, &gsum);
+  if (me == 0)
+    std::printf("SUMMARY ranks %d N %lld eps %g vectors %d: largest part %.1f MB = %.3f x whole / P (whole %.1f MB), "
+                "largest RSS %.1f MB, largest halo %.0f values, exchanged %.1f KB per apply in all, apply %.4f s, "
+                "replicated %.4f s, difference %.2e\n",
+                P, static_cast<long long>(ps.size()), eps, nv, gmax[0] / 1e6, gmax[0] / (whole_bytes / P), whole_bytes / 1e6,
+                gmax[1] / 1e6, gmax[2], gsum * 8.0 * nv / 1e3, t_dist, t_rep, diff);
+  return 0;
+}

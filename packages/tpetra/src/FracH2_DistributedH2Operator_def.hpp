@@ -1,0 +1,172 @@
+#pragma once
+
+#include "FracH2_DistributedH2Operator_decl.hpp"
+#include "FracH2_ReplicatedApply_def.hpp"  // requireSameMap
+#include "FracH2_TreeMap.hpp"
+
+#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Slice.hpp"
+
+#include <Tpetra_Export.hpp>
+#include <Tpetra_Import.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+
+#include <algorithm>
+#include <Tpetra_Distributor.hpp>
+#include <sstream>
+#include <stdexcept>
+
+namespace frach2 {
+
+namespace detail {
+/// Ranks an Import receives from (other than this one).
+template <class LO, class GO, class NO>
+int importNeighbours(const Tpetra::Import<LO, GO, NO>& imp) {
+  const auto from = imp.getDistributor().getProcsFrom();
+  const int me = imp.getSourceMap()->getComm()->getRank();
+  return static_cast<int>(std::count_if(from.begin(), from.end(), [me](int p) { return p != me; }));
+}
+}  // namespace detail
+
+template <class SC, class LO, class GO, class NO>
+DistributedH2Operator<SC, LO, GO, NO>::DistributedH2Operator(const Teuchos::RCP<const map_type>& rowMap,
+                                                             const matrix_type& K, const std::vector<double>& volumes)
+    : rowMap_(rowMap) {
+  const std::string who = "Distributed H2 operator";
+  if (rowMap_.is_null()) throw std::invalid_argument(who + ": the row map is null");
+  n_ = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
+  if (n_ <= 0) throw std::invalid_argument(who + ": the row map is empty (no points)");
+  if (rowMap_->getMinAllGlobalIndex() != 0 || rowMap_->getMaxAllGlobalIndex() != n_ - 1)
+    throw std::invalid_argument(who + ": the row map's global indices must be the point indices 0 .. N-1 (N = " +
+                                std::to_string(n_) + ")");
+  if (K.numRows() != n_ || static_cast<std::int64_t>(volumes.size()) != n_)
+    throw std::invalid_argument(who + ": the H2 matrix has " + std::to_string(K.numRows()) + " rows and " +
+                                std::to_string(volumes.size()) + " volumes, expected the row map's " +
+                                std::to_string(n_));
+  const auto comm = rowMap_->getComm();
+  const int me = comm->getRank();
+  const ClusterTree& T = K.clusterTree();
+  TreePartition partition;
+  treeMap_ = makeTreeMap<LO, GO, NO>(T, comm, &partition);  // (more ranks than leaves: its error, on every rank)
+  part_ = std::make_shared<const matrix_type>(sliceH2Matrix(K, partition, me));
+  const matrix_type& P = *part_;
+  const TreeShare& sh = P.share();
+  pointBegin_ = sh.point_begin;
+  const auto& perm = T.perm();
+
+  // The point halo: this rank's points, then the other ranks' its dense blocks read.
+  {
+    std::vector<GO> gids;
+    for (std::int64_t c = sh.point_begin; c < sh.point_end; ++c) colPointCluster_.push_back(c);
+    for (std::int64_t c : P.haloPoints()) colPointCluster_.push_back(c);
+    for (std::int64_t c : colPointCluster_) {
+      gids.push_back(static_cast<GO>(perm[c]));
+      colVolume_.push_back(volumes[perm[c]]);
+    }
+    pointColMap_ = Teuchos::rcp(new map_type(Teuchos::OrdinalTraits<Tpetra::global_size_t>::invalid(),
+                                             Teuchos::ArrayView<const GO>(gids.data(), gids.size()), 0, comm));
+    pointHalo_ = Teuchos::rcp(new Tpetra::Import<LO, GO, NO>(treeMap_, pointColMap_));
+  }
+  // The x^ halo over the coefficient index space (global rows of x^, the same on every rank):
+  // this rank owns the coefficients of its subtrees' nodes (the shared levels above the split
+  // are computed by every rank and owned by none).
+  {
+    const auto hoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), P.hatOffset());
+    const auto& rank = P.rankHost();
+    const int L = T.leafLevel();
+    for (int l = sh.whole() ? 0 : sh.split; l <= L; ++l)
+      for (std::int64_t t = sh.row_begin[l]; t < sh.row_end[l]; ++t)
+        for (std::int64_t a = hoff(t); a < hoff(t) + rank[t]; ++a) hatOwned_.push_back(a);
+    for (std::int64_t t : P.haloNodes())
+      for (std::int64_t a = hoff(t); a < hoff(t) + rank[t]; ++a) hatHaloRows_.push_back(a);
+    std::vector<GO> own(hatOwned_.begin(), hatOwned_.end()), col = own;
+    col.insert(col.end(), hatHaloRows_.begin(), hatHaloRows_.end());
+    hatMap_ = Teuchos::rcp(new map_type(Teuchos::OrdinalTraits<Tpetra::global_size_t>::invalid(),
+                                        Teuchos::ArrayView<const GO>(own.data(), own.size()), 0, comm));
+    hatColMap_ = Teuchos::rcp(new map_type(Teuchos::OrdinalTraits<Tpetra::global_size_t>::invalid(),
+                                           Teuchos::ArrayView<const GO>(col.data(), col.size()), 0, comm));
+    hatHalo_ = Teuchos::rcp(new Tpetra::Import<LO, GO, NO>(hatMap_, hatColMap_));
+  }
+  // A row map other than the tree map: X in, A X out, inside apply.
+  if (!rowMap_->isSameAs(*treeMap_)) {
+    toTree_ = Teuchos::rcp(new Tpetra::Import<LO, GO, NO>(rowMap_, treeMap_));
+    fromTree_ = Teuchos::rcp(new Tpetra::Export<LO, GO, NO>(treeMap_, rowMap_));
+  }
+  stats_.halo_points = static_cast<std::int64_t>(P.haloPoints().size());
+  stats_.halo_coefficients = static_cast<std::int64_t>(hatHaloRows_.size());
+  stats_.point_neighbours = detail::importNeighbours(*pointHalo_);
+  stats_.coefficient_neighbours = detail::importNeighbours(*hatHalo_);
+  const auto m = P.memoryStats();
+  stats_.stored_bytes = m.totalBytes();
+}
+
+template <class SC, class LO, class GO, class NO>
+DistributedH2Operator<SC, LO, GO, NO>::~DistributedH2Operator() = default;
+
+template <class SC, class LO, class GO, class NO>
+void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
+                                                  SC beta) const {
+  const std::string who = "Distributed H2 operator::apply";
+  if (mode != Teuchos::NO_TRANS) throw std::invalid_argument(who + ": only mode = NO_TRANS is supported");
+  requireSameMap(*rowMap_, *X.getMap(), who + ": input X");
+  requireSameMap(*rowMap_, *Y.getMap(), who + ": output Y");
+  if (X.getNumVectors() != Y.getNumVectors()) {
+    std::ostringstream msg;
+    msg << who << ": X has " << X.getNumVectors() << " columns but Y has " << Y.getNumVectors();
+    throw std::invalid_argument(msg.str());
+  }
+  const int nv = static_cast<int>(X.getNumVectors());
+  // X on the tree map, then with the halo points.
+  Teuchos::RCP<const mv_type> Xt = Teuchos::rcpFromRef(X);
+  if (!toTree_.is_null()) {
+    auto t = Teuchos::rcp(new mv_type(treeMap_, nv, false));
+    t->doImport(X, *toTree_, Tpetra::INSERT);
+    Xt = t;
+  }
+  mv_type Xcol(pointColMap_, nv, false);
+  Xcol.doImport(*Xt, *pointHalo_, Tpetra::INSERT);
+  using mv = typename matrix_type::multivector_type;
+  mv xc(Kokkos::view_alloc("frach2::DistributedH2Operator::xc", Kokkos::WithoutInitializing), n_, nv);
+  mv z(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
+  {
+    auto xv = Xcol.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (int v = 0; v < nv; ++v)
+      for (std::size_t j = 0; j < colPointCluster_.size(); ++j) xc(colPointCluster_[j], v) = colVolume_[j] * xv(j, v);
+  }
+  // The x^ exchange, called once by the part's apply after the upsweep of its subtrees.
+  const std::size_t nOwn = hatOwned_.size();
+  auto exchange = [&](const mv& xhat, int k) {
+    mv_type H(hatMap_, k, false), Hc(hatColMap_, k, false);
+    {
+      auto h = H.getLocalViewHost(Tpetra::Access::OverwriteAll);
+      for (int v = 0; v < k; ++v)
+        for (std::size_t i = 0; i < nOwn; ++i) h(i, v) = xhat(hatOwned_[i], v);
+    }
+    Hc.doImport(H, *hatHalo_, Tpetra::INSERT);
+    auto hc = Hc.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (int v = 0; v < k; ++v)
+      for (std::size_t j = 0; j < hatHaloRows_.size(); ++j) xhat(hatHaloRows_[j], v) = hc(nOwn + j, v);
+  };
+  part_->multiplyClusterOrder(xc, z, exchange);
+  mv_type AX(treeMap_, nv, false);
+  {
+    auto a = AX.getLocalViewHost(Tpetra::Access::OverwriteAll);
+    const std::size_t nLocal = treeMap_->getNodeNumElements();
+    for (int v = 0; v < nv; ++v)
+      for (std::size_t i = 0; i < nLocal; ++i) a(i, v) = z(pointBegin_ + static_cast<std::int64_t>(i), v);
+  }
+  const mv_type* ax = &AX;
+  mv_type AXr(rowMap_, nv, false);
+  if (!fromTree_.is_null()) {
+    AXr.doExport(AX, *fromTree_, Tpetra::INSERT);
+    ax = &AXr;
+  }
+  // Tpetra semantics: beta == 0 overwrites Y (NaNs in Y do not survive).
+  if (beta == Teuchos::ScalarTraits<SC>::zero())
+    Y.update(alpha, *ax, Teuchos::ScalarTraits<SC>::zero());
+  else
+    Y.update(alpha, *ax, beta);
+}
+
+}  // namespace frach2

@@ -1,0 +1,199 @@
+// The distributed H2 operator (each rank holds its part of the matrix, DistributedH2Operator)
+// against the replicated one (H2Operator: the whole matrix and the whole input on every rank,
+// kept as the reference), on 1-4 ranks: products to rounding on the default Map and on the
+// tree Map, many vectors, alpha/beta, CG iteration counts, memory per rank, bad input on every
+// rank alike.
+#include "FracH2_BelosSolve.hpp"
+#include "FracH2_DDKernel.hpp"
+#include "FracH2_DistributedH2Operator_decl.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_ParticleSet.hpp"
+#include "FracH2_TreeMap.hpp"
+
+#include <Teuchos_CommHelpers.hpp>
+#include <Tpetra_Core.hpp>
+#include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+namespace {
+using namespace frach2;
+using H2Op = H2Operator<double, int, long long, Node>;
+using DistH2Op = DistributedH2Operator<double, int, long long, Node>;
+
+struct Operators {
+  ParticleSet ps;
+  std::shared_ptr<const H2Matrix<HostDevice>> K;
+  Operators(ParticleSet p, double alpha, double eps) : ps(std::move(p)) {
+    const DDKernel<> k(ps.dim, alpha, 2 * ps.spacing);
+    H2Params hp;
+    hp.min_gap = 4 * 2 * ps.spacing;
+    auto A = buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), ps.dim, k, hp);
+    K = std::make_shared<const H2Matrix<HostDevice>>(eps > 0 ? compress(A, eps) : std::move(A));
+  }
+};
+
+void fill(multivector_type& X) {
+  auto v = X.getLocalViewHost(Tpetra::Access::OverwriteAll);
+  for (std::size_t i = 0; i < X.getMap()->getNodeNumElements(); ++i)
+    for (int c = 0; c < static_cast<int>(X.getNumVectors()); ++c)
+      v(i, c) = std::cos(0.11 * X.getMap()->getGlobalElement(i) + 1.7 * c);
+}
+
+// max over columns of ||a - b|| / ||b||
+double relDiff(const multivector_type& a, const multivector_type& b) {
+  const int nv = static_cast<int>(a.getNumVectors());
+  multivector_type d(a, Teuchos::Copy);
+  d.update(-1.0, b, 1.0);
+  Teuchos::Array<double> nd(nv), nb(nv);
+  d.norm2(nd());
+  b.norm2(nb());
+  double worst = 0;
+  for (int c = 0; c < nv; ++c) worst = std::max(worst, nd[c] / nb[c]);
+  return worst;
+}
+
+}  // namespace
+
+// The same products as the replicated operator, on the default contiguous Map (an Import and
+// Export inside apply) and on the tree Map (none), 1 and 5 vectors, a compressed operator on a
+// grid and the uncompressed one on a disk with its own volumes; alpha and beta as Tpetra
+// defines them (beta = 0 overwrites a NaN).
+TEST(DistributedH2OperatorMpi, MatchesTheReplicatedOperator) {
+  const auto comm = Tpetra::getDefaultComm();
+  for (int which = 0; which < 2; ++which) {
+    Operators S(which == 0 ? makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {64, 64, 1}) : makeDiskGrid(2, 1.0, 40), 1.5,
+            which == 0 ? 1e-8 : 0.0);
+    const auto plain = Teuchos::rcp(new map_type(S.ps.size(), 0, comm));
+    const auto tree = makeTreeMap<int, long long, Node>(S.K->clusterTree(), comm);
+    H2Op ref(plain, S.K, S.ps.volumes);
+    for (const Teuchos::RCP<const map_type>& map : std::vector<Teuchos::RCP<const map_type>>{plain, tree}) {
+      DistH2Op A(map, *S.K, S.ps.volumes);
+      EXPECT_TRUE(A.treeMap()->isSameAs(*tree));
+      for (int nv : {1, 5}) {
+        multivector_type Xp(plain, nv), Yp(plain, nv), X(map, nv), Y(map, nv), Yin(plain, nv);
+        fill(Xp);
+        fill(X);
+        ref.apply(Xp, Yp);
+        Y.putScalar(std::numeric_limits<double>::quiet_NaN());
+        A.apply(X, Y);  // beta = 0: the NaN goes
+        Tpetra::Import<int, long long, Node> back(map, plain);
+        Yin.doImport(Y, back, Tpetra::INSERT);
+        const double d = relDiff(Yin, Yp);
+        EXPECT_LE(d, 1e-13) << (which ? "disk" : "grid") << ", " << (map == plain ? "default" : "tree") << " Map, "
+                            << nv << " vectors";
+        // Y = 2 Y - 0.5 A X = 1.5 A X
+        A.apply(X, Y, Teuchos::NO_TRANS, -0.5, 2.0);
+        Yin.doImport(Y, back, Tpetra::INSERT);
+        Yp.scale(1.5);
+        EXPECT_LE(relDiff(Yin, Yp), 1e-13);
+      }
+      if (comm->getSize() > 1) {
+        const auto& st = A.exchangeStats();
+        EXPECT_GT(st.halo_points, 0);
+        EXPECT_GT(st.halo_coefficients, 0);
+        EXPECT_GE(st.point_neighbours, 1);
+        EXPECT_LT(st.point_neighbours, comm->getSize());
+        // this rank's share of the matrix: well under the whole
+        const double whole = static_cast<double>(S.K->memoryStats().totalBytes());
+        // (3 ranks: split at level 5 of 7 here (the shallowest balanced split), so the replicated
+        // levels above it are a large share at this N: 0.79 of the whole measured)
+        EXPECT_LT(st.stored_bytes, (comm->getSize() == 3 ? 0.85 : 1.0 / comm->getSize() + 0.3) * whole);
+      } else {
+        EXPECT_EQ(A.exchangeStats().halo_points, 0);
+      }
+    }
+  }
+}
+
+// -A + c I (c > 0: a well-conditioned SPD operator, so that CG's iteration count is a property
+// of the operator and not of the rounding in its ~1,000 iterations on -A alone, which already
+// varies with the rank count for the replicated operator: 1,075 / 1,195 / 1,071 on 1 / 2 / 3
+// ranks, measured).
+class ShiftedNegated : public operator_type {
+ public:
+  ShiftedNegated(Teuchos::RCP<const operator_type> A, double c) : A_(std::move(A)), c_(c) {}
+  Teuchos::RCP<const map_type> getDomainMap() const override { return A_->getDomainMap(); }
+  Teuchos::RCP<const map_type> getRangeMap() const override { return A_->getRangeMap(); }
+  void apply(const multivector_type& X, multivector_type& Y, Teuchos::ETransp mode, double alpha,
+             double beta) const override {
+    multivector_type AX(Y.getMap(), Y.getNumVectors());
+    A_->apply(X, AX, mode);
+    AX.update(c_, X, -1.0);  // AX = c X - A X
+    Y.update(alpha, AX, beta);
+  }
+
+ private:
+  Teuchos::RCP<const operator_type> A_;
+  double c_;
+};
+
+// CG on -A + c I takes the same iterations with either operator (Belos, unpreconditioned, to
+// 1e-10), and the solutions agree to CG's tolerance.
+TEST(DistributedH2OperatorMpi, CgTakesTheSameIterations) {
+  const auto comm = Tpetra::getDefaultComm();
+  Operators S(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {40, 40, 1}), 1.5, 1e-10);
+  const auto plain = Teuchos::rcp(new map_type(S.ps.size(), 0, comm));
+  auto ref = Teuchos::rcp(new H2Op(plain, S.K, S.ps.volumes));
+  auto dist = Teuchos::rcp(new DistH2Op(plain, *S.K, S.ps.volumes));
+  auto B = Teuchos::rcp(new multivector_type(plain, 1));
+  B->putScalar(1.0);
+  Teuchos::ParameterList p;
+  p.set("Convergence Tolerance", 1e-10);
+  p.set("Maximum Iterations", 500);
+  SolveResult r[2];
+  Teuchos::RCP<multivector_type> U[2];
+  for (int i = 0; i < 2; ++i) {
+    U[i] = Teuchos::rcp(new multivector_type(plain, 1));
+    const Teuchos::RCP<const operator_type> op =
+        i == 0 ? Teuchos::RCP<const operator_type>(ref) : Teuchos::RCP<const operator_type>(dist);
+    r[i] = solveWithBelos(Teuchos::rcp(new ShiftedNegated(op, 2.0)), Teuchos::null, B, U[i], "CG", p);
+    EXPECT_TRUE(r[i].converged);
+  }
+  EXPECT_EQ(r[0].iterations, r[1].iterations);
+  std::printf("CG to 1e-10 on %d ranks: %d and %d iterations\n", comm->getSize(), r[0].iterations, r[1].iterations);
+  EXPECT_LE(relDiff(*U[1], *U[0]), 1e-9);
+  EXPECT_GT(r[0].iterations, 10);
+  EXPECT_LT(r[0].iterations, 150);
+}
+
+// Bad input, the same clear error on every rank (no rank left in a collective): global ids
+// that are not 0 .. N-1, sizes that differ, more ranks than leaves, X on another Map.
+TEST(DistributedH2OperatorMpi, BadInputIsAClearErrorOnEveryRank) {
+  const auto comm = Tpetra::getDefaultComm();
+  Operators S(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {30, 30, 1}), 1.5, 0.0);
+  std::vector<long long> mine;
+  for (long long g = comm->getRank(); g < S.ps.size(); g += comm->getSize()) mine.push_back(g + 1);
+  const auto shifted =
+      Teuchos::rcp(new map_type(S.ps.size(), Teuchos::ArrayView<const long long>(mine.data(), mine.size()), 0, comm));
+  auto expectError = [](const std::function<void()>& f, const std::string& needle) {
+    try {
+      f();
+      ADD_FAILURE() << "no error, expected one naming '" << needle << "'";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  expectError([&] { DistH2Op bad(shifted, *S.K, S.ps.volumes); }, "0 .. N-1");
+  const auto plain = Teuchos::rcp(new map_type(S.ps.size(), 0, comm));
+  std::vector<double> short_volumes(S.ps.volumes.begin(), S.ps.volumes.end() - 1);
+  expectError([&] { DistH2Op bad(plain, *S.K, short_volumes); }, "volumes");
+  DistH2Op A(plain, *S.K, S.ps.volumes);
+  const auto other = Teuchos::rcp(new map_type(S.ps.size() + 1, 0, comm));
+  multivector_type X(other, 1), Y(plain, 1);
+  expectError([&] { A.apply(X, Y); }, "map mismatch");
+  // 36 points: one leaf, so more than one rank is too many
+  Operators T(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {6, 6, 1}), 1.5, 0.0);
+  const auto small = Teuchos::rcp(new map_type(T.ps.size(), 0, comm));
+  if (comm->getSize() > 1)
+    expectError([&] { DistH2Op bad(small, *T.K, T.ps.volumes); }, "leaves");
+  else
+    EXPECT_NO_THROW(DistH2Op ok(small, *T.K, T.ps.volumes));
+}
