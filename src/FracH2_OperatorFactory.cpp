@@ -133,12 +133,14 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     const bool distributed = distribution == "Distributed" ||
                              (distribution == "Automatic" && comm.getSize() > 1 && !inverseNeedsWhole);
     std::string partNote;
+    double largestPart = 0;
     if (distributed) {
       // This rank keeps its part; the whole K goes when the bundle is returned.
       auto D = Teuchos::rcp(new DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, *K,
                                                                                                particles.volumes));
       double mine = static_cast<double>(D->exchangeStats().stored_bytes), largest = 0;
       Teuchos::reduceAll(comm, Teuchos::REDUCE_MAX, 1, &mine, &largest);
+      largestPart = largest;
       std::ostringstream os;
       os << "; distributed over " << comm.getSize() << " ranks: largest part " << std::fixed << std::setprecision(1)
          << largest / 1e6 << " MB";
@@ -164,8 +166,10 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                                        std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))
                                  : std::string()) + partNote + ")";
     const double sampled = b.sampledRelativeError;
-    b.describe = [st, compressed, cstats, sampled](JsonObject& j) {
-      j.set("type", "H2").set("sampled_relative_error", sampled).set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
+    b.describe = [st, compressed, cstats, sampled, distributed, largestPart](JsonObject& j) {
+      j.set("type", "H2").set("sampled_relative_error", sampled)
+          .set("distribution", distributed ? "Distributed" : "Replicated")
+          .set("largest_part_bytes", distributed ? largestPart : static_cast<double>(st.memory.totalBytes())).set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
           .set("chebyshev_points", st.cheb_points).set("eta", st.eta)
           .set("coupling_blocks", static_cast<long long>(st.num_coupling_blocks))
           .set("dense_blocks", static_cast<long long>(st.num_dense_blocks))

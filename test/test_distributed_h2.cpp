@@ -12,6 +12,7 @@
 #include "FracH2_ApproximateInverse_decl.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "FracH2_TreeMap.hpp"
+#include "test_run_frach2.hpp"
 
 #include <Teuchos_CommHelpers.hpp>
 #include <Tpetra_Core.hpp>
@@ -189,6 +190,11 @@ TEST(DistributedH2OperatorMpi, BadInputIsAClearErrorOnEveryRank) {
   const auto other = Teuchos::rcp(new map_type(S.ps.size() + 1, 0, comm));
   multivector_type X(other, 1), Y(plain, 1);
   expectError([&] { A.apply(X, Y); }, "map mismatch");
+  // the same sizes, another order of the global indices (the tree Map): named as such
+  const auto tree = makeTreeMap<int, long long, Node>(S.K->clusterTree(), comm);
+  multivector_type Xt(tree, 1);
+  expectError([&] { A.apply(Xt, Y); },
+              tree->getNodeNumElements() == plain->getNodeNumElements() ? "another order" : "map mismatch");
   // 36 points: one leaf, so more than one rank is too many
   Operators T(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {6, 6, 1}), 1.5, 0.0);
   const auto small = Teuchos::rcp(new map_type(T.ps.size(), 0, comm));
@@ -196,4 +202,29 @@ TEST(DistributedH2OperatorMpi, BadInputIsAClearErrorOnEveryRank) {
     expectError([&] { DistH2Op bad(small, *T.K, T.ps.volumes); }, "leaves");
   else
     EXPECT_NO_THROW(DistH2Op ok(small, *T.K, T.ps.volumes));
+}
+
+// frach2's problems give the same answers with the distributed operator as with the replicated
+// one, on whatever number of ranks this runs on (1-4 in CI): Case 1 (RK4 with the H2 operator)
+// and Case 2 steady (Belos CG, block Jacobi) -- the same L1 error, the same iterations, u(0) to
+// CG's tolerance -- and the summary names the distribution.
+TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswers) {
+  using frach2test::runFrach2;
+  const std::vector<std::string> c1 = {"Problem=Case 1 transient", "Discretization/Nx=41", "Case 1/Time step=0.05",
+                                        "Operator/Type=H2"};
+  auto with = [](std::vector<std::string> v, const std::string& d) {
+    v.push_back("Operator/Distribution=" + d);
+    return v;
+  };
+  const auto r1 = runFrach2(with(c1, "Replicated")), d1 = runFrach2(with(c1, "Distributed"));
+  EXPECT_NEAR(d1.summary.number("l1_error"), r1.summary.number("l1_error"), 1e-12 * r1.summary.number("l1_error"));
+  const std::vector<std::string> c2 = {"Discretization/Nx=32", "Operator/Type=H2",
+                                        "Case 2 steady/Preconditioner=Block Jacobi", "Case 2 steady/Block size=64"};
+  const auto r2 = runFrach2(with(c2, "Replicated")), d2 = runFrach2(with(c2, "Distributed"));
+  EXPECT_EQ(d2.summary.number("iterations"), r2.summary.number("iterations"));
+  EXPECT_NEAR(d2.summary.number("u_origin"), r2.summary.number("u_origin"), 1e-8 * std::abs(r2.summary.number("u_origin")));
+  EXPECT_GT(r2.summary.number("iterations"), 5);
+  EXPECT_EQ(d2.summary.encoded("operator_details/distribution"), "\"Distributed\"");
+  EXPECT_EQ(r2.summary.encoded("operator_details/distribution"), "\"Replicated\"");
+  EXPECT_LE(d2.summary.number("operator_details/largest_part_bytes"), r2.summary.number("operator_details/largest_part_bytes"));
 }

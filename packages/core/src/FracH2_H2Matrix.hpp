@@ -49,9 +49,11 @@
 // and per-node ranks (constructor below) and fill its Views; the type is not templated on
 // the kernel for this reason.  apply() reuses per-object work arrays: it is not
 // re-entrant, and shallow copies share them.
-// STILL TO COME: the distributed (MPI) tree -- split at a level into subtrees per rank;
-// each rank owns block rows (the per-level CSR is row-distributed already) and needs the x^
-// of remote column clusters (one exchange per level) and a halo of x for the dense blocks.
+// DISTRIBUTED: an H2Matrix can hold one part of a TreePartition (share(), sliceH2Matrix in
+// FracH2_H2Slice.hpp): every phase then runs over the part's rows of each level, a symmetric
+// pair is stored once only if both rows are the part's (across parts each row keeps its own
+// copy), and the apply takes an exchange that fills in the other parts' x^ (haloNodes())
+// after the upsweep of the part's subtrees; its input must hold the haloPoints().
 #ifndef FRACH2_H2MATRIX_HPP
 #define FRACH2_H2MATRIX_HPP
 

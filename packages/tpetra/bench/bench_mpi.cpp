@@ -19,6 +19,7 @@
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_ParticleSet.hpp"
+#include "FracH2_TreeMap.hpp"
 
 #include <Teuchos_CommHelpers.hpp>
 #include <Tpetra_Core.hpp>
@@ -86,31 +87,31 @@ int main(int argc, char** argv) {
   H2Params hp;
   hp.min_gap = 4 * 2 * ps.spacing;
   const double t0 = now();
+  CompressionParams cp;
+  cp.eps = eps;
   auto K = std::make_shared<const H2Matrix<HostDevice>>(
-      compress(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp), eps));
+      buildCompressedH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp, cp));
   const double t_build = now() - t0;
   const double whole_bytes = static_cast<double>(K->memoryStats().totalBytes());
-  const auto map = Teuchos::rcp(new map_type(ps.size(), 0, comm));
   const double t1 = now();
-  auto dist = Teuchos::rcp(new DistributedH2Operator<double, int, long long, Node>(map, *K, ps.volumes));
+  const auto treeMap = makeTreeMap<int, long long, Node>(K->clusterTree(), comm);
+  // (on the tree Map: no Import / Export of X and A X inside apply)
+  auto dist = Teuchos::rcp(new DistributedH2Operator<double, int, long long, Node>(treeMap, *K, ps.volumes));
   const double t_slice = now() - t1;
-  const auto treeMap = dist->treeMap();
   // The replicated reference (holds the whole matrix) on the same rows, then the distributed one alone.
   multivector_type X(treeMap, nv), Y(treeMap, nv), Yr(treeMap, nv);
   X.randomize();
   double t_rep = -1, diff = -1;
   if (replicated) {
-    auto distOnTree = Teuchos::rcp(new DistributedH2Operator<double, int, long long, Node>(treeMap, *K, ps.volumes));
     H2Operator<double, int, long long, Node> rep(treeMap, K, ps.volumes);
     t_rep = medianApply(rep, X, Yr, reps, *comm);
-    distOnTree->apply(X, Y);
+    dist->apply(X, Y);
     multivector_type d(Y, Teuchos::Copy);
     d.update(-1.0, Yr, 1.0);
     Teuchos::Array<double> nd(nv), nr(nv);
     d.norm2(nd());
     Yr.norm2(nr());
     diff = nd[0] / nr[0];
-    dist = distOnTree;
   }
   K.reset();  // only the part stays
   releaseFreedHeap();

@@ -15,7 +15,9 @@
 // own accuracy: the preconditioner only sets the iteration count, the operator inside the
 // Krylov solver sets the answer, so a cheap operator behind the preconditioner costs
 // nothing in accuracy (docs/ARCHITECTURE.md, "Accuracy").  Every rank holds the whole
-// inverse, as H2Operator holds the whole matrix until the distributed operator lands.
+// inverse and builds it from the whole matrix (an H2Operator, replicated); the distributed
+// operator (DistributedH2Operator) can be the Krylov operator beside it.  A distributed
+// inverse (its products through the parts' applies) is still to come.
 #pragma once
 
 #include "FracH2_H2Operator_decl.hpp"

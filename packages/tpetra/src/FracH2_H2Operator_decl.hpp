@@ -1,8 +1,9 @@
 // The H^2 operator as a Tpetra::Operator: A = K diag(V), K the H^2 matrix of a kernel
 // on the points, V the particle volumes.  Tpetra order (the row map's global indices)
 // is the points' input order; the permutation to cluster order happens inside the
-// engine.  In this version every rank holds the whole H^2 matrix and applies it to the
-// gathered input (the distributed tree comes later); results are identical on any
+// engine.  Every rank holds the whole H^2 matrix and applies it to the gathered input:
+// the reference for DistributedH2Operator (a part of the matrix per rank, halo exchanges
+// only), and what the approximate inverse is built from; results are identical on any
 // number of ranks.
 #pragma once
 

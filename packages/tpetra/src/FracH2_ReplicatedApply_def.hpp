@@ -22,7 +22,12 @@ void requireSameMap(const Tpetra::Map<LO, GO, NO>& expected, const Tpetra::Map<L
     msg << what << ": map mismatch: expected a map with " << expected.getGlobalNumElements()
         << " global entries distributed like the operator's (this rank: "
         << expected.getNodeNumElements() << " entries), got " << actual.getGlobalNumElements()
-        << " global entries (this rank: " << actual.getNodeNumElements() << ")";
+        << " global entries (this rank: " << actual.getNodeNumElements() << ")"
+        << (expected.getGlobalNumElements() == actual.getGlobalNumElements() &&
+                    expected.getNodeNumElements() == actual.getNodeNumElements()
+                ? ": the same sizes, but other global indices or another order on some rank (a Map must "
+                  "list the same global indices on each rank in the same order)"
+                : "");
     throw std::invalid_argument(msg.str());
   }
 }
