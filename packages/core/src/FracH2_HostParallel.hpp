@@ -14,18 +14,30 @@
 #include <thread>
 #include <vector>
 
+#if defined(__linux__)
+#include <sched.h>
+#endif
+
 namespace frach2 {
 namespace detail {
 
 /// Host threads for the host-only loops below: FRACH2_HOST_THREADS if set (>= 1), else the
-/// hardware threads (at most 16).
+/// CPUs this process may run on (its affinity mask: mpirun binding each rank to a core gives
+/// one thread per rank, not a rank's threads sharing its one core), else the hardware
+/// threads; at most 16.
 inline int hostThreads() {
   static const int n = [] {
     if (const char* e = std::getenv("FRACH2_HOST_THREADS")) {
       const int v = std::atoi(e);
       if (v >= 1) return v;
     }
-    const unsigned h = std::thread::hardware_concurrency();
+    unsigned h = std::thread::hardware_concurrency();
+#if defined(__linux__)
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    if (sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0)
+      h = static_cast<unsigned>(CPU_COUNT(&set));
+#endif
     return static_cast<int>(std::min(16u, std::max(1u, h)));
   }();
   return n;
