@@ -160,7 +160,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                      std::to_string(st.memory.lowRankBytes() / 1000000) + " MB: bases " +
                      std::to_string(st.memory.basis_bytes / 1000000) + ", transfers " +
                      std::to_string(st.memory.transfer_bytes / 1000000) + ", couplings " +
-                     std::to_string(st.memory.coupling_bytes / 1000000) + "; per rank" +
+                     std::to_string(st.memory.coupling_bytes / 1000000) + (distributed ? "; the whole matrix" : "; per rank") +
                      (compressed ? "; low rank before compression " +
                                        std::to_string(cstats->before.lowRankBytes() / 1000000) + " MB, max rank " +
                                        std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))
