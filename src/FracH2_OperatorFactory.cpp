@@ -1,6 +1,7 @@
 #include "FracH2_OperatorFactory.hpp"
 
 #include "FracH2_Collective.hpp"
+#include "FracH2_CommPartExchange.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
@@ -63,9 +64,21 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
   if (type == "H2") {
     const auto& hp = params.sublist("Operator").sublist("H2");
     H2Params h2 = h2ParamsFromList(hp, s);
-    // Every rank builds the whole matrix (the distributed tree comes later).
     const double eps = hp.isParameter("Compression tolerance") ? hp.get<double>("Compression tolerance") : 0.0;
     const bool compressed = eps > 0;
+    const std::string distribution = params.sublist("Operator").get<std::string>("Distribution");
+    // Automatic: distributed on more than one rank, but for the steady solve with the
+    // approximate inverse (it builds from the whole matrix: one replicated copy, not two).
+    const bool inverseNeedsWhole = params.get<std::string>("Problem") == "Case 2 steady" &&
+                                   params.sublist("Case 2 steady").get<std::string>("Preconditioner") ==
+                                       "Approximate inverse";
+    const bool distributed = distribution == "Distributed" ||
+                             (distribution == "Automatic" && comm.getSize() > 1 && !inverseNeedsWhole);
+    // Distributed and compressed: each rank builds and compresses only its part
+    // (buildCompressedH2MatrixPart); otherwise every rank builds the whole matrix (uncompressed
+    // distributed: then cut into the rank's part).
+    const bool builtAsParts = distributed && compressed && comm.getSize() > 1;
+    CommPartExchange exchange(rowMap->getComm());
     const bool automaticM = compressed && eps >= kAutomaticMMinTolerance;  // the rule applies (warns)
     auto cstats = std::make_shared<CompressionStats>();
     auto build = [&] {
@@ -76,6 +89,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
         CompressionParams cp;
         cp.eps = eps;
         cp.print_warning = false;  // reported once, below, by rank 0
+        if (builtAsParts)
+          return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2MatrixPart<HostDevice>(
+              particles.coords.data(), particles.size(), dim, kernel, h2, cp, exchange, cstats.get()));
         return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
             particles.coords.data(), particles.size(), dim, kernel, h2, cp, cstats.get()));
       });
@@ -113,7 +129,18 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                 << std::endl;
     else if (compressed && !cstats->tolerance_reached && comm.getRank() == 0)
       std::cerr << "frach2: warning: " << cstats->warning << std::endl;
-    const auto st = K->structure();
+    auto st = K->structure();
+    if (builtAsParts) {  // no rank has the whole matrix: its parts' sizes, added
+      std::vector<double> m = {double(st.memory.dense_bytes), double(st.memory.basis_bytes),
+                               double(st.memory.transfer_bytes), double(st.memory.coupling_bytes),
+                               double(st.memory.index_bytes)};
+      exchange.sumAll(m);
+      st.memory.dense_bytes = static_cast<std::int64_t>(m[0]);
+      st.memory.basis_bytes = static_cast<std::int64_t>(m[1]);
+      st.memory.transfer_bytes = static_cast<std::int64_t>(m[2]);
+      st.memory.coupling_bytes = static_cast<std::int64_t>(m[3]);
+      st.memory.index_bytes = static_cast<std::int64_t>(m[4]);
+    }
     // Measured on 64 sampled rows (the compressed build measures it itself).
     b.sampledRelativeError = compressed ? cstats->measured_error
                                         : measureRelativeError(*K, kernel, particles.coords.data(),
@@ -124,20 +151,14 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     collectively(comm, [&] {
       if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
     });
-    const std::string distribution = params.sublist("Operator").get<std::string>("Distribution");
-    // Automatic: distributed on more than one rank, but for the steady solve with the
-    // approximate inverse (it builds from the whole matrix: one replicated copy, not two).
-    const bool inverseNeedsWhole = params.get<std::string>("Problem") == "Case 2 steady" &&
-                                   params.sublist("Case 2 steady").get<std::string>("Preconditioner") ==
-                                       "Approximate inverse";
-    const bool distributed = distribution == "Distributed" ||
-                             (distribution == "Automatic" && comm.getSize() > 1 && !inverseNeedsWhole);
     std::string partNote;
     double largestPart = 0;
     if (distributed) {
-      // This rank keeps its part; the whole K goes when the bundle is returned.
-      auto D = Teuchos::rcp(new DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, *K,
-                                                                                               particles.volumes));
+      // This rank keeps its part (built here, or cut from the whole K, which goes when the
+      // bundle is returned).
+      using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+      auto D = builtAsParts ? Teuchos::rcp(new DistOp(rowMap, K, particles.volumes))
+                            : Teuchos::rcp(new DistOp(rowMap, *K, particles.volumes));
       double mine = static_cast<double>(D->exchangeStats().stored_bytes), largest = 0;
       Teuchos::reduceAll(comm, Teuchos::REDUCE_MAX, 1, &mine, &largest);
       largestPart = largest;
@@ -160,7 +181,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                      std::to_string(st.memory.lowRankBytes() / 1000000) + " MB: bases " +
                      std::to_string(st.memory.basis_bytes / 1000000) + ", transfers " +
                      std::to_string(st.memory.transfer_bytes / 1000000) + ", couplings " +
-                     std::to_string(st.memory.coupling_bytes / 1000000) + (distributed ? "; the whole matrix" : "; per rank") +
+                     std::to_string(st.memory.coupling_bytes / 1000000) + (builtAsParts  ? "; the " + std::to_string(comm.getSize()) + " parts added (built on their ranks)"
+                      : distributed ? "; the whole matrix"
+                                    : "; per rank") +
                      (compressed ? "; low rank before compression " +
                                        std::to_string(cstats->before.lowRankBytes() / 1000000) + " MB, max rank " +
                                        std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))

@@ -4,6 +4,8 @@
 // tree Map, many vectors, alpha/beta, CG iteration counts, memory per rank, bad input on every
 // rank alike.
 #include "FracH2_BelosSolve.hpp"
+#include "FracH2_CommPartExchange.hpp"
+#include "FracH2_H2Slice.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Build.hpp"
@@ -61,7 +63,123 @@ double relDiff(const multivector_type& a, const multivector_type& b) {
   return worst;
 }
 
+/// A deliberately non-symmetric smooth kernel (the compression's non-symmetric path).
+struct SkewKernel {
+  KOKKOS_INLINE_FUNCTION int dim() const { return 2; }
+  KOKKOS_INLINE_FUNCTION double operator()(const double* x, const double* y) const {
+    const double r2 = (x[0] - y[0]) * (x[0] - y[0]) + (x[1] - y[1]) * (x[1] - y[1]);
+    return (1.0 + 0.3 * x[0] - 0.2 * y[0]) / (1.0 + 4.0 * r2);
+  }
+  static constexpr bool is_symmetric = false;
+};
+
+/// Max over this rank's rows (cluster order) of |part - whole| / max |whole| of A x for one
+/// x (the same on every rank), the part applied with its exchange over `ex`.
+template <class M>
+double partProductDiff(const M& part, const M& whole, const TreePartition& partition, PartExchange& ex) {
+  using MV = typename M::multivector_type;
+  const std::int64_t n = whole.numRows();
+  MV X("x", n, 2), Zp("zp", n, 2), Zw("zw", n, 2);
+  for (std::int64_t i = 0; i < n; ++i)
+    for (int v = 0; v < 2; ++v) X(i, v) = std::cos(0.37 * i + 1.3 * v);
+  whole.multiplyClusterOrder(X, Zw);
+  part.multiplyClusterOrder(X, Zp, partHatExchange(part, partition, ex));
+  double worst = 0, scale = 0;
+  for (std::int64_t c = 0; c < n; ++c) scale = std::max(scale, std::fabs(Zw(c, 0)));
+  for (std::int64_t c = part.share().point_begin; c < part.share().point_end; ++c)
+    for (int v = 0; v < 2; ++v) worst = std::max(worst, std::fabs(Zp(c, v) - Zw(c, v)));
+  return worst / scale;
+}
+
 }  // namespace
+
+// Each rank builds and compresses only its part (buildCompressedH2MatrixPart over the ranks'
+// Comm): the same ranks per cluster, the same norm, threshold and error bound as the whole
+// build, the part's storage that of the slice of the whole matrix, and products that equal the
+// whole matrix's; then as a Tpetra operator against the replicated one.  A symmetric kernel on a
+// grid (congruent blocks and bases shared, a refinement pass) and a non-symmetric one on an
+// irregular cloud (no refinement pass), with 1 to 4 ranks.
+TEST(DistributedH2OperatorMpi, PartsBuiltOnTheirRanksEqualTheWholeBuild) {
+  const auto comm = Tpetra::getDefaultComm();
+  CommPartExchange ex(comm);
+  auto check = [&](const char* what, const ParticleSet& ps, const auto& kernel, const H2Params& hp,
+                   const CompressionParams& cp) {
+    SCOPED_TRACE(what);
+    CompressionStats sw, sp;
+    const auto whole = buildCompressedH2Matrix<HostDevice>(ps.coords.data(), ps.size(), ps.dim, kernel, hp, cp, &sw);
+    TreePartition partition;
+    const auto part = std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2MatrixPart<HostDevice>(
+        ps.coords.data(), ps.size(), ps.dim, kernel, hp, cp, ex, &sp, &partition));
+    EXPECT_EQ(part->share().part, comm->getRank());
+    EXPECT_EQ(part->share().parts, comm->getSize());
+    EXPECT_EQ(part->rankHost(), whole.rankHost());
+    EXPECT_NEAR(sp.norm_fro, sw.norm_fro, 1e-12 * sw.norm_fro);
+    EXPECT_NEAR(sp.threshold, sw.threshold, 1e-10 * sw.threshold);
+    EXPECT_NEAR(sp.error_bound, sw.error_bound, 1e-8 * sw.error_bound + 1e-15);
+    EXPECT_EQ(sp.refinement_passes, sw.refinement_passes);
+    EXPECT_LE(sp.measured_error, 2 * cp.eps);
+    if (comm->getSize() == 1) {
+      EXPECT_DOUBLE_EQ(sp.measured_error, sw.measured_error);
+      EXPECT_EQ(part->memoryStats().totalBytes(), whole.memoryStats().totalBytes());
+    } else {
+      // the part stores what the slice of the whole matrix stores, no more
+      const auto slice = sliceH2Matrix(whole, partition, comm->getRank());
+      const auto a = part->memoryStats(), b = slice.memoryStats();
+      EXPECT_EQ(a.dense_bytes, b.dense_bytes);
+      EXPECT_EQ(a.basis_bytes, b.basis_bytes);
+      EXPECT_EQ(a.transfer_bytes, b.transfer_bytes);
+      EXPECT_EQ(a.coupling_bytes, b.coupling_bytes);
+      EXPECT_LT(a.totalBytes(), whole.memoryStats().totalBytes());
+      EXPECT_NEAR(sp.measured_error, sw.measured_error, 0.05 * sw.measured_error);  // another summation order
+    }
+    EXPECT_LE(partProductDiff(*part, whole, partition, ex), 1e-12);
+    return part;
+  };
+  {
+    const ParticleSet ps = makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {72, 72, 1});
+    const DDKernel<> k(2, 1.5, 2 * ps.spacing);
+    H2Params hp;
+    hp.min_gap = 4 * 2 * ps.spacing;
+    CompressionParams cp;
+    cp.eps = 1e-7;
+    cp.print_warning = false;
+    const auto part = check("DD kernel, grid", ps, k, hp, cp);
+    // as a Tpetra operator: the products of the replicated operator on the whole build
+    const auto whole = std::make_shared<const H2Matrix<HostDevice>>(
+        buildCompressedH2Matrix<HostDevice>(ps.coords.data(), ps.size(), ps.dim, k, hp, cp));
+    const auto plain = Teuchos::rcp(new map_type(ps.size(), 0, comm));
+    H2Op ref(plain, whole, ps.volumes);
+    DistH2Op A(plain, part, ps.volumes);
+    multivector_type X(plain, 3), Y(plain, 3), Yr(plain, 3);
+    fill(X);
+    ref.apply(X, Yr);
+    A.apply(X, Y);
+    EXPECT_LE(relDiff(Y, Yr), 1e-12);
+    EXPECT_EQ(A.exchangeStats().stored_bytes, part->memoryStats().totalBytes());
+  }
+  {
+    ParticleSet ps = makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {50, 50, 1});
+    for (std::int64_t i = 0; i < ps.size(); ++i) {  // an irregular cloud: the grid, squeezed
+      ps.coords[2 * i] = std::copysign(ps.coords[2 * i] * ps.coords[2 * i], ps.coords[2 * i]);
+      ps.coords[2 * i + 1] += 0.003 * std::sin(17.0 * i);
+    }
+    H2Params hp;
+    CompressionParams cp;
+    cp.eps = 1e-6;
+    cp.max_refinement_passes = 0;
+    cp.print_warning = false;
+    check("non-symmetric kernel, cloud", ps, SkewKernel{}, hp, cp);
+    if (comm->getSize() > 1) {  // with a refinement pass: a clear error on every rank
+      cp.max_refinement_passes = 1;
+      try {
+        buildCompressedH2MatrixPart<HostDevice>(ps.coords.data(), ps.size(), ps.dim, SkewKernel{}, hp, cp, ex);
+        ADD_FAILURE() << "no error";
+      } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("Maximum refinement passes"), std::string::npos) << e.what();
+      }
+    }
+  }
+}
 
 // The same products as the replicated operator, on the default contiguous Map (an Import and
 // Export inside apply) and on the tree Map (none), 1 and 5 vectors, a compressed operator on a

@@ -143,6 +143,32 @@ void forBlockRows(const char* label, std::int64_t nblocks, const Rows& rows, con
       });
 }
 
+/// D[offs[q] + p |s| + j] = k(x_p of t, x_j of s) for the blocks (t, s) = (rows[q], cols[q]):
+/// one team per block (|t| x |s| row-major at offs[q]).  X: the points in cluster order,
+/// point-major; nbeg/nend: the node ranges.
+template <class Exec, class Mem, class Kernel>
+void fillDenseBlockList(const Kernel& kernel, int d, const std::vector<std::int64_t>& rows,
+                        const std::vector<std::int64_t>& cols, const std::vector<std::int64_t>& offs,
+                        const Kokkos::View<double*, Mem>& X, const Kokkos::View<std::int64_t*, Mem>& nbeg,
+                        const Kokkos::View<std::int64_t*, Mem>& nend, const Kokkos::View<double*, Mem>& D) {
+  using i64 = std::int64_t;
+  if (rows.empty()) return;
+  auto pr = toDevice<Mem>(rows, "frach2::dense_stored_row");
+  auto pc = toDevice<Mem>(cols, "frach2::dense_stored_col");
+  auto po = toDevice<Mem>(offs, "frach2::dense_stored_offset");
+  forBlockRows<Exec>(
+      "frach2::build_dense", static_cast<i64>(rows.size()),
+      KOKKOS_LAMBDA(const i64 q) { return static_cast<int>(nend(pr(q)) - nbeg(pr(q))); },
+      KOKKOS_LAMBDA(const i64 q, const int p) {
+        const i64 t = pr(q), s = pc(q);
+        const i64 bs = nbeg(s);
+        const int ns = static_cast<int>(nend(s) - bs);
+        const double* xp = &X((nbeg(t) + p) * d);
+        double* row = &D(po(q) + static_cast<i64>(p) * ns);
+        for (int j = 0; j < ns; ++j) row[j] = kernel(xp, &X((bs + j) * d));
+      });
+}
+
 /// Kernel values of the dense near field into D, laid out by `off` (denseBlockOffsets(T, B,
 /// pairs_once) or congruentDenseBlockOffsets): one team per block with storage of its own;
 /// with pairs_once only blocks (t, s) with s >= t have storage (the rest read it
@@ -158,52 +184,44 @@ void fillDenseBlocks(const Kernel& kernel, const ClusterTree& T, const BlockTree
   const auto& ptr = B.denseRowPtr();
   const auto& col = B.denseCol();
   const i64 lb = ClusterTree::levelBegin(T.leafLevel());
-  std::vector<i64> sb, sr;  // stored blocks and their rows
+  std::vector<i64> rows, cols, offs;  // the blocks with storage of their own
   std::unordered_set<i64> filled;  // offsets already claimed
   for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
     for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
       if (pairs_once && col[b] < lb + i) continue;
       if (!filled.insert(off[b]).second) continue;
-      sb.push_back(b);
-      sr.push_back(lb + i);
+      rows.push_back(lb + i);
+      cols.push_back(col[b]);
+      offs.push_back(off[b]);
     }
-  auto pb = toDevice<Mem>(sb, "frach2::dense_stored_block");
-  auto pr = toDevice<Mem>(sr, "frach2::dense_stored_row");
-  auto doff = toDevice<Mem>(off, "frach2::dense_offset");
-  auto dcol = toDevice<Mem>(col, "frach2::dense_col");
-  const int d = T.dim();
-  forBlockRows<Exec>(
-      "frach2::build_dense", static_cast<i64>(sb.size()),
-      KOKKOS_LAMBDA(const i64 q) { return static_cast<int>(nend(pr(q)) - nbeg(pr(q))); },
-      KOKKOS_LAMBDA(const i64 q, const int p) {
-        const i64 b = pb(q), t = pr(q), s = dcol(b);
-        const i64 bs = nbeg(s);
-        const int ns = static_cast<int>(nend(s) - bs);
-        const double* xp = &X((nbeg(t) + p) * d);
-        double* row = &D(doff(b) + static_cast<i64>(p) * ns);
-        for (int j = 0; j < ns; ++j) row[j] = kernel(xp, &X((bs + j) * d));
-      });
+  fillDenseBlockList<Exec, Mem>(kernel, T.dim(), rows, cols, offs, X, nbeg, nend, D);
 }
 
 /// ||K_near||_F^2 over ALL dense blocks of storage D laid out by `off` as in fillDenseBlocks:
 /// each stored block counts once per block that reads it (a symmetric pair twice, a block
-/// shared by congruent ones once for each).
+/// shared by congruent ones once for each).  [leaf_begin, leaf_end) (node ids; default all
+/// leaves): only those block rows, `off` then over their CSR entries (a part of a distributed
+/// matrix: the sum over the parts is the whole one's).
 template <class Exec, class Mem>
 double denseNormSquared(const ClusterTree& T, const BlockTree& B, const std::vector<std::int64_t>& off,
-                        const Kokkos::View<double*, Mem>& D) {
+                        const Kokkos::View<double*, Mem>& D, std::int64_t leaf_begin = -1,
+                        std::int64_t leaf_end = -1) {
   using i64 = std::int64_t;
   if (B.numDense() == 0) return 0.0;
   const auto& ptr = B.denseRowPtr();
   const auto& col = B.denseCol();
   const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  const i64 i0 = leaf_begin < 0 ? 0 : leaf_begin - lb;
+  const i64 i1 = leaf_end < 0 ? static_cast<i64>(ptr.size()) - 1 : leaf_end - lb;
+  const i64 g0 = ptr[i0];
   std::unordered_map<i64, i64> slot;  // storage offset -> index into the lists below
   std::vector<i64> so, sz;             // each distinct storage block: offset, size
   std::vector<i64> w;                  // ... and the number of blocks reading it
-  for (i64 i = 0; i + 1 < static_cast<i64>(ptr.size()); ++i)
+  for (i64 i = i0; i < i1; ++i)
     for (i64 b = ptr[i]; b < ptr[i + 1]; ++b) {
-      auto it = slot.emplace(off[b], static_cast<i64>(so.size()));
+      auto it = slot.emplace(off[b - g0], static_cast<i64>(so.size()));
       if (it.second) {
-        so.push_back(off[b]);
+        so.push_back(off[b - g0]);
         sz.push_back(T.size(lb + i) * T.size(col[b]));
         w.push_back(0);
       }

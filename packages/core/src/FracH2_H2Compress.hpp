@@ -57,6 +57,20 @@
 //   the budget") the result is a fixed point: compressing A_c again at the same eps drops
 //   nothing and changes the product by ~1e-17 (tested).
 //
+// DISTRIBUTED (buildCompressedH2MatrixPart, issue 11): each part of a TreePartition runs the four
+// stages on its rows only (CompressCore::setPartition): leaf QRs and the upsweep of its subtrees;
+// then one exchange of the R factors of the clusters it needs from the others (the split level's
+// nodes, for the shared levels above the split, which every part computes alike, and the
+// coupling columns of its rows, for S~ = R_t S R_s^T); the weights of its rows (norms summed
+// over the parts); per threshold try of the truncation one gather of the ranks and of the split
+// level's G; the projectors H of its coupling columns; its blocks.  Messages are per cluster
+// (PartExchange::allToAll, a few dozen calls), never a block.  The result equals the slice of the
+// whole build (same ranks, same bound, products to rounding; tested on 1-4 MPI ranks).
+// Congruent bases are shared only within a part and only along whole subtrees: the QR of a
+// rank-deficient leaf basis is not unique, so congruent nodes orthogonalised on two parts hold
+// different (equally valid) factors, and a parent may reuse another's R and E' only if their
+// children's factors are the same numbers (CompressCore::localCongruence).
+//
 // EXECUTION: kernel evaluations (grids, bases, transfers, coupling blocks, dense blocks)
 // run as Kokkos kernels in Device's execution space.  The small dense QR/SVD per node
 // run on the HOST through Eigen in this first version, batched per level (or per chunk of
@@ -67,7 +81,10 @@
 #define FRACH2_H2COMPRESS_HPP
 
 #include <algorithm>
+#include <array>
+#include <map>
 #include <numeric>
+#include <unordered_map>
 #include <thread>
 #include <mutex>
 #include <exception>
@@ -95,6 +112,9 @@
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_HostParallel.hpp"
 #include "FracH2_Memory.hpp"
+#include "FracH2_H2Slice.hpp"
+#include "FracH2_PartExchange.hpp"
+#include "FracH2_TreePartition.hpp"
 
 namespace frach2 {
 
@@ -338,6 +358,150 @@ struct CompressCore {
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
 
+  // ---- distributed: one part of a TreePartition (setPartition; absent: the whole matrix).
+  // Every stage runs over the part's rows of each level (TreeShare: its subtrees, and the shared
+  // levels above the split on every part alike); the factors of other parts' clusters that it
+  // needs (need[part]: the split level's nodes for the shared upsweeps, the coupling columns of
+  // its rows for S~ and the projection) come through `exchange`.  Sums over nodes (norms, the
+  // dropped energy) add the shared levels on part 0 only.
+  const TreePartition* partition = nullptr;
+  PartExchange* exchange = nullptr;
+  std::vector<TreeShare> shares;          // of every part
+  std::vector<std::vector<i64>> need;     // per part q: the other parts' nodes whose factors q needs
+  std::vector<char> present;              // this part stores factors of node t (its row or needed)
+  int me = 0;
+
+  bool distributed() const { return partition != nullptr && partition->parts > 1; }
+  i64 rowBegin(int l) const { return distributed() ? shares[me].row_begin[l] : ClusterTree::levelBegin(l); }
+  i64 rowEnd(int l) const { return distributed() ? shares[me].row_end[l] : ClusterTree::levelEnd(l); }
+  bool isRow(i64 t) const {
+    const int l = ClusterTree::levelOf(t);
+    return t >= rowBegin(l) && t < rowEnd(l);
+  }
+  /// Whether this part adds level l's contributions to sums over all parts.
+  bool countsLevel(int l) const { return !distributed() || l >= partition->level || me == 0; }
+  int splitLevel() const { return distributed() ? partition->level : 0; }
+  /// Index of level-l CSR entry g among this part's entries (its H2Matrix's numbering).
+  i64 localEntry(int l, i64 g) const {
+    return g - B->couplingRowPtr(l)[rowBegin(l) - ClusterTree::levelBegin(l)];
+  }
+
+  /// The level-l blocks with storage of their own among this part's rows (its H2Matrix's rule:
+  /// a symmetric pair once when both rows are its own, a pair across parts in its row's
+  /// orientation), as primaryBlocks.
+  PrimaryBlocks primaryBlocksOf(int l) const {
+    const auto& ptr = B->couplingRowPtr(l);
+    const auto& col = B->couplingCol(l);
+    const i64 lv = ClusterTree::levelBegin(l);
+    PrimaryBlocks P;
+    for (i64 t = rowBegin(l); t < rowEnd(l); ++t)
+      for (i64 g = ptr[t - lv]; g < ptr[t - lv + 1]; ++g) {
+        if (symmetric && col[g] < t && isRow(col[g])) continue;  // shares the storage of (s, t)
+        P.block.push_back(g);
+        P.row.push_back(t);
+      }
+    return P;
+  }
+  /// Whether this part stores level-l block (t, s) of its row t as the transpose of (s, t).
+  bool readsTransposed(i64 t, i64 s) const { return symmetric && s < t && isRow(s); }
+
+  /// Call after init(): this core computes part `part` of P (every part calls it alike).
+  void setPartition(const TreePartition& P, int part, PartExchange* ex) {
+    partition = &P;
+    exchange = ex;
+    me = part;
+    present.assign(nn, 1);
+    if (!distributed()) return;
+    if (!ex || ex->parts() != P.parts || ex->part() != part)
+      throw std::invalid_argument("frach2::compress: the PartExchange is not of this partition's part");
+    shares.clear();
+    for (int q = 0; q < P.parts; ++q) shares.push_back(shareOf(*T, P, q));
+    need.assign(P.parts, {});
+    for (int q = 0; q < P.parts; ++q) {
+      std::vector<i64>& nq = need[q];
+      const TreeShare& sq = shares[q];
+      if (top >= 0) {
+        for (int l = std::max(top, P.level); l <= L; ++l) {
+          const auto& ptr = B->couplingRowPtr(l);
+          const auto& col = B->couplingCol(l);
+          const i64 lv = ClusterTree::levelBegin(l);
+          for (i64 g = ptr[sq.row_begin[l] - lv]; g < ptr[sq.row_end[l] - lv]; ++g)
+            if (!sq.ownsRow(l, col[g])) nq.push_back(col[g]);
+        }
+        if (top < P.level)
+          for (i64 t = ClusterTree::levelBegin(P.level); t < ClusterTree::levelEnd(P.level); ++t)
+            if (!sq.ownsRow(P.level, t)) nq.push_back(t);
+      }
+      std::sort(nq.begin(), nq.end());
+      nq.erase(std::unique(nq.begin(), nq.end()), nq.end());
+    }
+    for (i64 t = 0; t < nn; ++t) present[t] = isRow(t);
+    for (i64 t : need[me]) present[t] = 1;
+  }
+
+  /// The congruence classes a part may use: a node shares the factors of the first of ITS rows
+  /// in the same class whose children share storage with its own children (a shared node's
+  /// R and E' are only those of another if the children's R are the same numbers: the QR of a
+  /// rank-deficient leaf basis is not unique, so the factors of congruent nodes computed apart,
+  /// on two parts, differ); needed nodes of other parts keep their own.  The whole matrix:
+  /// `congruent` itself (there every class is closed under children).
+  std::vector<i64> localCongruence(const std::vector<i64>& congruent) const {
+    if (!distributed()) return congruent;
+    std::vector<i64> rep(nn);
+    for (i64 t = 0; t < nn; ++t) rep[t] = t;
+    for (int l = L; l >= 0; --l) {
+      std::map<std::array<i64, 3>, i64> first;  // (class, children's reps) -> first row of this part
+      for (i64 t = rowBegin(l); t < rowEnd(l); ++t) {
+        const std::array<i64, 3> key = {congruent[t], l < L ? rep[2 * t + 1] : -1, l < L ? rep[2 * t + 2] : -1};
+        rep[t] = first.emplace(key, t).first->second;
+      }
+    }
+    return rep;
+  }
+
+  /// Sends, for every part q, the factor (size(t) values at src(t)) of each of this part's nodes
+  /// in need[q]; receives those of need[me] into dst(t).  keep(t): only nodes it accepts (both
+  /// sides apply it alike).  Collective; nothing for the whole matrix.
+  template <class SizeFn, class SrcFn, class DstFn, class KeepFn>
+  void exchangeNeeded(SizeFn&& size, SrcFn&& src, DstFn&& dst, KeepFn&& keep) {
+    if (!distributed()) return;
+    const int P = partition->parts;
+    std::vector<std::vector<double>> send(P);
+    for (int q = 0; q < P; ++q) {
+      if (q == me) continue;
+      for (i64 t : need[q]) {
+        if (!keep(t) || partition->ownerOf(t) != me) continue;
+        const double* v = src(t);
+        send[q].insert(send[q].end(), v, v + size(t));
+      }
+    }
+    const auto recv = exchange->allToAll(send);
+    std::vector<std::size_t> at(P, 0);
+    for (i64 t : need[me]) {
+      if (!keep(t)) continue;
+      const int p = partition->ownerOf(t);
+      const std::size_t n = static_cast<std::size_t>(size(t));
+      if (at[p] + n > recv[p].size()) throw std::logic_error("frach2::compress: a part sent fewer factors than expected");
+      std::copy(recv[p].begin() + at[p], recv[p].begin() + at[p] + n, dst(t));
+      at[p] += n;
+    }
+  }
+  /// v[t] of every node at or below the split from its owner (v of this part's rows given).
+  void gatherOwned(std::vector<int>& v) {
+    if (!distributed()) return;
+    const int P = partition->parts;
+    std::vector<double> mine;
+    for (int l = partition->level; l <= L; ++l)
+      for (i64 t = rowBegin(l); t < rowEnd(l); ++t) mine.push_back(v[t]);
+    const auto recv = exchange->allToAll(std::vector<std::vector<double>>(P, mine));
+    for (int p = 0; p < P; ++p) {
+      if (p == me) continue;
+      std::size_t at = 0;
+      for (int l = partition->level; l <= L; ++l)
+        for (i64 t = shares[p].row_begin[l]; t < shares[p].row_end[l]; ++t) v[t] = static_cast<int>(recv[p].at(at++));
+    }
+  }
+
   void init(const ClusterTree& tree, const BlockTree& blocks, bool sym, const std::vector<int>& in_rank) {
     T = &tree;
     B = &blocks;
@@ -348,6 +512,7 @@ struct CompressCore {
     for (int l = 0; l <= L; ++l)
       if (blocks.numCoupling(l) > 0) { top = l; break; }
     r0 = in_rank;
+    present.assign(nn, 1);
     r1.assign(nn, 0);
     w.assign(nn, 0);
     k.assign(nn, 0);
@@ -398,8 +563,9 @@ struct CompressCore {
       if (owner(t) == t) {
         q_off[t] = nq;
         R_off[t] = nr;
-        nq += leaf && active(t) ? T->size(t) * r1[t] : 0;
-        nr += active(t) ? i64(r1[t]) * r0[t] : 0;
+        // (a part: Q of its own leaves, R of its rows and of the needed nodes, E' below its rows)
+        nq += leaf && active(t) && isRow(t) ? T->size(t) * r1[t] : 0;
+        nr += active(t) && present[t] ? i64(r1[t]) * r0[t] : 0;
       } else {
         q_off[t] = q_off[owner(t)];
         R_off[t] = R_off[owner(t)];
@@ -407,7 +573,9 @@ struct CompressCore {
       }
       if (e1Owner(t) == t) {
         E1_off[t] = ne;
-        ne += t > 0 && ClusterTree::levelOf(t) > top ? i64(r1[t]) * r1[ClusterTree::parent(t)] : 0;
+        ne += t > 0 && ClusterTree::levelOf(t) > top && isRow(ClusterTree::parent(t))
+                  ? i64(r1[t]) * r1[ClusterTree::parent(t)]
+                  : 0;
       } else {
         E1_off[t] = E1_off[e1Owner(t)];
       }
@@ -419,10 +587,8 @@ struct CompressCore {
     R = hostAlloc("frach2::compress::R", R_off[nn]);
     E1 = hostAlloc("frach2::compress::E1", E1_off[nn]);
     // Leaves.
-    const i64 lb = leafBegin();
-    hostParallelFor(0, T->numLeaves(),
-        [&](const i64 i) {
-          const i64 t = lb + i;
+    hostParallelFor(rowBegin(L), rowEnd(L),
+        [&](const i64 t) {
           const int n = static_cast<int>(T->size(t)), a = r0[t], b = r1[t];
           if (b == 0 || owner(t) != t) return;
           ColMat U = CMapM(leafBasis(t), n, a);
@@ -432,10 +598,18 @@ struct CompressCore {
           MapM Rt(R.data() + R_off[t], b, a);
           Rt = qr.matrixQR().topRows(b).template triangularView<Eigen::Upper>();
         });
-    // Upsweep.
+    // Upsweep.  A part: its subtrees up to the split, then the R of the nodes it needs from the
+    // others (the split level's for the shared levels, the coupling columns' for the weights).
+    bool exchanged = false;
+    auto exchangeR = [&] {
+      exchanged = true;
+      exchangeNeeded([&](i64 t) { return i64(r1[t]) * r0[t]; }, [&](i64 t) { return R.data() + R_off[t]; },
+                     [&](i64 t) { return R.data() + R_off[t]; }, [](i64) { return true; });
+    };
     for (int l = L - 1; l >= top; --l) {
+      if (l + 1 == splitLevel() && distributed()) exchangeR();
       prepareTransfers(l + 1);
-      hostParallelFor(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l),
+      hostParallelFor(rowBegin(l), rowEnd(l),
           [&](const i64 p) {
             const i64 c1 = 2 * p + 1, c2 = 2 * p + 2;
             const int m1 = r1[c1], m2 = r1[c2], a = r0[p], b = r1[p];
@@ -453,6 +627,7 @@ struct CompressCore {
                 qr.matrixQR().topRows(b).template triangularView<Eigen::Upper>();
           });
     }
+    if (distributed() && !exchanged) exchangeR();
   }
 
   // ---------------------------------------------------------------- 2 weights (downsweep)
@@ -477,8 +652,9 @@ struct CompressCore {
     for (int l = top; l <= L; ++l) {
       const auto& ptr = B->couplingRowPtr(l);
       const auto& col = B->couplingCol(l);
-      const i64 b0 = ClusterTree::levelBegin(l), nrow = ClusterTree::levelSize(l);
-      i64 a = 0;
+      const i64 b0 = ClusterTree::levelBegin(l), nrow = rowEnd(l) - b0;
+      const double count = countsLevel(l) ? 1.0 : 0.0;
+      i64 a = rowBegin(l) - b0;
       while (a < nrow) {
         // Chunk of rows [a, e): bounded raw-block bytes.
         i64 e = a;
@@ -550,7 +726,7 @@ struct CompressCore {
               nrm[q] = St.squaredNorm();
             });
         for (std::size_t q = 0; q < reqs.size(); ++q)
-          norm2_far += nrm[q] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
+          norm2_far += count * nrm[q] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
         // Z_t for the rows of the chunk.
         hostParallelFor(ta, te, [&](const i64 t) {
               const int rt = r1[t];
@@ -613,6 +789,7 @@ struct CompressCore {
         a = e;
       }
     }
+    if (distributed()) norm2_far = exchange->sumAll(norm2_far);
   }
 
   // ---------------------------------------------------------------- 3 truncation (upsweep)
@@ -626,8 +803,23 @@ struct CompressCore {
     releaseFreedHeap();
     std::vector<double> drop(nn, 0.0);
     const double tau2 = tau * tau;
+    // A part: before the shared levels, every node's rank and the split level's G from its owner.
+    bool exchanged = false;
+    auto exchangeK = [&] {
+      exchanged = true;
+      gatherOwned(k);
+      const int split = splitLevel();
+      exchangeNeeded([&](i64 t) { return i64(k[t]) * r1[t]; },
+                     [&](i64 t) { return Gn[t].data(); },
+                     [&](i64 t) {
+                       Gn[t].assign(std::size_t(k[t]) * r1[t], 0.0);
+                       return Gn[t].data();
+                     },
+                     [&](i64 t) { return ClusterTree::levelOf(t) == split; });
+    };
     for (int l = L; l >= top; --l) {
-      hostParallelFor(ClusterTree::levelBegin(l), ClusterTree::levelEnd(l),
+      if (distributed() && l + 1 == splitLevel()) exchangeK();
+      hostParallelFor(rowBegin(l), rowEnd(l),
           [&](const i64 t) {
             const int rt = r1[t], wt = w[t];
             if (rt == 0) return;
@@ -674,9 +866,10 @@ struct CompressCore {
             }
           });
     }
+    if (distributed() && !exchanged) exchangeK();
     double D = 0;
-    for (i64 t = 0; t < nn; ++t) D += drop[t];
-    return D;
+    for (i64 t = 0; t < nn; ++t) D += countsLevel(ClusterTree::levelOf(t)) ? drop[t] : 0.0;
+    return distributed() ? exchange->sumAll(D) : D;
   }
 
   /// Threshold search (see the rank criterion at the top of the file).
@@ -724,13 +917,17 @@ struct CompressCore {
   HostVals H;
   void makeProjectors() {
     H_off.assign(nn + 1, 0);
-    for (i64 t = 0; t < nn; ++t) H_off[t + 1] = H_off[t] + (active(t) ? i64(k[t]) * r0[t] : 0);
+    for (i64 t = 0; t < nn; ++t) H_off[t + 1] = H_off[t] + (active(t) && present[t] ? i64(k[t]) * r0[t] : 0);
     H = hostAlloc("frach2::compress::H", H_off[nn]);
     hostParallelFor(0, nn, [&](const i64 t) {
-      if (!active(t) || k[t] == 0) return;
+      if (!active(t) || k[t] == 0 || !isRow(t)) return;
       MapM(H.data() + H_off[t], k[t], r0[t]) =
           CMapM(Gn[t].data(), k[t], r1[t]) * CMapM(R.data() + R_off[t], r1[t], r0[t]);
     });
+    // A part: the projectors of the coupling columns of other parts.
+    exchangeNeeded([&](i64 t) { return active(t) ? i64(k[t]) * r0[t] : i64(0); },
+                   [&](i64 t) { return H.data() + H_off[t]; }, [&](i64 t) { return H.data() + H_off[t]; },
+                   [](i64) { return true; });
   }
 
   // ---------------------------------------------------------------- 4 output
@@ -743,8 +940,8 @@ struct CompressCore {
     {
       auto Uo = Kokkos::create_mirror_view(out.basis());
       auto uoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), out.basisOffset());
-      const i64 lb = leafBegin();
-      hostParallelFor(0, T->numLeaves(),
+      const i64 lb = rowBegin(L);  // (a part: its leaves)
+      hostParallelFor(0, rowEnd(L) - lb,
                            [&](const i64 i) {
                              const i64 t = lb + i;
                              const int kt = k[t], n = static_cast<int>(T->size(t));
@@ -759,8 +956,10 @@ struct CompressCore {
     for (int l = 1; l <= L; ++l) {
       auto Eo = Kokkos::create_mirror_view(out.transfer(l));
       auto eoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), out.transferOffset(l));
-      const i64 b0 = ClusterTree::levelBegin(l);
-      for (i64 c = b0; c < ClusterTree::levelEnd(l); ++c) {
+      // (a part: its transfer range, TreeShare; the parents are its rows or shared ones)
+      const i64 b0 = distributed() ? shares[me].transfer_begin[l] : ClusterTree::levelBegin(l);
+      const i64 b1 = distributed() ? shares[me].transfer_end[l] : ClusterTree::levelEnd(l);
+      for (i64 c = b0; c < b1; ++c) {
         const i64 p = ClusterTree::parent(c);
         const int kc = k[c], kp = k[p];
         if (kc == 0 || kp == 0) continue;
@@ -784,8 +983,7 @@ struct CompressCore {
     // Couplings.
     for (int l = top < 0 ? L + 1 : top; l <= L; ++l) {
       if (B->numCoupling(l) == 0) continue;
-      const auto Pb = primaryBlocks(B->couplingRowPtr(l), B->couplingCol(l), ClusterTree::levelBegin(l),
-                                    symmetric);
+      const auto Pb = primaryBlocksOf(l);
       auto So = Kokkos::create_mirror_view(out.coupling(l));
       const auto& ooff = out.couplingOffsetHost(l);
       const auto& col = B->couplingCol(l);
@@ -817,7 +1015,7 @@ struct CompressCore {
           CMapM Ht(H.data() + H_off[t], kt, r0[t]);
           CMapM Hs(H.data() + H_off[s], ks, r0[s]);
           RowMat Sp = Ht * (S * Hs.transpose());
-          MapM(So.data() + ooff[rq.bidx], kt, ks) = Sp;  // (symmetric: the mirror shares it)
+          MapM(So.data() + ooff[localEntry(l, rq.bidx)], kt, ks) = Sp;  // (symmetric: the mirror shares it)
         });
         t_la += compressClock() - tk;
         a = e;
@@ -948,37 +1146,49 @@ struct KernelBlockSource {
 namespace detail {
 /// One compression pass of A's low-rank part (dense NOT copied into the result).
 /// tau_fixed > 0: use that threshold (refinement), with norm2_fixed for the bound.
+/// A part of a distributed matrix (A.share()): `partition` and `exchange` of its parts (every
+/// part calls this alike); only symmetric matrices (a non-symmetric part's weights would need
+/// the other parts' blocks (s, t) of its columns).
 template <class Device>
 H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams& params, CompressionStats& st,
-                              double tau_fixed = -1.0, double norm2_fixed = -1.0) {
+                              double tau_fixed = -1.0, double norm2_fixed = -1.0,
+                              const TreePartition* partition = nullptr, PartExchange* exchange = nullptr) {
   const ClusterTree& T = A.clusterTree();
   const BlockTree& B = A.blockTree();
+  const bool part = !A.share().whole();
+  if (part && (!partition || !exchange))
+    throw std::invalid_argument("frach2::compress: a part of a distributed matrix needs its partition and exchange");
+  if (part && !A.isSymmetric())
+    throw std::invalid_argument(
+        "frach2::compress: recompressing a part of a distributed non-symmetric matrix is not supported; expected a "
+        "symmetric kernel or \"Maximum refinement passes\" = 0");
   HostMirrorOf<Device> H(A);
   CompressCore core;
   core.chunk_bytes = params.chunk_bytes;
   core.kappa = params.kappa;
   core.init(T, B, A.isSymmetric(), A.rankHost());
+  if (part) core.setPartition(*partition, A.share().part, exchange);
   if (tau_fixed <= 0) {
     core.norm2_dense = denseNormSquared<typename Device::execution_space, typename Device::memory_space>(
-        T, B, A.denseOffsetHost(), A.dense());
+        T, B, A.denseOffsetHost(), A.dense(), core.rowBegin(T.leafLevel()), core.rowEnd(T.leafLevel()));
+    if (part) core.norm2_dense = exchange->sumAll(core.norm2_dense);
   }
   double t0 = compressClock();
-  const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  const i64 lb = core.rowBegin(T.leafLevel());
   core.orthogonalize([&](i64 t) { return H.basis.data() + H.basis_off(t - lb); }, [&](int) {},
                      [&](i64 c) {
                        const int l = ClusterTree::levelOf(c);
-                       return H.transfer[l].data() + H.transfer_off[l](c - ClusterTree::levelBegin(l));
+                       return H.transfer[l].data() + H.transfer_off[l](c - A.share().transfer_begin[l]);
                      });
   st.t_ortho += compressClock() - t0;
-  const bool symmetric = A.isSymmetric();
   auto fetch = [&](int l, const std::vector<BlockReq>& reqs, double* out) {
     const auto& off = A.couplingOffsetHost(l);
     hostParallelFor(0, static_cast<i64>(reqs.size()),
                          [&](const i64 q) {
                            const BlockReq& rq = reqs[q];
                            const int rt = core.r0[rq.row], rs = core.r0[rq.col];
-                           const double* src = H.coupling[l].data() + off[rq.bidx];
-                           if (symmetric && rq.col < rq.row) {
+                           const double* src = H.coupling[l].data() + off[core.localEntry(l, rq.bidx)];
+                           if (core.readsTransposed(rq.row, rq.col)) {
                              // Stored once as (s, t), rs x rt: hand out its transpose.
                              for (int a = 0; a < rt; ++a)
                                for (int j = 0; j < rs; ++j) out[rq.off + i64(a) * rs + j] = src[i64(j) * rt + a];
@@ -995,7 +1205,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   releaseFreedHeap();
   H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
                        A.chebPoints(), /*zero_fill=*/false,  // dense: allocated (A's layout), not touched here
-                       A.denseOffsetHost());
+                       A.denseOffsetHost(), A.share());
   core.fillOutput(out, fetch, st.t_project_kernel, st.t_project_la);
   core.rankStats(st);
   return out;
@@ -1007,13 +1217,14 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
 /// changes (at most 4 times); the dropped energies add to the bound (triangle inequality),
 /// and a pass that would take the bound above eps is not taken.
 template <class Device>
-H2Matrix<Device> refineToFixedPoint(H2Matrix<Device> C, const CompressionParams& params, CompressionStats& st) {
+H2Matrix<Device> refineToFixedPoint(H2Matrix<Device> C, const CompressionParams& params, CompressionStats& st,
+                                    const TreePartition* partition = nullptr, PartExchange* exchange = nullptr) {
   const double norm2 = st.norm_fro * st.norm_fro;
   const double tau = st.threshold;
   st.refinement_passes = 0;
   for (int it = 0; it < params.max_refinement_passes && tau > 0; ++it) {
     CompressionStats s2;
-    H2Matrix<Device> C2 = compressPass(C, params, s2, tau, norm2);
+    H2Matrix<Device> C2 = compressPass(C, params, s2, tau, norm2, partition, exchange);
     st.t_ortho += s2.t_ortho;
     st.t_weights_la += s2.t_weights_kernel + s2.t_weights_la;
     st.t_truncate += s2.t_truncate;
@@ -1069,6 +1280,20 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, double eps, CompressionStat
   return compress(A, p, stats);
 }
 
+namespace detail {
+/// The rows an error check samples: all n if nrows >= n, else nrows drawn from g.
+inline std::vector<std::int64_t> sampledRows(std::int64_t n, std::int64_t nrows, std::mt19937_64& g) {
+  std::vector<std::int64_t> rows;
+  if (nrows >= n) {
+    for (std::int64_t i = 0; i < n; ++i) rows.push_back(i);
+  } else {
+    std::uniform_int_distribution<std::int64_t> ui(0, n - 1);
+    for (std::int64_t q = 0; q < nrows; ++q) rows.push_back(ui(g));
+  }
+  return rows;
+}
+}  // namespace detail
+
 /// Relative error of A against direct kernel sums on `nrows` sampled rows for a random
 /// vector (input order).  Returns {error, rows used}.
 template <class Device, class Kernel>
@@ -1086,13 +1311,7 @@ std::pair<double, std::int64_t> measureRelativeError(const H2Matrix<Device>& A, 
   Kokkos::deep_copy(X, Xh);
   A.apply(X, Y);
   auto Yh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y);
-  std::vector<std::int64_t> rows;
-  if (nrows >= n) {
-    for (std::int64_t i = 0; i < n; ++i) rows.push_back(i);
-  } else {
-    std::uniform_int_distribution<std::int64_t> ui(0, n - 1);
-    for (std::int64_t q = 0; q < nrows; ++q) rows.push_back(ui(g));
-  }
+  const std::vector<std::int64_t> rows = detail::sampledRows(n, nrows, g);
   Kokkos::View<double*, mem> P("frach2::check_points", n * dim);
   {
     Kokkos::View<const double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> ph(coords, n * dim);
@@ -1116,13 +1335,54 @@ std::pair<double, std::int64_t> measureRelativeError(const H2Matrix<Device>& A, 
   return {den > 0 ? std::sqrt(num / den) : std::sqrt(num), static_cast<std::int64_t>(rows.size())};
 }
 
-/// Build the compressed H^2 matrix directly, never holding the uncompressed couplings
-/// (memory-lean construction, see the top of the file).
+/// measureRelativeError for a part of a distributed matrix (collective over `ex`): the same
+/// random vector and rows on every part, the product by the parts' applies with their exchange,
+/// each sampled row summed by its owner.
 template <class Device, class Kernel>
-H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
-                                         const H2Params& hp, const CompressionParams& cp,
-                                         CompressionStats* stats = nullptr) {
-  using namespace detail;
+std::pair<double, std::int64_t> measureRelativeErrorPart(const H2Matrix<Device>& A, const TreePartition& partition,
+                                                         PartExchange& ex, const Kernel& kernel, const double* coords,
+                                                         std::int64_t n, int dim, std::int64_t nrows,
+                                                         unsigned seed = 12345) {
+  using MVd = typename H2Matrix<Device>::multivector_type;
+  std::mt19937_64 g(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<double> x(n);
+  for (std::int64_t i = 0; i < n; ++i) x[i] = u(g);
+  const auto& perm = A.clusterTree().perm();  // cluster position -> input index
+  std::vector<std::int64_t> pos(n);
+  MVd Xc("frach2::check_xc", n, 1), Z("frach2::check_z", n, 1);
+  {
+    auto Xh = Kokkos::create_mirror_view(Xc);
+    for (std::int64_t c = 0; c < n; ++c) {
+      Xh(c, 0) = x[perm[c]];
+      pos[perm[c]] = c;
+    }
+    Kokkos::deep_copy(Xc, Xh);
+  }
+  A.multiplyClusterOrder(Xc, Z, partHatExchange(A, partition, ex));
+  auto Zh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Z);
+  const std::vector<std::int64_t> rows = detail::sampledRows(n, nrows, g);
+  std::vector<double> sums(2, 0.0);  // the owners' num, den
+  const TreeShare& sh = A.share();
+  for (std::int64_t i : rows) {
+    const std::int64_t c = pos[i];
+    if (c < sh.point_begin || c >= sh.point_end) continue;
+    double s = 0;
+    for (std::int64_t j = 0; j < n; ++j) s += kernel(coords + i * dim, coords + j * dim) * x[j];
+    const double e = Zh(c, 0) - s;
+    sums[0] += e * e;
+    sums[1] += s * s;
+  }
+  ex.sumAll(sums);
+  return {sums[1] > 0 ? std::sqrt(sums[0] / sums[1]) : std::sqrt(sums[0]), static_cast<std::int64_t>(rows.size())};
+}
+
+namespace detail {
+/// buildCompressedH2Matrix (ex == nullptr or one part) and buildCompressedH2MatrixPart.
+template <class Device, class Kernel>
+H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
+                                 const H2Params& hp, const CompressionParams& cp, CompressionStats* stats,
+                                 PartExchange* ex, TreePartition* partition_out) {
   using exec = typename Device::execution_space;
   using mem = typename Device::memory_space;
   using team_policy = Kokkos::TeamPolicy<exec>;
@@ -1156,6 +1416,13 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   auto blocks = std::make_shared<const BlockTree>(*tree, bp);
   const ClusterTree& T = *tree;
   const BlockTree& B = *blocks;
+  // A part of a distributed matrix: the tree split into ex->parts() parts of whole subtrees
+  // (every part computes the same split: the same points, the same tree).
+  const bool part = ex != nullptr && ex->parts() > 1;
+  TreePartition partition;
+  if (part) partition = partitionTree(T, ex->parts());
+  const TreeShare share = part ? shareOf(T, partition, ex->part()) : wholeTreeShare(T);
+  const double part_fraction = part ? double(partition.numPoints(ex->part())) / double(T.numPoints()) : 1.0;
   st.t_tree = compressClock() - t0;
   const int m = hp.cheb_points;
   const double rd = std::pow(double(m), dim);
@@ -1168,8 +1435,11 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   const int r = static_cast<int>(rd);
   const i64 nn = T.numNodes();
   const int L = T.leafLevel();
-  // The dense layout (congruent blocks shared where the kernel allows it).
-  const std::vector<i64> dense_layout = denseLayoutFor<Kernel>(T, B, hp.share_congruent_dense);
+  // The dense layout (congruent blocks shared where the kernel allows it); a part's: its rows'.
+  const std::vector<i64> whole_dense_layout = denseLayoutFor<Kernel>(T, B, hp.share_congruent_dense);
+  PartDenseLayout part_dense;
+  if (part) part_dense = partDenseLayout(T, B, share, whole_dense_layout, symmetric);
+  const std::vector<i64>& dense_layout = part ? part_dense.offsets : whole_dense_layout;
   // Interpolation bases depend on the geometry alone: congruent subtrees are orthogonalised
   // once (any kernel).  owned: the fraction of nodes that keep their own Q, R and E'.
   std::vector<i64> congruent = congruentNodes(T);
@@ -1195,16 +1465,36 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     const double lowrank = (0.8 + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
     const double peak = std::max(est.dense + lowrank + 3.0 * cp.chunk_bytes, 2.0 * est.dense + est.basis) +
                         est.workspace;
+    // (a part: its share of the low-rank part, its own dense layout)
+    const double dense_here = 8.0 * static_cast<double>(dense_layout.back());
+    const double peak_here =
+        part ? std::max(dense_here + part_fraction * lowrank + 3.0 * cp.chunk_bytes, 2.0 * dense_here + part_fraction * est.basis) +
+                   part_fraction * est.workspace
+             : peak;
     std::ostringstream what;
-    what << "frach2::buildCompressedH2Matrix (dense " << formatBytes(est.dense)
-         << " twice while the output is assembled, bases/transfers/weights " << formatBytes(lowrank) << ")";
-    requireHostMemory(peak, what.str(), "expected fewer points or a smaller \"Chebyshev points per dimension\"",
-                      1.0, true);
+    what << "frach2::buildCompressedH2Matrix" << (part ? " (this part: dense " : " (dense ") << formatBytes(dense_here)
+         << " twice while the output is assembled, bases/transfers/weights " << formatBytes(part_fraction * lowrank)
+         << ")";
+    std::string failure;
+    try {
+      requireHostMemory(peak_here, what.str(), "expected fewer points or a smaller \"Chebyshev points per dimension\"",
+                        1.0, true);
+    } catch (const std::exception& e) {
+      if (!part) throw;
+      failure = e.what();
+    }
+    if (part && ex->anyFailed(!failure.empty()))  // every part throws, none waits for the others
+      throw std::runtime_error(failure.empty() ? "frach2::buildCompressedH2MatrixPart: another part is out of memory"
+                                               : failure);
   }
   CompressCore core;
   core.chunk_bytes = cp.chunk_bytes;
   core.kappa = cp.kappa;
   core.init(T, B, symmetric, std::vector<int>(nn, r));
+  if (part) {
+    core.setPartition(partition, ex->part(), ex);
+    congruent = core.localCongruence(congruent);
+  }
   const int top = core.top;
 
   // ---- Chebyshev grids, leaf bases, transfers (generated on Device).
@@ -1233,8 +1523,8 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   }
   auto nbeg = toDevice<mem>(T.beginArray(), "frach2::node_begin");
   auto nend = toDevice<mem>(T.endArray(), "frach2::node_end");
-  std::vector<i64> goff_h(nn + 1, 0);
-  for (i64 t = 0; t < nn; ++t) goff_h[t + 1] = goff_h[t] + r;
+  std::vector<i64> goff_h(nn + 1, 0);  // (a part: the grids of the nodes it stores factors of)
+  for (i64 t = 0; t < nn; ++t) goff_h[t + 1] = goff_h[t] + (core.present[t] ? r : 0);
   auto goff = toDevice<mem>(goff_h, "frach2::grid_offset");
   Kokkos::View<double*, mem> grid(Kokkos::view_alloc("frach2::cheb_grids", Kokkos::WithoutInitializing),
                                   goff_h[nn] * dim);
@@ -1243,14 +1533,15 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
       "frach2::compress::grids", team_policy(nn, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
         const i64 t = team.league_rank();
         const i64 o = goff(t);
-        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int q) {
+        Kokkos::parallel_for(Kokkos::TeamThreadRange(team, static_cast<int>(goff(t + 1) - o)), [&](const int q) {
           cheb::tensorNode(q, d, m, nodes.data(), &lo(3 * t), &hi(3 * t), &grid((o + q) * d));
         });
       });
   const i64 lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
   // Leaf bases of the classes' representatives only (the others are never read).
   std::vector<i64> uoff_h(nl + 1, 0);
-  for (i64 i = 0; i < nl; ++i) uoff_h[i + 1] = uoff_h[i] + (congruent[lb + i] == lb + i ? T.size(lb + i) * r : 0);
+  for (i64 i = 0; i < nl; ++i)
+    uoff_h[i + 1] = uoff_h[i] + (congruent[lb + i] == lb + i && core.isRow(lb + i) ? T.size(lb + i) * r : 0);
   Kokkos::View<double*, mem> U;
   if (top >= 0) {
     auto uoff = toDevice<mem>(uoff_h, "frach2::compress::u_off");
@@ -1284,8 +1575,19 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
                                       off.back());
     if (std::is_same<mem, Kokkos::HostSpace>::value)
       adviseHugePages(Dtmp.data(), static_cast<std::size_t>(off.back()) * sizeof(double));
-    fillDenseBlocks<exec, mem>(kernel, T, B, symmetric, off, X, nbeg, nend, Dtmp);
-    core.norm2_dense = denseNormSquared<exec, mem>(T, B, off, Dtmp);
+    if (part) {  // one block per run of the part's storage, in its orientation
+      std::vector<i64> rows, cols, offs;
+      for (const auto& run : part_dense.runs) {
+        rows.push_back(run.row);
+        cols.push_back(run.col);
+        offs.push_back(run.at);
+      }
+      fillDenseBlockList<exec, mem>(kernel, dim, rows, cols, offs, X, nbeg, nend, Dtmp);
+      core.norm2_dense = ex->sumAll(denseNormSquared<exec, mem>(T, B, off, Dtmp, share.row_begin[L], share.row_end[L]));
+    } else {
+      fillDenseBlocks<exec, mem>(kernel, T, B, symmetric, off, X, nbeg, nend, Dtmp);
+      core.norm2_dense = denseNormSquared<exec, mem>(T, B, off, Dtmp);
+    }
   }
   Kokkos::fence();
   st.t_dense = compressClock() - t0;
@@ -1306,7 +1608,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
     std::vector<i64> gen;
     for (i64 i = 0; i < ns; ++i) {
       const i64 p = ClusterTree::parent(b0 + i);
-      if (congruent[p] == p) {
+      if (congruent[p] == p && core.isRow(p)) {
         elev_slot[i] = static_cast<i64>(gen.size());
         gen.push_back(b0 + i);
       }
@@ -1379,13 +1681,14 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   std::vector<std::vector<double>>().swap(core.Zn);
   releaseFreedHeap();
 
-  H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout);
+  H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout, share);
   core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la);
   traceMemory("projected");
   src.buf = Kokkos::View<double*, mem>();
   core.releaseWorkspace();  // before the refinement passes build their own
   core.rankStats(st);
-  H2Matrix<Device> out = refineToFixedPoint(std::move(out1), cp, st);
+  H2Matrix<Device> out =
+      refineToFixedPoint(std::move(out1), cp, st, part ? &partition : nullptr, part ? ex : nullptr);
   traceMemory("refined");
   t0 = compressClock();
   Kokkos::deep_copy(out.dense(), Dtmp);
@@ -1402,7 +1705,8 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   st.peak_rss_bytes = peakResidentBytes();
   if (cp.check_rows > 0) {
     t0 = compressClock();
-    const auto me = measureRelativeError(out, kernel, coords, n, dim, cp.check_rows);
+    const auto me = part ? measureRelativeErrorPart(out, partition, *ex, kernel, coords, n, dim, cp.check_rows)
+                         : measureRelativeError(out, kernel, coords, n, dim, cp.check_rows);
     st.measured_error = me.first;
     st.measured_rows = me.second;
     st.t_check = compressClock() - t0;
@@ -1419,7 +1723,44 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
   }
   requireFiniteValues(out, "the kernel (compressed build)");
   if (stats) *stats = st;
+  if (partition_out) *partition_out = part ? partition : TreePartition{};
   return out;
+}
+}  // namespace detail
+
+/// Build the compressed H^2 matrix directly, never holding the uncompressed couplings
+/// (memory-lean construction, see the top of the file).
+template <class Device, class Kernel>
+H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
+                                         const H2Params& hp, const CompressionParams& cp,
+                                         CompressionStats* stats = nullptr) {
+  return detail::buildCompressed<Device>(coords, n, dim, kernel, hp, cp, stats, nullptr, nullptr);
+}
+
+/// Part ex.part() of the same matrix distributed over ex.parts() parts (one per MPI rank; every
+/// part calls this alike, with all n points): the tree split into parts of whole subtrees
+/// (partitionTree, returned in *partition), and only this part's share built and compressed
+/// (TreeShare: the bases of its leaves, the transfers of its subtrees and of the shared levels,
+/// the couplings of its block rows, the dense blocks of its leaves).  Every stage of the
+/// compression runs on the part's rows; what crosses between parts (PartExchange) is the R
+/// factors, ranks, truncation factors G (split level) and projectors H of the clusters its
+/// coupling blocks need, the sums of the norm and of the dropped energy: per cluster, never a
+/// block.  The result equals sliceH2Matrix(buildCompressedH2Matrix(...), *partition, part) (to
+/// rounding: the same ranks, the same products), and its apply needs the same exchange as a
+/// slice's (haloNodes(), haloPoints(); partHatExchange).  The tree and the block structure
+/// (geometry and indices, O(N) small) are replicated on every part; matrix data is not.
+/// One part (ex.parts() == 1): buildCompressedH2Matrix.  Non-symmetric kernels need
+/// CompressionParams::max_refinement_passes = 0 (a clear error otherwise).
+template <class Device, class Kernel>
+H2Matrix<Device> buildCompressedH2MatrixPart(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
+                                             const H2Params& hp, const CompressionParams& cp, PartExchange& ex,
+                                             CompressionStats* stats = nullptr, TreePartition* partition = nullptr) {
+  if (!detail::kernel_is_symmetric<Kernel>::value && cp.max_refinement_passes > 0 && ex.parts() > 1)
+    throw std::invalid_argument(
+        "frach2::buildCompressedH2MatrixPart: a non-symmetric kernel on more than one part needs \"Maximum "
+        "refinement passes\" = 0 (the refinement of a part would need the other parts' blocks), got " +
+        std::to_string(cp.max_refinement_passes));
+  return detail::buildCompressed<Device>(coords, n, dim, kernel, hp, cp, stats, &ex, partition);
 }
 
 }  // namespace frach2

@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <limits>
 #include <unordered_map>
+#include <map>
+#include <utility>
 #include <cstdlib>
 #include <functional>
 #include <sstream>
@@ -357,6 +359,42 @@ std::vector<std::int64_t> pairSlots(const std::vector<std::int64_t>& ptr, const 
                                     std::int64_t row0, bool pairs_once,
                                     const std::function<std::int64_t(std::int64_t)>& colsize) {
   return pairSlots(ptr, col, row0, [pairs_once](std::int64_t, std::int64_t) { return pairs_once; }, colsize);
+}
+
+PartDenseLayout partDenseLayout(const ClusterTree& T, const BlockTree& B, const TreeShare& sh,
+                                const std::vector<std::int64_t>& whole_offsets, bool sym) {
+  using index_type = std::int64_t;
+  const int L = T.leafLevel();
+  const index_type lvL = ClusterTree::levelBegin(L);
+  if (static_cast<index_type>(whole_offsets.size()) != B.numDense() + 1)
+    throw std::invalid_argument("frach2::partDenseLayout: the whole layout must have one entry per dense block plus the size");
+  PartDenseLayout out;
+  std::map<std::pair<index_type, bool>, index_type> run;  // (whole offset, transposed) -> part offset
+  index_type next = 0;
+  for (index_type t = sh.row_begin[L]; t < sh.row_end[L]; ++t)
+    for (index_type g = B.denseRowPtr()[t - lvL]; g < B.denseRowPtr()[t - lvL + 1]; ++g) {
+      const index_type s = B.denseCol()[g];
+      const bool paired = sym && sh.ownsRow(L, s);
+      const bool transposed = sym && s < t && !paired;
+      const auto key = std::make_pair(whole_offsets[g], transposed);
+      auto it = run.find(key);
+      if (it == run.end()) {
+        if (paired && s < t)
+          throw std::logic_error("frach2::partDenseLayout: the partner of a paired dense block is missing");
+        it = run.emplace(key, next).first;
+        PartDenseLayout::Run r;
+        r.from = whole_offsets[g];
+        r.at = next;
+        r.transposed = transposed;
+        r.row = t;
+        r.col = s;
+        out.runs.push_back(r);
+        next += T.size(t) * T.size(s);
+      }
+      out.offsets.push_back(it->second);
+    }
+  out.offsets.push_back(next);
+  return out;
 }
 
 std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& T, const BlockTree& B, bool pairs_once) {

@@ -126,6 +126,25 @@ std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& tree, const Block
 std::vector<std::int64_t> congruentDenseBlockOffsets(const ClusterTree& tree, const BlockTree& blocks,
                                                      bool pairs_once, std::int64_t* shared_blocks = nullptr);
 
+/// The dense layout of part `share` of a matrix whose whole dense layout is `whole_offsets`
+/// (denseBlockOffsets' format over the whole CSR): one run of storage per distinct (stored block
+/// of the whole, read transposed?) pair, in the order the part's CSR meets them; a symmetric pair
+/// of two of the part's rows takes its partner's run.  offsets: per entry of the part's CSR (its
+/// leaves' rows) plus the stored size (the H2Matrix constructor's dense_offsets of the part);
+/// runs: where each run's values come from (the whole's storage at `from`, transposed or not)
+/// and its first block (row, col) in the part's orientation (to evaluate it from the kernel).
+struct PartDenseLayout {
+  struct Run {
+    std::int64_t from = 0, at = 0;  // offset in the whole's storage, offset in the part's
+    bool transposed = false;         // the whole holds (col, row)
+    std::int64_t row = 0, col = 0;   // the block (t, s) the run holds, |t| x |s| row-major
+  };
+  std::vector<std::int64_t> offsets;
+  std::vector<Run> runs;
+};
+PartDenseLayout partDenseLayout(const ClusterTree& tree, const BlockTree& blocks, const TreeShare& share,
+                                const std::vector<std::int64_t>& whole_offsets, bool symmetric);
+
 /// Throws std::invalid_argument naming `parameter` if the estimate exceeds the host's
 /// MemAvailable (when that can be read).
 void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter);

@@ -16,20 +16,22 @@
 // the x^ of haloNodes() from the other parts; FracH2's Tpetra H2Operator does that exchange
 // with Tpetra Imports (packages/tpetra), the core tests by copying between parts in one process.
 //
-// STILL TO COME (issue 11 item 2): building and compressing each part directly, so that no
-// rank ever holds the whole A; today the whole A is built first and the part cut from it.
+// Building and compressing each part directly, so that no rank ever holds the whole matrix:
+// buildCompressedH2MatrixPart (FracH2_H2Compress.hpp); this slice is its reference in tests.
 #ifndef FRACH2_H2SLICE_HPP
 #define FRACH2_H2SLICE_HPP
 
 #include <cstdint>
 #include <cstring>
 #include <map>
+#include <memory>
 #include <utility>
 #include <vector>
 
 #include <Kokkos_Core.hpp>
 
 #include "FracH2_H2Matrix.hpp"
+#include "FracH2_PartExchange.hpp"
 #include "FracH2_TreePartition.hpp"
 
 namespace frach2 {
@@ -47,38 +49,9 @@ H2Matrix<Device> sliceH2Matrix(const H2Matrix<Device>& A, const TreePartition& p
   const bool sym = A.isSymmetric();
   const auto& rank = A.rankHost();
 
-  // Dense layout of the part: one run per distinct (stored block of A, transposed?) pair;
-  // pairs of two of the part's rows take their partner's run.
   const index_type lvL = ClusterTree::levelBegin(L);
-  struct Source {
-    index_type from;  // offset in A's storage
-    bool transposed;  // A holds (s, t): copy its transpose
-    index_type rows, cols;
-  };
-  std::vector<index_type> doff;
-  std::vector<Source> dsrc;  // per run of the part's storage
-  {
-    std::map<std::pair<index_type, bool>, index_type> run;
-    index_type next = 0;
-    const auto& aoff = A.denseOffsetHost();
-    for (index_type t = sh.row_begin[L]; t < sh.row_end[L]; ++t)
-      for (index_type g = B.denseRowPtr()[t - lvL]; g < B.denseRowPtr()[t - lvL + 1]; ++g) {
-        const index_type s = B.denseCol()[g];
-        const bool paired = sym && sh.ownsRow(L, s);
-        const bool transposed = sym && s < t && !paired;
-        const auto key = std::make_pair(aoff[g], transposed);
-        auto it = run.find(key);
-        if (it == run.end()) {
-          if (paired && s < t)
-            throw std::logic_error("frach2::sliceH2Matrix: the partner of a paired dense block is missing");
-          it = run.emplace(key, next).first;
-          dsrc.push_back({aoff[g], transposed, T.size(t), T.size(s)});
-          next += T.size(t) * T.size(s);
-        }
-        doff.push_back(it->second);
-      }
-    doff.push_back(next);
-  }
+  const PartDenseLayout layout = partDenseLayout(T, B, sh, A.denseOffsetHost(), sym);
+  const std::vector<index_type>& doff = layout.offsets;
 
   H2Matrix<Device> P(A.clusterTreePtr(), A.blockTreePtr(), rank, sym, A.chebPoints(), false, doff, sh);
 
@@ -94,11 +67,8 @@ H2Matrix<Device> sliceH2Matrix(const H2Matrix<Device>& A, const TreePartition& p
   {  // dense
     auto a = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.dense());
     auto p = Kokkos::create_mirror_view(P.dense());
-    index_type at = 0;
-    for (const Source& src : dsrc) {
-      copyBlock(a.data() + src.from, src.transposed, src.rows, src.cols, p.data() + at);
-      at += src.rows * src.cols;
-    }
+    for (const PartDenseLayout::Run& r : layout.runs)
+      copyBlock(a.data() + r.from, r.transposed, T.size(r.row), T.size(r.col), p.data() + r.at);
     Kokkos::deep_copy(P.dense(), p);
   }
   {  // leaf bases of the part's leaves: one contiguous run of A's
@@ -137,6 +107,62 @@ H2Matrix<Device> sliceH2Matrix(const H2Matrix<Device>& A, const TreePartition& p
     Kokkos::deep_copy(P.coupling(l), p);
   }
   return P;
+}
+
+/// The exchange of a part's apply (H2Matrix::HatExchange) over a PartExchange, for parts built
+/// or sliced on `partition` (collective: every part creates its own, and every apply calls it on
+/// every part alike).  Created once: each part tells the owners which of their x^ it needs (its
+/// haloNodes()); per apply each owner sends those rows of x^, one message per part.  Host
+/// copies of x^ on the way (for tests and checks; the Tpetra operator uses its Imports).
+template <class Device>
+typename H2Matrix<Device>::HatExchange partHatExchange(const H2Matrix<Device>& A, const TreePartition& partition,
+                                                       PartExchange& ex) {
+  using index_type = std::int64_t;
+  using MV = typename H2Matrix<Device>::multivector_type;
+  const int P = ex.parts(), me = ex.part();
+  if (A.share().whole() && P == 1) return [](const MV&, int) {};  // the whole matrix: nothing to bring in
+  if (P != partition.parts || A.share().part != me || A.share().parts != P)
+    throw std::invalid_argument("frach2::partHatExchange: the matrix is not this exchange's part of the partition");
+  struct State {
+    std::vector<std::vector<index_type>> wanted;  // per part p: the nodes p wants from this part
+    std::vector<std::vector<index_type>> mine;    // per part p: my halo nodes p owns
+    std::vector<index_type> hoff;
+    std::vector<int> rank;
+  };
+  auto st = std::make_shared<State>();
+  st->mine.assign(P, {});
+  for (index_type t : A.haloNodes()) st->mine.at(partition.ownerOf(t)).push_back(t);
+  std::vector<std::vector<double>> req(P);
+  for (int p = 0; p < P; ++p)
+    for (index_type t : st->mine[p]) req[p].push_back(static_cast<double>(t));
+  const auto got = ex.allToAll(req);
+  st->wanted.assign(P, {});
+  for (int p = 0; p < P; ++p)
+    for (double v : got[p]) st->wanted[p].push_back(static_cast<index_type>(v));
+  {
+    auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.hatOffset());
+    st->hoff.assign(h.data(), h.data() + h.extent(0));
+  }
+  st->rank = A.rankHost();
+  PartExchange* exp = &ex;
+  return [st, exp, P, me](const MV& xhat, int nv) {
+    auto xh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), xhat);
+    std::vector<std::vector<double>> send(P);
+    for (int p = 0; p < P; ++p) {
+      if (p == me) continue;
+      for (index_type t : st->wanted[p])
+        for (int v = 0; v < nv; ++v)
+          for (int a = 0; a < st->rank[t]; ++a) send[p].push_back(xh(st->hoff[t] + a, v));
+    }
+    const auto recv = exp->allToAll(send);
+    for (int p = 0; p < P; ++p) {
+      std::size_t at = 0;
+      for (index_type t : st->mine[p])
+        for (int v = 0; v < nv; ++v)
+          for (int a = 0; a < st->rank[t]; ++a) xh(st->hoff[t] + a, v) = recv[p].at(at++);
+    }
+    Kokkos::deep_copy(xhat, xh);
+  };
 }
 
 }  // namespace frach2

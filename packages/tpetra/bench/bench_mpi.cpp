@@ -2,16 +2,20 @@
 // the replicated one (H2Operator): memory per rank, the exchange per apply, apply time.
 //
 //   mpirun -np P frach2_bench_mpi [--n-side 1024] [--eps 1e-6] [--reps 10] [--vectors 1] [--no-replicated]
+//                                 [--build parts|whole]
 //
 // Case: a uniform n x n grid on [-1, 1]^2 (N = n^2; 1024: N = 1,048,576), the 2D DD kernel,
 // alpha = 1.5, s = 2h, the operator compressed to eps (frach2's defaults: leaf 64, eta 0.8,
-// minimum gap 4 s, m = 10).  Every rank builds the whole matrix (construction is not distributed
-// yet), the distributed operator keeps its part, the whole matrix is then released, and each rank
-// reports: the bytes of its part, its resident memory after the release, its halo (points and x^
-// coefficients received per apply of one vector, and from how many ranks), and the median apply
-// time of the distributed and (unless --no-replicated) the replicated operator.  One line
+// minimum gap 4 s, m = 10).  --build parts (default): each rank builds and compresses only its
+// part (buildCompressedH2MatrixPart: the distributed construction; no replicated reference then);
+// --build whole: every rank builds the whole matrix, the distributed operator keeps its part, the
+// whole matrix is then released.  Each rank reports: its build time and peak resident memory, the
+// bytes of its part, its resident memory after the build, its halo (points and x^ coefficients
+// received per apply of one vector, and from how many ranks), and the median apply time of the
+// distributed and (--build whole, unless --no-replicated) the replicated operator.  One line
 // "RANK r ..." per rank, then "SUMMARY ...".  Run with FRACH2_HOST_THREADS=1 when P ranks share
 // P cores.
+#include "FracH2_CommPartExchange.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Build.hpp"
@@ -60,7 +64,7 @@ int main(int argc, char** argv) {
   Tpetra::ScopeGuard guard(&argc, &argv);
   int nside = 1024, reps = 10, nv = 1;
   double eps = 1e-6;
-  bool replicated = true;
+  bool replicated = true, parts = true;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -75,6 +79,14 @@ int main(int argc, char** argv) {
     else if (a == "--reps") reps = std::max(1, std::atoi(next()));
     else if (a == "--vectors") nv = std::max(1, std::atoi(next()));
     else if (a == "--no-replicated") replicated = false;
+    else if (a == "--build") {
+      const std::string b = next();
+      if (b != "parts" && b != "whole") {
+        std::fprintf(stderr, "frach2_bench_mpi: --build %s, expected parts or whole\n", b.c_str());
+        return 2;
+      }
+      parts = b == "parts";
+    }
     else {
       std::fprintf(stderr, "frach2_bench_mpi: unknown option %s\n", a.c_str());
       return 2;
@@ -86,17 +98,30 @@ int main(int argc, char** argv) {
   const DDKernel<> k(2, 1.5, 2 * ps.spacing);
   H2Params hp;
   hp.min_gap = 4 * 2 * ps.spacing;
+  comm->barrier();
   const double t0 = now();
   CompressionParams cp;
   cp.eps = eps;
-  auto K = std::make_shared<const H2Matrix<HostDevice>>(
-      buildCompressedH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp, cp));
+  CommPartExchange exchange(comm);
+  std::shared_ptr<const H2Matrix<HostDevice>> K;
+  if (parts) {
+    K = std::make_shared<const H2Matrix<HostDevice>>(
+        buildCompressedH2MatrixPart<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp, cp, exchange));
+    replicated = false;
+  } else {
+    K = std::make_shared<const H2Matrix<HostDevice>>(
+        buildCompressedH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp, cp));
+  }
   const double t_build = now() - t0;
+  const double peak_build = static_cast<double>(peakResidentBytes());
   const double whole_bytes = static_cast<double>(K->memoryStats().totalBytes());
+  double all_parts = whole_bytes;
+  if (parts) all_parts = exchange.sumAll(whole_bytes);
   const double t1 = now();
   const auto treeMap = makeTreeMap<int, long long, Node>(K->clusterTree(), comm);
   // (on the tree Map: no Import / Export of X and A X inside apply)
-  auto dist = Teuchos::rcp(new DistributedH2Operator<double, int, long long, Node>(treeMap, *K, ps.volumes));
+  using DistOp = DistributedH2Operator<double, int, long long, Node>;
+  auto dist = parts ? Teuchos::rcp(new DistOp(treeMap, K, ps.volumes)) : Teuchos::rcp(new DistOp(treeMap, *K, ps.volumes));
   const double t_slice = now() - t1;
   // The replicated reference (holds the whole matrix) on the same rows, then the distributed one alone.
   multivector_type X(treeMap, nv), Y(treeMap, nv), Yr(treeMap, nv);
@@ -118,22 +143,26 @@ int main(int argc, char** argv) {
   const double t_dist = medianApply(*dist, X, Y, reps, *comm);
   const auto& st = dist->exchangeStats();
   const double rss = static_cast<double>(currentResidentBytes());
-  std::printf("RANK %d of %d: N %lld, points %zu, part %.1f MB (whole %.1f MB), RSS after release %.1f MB, halo %lld points "
-              "from %d ranks, %lld x^ values from %d ranks, apply %.4f s (replicated %.4f s), build %.1f s, slice %.2f s\n",
+  std::printf("RANK %d of %d: N %lld, points %zu, part %.1f MB (%s %.1f MB), RSS after release %.1f MB, peak RSS in the "
+              "build %.1f MB, halo %lld points from %d ranks, %lld x^ values from %d ranks, apply %.4f s (replicated %.4f s), "
+              "%s build %.1f s, operator set-up %.2f s\n",
               me, P, static_cast<long long>(ps.size()), treeMap->getNodeNumElements(), st.stored_bytes / 1e6,
-              whole_bytes / 1e6, rss / 1e6, static_cast<long long>(st.halo_points), st.point_neighbours,
-              static_cast<long long>(st.halo_coefficients), st.coefficient_neighbours, t_dist, t_rep, t_build, t_slice);
+              parts ? "all parts" : "whole", all_parts / 1e6, rss / 1e6, peak_build / 1e6,
+              static_cast<long long>(st.halo_points), st.point_neighbours, static_cast<long long>(st.halo_coefficients),
+              st.coefficient_neighbours, t_dist, t_rep, parts ? "part" : "whole", t_build, t_slice);
   std::fflush(stdout);
-  double mx[3] = {static_cast<double>(st.stored_bytes), rss, static_cast<double>(st.halo_points + st.halo_coefficients)};
-  double gmax[3];
-  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 3, mx, gmax);
+  double mx[5] = {static_cast<double>(st.stored_bytes), rss, static_cast<double>(st.halo_points + st.halo_coefficients),
+                  peak_build, t_build};
+  double gmax[5];
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 5, mx, gmax);
   double sum = static_cast<double>(st.halo_points + st.halo_coefficients), gsum = 0;
   Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, 1, &sum, &gsum);
   if (me == 0)
-    std::printf("SUMMARY ranks %d N %lld eps %g vectors %d: largest part %.1f MB = %.3f x whole / P (whole %.1f MB), "
-                "largest RSS %.1f MB, largest halo %.0f values, exchanged %.1f KB per apply in all, apply %.4f s, "
-                "replicated %.4f s, difference %.2e\n",
-                P, static_cast<long long>(ps.size()), eps, nv, gmax[0] / 1e6, gmax[0] / (whole_bytes / P), whole_bytes / 1e6,
-                gmax[1] / 1e6, gmax[2], gsum * 8.0 * nv / 1e3, t_dist, t_rep, diff);
+    std::printf("SUMMARY ranks %d N %lld eps %g vectors %d, %s build %.1f s (slowest rank), peak RSS %.1f MB (largest): "
+                "largest part %.1f MB = %.3f x %s / P (%s %.1f MB), largest RSS %.1f MB, largest halo %.0f values, "
+                "exchanged %.1f KB per apply in all, apply %.4f s, replicated %.4f s, difference %.2e\n",
+                P, static_cast<long long>(ps.size()), eps, nv, parts ? "parts" : "whole", gmax[4], gmax[3] / 1e6,
+                gmax[0] / 1e6, gmax[0] / (all_parts / P), parts ? "all parts" : "whole", parts ? "all parts" : "whole",
+                all_parts / 1e6, gmax[1] / 1e6, gmax[2], gsum * 8.0 * nv / 1e3, t_dist, t_rep, diff);
   return 0;
 }

@@ -14,9 +14,9 @@
 // subtrees' boundary once more; the shared levels above the split are stored on every rank),
 // the work arrays of an apply are not yet: x and z in cluster order and x^, y^ are full
 // length (N + the coefficient count, per vector) on every rank.
-// STILL TO COME (issue 11): building and compressing each part on its own rank (today the
-// whole K is built on every rank and then cut; pass it in and let it go: the operator keeps
-// only its part); the exchange overlapped with the local work.
+// Built two ways: from the whole K (cut on every rank: the reference in tests), or from the
+// rank's part built and compressed on its own (buildCompressedH2MatrixPart, no rank ever holds
+// the whole K; frach2 does this).  STILL TO COME: the exchange overlapped with the local work.
 #pragma once
 
 #include "FracH2_TpetraTypes.hpp"
@@ -52,6 +52,11 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   /// indices that are not 0 .. N-1, more ranks than leaf clusters.
   DistributedH2Operator(const Teuchos::RCP<const map_type>& rowMap, const matrix_type& K,
                         const std::vector<double>& volumes);
+  /// The same from this rank's part alone, built where it lives (buildCompressedH2MatrixPart
+  /// with a CommPartExchange over rowMap's Comm: no rank ever holds the whole K).  Errors as
+  /// above, and a part that is not part (rank) of (number of ranks).
+  DistributedH2Operator(const Teuchos::RCP<const map_type>& rowMap, std::shared_ptr<const matrix_type> part,
+                        const std::vector<double>& volumes);
   ~DistributedH2Operator() override;
 
   Teuchos::RCP<const map_type> getDomainMap() const override { return rowMap_; }
@@ -77,6 +82,7 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   const ExchangeStats& exchangeStats() const { return stats_; }
 
  private:
+  void setUp(const std::vector<double>& volumes);  // the halos and Imports of part_
   Teuchos::RCP<const map_type> rowMap_, treeMap_, pointColMap_, hatMap_, hatColMap_;
   Teuchos::RCP<const Tpetra::Import<LO, GO, NO>> toTree_, pointHalo_, hatHalo_;
   Teuchos::RCP<const Tpetra::Export<LO, GO, NO>> fromTree_;

@@ -50,6 +50,41 @@ DistributedH2Operator<SC, LO, GO, NO>::DistributedH2Operator(const Teuchos::RCP<
   TreePartition partition;
   treeMap_ = makeTreeMap<LO, GO, NO>(T, comm, &partition);  // (more ranks than leaves: its error, on every rank)
   part_ = std::make_shared<const matrix_type>(sliceH2Matrix(K, partition, me));
+  setUp(volumes);
+}
+
+template <class SC, class LO, class GO, class NO>
+DistributedH2Operator<SC, LO, GO, NO>::DistributedH2Operator(const Teuchos::RCP<const map_type>& rowMap,
+                                                             std::shared_ptr<const matrix_type> part,
+                                                             const std::vector<double>& volumes)
+    : rowMap_(rowMap), part_(std::move(part)) {
+  const std::string who = "Distributed H2 operator";
+  if (rowMap_.is_null()) throw std::invalid_argument(who + ": the row map is null");
+  if (!part_) throw std::invalid_argument(who + ": the part of the H2 matrix is null");
+  n_ = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
+  if (n_ <= 0) throw std::invalid_argument(who + ": the row map is empty (no points)");
+  if (rowMap_->getMinAllGlobalIndex() != 0 || rowMap_->getMaxAllGlobalIndex() != n_ - 1)
+    throw std::invalid_argument(who + ": the row map's global indices must be the point indices 0 .. N-1 (N = " +
+                                std::to_string(n_) + ")");
+  if (part_->numRows() != n_ || static_cast<std::int64_t>(volumes.size()) != n_)
+    throw std::invalid_argument(who + ": the H2 matrix has " + std::to_string(part_->numRows()) + " rows and " +
+                                std::to_string(volumes.size()) + " volumes, expected the row map's " +
+                                std::to_string(n_));
+  const auto comm = rowMap_->getComm();
+  const TreeShare& sh = part_->share();
+  // (the same on every rank: the part counts come from the same build)
+  if (sh.parts != comm->getSize() || sh.part != comm->getRank())
+    throw std::invalid_argument(who + ": the H2 matrix is part " + std::to_string(sh.part) + " of " +
+                                std::to_string(sh.parts) + ", expected part " + std::to_string(comm->getRank()) +
+                                " of " + std::to_string(comm->getSize()) + " (one per rank of the row map)");
+  treeMap_ = makeTreeMap<LO, GO, NO>(part_->clusterTree(), comm);
+  setUp(volumes);
+}
+
+template <class SC, class LO, class GO, class NO>
+void DistributedH2Operator<SC, LO, GO, NO>::setUp(const std::vector<double>& volumes) {
+  const auto comm = rowMap_->getComm();
+  const ClusterTree& T = part_->clusterTree();
   const matrix_type& P = *part_;
   const TreeShare& sh = P.share();
   pointBegin_ = sh.point_begin;
