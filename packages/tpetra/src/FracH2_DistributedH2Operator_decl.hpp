@@ -92,6 +92,9 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   std::vector<std::int64_t> hatOwned_;         ///< x^ rows of hatMap_'s entries, in order
   std::vector<std::int64_t> hatHaloRows_;      ///< x^ rows of hatColMap_'s halo entries, in order
   std::int64_t pointBegin_ = 0, n_ = 0;
+  /// x (volumes applied) and A x in cluster order, reused by every apply with as many vectors
+  /// (full length: the part reads only its points and halo, writes only its rows).
+  mutable Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace> xc_, z_;
   ExchangeStats stats_;
 };
 

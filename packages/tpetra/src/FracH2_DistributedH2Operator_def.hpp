@@ -1,7 +1,7 @@
 #pragma once
 
 #include "FracH2_DistributedH2Operator_decl.hpp"
-#include "FracH2_ReplicatedApply_def.hpp"  // requireSameMap
+#include "FracH2_ReplicatedApply_def.hpp"  // requireApplyArguments, updateApplyResult
 #include "FracH2_TreeMap.hpp"
 
 #include "FracH2_H2Matrix.hpp"
@@ -142,15 +142,7 @@ DistributedH2Operator<SC, LO, GO, NO>::~DistributedH2Operator() = default;
 template <class SC, class LO, class GO, class NO>
 void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                   SC beta) const {
-  const std::string who = "Distributed H2 operator::apply";
-  if (mode != Teuchos::NO_TRANS) throw std::invalid_argument(who + ": only mode = NO_TRANS is supported");
-  requireSameMap(*rowMap_, *X.getMap(), who + ": input X");
-  requireSameMap(*rowMap_, *Y.getMap(), who + ": output Y");
-  if (X.getNumVectors() != Y.getNumVectors()) {
-    std::ostringstream msg;
-    msg << who << ": X has " << X.getNumVectors() << " columns but Y has " << Y.getNumVectors();
-    throw std::invalid_argument(msg.str());
-  }
+  requireApplyArguments(*rowMap_, X, Y, mode, "Distributed H2 operator::apply");
   const int nv = static_cast<int>(X.getNumVectors());
   // X on the tree map, then with the halo points.
   Teuchos::RCP<const mv_type> Xt = Teuchos::rcpFromRef(X);
@@ -162,8 +154,12 @@ void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, 
   mv_type Xcol(pointColMap_, nv, false);
   Xcol.doImport(*Xt, *pointHalo_, Tpetra::INSERT);
   using mv = typename matrix_type::multivector_type;
-  mv xc(Kokkos::view_alloc("frach2::DistributedH2Operator::xc", Kokkos::WithoutInitializing), n_, nv);
-  mv z(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
+  // (kept between applies: CG applies the operator hundreds of times)
+  if (static_cast<int>(xc_.extent(1)) != nv) {
+    xc_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::xc", Kokkos::WithoutInitializing), n_, nv);
+    z_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
+  }
+  const mv xc = xc_, z = z_;
   {
     auto xv = Xcol.getLocalViewHost(Tpetra::Access::ReadOnly);
     for (int v = 0; v < nv; ++v)
@@ -197,11 +193,7 @@ void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, 
     AXr.doExport(AX, *fromTree_, Tpetra::INSERT);
     ax = &AXr;
   }
-  // Tpetra semantics: beta == 0 overwrites Y (NaNs in Y do not survive).
-  if (beta == Teuchos::ScalarTraits<SC>::zero())
-    Y.update(alpha, *ax, Teuchos::ScalarTraits<SC>::zero());
-  else
-    Y.update(alpha, *ax, beta);
+  updateApplyResult(Y, alpha, *ax, beta);
 }
 
 }  // namespace frach2

@@ -59,4 +59,15 @@ template <class LO, class GO, class NO>
 void requireSameMap(const Tpetra::Map<LO, GO, NO>& expected, const Tpetra::Map<LO, GO, NO>& actual,
                     const std::string& what);
 
+/// The checks every FracH2 operator's apply makes (std::invalid_argument naming `who`):
+/// mode NO_TRANS, X and Y on `map`, as many columns in X as in Y.
+template <class SC, class LO, class GO, class NO>
+void requireApplyArguments(const Tpetra::Map<LO, GO, NO>& map, const Tpetra::MultiVector<SC, LO, GO, NO>& X,
+                           const Tpetra::MultiVector<SC, LO, GO, NO>& Y, Teuchos::ETransp mode,
+                           const std::string& who);
+/// Y = beta Y + alpha AX with Tpetra's meaning of beta == 0: Y is overwritten (NaNs in Y go).
+template <class SC, class LO, class GO, class NO>
+void updateApplyResult(Tpetra::MultiVector<SC, LO, GO, NO>& Y, SC alpha,
+                       const Tpetra::MultiVector<SC, LO, GO, NO>& AX, SC beta);
+
 }  // namespace frach2

@@ -33,6 +33,29 @@ void requireSameMap(const Tpetra::Map<LO, GO, NO>& expected, const Tpetra::Map<L
 }
 
 template <class SC, class LO, class GO, class NO>
+void requireApplyArguments(const Tpetra::Map<LO, GO, NO>& map, const Tpetra::MultiVector<SC, LO, GO, NO>& X,
+                           const Tpetra::MultiVector<SC, LO, GO, NO>& Y, Teuchos::ETransp mode,
+                           const std::string& who) {
+  if (mode != Teuchos::NO_TRANS) throw std::invalid_argument(who + ": only mode = NO_TRANS is supported");
+  requireSameMap(map, *X.getMap(), who + ": input X");
+  requireSameMap(map, *Y.getMap(), who + ": output Y");
+  if (X.getNumVectors() != Y.getNumVectors()) {
+    std::ostringstream msg;
+    msg << who << ": X has " << X.getNumVectors() << " columns but Y has " << Y.getNumVectors();
+    throw std::invalid_argument(msg.str());
+  }
+}
+
+template <class SC, class LO, class GO, class NO>
+void updateApplyResult(Tpetra::MultiVector<SC, LO, GO, NO>& Y, SC alpha,
+                       const Tpetra::MultiVector<SC, LO, GO, NO>& AX, SC beta) {
+  if (beta == Teuchos::ScalarTraits<SC>::zero())
+    Y.update(alpha, AX, Teuchos::ScalarTraits<SC>::zero());
+  else
+    Y.update(alpha, AX, beta);
+}
+
+template <class SC, class LO, class GO, class NO>
 ReplicatedInputOperator<SC, LO, GO, NO>::ReplicatedInputOperator(
     const Teuchos::RCP<const map_type>& rowMap)
     : rowMap_(rowMap) {
@@ -55,17 +78,7 @@ template <class SC, class LO, class GO, class NO>
 void ReplicatedInputOperator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y,
                                                     Teuchos::ETransp mode, SC alpha,
                                                     SC beta) const {
-  if (mode != Teuchos::NO_TRANS)
-    throw std::invalid_argument(operatorName() +
-                                "::apply: only mode = NO_TRANS is supported");
-  requireSameMap(*rowMap_, *X.getMap(), operatorName() + "::apply: input X");
-  requireSameMap(*rowMap_, *Y.getMap(), operatorName() + "::apply: output Y");
-  if (X.getNumVectors() != Y.getNumVectors()) {
-    std::ostringstream msg;
-    msg << operatorName() << "::apply: X has " << X.getNumVectors() << " columns but Y has "
-        << Y.getNumVectors();
-    throw std::invalid_argument(msg.str());
-  }
+  requireApplyArguments(*rowMap_, X, Y, mode, operatorName() + "::apply");
   const std::size_t nv = X.getNumVectors();
   mv_type xFull(replicatedMap_, nv, false);
   xFull.doImport(X, *gather_, Tpetra::INSERT);
@@ -77,11 +90,7 @@ void ReplicatedInputOperator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y
     applyLocalRows(xv.data(), xv.stride(1), yv.data(), yv.stride(1), nv);
     (void)nLocal;
   }
-  // Tpetra semantics: beta == 0 means Y is overwritten (NaNs in Y do not survive).
-  if (beta == Teuchos::ScalarTraits<SC>::zero())
-    Y.update(alpha, ax, Teuchos::ScalarTraits<SC>::zero());
-  else
-    Y.update(alpha, ax, beta);
+  updateApplyResult(Y, alpha, ax, beta);
 }
 
 }  // namespace frach2
