@@ -133,8 +133,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     if (builtAsParts) {  // no rank has the whole matrix: its parts' sizes, added
       std::vector<double> m = {double(st.memory.dense_bytes), double(st.memory.basis_bytes),
                                double(st.memory.transfer_bytes), double(st.memory.coupling_bytes),
-                               double(st.memory.index_bytes)};
+                               double(st.memory.index_bytes), double(st.num_dense_stored_blocks)};
       exchange.sumAll(m);
+      st.num_dense_stored_blocks = static_cast<std::int64_t>(m[5]);  // (stored in all parts together)
       st.memory.dense_bytes = static_cast<std::int64_t>(m[0]);
       st.memory.basis_bytes = static_cast<std::int64_t>(m[1]);
       st.memory.transfer_bytes = static_cast<std::int64_t>(m[2]);
