@@ -82,6 +82,8 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   const ExchangeStats& exchangeStats() const { return stats_; }
 
  private:
+  /// The row map (ids 0 .. N-1, N > 0) and the sizes of the matrix and the volumes; sets n_.
+  void checkRowMap(std::int64_t matrix_rows, std::size_t num_volumes);
   void setUp(const std::vector<double>& volumes);  // the halos and Imports of part_
   Teuchos::RCP<const map_type> rowMap_, treeMap_, pointColMap_, hatMap_, hatColMap_;
   Teuchos::RCP<const Tpetra::Import<LO, GO, NO>> toTree_, pointHalo_, hatHalo_;

@@ -33,17 +33,7 @@ template <class SC, class LO, class GO, class NO>
 DistributedH2Operator<SC, LO, GO, NO>::DistributedH2Operator(const Teuchos::RCP<const map_type>& rowMap,
                                                              const matrix_type& K, const std::vector<double>& volumes)
     : rowMap_(rowMap) {
-  const std::string who = "Distributed H2 operator";
-  if (rowMap_.is_null()) throw std::invalid_argument(who + ": the row map is null");
-  n_ = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
-  if (n_ <= 0) throw std::invalid_argument(who + ": the row map is empty (no points)");
-  if (rowMap_->getMinAllGlobalIndex() != 0 || rowMap_->getMaxAllGlobalIndex() != n_ - 1)
-    throw std::invalid_argument(who + ": the row map's global indices must be the point indices 0 .. N-1 (N = " +
-                                std::to_string(n_) + ")");
-  if (K.numRows() != n_ || static_cast<std::int64_t>(volumes.size()) != n_)
-    throw std::invalid_argument(who + ": the H2 matrix has " + std::to_string(K.numRows()) + " rows and " +
-                                std::to_string(volumes.size()) + " volumes, expected the row map's " +
-                                std::to_string(n_));
+  checkRowMap(K.numRows(), volumes.size());
   const auto comm = rowMap_->getComm();
   const int me = comm->getRank();
   const ClusterTree& T = K.clusterTree();
@@ -59,17 +49,8 @@ DistributedH2Operator<SC, LO, GO, NO>::DistributedH2Operator(const Teuchos::RCP<
                                                              const std::vector<double>& volumes)
     : rowMap_(rowMap), part_(std::move(part)) {
   const std::string who = "Distributed H2 operator";
-  if (rowMap_.is_null()) throw std::invalid_argument(who + ": the row map is null");
   if (!part_) throw std::invalid_argument(who + ": the part of the H2 matrix is null");
-  n_ = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
-  if (n_ <= 0) throw std::invalid_argument(who + ": the row map is empty (no points)");
-  if (rowMap_->getMinAllGlobalIndex() != 0 || rowMap_->getMaxAllGlobalIndex() != n_ - 1)
-    throw std::invalid_argument(who + ": the row map's global indices must be the point indices 0 .. N-1 (N = " +
-                                std::to_string(n_) + ")");
-  if (part_->numRows() != n_ || static_cast<std::int64_t>(volumes.size()) != n_)
-    throw std::invalid_argument(who + ": the H2 matrix has " + std::to_string(part_->numRows()) + " rows and " +
-                                std::to_string(volumes.size()) + " volumes, expected the row map's " +
-                                std::to_string(n_));
+  checkRowMap(part_->numRows(), volumes.size());
   const auto comm = rowMap_->getComm();
   const TreeShare& sh = part_->share();
   // (the same on every rank: the part counts come from the same build)
@@ -79,6 +60,21 @@ DistributedH2Operator<SC, LO, GO, NO>::DistributedH2Operator(const Teuchos::RCP<
                                 " of " + std::to_string(comm->getSize()) + " (one per rank of the row map)");
   treeMap_ = makeTreeMap<LO, GO, NO>(part_->clusterTree(), comm);
   setUp(volumes);
+}
+
+template <class SC, class LO, class GO, class NO>
+void DistributedH2Operator<SC, LO, GO, NO>::checkRowMap(std::int64_t matrix_rows, std::size_t num_volumes) {
+  const std::string who = "Distributed H2 operator";
+  if (rowMap_.is_null()) throw std::invalid_argument(who + ": the row map is null");
+  n_ = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
+  if (n_ <= 0) throw std::invalid_argument(who + ": the row map is empty (no points)");
+  if (rowMap_->getMinAllGlobalIndex() != 0 || rowMap_->getMaxAllGlobalIndex() != n_ - 1)
+    throw std::invalid_argument(who + ": the row map's global indices must be the point indices 0 .. N-1 (N = " +
+                                std::to_string(n_) + ")");
+  if (matrix_rows != n_ || static_cast<std::int64_t>(num_volumes) != n_)
+    throw std::invalid_argument(who + ": the H2 matrix has " + std::to_string(matrix_rows) + " rows and " +
+                                std::to_string(num_volumes) + " volumes, expected the row map's " +
+                                std::to_string(n_));
 }
 
 template <class SC, class LO, class GO, class NO>
