@@ -137,13 +137,6 @@ std::vector<ParamSpec> makeSpecs() {
              "transient problems: chosen by Operator/Transient accuracy unless given";
     p.defaultDoc = "0 (no compression; see the rules)";
   }
-  add("Operator/Distribution", T::String, "Automatic",
-      "How the H2 operator is spread over MPI ranks: Distributed (each rank holds the block rows of its "
-      "whole subtrees of the cluster tree and exchanges only halos per apply: DistributedH2Operator), "
-      "Replicated (every rank holds the whole matrix and gathers the whole input: H2Operator, the "
-      "reference) or Automatic (Distributed on more than one rank; the approximate inverse builds "
-      "from a replicated copy). The matrix is still built whole on every rank before its part is kept")
-      .choices = {"Automatic", "Distributed", "Replicated"};
   add("Operator/Automatic m", T::Bool, "true",
       "With a Compression tolerance eps: when the operator's error measured on 64 rows against "
       "direct kernel sums exceeds 0.8 eps, rebuild it with Chebyshev points per dimension m + 2, "

@@ -66,18 +66,12 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     H2Params h2 = h2ParamsFromList(hp, s);
     const double eps = hp.isParameter("Compression tolerance") ? hp.get<double>("Compression tolerance") : 0.0;
     const bool compressed = eps > 0;
-    const std::string distribution = params.sublist("Operator").get<std::string>("Distribution");
-    // Automatic: distributed on more than one rank, but for the steady solve with the
-    // approximate inverse (it builds from the whole matrix: one replicated copy, not two).
-    const bool inverseNeedsWhole = params.get<std::string>("Problem") == "Case 2 steady" &&
-                                   params.sublist("Case 2 steady").get<std::string>("Preconditioner") ==
-                                       "Approximate inverse";
-    const bool distributed = distribution == "Distributed" ||
-                             (distribution == "Automatic" && comm.getSize() > 1 && !inverseNeedsWhole);
-    // Distributed and compressed: each rank builds and compresses only its part
-    // (buildCompressedH2MatrixPart); otherwise every rank builds the whole matrix (uncompressed
-    // distributed: then cut into the rank's part).
-    const bool builtAsParts = distributed && compressed && comm.getSize() > 1;
+    // The operator is a DistributedH2Operator: each rank keeps the block rows of its subtrees
+    // (on one rank, the whole matrix).  Compressed on more than one rank: each rank builds and
+    // compresses only its part (buildCompressedH2MatrixPart); otherwise every rank builds the
+    // whole matrix (more than one rank: then cut into its part).
+    const bool distributed = comm.getSize() > 1;
+    const bool builtAsParts = distributed && compressed;
     CommPartExchange exchange(rowMap->getComm());
     const bool automaticM = compressed && eps >= kAutomaticMMinTolerance;  // the rule applies (warns)
     auto cstats = std::make_shared<CompressionStats>();
@@ -154,12 +148,13 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     });
     std::string partNote;
     double largestPart = 0;
+    // This rank keeps its part (built here, or cut from the whole K, which goes when the
+    // bundle is returned; one rank: K itself).
+    using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+    auto D = distributed && !builtAsParts ? Teuchos::rcp(new DistOp(rowMap, *K, particles.volumes))
+                                          : Teuchos::rcp(new DistOp(rowMap, K, particles.volumes));
+    b.A = D;
     if (distributed) {
-      // This rank keeps its part (built here, or cut from the whole K, which goes when the
-      // bundle is returned).
-      using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-      auto D = builtAsParts ? Teuchos::rcp(new DistOp(rowMap, K, particles.volumes))
-                            : Teuchos::rcp(new DistOp(rowMap, *K, particles.volumes));
       double mine = static_cast<double>(D->exchangeStats().stored_bytes), largest = 0;
       Teuchos::reduceAll(comm, Teuchos::REDUCE_MAX, 1, &mine, &largest);
       largestPart = largest;
@@ -167,9 +162,6 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
       os << "; distributed over " << comm.getSize() << " ranks: largest part " << std::fixed << std::setprecision(1)
          << largest / 1e6 << " MB";
       partNote = os.str();
-      b.A = D;
-    } else {
-      b.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(rowMap, K, particles.volumes));
     }
     std::ostringstream epsText;
     if (compressed) epsText << "compressed to eps = " << eps << ", ";
@@ -184,15 +176,16 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                      std::to_string(st.memory.transfer_bytes / 1000000) + ", couplings " +
                      std::to_string(st.memory.coupling_bytes / 1000000) + (builtAsParts  ? "; the " + std::to_string(comm.getSize()) + " parts added (built on their ranks)"
                       : distributed ? "; the whole matrix"
-                                    : "; per rank") +
+                                    : "") +
                      (compressed ? "; low rank before compression " +
                                        std::to_string(cstats->before.lowRankBytes() / 1000000) + " MB, max rank " +
                                        std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))
                                  : std::string()) + partNote + ")";
     const double sampled = b.sampledRelativeError;
-    b.describe = [st, compressed, cstats, sampled, distributed, largestPart](JsonObject& j) {
+    const int ranks = comm.getSize();
+    b.describe = [st, compressed, cstats, sampled, distributed, largestPart, ranks](JsonObject& j) {
       j.set("type", "H2").set("sampled_relative_error", sampled)
-          .set("distribution", distributed ? "Distributed" : "Replicated")
+          .set("ranks", static_cast<long long>(ranks))
           .set("largest_part_bytes", distributed ? largestPart : static_cast<double>(st.memory.totalBytes())).set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
           .set("chebyshev_points", st.cheb_points).set("eta", st.eta)
           .set("coupling_blocks", static_cast<long long>(st.num_coupling_blocks))

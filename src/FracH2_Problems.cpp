@@ -653,29 +653,37 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         });
         js.set("preconditioner_blocks", static_cast<long long>(nBlocks));
       } else if (c.get<std::string>("Preconditioner") == "Approximate inverse") {
-        using H2Op = H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-        using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-        // The inverse needs an H2 matrix of the kernel: the operator's own, or (dense operator)
-        // one built with the Operator/H2 parameters.
-        auto h2 = Teuchos::rcp_dynamic_cast<const H2Op>(op.A);
-        if (h2.is_null()) {  // (a distributed operator: the inverse builds from a replicated copy)
+        using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+        // The inverse is built from the whole H2 matrix of the kernel on every rank
+        // (createApproximateInverse: the operator's own on one rank, else one built at the
+        // inverse's Operator tolerance) and applied distributed; a dense operator: an H2
+        // operator with the Operator/H2 parameters first.
+        auto h2 = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
+        OperatorBundle hb;
+        if (h2.is_null()) {
           Teuchos::ParameterList q(p);
           q.sublist("Operator").set("Type", std::string("H2"));
-          q.sublist("Operator").set("Distribution", std::string("Replicated"));
-          const OperatorBundle hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
-          h2 = Teuchos::rcp_dynamic_cast<const H2Op>(hb.A, true);
+          hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
+          h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
         }
+        const H2Params h2p = h2ParamsFromList(p.sublist("Operator").sublist("H2"), disc.s);
         const auto tInv = Clock::now();
         auto inv = collectively(*comm, [&] {
-          auto P = Teuchos::rcp(new Inverse(h2));
-          P->setParameters(c.sublist("Approximate inverse"));
-          P->initialize();
-          P->compute();
-          return P;
+          return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, c.sublist("Approximate inverse"));
         });
+        hb = OperatorBundle();
         const double tInverse = secondsSince(tInv);
         const auto& hs = inv->stats();
-        const auto mem = inv->inverse().memoryStats();
+        // (the parts' bytes added over the ranks)
+        auto mem = inv->inverse().memoryStats();
+        {
+          std::int64_t* f[5] = {&mem.dense_bytes, &mem.basis_bytes, &mem.transfer_bytes, &mem.coupling_bytes,
+                                &mem.index_bytes};
+          long long m[5], all[5];
+          for (int k = 0; k < 5; ++k) m[k] = static_cast<long long>(*f[k]);
+          Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, 5, m, all);
+          for (int k = 0; k < 5; ++k) *f[k] = static_cast<std::int64_t>(all[k]);
+        }
         timings.set("approximate_inverse", tInverse);
         auto& ji = js.object("approximate_inverse");
         ji.set("iterations", static_cast<long long>(hs.iterations.size()))

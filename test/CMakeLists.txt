@@ -14,11 +14,12 @@ if(FRACH2_ENABLE_MPI_TESTS)
                      $<TARGET_FILE:test_app> --gtest_filter=*Mpi*:Case2Steady41.ReproducesDenseReferenceOrigin:*Transient*)
     set_tests_properties(app_mpi_np${np} PROPERTIES PROCESSORS ${np} ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1")
   endforeach()
-  # The distributed operator on 3 and 4 ranks as well (oversubscribed on a 2-core machine).
+  # The distributed operator and the distributed inverse on 3 and 4 ranks as well
+  # (oversubscribed on a 2-core machine).
   foreach(np 3 4)
     add_test(NAME app_distributed_np${np}
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${FRACH2_MPIEXEC_EXTRA_FLAGS}
-                     $<TARGET_FILE:test_app> --gtest_filter=*DistributedH2OperatorMpi*:*TreeMap*)
+                     $<TARGET_FILE:test_app> --gtest_filter=*DistributedH2OperatorMpi*:*TreeMap*:ApproximateInverseMpi.AppliesTheSameOnAnyNumberOfRanks)
     set_tests_properties(app_distributed_np${np} PROPERTIES PROCESSORS ${np} ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1;FRACH2_HOST_THREADS=1")
   endforeach()
 endif()

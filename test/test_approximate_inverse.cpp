@@ -9,6 +9,7 @@
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_ParticleSet.hpp"
 
+#include <Teuchos_CommHelpers.hpp>
 #include <Tpetra_Core.hpp>
 #include <Tpetra_Map.hpp>
 #include <Tpetra_MultiVector.hpp>
@@ -28,13 +29,17 @@ struct Fixture {
   Teuchos::RCP<const map_type> map;
   Teuchos::RCP<H2Op> h2;
   Teuchos::RCP<Dense> dense;
-  explicit Fixture(ParticleSet p) : ps(std::move(p)), map(Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()))) {
+  std::shared_ptr<const H2Matrix<HostDevice>> K;
+  explicit Fixture(ParticleSet p, Teuchos::RCP<const Teuchos::Comm<int>> comm = Tpetra::getDefaultComm(),
+                   bool withDense = true)
+      : ps(std::move(p)), map(Teuchos::rcp(new map_type(ps.size(), 0, comm))) {
     const DDKernel<> k(2, 1.5, 2 * ps.spacing);
     H2Params hp;
     hp.cheb_points = 10;
     hp.min_gap = 4 * 2 * ps.spacing;
-    auto K = std::make_shared<const H2Matrix<HostDevice>>(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp));
+    K = std::make_shared<const H2Matrix<HostDevice>>(buildH2Matrix<HostDevice>(ps.coords.data(), ps.size(), 2, k, hp));
     h2 = Teuchos::rcp(new H2Op(map, K, ps.volumes));
+    if (!withDense) return;
     const int d = 2;
     dense = Teuchos::rcp(new Dense(map, [&](long long i, double* row) {
       for (long long j = 0; j < ps.size(); ++j) row[j] = k(&ps.coords[d * i], &ps.coords[d * j]) * ps.volumes[j];
@@ -82,6 +87,57 @@ TEST(ApproximateInverseMpi, PreconditionsCGAndKeepsTheAnswer) {
   EXPECT_LT(ne[0] / nd[0], 2e-3);
 }
 
+// The inverse is applied distributed (each rank its part of X, halo exchanges only): its
+// products on this run's ranks equal those of the same inverse on one rank (a communicator of
+// each rank's own) to 1e-13, and each rank stores less than the whole inverse.
+TEST(ApproximateInverseMpi, AppliesTheSameOnAnyNumberOfRanks) {
+  const auto comm = Tpetra::getDefaultComm();
+  const auto self = comm->split(comm->getRank(), 0);
+  const ParticleSet grid = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {28, 28, 1});
+  Fixture D(grid, comm, false), S(grid, self, false);
+  Teuchos::ParameterList pl;
+  pl.set("Order", 8).set("Regularization", 1e-3).set("Iterations", 3);
+  Inverse Pd(D.map, D.K, D.ps.volumes), Ps(S.map, S.K, S.ps.volumes);
+  for (Inverse* P : {&Pd, &Ps}) {
+    P->setParameters(pl);
+    P->compute();
+  }
+  EXPECT_EQ(Pd.stats().final_residual, Ps.stats().final_residual);  // the same iterations on every rank
+  multivector_type X(D.map, 3), Y(D.map, 3), Xs(S.map, 3), Ys(S.map, 3);
+  auto fill = [](multivector_type& V) {
+    auto v = V.getLocalViewHost(Tpetra::Access::OverwriteAll);
+    for (std::size_t i = 0; i < V.getMap()->getNodeNumElements(); ++i)
+      for (int c = 0; c < 3; ++c) v(i, c) = std::cos(0.37 * V.getMap()->getGlobalElement(i) + c);
+  };
+  fill(X);
+  fill(Xs);
+  Pd.apply(X, Y);
+  Ps.apply(Xs, Ys);
+  double diff = 0, scale = 0;
+  {
+    auto y = Y.getLocalViewHost(Tpetra::Access::ReadOnly);
+    auto ys = Ys.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (std::size_t i = 0; i < D.map->getNodeNumElements(); ++i) {
+      const auto j = S.map->getLocalElement(D.map->getGlobalElement(i));
+      for (int c = 0; c < 3; ++c) diff = std::max(diff, std::abs(y(i, c) - ys(j, c)));
+    }
+    for (std::size_t j = 0; j < S.map->getNodeNumElements(); ++j)
+      for (int c = 0; c < 3; ++c) scale = std::max(scale, std::abs(ys(j, c)));
+  }
+  double worst = 0;
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, diff, Teuchos::outArg(worst));
+  const double allRanks = static_cast<double>(Pd.storedBytesAllRanks());  // (collective)
+  const double oneRank = static_cast<double>(Ps.storedBytesAllRanks());
+  if (comm->getRank() == 0)
+    std::printf("  %d ranks vs one: max |difference| %.3g of max |X_inv x| %.3g; inverse stored %.3f MB in all, "
+              "%.3f MB on one rank\n", comm->getSize(), worst, scale, allRanks / 1e6, oneRank / 1e6);
+  EXPECT_LE(worst, 1e-13 * scale);
+  EXPECT_GT(scale, 0);
+  if (comm->getSize() > 1)
+    EXPECT_LT(Pd.distributedInverse().exchangeStats().stored_bytes, oneRank);
+  EXPECT_GE(allRanks, oneRank);  // (the parts overlap at their boundaries)
+}
+
 TEST(ApproximateInverseMpi, BadInput) {
   Fixture S(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {12, 12, 1}));
   auto expectError = [](const std::function<void()>& f, const std::string& needle) {
@@ -118,6 +174,12 @@ TEST(ApproximateInverseMpi, BadInput) {
   auto h2 = Teuchos::rcp(new H2Op(S.map, K, ps.volumes));
   Inverse Q(h2);
   expectError([&] { Q.initialize(); }, "GMRES");
+  // the whole matrix, the right sizes
+  expectError([&] { Inverse R(S.map, nullptr, S.ps.volumes); }, "null");
+  std::vector<double> shortV(S.ps.volumes.begin(), S.ps.volumes.end() - 1);
+  expectError([&] { Inverse R(S.map, S.K, shortV); }, "volumes");
+  const Teuchos::RCP<const H2Op> none;
+  expectError([&] { Inverse R(none); }, "null");
 }
 
 }  // namespace

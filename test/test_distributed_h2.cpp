@@ -1,6 +1,6 @@
 // The distributed H2 operator (each rank holds its part of the matrix, DistributedH2Operator)
 // against the replicated one (H2Operator: the whole matrix and the whole input on every rank,
-// kept as the reference), on 1-4 ranks: products to rounding on the default Map and on the
+// kept only as this reference) and against one rank, on 1-4 ranks: products to rounding on the default Map and on the
 // tree Map, many vectors, alpha/beta, CG iteration counts, memory per rank, bad input on every
 // rank alike.
 #include "FracH2_BelosSolve.hpp"
@@ -213,6 +213,13 @@ TEST(DistributedH2OperatorMpi, MatchesTheReplicatedOperator) {
         Yin.doImport(Y, back, Tpetra::INSERT);
         Yp.scale(1.5);
         EXPECT_LE(relDiff(Yin, Yp), 1e-13);
+        // the exchanges blocking instead of overlapped: the same numbers, to the last bit
+        multivector_type Yb(map, nv);
+        A.apply(X, Y);
+        A.setOverlapExchanges(false);
+        A.apply(X, Yb);
+        A.setOverlapExchanges(true);
+        EXPECT_EQ(relDiff(Yb, Y), 0.0);
       }
       if (comm->getSize() > 1) {
         const auto& st = A.exchangeStats();
@@ -322,27 +329,40 @@ TEST(DistributedH2OperatorMpi, BadInputIsAClearErrorOnEveryRank) {
     EXPECT_NO_THROW(DistH2Op ok(small, *T.K, T.ps.volumes));
 }
 
-// frach2's problems give the same answers with the distributed operator as with the replicated
-// one, on whatever number of ranks this runs on (1-4 in CI): Case 1 (RK4 with the H2 operator)
-// and Case 2 steady (Belos CG, block Jacobi) -- the same L1 error, the same iterations, u(0) to
-// CG's tolerance -- and the summary names the distribution.
-TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswers) {
+// frach2's problems give the same answers on this run's ranks (1-4 in CI) as on one rank (each
+// rank runs the 1-rank reference on a communicator of its own): Case 1 (RK4 with the H2
+// operator, compressed: built as parts), Case 2 steady with block Jacobi (uncompressed: built
+// whole, cut) and with the approximate inverse (built from the whole matrix, applied
+// distributed) -- the same L1 error, the same CG iterations, u(0) to CG's tolerance -- and the
+// summary names the ranks and the largest part.
+TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRanks) {
   using frach2test::runFrach2;
+  const auto comm = Tpetra::getDefaultComm();
+  const auto self = comm->split(comm->getRank(), 0);
   const std::vector<std::string> c1 = {"Problem=Case 1 transient", "Discretization/Nx=41", "Case 1/Time step=0.05",
-                                        "Operator/Type=H2"};
-  auto with = [](std::vector<std::string> v, const std::string& d) {
-    v.push_back("Operator/Distribution=" + d);
-    return v;
-  };
-  const auto r1 = runFrach2(with(c1, "Replicated")), d1 = runFrach2(with(c1, "Distributed"));
-  EXPECT_NEAR(d1.summary.number("l1_error"), r1.summary.number("l1_error"), 1e-12 * r1.summary.number("l1_error"));
+                                        "Operator/Type=H2", "Operator/H2/Compression tolerance=1e-8"};
+  const auto r1 = runFrach2(c1, self), d1 = runFrach2(c1);
+  EXPECT_NEAR(d1.summary.number("l1_error"), r1.summary.number("l1_error"), 1e-10 * r1.summary.number("l1_error"));
   const std::vector<std::string> c2 = {"Discretization/Nx=32", "Operator/Type=H2",
                                         "Case 2 steady/Preconditioner=Block Jacobi", "Case 2 steady/Block size=64"};
-  const auto r2 = runFrach2(with(c2, "Replicated")), d2 = runFrach2(with(c2, "Distributed"));
+  const auto r2 = runFrach2(c2, self), d2 = runFrach2(c2);
   EXPECT_EQ(d2.summary.number("iterations"), r2.summary.number("iterations"));
   EXPECT_NEAR(d2.summary.number("u_origin"), r2.summary.number("u_origin"), 1e-8 * std::abs(r2.summary.number("u_origin")));
   EXPECT_GT(r2.summary.number("iterations"), 5);
-  EXPECT_EQ(d2.summary.encoded("operator_details/distribution"), "\"Distributed\"");
-  EXPECT_EQ(r2.summary.encoded("operator_details/distribution"), "\"Replicated\"");
-  EXPECT_LE(d2.summary.number("operator_details/largest_part_bytes"), r2.summary.number("operator_details/largest_part_bytes"));
+  EXPECT_EQ(d2.summary.number("operator_details/ranks"), comm->getSize());
+  EXPECT_EQ(r2.summary.number("operator_details/ranks"), 1);
+  if (comm->getSize() > 1)
+    EXPECT_LT(d2.summary.number("operator_details/largest_part_bytes"),
+              r2.summary.number("operator_details/largest_part_bytes"));
+  const std::vector<std::string> c3 = {"Discretization/Nx=32", "Operator/Type=H2",
+                                        "Case 2 steady/Preconditioner=Approximate inverse",
+                                        "Case 2 steady/Approximate inverse/Iterations=4"};
+  const auto r3 = runFrach2(c3, self), d3 = runFrach2(c3);
+  EXPECT_EQ(d3.summary.number("iterations"), r3.summary.number("iterations"));
+  EXPECT_GT(r3.summary.number("iterations"), 5);
+  EXPECT_NEAR(d3.summary.number("u_origin"), r3.summary.number("u_origin"), 1e-8 * std::abs(r3.summary.number("u_origin")));
+  EXPECT_NEAR(d3.summary.number("approximate_inverse/residual_estimate"),
+              r3.summary.number("approximate_inverse/residual_estimate"),
+              1e-12 * r3.summary.number("approximate_inverse/residual_estimate"));
 }
+

@@ -12,7 +12,10 @@
 
 namespace frach2test {
 
-inline frach2::app::RunOutput runFrach2(const std::vector<std::string>& sets) {
+/// On the default communicator, or on `comm` (a split one: the 1-rank reference of a test
+/// that compares rank counts).
+inline frach2::app::RunOutput runFrach2(const std::vector<std::string>& sets,
+                                        Teuchos::RCP<const Teuchos::Comm<int>> comm = Teuchos::null) {
   Teuchos::ParameterList user("FracH2");
   for (const auto& s : sets) frach2::app::applySetOption(user, s);
   user.sublist("Output").set("Profile file", std::string());
@@ -23,7 +26,7 @@ inline frach2::app::RunOutput runFrach2(const std::vector<std::string>& sets) {
     user.sublist("Case 2 transient").set("History file", std::string());
   auto p = frach2::app::validateAndFill(user);
   std::ostringstream progress;
-  return frach2::app::runProblem(*p, Tpetra::getDefaultComm(), progress);
+  return frach2::app::runProblem(*p, comm.is_null() ? Tpetra::getDefaultComm() : comm, progress);
 }
 
 }  // namespace frach2test

@@ -107,6 +107,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
   const bool sweep_blocks = false;
 #endif
 
+  // (this path reads the halo points only in its last phase but fetches them first: no overlap)
+  if (distributed && exchange.halo_points) exchange.halo_points();
   if (top >= 0) {
     // 1. leaf upsweep: x^_t = U_t^T x_t
     Kokkos::parallel_for(
@@ -144,8 +146,11 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
     bool exchanged = !distributed;
     auto exchangeOnce = [&]() {
       if (exchanged) return;
+      if (!exchange.receive)
+        throw std::logic_error("frach2::H2Matrix: a part of a distributed matrix needs an x^ exchange");
       Kokkos::fence();
-      exchange(xhat, nv);
+      if (exchange.post) exchange.post(xhat, nv);
+      exchange.receive(xhat, nv);
       exchanged = true;
     };
     for (int l = L - 1; l >= top; --l) {

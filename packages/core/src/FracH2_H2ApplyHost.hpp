@@ -154,13 +154,19 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   const Panels HX = detail::panelScratch(2, hat_size_, np);
   const Panels HY = detail::panelScratch(3, hat_size_, np);
   const Panels WP = detail::panelScratch(4, max_wsize_, np);
+  // A part (with its exchange) reads and writes only its own points' rows and its halo points:
+  // the own rows now, the halo rows when they have arrived (before its dense near field, which
+  // runs while its x^ travel; the whole matrix: in the last phase with U y^, as always).
+  const bool part = !sh.whole() && exchange != nullptr;
+  const index_type p0 = part ? sh.point_begin : 0, p1 = part ? sh.point_end : n_all;
   // x -> row-major (the vectors past nv are zeros).
   const int w = static_cast<int>(XP.ld);
-  loop(0, n_all, [&](index_type i) {
+  auto copyIn = [&](index_type i) {
     double* r = XP.row(i);
     for (int q = 0; q < nv; ++q) r[q] = X[i + q * ldx];
     for (int q = nv; q < w; ++q) r[q] = 0.0;
-  });
+  };
+  loop(p0, p1, copyIn);
   // Gather of the single-read apply: rows rows(t) = (first, count) of every row t of a
   // block-row CSR (nrows rows from row0) += the slot W(wslot(b)) of each entry (t, s), s < t,
   // written by row s (the host twin of detail::gatherPairSlots).
@@ -173,18 +179,57 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
         if (col(bb) < t && col(bb) >= row0) panelAddRows(out, fr.first, WP, wslot(bb), fr.second);
     });
   };
-  // A part's exchange of x^ (row-major panels here, LayoutLeft x^ in the call): the
-  // coefficients of its halo nodes come in, once per apply.
-  bool exchanged = sh.whole() || exchange == nullptr;
+  // 5a. the dense near field z_t = sum_s D_ts x_s (pairs as in 3.), into zeroed rows of z
+  // (a part: before the couplings, while its x^ travel; the whole matrix: fused into 5.)
+  const double* D = dense_.data();
+  auto addDense = [&](index_type t, index_type b, int n) {
+    for (index_type bb = dense_ptr_(t - lb); bb < dense_ptr_(t - lb + 1); ++bb) {
+      const index_type s = dense_col_(bb);
+      const bool paired = pairs_once && s >= lb && s < le;
+      if (paired && s < t) continue;
+      const double* Db = D + dense_off_(bb);
+      const int ns = static_cast<int>(nend(s) - nbeg(s));
+      panelBlockProduct(Db, ns, 1, n, ns, XP, nbeg(s), ZP, b);
+      if (paired && s > t) {
+        WP.zero(dense_wslot_(bb), ns);
+        panelBlockProduct(Db, 1, ns, ns, n, XP, b, WP, dense_wslot_(bb));
+      }
+    }
+  };
+  auto gatherDensePairs = [&]() {
+    if (pairs_once)
+      gatherPairSlots(nleaves, lb, dense_ptr_, dense_col_, dense_wslot_, ZP,
+                      [&](index_type t) { return std::make_pair(nbeg(t), nend(t) - nbeg(t)); });
+  };
+  auto partDenseNearField = [&]() {
+    if (exchange->halo_points) exchange->halo_points();
+    const auto& hp = halo_points_;
+    loop(0, static_cast<index_type>(hp.size()), [&](index_type k) { copyIn(hp[k]); });
+    loop(0, nleaves, [&](index_type i) {
+      const index_type t = lb + i, b = nbeg(t);
+      const int n = static_cast<int>(nend(t) - b);
+      ZP.zero(b, n);
+      addDense(t, b, n);
+    });
+    gatherDensePairs();
+  };
+  // A part's exchange of x^ (row-major panels here, LayoutLeft x^ in the calls), once per apply:
+  // its own nodes' x^ go out, its dense near field is computed, its halo nodes' x^ come in.
+  bool exchanged = !part;
   auto exchangeOnce = [&]() {
     if (exchanged) return;
     exchanged = true;
-    if (!*exchange) throw std::logic_error("frach2::H2Matrix: a part of a distributed matrix needs an x^ exchange");
+    if (!exchange->receive)
+      throw std::logic_error("frach2::H2Matrix: a part of a distributed matrix needs an x^ exchange");
     ensureWorkspace(nv);
     auto xh = xhat_;
-    for (index_type a = 0; a < hat_size_; ++a)
-      for (int q = 0; q < nv; ++q) xh(a, q) = HX.row(a)[q];
-    (*exchange)(xh, nv);
+    for (int l = sh.split; l <= L; ++l)  // (its own subtrees' nodes: what the others read)
+      for (index_type t = sh.row_begin[l]; t < sh.row_end[l]; ++t)
+        for (index_type a = hoff(t); a < hoff(t) + rank(t); ++a)
+          for (int q = 0; q < nv; ++q) xh(a, q) = HX.row(a)[q];
+    if (exchange->post) exchange->post(xh, nv);
+    partDenseNearField();
+    exchange->receive(xh, nv);
     for (index_type t : halo_nodes_)
       for (index_type a = hoff(t); a < hoff(t) + rank(t); ++a)
         for (int q = 0; q < nv; ++q) HX.row(a)[q] = xh(a, q);
@@ -259,35 +304,22 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
       });
     }
   }
-  // 5. leaves: z_t = U_t y^_t + sum_s D_ts x_s (pairs as in 3.)
-  const double* D = dense_.data();
+  exchangeOnce();  // (no coupling blocks at all: the exchange and the dense near field still run)
+  // 5. leaves: z_t = U_t y^_t (+ 5a. for the whole matrix)
   loop(0, nleaves, [&](index_type i) {
     const index_type t = lb + i;
     const index_type b = nbeg(t);
     const int n = static_cast<int>(nend(t) - b);
-    ZP.zero(b, n);
+    if (!part) ZP.zero(b, n);
     if (top >= 0) {
       const int r = rank(t);
       panelBlockProduct(U + basis_off_(i), r, 1, n, r, HY, hoff(t), ZP, b);
     }
-    for (index_type bb = dense_ptr_(i); bb < dense_ptr_(i + 1); ++bb) {
-      const index_type s = dense_col_(bb);
-      const bool paired = pairs_once && s >= lb && s < le;
-      if (paired && s < t) continue;
-      const double* Db = D + dense_off_(bb);
-      const int ns = static_cast<int>(nend(s) - nbeg(s));
-      panelBlockProduct(Db, ns, 1, n, ns, XP, nbeg(s), ZP, b);
-      if (paired && s > t) {
-        WP.zero(dense_wslot_(bb), ns);
-        panelBlockProduct(Db, 1, ns, ns, n, XP, b, WP, dense_wslot_(bb));
-      }
-    }
+    if (!part) addDense(t, b, n);
   });
-  if (pairs_once)
-    gatherPairSlots(nleaves, lb, dense_ptr_, dense_col_, dense_wslot_, ZP,
-                    [&](index_type t) { return std::make_pair(nbeg(t), nend(t) - nbeg(t)); });
+  if (!part) gatherDensePairs();
   // row-major -> z
-  loop(0, n_all, [&](index_type i) {
+  loop(p0, p1, [&](index_type i) {
     const double* r = ZP.row(i);
     for (int q = 0; q < nv; ++q) Zp[i + q * ldz] = r[q];
   });

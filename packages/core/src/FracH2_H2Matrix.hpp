@@ -198,11 +198,22 @@ class H2Matrix {
   /// blocks read (cluster order, ascending).
   const std::vector<index_type>& haloNodes() const { return halo_nodes_; }
   const std::vector<index_type>& haloPoints() const { return halo_points_; }
-  /// Called once per apply of a part, between the upsweep of its own subtrees and the rest:
-  /// it must fill rows [hatOffset(t), hatOffset(t) + rank(t)) of xhat (hatSize() x >= nv,
-  /// LayoutLeft, only its first nv columns) for every t in haloNodes() with the owners' values
-  /// (the distributed apply's exchange; FracH2_H2Slice.hpp, the Tpetra adapter).
-  using HatExchange = std::function<void(const multivector_type& xhat, int nv)>;
+  /// The exchanges of a part's apply (the distributed apply; partHatExchange in
+  /// FracH2_H2Slice.hpp, the Tpetra adapter), each called once per apply, in this order, so
+  /// that the messages travel while the part computes:
+  ///  - halo_points() (may be empty: then Xc holds the halo points from the start): the caller
+  ///    writes the x of haloPoints() into its Xc now; called just before the dense near field,
+  ///    the only phase that reads them (the host apply does its own upsweep before);
+  ///  - post(xhat, nv) (may be empty): after the upsweep of the part's own subtrees, the rows of
+  ///    its own nodes of xhat hold their x^: send them;
+  ///  - receive(xhat, nv): fill rows [hatOffset(t), hatOffset(t) + rank(t)) of xhat (hatSize() x
+  ///    >= nv, LayoutLeft, only its first nv columns) for every t in haloNodes() with the
+  ///    owners' values.  The host apply computes the part's dense near field between post and
+  ///    receive (the GPU path: post and receive back to back).
+  struct HatExchange {
+    std::function<void()> halo_points;
+    std::function<void(const multivector_type& xhat, int nv)> post, receive;
+  };
 
   index_type numRows() const { return tree_ ? tree_->numPoints() : 0; }
   index_type numCols() const { return numRows(); }

@@ -109,7 +109,7 @@ H2Matrix<Device> sliceH2Matrix(const H2Matrix<Device>& A, const TreePartition& p
   return P;
 }
 
-/// The exchange of a part's apply (H2Matrix::HatExchange) over a PartExchange, for parts built
+/// The x^ exchange of a part's apply (H2Matrix::HatExchange::receive) over a PartExchange, for parts built
 /// or sliced on `partition` (collective: every part creates its own, and every apply calls it on
 /// every part alike).  Created once: each part tells the owners which of their x^ it needs (its
 /// haloNodes()); per apply each owner sends those rows of x^, one message per part.  Host
@@ -120,7 +120,12 @@ typename H2Matrix<Device>::HatExchange partHatExchange(const H2Matrix<Device>& A
   using index_type = std::int64_t;
   using MV = typename H2Matrix<Device>::multivector_type;
   const int P = ex.parts(), me = ex.part();
-  if (A.share().whole() && P == 1) return [](const MV&, int) {};  // the whole matrix: nothing to bring in
+  using Exchange = typename H2Matrix<Device>::HatExchange;
+  if (A.share().whole() && P == 1) {  // the whole matrix: nothing to bring in
+    Exchange none;
+    none.receive = [](const MV&, int) {};
+    return none;
+  }
   if (P != partition.parts || A.share().part != me || A.share().parts != P)
     throw std::invalid_argument("frach2::partHatExchange: the matrix is not this exchange's part of the partition");
   struct State {
@@ -145,7 +150,8 @@ typename H2Matrix<Device>::HatExchange partHatExchange(const H2Matrix<Device>& A
   }
   st->rank = A.rankHost();
   PartExchange* exp = &ex;
-  return [st, exp, P, me](const MV& xhat, int nv) {
+  Exchange exchange;  // (one blocking allToAll in receive: no post, Xc holds the halo points)
+  exchange.receive = [st, exp, P, me](const MV& xhat, int nv) {
     auto xh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), xhat);
     std::vector<std::vector<double>> send(P);
     for (int p = 0; p < P; ++p) {
@@ -163,6 +169,7 @@ typename H2Matrix<Device>::HatExchange partHatExchange(const H2Matrix<Device>& A
     }
     Kokkos::deep_copy(xhat, xh);
   };
+  return exchange;
 }
 
 }  // namespace frach2

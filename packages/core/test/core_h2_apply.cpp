@@ -520,24 +520,30 @@ void checkSlices(const H2Matrix<Device>& A, int parts, int nv, const char* what)
   A.applyClusterOrder(Xc, Zref);
   std::vector<H2Matrix<Device>> P;
   for (int r = 0; r < parts; ++r) P.push_back(sliceH2Matrix(A, part, r));
-  // The input each part sees: its points and halo, NaN elsewhere.
-  auto inputOf = [&](int r) {
-    MV X("Xr", n, nv);
-    Kokkos::deep_copy(X, std::numeric_limits<double>::quiet_NaN());
-    std::vector<std::int64_t> rows = P[r].haloPoints();
-    for (std::int64_t c = part.point_begin[r]; c < part.point_begin[r + 1]; ++c) rows.push_back(c);
+  // The input each part sees: its points and (withHalo) its halo, NaN elsewhere.
+  auto copyRows = [&](MV& X, const std::vector<std::int64_t>& rows) {
     for (std::int64_t c : rows)
       for (int v = 0; v < nv; ++v) X(c, v) = Xc(c, v);
+  };
+  auto inputOf = [&](int r, bool withHalo) {
+    MV X("Xr", n, nv);
+    Kokkos::deep_copy(X, std::numeric_limits<double>::quiet_NaN());
+    std::vector<std::int64_t> rows;
+    for (std::int64_t c = part.point_begin[r]; c < part.point_begin[r + 1]; ++c) rows.push_back(c);
+    copyRows(X, rows);
+    if (withHalo) copyRows(X, P[r].haloPoints());
     return X;
   };
-  // Pass 1: every part's x^ after its upsweep.
+  // Pass 1: every part's x^ after its upsweep (the halo points in the input from the start).
   std::vector<MV> hats(parts);
   for (int r = 0; r < parts; ++r) {
     MV Z("Z", n, nv);
-    P[r].multiplyClusterOrder(inputOf(r), Z, [&](const MV& xhat, int) {
+    H2Matrix<Device>::HatExchange ex;
+    ex.receive = [&](const MV& xhat, int) {
       hats[r] = MV("hat", xhat.extent(0), nv);
       Kokkos::deep_copy(hats[r], Kokkos::subview(xhat, Kokkos::ALL(), std::make_pair(0, nv)));
-    });
+    };
+    P[r].multiplyClusterOrder(inputOf(r, true), Z, ex);
   }
   // Pass 2: the halo's x^ from the owners; each part's rows against the whole matrix's.
   const double scale = maxAbs(Zref);
@@ -546,8 +552,22 @@ void checkSlices(const H2Matrix<Device>& A, int parts, int nv, const char* what)
     MV Z("Z", n, nv);
     const auto hoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.hatOffset());
     const auto& rank = A.rankHost();
-    P[r].multiplyClusterOrder(inputOf(r), Z, [&](const MV& xhat, int k) {
+    // (the halo points written into the input when the apply asks for them, x^ posted first)
+    MV X = inputOf(r, false);
+    H2Matrix<Device>::HatExchange ex;
+    int haloCalls = 0, postCalls = 0;
+    ex.halo_points = [&]() {
+      ++haloCalls;
+      copyRows(X, P[r].haloPoints());
+    };
+    ex.post = [&](const MV&, int k) {
+      EXPECT_EQ(k, nv);
+      ++postCalls;
+    };
+    ex.receive = [&](const MV& xhat, int k) {
       ASSERT_EQ(k, nv);
+      EXPECT_EQ(haloCalls, 1);  // (the host apply: after post, during its dense near field)
+      EXPECT_EQ(postCalls, 1);
       for (std::int64_t t : P[r].haloNodes()) {
         const int owner = part.ownerOf(t);
         ASSERT_GE(owner, 0);
@@ -556,7 +576,8 @@ void checkSlices(const H2Matrix<Device>& A, int parts, int nv, const char* what)
           for (int v = 0; v < nv; ++v) xhat(a, v) = hats[owner](a, v);
         halo_values += rank[t];
       }
-    });
+    };
+    P[r].multiplyClusterOrder(X, Z, ex);
     double err = 0;
     for (std::int64_t c = part.point_begin[r]; c < part.point_begin[r + 1]; ++c)
       for (int v = 0; v < nv; ++v) err = std::max(err, std::fabs(Z(c, v) - Zref(c, v)));

@@ -140,7 +140,25 @@ int main(int argc, char** argv) {
   }
   K.reset();  // only the part stays
   releaseFreedHeap();
-  const double t_dist = medianApply(*dist, X, Y, reps, *comm);
+  // Overlapped exchanges (the default) against blocking ones, one apply of each in turn (the
+  // machine's drift hits both alike); medians.
+  std::vector<double> tOver, tBlock;
+  dist->apply(X, Y);  // warm-up (work arrays)
+  for (int k = 0; k < reps; ++k)
+    for (bool overlap : {true, false}) {
+      dist->setOverlapExchanges(overlap);
+      comm->barrier();
+      const double ta = now();
+      dist->apply(X, Y);
+      comm->barrier();
+      (overlap ? tOver : tBlock).push_back(now() - ta);
+    }
+  dist->setOverlapExchanges(true);
+  auto median = [](std::vector<double> t) {
+    std::sort(t.begin(), t.end());
+    return t[t.size() / 2];
+  };
+  const double t_dist = median(tOver), t_block = median(tBlock);
   const auto& st = dist->exchangeStats();
   const double rss = static_cast<double>(currentResidentBytes());
   std::printf("RANK %d of %d: N %lld, points %zu, part %.1f MB (%s %.1f MB), RSS after release %.1f MB, peak RSS in the "
@@ -160,9 +178,11 @@ int main(int argc, char** argv) {
   if (me == 0)
     std::printf("SUMMARY ranks %d N %lld eps %g vectors %d, %s build %.1f s (slowest rank), peak RSS %.1f MB (largest): "
                 "largest part %.1f MB = %.3f x %s / P (%s %.1f MB), largest RSS %.1f MB, largest halo %.0f values, "
-                "exchanged %.1f KB per apply in all, apply %.4f s, replicated %.4f s, difference %.2e\n",
+                "exchanged %.1f KB per apply in all, apply %.4f s (blocking exchanges: %.4f s), "
+                "replicated %.4f s, difference %.2e\n",
                 P, static_cast<long long>(ps.size()), eps, nv, parts ? "parts" : "whole", gmax[4], gmax[3] / 1e6,
                 gmax[0] / 1e6, gmax[0] / (all_parts / P), parts ? "all parts" : "whole", parts ? "all parts" : "whole",
-                all_parts / 1e6, gmax[1] / 1e6, gmax[2], gsum * 8.0 * nv / 1e3, t_dist, t_rep, diff);
+                all_parts / 1e6, gmax[1] / 1e6, gmax[2], gsum * 8.0 * nv / 1e3, t_dist, t_block, t_rep,
+                diff);
   return 0;
 }

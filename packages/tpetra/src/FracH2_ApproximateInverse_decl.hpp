@@ -1,7 +1,7 @@
 // The hyperpower approximate inverse of an H^2 operator as a Tpetra::Operator, with
 // Ifpack2's preconditioner life cycle:
 //
-//   ApproximateInverse<...> P(A);          // A: an H2Operator, A = K diag(V)
+//   ApproximateInverse<...> P(rowMap, K, volumes);   // A = K diag(V), K the whole H2 matrix
 //   P.setParameters(list);                 // validated against getValidParameters()
 //   P.initialize();                        // checks what can be checked without work
 //   P.compute();                           // the hyperpower iterations (FracH2_Hyperpower.hpp)
@@ -14,15 +14,19 @@
 // H^2 matrix of A, recompressed to "Operator tolerance" first when that is coarser than A's
 // own accuracy: the preconditioner only sets the iteration count, the operator inside the
 // Krylov solver sets the answer, so a cheap operator behind the preconditioner costs
-// nothing in accuracy (docs/ARCHITECTURE.md, "Accuracy").  Every rank holds the whole
-// inverse and builds it from the whole matrix (an H2Operator, replicated); the distributed
-// operator (DistributedH2Operator) can be the Krylov operator beside it.  A distributed
-// inverse (its products through the parts' applies) is still to come.
+// nothing in accuracy (docs/ARCHITECTURE.md, "Accuracy").
+//
+// Distribution: the iterations run on every rank alike from the whole K (the same seeds, the
+// same numbers); compute() then keeps only this rank's part of the inverse and applies it as
+// DistributedH2Operator applies A (the block rows of the rank's subtrees, halo exchanges only:
+// no gather of the whole input).  So after compute() the inverse is distributed; while it is
+// built, every rank holds the whole K and the iterates (a distributed construction, products
+// through the parts' applies, is still to come).
 #pragma once
 
+#include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_HyperpowerStats.hpp"
-#include "FracH2_ReplicatedApply_decl.hpp"
 
 #include <Teuchos_ParameterList.hpp>
 
@@ -33,13 +37,21 @@
 namespace frach2 {
 
 template <class SC, class LO, class GO, class NO>
-class ApproximateInverse : public ReplicatedInputOperator<SC, LO, GO, NO> {
+class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
  public:
-  using base_type = ReplicatedInputOperator<SC, LO, GO, NO>;
-  using map_type = typename base_type::map_type;
+  using map_type = Tpetra::Map<LO, GO, NO>;
+  using mv_type = Tpetra::MultiVector<SC, LO, GO, NO>;
   using h2_operator_type = H2Operator<SC, LO, GO, NO>;
   using matrix_type = H2Matrix<HostDevice>;
+  using distributed_type = DistributedH2Operator<SC, LO, GO, NO>;
 
+  /// rowMap: the domain and range (global indices 0 .. N-1, the points' input order, any
+  /// distribution); K: the whole H^2 matrix of the kernel (the same on every rank; kept until
+  /// the object goes, so that compute() can run again); volumes: V_j, N entries, input order.
+  /// Errors (std::invalid_argument): a null map or K, sizes that differ.
+  ApproximateInverse(const Teuchos::RCP<const map_type>& rowMap, std::shared_ptr<const matrix_type> K,
+                     std::vector<double> volumes);
+  /// The same from a replicated H2Operator (its map, matrix and volumes).
   explicit ApproximateInverse(const Teuchos::RCP<const h2_operator_type>& A);
   ~ApproximateInverse() override;
 
@@ -57,25 +69,36 @@ class ApproximateInverse : public ReplicatedInputOperator<SC, LO, GO, NO> {
   bool isInitialized() const { return initialized_; }
   bool isComputed() const { return computed_; }
 
-  std::string operatorName() const override { return "Approximate inverse preconditioner"; }
+  Teuchos::RCP<const map_type> getDomainMap() const override { return rowMap_; }
+  Teuchos::RCP<const map_type> getRangeMap() const override { return rowMap_; }
+  bool hasTransposeApply() const override { return false; }
+  /// Y = beta Y + alpha X_inv X (NO_TRANS only; X_inv symmetric), after compute().
+  void apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode = Teuchos::NO_TRANS,
+             SC alpha = Teuchos::ScalarTraits<SC>::one(),
+             SC beta = Teuchos::ScalarTraits<SC>::zero()) const override;
+
   /// After compute(): what the iterations did (per iteration residual estimate, times).
   const HyperpowerStats& stats() const;
-  /// After compute(): the inverse (cluster order of A's tree).
+  /// After compute(): this rank's part of the inverse (cluster order of K's tree; on one
+  /// rank the whole inverse).
   const matrix_type& inverse() const;
+  /// After compute(): the distributed operator that applies the inverse (its exchange stats).
+  const distributed_type& distributedInverse() const;
+  /// After compute(): bytes the inverse's parts store, summed over the ranks (collective).
+  std::int64_t storedBytesAllRanks() const;
   /// Seconds of compute().
   double computeSeconds() const { return compute_seconds_; }
 
- protected:
-  void applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,
-                      std::size_t numVectors) const override;
-
  private:
-  Teuchos::RCP<const h2_operator_type> A_;
+  void requireComputed(const char* what) const;
+  Teuchos::RCP<const map_type> rowMap_;
+  std::shared_ptr<const matrix_type> K_;
+  std::vector<double> volumes_;
   Teuchos::ParameterList params_;
   bool initialized_ = false, computed_ = false;
   double volume_ = 0;
   double compute_seconds_ = 0;
-  std::shared_ptr<const matrix_type> X_;
+  Teuchos::RCP<const distributed_type> X_;  ///< the inverse, this rank's part
   std::shared_ptr<HyperpowerStats> stats_;
 };
 

@@ -1,6 +1,7 @@
 #pragma once
 
 #include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_DistributedH2Operator_def.hpp"
 #include "FracH2_H2Operator_def.hpp"
 
 #include "FracH2_H2Compress.hpp"
@@ -36,13 +37,35 @@ inline HyperpowerParams toHyperpowerParams(const Teuchos::ParameterList& p) {
   hp.error_on_divergence = p.get<std::string>("On divergence") == "Error";
   return hp;
 }
+/// A, or an error naming it if it is null (before the delegating constructor reads it).
+template <class Op>
+const Teuchos::RCP<const Op>& nonNullOperator(const Teuchos::RCP<const Op>& A) {
+  if (A.is_null()) throw std::invalid_argument("Approximate inverse: the operator is null");
+  return A;
+}
 }  // namespace detail
 
 template <class SC, class LO, class GO, class NO>
-ApproximateInverse<SC, LO, GO, NO>::ApproximateInverse(const Teuchos::RCP<const h2_operator_type>& A)
-    : base_type(A.is_null() ? Teuchos::null : A->getDomainMap()), A_(A), params_(*getValidParameters()) {
-  if (A_.is_null()) throw std::invalid_argument("Approximate inverse: the operator is null");
+ApproximateInverse<SC, LO, GO, NO>::ApproximateInverse(const Teuchos::RCP<const map_type>& rowMap,
+                                                       std::shared_ptr<const matrix_type> K,
+                                                       std::vector<double> volumes)
+    : rowMap_(rowMap), K_(std::move(K)), volumes_(std::move(volumes)), params_(*getValidParameters()) {
+  if (rowMap_.is_null()) throw std::invalid_argument("Approximate inverse: the row map is null");
+  if (!K_) throw std::invalid_argument("Approximate inverse: the H2 matrix is null");
+  if (!K_->share().whole())
+    throw std::invalid_argument("Approximate inverse: the H2 matrix is a part of a distributed matrix; the "
+                                "iterations need the whole matrix on every rank");
+  const auto n = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
+  if (K_->numRows() != n || static_cast<std::int64_t>(volumes_.size()) != n)
+    throw std::invalid_argument("Approximate inverse: the H2 matrix has " + std::to_string(K_->numRows()) +
+                                " rows and " + std::to_string(volumes_.size()) + " volumes, expected the row map's " +
+                                std::to_string(n));
 }
+
+template <class SC, class LO, class GO, class NO>
+ApproximateInverse<SC, LO, GO, NO>::ApproximateInverse(const Teuchos::RCP<const h2_operator_type>& A)
+    : ApproximateInverse(detail::nonNullOperator(A)->getDomainMap(), detail::nonNullOperator(A)->matrixPtr(),
+                         detail::nonNullOperator(A)->volumes()) {}
 
 template <class SC, class LO, class GO, class NO>
 ApproximateInverse<SC, LO, GO, NO>::~ApproximateInverse() = default;
@@ -117,7 +140,7 @@ void ApproximateInverse<SC, LO, GO, NO>::setParameters(const Teuchos::ParameterL
 
 template <class SC, class LO, class GO, class NO>
 void ApproximateInverse<SC, LO, GO, NO>::initialize() {
-  const auto& v = A_->volumes();
+  const auto& v = volumes_;
   volume_ = v.empty() ? 0.0 : v[0];
   for (std::size_t i = 1; i < v.size(); ++i)
     if (std::fabs(v[i] - volume_) > 1e-12 * std::fabs(volume_)) {
@@ -128,7 +151,7 @@ void ApproximateInverse<SC, LO, GO, NO>::initialize() {
       throw std::invalid_argument(os.str());
     }
   if (!(volume_ > 0)) throw std::invalid_argument("Approximate inverse: the particle volume must be > 0");
-  if (!A_->matrix().isSymmetric())
+  if (!K_->isSymmetric())
     throw std::invalid_argument("Approximate inverse: the operator's kernel is not symmetric");
   initialized_ = true;
 }
@@ -138,51 +161,71 @@ void ApproximateInverse<SC, LO, GO, NO>::compute() {
   if (!initialized_) initialize();
   const auto t0 = std::chrono::steady_clock::now();
   HyperpowerParams hp = detail::toHyperpowerParams(params_);
-  const bool verbose = params_.get<bool>("Verbose") && this->rowMap_->getComm()->getRank() == 0;
+  const bool verbose = params_.get<bool>("Verbose") && rowMap_->getComm()->getRank() == 0;
   if (verbose) hp.log = &std::cout;
   // The products run on a cheaper copy of the operator (the answer does not depend on it).
   CompressionParams cp;
   cp.eps = params_.get<double>("Operator tolerance");
-  const matrix_type Kp = compress(A_->matrix(), cp);
   auto st = std::make_shared<HyperpowerStats>();
-  X_ = std::make_shared<const matrix_type>(hyperpowerInverse(Kp, -volume_, hp, st.get()));
+  X_ = Teuchos::null;
+  {
+    const matrix_type Kp = compress(*K_, cp);
+    matrix_type X = hyperpowerInverse(Kp, -volume_, hp, st.get());
+    // This rank's part of X, applied as A's part is (volumes 1: X multiplies x itself); one
+    // rank: X itself is the part (no copy).
+    const std::vector<double> ones(volumes_.size(), 1.0);
+    if (rowMap_->getComm()->getSize() == 1)
+      X_ = Teuchos::rcp(new distributed_type(rowMap_, std::make_shared<const matrix_type>(std::move(X)), ones));
+    else
+      X_ = Teuchos::rcp(new distributed_type(rowMap_, X, ones));
+  }
   stats_ = st;
   computed_ = true;
   compute_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::requireComputed(const char* what) const {
+  if (!computed_)
+    throw std::logic_error(std::string("Approximate inverse: ") + what +
+                           " before compute() (Ifpack2 life cycle: setParameters, initialize, compute, apply)");
+}
+
+template <class SC, class LO, class GO, class NO>
 const HyperpowerStats& ApproximateInverse<SC, LO, GO, NO>::stats() const {
-  if (!computed_) throw std::logic_error("Approximate inverse: stats() before compute()");
+  requireComputed("stats()");
   return *stats_;
 }
 
 template <class SC, class LO, class GO, class NO>
 const typename ApproximateInverse<SC, LO, GO, NO>::matrix_type& ApproximateInverse<SC, LO, GO, NO>::inverse() const {
-  if (!computed_) throw std::logic_error("Approximate inverse: inverse() before compute()");
+  requireComputed("inverse()");
+  return X_->part();
+}
+
+template <class SC, class LO, class GO, class NO>
+const typename ApproximateInverse<SC, LO, GO, NO>::distributed_type&
+ApproximateInverse<SC, LO, GO, NO>::distributedInverse() const {
+  requireComputed("distributedInverse()");
   return *X_;
 }
 
 template <class SC, class LO, class GO, class NO>
-void ApproximateInverse<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal,
-                                                        std::size_t ldy, std::size_t nv) const {
-  if (!computed_)
-    throw std::logic_error("Approximate inverse: apply() before compute() (Ifpack2 life cycle: setParameters, "
-                           "initialize, compute, apply)");
-  const std::int64_t n = static_cast<std::int64_t>(this->globalSize());
-  using mv = typename matrix_type::multivector_type;
-  using cmv = typename matrix_type::const_multivector_type;
-  mv x(Kokkos::view_alloc("frach2::ApproximateInverse::x", Kokkos::WithoutInitializing), n, nv);
-  for (std::size_t c = 0; c < nv; ++c)
-    for (std::int64_t j = 0; j < n; ++j) x(j, c) = xFull[j + c * ldx];
-  mv y(Kokkos::view_alloc("frach2::ApproximateInverse::y", Kokkos::WithoutInitializing), n, nv);
-  X_->apply(cmv(x), y, 1.0, 0.0);
-  const auto& map = *this->rowMap_;
-  const std::size_t nLocal = map.getNodeNumElements();
-  for (std::size_t i = 0; i < nLocal; ++i) {
-    const auto g = map.getGlobalElement(static_cast<LO>(i));
-    for (std::size_t c = 0; c < nv; ++c) yLocal[i + c * ldy] = y(g, c);
-  }
+std::int64_t ApproximateInverse<SC, LO, GO, NO>::storedBytesAllRanks() const {
+  requireComputed("storedBytesAllRanks()");
+  const long long local = static_cast<long long>(X_->exchangeStats().stored_bytes);
+  long long all = 0;
+  Teuchos::reduceAll(*rowMap_->getComm(), Teuchos::REDUCE_SUM, local, Teuchos::outArg(all));
+  return static_cast<std::int64_t>(all);
+}
+
+template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
+                                               SC beta) const {
+  requireComputed("apply()");
+  // (the map and mode checks are the distributed operator's, naming it the inverse's apply)
+  requireApplyArguments(*rowMap_, X, Y, mode, "Approximate inverse::apply");
+  X_->apply(X, Y, mode, alpha, beta);
 }
 
 }  // namespace frach2

@@ -16,7 +16,10 @@
 // length (N + the coefficient count, per vector) on every rank.
 // Built two ways: from the whole K (cut on every rank: the reference in tests), or from the
 // rank's part built and compressed on its own (buildCompressedH2MatrixPart, no rank ever holds
-// the whole K; frach2 does this).  STILL TO COME: the exchange overlapped with the local work.
+// the whole K; frach2 does this).  Both exchanges overlap the local work: the halo points are
+// posted before the upsweep of the rank's subtrees and completed before its dense near field,
+// its x^ posted after that upsweep and completed after the dense near field (the host apply;
+// H2Matrix::HatExchange says the order).
 #pragma once
 
 #include "FracH2_TpetraTypes.hpp"
@@ -71,6 +74,7 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   Teuchos::RCP<const map_type> treeMap() const { return treeMap_; }
   /// This rank's part of K.
   const matrix_type& part() const { return *part_; }
+  std::shared_ptr<const matrix_type> partPtr() const { return part_; }
 
   /// Per apply of one vector, this rank: values received (halo points, halo x^) and the
   /// ranks they come from; bytes this rank's part stores.
@@ -80,6 +84,10 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
     std::int64_t stored_bytes = 0;
   };
   const ExchangeStats& exchangeStats() const { return stats_; }
+  /// The two exchanges overlapped with the apply's own work (the default: posted before the
+  /// work that does not need them, completed where it does, H2Matrix::HatExchange) or, false,
+  /// each a blocking Import before the work that reads it (for measurements: benchmarks/mpi).
+  void setOverlapExchanges(bool overlap) { overlap_ = overlap; }
 
  private:
   /// The row map (ids 0 .. N-1, N > 0) and the sizes of the matrix and the volumes; sets n_.
@@ -98,6 +106,7 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   /// (full length: the part reads only its points and halo, writes only its rows).
   mutable Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace> xc_, z_;
   ExchangeStats stats_;
+  bool overlap_ = true;
 };
 
 }  // namespace frach2

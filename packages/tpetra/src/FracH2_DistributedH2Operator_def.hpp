@@ -147,8 +147,6 @@ void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, 
     t->doImport(X, *toTree_, Tpetra::INSERT);
     Xt = t;
   }
-  mv_type Xcol(pointColMap_, nv, false);
-  Xcol.doImport(*Xt, *pointHalo_, Tpetra::INSERT);
   using mv = typename matrix_type::multivector_type;
   // (kept between applies: CG applies the operator hundreds of times)
   if (static_cast<int>(xc_.extent(1)) != nv) {
@@ -156,30 +154,60 @@ void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, 
     z_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
   }
   const mv xc = xc_, z = z_;
+  // The two exchanges are posted before the work that does not need them and completed where
+  // it does (H2Matrix::HatExchange): the halo points during the upsweep of this rank's subtrees,
+  // its x^ during its dense near field.  (One rank: the whole matrix, no halo, no hooks called.)
+  const bool whole = part_->share().whole();
+  mv_type Xcol(pointColMap_, nv, false);
+  const bool overlap = overlap_ && !whole;
+  if (overlap)
+    Xcol.beginImport(*Xt, *pointHalo_, Tpetra::INSERT);
+  else if (!whole)
+    Xcol.doImport(*Xt, *pointHalo_, Tpetra::INSERT);
+  const std::size_t nLocal = treeMap_->getNodeNumElements();
   {
+    auto xv = Xt->getLocalViewHost(Tpetra::Access::ReadOnly);  // (its rows: this rank's points, in order)
+    for (int v = 0; v < nv; ++v)
+      for (std::size_t j = 0; j < nLocal; ++j) xc(colPointCluster_[j], v) = colVolume_[j] * xv(j, v);
+  }
+  const std::size_t nOwn = hatOwned_.size();
+  mv_type H(hatMap_, nv, false), Hc(hatColMap_, nv, false);
+  typename matrix_type::HatExchange exchange;
+  auto haloPoints = [&]() {
+    if (overlap) Xcol.endImport(*Xt, *pointHalo_, Tpetra::INSERT);
     auto xv = Xcol.getLocalViewHost(Tpetra::Access::ReadOnly);
     for (int v = 0; v < nv; ++v)
-      for (std::size_t j = 0; j < colPointCluster_.size(); ++j) xc(colPointCluster_[j], v) = colVolume_[j] * xv(j, v);
-  }
-  // The x^ exchange, called once by the part's apply after the upsweep of its subtrees.
-  const std::size_t nOwn = hatOwned_.size();
-  auto exchange = [&](const mv& xhat, int k) {
-    mv_type H(hatMap_, k, false), Hc(hatColMap_, k, false);
+      for (std::size_t j = nLocal; j < colPointCluster_.size(); ++j)
+        xc(colPointCluster_[j], v) = colVolume_[j] * xv(j, v);
+  };
+  auto post = [&](const mv& xhat, int k) {
     {
       auto h = H.getLocalViewHost(Tpetra::Access::OverwriteAll);
       for (int v = 0; v < k; ++v)
         for (std::size_t i = 0; i < nOwn; ++i) h(i, v) = xhat(hatOwned_[i], v);
     }
-    Hc.doImport(H, *hatHalo_, Tpetra::INSERT);
+    if (overlap) Hc.beginImport(H, *hatHalo_, Tpetra::INSERT);
+  };
+  exchange.receive = [&](const mv& xhat, int k) {
+    if (!overlap) post(xhat, k);
+    if (overlap)
+      Hc.endImport(H, *hatHalo_, Tpetra::INSERT);
+    else
+      Hc.doImport(H, *hatHalo_, Tpetra::INSERT);
     auto hc = Hc.getLocalViewHost(Tpetra::Access::ReadOnly);
     for (int v = 0; v < k; ++v)
       for (std::size_t j = 0; j < hatHaloRows_.size(); ++j) xhat(hatHaloRows_[j], v) = hc(nOwn + j, v);
   };
+  if (overlap) {
+    exchange.halo_points = haloPoints;
+    exchange.post = post;
+  } else if (!whole) {
+    haloPoints();  // (all of x in place before the apply; x^ exchanged in receive alone)
+  }
   part_->multiplyClusterOrder(xc, z, exchange);
   mv_type AX(treeMap_, nv, false);
   {
     auto a = AX.getLocalViewHost(Tpetra::Access::OverwriteAll);
-    const std::size_t nLocal = treeMap_->getNodeNumElements();
     for (int v = 0; v < nv; ++v)
       for (std::size_t i = 0; i < nLocal; ++i) a(i, v) = z(pointBegin_ + static_cast<std::int64_t>(i), v);
   }

@@ -3,7 +3,9 @@
 // Ifpack2::Factory does for preconditioners:
 //
 //   auto sys = frach2::createFractionalSystem(map, particles, alpha, s, params);
-//   // sys.A: the H2 operator A = K diag(V) (the DD fractional Laplacian, ARCHITECTURE.md §4)
+//   // sys.A: the H2 operator A = K diag(V) (the DD fractional Laplacian, ARCHITECTURE.md §4),
+//   //        distributed over map's ranks (DistributedH2Operator: each rank holds the block rows
+//   //        of its subtrees; compressed on more than one rank: built and compressed there)
 //   // sys.negA: -A, symmetric positive definite on uniform volumes: give it to Belos CG
 //   // sys.preconditioner: for Belos' setRightPrec / setLeftPrec (null for "None")
 //
@@ -21,6 +23,7 @@
 #pragma once
 
 #include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Stats.hpp"
 #include "FracH2_ParticleSet.hpp"
@@ -34,16 +37,16 @@
 namespace frach2 {
 
 struct FractionalSystem {
-  using h2_operator_type = H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  using h2_operator_type = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
   using inverse_type = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-  Teuchos::RCP<const h2_operator_type> A;            ///< A = K diag(V)
+  Teuchos::RCP<const h2_operator_type> A;            ///< A = K diag(V), this rank's part of K
   Teuchos::RCP<const operator_type> negA;            ///< -A (what CG solves with)
   Teuchos::RCP<const operator_type> preconditioner;  ///< approximates (-A)^{-1}; null for "None"
   Teuchos::RCP<const inverse_type> approximateInverse;  ///< the same, when it is the approximate inverse (stats)
   double operatorSeconds = 0;        ///< construction (and compression) of A
   double preconditionerSeconds = 0;  ///< initialize + compute of the preconditioner
   double operatorSampledError = 0;   ///< ||A - A_exact|| / ||A_exact|| measured on 64 sampled rows
-  H2MemoryStats operatorMemory;      ///< of A's H2 matrix (every rank holds all of it today)
+  H2MemoryStats operatorMemory;      ///< of this rank's part of A's H2 matrix (one rank: all of it)
 };
 
 /// The valid parameters of createFractionalSystem, with their defaults and documentation.
@@ -57,10 +60,26 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
 
 /// The preconditioner of -A alone, for an H2 operator A of the same kernel built otherwise
 /// ("Preconditioner", "Approximate inverse", "Block size" as above; params is validated
-/// against getValidFractionalSystemParameters(), the "H2" sublist is not used).  Fills
-/// sys.preconditioner, sys.approximateInverse and sys.preconditionerSeconds.
+/// against getValidFractionalSystemParameters()).  Fills sys.preconditioner,
+/// sys.approximateInverse and sys.preconditionerSeconds.  The approximate inverse is built
+/// from the whole K (wholeMatrixForInverse: on more than one rank built anew with the "H2"
+/// sublist's structure at the inverse's "Operator tolerance") and then applied distributed.
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
                           const Teuchos::ParameterList& params);
+
+/// The whole H2 matrix of the kernel an approximate inverse of A is built from (the same on
+/// every rank): A's own matrix when A is whole (one rank); otherwise built on every rank with
+/// the structure h2 and compressed to operatorTolerance (the tolerance the iterations' products
+/// use anyway: ApproximateInverse's "Operator tolerance").  Collective over A's ranks.
+std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
+    const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
+    double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance);
+
+/// The approximate inverse of -A + sigma I, computed (setParameters(inverseList), initialize,
+/// compute) from wholeMatrixForInverse, applied distributed like A.  Collective.
+Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(
+    const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
+    double alpha, double smoothingLength, const H2Params& h2, const Teuchos::ParameterList& inverseList);
 
 /// Point Jacobi for -A: the inverse of -diag(A) = -K(x_i, x_i) V_i on map's rows.
 Teuchos::RCP<const operator_type> createDiagonalPreconditioner(const Teuchos::RCP<const map_type>& map,

@@ -2,9 +2,9 @@
 // on the points, V the particle volumes.  Tpetra order (the row map's global indices)
 // is the points' input order; the permutation to cluster order happens inside the
 // engine.  Every rank holds the whole H^2 matrix and applies it to the gathered input:
-// the reference for DistributedH2Operator (a part of the matrix per rank, halo exchanges
-// only), and what the approximate inverse is built from; results are identical on any
-// number of ranks.
+// kept only as the reference for DistributedH2Operator (a part of the matrix per rank, halo
+// exchanges only: what frach2, createFractionalSystem and ApproximateInverse use) in tests and
+// the MPI benchmark; results are identical on any number of ranks.
 #pragma once
 
 #include "FracH2_ReplicatedApply_decl.hpp"

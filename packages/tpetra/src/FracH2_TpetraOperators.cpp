@@ -6,6 +6,7 @@
 #include "FracH2_BlockJacobi_def.hpp"
 #include "FracH2_ApproximateInverse_def.hpp"
 #include "FracH2_FractionalSystem.hpp"
+#include "FracH2_CommPartExchange.hpp"
 
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_DDKernel.hpp"
@@ -141,10 +142,9 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   sys.preconditioner = Teuchos::null;
   sys.approximateInverse = Teuchos::null;
   if (which == "Approximate inverse") {
-    auto P = Teuchos::rcp(new Inverse(sys.A));
-    P->setParameters(p.sublist("Approximate inverse"));
-    P->initialize();
-    P->compute();
+    const Teuchos::RCP<Inverse> P = createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
+                                                             h2ParamsFromList(p.sublist("H2"), smoothingLength),
+                                                             p.sublist("Approximate inverse"));
     sys.approximateInverse = P;
     sys.preconditioner = P;
   } else if (which == "Diagonal") {
@@ -154,6 +154,38 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
         createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
   }
   sys.preconditionerSeconds = secondsSince(t0);
+}
+
+std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
+    const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
+    double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance) {
+  if (A.part().share().whole()) return A.partPtr();
+  checkParticles(A.getRangeMap(), particles);
+  const DDKernel<> kernel(particles.dim, alpha, smoothingLength);
+  CompressionParams cp;
+  cp.eps = operatorTolerance;
+  cp.print_warning = false;  // (the inverse's own products are what this accuracy is for)
+  return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
+      particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp));
+}
+
+Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(
+    const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
+    double alpha, double smoothingLength, const H2Params& h2, const Teuchos::ParameterList& inverseList) {
+  using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  // (validated first: the whole matrix is built at its Operator tolerance)
+  Teuchos::ParameterList q(inverseList);
+  try {
+    q.validateParametersAndSetDefaults(*Inverse::getValidParameters());
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(std::string("Approximate inverse: ") + e.what());
+  }
+  const auto K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, q.get<double>("Operator tolerance"));
+  auto P = Teuchos::rcp(new Inverse(A.getRangeMap(), K, particles.volumes));
+  P->setParameters(q);
+  P->initialize();
+  P->compute();
+  return P;
 }
 
 H2Params h2ParamsFromList(const Teuchos::ParameterList& hp, double smoothingLength) {
@@ -177,14 +209,22 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
   const double eps = hp.get<double>("Compression tolerance");
   FractionalSystem sys;
   const auto t0 = std::chrono::steady_clock::now();
+  using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  const bool oneRank = map->getComm()->getSize() == 1;
   std::shared_ptr<const H2Matrix<HostDevice>> K;
   if (eps > 0) {
     CompressionParams cp;
     cp.eps = eps;
     cp.print_warning = false;
     CompressionStats cs;
-    K = std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
-        particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, &cs));
+    if (oneRank) {
+      K = std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
+          particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, &cs));
+    } else {  // each rank builds and compresses its part alone
+      CommPartExchange exchange(map->getComm());
+      K = std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2MatrixPart<HostDevice>(
+          particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, exchange, &cs));
+    }
     sys.operatorSampledError = cs.measured_error;
   } else {
     K = std::make_shared<const H2Matrix<HostDevice>>(
@@ -192,8 +232,11 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
     sys.operatorSampledError =
         measureRelativeError(*K, kernel, particles.coords.data(), particles.size(), particles.dim, 64).first;
   }
-  sys.operatorMemory = K->memoryStats();
-  sys.A = Teuchos::rcp(new H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, K, particles.volumes));
+  // (uncompressed on more than one rank: built whole, cut into this rank's part)
+  sys.A = K->share().whole() && !oneRank ? Teuchos::rcp(new DistOp(map, *K, particles.volumes))
+                                         : Teuchos::rcp(new DistOp(map, K, particles.volumes));
+  K.reset();
+  sys.operatorMemory = sys.A->part().memoryStats();
   sys.negA = negatedOperator(sys.A);
   sys.operatorSeconds = secondsSince(t0);
   createPreconditioner(sys, particles, alpha, smoothingLength, params);
