@@ -67,16 +67,18 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     const double eps = hp.isParameter("Compression tolerance") ? hp.get<double>("Compression tolerance") : 0.0;
     const bool compressed = eps > 0;
     // The operator is a DistributedH2Operator: each rank keeps the block rows of its subtrees
-    // (on one rank, the whole matrix).  Compressed on more than one rank: each rank builds and
-    // compresses only its part (buildCompressedH2MatrixPart); otherwise every rank builds the
-    // whole matrix (more than one rank: then cut into its part).
+    // (on one rank, the whole matrix).  On more than one rank each rank builds (and compresses)
+    // only its part (buildCompressedH2MatrixPart, buildH2MatrixPart): no rank holds the whole.
     const bool distributed = comm.getSize() > 1;
-    const bool builtAsParts = distributed && compressed;
+    const bool builtAsParts = distributed;
     CommPartExchange exchange(rowMap->getComm());
     const bool automaticM = compressed && eps >= kAutomaticMMinTolerance;  // the rule applies (warns)
     auto cstats = std::make_shared<CompressionStats>();
     auto build = [&] {
       return collectively(comm, [&] {
+        if (!compressed && builtAsParts)
+          return std::make_shared<const H2Matrix<HostDevice>>(buildH2MatrixPart<HostDevice>(
+              particles.coords.data(), particles.size(), dim, kernel, h2, comm.getSize(), comm.getRank()));
         if (!compressed)
           return std::make_shared<const H2Matrix<HostDevice>>(
               buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
@@ -137,9 +139,11 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
       st.memory.index_bytes = static_cast<std::int64_t>(m[4]);
     }
     // Measured on 64 sampled rows (the compressed build measures it itself).
-    b.sampledRelativeError = compressed ? cstats->measured_error
-                                        : measureRelativeError(*K, kernel, particles.coords.data(),
-                                                               particles.size(), dim, 64).first;
+    b.sampledRelativeError =
+        compressed     ? cstats->measured_error
+        : builtAsParts ? measureRelativeErrorPart(*K, partitionTree(K->clusterTree(), comm.getSize()), exchange, kernel,
+                                                  particles.coords.data(), particles.size(), dim, 64).first
+                       : measureRelativeError(*K, kernel, particles.coords.data(), particles.size(), dim, 64).first;
     const std::string png = hp.get<std::string>("Block structure PNG");
     // Rank 0 writes, every rank learns the outcome (a failed write must not leave the
     // other ranks waiting in the next collective).
@@ -148,11 +152,9 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     });
     std::string partNote;
     double largestPart = 0;
-    // This rank keeps its part (built here, or cut from the whole K, which goes when the
-    // bundle is returned; one rank: K itself).
+    // This rank keeps its part (built here; one rank: the whole K).
     using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-    auto D = distributed && !builtAsParts ? Teuchos::rcp(new DistOp(rowMap, *K, particles.volumes))
-                                          : Teuchos::rcp(new DistOp(rowMap, K, particles.volumes));
+    auto D = Teuchos::rcp(new DistOp(rowMap, K, particles.volumes));
     b.A = D;
     if (distributed) {
       double mine = static_cast<double>(D->exchangeStats().stored_bytes), largest = 0;
@@ -174,9 +176,8 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                      std::to_string(st.memory.lowRankBytes() / 1000000) + " MB: bases " +
                      std::to_string(st.memory.basis_bytes / 1000000) + ", transfers " +
                      std::to_string(st.memory.transfer_bytes / 1000000) + ", couplings " +
-                     std::to_string(st.memory.coupling_bytes / 1000000) + (builtAsParts  ? "; the " + std::to_string(comm.getSize()) + " parts added (built on their ranks)"
-                      : distributed ? "; the whole matrix"
-                                    : "") +
+                     std::to_string(st.memory.coupling_bytes / 1000000) + (builtAsParts ? "; the " + std::to_string(comm.getSize()) + " parts added (built on their ranks)"
+                                  : "") +
                      (compressed ? "; low rank before compression " +
                                        std::to_string(cstats->before.lowRankBytes() / 1000000) + " MB, max rank " +
                                        std::to_string(*std::max_element(cstats->rank_max.begin(), cstats->rank_max.end()))

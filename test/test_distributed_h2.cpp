@@ -331,8 +331,8 @@ TEST(DistributedH2OperatorMpi, BadInputIsAClearErrorOnEveryRank) {
 
 // frach2's problems give the same answers on this run's ranks (1-4 in CI) as on one rank (each
 // rank runs the 1-rank reference on a communicator of its own): Case 1 (RK4 with the H2
-// operator, compressed: built as parts), Case 2 steady with block Jacobi (uncompressed: built
-// whole, cut) and with the approximate inverse (built from the whole matrix, applied
+// operator, compressed, and the interpolation uncompressed: both built as parts), Case 2 steady
+// with block Jacobi and with the approximate inverse (built from the whole matrix, applied
 // distributed) -- the same L1 error, the same CG iterations, u(0) to CG's tolerance -- and the
 // summary names the ranks and the largest part.
 TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRanks) {
@@ -343,6 +343,14 @@ TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRank
                                         "Operator/Type=H2", "Operator/H2/Compression tolerance=1e-8"};
   const auto r1 = runFrach2(c1, self), d1 = runFrach2(c1);
   EXPECT_NEAR(d1.summary.number("l1_error"), r1.summary.number("l1_error"), 1e-10 * r1.summary.number("l1_error"));
+  // (the interpolation uncompressed, built as parts too: buildH2MatrixPart)
+  const std::vector<std::string> c0 = {"Problem=Case 1 transient", "Discretization/Nx=41", "Case 1/Time step=0.05",
+                                        "Operator/Type=H2", "Operator/H2/Compression tolerance=0"};
+  const auto r0 = runFrach2(c0, self), d0 = runFrach2(c0);
+  EXPECT_NEAR(d0.summary.number("l1_error"), r0.summary.number("l1_error"), 1e-10 * r0.summary.number("l1_error"));
+  EXPECT_NEAR(d0.summary.number("operator_details/sampled_relative_error"),
+              r0.summary.number("operator_details/sampled_relative_error"),
+              1e-6 * r0.summary.number("operator_details/sampled_relative_error"));
   const std::vector<std::string> c2 = {"Discretization/Nx=32", "Operator/Type=H2",
                                         "Case 2 steady/Preconditioner=Block Jacobi", "Case 2 steady/Block size=64"};
   const auto r2 = runFrach2(c2, self), d2 = runFrach2(c2);

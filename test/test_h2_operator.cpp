@@ -207,8 +207,16 @@ TEST(H2OperatorMpi, CompressedOperatorMeetsItsToleranceWithLessMemory) {
     EXPECT_LE(c.summary.number("relative_error"), 2 * std::stod(eps)) << "eps = " << eps;
     EXPECT_LT(c.summary.number("operator_details/low_rank_bytes"),
               0.5 * plain.summary.number("operator_details/low_rank_bytes"));
-    EXPECT_EQ(c.summary.number("operator_details/compression/low_rank_bytes_before"),
-              plain.summary.number("operator_details/low_rank_bytes"));
+    // "before": the interpolation's bytes as one whole matrix holds them; the uncompressed
+    // operator's on several ranks: its parts' added (the shared levels above the split and the
+    // boundary blocks once per part, so more)
+    const double before = c.summary.number("operator_details/compression/low_rank_bytes_before");
+    if (Tpetra::getDefaultComm()->getSize() == 1) {
+      EXPECT_EQ(before, plain.summary.number("operator_details/low_rank_bytes"));
+    } else {
+      EXPECT_LT(before, plain.summary.number("operator_details/low_rank_bytes"));
+      EXPECT_GT(before, 0.6 * plain.summary.number("operator_details/low_rank_bytes"));
+    }
     EXPECT_EQ(c.summary.number("operator_details/compression/tolerance_reached"), 1);
     if (lastBytes > 0) EXPECT_LT(c.summary.number("memory_bytes"), lastBytes);
     lastBytes = c.summary.number("memory_bytes");

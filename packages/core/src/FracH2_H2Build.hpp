@@ -27,6 +27,7 @@
 #include <type_traits>
 #include <unordered_map>
 #include <unordered_set>
+#include <utility>
 #include <vector>
 
 #include <Kokkos_Core.hpp>
@@ -36,6 +37,7 @@
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_HostParallel.hpp"
+#include "FracH2_TreePartition.hpp"
 
 namespace frach2 {
 
@@ -245,10 +247,12 @@ double denseNormSquared(const ClusterTree& T, const BlockTree& B, const std::vec
 }  // namespace detail
 
 /// Fill the storage of `A` (allocated on its trees with rank m^d everywhere) by
-/// Chebyshev interpolation of `kernel`.
+/// Chebyshev interpolation of `kernel`.  A part of a distributed matrix (A.share()) gets only
+/// its rows' values: its leaves' bases, its transfers, the couplings of its block rows and the
+/// dense blocks of `part_dense` (partDenseLayout of its share; required for a part).
 template <class Device, class Kernel>
 void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
-                         H2BuildTimings* timings = nullptr) {
+                         H2BuildTimings* timings = nullptr, const PartDenseLayout* part_dense = nullptr) {
   H2BuildTimings tm;
   double tick = detail::wallSeconds();
   auto lap = [&](double& slot) {
@@ -298,6 +302,9 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
   auto hoff = A.hatOffset();
   auto nbeg = A.nodeBegin();
   auto nend = A.nodeEnd();
+  const TreeShare& sh = A.share();
+  if (!sh.whole() && part_dense == nullptr)
+    throw std::logic_error("frach2::fillByInterpolation: a part needs its dense layout");
 
   lap(tm.setup);
   // Chebyshev grids of all nodes.
@@ -317,9 +324,9 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
   {
     auto U = A.basis();
     auto uoff = A.basisOffset();
-    const index_type lb = ClusterTree::levelBegin(L);
+    const index_type lb = sh.row_begin[L];
     Kokkos::parallel_for(
-        "frach2::build_bases", team_policy(T.numLeaves(), Kokkos::AUTO),
+        "frach2::build_bases", team_policy(sh.numRows(L), Kokkos::AUTO),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type i = team.league_rank();
           const index_type t = lb + i;
@@ -339,9 +346,9 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
   for (int l = 1; l <= L; ++l) {
     auto E = A.transfer(l);
     auto eoff = A.transferOffset(l);
-    const index_type b0 = ClusterTree::levelBegin(l);
+    const index_type b0 = sh.transfer_begin[l];
     Kokkos::parallel_for(
-        "frach2::build_transfers", team_policy(ClusterTree::levelSize(l), Kokkos::AUTO),
+        "frach2::build_transfers", team_policy(sh.transfer_end[l] - sh.transfer_begin[l], Kokkos::AUTO),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type c = b0 + team.league_rank();
           const index_type p = (c - 1) / 2;
@@ -359,8 +366,25 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
   // Couplings.
   for (int l = 0; l <= L; ++l) {
     if (B.numCoupling(l) == 0) continue;
-    const auto P = detail::primaryBlocks(B.couplingRowPtr(l), B.couplingCol(l),
-                                         ClusterTree::levelBegin(l), symmetric);
+    // The blocks with storage of their own: of the whole, or of the part's rows (its CSR, from
+    // the first block of its first row; a symmetric pair of two of its rows stored once).
+    detail::PrimaryBlocks P;
+    if (sh.whole()) {
+      P = detail::primaryBlocks(B.couplingRowPtr(l), B.couplingCol(l), ClusterTree::levelBegin(l), symmetric);
+    } else {
+      const auto& ptr = B.couplingRowPtr(l);
+      const auto& col = B.couplingCol(l);
+      const index_type lv = ClusterTree::levelBegin(l);
+      const index_type gfirst = ptr[sh.row_begin[l] - lv];
+      for (index_type t = sh.row_begin[l]; t < sh.row_end[l]; ++t)
+        for (index_type g = ptr[t - lv]; g < ptr[t - lv + 1]; ++g) {
+          const index_type s = col[g];
+          if (symmetric && sh.ownsRow(l, s) && s < t) continue;  // the partner's storage
+          P.block.push_back(g - gfirst);
+          P.row.push_back(t);
+        }
+      if (P.block.empty()) continue;
+    }
     auto pb = detail::toDevice<mem>(P.block, "frach2::prim_block");
     auto pr = detail::toDevice<mem>(P.row, "frach2::prim_row");
     auto S = A.coupling(l);
@@ -380,8 +404,18 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
         });
   }
   lap(tm.couplings);
-  // Dense near field (symmetric kernels: each pair once).
-  detail::fillDenseBlocks<exec, mem>(kernel, T, B, symmetric, A.denseOffsetHost(), X, nbeg, nend, A.dense());
+  // Dense near field (symmetric kernels: each pair once; a part: one block per run of its storage).
+  if (sh.whole()) {
+    detail::fillDenseBlocks<exec, mem>(kernel, T, B, symmetric, A.denseOffsetHost(), X, nbeg, nend, A.dense());
+  } else {
+    std::vector<index_type> rows, cols, offs;
+    for (const auto& run : part_dense->runs) {
+      rows.push_back(run.row);
+      cols.push_back(run.col);
+      offs.push_back(run.at);
+    }
+    detail::fillDenseBlockList<exec, mem>(kernel, d, rows, cols, offs, X, nbeg, nend, A.dense());
+  }
   lap(tm.dense);
   if (timings) *timings = tm;
 }
@@ -423,25 +457,81 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   return A;
 }
 
-/// Build from n points of dimension dim, point-major coords[i*dim + k], in input order.
-template <class Device, class Kernel>
-H2Matrix<Device> buildH2Matrix(const double* coords, std::int64_t n, int dim,
-                               const Kernel& kernel, const H2Params& params = {}) {
-  detail::checkChebPoints(params.cheb_points);
+namespace detail {
+/// The cluster and block trees of H2Params on the points (checks m and eta; `who` names the
+/// caller in the errors).
+inline std::pair<std::shared_ptr<const ClusterTree>, std::shared_ptr<const BlockTree>> treesFor(
+    const double* coords, std::int64_t n, int dim, const H2Params& params, const char* who) {
+  checkChebPoints(params.cheb_points);
+  if (!(params.eta > 0.0) || !std::isfinite(params.eta)) {
+    std::ostringstream os;
+    os << who << ": \"Eta\" = " << params.eta << ", expected a finite number > 0";
+    throw std::invalid_argument(os.str());
+  }
   ClusterTreeParams tp;
   tp.leaf_size = params.leaf_size;
   BlockTreeParams bp;
   bp.eta = params.eta;
   bp.admissibility = params.admissibility;
   bp.min_gap = params.min_gap;
-  if (!(params.eta > 0.0) || !std::isfinite(params.eta)) {
-    std::ostringstream os;
-    os << "frach2::buildH2Matrix: \"Eta\" = " << params.eta << ", expected a finite number > 0";
-    throw std::invalid_argument(os.str());
-  }
   auto tree = std::make_shared<const ClusterTree>(coords, n, dim, tp);
   auto blocks = std::make_shared<const BlockTree>(*tree, bp);
-  return buildH2Matrix<Device>(tree, blocks, kernel, params.cheb_points, nullptr, params.share_congruent_dense);
+  return {tree, blocks};
+}
+}  // namespace detail
+
+/// Build from n points of dimension dim, point-major coords[i*dim + k], in input order.
+template <class Device, class Kernel>
+H2Matrix<Device> buildH2Matrix(const double* coords, std::int64_t n, int dim,
+                               const Kernel& kernel, const H2Params& params = {}) {
+  const auto trees = detail::treesFor(coords, n, dim, params, "frach2::buildH2Matrix");
+  return buildH2Matrix<Device>(trees.first, trees.second, kernel, params.cheb_points, nullptr,
+                               params.share_congruent_dense);
+}
+
+/// Part `part` of `parts` of the interpolation H2 matrix of buildH2Matrix(coords, n, dim, kernel,
+/// params), built without the whole: the same tree and split on every part (partitionTree), and
+/// only the part's values (the block rows of its subtrees and the shared levels above the split,
+/// as sliceH2Matrix would cut them from the whole).  Errors: those of buildH2Matrix, parts not in
+/// [1, number of leaves], part not in [0, parts).
+template <class Device, class Kernel>
+H2Matrix<Device> buildH2MatrixPart(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
+                                   const H2Params& params, int parts, int part) {
+  const auto trees = detail::treesFor(coords, n, dim, params, "frach2::buildH2MatrixPart");
+  const auto& tree = trees.first;
+  const auto& blocks = trees.second;
+  if (kernel.dim() != tree->dim()) {
+    std::ostringstream os;
+    os << "frach2::buildH2MatrixPart: kernel dimension " << kernel.dim()
+       << " does not match the points' dimension, expected " << tree->dim();
+    throw std::invalid_argument(os.str());
+  }
+  const TreePartition partition = partitionTree(*tree, parts);  // (more parts than leaves: its error)
+  const TreeShare sh = shareOf(*tree, partition, part);
+  const double r = std::pow(double(params.cheb_points), tree->dim());
+  {  // the part's share of the whole's estimate (1 / parts of it: balanced parts), before any allocation
+    H2MemoryEstimate est =
+        estimateH2Memory(*tree, *blocks, std::vector<double>(tree->numNodes(), r), detail::kernel_is_symmetric<Kernel>::value);
+    for (double* f : {&est.dense, &est.basis, &est.transfer, &est.coupling, &est.workspace}) *f /= parts;
+    std::ostringstream what;
+    what << "\"Chebyshev points per dimension\" m = " << params.cheb_points << " (rank " << r << ", part " << part
+         << " of " << parts << ")";
+    checkH2MemoryFits(est, what.str());
+  }
+  if (r > double(INT_MAX)) {
+    std::ostringstream os;
+    os << "frach2::buildH2MatrixPart: \"Chebyshev points per dimension\" m = " << params.cheb_points
+       << " exceeds the largest rank " << INT_MAX;
+    throw std::invalid_argument(os.str());
+  }
+  constexpr bool symmetric = detail::kernel_is_symmetric<Kernel>::value;
+  const PartDenseLayout layout = partDenseLayout(
+      *tree, *blocks, sh, detail::denseLayoutFor<Kernel>(*tree, *blocks, params.share_congruent_dense), symmetric);
+  const std::vector<int> ranks(tree->numNodes(), static_cast<int>(r));
+  H2Matrix<Device> A(tree, blocks, ranks, symmetric, params.cheb_points, /*zero_fill=*/false, layout.offsets, sh);
+  fillByInterpolation(A, kernel, params.cheb_points, nullptr, &layout);
+  requireFiniteValues(A, "the kernel");
+  return A;
 }
 
 /// Build from an N x d host View of points (LayoutRight), in input order.

@@ -625,3 +625,51 @@ TEST(CoreH2Apply, SlicedPartsGiveTheWholeProduct) {
   MV X = randomMV(Ag.numRows(), 1), Y("Y", Ag.numRows(), 1);
   EXPECT_THROW(p0.applyClusterOrder(X, Y), std::logic_error);
 }
+
+// An interpolation part built on its own (buildH2MatrixPart: no whole matrix) holds the same
+// values as the part cut from the whole build, for 1-4 parts, a symmetric grid kernel (pairs
+// stored once, congruent dense blocks shared) and a non-symmetric one; bad parts are errors.
+TEST(CoreH2Apply, PartsBuiltAloneEqualTheSlicesOfTheWhole) {
+  auto maxDiff = [](const auto& a, const auto& b, double& scale) {
+    auto ha = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), a);
+    auto hb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), b);
+    EXPECT_EQ(ha.extent(0), hb.extent(0));
+    double d = 0;
+    for (std::size_t i = 0; i < std::min(ha.extent(0), hb.extent(0)); ++i) {
+      d = std::max(d, std::abs(ha(i) - hb(i)));
+      scale = std::max(scale, std::abs(hb(i)));
+    }
+    return d;
+  };
+  Points G = uniformGrid(2, -1, 1, 40);
+  TestDDKernel dd(2, 1.5, 2.0 * 2.0 / 39);
+  Points R = randomCloud(2, 1500, -1, 1, 29);
+  TestNonsymKernel kn(2);
+  for (int which = 0; which < 2; ++which) {
+    const Points& P = which == 0 ? G : R;
+    const H2Params hp = params(which == 0 ? 6 : 5, 32);
+    const auto whole = which == 0 ? buildH2Matrix<Device>(P.x.data(), P.n, 2, dd, hp)
+                                  : buildH2Matrix<Device>(P.x.data(), P.n, 2, kn, hp);
+    for (int parts : {1, 2, 3, 4}) {
+      const TreePartition partition = partitionTree(whole.clusterTree(), parts);
+      for (int r = 0; r < parts; ++r) {
+        const auto cut = sliceH2Matrix(whole, partition, r);
+        const auto alone = which == 0 ? buildH2MatrixPart<Device>(P.x.data(), P.n, 2, dd, hp, parts, r)
+                                      : buildH2MatrixPart<Device>(P.x.data(), P.n, 2, kn, hp, parts, r);
+        double scale = 0, d = maxDiff(alone.dense(), cut.dense(), scale);
+        d = std::max(d, maxDiff(alone.basis(), cut.basis(), scale));
+        for (int l = 0; l <= whole.clusterTree().leafLevel(); ++l) {
+          if (l > 0) d = std::max(d, maxDiff(alone.transfer(l), cut.transfer(l), scale));
+          d = std::max(d, maxDiff(alone.coupling(l), cut.coupling(l), scale));
+        }
+        EXPECT_GT(scale, 0);
+        EXPECT_LE(d, 1e-14 * scale) << (which ? "non-symmetric" : "grid") << ", part " << r << " of " << parts;
+        EXPECT_EQ(alone.share().point_begin, cut.share().point_begin);
+        EXPECT_EQ(alone.haloPoints(), cut.haloPoints());
+        EXPECT_EQ(alone.haloNodes(), cut.haloNodes());
+      }
+    }
+  }
+  EXPECT_THROW(buildH2MatrixPart<Device>(G.x.data(), G.n, 2, dd, params(6, 32), 2, 2), std::invalid_argument);
+  EXPECT_THROW(buildH2MatrixPart<Device>(G.x.data(), G.n, 2, dd, params(6, 32), 100000, 0), std::invalid_argument);
+}

@@ -226,15 +226,21 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
           particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, exchange, &cs));
     }
     sys.operatorSampledError = cs.measured_error;
-  } else {
+  } else if (oneRank) {
     K = std::make_shared<const H2Matrix<HostDevice>>(
         buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), particles.dim, kernel, h2));
     sys.operatorSampledError =
         measureRelativeError(*K, kernel, particles.coords.data(), particles.size(), particles.dim, 64).first;
+  } else {  // each rank builds its part alone
+    const int P = map->getComm()->getSize();
+    K = std::make_shared<const H2Matrix<HostDevice>>(buildH2MatrixPart<HostDevice>(
+        particles.coords.data(), particles.size(), particles.dim, kernel, h2, P, map->getComm()->getRank()));
+    CommPartExchange exchange(map->getComm());
+    sys.operatorSampledError = measureRelativeErrorPart(*K, partitionTree(K->clusterTree(), P), exchange, kernel,
+                                                        particles.coords.data(), particles.size(), particles.dim, 64)
+                                   .first;
   }
-  // (uncompressed on more than one rank: built whole, cut into this rank's part)
-  sys.A = K->share().whole() && !oneRank ? Teuchos::rcp(new DistOp(map, *K, particles.volumes))
-                                         : Teuchos::rcp(new DistOp(map, K, particles.volumes));
+  sys.A = Teuchos::rcp(new DistOp(map, K, particles.volumes));
   K.reset();
   sys.operatorMemory = sys.A->part().memoryStats();
   sys.negA = negatedOperator(sys.A);
