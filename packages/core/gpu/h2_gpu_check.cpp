@@ -129,7 +129,12 @@ double timeApply(const frach2::H2Matrix<Device>& A, const MV& X, const MV& Y, in
     Kokkos::fence();
     ts.push_back(now() - a0);
   }
-  yh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y);
+  // A copy of its own, always: create_mirror_view_and_copy hands back Y itself when Y is in
+  // HostSpace, and the next apply into Y (the compressed matrix's) would overwrite this result
+  // (on the host only: the 2026-12-19 run compared the GPU's interpolation product with the
+  // host's compressed one).
+  yh = HostMV("frach2::h2_gpu_check::y", Y.extent(0), Y.extent(1));
+  Kokkos::deep_copy(yh, Y);
   return median(ts);
 }
 
