@@ -54,9 +54,9 @@ RATE_DENSE_CASE1 = 3.0e-7
 # and step; the steady solve (H2 at 1e-10, block Jacobi CG): ~1e-3 s per particle.
 RATE_H2_CASE2_STEP = 1.2e-7
 RATE_H2_CASE2_STEADY = 1e-3
-# The steady solve preconditioned by the approximate inverse (Table 4 settings): ~0.025 s per
-# particle at Nx = 161 (inversion ~600 s, benchmarks/inverse.md).
-RATE_H2_CASE2_INVERSE = 2.5e-2
+# The steady solve preconditioned by the approximate inverse (frach2's defaults): ~0.015 s per
+# particle at Nx = 161 (inversion ~335 s, forming the operator ~20 s, benchmarks/inverse.md).
+RATE_H2_CASE2_INVERSE = 1.5e-2
 
 
 class Case:
@@ -138,16 +138,13 @@ def case2_transient(alpha, nx):
 
 def case2_steady(alpha, nx, inverse=False):
     """The steady solve of the same problem with frach2's steady operator accuracy (Fig. 14);
-    inverse=True: preconditioned by the approximate inverse with Table 4's settings (order 4 x
-    10 iterations from frach2's defaults, sigma 1e-4, iterates at 1e-6, final 1e-5; alpha = 1.9:
-    final 1e-6 as the paper), otherwise frach2's default block Jacobi."""
+    inverse=True: preconditioned by the approximate inverse with frach2's defaults (Table 4's
+    sigma 1e-4; order 4, at most 10 iterations from the block-Jacobi start, stopping below a
+    residual of 0.1; iterates at 1e-5), otherwise frach2's default block Jacobi."""
     sets = base_sets("Case 2 steady", alpha, nx, "H2")
     est = RATE_H2_CASE2_STEADY * nx * nx
     if inverse:
         sets["Case 2 steady/Preconditioner"] = "Approximate inverse"
-        sets["Case 2 steady/Approximate inverse/Iterate tolerance"] = "1e-6"
-        if alpha >= 1.9:
-            sets["Case 2 steady/Approximate inverse/Final tolerance"] = "1e-6"
         est = RATE_H2_CASE2_INVERSE * nx * nx
     return Case("case2s_h2%s_a%.1f_nx%d" % ("_ainv" if inverse else "", alpha, nx), sets, est)
 

@@ -13,6 +13,16 @@
 //   X_0 = I / lambda,   lambda >= lambda_max(At) (power iteration, times 1.02 for safety;
 //                       the paper's ||At||_inf is a cruder bound of the same quantity),
 //   X_{p+1} = X_p q_p(At X_p),   q_p of degree v - 1,
+// START ("Start"): "Scaled identity" is the X_0 above.  "Block Jacobi" runs the same
+// iteration on B = D^{-1/2} At D^{-1/2} instead, D = diag(D_t) the diagonal blocks of At on the
+// leaves (scale K_tt + sigma I; an eigenvalue <= 0 is an error naming the leaf), from
+// X'_0 = I / lambda_max(B), and returns X = D^{-1/2} X' D^{-1/2} (exact in the H^2 format: the
+// leaf bases and dense blocks are multiplied by the block-diagonal D_t^{-1/2}, nothing else
+// changes).  At X = D^{1/2} (B X') D^{-1/2} has the spectrum of B X', and every residual, tolerance
+// and estimate below is that of B and X' (||B X' - I||_2 is ||At X - I|| in the norm of D^{-1}:
+// in the Euclidean norm At X - I is not symmetric and its norm is up to sqrt(cond D) larger).
+// B is better conditioned than At, so fewer of the first iterations only rescale (the
+// residual stays ~1 - lambda_min(B X'_0) until the smallest eigenvalue has grown to ~1).
 // with the residual polynomial r_p(mu) = 1 - mu q_p(mu) (R_{p+1} = r_p(At X_p) in exact
 // arithmetic) one of
 //   Hyperpower (the paper's, the default):  r_p(mu) = (1 - mu)^v,  q_p = I + R_p + ... + R_p^{v-1};
@@ -50,7 +60,8 @@
 // preconditioner), with a warning; otherwise, or with "Error", std::runtime_error naming
 // sigma and the tolerances.
 // GRADED TOLERANCES: lambda ||X_p|| <= kappa_p = min(v_1 ... v_p, lambda / sigma) (X_0 = I / lambda;
-// X_p is the hyperpower sum of v_1 ... v_p terms, each <= 1 / lambda; and ||At^{-1}|| <= 1 / sigma),
+// X_p is the hyperpower sum of v_1 ... v_p terms, each <= 1 / lambda; and ||At^{-1}|| <= 1 / sigma;
+// Block Jacobi: the same for B, whose inverse is <= lambda_max(D) / sigma),
 // so a relative error eps in iterate p moves At X_p by <= eps kappa_p.  While the residual stays
 // near 1 (exact products would leave prev^v > 1/2), such an error is squared away by the later
 // iterations (R_{p+1} = R_p^v: an error c < 1 in R_p becomes c^v), so iterate p is built to
@@ -70,6 +81,7 @@
 #ifndef FRACH2_HYPERPOWER_HPP
 #define FRACH2_HYPERPOWER_HPP
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -84,6 +96,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Dense>
 #include <Kokkos_Core.hpp>
 
 #include "FracH2_H2Compress.hpp"
@@ -203,7 +216,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     return std::make_pair(dot(v, w), std::sqrt(dot(w, w)));
   };
 
-  // lambda_max(At), and positive definiteness: lambda_max(lambda I - At) < lambda.
+  // lambda_max(At), and positive definiteness: lambda_max(lambda I - At) < lambda (on At itself
+  // whatever the start).
   const auto pmax = powerIteration(applyAt, params.seed);
   st.lambda_max = pmax.first;
   std::ostringstream sig;
@@ -236,11 +250,138 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       throw std::runtime_error(os.str());
     }
   }
-  st.x0_scale = 1.0 / lam;
+  // START (see the top of the file).  Block Jacobi: per leaf t, D_t^{-1/2} from the
+  // eigendecomposition of D_t = scale K_tt + sigma I (row-major at jac_off(t)).
+  const bool jacobi = params.start == InverseStart::BlockJacobi;
+  Kokkos::View<double*, typename Device::memory_space> jac_isqrt;
+  Kokkos::View<i64*, typename Device::memory_space> jac_off, jac_begin, jac_leaf;
+  double d_max = 1.0;  // lambda_max(D) (the scaled identity: D = I)
+  std::ostringstream jac_info;
+  if (jacobi) {
+    const ClusterTree& T = K.clusterTree();
+    if (!K.share().whole())
+      throw std::invalid_argument("Approximate inverse: Start = \"Block Jacobi\" needs the whole operator, not a part");
+    const int L = T.leafLevel();
+    const i64 lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
+    auto dh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), K.dense());
+    auto ph = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), K.denseRowPtr());
+    auto ch = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), K.denseCol());
+    const auto& doff = K.denseOffsetHost();
+    auto offh = Kokkos::View<i64*, Kokkos::HostSpace>("frach2::hyperpower::jac_off", nl + 1);
+    auto begh = Kokkos::View<i64*, Kokkos::HostSpace>("frach2::hyperpower::jac_begin", nl + 1);
+    auto leafh = Kokkos::View<i64*, Kokkos::HostSpace>("frach2::hyperpower::jac_leaf", N);
+    for (i64 l = 0; l < nl; ++l) {
+      const i64 n = T.size(lb + l);
+      offh(l + 1) = offh(l) + n * n;
+      begh(l) = T.begin(lb + l);
+      for (i64 i = T.begin(lb + l); i < T.end(lb + l); ++i) leafh(i) = l;
+    }
+    begh(nl) = N;
+    auto isqh = Kokkos::View<double*, Kokkos::HostSpace>("frach2::hyperpower::jac_isqrt", offh(nl));
+    double dmin = std::numeric_limits<double>::infinity();
+    d_max = 0;
+    for (i64 l = 0; l < nl; ++l) {
+      const i64 t = lb + l, n = T.size(t);
+      if (n == 0) continue;
+      i64 diag = -1;
+      for (i64 b = ph(l); b < ph(l + 1); ++b)
+        if (ch(b) == t) diag = b;
+      if (diag < 0)
+        throw std::invalid_argument("Approximate inverse: Start = \"Block Jacobi\": leaf " + std::to_string(l) +
+                                    " has no dense diagonal block in the operator's near field");
+      Eigen::MatrixXd D(n, n);
+      for (i64 p = 0; p < n; ++p)
+        for (i64 q = 0; q < n; ++q) D(p, q) = scale * dh(doff[diag] + p * n + q) + (p == q ? sigma : 0.0);
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (D + D.transpose()));
+      const Eigen::VectorXd ev = es.eigenvalues();
+      if (!(ev(0) > 0) || !std::isfinite(ev(n - 1))) {
+        std::ostringstream os;
+        os << "Approximate inverse: Start = \"Block Jacobi\": the diagonal block of leaf " << l << " (" << n
+           << " points) of scale*K + sigma I has the eigenvalue " << ev(0) << " (" << sig.str()
+           << "): the operator is not positive definite there; raise sigma or use Start = \"Scaled identity\"";
+        throw std::runtime_error(os.str());
+      }
+      dmin = std::min(dmin, ev(0));
+      d_max = std::max(d_max, ev(n - 1));
+      const Eigen::MatrixXd& Q = es.eigenvectors();
+      const Eigen::MatrixXd Ds = Q * ev.cwiseSqrt().cwiseInverse().asDiagonal() * Q.transpose();
+      for (i64 p = 0; p < n; ++p)
+        for (i64 q = 0; q < n; ++q) isqh(offh(l) + p * n + q) = Ds(p, q);
+    }
+    jac_off = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), offh);
+    jac_begin = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), begh);
+    jac_leaf = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), leafh);
+    jac_isqrt = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), isqh);
+    jac_info << std::setprecision(4) << "block Jacobi B = D^{-1/2} At D^{-1/2} (" << nl
+             << " leaf blocks, eigenvalues in [" << dmin << ", " << d_max << "]), ";
+  }
+  // Y = D^{-1/2} Z (block diagonal).  Host: one GEMM per leaf on the host threads (a Serial
+  // Kokkos loop here cost as much as the products it wraps: measured, N = 6,561).
+  auto applyInvSqrtD = [&](const CMV& Z, const MV& Y) {
+    const int nv = static_cast<int>(Z.extent(1));
+    if constexpr (Kokkos::SpaceAccessibility<Kokkos::HostSpace, typename Device::memory_space>::accessible) {
+      using ColMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
+      using Stride = Eigen::OuterStride<>;
+      const i64 nl = static_cast<i64>(jac_off.extent(0)) - 1;
+      const Eigen::Index ldz = static_cast<Eigen::Index>(Z.stride(1)), ldy = static_cast<Eigen::Index>(Y.stride(1));
+      hostParallelFor(0, nl, [&](i64 l) {
+        const i64 b = jac_begin(l), n = jac_begin(l + 1) - b;
+        if (n == 0) return;
+        Eigen::Map<const ColMat> St(jac_isqrt.data() + jac_off(l), n, n);  // symmetric
+        Eigen::Map<const ColMat, 0, Stride> Zt(Z.data() + b, n, nv, Stride(ldz));
+        Eigen::Map<ColMat, 0, Stride> Yt(Y.data() + b, n, nv, Stride(ldy));
+        Yt.noalias() = St * Zt;
+      });
+      return;
+    }
+    auto M = jac_isqrt;
+    auto off = jac_off;
+    auto beg = jac_begin;
+    auto leaf = jac_leaf;
+    Kokkos::parallel_for(
+        "frach2::hyperpower::inv_sqrt_d", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
+          const i64 l = leaf(i), b = beg(l), n = beg(l + 1) - b;
+          const double* row = M.data() + off(l) + (i - b) * n;
+          for (int v = 0; v < nv; ++v) {
+            double acc = 0;
+            for (i64 j = 0; j < n; ++j) acc += row[j] * Z(b + j, v);
+            Y(i, v) = acc;
+          }
+        });
+  };
+  // The operator the iteration inverts: At, or B = D^{-1/2} At D^{-1/2} (Block Jacobi).
+  MV jt1, jt2;
+  auto applyOp = [&](const CMV& Z, const MV& Y) {
+    if (!jacobi) return applyAt(Z, Y);
+    const int nv = static_cast<int>(Z.extent(1));
+    if (static_cast<int>(jt1.extent(1)) < nv) {
+      jt1 = MV("frach2::hyperpower::jt1", N, nv);
+      jt2 = MV("frach2::hyperpower::jt2", N, nv);
+    }
+    auto t1 = Kokkos::subview(jt1, Kokkos::ALL(), std::make_pair(0, nv));
+    auto t2 = Kokkos::subview(jt2, Kokkos::ALL(), std::make_pair(0, nv));
+    applyInvSqrtD(Z, t1);
+    applyAt(t1, t2);
+    applyInvSqrtD(t2, Y);
+  };
+  double op_lam = lam;  // >= lambda_max of the iterated operator; X_0 = I / op_lam
+  if (jacobi) {
+    const auto pj = powerIteration(applyOp, params.seed + 3);
+    if (!(pj.first > 0) || !std::isfinite(pj.first))
+      throw std::runtime_error("Approximate inverse: Start = \"Block Jacobi\": D^{-1/2} At D^{-1/2} is not positive "
+                               "definite (" + sig.str() + ")");
+    op_lam = 1.02 * std::max(pj.first, pj.second);
+  }
+  // A lower bound of its spectrum: lambda_min(At) >= sigma; lambda_min(B) >= lambda_min(At) / lambda_max(D).
+  // Without sigma, the Rayleigh-quotient estimate of lambda_min (an upper bound: a smaller one
+  // only slows the Chebyshev iteration down).
+  const double op_low = (sigma > 0 ? sigma : std::max(st.lambda_min_bound, 1e-12 * lam)) / d_max;
+  st.x0_scale = 1.0 / op_lam;
   {
     std::ostringstream os;
     os << std::setprecision(4) << "approximate inverse: lambda_max(At) ~ " << st.lambda_max << ", lambda_min >~ "
-       << std::max(0.0, st.lambda_min_bound) << ", X_0 = I / " << lam << ", "
+       << std::max(0.0, st.lambda_min_bound) << ", " << jac_info.str()
+       << (jacobi ? "X'_0 = I / " : "X_0 = I / ") << op_lam << ", "
        << (params.polynomial == InversePolynomial::Chebyshev ? "Chebyshev" : "hyperpower") << " order "
        << params.order;
     if (params.first_order > 0 && params.first_order != params.order) os << " (first " << params.first_order << ")";
@@ -284,7 +425,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     Kokkos::deep_copy(w, Om);
     for (int i = 1; i < v_cur; ++i) {
       applyX(w, t1);
-      applyAt(t1, t2);
+      applyOp(t1, t2);
       Kokkos::parallel_for(
           "frach2::hyperpower::horner", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 r) {
             for (int v = 0; v < nv; ++v) w(r, v) = Om(r, v) + w(r, v) - t2(r, v);
@@ -316,7 +457,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
         });
     for (int k = 1; k < v_cur; ++k) {
       applyX(d, t1);
-      applyAt(t1, t2);
+      applyOp(t1, t2);
       const double rho1 = 1.0 / (2.0 * s1 - rho);
       const double c1 = rho1 * rho, c2 = 2.0 * rho1 / delta;
       Kokkos::parallel_for(
@@ -350,11 +491,11 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     MV t("frach2::hyperpower::t", N, 1), u("frach2::hyperpower::u", N, 1);
     auto EtE = [&](const CMV& Z, const MV& Y) {
       applyX(Z, t);
-      applyAt(t, u);  // u = At X z
+      applyOp(t, u);  // u = At X z
       Kokkos::parallel_for(
           "frach2::hyperpower::residual", Kokkos::RangePolicy<exec>(0, N),
           KOKKOS_LAMBDA(const i64 i) { u(i, 0) = Z(i, 0) - u(i, 0); });  // u = E z
-      applyAt(u, t);
+      applyOp(u, t);
       applyX(t, Y);  // Y = X At E z
       Kokkos::parallel_for(
           "frach2::hyperpower::residual_t", Kokkos::RangePolicy<exec>(0, N),
@@ -377,7 +518,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   // [lambda_min(At), lambda_max(At)] / lambda, lambda_min(At) >= sigma (-A is SPD) and
   // lambda_max(At) <= lambda / 1.02: [sigma / lambda, 1].  Without sigma, the Rayleigh-quotient
   // estimate of lambda_min (an upper bound: a smaller one only slows the iteration down).
-  cheb_a = (sigma > 0 ? sigma : std::max(st.lambda_min_bound, 1e-12 * lam)) / lam;
+  // Block Jacobi: the same for B (op_low above).
+  cheb_a = op_low / op_lam;
   cheb_b = 1.0;
   // GRADED TOLERANCES (see the top of the file).
   double degree = 1;  // v_1 ... v_p: the exact-product bound of lambda ||X_p||
@@ -385,13 +527,24 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     HyperpowerIterationInfo it;
     it.iteration = p + 1;
     v_cur = (p == 0 && params.first_order > 0) ? params.first_order : params.order;
+    // LAST ORDER: with a Residual tolerance, an iteration whose exact-product residual prev^v
+    // would land far below it gets the lowest order v that still lands below half of it (an
+    // iteration of order v costs v - 1 products with At and v with X_p per sampled column;
+    // measured at N = 25,921: the last iteration took 0.32 to 0.04 or 0.18 to 0.015 where
+    // 0.1 was asked).  If the estimate then misses the tolerance, the next iteration runs.
+    if (!chebyshev && params.tolerance > 0 && p > 0 && prev < 1)
+      for (int v = 2; v < v_cur; ++v)
+        if (std::pow(prev, v) <= 0.5 * params.tolerance) {
+          v_cur = v;
+          break;
+        }
     it.order = v_cur;
     degree *= v_cur;
     it.eps = params.iterate_eps;
     // (Hyperpower only: the bound of ||X_p|| is the hyperpower sum's; Chebyshev iterates
     // oscillate and measured worse with loose early iterates.)
     if (!chebyshev && p + 1 < params.max_iterations && std::pow(prev, v_cur) > kGradedResidual) {
-      const double kappa = sigma > 0 ? std::min(degree, lam / sigma) : degree;
+      const double kappa = sigma > 0 ? std::min(degree, op_lam / op_low) : degree;
       it.eps = std::max(params.iterate_eps, std::min(params.loosest_iterate_eps, kGradedTolerance / kappa));
     }
     if (chebyshev) {
@@ -521,6 +674,50 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       X = kept;
       st.final_tolerance_rejected = true;
     }
+  }
+  // Block Jacobi: X = D^{-1/2} X' D^{-1/2}, exactly: the leaf bases U_t <- D_t^{-1/2} U_t and the
+  // dense blocks N_ts <- D_t^{-1/2} N_ts D_s^{-1/2} (the transfers and couplings do not change).
+  if (jacobi) {
+    using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    const ClusterTree& T = X.clusterTree();
+    const i64 lb = ClusterTree::levelBegin(T.leafLevel()), nl = T.numLeaves();
+    auto isq = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), jac_isqrt);
+    auto joff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), jac_off);
+    auto U = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.basis());
+    auto uoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.basisOffset());
+    auto Dn = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.dense());
+    auto ptr = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.denseRowPtr());
+    auto col = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.denseCol());
+    const auto& doff = X.denseOffsetHost();
+    const auto& rk = X.rankHost();
+    auto S = [&](i64 t) {
+      const i64 n = T.size(t);
+      return Eigen::Map<const RowMat>(isq.data() + joff(t - lb), n, n);
+    };
+    std::vector<i64> stored;  // each stored block transformed once (shared storage would be wrong)
+    for (i64 i = 0; i < nl; ++i) {
+      const i64 t = lb + i, n = T.size(t);
+      if (n == 0) continue;
+      const int r = rk[t];
+      if (r > 0) {
+        Eigen::Map<RowMat> Ut(U.data() + uoff(i), n, r);
+        const RowMat tmp = S(t) * Ut;
+        Ut = tmp;
+      }
+      for (i64 b = ptr(i); b < ptr(i + 1); ++b) {
+        const i64 s2 = col(b);
+        if (X.isSymmetric() && s2 < t) continue;  // (t, s) with s < t is (s, t)'s storage
+        stored.push_back(doff[b]);
+        Eigen::Map<RowMat> M(Dn.data() + doff[b], n, T.size(s2));
+        const RowMat tmp = S(t) * M * S(s2);
+        M = tmp;
+      }
+    }
+    std::sort(stored.begin(), stored.end());
+    if (std::adjacent_find(stored.begin(), stored.end()) != stored.end())
+      throw std::logic_error("Approximate inverse: Block Jacobi: the iterate's dense blocks share storage");
+    Kokkos::deep_copy(X.basis(), U);
+    Kokkos::deep_copy(X.dense(), Dn);
   }
   {
     std::ostringstream os;

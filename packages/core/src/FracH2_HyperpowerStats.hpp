@@ -21,16 +21,23 @@ enum class InversePolynomial {
                ///< when At is ill-conditioned: measured, FracH2_Hyperpower.hpp)
 };
 
+/// The first iterate X_0 (FracH2_Hyperpower.hpp, START).
+enum class InverseStart {
+  ScaledIdentity,  ///< "Scaled identity": X_0 = I / lambda_max(At) (the paper's, with its bound of lambda_max)
+  BlockJacobi      ///< "Block Jacobi": X_0 = D^{-1} / lambda_max(D^{-1} At), D the leaf diagonal blocks of At
+};
+
 /// Parameters of hyperpowerInverse; names as in the XML sublist "Approximate inverse".
 struct HyperpowerParams {
   InversePolynomial polynomial = InversePolynomial::Hyperpower;  ///< "Polynomial"
   int order = 4;                 ///< "Order" v >= 2 (2: Newton-Schulz; the paper uses 8 and 16;
                                  ///< two iterations of 4 = one of 16 at 7 / 31 of the products)
+  InverseStart start = InverseStart::BlockJacobi;  ///< "Start": the first iterate (FracH2_Hyperpower.hpp, START)
   int first_order = 0;           ///< "First order": v of the first iteration (0: Order); it
                                  ///< applies only At (X_0 is a multiple of I), so it is cheap
   double sigma = 1e-4;           ///< "Regularization" sigma >= 0: At = scale K + sigma I
   int max_iterations = 10;       ///< "Iterations": at most this many (>= 1)
-  double tolerance = 0.0;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
+  double tolerance = 0.2;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
   double iterate_eps = 1e-5;     ///< "Iterate tolerance" in (0, 1): compression of each iterate
                                  ///< (the tightest; early iterates get the graded one below)
   double loosest_iterate_eps = 1e-3;  ///< "Loosest iterate tolerance" in (0, 1): iterate p is built to
@@ -67,7 +74,7 @@ struct HyperpowerIterationInfo {
 struct HyperpowerStats {
   double lambda_max = 0;       ///< power-iteration estimate of lambda_max(At)
   double lambda_min_bound = 0; ///< Rayleigh-quotient estimate of lambda_min(At) (indefiniteness check)
-  double x0_scale = 0;         ///< X_0 = x0_scale * I
+  double x0_scale = 0;         ///< X_0 = x0_scale * I (Block Jacobi: X'_0 = x0_scale * I, X_0 = x0_scale * D^{-1})
   double total_seconds = 0;
   bool converged = false;      ///< tolerance > 0 and reached
   bool stalled = false;        ///< stopped at the accuracy floor (see FracH2_Hyperpower.hpp)

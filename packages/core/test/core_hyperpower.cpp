@@ -107,6 +107,8 @@ TEST(Hyperpower, Order8ConvergesAndPreconditions) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
   HyperpowerParams hp;
+  hp.start = InverseStart::ScaledIdentity;  // the paper's X_0 (Euclidean residuals below)
+  hp.tolerance = 0.0;
   hp.polynomial = InversePolynomial::Hyperpower;
   hp.order = 8;
   hp.sigma = 1e-2;
@@ -144,6 +146,8 @@ TEST(Hyperpower, NewtonSchulz) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
   HyperpowerParams hp;
+  hp.start = InverseStart::ScaledIdentity;  // the paper's X_0 (Euclidean residuals below)
+  hp.tolerance = 0.0;
   hp.polynomial = InversePolynomial::Hyperpower;
   hp.order = 2;
   hp.sigma = 1e-1;
@@ -175,6 +179,8 @@ TEST(Hyperpower, ChebyshevBeatsHyperpowerAtEqualCost) {
   const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
   for (int its = 1; its <= 2; ++its) {
     HyperpowerParams hp;
+    hp.start = InverseStart::ScaledIdentity;  // the paper's X_0 (Euclidean residuals below)
+    hp.tolerance = 0.0;
     hp.order = 8;
     hp.sigma = 1e-3;
     hp.max_iterations = its;
@@ -198,6 +204,8 @@ TEST(Hyperpower, ChebyshevBeatsHyperpowerAtEqualCost) {
   }
   // First order: a cheap high-degree first step (only At products) lands lower still.
   HyperpowerParams hp;
+  hp.start = InverseStart::ScaledIdentity;  // the paper's X_0 (Euclidean residuals below)
+  hp.tolerance = 0.0;
   hp.polynomial = InversePolynomial::Chebyshev;
   hp.order = 8;
   hp.first_order = 24;
@@ -219,6 +227,8 @@ TEST(Hyperpower, FinalToleranceThatSpoilsTheIterateIsRejected) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
   HyperpowerParams hp;
+  hp.start = InverseStart::ScaledIdentity;  // the paper's X_0 (Euclidean residuals below)
+  hp.tolerance = 0.0;
   hp.order = 8;
   hp.sigma = 1e-2;
   hp.max_iterations = 6;
@@ -243,6 +253,8 @@ TEST(Hyperpower, HarmlessFinalRecompressionIsAccepted) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
   HyperpowerParams hp;
+  hp.start = InverseStart::ScaledIdentity;  // the paper's X_0 (Euclidean residuals below)
+  hp.tolerance = 0.0;
   hp.order = 8;
   hp.sigma = 1e-2;
   hp.max_iterations = 6;
@@ -269,6 +281,8 @@ TEST(Hyperpower, DivergenceReturnsTheBestIterateOrStops) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
   HyperpowerParams hp;
+  hp.start = InverseStart::ScaledIdentity;  // the paper's X_0 (Euclidean residuals below)
+  hp.tolerance = 0.0;
   hp.order = 16;
   hp.sigma = 1e-4;
   hp.max_iterations = 8;
@@ -297,6 +311,61 @@ TEST(Hyperpower, DivergenceReturnsTheBestIterateOrStops) {
     EXPECT_NE(std::string(ex.what()).find("diverges"), std::string::npos) << ex.what();
     EXPECT_NE(std::string(ex.what()).find("sigma"), std::string::npos) << ex.what();
   }
+}
+
+// Start = Block Jacobi: the iteration runs on B = D^{-1/2} At D^{-1/2} (D: At's diagonal leaf
+// blocks, here from the dense At) and returns X = D^{-1/2} X' D^{-1/2}.  Checked on the dense
+// matrices: X is symmetric and near At^{-1}; the residual estimate is the D-weighted one,
+// ||D^{-1/2} (At X - I) D^{1/2}||_2 = ||B X' - I||_2 (the Euclidean ||At X - I|| may be larger:
+// At X - I is not symmetric); it reaches the tolerance in fewer iterations than the scaled
+// identity with the same parameters, and preconditions CG as well as the exact inverse does.
+// (At: the dense matrix of the H^2 K both inverses are built from.)
+TEST(Hyperpower, BlockJacobiStartIsTheIterationOnTheScaledOperator) {
+  const Problem p = problem();
+  const std::int64_t n = p.P.n;
+  HyperpowerParams hp;
+  hp.order = 4;
+  hp.sigma = 1e-3;
+  hp.max_iterations = 12;
+  hp.tolerance = 0.05;
+  hp.iterate_eps = 1e-7;
+  hp.final_eps = 1e-7;
+  hp.start = InverseStart::ScaledIdentity;
+  const HpRun si = run(p, hp);
+  hp.start = InverseStart::BlockJacobi;
+  const HpRun bj = run(p, hp);
+  // The H^2 K the inverse was built from (its residual here, ~1e-4, is below what K's own
+  // interpolation error times cond(At) would add against the exact kernel matrix).
+  const Eigen::MatrixXd A0 = -p.h * p.h * dense(p.K);
+  const Eigen::MatrixXd At = A0 + hp.sigma * Eigen::MatrixXd::Identity(n, n);
+  // D^{1/2} and D^{-1/2} from At's diagonal leaf blocks.
+  const ClusterTree& T = p.K.clusterTree();
+  Eigen::MatrixXd Ds = Eigen::MatrixXd::Zero(n, n), Dis = Eigen::MatrixXd::Zero(n, n);
+  for (std::int64_t t = ClusterTree::levelBegin(T.leafLevel()); t < ClusterTree::levelEnd(T.leafLevel()); ++t) {
+    const std::int64_t b = T.begin(t), m = T.size(t);
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(At.block(b, b, m, m));
+    const Eigen::MatrixXd& Q = es.eigenvectors();
+    Ds.block(b, b, m, m) = Q * es.eigenvalues().cwiseSqrt().asDiagonal() * Q.transpose();
+    Dis.block(b, b, m, m) = Q * es.eigenvalues().cwiseSqrt().cwiseInverse().asDiagonal() * Q.transpose();
+  }
+  const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(n, n);
+  const double resD = spectralNorm(Dis * (At * bj.Xd - I) * Ds), resE = spectralNorm(At * bj.Xd - I);
+  const Eigen::MatrixXd Ainv = At.inverse();
+  const double err = (bj.Xd - Ainv).norm() / Ainv.norm();
+  const Eigen::VectorXd b = Eigen::VectorXd::Ones(n);
+  const int its = pcg(A0, &bj.Xd, b, 1e-10), itsExact = pcg(A0, &Ainv, b, 1e-10);
+  std::printf("  block Jacobi: %zu iterations (scaled identity %zu), D-weighted residual %.3e (estimate %.3e), "
+              "Euclidean %.3e, ||X - At^-1||_F rel %.2e; CG %d (exact inverse %d)\n",
+              bj.st.iterations.size(), si.st.iterations.size(), resD, bj.st.final_residual, resE, err, its, itsExact);
+  EXPECT_TRUE(bj.st.converged);
+  EXPECT_TRUE(si.st.converged);
+  EXPECT_LT(bj.st.iterations.size(), si.st.iterations.size());
+  EXPECT_LT(resD, 0.05);
+  EXPECT_NEAR(bj.st.final_residual, resD, 0.3 * resD);
+  EXPECT_LT(err, 0.05);
+  EXPECT_LT((bj.Xd - bj.Xd.transpose()).norm() / bj.Xd.norm(), 1e-12);
+  EXPECT_GT(its, 0);
+  EXPECT_LE(its, itsExact + 3);
 }
 
 TEST(Hyperpower, BadInput) {

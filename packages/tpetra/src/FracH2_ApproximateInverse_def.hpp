@@ -22,6 +22,7 @@ namespace detail {
 /// The engine's parameters from a validated "Approximate inverse" list.
 inline HyperpowerParams toHyperpowerParams(const Teuchos::ParameterList& p) {
   HyperpowerParams hp;
+  hp.start = p.get<std::string>("Start") == "Block Jacobi" ? InverseStart::BlockJacobi : InverseStart::ScaledIdentity;
   hp.polynomial = p.get<std::string>("Polynomial") == "Chebyshev" ? InversePolynomial::Chebyshev
                                                                    : InversePolynomial::Hyperpower;
   hp.order = p.get<int>("Order");
@@ -81,6 +82,13 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
          "cost, far smaller residuals when -A + sigma I is well conditioned, but oscillating high-rank iterates "
          "that the sampling cannot compress when it is not, as for the fractional Laplacian with small sigma)",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Chebyshev", "Hyperpower"))));
+  p->set("Start", std::string("Block Jacobi"),
+         "The first iterate: \"Block Jacobi\" (the iteration runs on D^{-1/2} At D^{-1/2}, D the diagonal "
+         "blocks of At = -A + sigma I on the k-d tree's leaves, from X'_0 = I / its lambda_max, and returns X = "
+         "D^{-1/2} X' D^{-1/2}: better conditioned, so fewer iterations that only rescale; measured 1.7x faster "
+         "at N = 25,921 with fewer CG iterations; residuals are then in the norm of D^{-1}) or \"Scaled "
+         "identity\" (the paper's X_0 = I / lambda_max(At))",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Block Jacobi", "Scaled identity"))));
   p->set("Order", 4, "Degree v >= 2 of the residual polynomial per iteration (2 = Newton-Schulz for Hyperpower; the "
          "paper uses 8 and 16). Ten iterations of order 4 compute the polynomial of the paper's five of order 16 "
          "((1 - mu)^16 = ((1 - mu)^4)^4) with 7 instead of 31 products per sampled column and iteration pair: "
@@ -90,8 +98,10 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
   p->set("Regularization", 1e-4, "sigma >= 0: the inverse is that of -A + sigma I (the paper's 1e-4)",
          dblRange(0.0, 1e300));
   p->set("Iterations", 10, "At most this many hyperpower iterations (>= 1)", intRange(1, 1000));
-  p->set("Residual tolerance", 0.0,
-         "Stop when the estimate of ||(-A + sigma I) X - I||_2 is below this (in [0, 1); 0 = run all Iterations)",
+  p->set("Residual tolerance", 0.2,
+         "Stop when the estimate of ||(-A + sigma I) X - I||_2 is below this (in [0, 1); 0 = run all Iterations). "
+         "0.2: CG then needs 14-50 iterations at N = 25,921 (alpha 1.9 ... 1.1), and one iteration more costs as much as "
+         "~250 CG iterations there",
          dblRange(0.0, 1.0));
   p->set("Iterate tolerance", 1e-5, "Relative accuracy of the iterates (sampling and compression), in (0, 1): "
          "the tightest; early iterates, small in norm, get a looser one (see Loosest iterate tolerance)",
