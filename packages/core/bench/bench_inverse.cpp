@@ -5,6 +5,8 @@
 //   --dim D (1)  --alpha A (1.5)  --half-width L (10: [-L, L]^d)  --sigma S (1e-4)
 //   --order V (8)  --eps E (1e-8: the operator)  --iterate-eps E (1e-5)  --leaf L (64)  --m M (12)
 //   --tol T (1e-2: preconditioner 1 iterates until ||At X - I||_2 < T)  --fixed P (5: preconditioner 2 after P iterations)
+//   --start S (scaled: the paper's X_0 = I / lambda_max, as Table 2 and Figs. 8-9 ran; jacobi: the
+//            library's default block-Jacobi start, FracH2_Hyperpower.hpp START)
 //   --cg-tol T (1e-9)  --csv FILE
 //   --only-fixed: preconditioner 2 only (Fig. 8: one inverse per sigma)
 //   --diag-maxit K (100000): at most K CG iterations with the diagonal (-1 printed if not converged)
@@ -111,6 +113,7 @@ int main(int argc, char** argv) {
   Kokkos::ScopeGuard guard(argc, argv);
   std::vector<std::int64_t> sizes;
   int dim = 1, order = 8, fixed = 5, leaf = 64, m = 12;
+  bool jacobi_start = false;
   double alpha = 1.5, half = 10, sigma = 1e-4, eps = 1e-8, ieps = 1e-5, tol = 1e-2, cgtol = 1e-9;
   std::string csv;
   bool rates = false, rates_only = false, only_fixed = false;
@@ -124,6 +127,14 @@ int main(int argc, char** argv) {
     else if (a == "--half-width") half = std::stod(next());
     else if (a == "--sigma") sigma = std::stod(next());
     else if (a == "--order") order = std::stoi(next());
+    else if (a == "--start") {
+      const std::string v = next();
+      if (v != "scaled" && v != "jacobi") {
+        std::fprintf(stderr, "--start: expected scaled or jacobi, got %s\n", v.c_str());
+        return 2;
+      }
+      jacobi_start = v == "jacobi";
+    }
     else if (a == "--eps") eps = std::stod(next());
     else if (a == "--iterate-eps") ieps = std::stod(next());
     else if (a == "--leaf") leaf = std::stoi(next());
@@ -185,6 +196,7 @@ int main(int argc, char** argv) {
     const int itDiag = cg(n, op, diagPrec, cgtol, diag_maxit, &hDiag);
     HyperpowerParams hpp;
     hpp.order = order;
+    hpp.start = jacobi_start ? InverseStart::BlockJacobi : InverseStart::ScaledIdentity;
     hpp.sigma = sigma;
     hpp.iterate_eps = ieps;
     hpp.final_eps = ieps;
