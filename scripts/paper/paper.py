@@ -146,7 +146,9 @@ def case2_steady(alpha, nx, inverse=False):
     if inverse:
         sets["Case 2 steady/Preconditioner"] = "Approximate inverse"
         est = RATE_H2_CASE2_INVERSE * nx * nx
-    return Case("case2s_h2%s_a%.1f_nx%d" % ("_ainv" if inverse else "", alpha, nx), sets, est)
+    # (_ainvbj: the block-Jacobi start and defaults of 2026-12-20; the resume keys on the name,
+    # so runs/case2s_h2_ainv_* -- the scaled-identity runs at iterates 1e-6 -- are not reused.)
+    return Case("case2s_h2%s_a%.1f_nx%d" % ("_ainvbj" if inverse else "", alpha, nx), sets, est)
 
 
 def case2_grid(quick):
