@@ -694,7 +694,15 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       const i64 n = T.size(t);
       return Eigen::Map<const RowMat>(isq.data() + joff(t - lb), n, n);
     };
-    std::vector<i64> stored;  // each stored block transformed once (shared storage would be wrong)
+    {  // each stored block is transformed once: storage shared between blocks would be scaled twice
+      std::vector<i64> stored;
+      for (i64 i = 0; i < nl; ++i)
+        for (i64 b = ptr(i); b < ptr(i + 1); ++b)
+          if (!(X.isSymmetric() && col(b) < lb + i)) stored.push_back(doff[b]);
+      std::sort(stored.begin(), stored.end());
+      if (std::adjacent_find(stored.begin(), stored.end()) != stored.end())
+        throw std::logic_error("Approximate inverse: Block Jacobi: the iterate's dense blocks share storage");
+    }
     for (i64 i = 0; i < nl; ++i) {
       const i64 t = lb + i, n = T.size(t);
       if (n == 0) continue;
@@ -707,15 +715,11 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       for (i64 b = ptr(i); b < ptr(i + 1); ++b) {
         const i64 s2 = col(b);
         if (X.isSymmetric() && s2 < t) continue;  // (t, s) with s < t is (s, t)'s storage
-        stored.push_back(doff[b]);
         Eigen::Map<RowMat> M(Dn.data() + doff[b], n, T.size(s2));
         const RowMat tmp = S(t) * M * S(s2);
         M = tmp;
       }
     }
-    std::sort(stored.begin(), stored.end());
-    if (std::adjacent_find(stored.begin(), stored.end()) != stored.end())
-      throw std::logic_error("Approximate inverse: Block Jacobi: the iterate's dense blocks share storage");
     Kokkos::deep_copy(X.basis(), U);
     Kokkos::deep_copy(X.dense(), Dn);
   }
