@@ -284,6 +284,9 @@ int main(int argc, char** argv) {
                   "apply nv=1 %.6f s, compressed %.6f s (floor %.6f s) | nv=64 compressed %.6f s\n",
                   static_cast<long long>(n), g.build_s, g.compress_s, g.apply_s[0], g.capply_s[0],
                   g.cmem.totalBytes() / bw, g.capply_s[2]);
+      // Release the Views of this scope before finalize (Kokkos aborts on a View freed after it).
+      g = decltype(g)();
+      for (auto& x : xs) x = HostMV();
       Kokkos::finalize();
       std::printf("h2_gpu_check: OK (device only)\n");
       return EXIT_SUCCESS;
