@@ -224,9 +224,9 @@ TEST(H2OperatorMpi, CompressedOperatorMeetsItsToleranceWithLessMemory) {
 }
 
 // The steady solve amplifies operator errors by cond(A) ~ 3.6e6: at Nx = 81 the paper's
-// admissibility (eta = 0.8, no minimum gap) gives an operator error ~7e-6 and u(0) 14% off
-// (frach2 warns); eta = 0.5 gives ~4e-10 and reproduces the dense reference, and so does
-// eta = 0.8 with a minimum gap of 12 s (error ~8e-12).
+// admissibility (eta = 0.8, no minimum gap) with m = 8 gives an operator error ~1.5e-7 (frach2
+// warns; with m = 14, the steady default, 1e-10 since the leaves are point nodes); eta = 0.5
+// reproduces the dense reference, and so does eta = 0.8 with a minimum gap of 12 s.
 TEST(H2SteadySolve, AccurateOperatorReproducesDenseReferenceAndLooseOneWarns) {
   const double ref = -2.039187830651470e-01;  // case2_dense_summary.csv, nodal, alpha 1.5, Nx 81
   const auto good = runFrach2({"Operator/Type=H2", "Operator/H2/Eta=0.5"});
@@ -236,8 +236,9 @@ TEST(H2SteadySolve, AccurateOperatorReproducesDenseReferenceAndLooseOneWarns) {
   const auto gap = runFrach2({"Operator/Type=H2", "Operator/H2/Minimum gap=12"});
   EXPECT_NEAR(gap.summary.number("u_origin"), ref, 2e-5 * std::abs(ref));
   EXPECT_THROW(gap.summary.encoded("warning"), std::out_of_range);
-  const auto loose = runFrach2({"Operator/Type=H2", "Operator/H2/Minimum gap=0"});
-  // (5e-9 with whole-rectangle grid leaves, above 1e-8 before them; eta = 0.5: ~4e-10)
+  const auto loose =
+      runFrach2({"Operator/Type=H2", "Operator/H2/Minimum gap=0", "Operator/H2/Chebyshev points per dimension=8"});
+  // (1.5e-7; m = 14: 5e-9 before the point nodes, 1e-10 with them; eta = 0.5: ~4e-10)
   EXPECT_GT(loose.summary.number("operator_details/sampled_relative_error"),
             10 * good.summary.number("operator_details/sampled_relative_error"));
   EXPECT_NE(loose.summary.encoded("warning").find("large for a steady solve"), std::string::npos);

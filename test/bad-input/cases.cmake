@@ -46,7 +46,7 @@ frach2_expect_failure(csv_without_file "Particles = File needs Discretization/Pa
 frach2_expect_failure(dense_too_large "Dense operator: N = 4000000 \\(the rows of this rank\\) needs .* but only .*use Operator/Type = \"H2\""
   --set "Discretization/Nx=2000")
 frach2_expect_failure(h2_rank_too_large "\"Chebyshev points per dimension\" m = 300 .*needs an estimated .*but only .* is available"
-  --set "Problem=Operator check" --set "Operator/Type=H2" --set "Operator/H2/Chebyshev points per dimension=300" --set "Discretization/Nx=64")
+  --set "Problem=Operator check" --set "Operator/Type=H2" --set "Operator/H2/Chebyshev points per dimension=300" --set "Discretization/Nx=400")
 frach2_expect_failure(h2_eta_zero "\"Operator/H2/Eta\" = 0 is out of range" --set "Operator/Type=H2" --set "Operator/H2/Eta=0")
 frach2_expect_failure(h2_leaf_zero "\"Operator/H2/Leaf size\" = 0 is out of range" --set "Operator/Type=H2" --set "Operator/H2/Leaf size=0")
 frach2_expect_failure(h2_min_gap_negative "\"Operator/H2/Minimum gap\" = -1 is out of range: expected value >= 0" --set "Operator/Type=H2" --set "Operator/H2/Minimum gap=-1")

@@ -7,6 +7,13 @@
 //   S_ts (m^d x m^d):         (S_ts)_{i,j} = k(xi_{t,i}, xi_{s,j})      kernel at the two grids
 //   D_ts (|t| x |s|):         (D_ts)_{p,q} = k(x_p, x_q)                near field
 // so that U_t = [U_t1 E_t1; U_t2 E_t2] (nested) and K_ts ~ U_t S_ts U_s^T.
+// POINT NODES: a cluster with |t| <= m^d points gets its own points as its "grid" instead
+// (rank |t|, detail::interpolationRanks): U_t = I for a leaf, E_c = the parent's Lagrange
+// basis at the child's points (or the selection of the child's rows if the parent is a point
+// node too), S_ts = k at the points.  Exact where it applies and never larger: with the
+// default leaves of 64 points and m = 10 in 2D (rank 100) or m = 6 in 3D (rank 216), the
+// leaf level's couplings shrink from m^d x m^d to 64 x 64 (2D: 2.4x fewer entries; 3D: 11x,
+// and the level above: 2.8x).
 // A symmetric kernel (Kernel::is_symmetric == true) is evaluated once per pair of blocks
 // (t,s)/(s,t), and only the block with s >= t is stored (the H2Matrix reads it transposed
 // for the other; see FracH2_H2Matrix.hpp).
@@ -18,6 +25,7 @@
 #ifndef FRACH2_H2BUILD_HPP
 #define FRACH2_H2BUILD_HPP
 
+#include <algorithm>
 #include <chrono>
 #include <climits>
 #include <cmath>
@@ -86,6 +94,16 @@ std::vector<std::int64_t> denseLayoutFor(const ClusterTree& T, const BlockTree& 
   if (share_congruent && kernel_is_translation_invariant<Kernel>::value)
     return congruentDenseBlockOffsets(T, B, sym);
   return denseBlockOffsets(T, B, sym);
+}
+
+/// The ranks of the interpolation H2 matrix on T with m points per dimension: m^d, or |t|
+/// for a point node (|t| <= m^d: its points are its grid; see the top of the file).
+inline std::vector<int> interpolationRanks(const ClusterTree& T, int m) {
+  const double r = std::pow(double(m), T.dim());
+  std::vector<int> ranks(T.numNodes());
+  for (std::int64_t t = 0; t < T.numNodes(); ++t)
+    ranks[t] = double(T.size(t)) <= r ? static_cast<int>(T.size(t)) : static_cast<int>(std::min(r, double(INT_MAX)));
+  return ranks;
 }
 
 inline void checkChebPoints(int m) {
@@ -246,7 +264,7 @@ double denseNormSquared(const ClusterTree& T, const BlockTree& B, const std::vec
 
 }  // namespace detail
 
-/// Fill the storage of `A` (allocated on its trees with rank m^d everywhere) by
+/// Fill the storage of `A` (allocated on its trees with detail::interpolationRanks(T, m)) by
 /// Chebyshev interpolation of `kernel`.  A part of a distributed matrix (A.share()) gets only
 /// its rows' values: its leaves' bases, its transfers, the couplings of its block rows and the
 /// dense blocks of `part_dense` (partDenseLayout of its share; required for a part).
@@ -305,6 +323,10 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
   const TreeShare& sh = A.share();
   if (!sh.whole() && part_dense == nullptr)
     throw std::logic_error("frach2::fillByInterpolation: a part needs its dense layout");
+  if (A.rankHost() != detail::interpolationRanks(T, m))
+    throw std::logic_error("frach2::fillByInterpolation: the matrix's ranks are not detail::interpolationRanks(T, m)");
+  // A point node (its own points as its grid) has rank |t| <= m^d; every other node rank m^d.
+  const index_type full_rank = static_cast<index_type>(std::llround(std::pow(double(m), d)));
 
   lap(tm.setup);
   // Chebyshev grids of all nodes.
@@ -314,8 +336,13 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
       "frach2::build_grids", team_policy(nn, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
         const index_type t = team.league_rank();
         const index_type o = hoff(t);
+        const bool pt = (nend(t) - nbeg(t) <= full_rank);
+        const index_type b = nbeg(t);
         Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rank(t)), [&](const int k) {
-          cheb::tensorNode(k, d, m, nodes.data(), &lo(3 * t), &hi(3 * t), &G((o + k) * d));
+          if (pt)
+            for (int q = 0; q < d; ++q) G((o + k) * d + q) = X((b + k) * d + q);
+          else
+            cheb::tensorNode(k, d, m, nodes.data(), &lo(3 * t), &hi(3 * t), &G((o + k) * d));
         });
       });
 
@@ -333,10 +360,15 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
           const index_type b = nbeg(t);
           const int n = static_cast<int>(nend(t) - b);
           const int r = rank(t);
+          const bool pt = (nend(t) - nbeg(t) <= full_rank);
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, n), [&](const int p) {
+            double* row = &U(uoff(i) + static_cast<index_type>(p) * r);
+            if (pt) {  // U_t = I
+              for (int k = 0; k < r; ++k) row[k] = k == p ? 1.0 : 0.0;
+              return;
+            }
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&X((b + p) * d), d, &lo(3 * t), &hi(3 * t), xi);
-            double* row = &U(uoff(i) + static_cast<index_type>(p) * r);
             cheb::allTensorLagrange(xi, d, m, nodes.data(), weights.data(), row, r);
           });
         });
@@ -354,10 +386,16 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
           const index_type p = (c - 1) / 2;
           const int rc = rank(c), rp = rank(p);
           const index_type oc = hoff(c);
+          const bool parent_pt = (nend(p) - nbeg(p) <= full_rank);
+          const index_type shift = nbeg(c) - nbeg(p);  // the child's rows within the parent's
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rc), [&](const int k) {
+            double* row = &E(eoff(team.league_rank()) + static_cast<index_type>(k) * rp);
+            if (parent_pt) {  // both point nodes: U_p restricted to c is the selection of c's rows
+              for (int j = 0; j < rp; ++j) row[j] = j == shift + k ? 1.0 : 0.0;
+              return;
+            }
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&G((oc + k) * d), d, &lo(3 * p), &hi(3 * p), xi);
-            double* row = &E(eoff(team.league_rank()) + static_cast<index_type>(k) * rp);
             cheb::allTensorLagrange(xi, d, m, nodes.data(), weights.data(), row, rp);
           });
         });
@@ -435,16 +473,12 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
     throw std::invalid_argument(os.str());
   }
   const double r = std::pow(double(cheb_points), tree->dim());
-  const std::vector<double> rd(tree->numNodes(), r);
+  // (no rank can exceed the number of points: a larger m^d only makes more point nodes)
+  const std::vector<int> ranks = detail::interpolationRanks(*tree, cheb_points);
+  const std::vector<double> rd(ranks.begin(), ranks.end());
   std::ostringstream what;
   what << "\"Chebyshev points per dimension\" m = " << cheb_points << " (rank " << r << ")";
   checkH2MemoryFits(estimateH2Memory(*tree, *blocks, rd, detail::kernel_is_symmetric<Kernel>::value), what.str());
-  if (r > double(INT_MAX)) {
-    std::ostringstream os;
-    os << "frach2::buildH2Matrix: " << what.str() << " exceeds the largest rank " << INT_MAX;
-    throw std::invalid_argument(os.str());
-  }
-  const std::vector<int> ranks(tree->numNodes(), static_cast<int>(r));
   // Every entry is written by fillByInterpolation: skip the zero fill (it was half the
   // build time at N = 16384).
   const double t0 = detail::wallSeconds();
@@ -509,25 +543,19 @@ H2Matrix<Device> buildH2MatrixPart(const double* coords, std::int64_t n, int dim
   const TreePartition partition = partitionTree(*tree, parts);  // (more parts than leaves: its error)
   const TreeShare sh = shareOf(*tree, partition, part);
   const double r = std::pow(double(params.cheb_points), tree->dim());
+  const std::vector<int> ranks = detail::interpolationRanks(*tree, params.cheb_points);
   {  // the part's share of the whole's estimate (1 / parts of it: balanced parts), before any allocation
-    H2MemoryEstimate est =
-        estimateH2Memory(*tree, *blocks, std::vector<double>(tree->numNodes(), r), detail::kernel_is_symmetric<Kernel>::value);
+    H2MemoryEstimate est = estimateH2Memory(*tree, *blocks, std::vector<double>(ranks.begin(), ranks.end()),
+                                            detail::kernel_is_symmetric<Kernel>::value);
     for (double* f : {&est.dense, &est.basis, &est.transfer, &est.coupling, &est.workspace}) *f /= parts;
     std::ostringstream what;
     what << "\"Chebyshev points per dimension\" m = " << params.cheb_points << " (rank " << r << ", part " << part
          << " of " << parts << ")";
     checkH2MemoryFits(est, what.str());
   }
-  if (r > double(INT_MAX)) {
-    std::ostringstream os;
-    os << "frach2::buildH2MatrixPart: \"Chebyshev points per dimension\" m = " << params.cheb_points
-       << " exceeds the largest rank " << INT_MAX;
-    throw std::invalid_argument(os.str());
-  }
   constexpr bool symmetric = detail::kernel_is_symmetric<Kernel>::value;
   const PartDenseLayout layout = partDenseLayout(
       *tree, *blocks, sh, detail::denseLayoutFor<Kernel>(*tree, *blocks, params.share_congruent_dense), symmetric);
-  const std::vector<int> ranks(tree->numNodes(), static_cast<int>(r));
   H2Matrix<Device> A(tree, blocks, ranks, symmetric, params.cheb_points, /*zero_fill=*/false, layout.offsets, sh);
   fillByInterpolation(A, kernel, params.cheb_points, nullptr, &layout);
   requireFiniteValues(A, "the kernel");

@@ -1435,6 +1435,9 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   const int r = static_cast<int>(rd);
   const i64 nn = T.numNodes();
   const int L = T.leafLevel();
+  // Interpolation ranks: r, or |t| for a point node (|t| <= r: its own points are its grid;
+  // FracH2_H2Build.hpp, POINT NODES).
+  const std::vector<int> ranks0 = interpolationRanks(T, m);
   // The dense layout (congruent blocks shared where the kernel allows it); a part's: its rows'.
   const std::vector<i64> whole_dense_layout = denseLayoutFor<Kernel>(T, B, hp.share_congruent_dense);
   PartDenseLayout part_dense;
@@ -1449,7 +1452,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   owned /= std::max<double>(1.0, static_cast<double>(nn));
   // Memory: estimate of the uncompressed matrix ("before") and of this construction's peak.
   {
-    auto est = estimateH2Memory(T, B, std::vector<double>(nn, rd), symmetric);
+    auto est = estimateH2Memory(T, B, std::vector<double>(ranks0.begin(), ranks0.end()), symmetric);
     est.dense = 8.0 * static_cast<double>(dense_layout.back());
     st.before.dense_bytes = static_cast<i64>(est.dense);
     st.before.basis_bytes = static_cast<i64>(est.basis);
@@ -1490,7 +1493,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   CompressCore core;
   core.chunk_bytes = cp.chunk_bytes;
   core.kappa = cp.kappa;
-  core.init(T, B, symmetric, std::vector<int>(nn, r));
+  core.init(T, B, symmetric, ranks0);
   if (part) {
     core.setPartition(partition, ex->part(), ex);
     congruent = core.localCongruence(congruent);
@@ -1524,8 +1527,14 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   auto nbeg = toDevice<mem>(T.beginArray(), "frach2::node_begin");
   auto nend = toDevice<mem>(T.endArray(), "frach2::node_end");
   std::vector<i64> goff_h(nn + 1, 0);  // (a part: the grids of the nodes it stores factors of)
-  for (i64 t = 0; t < nn; ++t) goff_h[t + 1] = goff_h[t] + (core.present[t] ? r : 0);
+  for (i64 t = 0; t < nn; ++t) goff_h[t + 1] = goff_h[t] + (core.present[t] ? ranks0[t] : 0);
   auto goff = toDevice<mem>(goff_h, "frach2::grid_offset");
+  Kokkos::View<int*, mem> rank0("frach2::compress::r0", nn);
+  {
+    auto h = Kokkos::create_mirror_view(rank0);
+    for (i64 t = 0; t < nn; ++t) h(t) = ranks0[t];
+    Kokkos::deep_copy(rank0, h);
+  }
   Kokkos::View<double*, mem> grid(Kokkos::view_alloc("frach2::cheb_grids", Kokkos::WithoutInitializing),
                                   goff_h[nn] * dim);
   const int d = dim;
@@ -1533,15 +1542,20 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
       "frach2::compress::grids", team_policy(nn, Kokkos::AUTO), KOKKOS_LAMBDA(const member_type& team) {
         const i64 t = team.league_rank();
         const i64 o = goff(t);
+        const i64 b = nbeg(t);
+        const bool pt = nend(t) - b <= r;  // a point node: its points are its grid
         Kokkos::parallel_for(Kokkos::TeamThreadRange(team, static_cast<int>(goff(t + 1) - o)), [&](const int q) {
-          cheb::tensorNode(q, d, m, nodes.data(), &lo(3 * t), &hi(3 * t), &grid((o + q) * d));
+          if (pt)
+            for (int k = 0; k < d; ++k) grid((o + q) * d + k) = X((b + q) * d + k);
+          else
+            cheb::tensorNode(q, d, m, nodes.data(), &lo(3 * t), &hi(3 * t), &grid((o + q) * d));
         });
       });
   const i64 lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
   // Leaf bases of the classes' representatives only (the others are never read).
   std::vector<i64> uoff_h(nl + 1, 0);
   for (i64 i = 0; i < nl; ++i)
-    uoff_h[i + 1] = uoff_h[i] + (congruent[lb + i] == lb + i && core.isRow(lb + i) ? T.size(lb + i) * r : 0);
+    uoff_h[i + 1] = uoff_h[i] + (congruent[lb + i] == lb + i && core.isRow(lb + i) ? T.size(lb + i) * ranks0[lb + i] : 0);
   Kokkos::View<double*, mem> U;
   if (top >= 0) {
     auto uoff = toDevice<mem>(uoff_h, "frach2::compress::u_off");
@@ -1555,10 +1569,16 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
           const i64 t = lb + i;
           const i64 b = nbeg(t);
           const int np = static_cast<int>(nend(t) - b);
+          const int rt = rank0(t);
           Kokkos::parallel_for(Kokkos::TeamThreadRange(team, np), [&](const int p) {
+            double* row = &Ud(uoff(i) + static_cast<i64>(p) * rt);
+            if (np <= r) {  // a point node: U_t = I
+              for (int k = 0; k < rt; ++k) row[k] = k == p ? 1.0 : 0.0;
+              return;
+            }
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&X((b + p) * d), d, &lo(3 * t), &hi(3 * t), xi);
-            tensorLagrangeAll(xi, d, m, nodes.data(), weights.data(), &Ud(uoff(i) + static_cast<i64>(p) * r));
+            tensorLagrangeAll(xi, d, m, nodes.data(), weights.data(), row);
           });
         });
   }
@@ -1630,11 +1650,18 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
           const i64 c = genv(team.league_rank());
           const i64 p = (c - 1) / 2;
           const i64 oc = goff(c);
-          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int q) {
+          const int rc = rank0(c), rp = rank0(p);  // E_c: rc x rp, row-major, in a slot of r x r
+          const bool parent_pt = nend(p) - nbeg(p) <= r;
+          const i64 shift = nbeg(c) - nbeg(p);  // the child's rows within the parent's
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, rc), [&](const int q) {
+            double* row = &E(i64(team.league_rank()) * r * r + static_cast<i64>(q) * rp);
+            if (parent_pt) {  // both point nodes: the selection of the child's rows
+              for (int j = 0; j < rp; ++j) row[j] = j == shift + q ? 1.0 : 0.0;
+              return;
+            }
             double xi[3] = {0.0, 0.0, 0.0};
             cheb::toReference(&grid((oc + q) * d), d, &lo(3 * p), &hi(3 * p), xi);
-            tensorLagrangeAll(xi, d, m, nodes.data(), weights.data(),
-                              &E(i64(team.league_rank()) * r * r + static_cast<i64>(q) * r));
+            tensorLagrangeAll(xi, d, m, nodes.data(), weights.data(), row);
           });
         });
     Elev_h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Elev);
@@ -1656,9 +1683,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   // ---- Weights with regenerated couplings.
   KernelBlockSource<Device, Kernel> src{kernel, dim, grid, goff, Kokkos::View<int*, mem>(), core.r0, {}};
   {
-    Kokkos::View<int*, mem> rk("frach2::compress::r0", nn);
-    Kokkos::deep_copy(rk, r);
-    src.rank = rk;
+    src.rank = rank0;
   }
   {
     // Every tau chooseRanks tries is >= 0.9 tau_strict (it lowers tau only while D > budget,

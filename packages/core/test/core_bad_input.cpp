@@ -81,18 +81,26 @@ TEST(CoreBadInput, ChebPoints) {
 }
 
 TEST(CoreBadInput, ChebPointsTooLargeForMemory) {
-  // m = 300 in 2D: rank 90000, couplings 65 GB per block: refused before allocating,
+  // m = 300 in 2D: rank 90,000 for the clusters of more than 90,000 points (the two of level
+  // 1 of 300,000 points: a 90,000 x 90,000 transfer is 65 GB): refused before allocating,
   // with the estimate and what is available.
-  Points P = randomCloud(2, 4096, -1, 1);
+  Points P = randomCloud(2, 300000, -1, 1);
   TestGaussianKernel k(2, 0.5);
   EXPECT_INVALID(buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(300, 64)),
                  "\"Chebyshev points per dimension\" m = 300", "needs an estimated", "available",
                  "MemAvailable");
-  // And in 3D with m = 2000 (rank 8e9, beyond any int), also before allocating.
+  // A rank beyond any cluster's size is no error: every node is a point node (its own points
+  // as its grid, FracH2_H2Build.hpp), the matrix is the kernel matrix itself.  3D, m = 2000
+  // (m^d = 8e9, beyond any int), 100 points.
   Points Q = randomCloud(3, 100, -1, 1);
   TestGaussianKernel k3(3, 0.5);
-  EXPECT_INVALID(buildH2Matrix<Device>(Q.x.data(), Q.n, 3, k3, params(2000, 16)),
-                 "\"Chebyshev points per dimension\"", "needs an estimated");
+  auto A = buildH2Matrix<Device>(Q.x.data(), Q.n, 3, k3, params(2000, 16));
+  for (std::int64_t t = 0; t < A.clusterTree().numNodes(); ++t) EXPECT_EQ(A.rankHost()[t], A.clusterTree().size(t));
+  MV X = randomMV(Q.n, 1, 2), Y("Y", Q.n, 1);
+  A.apply(X, Y);
+  std::vector<std::int64_t> rows(Q.n);
+  for (std::int64_t i = 0; i < Q.n; ++i) rows[i] = i;
+  EXPECT_LT(relError(Y, exactRows(k3, Q, X, rows), rows), 1e-13);
   // The estimate itself.
   ClusterTree T(P.x.data(), P.n, 2);
   BlockTree B(T);

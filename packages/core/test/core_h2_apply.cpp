@@ -387,6 +387,63 @@ TEST(CoreH2Apply, NonSymmetricKernel) {
   EXPECT_GT(asym, 1e-3);
 }
 
+// POINT NODES (FracH2_H2Build.hpp): a cluster with |t| <= m^d points has its own points as
+// its grid (rank |t|, U_t = I at a leaf).  (1) m^d above every cluster's size: every node is a
+// point node, so both builds are the kernel matrix itself (an independent check: the direct
+// sum); (2) 2D, leaves of 64 points, m = 10 (rank 100): the leaves are point nodes, their
+// parents (128 points) interpolate at the Chebyshev grid, and the product is as accurate as
+// the interpolation; the ranks and the basis bytes are those of the rule.
+TEST(CoreH2Apply, PointNodesAreExactAndNoLargerThanTheirClusters) {
+  {
+    Points P = randomCloud(1, 600, -1, 1, 33);
+    TestGaussianKernel k(1, 0.3);
+    const int m = 700;  // rank 700 > 600 points: every node, the root included, is a point node
+    auto A = buildH2Matrix<Device>(P.x.data(), P.n, 1, k, params(m, 16, 0.8));
+    ASSERT_GT(A.blockTree().numCouplingTotal(), 0);
+    const auto& T = A.clusterTree();
+    for (std::int64_t t = 0; t < T.numNodes(); ++t) ASSERT_EQ(A.rankHost()[t], T.size(t)) << "node " << t;
+    MV X = randomMV(P.n, 2, 3), Y("Y", P.n, 2);
+    A.apply(X, Y);
+    std::vector<std::int64_t> rows(P.n);
+    for (std::int64_t i = 0; i < P.n; ++i) rows[i] = i;
+    const double err = relError(Y, exactRows(k, P, X, rows), rows);
+    std::printf("point nodes everywhere (1D, N = 600, m = 700): interpolation build rel error %.3e\n", err);
+    EXPECT_LT(err, 1e-13);
+    CompressionParams cp;
+    cp.eps = 1e-10;
+    CompressionStats cs;
+    auto C = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 1, k, params(m, 16, 0.8), cp, &cs);
+    MV Yc("Yc", P.n, 2);
+    C.apply(X, Yc);
+    const double errc = relError(Yc, exactRows(k, P, X, rows), rows);
+    std::printf("  lean compressed build to 1e-10: rel error %.3e\n", errc);
+    EXPECT_LT(errc, 2e-10);
+    EXPECT_TRUE(cs.warning.empty()) << cs.warning;
+  }
+  {
+    Points P = uniformGrid(2, -1, 1, 64);  // 4,096 points, leaves of 64
+    TestGaussianKernel k(2, 0.5);
+    const int m = 10;  // rank 100
+    auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(m, 64, 0.8));
+    const auto& T = A.clusterTree();
+    std::int64_t basis = 0;
+    for (std::int64_t t = 0; t < T.numNodes(); ++t) {
+      const std::int64_t expect = T.size(t) <= 100 ? T.size(t) : 100;
+      ASSERT_EQ(A.rankHost()[t], expect) << "node " << t;
+      if (T.isLeaf(t)) basis += T.size(t) * expect;
+    }
+    EXPECT_EQ(T.size(ClusterTree::levelBegin(T.leafLevel())), 64);
+    EXPECT_EQ(A.memoryStats().basis_bytes, basis * 8);
+    MV X = randomMV(P.n, 1, 4), Y("Y", P.n, 1);
+    A.apply(X, Y);
+    std::vector<std::int64_t> rows(P.n);
+    for (std::int64_t i = 0; i < P.n; ++i) rows[i] = i;
+    const double err = relError(Y, exactRows(k, P, X, rows), rows);
+    std::printf("2D grid N = 4096, leaf 64, m = 10 (point leaves, interpolating parents): rel error %.3e\n", err);
+    EXPECT_LT(err, 1e-6);  // as SmallExactAgainstDense (m = 10)
+  }
+}
+
 TEST(CoreH2Apply, MemoryAndStructure) {
   Points P = uniformGrid(2, -1, 1, 64);  // 4096 points
   TestGaussianKernel k(2, 0.5);

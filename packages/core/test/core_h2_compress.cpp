@@ -354,16 +354,17 @@ TEST(CoreH2Compress, BadInput) {
     }
     EXPECT_NE(msg.find("max_refinement_passes = -1, expected an integer >= 0"), std::string::npos) << msg;
   }
-  // Out of memory: estimated first, a clear error instead of a crash (rank 60^2 = 3600 on
-  // N = 16384 needs ~50 GB of transfers alone).
+  // Out of memory: estimated first, a clear error instead of a crash (rank 64^2 = 4096 on
+  // N = 10^6: the 255 clusters of more than 4096 points need 34 GB of transfers alone; the
+  // clusters of at most 4096 points are point nodes of their own size, FracH2_H2Build.hpp).
   {
-    const Points G = uniformGrid(2, -1, 1, 128);
+    const Points G = uniformGrid(2, -1, 1, 1000);
     DDKernelForTests kg(2, 1.5, 2.0 * G.h);
     CompressionParams cp;
     cp.eps = 1e-6;
     std::string msg = "NO EXCEPTION";
     try {
-      (void)buildCompressedH2Matrix<Device>(G.x.data(), G.n, 2, kg, h2params(60, 0.8), cp);
+      (void)buildCompressedH2Matrix<Device>(G.x.data(), G.n, 2, kg, h2params(64, 0.8), cp);
     } catch (const std::invalid_argument& e) {
       msg = e.what();
     }
