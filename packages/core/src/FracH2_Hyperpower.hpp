@@ -89,6 +89,7 @@
 #include <cstdio>
 #include <iomanip>
 #include <limits>
+#include <memory>
 #include <ostream>
 #include <random>
 #include <sstream>
@@ -103,6 +104,7 @@
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_H2Sampling.hpp"
 #include "FracH2_HyperpowerStats.hpp"
+#include "FracH2_LeafBlockScaling.hpp"
 
 namespace frach2 {
 
@@ -251,104 +253,17 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     }
   }
   // START (see the top of the file).  Block Jacobi: per leaf t, D_t^{-1/2} from the
-  // eigendecomposition of D_t = scale K_tt + sigma I (row-major at jac_off(t)).
+  // eigendecomposition of D_t = scale K_tt + sigma I (FracH2_LeafBlockScaling.hpp).
   const bool jacobi = params.start == InverseStart::BlockJacobi;
-  Kokkos::View<double*, typename Device::memory_space> jac_isqrt;
-  Kokkos::View<i64*, typename Device::memory_space> jac_off, jac_begin, jac_leaf;
+  std::unique_ptr<LeafBlockScaling<Device>> jac;
   double d_max = 1.0;  // lambda_max(D) (the scaled identity: D = I)
   std::ostringstream jac_info;
   if (jacobi) {
-    const ClusterTree& T = K.clusterTree();
-    if (!K.share().whole())
-      throw std::invalid_argument("Approximate inverse: Start = \"Block Jacobi\" needs the whole operator, not a part");
-    const int L = T.leafLevel();
-    const i64 lb = ClusterTree::levelBegin(L), nl = T.numLeaves();
-    auto dh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), K.dense());
-    auto ph = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), K.denseRowPtr());
-    auto ch = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), K.denseCol());
-    const auto& doff = K.denseOffsetHost();
-    auto offh = Kokkos::View<i64*, Kokkos::HostSpace>("frach2::hyperpower::jac_off", nl + 1);
-    auto begh = Kokkos::View<i64*, Kokkos::HostSpace>("frach2::hyperpower::jac_begin", nl + 1);
-    auto leafh = Kokkos::View<i64*, Kokkos::HostSpace>("frach2::hyperpower::jac_leaf", N);
-    for (i64 l = 0; l < nl; ++l) {
-      const i64 n = T.size(lb + l);
-      offh(l + 1) = offh(l) + n * n;
-      begh(l) = T.begin(lb + l);
-      for (i64 i = T.begin(lb + l); i < T.end(lb + l); ++i) leafh(i) = l;
-    }
-    begh(nl) = N;
-    auto isqh = Kokkos::View<double*, Kokkos::HostSpace>("frach2::hyperpower::jac_isqrt", offh(nl));
-    double dmin = std::numeric_limits<double>::infinity();
-    d_max = 0;
-    for (i64 l = 0; l < nl; ++l) {
-      const i64 t = lb + l, n = T.size(t);
-      if (n == 0) continue;
-      i64 diag = -1;
-      for (i64 b = ph(l); b < ph(l + 1); ++b)
-        if (ch(b) == t) diag = b;
-      if (diag < 0)
-        throw std::invalid_argument("Approximate inverse: Start = \"Block Jacobi\": leaf " + std::to_string(l) +
-                                    " has no dense diagonal block in the operator's near field");
-      Eigen::MatrixXd D(n, n);
-      for (i64 p = 0; p < n; ++p)
-        for (i64 q = 0; q < n; ++q) D(p, q) = scale * dh(doff[diag] + p * n + q) + (p == q ? sigma : 0.0);
-      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(0.5 * (D + D.transpose()));
-      const Eigen::VectorXd ev = es.eigenvalues();
-      if (!(ev(0) > 0) || !std::isfinite(ev(n - 1))) {
-        std::ostringstream os;
-        os << "Approximate inverse: Start = \"Block Jacobi\": the diagonal block of leaf " << l << " (" << n
-           << " points) of scale*K + sigma I has the eigenvalue " << ev(0) << " (" << sig.str()
-           << "): the operator is not positive definite there; raise sigma or use Start = \"Scaled identity\"";
-        throw std::runtime_error(os.str());
-      }
-      dmin = std::min(dmin, ev(0));
-      d_max = std::max(d_max, ev(n - 1));
-      const Eigen::MatrixXd& Q = es.eigenvectors();
-      const Eigen::MatrixXd Ds = Q * ev.cwiseSqrt().cwiseInverse().asDiagonal() * Q.transpose();
-      for (i64 p = 0; p < n; ++p)
-        for (i64 q = 0; q < n; ++q) isqh(offh(l) + p * n + q) = Ds(p, q);
-    }
-    jac_off = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), offh);
-    jac_begin = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), begh);
-    jac_leaf = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), leafh);
-    jac_isqrt = Kokkos::create_mirror_view_and_copy(typename Device::memory_space(), isqh);
-    jac_info << std::setprecision(4) << "block Jacobi B = D^{-1/2} At D^{-1/2} (" << nl
-             << " leaf blocks, eigenvalues in [" << dmin << ", " << d_max << "]), ";
+    jac = std::make_unique<LeafBlockScaling<Device>>(K, scale, sigma, "Approximate inverse: Start = \"Block Jacobi\"");
+    d_max = jac->lambdaMax();
+    jac_info << std::setprecision(4) << "block Jacobi B = D^{-1/2} At D^{-1/2} (" << jac->numBlocks()
+             << " leaf blocks, eigenvalues in [" << jac->lambdaMin() << ", " << d_max << "]), ";
   }
-  // Y = D^{-1/2} Z (block diagonal).  Host: one GEMM per leaf on the host threads (a Serial
-  // Kokkos loop here cost as much as the products it wraps: measured, N = 6,561).
-  auto applyInvSqrtD = [&](const CMV& Z, const MV& Y) {
-    const int nv = static_cast<int>(Z.extent(1));
-    if constexpr (Kokkos::SpaceAccessibility<Kokkos::HostSpace, typename Device::memory_space>::accessible) {
-      using ColMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor>;
-      using Stride = Eigen::OuterStride<>;
-      const i64 nl = static_cast<i64>(jac_off.extent(0)) - 1;
-      const Eigen::Index ldz = static_cast<Eigen::Index>(Z.stride(1)), ldy = static_cast<Eigen::Index>(Y.stride(1));
-      hostParallelFor(0, nl, [&](i64 l) {
-        const i64 b = jac_begin(l), n = jac_begin(l + 1) - b;
-        if (n == 0) return;
-        Eigen::Map<const ColMat> St(jac_isqrt.data() + jac_off(l), n, n);  // symmetric
-        Eigen::Map<const ColMat, 0, Stride> Zt(Z.data() + b, n, nv, Stride(ldz));
-        Eigen::Map<ColMat, 0, Stride> Yt(Y.data() + b, n, nv, Stride(ldy));
-        Yt.noalias() = St * Zt;
-      });
-      return;
-    }
-    auto M = jac_isqrt;
-    auto off = jac_off;
-    auto beg = jac_begin;
-    auto leaf = jac_leaf;
-    Kokkos::parallel_for(
-        "frach2::hyperpower::inv_sqrt_d", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
-          const i64 l = leaf(i), b = beg(l), n = beg(l + 1) - b;
-          const double* row = M.data() + off(l) + (i - b) * n;
-          for (int v = 0; v < nv; ++v) {
-            double acc = 0;
-            for (i64 j = 0; j < n; ++j) acc += row[j] * Z(b + j, v);
-            Y(i, v) = acc;
-          }
-        });
-  };
   // The operator the iteration inverts: At, or B = D^{-1/2} At D^{-1/2} (Block Jacobi).
   MV jt1, jt2;
   auto applyOp = [&](const CMV& Z, const MV& Y) {
@@ -360,9 +275,9 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     }
     auto t1 = Kokkos::subview(jt1, Kokkos::ALL(), std::make_pair(0, nv));
     auto t2 = Kokkos::subview(jt2, Kokkos::ALL(), std::make_pair(0, nv));
-    applyInvSqrtD(Z, t1);
+    jac->apply(Z, t1);
     applyAt(t1, t2);
-    applyInvSqrtD(t2, Y);
+    jac->apply(t2, Y);
   };
   double op_lam = lam;  // >= lambda_max of the iterated operator; X_0 = I / op_lam
   if (jacobi) {
@@ -675,54 +590,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       st.final_tolerance_rejected = true;
     }
   }
-  // Block Jacobi: X = D^{-1/2} X' D^{-1/2}, exactly: the leaf bases U_t <- D_t^{-1/2} U_t and the
-  // dense blocks N_ts <- D_t^{-1/2} N_ts D_s^{-1/2} (the transfers and couplings do not change).
-  if (jacobi) {
-    using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-    const ClusterTree& T = X.clusterTree();
-    const i64 lb = ClusterTree::levelBegin(T.leafLevel()), nl = T.numLeaves();
-    auto isq = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), jac_isqrt);
-    auto joff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), jac_off);
-    auto U = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.basis());
-    auto uoff = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.basisOffset());
-    auto Dn = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.dense());
-    auto ptr = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.denseRowPtr());
-    auto col = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), X.denseCol());
-    const auto& doff = X.denseOffsetHost();
-    const auto& rk = X.rankHost();
-    auto S = [&](i64 t) {
-      const i64 n = T.size(t);
-      return Eigen::Map<const RowMat>(isq.data() + joff(t - lb), n, n);
-    };
-    {  // each stored block is transformed once: storage shared between blocks would be scaled twice
-      std::vector<i64> stored;
-      for (i64 i = 0; i < nl; ++i)
-        for (i64 b = ptr(i); b < ptr(i + 1); ++b)
-          if (!(X.isSymmetric() && col(b) < lb + i)) stored.push_back(doff[b]);
-      std::sort(stored.begin(), stored.end());
-      if (std::adjacent_find(stored.begin(), stored.end()) != stored.end())
-        throw std::logic_error("Approximate inverse: Block Jacobi: the iterate's dense blocks share storage");
-    }
-    for (i64 i = 0; i < nl; ++i) {
-      const i64 t = lb + i, n = T.size(t);
-      if (n == 0) continue;
-      const int r = rk[t];
-      if (r > 0) {
-        Eigen::Map<RowMat> Ut(U.data() + uoff(i), n, r);
-        const RowMat tmp = S(t) * Ut;
-        Ut = tmp;
-      }
-      for (i64 b = ptr(i); b < ptr(i + 1); ++b) {
-        const i64 s2 = col(b);
-        if (X.isSymmetric() && s2 < t) continue;  // (t, s) with s < t is (s, t)'s storage
-        Eigen::Map<RowMat> M(Dn.data() + doff[b], n, T.size(s2));
-        const RowMat tmp = S(t) * M * S(s2);
-        M = tmp;
-      }
-    }
-    Kokkos::deep_copy(X.basis(), U);
-    Kokkos::deep_copy(X.dense(), Dn);
-  }
+  // Block Jacobi: X = D^{-1/2} X' D^{-1/2}, exactly in X's H^2 format.
+  if (jacobi) jac->scaleInPlace(X);
   {
     std::ostringstream os;
     os << std::setprecision(3) << "approximate inverse: done, ||At X - I||_2 ~ " << st.final_residual << " ("
