@@ -37,7 +37,7 @@ struct HyperpowerParams {
                                  ///< applies only At (X_0 is a multiple of I), so it is cheap
   double sigma = 1e-4;           ///< "Regularization" sigma >= 0: At = scale K + sigma I
   int max_iterations = 10;       ///< "Iterations": at most this many (>= 1)
-  double tolerance = 0.2;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
+  double tolerance = 0.7;        ///< "Residual tolerance": stop when ||At X - I||_2 < it; 0 = never early, else in (0, 1)
   double iterate_eps = 1e-5;     ///< "Iterate tolerance" in (0, 1): compression of each iterate
                                  ///< (the tightest; early iterates get the graded one below)
   double loosest_iterate_eps = 1e-3;  ///< "Loosest iterate tolerance" in (0, 1): iterate p is built to

@@ -98,10 +98,11 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
   p->set("Regularization", 1e-4, "sigma >= 0: the inverse is that of -A + sigma I (the paper's 1e-4)",
          dblRange(0.0, 1e300));
   p->set("Iterations", 10, "At most this many hyperpower iterations (>= 1)", intRange(1, 1000));
-  p->set("Residual tolerance", 0.2,
+  p->set("Residual tolerance", 0.7,
          "Stop when the estimate of ||(-A + sigma I) X - I||_2 is below this (in [0, 1); 0 = run all Iterations). "
-         "0.2: CG then needs 14-50 iterations at N = 25,921 (alpha 1.9 ... 1.1), and one iteration more costs as much as "
-         "~250 CG iterations there",
+         "0.7 (cond(At X) < 5.7): at N = 25,921 this stops after 6 iterations at every alpha, CG needs 21-50 "
+         "iterations (alpha 1.9 ... 1.1; 14-50 after a 7th iteration to < 0.2), and one iteration more costs as much "
+         "as ~250 CG iterations there",
          dblRange(0.0, 1.0));
   p->set("Iterate tolerance", 1e-5, "Relative accuracy of the iterates (sampling and compression), in (0, 1): "
          "the tightest; early iterates, small in norm, get a looser one (see Loosest iterate tolerance)",
