@@ -17,6 +17,7 @@
 #include <cmath>
 #include <iomanip>
 #include <iostream>
+#include <cstdlib>
 #include <sstream>
 #include <stdexcept>
 
@@ -137,6 +138,12 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
       st.memory.transfer_bytes = static_cast<std::int64_t>(m[2]);
       st.memory.coupling_bytes = static_cast<std::int64_t>(m[3]);
       st.memory.index_bytes = static_cast<std::int64_t>(m[4]);
+    }
+    // FRACH2_TRACE_COMPRESSION=1: the compression's own report (ranks per level, the phases'
+    // seconds, blocks evaluated) on stderr, rank 0 (benchmarks/paper/README.md uses it).
+    if (compressed && comm.getRank() == 0) {
+      const char* trace = std::getenv("FRACH2_TRACE_COMPRESSION");
+      if (trace != nullptr && std::string(trace) == "1") std::cerr << cstats->summary();
     }
     // Measured on 64 sampled rows (the compressed build measures it itself).
     b.sampledRelativeError =

@@ -84,10 +84,12 @@ def case1(op, alpha, nx, dim=2):
         sets["Operator/H2/Compression tolerance"] = "1e-6"
     est = RATE_DENSE_CASE1 * n * n if op == "dense" else RATE_H2_CASE1 * n
     if dim == 3:
-        # m = 6 (216 interpolation points per box) keeps the 3D operator error below 1e-6
-        # (3.6e-7 measured at Nx = 13); m = 10 would mean ranks of 1,000 before compression.
+        # m = 6 (216 interpolation points per box) keeps the 3D operator error below 1e-6 up to
+        # Nx = 33 (3.6e-7 measured at Nx = 13); at Nx = 41 it measured 9.97e-7 and Automatic m
+        # rebuilt with m = 8 (the first build a third of the time), so larger grids start at 8.
+        # m = 10 would mean ranks of 1,000 before compression.
         sets["Discretization/Dimension"] = "3"
-        sets["Operator/H2/Chebyshev points per dimension"] = "6"
+        sets["Operator/H2/Chebyshev points per dimension"] = "6" if nx <= 41 else "8"
         est *= 3
     return Case("case1_%s%s_a%.1f_nx%d" % (op, "_3d" if dim == 3 else "", alpha, nx), sets, est)
 
@@ -104,7 +106,7 @@ def case1_grid(quick):
 
 def case1_3d_grid(quick):
     dense = (9, 13) if quick else (9, 13, 17, 21, 25)
-    h2 = (9, 13) if quick else (9, 13, 17, 21, 25, 33, 41)
+    h2 = (9, 13) if quick else (9, 13, 17, 21, 25, 33, 41, 64)
     return [case1("dense", 1.5, nx, 3) for nx in dense] + [case1("h2", 1.5, nx, 3) for nx in h2]
 
 
@@ -362,12 +364,13 @@ def table_3d(runner, cases):
             order = "" if prev is None else "%.2f" % (math.log(prev[1] / e) / math.log(nx / prev[0]))
             dense = res.get(("dense", nx))
             vs = "" if op == "dense" or dense is None else "%.2e" % (abs(e - dense["l1_error"]) / dense["l1_error"])
-            rows.append([op, nx, js["N"], round(js["timings"]["operator_construction"], 3),
+            m = js.get("operator_details", {}).get("chebyshev_points", "") if op == "h2" else ""
+            rows.append([op, nx, js["N"], m, round(js["timings"]["operator_construction"], 3),
                          round(js["timings"]["time_integration"], 3), round(js["memory_bytes"] / 1e9, 4),
                          round(js["peak_rss_bytes"] / 1e9, 4), "%.6g" % e, order, vs])
             prev = (nx, e)
     write_table(os.path.join(runner.out, "case1_3d"),
-                ["operator", "Nx", "N", "form s", "integrate s", "operator GB", "peak RSS GB", "L1 error (21)",
+                ["operator", "Nx", "N", "m", "form s", "integrate s", "operator GB", "peak RSS GB", "L1 error (21)",
                  "observed order", "|H2 - dense| / dense"], rows)
     # Checks: H2 within 1e-6 of dense where both ran, and the error falls with Nx (each op).
     bad = []

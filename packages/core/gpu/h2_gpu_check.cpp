@@ -18,7 +18,15 @@
 //   frach2_h2_gpu_check [--n-side 256] [--alpha 1.5] [--m 10] [--eta 0.8] [--leaf 64]
 //                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]
 //                       [--seed 1] [--compress-eps 1e-5 (0: none)] [--no-host]
+//                       [--lanes 1,4,8,16,32] [--max-vectors 64] [--max-interp-vectors 64]
 //                       [Kokkos options]
+//
+// --max-vectors / --max-interp-vectors: skip the widths above (compressed / interpolation
+// matrix), for sizes whose one-core host applies would not fit a device call.
+//
+// --lanes: after the default run, the device's compressed apply (1 and 16 vectors) again with
+// each of these team vector lengths (H2Matrix::setTeamVectorLength): its median time and its
+// difference from the default's product (must be <= --tol, else the check fails).
 //
 // Defaults: N = 256^2 = 65,536 points on [-1, 1]^2, h = 2/(n_side-1), smoothing length
 // s = 2h (ARCHITECTURE.md §4).  Times are wall-clock seconds with Kokkos::fence() around each
@@ -67,6 +75,8 @@ struct Options {
   unsigned seed = 1;
   double compress_eps = 1e-5;  // 0: no compression
   bool host = true;            // --no-host: device timings only
+  std::vector<int> lanes;      // --lanes: team vector lengths to sweep (device, compressed)
+  int max_nv = 64, max_interp_nv = 64;
 };
 
 Options parse(int argc, char** argv) {
@@ -85,6 +95,12 @@ Options parse(int argc, char** argv) {
     else if (is("--seed")) o.seed = static_cast<unsigned>(std::atol(argv[++i]));
     else if (is("--compress-eps")) o.compress_eps = std::atof(argv[++i]);
     else if (std::strcmp(argv[i], "--no-host") == 0) o.host = false;
+    else if (is("--max-vectors")) o.max_nv = std::atoi(argv[++i]);
+    else if (is("--max-interp-vectors")) o.max_interp_nv = std::atoi(argv[++i]);
+    else if (is("--lanes")) {
+      for (char* tok = std::strtok(argv[++i], ","); tok != nullptr; tok = std::strtok(nullptr, ","))
+        o.lanes.push_back(std::atoi(tok));
+    }
     // anything else is left to Kokkos (it ignores what it does not know)
   }
   return o;
@@ -112,7 +128,20 @@ struct Run {
   double capply_s[kWidths] = {0, 0, 0};  // compressed matrix
   HostMV y[kWidths], cy[kWidths];
   frach2::H2MemoryStats mem, cmem;
+  int failures = 0;  // the lanes sweep
 };
+
+// ||a - b||_F / ||b||_F, NaN-propagating (any NaN gives NaN).
+double relDiff(const HostMV& a, const HostMV& b) {
+  double num = 0, den = 0;
+  for (size_t j = 0; j < b.extent(1); ++j)
+    for (size_t i = 0; i < b.extent(0); ++i) {
+      const double d = a(i, j) - b(i, j);
+      num += d * d;
+      den += b(i, j) * b(i, j);
+    }
+  return std::sqrt(num) / std::sqrt(den);
+}
 
 // Median seconds of reps applies Y = A X (after one warm-up) and Y copied to the host.
 template <class Device, class MV>
@@ -163,7 +192,7 @@ double readBandwidth() {
 // Build + apply on Device; Y copied back to the host.
 template <class Device>
 Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int64_t n,
-                  double s, const Options& o, const HostMV xs[2], int reps, int builds) {
+                  double s, const Options& o, const HostMV xs[2], int reps, int builds, bool sweep_lanes) {
   using mem_space = typename Device::memory_space;
   using MV = Kokkos::View<double**, Kokkos::LayoutLeft, mem_space>;
   Run<Device> r;
@@ -211,28 +240,40 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
     const int nv = static_cast<int>(xs[k].extent(1));
     auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
     MV Y("Y", n, nv);
-    r.apply_s[k] = timeApply(A, X, Y, reps, r.y[k]);
-    std::printf("[%s] apply nv = %2d: median %.6f s over %d\n", name, nv, r.apply_s[k], std::max(1, reps));
-    if (o.compress_eps > 0) {
+    if (nv <= o.max_interp_nv) {
+      r.apply_s[k] = timeApply(A, X, Y, reps, r.y[k]);
+      std::printf("[%s] apply nv = %2d: median %.6f s over %d\n", name, nv, r.apply_s[k], std::max(1, reps));
+    }
+    if (o.compress_eps > 0 && nv <= o.max_nv) {
       r.capply_s[k] = timeApply(C, X, Y, reps, r.cy[k]);
       const double gflops = 2.0 * (r.cmem.totalBytes() / 8.0) * nv / r.capply_s[k] / 1e9;
       std::printf("[%s] compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s on the stored entries)\n", name,
                   nv, r.capply_s[k], gflops);
     }
   }
-  return r;
-}
-
-// ||a - b||_F / ||b||_F, NaN-propagating (any NaN gives NaN).
-double relDiff(const HostMV& a, const HostMV& b) {
-  double num = 0, den = 0;
-  for (size_t j = 0; j < b.extent(1); ++j)
-    for (size_t i = 0; i < b.extent(0); ++i) {
-      const double d = a(i, j) - b(i, j);
-      num += d * d;
-      den += b(i, j) * b(i, j);
+  // The team vector length sweep (device only: the host ignores it).
+  if (o.compress_eps > 0 && sweep_lanes) {
+    const int dflt = C.teamVectorLength();
+    for (int lanes : o.lanes) {
+      C.setTeamVectorLength(lanes);
+      for (int k = 0; k < 2; ++k) {
+        if (r.cy[k].extent(1) == 0) continue;  // (--max-vectors)
+        const int nv = static_cast<int>(xs[k].extent(1));
+        auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
+        MV Y("Y", n, nv);
+        HostMV yl;
+        const double t = timeApply(C, X, Y, reps, yl);
+        const double rd = relDiff(yl, r.cy[k]);
+        const bool ok = rd <= o.tol;  // false for NaN
+        if (!ok) ++r.failures;
+        std::printf("[%s] lanes %2d: compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s), vs lanes %d: %.3e %s\n",
+                    name, lanes, nv, t, 2.0 * (r.cmem.totalBytes() / 8.0) * nv / t / 1e9, dflt, rd,
+                    ok ? "OK" : "FAIL");
+      }
     }
-  return std::sqrt(num) / std::sqrt(den);
+    C.setTeamVectorLength(dflt);
+  }
+  return r;
 }
 
 }  // namespace
@@ -272,7 +313,8 @@ int main(int argc, char** argv) {
         for (std::int64_t i = 0; i < n; ++i) xs[k](i, j) = U(gen);
 
     // The device builds twice: the first includes loading the kernels' modules.
-    auto g = runOn<GpuDevice>("device", coords, n, s, o, xs, o.reps, 2);
+    auto g = runOn<GpuDevice>("device", coords, n, s, o, xs, o.reps, 2, true);
+    failures += g.failures;
     const double bw = readBandwidth<GpuDevice>();
     std::printf("[device] read bandwidth (sum over 1 GiB): %.1f GB/s", bw / 1e9);
     if (o.compress_eps > 0)
@@ -288,10 +330,10 @@ int main(int argc, char** argv) {
       g = decltype(g)();
       for (auto& x : xs) x = HostMV();
       Kokkos::finalize();
-      std::printf("h2_gpu_check: OK (device only)\n");
-      return EXIT_SUCCESS;
+      std::printf("h2_gpu_check: %s (device only)\n", failures ? "FAILED" : "OK");
+      return failures ? EXIT_FAILURE : EXIT_SUCCESS;
     }
-    auto hr = runOn<HostDevice>("host  ", coords, n, s, o, xs, o.host_reps, 1);
+    auto hr = runOn<HostDevice>("host  ", coords, n, s, o, xs, o.host_reps, 1, false);
 
     // GPU vs host (interpolation and compressed matrices).
     double worst = 0;
@@ -314,8 +356,8 @@ int main(int argc, char** argv) {
       worst = std::isnan(rd) ? rd : std::max(worst, rd);
     };
     for (int k = 0; k < kWidths; ++k) {
-      compare("interpolation", g.y[k], hr.y[k]);
-      if (o.compress_eps > 0) compare("compressed   ", g.cy[k], hr.cy[k]);
+      if (g.y[k].extent(1) > 0) compare("interpolation", g.y[k], hr.y[k]);
+      if (o.compress_eps > 0 && g.cy[k].extent(1) > 0) compare("compressed   ", g.cy[k], hr.cy[k]);
     }
     // The host results must be finite and non-zero.
     {

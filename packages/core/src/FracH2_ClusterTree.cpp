@@ -238,7 +238,13 @@ CongruenceScale::CongruenceScale(const ClusterTree& T) {
     xmax = std::max({xmax, std::fabs(T.boxHi(0)[k]), std::fabs(T.boxLo(0)[k])});
   }
   tol = 64.0 * std::numeric_limits<double>::epsilon() * std::max(xmax, extent);
-  quantum = std::max(1e-6 * extent, 1e6 * tol);
+  // An irrational multiple (1/golden ratio) of 1e-6 x extent: a grid's points are multiples
+  // of extent / (n - 1), and with exactly 1e-6 x extent a 641-point axis (1e6 / 640 = 1562.5
+  // quanta per spacing) put every other point on a bucket boundary, where rounding decides
+  // the bucket (90 leaf classes instead of 5 on frach2's Case 1 grid; test
+  // CoreTree.CongruenceDoesNotDependOnTheDomain).
+  constexpr double kInverseGolden = 0.6180339887498949;
+  quantum = std::max(kInverseGolden * 1e-6 * extent, 1e6 * tol);
 }
 
 std::vector<ClusterTree::index_type> congruentNodes(const ClusterTree& T) {

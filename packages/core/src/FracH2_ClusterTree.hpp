@@ -129,8 +129,10 @@ class ClusterTree {
 /// Scales for deciding that point sets are translates of each other (congruentNodes,
 /// congruentDenseBlockOffsets): coordinates that differ by <= tol (64 roundings of the largest
 /// coordinate: a shifted grid point x0 + i h computed twice) are equal; hash buckets are
-/// `quantum` wide, 1e6 times coarser, so that such a pair never straddles a bucket boundary in
-/// practice (a straddle only loses a share; an exact comparison to tol decides).
+/// `quantum` wide, 1e6 times coarser and an irrational fraction of the extent (so that grid
+/// points, rational fractions of it, never sit on bucket boundaries), so that such a pair never
+/// straddles a bucket boundary in practice (a straddle only loses a share; an exact comparison
+/// to tol decides).
 struct CongruenceScale {
   double tol = 0, quantum = 0;
   explicit CongruenceScale(const ClusterTree& tree);

@@ -87,6 +87,10 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
       use_scratch ? sizeof(double) * detail::kVecBlock *
                         static_cast<std::size_t>(std::max<index_type>(max_rank_, max_leaf_))
                   : 0;
+  // Vector lanes of the coupling, downsweep and near-field teams (setTeamVectorLength; the
+  // upsweeps keep one lane: their threads own output rows and write outside vector ranges).
+  const int lanes =
+      std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value ? 1 : vector_length_;
   auto withScratch = [&](team_policy pol, std::size_t extra = 0) {
     if (use_scratch) pol.set_scratch_size(0, Kokkos::PerTeam(scratch_bytes + extra));
     return pol;
@@ -208,7 +212,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
       const index_type b0 = sh.row_begin[l], e0 = sh.row_end[l];  // (also the paired columns)
       Kokkos::parallel_for(
           "frach2::coupling",
-          withScratch(team_policy(sh.numRows(l), Kokkos::AUTO), coupling_scratch_bytes),
+          withScratch(team_policy(sh.numRows(l), Kokkos::AUTO, lanes), coupling_scratch_bytes),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type i = team.league_rank();
             const index_type t = b0 + i;
@@ -266,7 +270,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
       auto eoff = transfer_off_[l];
       const index_type b0 = sh.row_begin[l], tb = sh.transfer_begin[l];
       Kokkos::parallel_for(
-          "frach2::downsweep", withScratch(team_policy(sh.numRows(l), Kokkos::AUTO)),
+          "frach2::downsweep", withScratch(team_policy(sh.numRows(l), Kokkos::AUTO, lanes)),
           KOKKOS_LAMBDA(const member_type& team) {
             const index_type c = b0 + team.league_rank();
             const index_type p = (c - 1) / 2;
@@ -304,7 +308,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
     const index_type le = sh.row_end[L];  // (lb .. le: the paired columns)
     const std::ptrdiff_t ldz = static_cast<std::ptrdiff_t>(Z.stride(1));
     Kokkos::parallel_for(
-        "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO), dense_scratch_bytes),
+        "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO, lanes), dense_scratch_bytes),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type i = team.league_rank();
           const index_type t = lb + i;

@@ -239,6 +239,28 @@ KOKKOS_INLINE_FUNCTION void blockTimesVectors8(const Member& team, const double*
   });
 }
 
+/// Device: out[a + v*ldo] (+)= sum_j Mp[j*nr + a] x[j + v*ldx] for a < nr, v < nv: the
+/// transposed product of the nc x nr row-major block at Mp, one (thread, lane) of the team
+/// per output row a (TeamVectorRange), so that consecutive lanes read consecutive entries
+/// of every block row j whatever the vector length; no reduction, no atomics.  Add false
+/// overwrites out (a pair slot).
+template <bool Add, class Member>
+KOKKOS_INLINE_FUNCTION void transposedBlockProductLanes(const Member& team, const double* Mp, int nr, int nc,
+                                                        const double* x, std::ptrdiff_t ldx, int nv, double* out,
+                                                        std::ptrdiff_t ldo) {
+  Kokkos::parallel_for(Kokkos::TeamVectorRange(team, nr), [&](const int a) {
+    for (int v = 0; v < nv; ++v) {
+      const double* xv = x + v * ldx;
+      double acc = 0.0;
+      for (int j = 0; j < nc; ++j) acc += Mp[static_cast<std::ptrdiff_t>(j) * nr + a] * xv[j];
+      if (Add)
+        out[a + v * ldo] += acc;
+      else
+        out[a + v * ldo] = acc;
+    }
+  });
+}
+
 /// out[a + v*ldo] += sum_j M(a, j) x[j + v*ldx] for a < nr, v < nv: the product of one
 /// stored block with nv vectors, by a whole team, no atomics.  M is the nr x nc row-major
 /// block at Mp, or (transposed) the TRANSPOSE of the nc x nr row-major block at Mp -- the
@@ -323,16 +345,7 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
         return;
       }
     } else {
-      // Device: one thread per output row (coalesced across threads), lanes over j.
-      Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
-        for (int v = 0; v < nv; ++v) {
-          double r = 0.0;
-          Kokkos::parallel_reduce(
-              Kokkos::ThreadVectorRange(team, nc),
-              [&](const int j, double& acc) { acc += Mp[static_cast<idx>(j) * nr + a] * x[j + v * ldx]; }, r);
-          Kokkos::single(Kokkos::PerThread(team), [&]() { out[a + v * ldo] += r; });
-        }
-      });
+      transposedBlockProductLanes<true>(team, Mp, nr, nc, x, ldx, nv, out, ldo);
       return;
     }
   }
@@ -477,10 +490,18 @@ template <bool HostExec, class Member>
 KOKKOS_INLINE_FUNCTION void setTransposedBlockProduct(const Member& team, const double* Mp, int nr, int nc,
                                                       const double* x, std::ptrdiff_t ldx, int nv, double* out,
                                                       std::ptrdiff_t ldo, double* XT, double* MT) {
-  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
-    for (int v = 0; v < nv; ++v) Kokkos::single(Kokkos::PerThread(team), [&]() { out[a + v * ldo] = 0.0; });
-  });
-  addBlockProduct<HostExec>(team, Mp, true, nr, nc, x, ldx, nv, out, ldo, XT, MT);
+  if constexpr (!HostExec) {
+    // (one pass that overwrites: zeroing by threads and adding by (thread, lane) would map the
+    // rows differently and race)
+    (void)XT;
+    (void)MT;
+    transposedBlockProductLanes<false>(team, Mp, nr, nc, x, ldx, nv, out, ldo);
+  } else {
+    Kokkos::parallel_for(Kokkos::TeamThreadRange(team, nr), [&](const int a) {
+      for (int v = 0; v < nv; ++v) Kokkos::single(Kokkos::PerThread(team), [&]() { out[a + v * ldo] = 0.0; });
+    });
+    addBlockProduct<HostExec>(team, Mp, true, nr, nc, x, ldx, nv, out, ldo, XT, MT);
+  }
 }
 
 /// Gather phase of the single-read apply: for every entry (t, s), s < t, of a block-row

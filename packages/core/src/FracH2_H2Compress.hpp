@@ -9,7 +9,10 @@
 // kernel (a working buffer of CompressionParams::chunk_bytes at a time) twice: once for
 // the block-row weights, once for the projection onto the truncated bases.  Both
 // functions produce a new H2Matrix on the same ClusterTree/BlockTree with per-node ranks
-// (V = U kept; ranks 0 above the coarsest level holding a coupling block).
+// (V = U kept; ranks 0 above the coarsest level holding a coupling block).  For a kernel of
+// x - y on congruent subtrees (a grid) it evaluates, and in the weights transforms, one
+// coupling block per class of translates (CongruentBlocks): on a uniform grid a level's
+// thousands of blocks are a few hundred classes.
 //
 // ALGORITHM (notation: r0_t input rank, r1_t orthonormal rank, k_t compressed rank)
 //  1 Orthogonalise (upsweep).  Leaf: U_t = Q_t R_t (Householder QR, r1_t = min(|t|, r0_t)).
@@ -155,6 +158,9 @@ struct CompressionStats {
   std::int64_t peak_rss_bytes = 0;
   /// lean build: nodes whose orthogonalised basis (Q, R, E') is a congruent node's (congruentNodes)
   std::int64_t congruent_nodes_shared = 0;
+  /// lean build: coupling blocks the weights and the projection asked for, and those evaluated
+  /// (one per class of congruent blocks, CongruentBlocks in the weights' and projection's chunks)
+  std::int64_t coupling_blocks_requested = 0, coupling_blocks_evaluated = 0;
   // seconds (fenced)
   double t_tree = 0, t_bases = 0, t_dense = 0;        // (lean build) interpolation parts
   double t_ortho = 0;                                 // orthogonalisation
@@ -182,6 +188,9 @@ struct CompressionStats {
     if (congruent_nodes_shared > 0)
       os << "  orthogonalised bases of " << congruent_nodes_shared
          << " nodes shared with congruent nodes (translates)\n";
+    if (coupling_blocks_evaluated < coupling_blocks_requested)
+      os << "  coupling blocks evaluated " << coupling_blocks_evaluated << " of " << coupling_blocks_requested
+         << " (congruent blocks once per chunk)\n";
     if (measured_error >= 0)
       os << "  measured relative error " << measured_error << " on " << measured_rows
          << " rows vs direct kernel sums" << (tolerance_reached ? "" : "  ** TOLERANCE NOT REACHED **")
@@ -333,6 +342,72 @@ struct BlockReq {
   i64 row, col, bidx, off;
 };
 
+/// Classes of congruent coupling blocks (CompressCore::block_congruence).  For a kernel of
+/// x - y (Kernel::is_translation_invariant) and congruent subtrees (congruentNodes: the grids of
+/// t and rep(t) are translates), the raw blocks S_ts and S_t's' are the same matrix when
+/// rep(t) = rep(t'), rep(s) = rep(s') and the box offsets lo_s - lo_t and lo_s' - lo_t' agree
+/// (to CongruenceScale::tol, the tolerance the node classes were formed with): then
+/// S_ts = k(g_rep(t) + a_t, g_rep(s) + a_s) depends on a_s - a_t alone.  A chunk of blocks
+/// evaluates (and, in the weights, transforms R S R^T) one block per class.  On a uniform grid
+/// a level's thousands of coupling blocks fall into a few hundred classes.
+class CongruentBlocks {
+ public:
+  /// rep: congruentNodes(T) (or null: every block is its own class).
+  CongruentBlocks(const ClusterTree& T, const std::vector<i64>* rep) : T_(T), rep_(rep), scale_(T) {}
+  bool enabled() const { return rep_ != nullptr; }
+  /// The class of block (r, s) among those added since clear(), or -1.
+  i64 find(i64 r, i64 s) const {
+    if (!enabled()) return -1;
+    const Key q = key(r, s);
+    const auto it = map_.find(hash(q));
+    if (it == map_.end()) return -1;
+    for (const i64 c : it->second)
+      if (same(keys_[c], q)) return c;
+    return -1;
+  }
+  /// Adds (r, s) as a new class (after find gave -1); returns its index.
+  i64 add(i64 r, i64 s) {
+    const i64 c = static_cast<i64>(keys_.size());
+    keys_.push_back(key(r, s));
+    if (enabled()) map_[hash(keys_.back())].push_back(c);
+    return c;
+  }
+  void clear() {
+    map_.clear();
+    keys_.clear();
+  }
+
+ private:
+  struct Key {
+    i64 rep_r = 0, rep_s = 0;
+    double delta[3] = {0, 0, 0};
+  };
+  Key key(i64 r, i64 s) const {
+    Key q;
+    q.rep_r = rep_ ? (*rep_)[r] : r;
+    q.rep_s = rep_ ? (*rep_)[s] : s;
+    for (int k = 0; k < T_.dim(); ++k) q.delta[k] = T_.boxLo(s)[k] - T_.boxLo(r)[k];
+    return q;
+  }
+  std::uint64_t hash(const Key& q) const {
+    std::uint64_t h = CongruenceScale::mix(CongruenceScale::mix(0, static_cast<std::uint64_t>(q.rep_r)),
+                                           static_cast<std::uint64_t>(q.rep_s));
+    for (int k = 0; k < T_.dim(); ++k) h = scale_.mix(h, q.delta[k]);
+    return h;
+  }
+  bool same(const Key& a, const Key& b) const {
+    if (a.rep_r != b.rep_r || a.rep_s != b.rep_s) return false;
+    for (int k = 0; k < T_.dim(); ++k)
+      if (!(std::fabs(a.delta[k] - b.delta[k]) <= scale_.tol)) return false;
+    return true;
+  }
+  const ClusterTree& T_;
+  const std::vector<i64>* rep_;
+  CongruenceScale scale_;
+  std::unordered_map<std::uint64_t, std::vector<i64>> map_;
+  std::vector<Key> keys_;
+};
+
 /// Working state of one compression (host).
 struct CompressCore {
   const ClusterTree* T = nullptr;
@@ -357,6 +432,12 @@ struct CompressCore {
   HostVals raw, til;
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
+  /// Non-null (buildCompressedH2Matrix, a translation-invariant kernel, the whole matrix): the
+  /// node classes of orthogonalize's sharing; congruent coupling blocks are then evaluated and
+  /// transformed once per chunk (CongruentBlocks).  The counts: blocks the four stages asked
+  /// for, blocks evaluated.
+  const std::vector<i64>* block_congruence = nullptr;
+  i64 blocks_requested = 0, blocks_evaluated = 0;
 
   // ---- distributed: one part of a TreePartition (setPartition; absent: the whole matrix).
   // Every stage runs over the part's rows of each level (TreeShare: its subtrees, and the shared
@@ -654,30 +735,49 @@ struct CompressCore {
       const auto& col = B->couplingCol(l);
       const i64 b0 = ClusterTree::levelBegin(l), nrow = rowEnd(l) - b0;
       const double count = countsLevel(l) ? 1.0 : 0.0;
+      CongruentBlocks classes(*T, distributed() ? nullptr : block_congruence);
       i64 a = rowBegin(l) - b0;
       while (a < nrow) {
-        // Chunk of rows [a, e): bounded raw-block bytes.
+        // Chunk of rows [a, e): bounded bytes of the raw blocks evaluated (one per class).
         i64 e = a;
         double bytes = 0;
+        classes.clear();
         while (e < nrow) {
           double rb = 0;
-          for (i64 b = ptr[e]; b < ptr[e + 1]; ++b) rb += double(r0[b0 + e]) * r0[col[b]];
-          rb *= (symmetric ? 8.0 : 16.0);
+          for (int pass = 0; pass < 2; ++pass) {  // 0: the row's new bytes, 1: its classes
+            if (pass == 1 && e > a && bytes + rb > chunk_bytes) break;
+            for (i64 b = ptr[e]; b < ptr[e + 1]; ++b)
+              for (int side = 0; side < (symmetric ? 1 : 2); ++side) {
+                const i64 r = side == 0 ? b0 + e : col[b], c = side == 0 ? col[b] : b0 + e;
+                if (classes.find(r, c) >= 0) continue;
+                if (pass == 0) rb += 8.0 * double(r0[r]) * r0[c];
+                else classes.add(r, c);
+              }
+          }
           if (e > a && bytes + rb > chunk_bytes) break;
           bytes += rb;
           ++e;
         }
         const i64 ta = b0 + a, te = b0 + e;
         auto inC = [&](i64 x) { return x >= ta && x < te; };
-        // Blocks to evaluate and contributions per row.
-        std::vector<BlockReq> reqs;
+        // Blocks to evaluate (one per class) and contributions per row.
+        std::vector<BlockReq> reqs;   // per entry; .off: its class's raw block
+        std::vector<BlockReq> evals;  // per class: what fetch() evaluates
+        std::vector<i64> cls;         // per entry: its class
         std::vector<char> to_row, to_col;
-        std::vector<std::vector<std::pair<i64, bool>>> contrib(e - a);  // (eval idx, as row)
+        std::vector<std::vector<std::pair<i64, bool>>> contrib(e - a);  // (entry, as row)
         i64 off = 0;
+        classes.clear();
         auto add = [&](i64 r, i64 c, i64 bidx, bool row_side, bool col_side) {
           const i64 q = static_cast<i64>(reqs.size());
-          reqs.push_back({r, c, bidx, off});
-          off += i64(r0[r]) * r0[c];
+          i64 u = classes.find(r, c);
+          if (u < 0) {
+            u = classes.add(r, c);
+            evals.push_back({r, c, bidx, off});
+            off += i64(r0[r]) * r0[c];
+          }
+          reqs.push_back({r, c, bidx, evals[u].off});
+          cls.push_back(u);
           to_row.push_back(row_side);
           to_col.push_back(col_side);
           if (row_side) contrib[r - ta].push_back({q, true});
@@ -703,30 +803,32 @@ struct CompressCore {
               add(s, t, mb, false, true);
             }
         }
+        blocks_requested += static_cast<i64>(reqs.size());
+        blocks_evaluated += static_cast<i64>(evals.size());
         double tk = compressClock();
         growHost(raw, off, "frach2::compress::raw");
-        fetch(l, reqs, raw.data());
+        fetch(l, evals, raw.data());
         t_kernel += compressClock() - tk;
         tk = compressClock();
-        // S~ = R_r S R_c^T for every evaluated block.
-        std::vector<i64> toff(reqs.size() + 1, 0);
-        for (std::size_t q = 0; q < reqs.size(); ++q)
-          toff[q + 1] = toff[q] + i64(r1[reqs[q].row]) * r1[reqs[q].col];
+        // S~ = R_r S R_c^T once per class (congruent rows share R: orthogonalize's classes).
+        std::vector<i64> toff(evals.size() + 1, 0);
+        for (std::size_t u = 0; u < evals.size(); ++u)
+          toff[u + 1] = toff[u] + i64(r1[evals[u].row]) * r1[evals[u].col];
         growHost(til, toff.back(), "frach2::compress::tilde");
-        std::vector<double> nrm(reqs.size(), 0.0);
-        hostParallelFor(0, static_cast<i64>(reqs.size()),
-            [&](const i64 q) {
-              const BlockReq& rq = reqs[q];
+        std::vector<double> nrm(evals.size(), 0.0);
+        hostParallelFor(0, static_cast<i64>(evals.size()),
+            [&](const i64 u) {
+              const BlockReq& rq = evals[u];
               const i64 r = rq.row, c = rq.col;
               CMapM S(raw.data() + rq.off, r0[r], r0[c]);
               CMapM Rr(R.data() + R_off[r], r1[r], r0[r]);
               CMapM Rc(R.data() + R_off[c], r1[c], r0[c]);
-              MapM St(til.data() + toff[q], r1[r], r1[c]);
+              MapM St(til.data() + toff[u], r1[r], r1[c]);
               St.noalias() = (Rr * S) * Rc.transpose();
-              nrm[q] = St.squaredNorm();
+              nrm[u] = St.squaredNorm();
             });
         for (std::size_t q = 0; q < reqs.size(); ++q)
-          norm2_far += count * nrm[q] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
+          norm2_far += count * nrm[cls[q]] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
         // Z_t for the rows of the chunk.
         hostParallelFor(ta, te, [&](const i64 t) {
               const int rt = r1[t];
@@ -747,7 +849,7 @@ struct CompressCore {
               }
               for (const auto& cq : contrib[t - ta]) {
                 const BlockReq& rq = reqs[cq.first];
-                CMapM St(til.data() + toff[cq.first], r1[rq.row], r1[rq.col]);
+                CMapM St(til.data() + toff[cls[cq.first]], r1[rq.row], r1[rq.col]);
                 if (cq.second) {  // block (t, s): S~^T is r1_s x r1_t
                   M.middleRows(row, r1[rq.col]) = St.transpose();
                   row += r1[rq.col];
@@ -988,22 +1090,32 @@ struct CompressCore {
       const auto& ooff = out.couplingOffsetHost(l);
       const auto& col = B->couplingCol(l);
       const i64 np = static_cast<i64>(Pb.block.size());
+      CongruentBlocks classes(*T, distributed() ? nullptr : block_congruence);
       i64 a = 0;
       while (a < np) {
-        std::vector<BlockReq> reqs;
+        std::vector<BlockReq> reqs;   // per block; .off: its class's raw block
+        std::vector<BlockReq> evals;  // one per class (CongruentBlocks): what fetch() evaluates
+        classes.clear();
         i64 off = 0;
         i64 e = a;
         while (e < np) {
           const i64 t = Pb.row[e], s = col[Pb.block[e]];
-          const i64 sz = i64(r0[t]) * r0[s];
-          if (e > a && double(off + sz) * 8.0 > chunk_bytes) break;
-          reqs.push_back({t, s, Pb.block[e], off});
-          off += sz;
+          i64 u = classes.find(t, s);
+          if (u < 0) {
+            const i64 sz = i64(r0[t]) * r0[s];
+            if (e > a && double(off + sz) * 8.0 > chunk_bytes) break;
+            u = classes.add(t, s);
+            evals.push_back({t, s, Pb.block[e], off});
+            off += sz;
+          }
+          reqs.push_back({t, s, Pb.block[e], evals[u].off});
           ++e;
         }
+        blocks_requested += static_cast<i64>(reqs.size());
+        blocks_evaluated += static_cast<i64>(evals.size());
         tk = compressClock();
         growHost(raw, off, "frach2::compress::raw");
-        fetch(l, reqs, raw.data());
+        fetch(l, evals, raw.data());
         t_kernel += compressClock() - tk;
         tk = compressClock();
         hostParallelFor(0, e - a, [&](const i64 q) {
@@ -1672,6 +1784,10 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
                      [&](i64 c) { return Elev_h.data() + elev_slot[c - ClusterTree::levelBegin(elev_l)] * i64(r) * r; },
                      &congruent);
   st.congruent_nodes_shared = core.shared_nodes;
+  // Congruent coupling blocks (translates of one another for a kernel of x - y) are evaluated,
+  // and transformed in the weights, once per class (CongruentBlocks); the whole matrix only.
+  if (kernel_is_translation_invariant<Kernel>::value && cp.share_congruent_bases && !part)
+    core.block_congruence = &congruent;
   Elev = Kokkos::View<double*, mem>();
   Elev_h = decltype(Elev_h)();
   U = Kokkos::View<double*, mem>();
@@ -1708,6 +1824,8 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
 
   H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout, share);
   core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la);
+  st.coupling_blocks_requested = core.blocks_requested;
+  st.coupling_blocks_evaluated = core.blocks_evaluated;
   traceMemory("projected");
   src.buf = Kokkos::View<double*, mem>();
   core.releaseWorkspace();  // before the refinement passes build their own

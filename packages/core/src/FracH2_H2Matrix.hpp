@@ -238,6 +238,16 @@ class H2Matrix {
   H2MemoryStats memoryStats() const;
   H2Structure structure() const;
 
+  /// Device execution spaces (not the host): vector lanes per team thread in the coupling,
+  /// downsweep and near-field kernels of the apply.  The lanes of a thread run over the
+  /// columns of a stored row-major block row, so that a warp reads it coalesced (with 1 lane
+  /// every thread walks its own row: 32 rows, 32 cache lines per load of a warp).  A power of
+  /// two in [1, 32] (Kokkos::Cuda's limit); the default, kDefaultTeamVectorLength, is the
+  /// best of the sweep in benchmarks/gpu/README.md.  Host execution spaces always use 1.
+  void setTeamVectorLength(int lanes);
+  int teamVectorLength() const { return vector_length_; }
+  static constexpr int kDefaultTeamVectorLength = 1;
+
   // ---- storage access (for builders; see the layout above) ----
   ranks_type rank() const { return rank_; }
   offsets_type hatOffset() const { return hat_off_; }
@@ -314,7 +324,16 @@ class H2Matrix {
   index_type dense_wsize_ = 0, max_wsize_ = 0;
   // apply work arrays (capacity grows with the number of vectors)
   mutable multivector_type xhat_, yhat_, xc_, z_, w_;
+  int vector_length_ = kDefaultTeamVectorLength;  // setTeamVectorLength
 };
+
+template <class Device>
+void H2Matrix<Device>::setTeamVectorLength(int lanes) {
+  if (lanes < 1 || lanes > 32 || (lanes & (lanes - 1)) != 0)
+    throw std::invalid_argument("frach2::H2Matrix::setTeamVectorLength: lanes = " + std::to_string(lanes) +
+                                ", expected a power of two in [1, 32]");
+  vector_length_ = lanes;
+}
 
 
 template <class Device>

@@ -163,6 +163,19 @@ TEST(CoreBadInput, ApplyShapes) {
   EXPECT_INVALID(empty.apply(X, X), "empty");
 }
 
+TEST(CoreBadInput, TeamVectorLength) {
+  Points P = randomCloud(2, 300, -1, 1);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params());
+  for (int lanes : {0, -1, 3, 12, 64}) {
+    const std::string given = "lanes = " + std::to_string(lanes);
+    EXPECT_INVALID(A.setTeamVectorLength(lanes), "setTeamVectorLength", given.c_str(), "a power of two in [1, 32]");
+  }
+  EXPECT_EQ(A.teamVectorLength(), H2Matrix<Device>::kDefaultTeamVectorLength);  // nothing changed
+  A.setTeamVectorLength(16);
+  EXPECT_EQ(A.teamVectorLength(), 16);
+}
+
 // A kernel with a NaN at one far pair and one with an infinite self-interaction: a clear
 // error naming the kernel, not a silently wrong matrix.
 namespace {

@@ -249,6 +249,16 @@ TEST(CoreH2Compress, CongruentBasesChangeNothingButWorkspace) {
     auto Coff = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, hp, off, &soff);
     EXPECT_GT(son.congruent_nodes_shared, 0);
     EXPECT_EQ(soff.congruent_nodes_shared, 0);
+    // Congruent coupling blocks evaluated once per class with sharing, every one without it.
+    EXPECT_GT(soff.coupling_blocks_requested, 0);
+    EXPECT_EQ(soff.coupling_blocks_evaluated, soff.coupling_blocks_requested);
+    EXPECT_EQ(son.coupling_blocks_requested, soff.coupling_blocks_requested);
+    EXPECT_LT(son.coupling_blocks_evaluated, son.coupling_blocks_requested);
+    if (P.n == 97 * 97)  // the uniform grid: most blocks are translates of another
+      EXPECT_LT(son.coupling_blocks_evaluated, son.coupling_blocks_requested / 4);
+    std::printf("%lld points: coupling blocks evaluated %lld of %lld\n", static_cast<long long>(P.n),
+                static_cast<long long>(son.coupling_blocks_evaluated),
+                static_cast<long long>(son.coupling_blocks_requested));
     std::printf("%lld points: orthogonalised bases of %lld of %lld nodes shared\n", static_cast<long long>(P.n),
                 static_cast<long long>(son.congruent_nodes_shared), static_cast<long long>(Con.clusterTree().numNodes()));
     EXPECT_NEAR(son.norm_fro, soff.norm_fro, 1e-12 * soff.norm_fro);

@@ -232,6 +232,26 @@ TEST(CoreTree, CongruentNodes) {
   checkCongruent(clusteredCloud(3, 2500), 32, 0.0, 0.0);
 }
 
+// The classes of congruent nodes are a property of the grid's shape, not of its coordinates:
+// a 129 x 129 grid (spacing extent / 128) has as many classes per level on [-1, 1]^2 (dyadic
+// coordinates) as on [-8.9392, 8.9392]^2 (frach2's Case 1 domain) or [0.3, 1.7]^2.  (The
+// hash buckets once were exactly 1e-6 x extent wide: 1e6 / 128 = 7812.5 buckets per spacing
+// put every other grid point on a bucket boundary, and the rounding of a non-dyadic domain
+// sent translates to different buckets -- 90 leaf classes instead of 5 at Nx = 641.)
+TEST(CoreTree, CongruenceDoesNotDependOnTheDomain) {
+  auto classesPerLevel = [](const Points& P) {
+    ClusterTree T(P.x.data(), P.n, P.dim);
+    const auto rep = congruentNodes(T);
+    std::vector<int> count(T.leafLevel() + 1, 0);
+    for (std::int64_t t = 0; t < T.numNodes(); ++t) count[ClusterTree::levelOf(t)] += rep[t] == t ? 1 : 0;
+    return count;
+  };
+  const std::vector<int> dyadic = classesPerLevel(uniformGrid(2, -1, 1, 129));
+  EXPECT_LE(dyadic.back(), 8);  // leaves: a handful of rectangle shapes
+  for (const auto& [lo, hi] : {std::pair<double, double>{-8.939166702503561, 8.939166702503561}, {0.3, 1.7}})
+    EXPECT_EQ(classesPerLevel(uniformGrid(2, lo, hi, 129)), dyadic) << "domain [" << lo << ", " << hi << "]^2";
+}
+
 TEST(CoreTree, PermutationRoundTrip) {
   Points P = randomCloud(2, 5000, -1, 1, 11);
   ClusterTree T(P.x.data(), P.n, 2);
