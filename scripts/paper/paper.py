@@ -84,12 +84,15 @@ def case1(op, alpha, nx, dim=2):
         sets["Operator/H2/Compression tolerance"] = "1e-6"
     est = RATE_DENSE_CASE1 * n * n if op == "dense" else RATE_H2_CASE1 * n
     if dim == 3:
-        # m = 6 (216 interpolation points per box) keeps the 3D operator error below 1e-6 up to
-        # Nx = 33 (3.6e-7 measured at Nx = 13); at Nx = 41 it measured 9.97e-7 and Automatic m
-        # rebuilt with m = 8 (the first build a third of the time), so larger grids start at 8.
+        # m = 6 (216 interpolation points per box) keeps the 3D operator error near 1e-6 (3.6e-7
+        # at Nx = 13, 9.97e-7 at Nx = 41, where Automatic m rebuilt with m = 8).  Above Nx = 41
+        # m stays 6 (Automatic m off; the measured error is in the summary): with m = 8 the
+        # compression's weights (a QR of ~10^5 x 512 per upper node) ran > 25 minutes at 64^3.
         # m = 10 would mean ranks of 1,000 before compression.
         sets["Discretization/Dimension"] = "3"
-        sets["Operator/H2/Chebyshev points per dimension"] = "6" if nx <= 41 else "8"
+        sets["Operator/H2/Chebyshev points per dimension"] = "6"
+        if nx > 41:
+            sets["Operator/Automatic m"] = "false"
         est *= 3
     return Case("case1_%s%s_a%.1f_nx%d" % (op, "_3d" if dim == 3 else "", alpha, nx), sets, est)
 
