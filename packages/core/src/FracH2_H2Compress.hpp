@@ -367,14 +367,15 @@ class CongruentBlocks {
   }
   /// Adds (r, s) as a new class (after find gave -1); returns its index.
   i64 add(i64 r, i64 s) {
-    const i64 c = static_cast<i64>(keys_.size());
+    if (!enabled()) return classes_++;  // (no keys: nothing is ever looked up)
     keys_.push_back(key(r, s));
-    if (enabled()) map_[hash(keys_.back())].push_back(c);
-    return c;
+    map_[hash(keys_.back())].push_back(classes_);
+    return classes_++;
   }
   void clear() {
     map_.clear();
     keys_.clear();
+    classes_ = 0;
   }
 
  private:
@@ -406,6 +407,7 @@ class CongruentBlocks {
   CongruenceScale scale_;
   std::unordered_map<std::uint64_t, std::vector<i64>> map_;
   std::vector<Key> keys_;
+  i64 classes_ = 0;
 };
 
 /// Working state of one compression (host).
@@ -742,20 +744,23 @@ struct CompressCore {
         i64 e = a;
         double bytes = 0;
         classes.clear();
-        while (e < nrow) {
-          double rb = 0;
-          for (int pass = 0; pass < 2; ++pass) {  // 0: the row's new bytes, 1: its classes
-            if (pass == 1 && e > a && bytes + rb > chunk_bytes) break;
-            for (i64 b = ptr[e]; b < ptr[e + 1]; ++b)
-              for (int side = 0; side < (symmetric ? 1 : 2); ++side) {
-                const i64 r = side == 0 ? b0 + e : col[b], c = side == 0 ? col[b] : b0 + e;
-                if (classes.find(r, c) >= 0) continue;
-                if (pass == 0) rb += 8.0 * double(r0[r]) * r0[c];
-                else classes.add(r, c);
-              }
+        // (block (t, s) of row e, and for a non-symmetric kernel its mirror (s, t) too)
+        auto forRowBlocks = [&](i64 row, auto&& f) {
+          for (i64 b = ptr[row]; b < ptr[row + 1]; ++b) {
+            f(b0 + row, col[b]);
+            if (!symmetric) f(col[b], b0 + row);
           }
+        };
+        while (e < nrow) {
+          double rb = 0;  // the row's blocks in no class of the chunk yet
+          forRowBlocks(e, [&](i64 r, i64 c) {
+            if (classes.find(r, c) < 0) rb += 8.0 * double(r0[r]) * r0[c];
+          });
           if (e > a && bytes + rb > chunk_bytes) break;
           bytes += rb;
+          forRowBlocks(e, [&](i64 r, i64 c) {
+            if (classes.find(r, c) < 0) classes.add(r, c);
+          });
           ++e;
         }
         const i64 ta = b0 + a, te = b0 + e;
