@@ -71,3 +71,9 @@ frach2_expect_failure(history_unwritable "nonexistent-dir"
 # CG needs a symmetric -A: non-uniform volumes are refused by name (GMRES is accepted).
 frach2_expect_failure(cg_nonuniform_volumes "Solver = CG needs a symmetric operator.*use Case 2 steady/Solver = GMRES"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonuniform-volumes.csv")
+# The GPU asked of a host-only frach2: refused by name, with the build the GPU needs.
+frach2_expect_failure(execution_space_cuda
+  "Operator/H2/Execution space = \"Cuda\": this frach2 runs the H2 operator on the host only.*FRACH2_ENABLE_CUDA=ON"
+  --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda")
+frach2_expect_failure(execution_space_unknown "\"Operator/H2/Execution space\" = \"GPU\" is not one of"
+  --set "Operator/Type=H2" --set "Operator/H2/Execution space=GPU")

@@ -41,6 +41,11 @@ Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidP
          "Store near-field blocks whose points are a translate of another block's once (the kernel depends "
          "on x - y only): on a uniform grid nearly the whole near field is a few hundred distinct blocks, "
          "so its memory and most of its share of an apply vanish; no effect on scattered points");
+  p->set("Execution space", std::string("Host"),
+         "Where the H2 matrix lives and is applied: Host (the Kokkos host space Tpetra's node uses). Cuda is "
+         "recognised and refused with the build it needs: Debian's Trilinos 13.2 is host-only, so the GPU runs "
+         "the engine's own programs (scripts/gpu/, ARCHITECTURE.md §7), not frach2",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Host", "Cuda"))));
   p->set("Compression tolerance", 0.0,
          "Algebraic compression (the paper's §3.3) to this relative tolerance, in [0, 1); 0 = none (rank m^d "
          "everywhere)", dblRange(0.0, 1.0));

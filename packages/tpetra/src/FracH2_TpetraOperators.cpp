@@ -189,6 +189,20 @@ Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> crea
 }
 
 H2Params h2ParamsFromList(const Teuchos::ParameterList& hp, double smoothingLength) {
+  if (hp.isParameter("Execution space") && hp.get<std::string>("Execution space") != "Host") {
+    // The Tpetra adapters run the engine on HostDevice; a CUDA Kokkos cannot share a process
+    // with Debian's Trilinos (its Teuchos links Trilinos' own host-only Kokkos).
+    throw std::invalid_argument(
+        "Operator/H2/Execution space = \"" + hp.get<std::string>("Execution space") +
+        "\": this frach2 runs the H2 operator on the host only (its Tpetra and Kokkos are Trilinos' own, "
+#ifdef KOKKOS_ENABLE_CUDA
+        "and its Tpetra adapters do not place the matrix on the GPU yet"
+#else
+        "built without CUDA: KOKKOS_ENABLE_CUDA is off"
+#endif
+        "); the GPU path is the engine-only build, cmake -DFRACH2_ENABLE_TRILINOS=OFF -DFRACH2_ENABLE_CUDA=ON "
+        "(scripts/gpu/build-cuda.sh, scripts/gpu/run-prepared.sh). Expected \"Host\"");
+  }
   H2Params h2;
   h2.leaf_size = hp.get<int>("Leaf size");
   h2.eta = hp.get<double>("Eta");
