@@ -19,7 +19,23 @@
 //                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]
 //                       [--seed 1] [--compress-eps 1e-5 (0: none)] [--no-host]
 //                       [--lanes 1,4,8,16,32] [--max-vectors 64] [--max-interp-vectors 64]
-//                       [Kokkos options]
+//                       [--bad-input] [--inverse [--expect-u0 V]] [Kokkos options]
+//
+// --inverse: instead of the check, Case 2 steady with the approximate inverse on the device
+// (issue 12 items 4-5), the paper's Table 4 at --n-side 161 (N = 25,921): particles on the grid
+// of [-4, 4]^2 (frach2's Case 2 domain), s = 2h, A = h^2 K compressed to 1e-10 (give --m 14, the
+// steady solve's m) and its copy at 1e-6 for the products (frach2's "Operator tolerance"), the
+// hyperpower inverse of -A + 1e-4 I with the library's defaults (HyperpowerParams: frach2's Case 2
+// steady/Approximate inverse), then preconditioned CG on -A u = -q (q the Gaussian source, from 0,
+// to 1e-10 relative residual, as Belos there) with every vector in device Views.  Prints the
+// phases' times, CG's iterations and time per iteration and u(0); --expect-u0 V fails the run if
+// |u(0) - V| > 1e-6 |V| (V: frach2's host solve, benchmarks/inverse.md).
+//
+// --bad-input: instead of the check, the device's refusals (issue 12 item 7): the H2 matrix of
+// the --n-side grid at --m (e.g. 4096 and 16: ~TB) must be refused before any allocation with
+// the bytes it needs and the card's free and total memory, the free memory unchanged; a
+// kernel launched with an invalid configuration must be reported by checkDeviceErrors and by
+// the next H2Matrix::apply (naming it), and the apply after that must be right again.
 //
 // --max-vectors / --max-interp-vectors: skip the widths above (compressed / interpolation
 // matrix), for sizes whose one-core host applies would not fit a device call.
@@ -40,6 +56,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <functional>
+#include <iostream>
 #include <limits>
 #include <random>
 #include <string>
@@ -48,6 +66,7 @@
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Matrix.hpp"
+#include "FracH2_Hyperpower.hpp"
 #include "FracH2_Kernels.hpp"
 #include "FracH2_ParticleSet.hpp"
 
@@ -75,6 +94,9 @@ struct Options {
   unsigned seed = 1;
   double compress_eps = 1e-5;  // 0: no compression
   bool host = true;            // --no-host: device timings only
+  bool bad_input = false;      // --bad-input: only the device's error checks (below)
+  bool inverse = false;        // --inverse: Case 2 steady with the approximate inverse (below)
+  double expect_u0 = std::numeric_limits<double>::quiet_NaN();
   std::vector<int> lanes;      // --lanes: team vector lengths to sweep (device, compressed)
   int max_nv = 64, max_interp_nv = 64;
 };
@@ -95,6 +117,9 @@ Options parse(int argc, char** argv) {
     else if (is("--seed")) o.seed = static_cast<unsigned>(std::atol(argv[++i]));
     else if (is("--compress-eps")) o.compress_eps = std::atof(argv[++i]);
     else if (std::strcmp(argv[i], "--no-host") == 0) o.host = false;
+    else if (std::strcmp(argv[i], "--bad-input") == 0) o.bad_input = true;
+    else if (std::strcmp(argv[i], "--inverse") == 0) o.inverse = true;
+    else if (is("--expect-u0")) o.expect_u0 = std::atof(argv[++i]);
     else if (is("--max-vectors")) o.max_nv = std::atoi(argv[++i]);
     else if (is("--max-interp-vectors")) o.max_interp_nv = std::atoi(argv[++i]);
     else if (is("--lanes")) {
@@ -276,6 +301,221 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
   return r;
 }
 
+#ifdef KOKKOS_ENABLE_CUDA
+__global__ void noopKernel() {}
+#endif
+
+// --bad-input (see the header).  Returns the number of failed expectations.
+int badInputChecks(const Options& o) {
+  int failures = 0;
+  auto expect = [&](const char* what, const std::function<void()>& f, std::initializer_list<const char*> words) {
+    std::string msg;
+    try {
+      f();
+    } catch (const std::exception& e) {
+      msg = e.what();
+    }
+    bool ok = !msg.empty();
+    for (const char* w : words) ok = ok && msg.find(w) != std::string::npos;
+    std::printf("[bad input] %s: %s\n  message: %s\n", what, ok ? "OK" : "FAIL",
+                msg.empty() ? "(nothing thrown)" : msg.c_str());
+    if (!ok) ++failures;
+  };
+#ifdef KOKKOS_ENABLE_CUDA
+  const frach2::DeviceMemory before = frach2::deviceMemory();
+  std::printf("[bad input] card: %s free of %s\n", frach2::formatBytes(double(before.free)).c_str(),
+              frach2::formatBytes(double(before.total)).c_str());
+  {
+    const frach2::ParticleSet big =
+        frach2::makeUniformGrid(2, {-1.0, -1.0, 0.0}, {1.0, 1.0, 0.0}, {o.n_side, o.n_side, 1});
+    frach2::DDKernel<Kokkos::CudaSpace> kernel(2, o.alpha, 2.0 * big.spacing);
+    frach2::H2Params params;
+    params.leaf_size = o.leaf;
+    params.eta = o.eta;
+    params.cheb_points = o.m;
+    const double t0 = now();
+    expect("an H2 matrix larger than the card",
+           [&] { (void)frach2::buildH2Matrix<GpuDevice>(big.coords.data(), big.size(), 2, kernel, params); },
+           {"Chebyshev points per dimension", "of GPU memory", "of the card's", "(cudaMemGetInfo)"});
+    const frach2::DeviceMemory after = frach2::deviceMemory();
+    const double grew = double(before.free - after.free);
+    std::printf("[bad input] refused after %.2f s; free device memory changed by %s: %s\n", now() - t0,
+                frach2::formatBytes(std::abs(grew)).c_str(), grew < 64.0 * 1048576.0 ? "OK" : "FAIL");
+    if (!(grew < 64.0 * 1048576.0)) ++failures;
+  }
+  {
+    const frach2::ParticleSet grid = frach2::makeUniformGrid(2, {-1.0, -1.0, 0.0}, {1.0, 1.0, 0.0}, {64, 64, 1});
+    frach2::DDKernel<Kokkos::CudaSpace> kernel(2, o.alpha, 2.0 * grid.spacing);
+    frach2::H2Params params;
+    params.cheb_points = 6;
+    auto A = frach2::buildH2Matrix<GpuDevice>(grid.coords.data(), grid.size(), 2, kernel, params);
+    using MV = Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::CudaSpace>;
+    MV X("X", grid.size(), 1), Y("Y", grid.size(), 1), Y2("Y2", grid.size(), 1);
+    Kokkos::deep_copy(X, 1.0);
+    A.apply(X, Y);
+    Kokkos::fence();
+    noopKernel<<<1, 4096>>>();  // 4096 threads per block: more than any card allows
+    expect("a launch of 4096 threads per block, checkDeviceErrors", [&] { frach2::checkDeviceErrors("the self-test"); },
+           {"the self-test", "a GPU kernel failed", "cudaError"});  // (CUDA 13: cudaErrorInvalidValue)
+    noopKernel<<<1, 4096>>>();
+    expect("the same, then H2Matrix::apply", [&] { A.apply(X, Y2); }, {"frach2::H2Matrix::apply", "a GPU kernel failed", "cudaError"});
+    A.apply(X, Y2);  // the error was reported (and cleared): the next apply is right again
+    Kokkos::fence();
+    auto yh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y);
+    auto y2h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Y2);
+    double diff = 0, norm = 0;
+    for (std::int64_t i = 0; i < grid.size(); ++i) {
+      diff = std::max(diff, std::abs(yh(i, 0) - y2h(i, 0)));
+      norm = std::max(norm, std::abs(yh(i, 0)));
+    }
+    const bool ok = norm > 0 && diff <= 1e-14 * norm;
+    std::printf("[bad input] the apply after the reported error: max |Y2 - Y| = %.3g (|Y| %.3g): %s\n", diff, norm,
+                ok ? "OK" : "FAIL");
+    if (!ok) ++failures;
+  }
+#else
+  (void)o;
+  (void)expect;
+  std::printf("[bad input] a host-only build: no device to refuse or fail (the host's refusals are tested by ctest)\n");
+#endif
+  std::printf("h2_gpu_check --bad-input: %s (%d failed)\n", failures == 0 ? "OK" : "FAILED", failures);
+  return failures;
+}
+
+// CG's vector operations on the first column of device Views (named functions: CUDA's
+// extended lambdas may not be defined inside another lambda).
+template <class Exec, class V>
+double dotOf(const V& a, const V& c) {
+  double acc = 0;
+  Kokkos::parallel_reduce(
+      "frach2::gpu_check::dot", Kokkos::RangePolicy<Exec>(0, a.extent(0)),
+      KOKKOS_LAMBDA(const std::int64_t i, double& sum) { sum += a(i, 0) * c(i, 0); }, acc);
+  return acc;
+}
+template <class Exec, class V>
+void axpbyOf(const V& y, double beta, double a, const V& x) {  // y = beta y + a x
+  Kokkos::parallel_for(
+      "frach2::gpu_check::axpby", Kokkos::RangePolicy<Exec>(0, y.extent(0)),
+      KOKKOS_LAMBDA(const std::int64_t i) { y(i, 0) = beta * y(i, 0) + a * x(i, 0); });
+}
+
+// --inverse (see the header).  Returns the number of failed expectations.
+template <class Device>
+int inverseRun(const Options& o) {
+  using mem = typename Device::memory_space;
+  using exec = typename Device::execution_space;
+  using MV = Kokkos::View<double**, Kokkos::LayoutLeft, mem>;
+  const double L = 4.0;
+  const frach2::ParticleSet grid =
+      frach2::makeUniformGrid(2, {-L, -L, 0.0}, {L, L, 0.0}, {o.n_side, o.n_side, 1});
+  const std::int64_t n = grid.size();
+  const double h = grid.spacing, s = 2.0 * h, vol = h * h;
+  std::printf("inverse: device %s; Case 2 steady, N = %lld (%d^2 grid on [-4,4]^2), alpha %.3g, s = 2h = %.6g, "
+              "m %d, eta %.3g, leaf %lld\n",
+              exec::name(), static_cast<long long>(n), o.n_side, o.alpha, s, o.m, o.eta,
+              static_cast<long long>(o.leaf));
+  frach2::DDKernel<mem> kernel(2, o.alpha, s);
+  frach2::H2Params hp;
+  hp.leaf_size = o.leaf;
+  hp.eta = o.eta;
+  hp.cheb_points = o.m;
+  hp.min_gap = 4.0 * s;  // frach2's "Minimum gap" default (in smoothing lengths)
+  frach2::CompressionParams cp;
+  cp.eps = 1e-10;
+  double t0 = now();
+  const auto A = frach2::buildCompressedH2Matrix<Device>(grid.coords.data(), n, 2, kernel, hp, cp);
+  Kokkos::fence();
+  const double t_a = now() - t0;
+  cp.eps = 1e-6;
+  t0 = now();
+  const auto Kp = frach2::buildCompressedH2Matrix<Device>(grid.coords.data(), n, 2, kernel, hp, cp);
+  Kokkos::fence();
+  const double t_kp = now() - t0;
+  std::printf("[inverse] operator at 1e-10: %.3f s, %.1f MiB; products' copy at 1e-6: %.3f s, %.1f MiB\n", t_a,
+              A.memoryStats().totalBytes() / 1048576.0, t_kp, Kp.memoryStats().totalBytes() / 1048576.0);
+  std::fflush(stdout);
+  frach2::HyperpowerParams ip;  // the library's defaults, as frach2's Case 2 steady/Approximate inverse
+  ip.log = &std::cout;
+  frach2::HyperpowerStats st;
+  t0 = now();
+  const auto X = frach2::hyperpowerInverse<Device>(Kp, -vol, ip, &st);
+  Kokkos::fence();
+  const double t_inv = now() - t0;
+  double sampling = 0, compressing = 0;
+  for (const auto& it : st.iterations) {
+    sampling += it.sampling_seconds;
+    compressing += it.compress_seconds;
+  }
+  std::printf("[inverse] approximate inverse: %.3f s (%zu iterations: products %.3f s, compression %.3f s), "
+              "residual estimate %.4g, %.1f MiB (low rank %.1f)\n",
+              t_inv, st.iterations.size(), sampling, compressing, st.final_residual,
+              X.memoryStats().totalBytes() / 1048576.0, X.memoryStats().lowRankBytes() / 1048576.0);
+  std::fflush(stdout);
+
+  // Preconditioned CG on -A u = -q, every vector on the device.
+  MV b("b", n, 1), u("u", n, 1), r("r", n, 1), z("z", n, 1), pv("p", n, 1), q("q", n, 1);
+  {
+    auto bh = Kokkos::create_mirror_view(b);
+    const double qn = 1.0 / (2.0 * M_PI);
+    for (std::int64_t i = 0; i < n; ++i) {
+      const double x = grid.coords[2 * i], y = grid.coords[2 * i + 1];
+      bh(i, 0) = -qn * std::exp(-0.5 * (x * x + y * y));
+    }
+    Kokkos::deep_copy(b, bh);
+  }
+  auto dot = [](const MV& a, const MV& c) { return dotOf<exec>(a, c); };
+  auto axpy = [](const MV& y, double a, const MV& x) { axpbyOf<exec>(y, 1.0, a, x); };  // y += a x
+  Kokkos::fence();
+  t0 = now();
+  Kokkos::deep_copy(u, 0.0);
+  Kokkos::deep_copy(r, b);
+  const double bnorm = std::sqrt(dot(b, b));
+  X.apply(r, z);
+  Kokkos::deep_copy(pv, z);
+  double rz = dot(r, z), rel = 1.0;
+  int it = 0;
+  const int maxit = 2000;
+  while (it < maxit) {
+    A.apply(pv, q, -vol, 0.0);  // q = -A p
+    const double a = rz / dot(pv, q);
+    axpy(u, a, pv);
+    axpy(r, -a, q);
+    ++it;
+    rel = std::sqrt(dot(r, r)) / bnorm;
+    if (rel <= 1e-10) break;
+    X.apply(r, z);
+    const double rz_new = dot(r, z);
+    const double beta = rz_new / rz;
+    rz = rz_new;
+    axpbyOf<exec>(pv, beta, 1.0, z);  // p = z + beta p
+  }
+  Kokkos::fence();
+  const double t_cg = now() - t0;
+  auto uh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), u);
+  const std::int64_t origin = std::int64_t(o.n_side / 2) * o.n_side + o.n_side / 2;
+  const double u0 = uh(origin, 0);
+  std::printf("[inverse] CG: %d iterations to %.2e, %.3f s (%.3f ms per iteration), u(0) = %.10f "
+              "(at (%.3g, %.3g))\n",
+              it, rel, t_cg, 1e3 * t_cg / std::max(1, it), u0, grid.coords[2 * origin], grid.coords[2 * origin + 1]);
+  int failures = 0;
+  if (!(rel <= 1e-10)) {
+    std::printf("[inverse] FAIL: CG did not reach 1e-10 in %d iterations\n", maxit);
+    ++failures;
+  }
+  if (std::isfinite(o.expect_u0)) {
+    const bool ok = std::abs(u0 - o.expect_u0) <= 1e-6 * std::abs(o.expect_u0);
+    std::printf("[inverse] u(0) against the host's %.10f: %.3g relative: %s\n", o.expect_u0,
+                std::abs(u0 - o.expect_u0) / std::abs(o.expect_u0), ok ? "OK" : "FAIL");
+    if (!ok) ++failures;
+  }
+  std::printf("\nSUMMARY inverse N %lld | operator 1e-10 %.3f s | products' copy 1e-6 %.3f s | inverse %.3f s "
+              "(%zu iterations) | CG %d iterations %.3f s (%.3f ms each) | u(0) %.10f\n",
+              static_cast<long long>(n), t_a, t_kp, t_inv, st.iterations.size(), it, t_cg,
+              1e3 * t_cg / std::max(1, it), u0);
+  std::printf("h2_gpu_check --inverse: %s\n", failures == 0 ? "OK" : "FAILED");
+  return failures;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -283,6 +523,11 @@ int main(int argc, char** argv) {
   Kokkos::initialize(argc, argv);
   {
     const Options o = parse(argc, argv);
+    if (o.bad_input || o.inverse) {
+      failures = o.bad_input ? badInputChecks(o) : inverseRun<GpuDevice>(o);
+      Kokkos::finalize();
+      return failures == 0 ? 0 : 1;
+    }
     // Points: the nodal uniform grid of packages/fracdiff (x fastest), point-major.
     const frach2::ParticleSet grid =
         frach2::makeUniformGrid(2, {-1.0, -1.0, 0.0}, {1.0, 1.0, 0.0}, {o.n_side, o.n_side, 1});

@@ -415,6 +415,8 @@ void H2Matrix<Device>::apply(const const_multivector_type& X, const multivector_
     multiplyClusterOrder(xc, z);
   }
   combine(z, Y, alpha, beta, true);
+  // (no synchronisation: a failed launch is reported now, a failed execution at the next fence)
+  if (isDeviceOnlyMemory<memory_space>()) checkDeviceErrors("frach2::H2Matrix::apply");
 }
 
 template <class Device>
@@ -428,6 +430,7 @@ void H2Matrix<Device>::applyClusterOrder(const const_multivector_type& X,
   auto z = Kokkos::subview(z_, Kokkos::ALL(), std::make_pair(0, nv));
   if (alpha != 0.0) multiplyClusterOrder(X, z);
   combine(z, Y, alpha, beta, false);
+  if (isDeviceOnlyMemory<memory_space>()) checkDeviceErrors("frach2::H2Matrix::applyClusterOrder");
 }
 
 }  // namespace frach2

@@ -455,6 +455,7 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
     detail::fillDenseBlockList<exec, mem>(kernel, d, rows, cols, offs, X, nbeg, nend, A.dense());
   }
   lap(tm.dense);
+  if (isDeviceOnlyMemory<mem>()) checkDeviceErrors("frach2::buildH2Matrix (the interpolation's kernels)");
   if (timings) *timings = tm;
 }
 
@@ -478,7 +479,8 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   const std::vector<double> rd(ranks.begin(), ranks.end());
   std::ostringstream what;
   what << "\"Chebyshev points per dimension\" m = " << cheb_points << " (rank " << r << ")";
-  checkH2MemoryFits(estimateH2Memory(*tree, *blocks, rd, detail::kernel_is_symmetric<Kernel>::value), what.str());
+  checkH2MemoryFits(estimateH2Memory(*tree, *blocks, rd, detail::kernel_is_symmetric<Kernel>::value), what.str(),
+                    isDeviceOnlyMemory<typename Device::memory_space>());
   // Every entry is written by fillByInterpolation: skip the zero fill (it was half the
   // build time at N = 16384).
   const double t0 = detail::wallSeconds();
@@ -551,7 +553,7 @@ H2Matrix<Device> buildH2MatrixPart(const double* coords, std::int64_t n, int dim
     std::ostringstream what;
     what << "\"Chebyshev points per dimension\" m = " << params.cheb_points << " (rank " << r << ", part " << part
          << " of " << parts << ")";
-    checkH2MemoryFits(est, what.str());
+    checkH2MemoryFits(est, what.str(), isDeviceOnlyMemory<typename Device::memory_space>());
   }
   constexpr bool symmetric = detail::kernel_is_symmetric<Kernel>::value;
   const PartDenseLayout layout = partDenseLayout(

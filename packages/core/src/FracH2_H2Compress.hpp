@@ -1253,6 +1253,7 @@ struct KernelBlockSource {
           });
         });
     Kokkos::fence();
+    if (isDeviceOnlyMemory<mem>()) checkDeviceErrors("frach2::buildCompressedH2Matrix (the coupling blocks' kernel)");
     Kokkos::View<double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> hout(out, need);
     Kokkos::deep_copy(hout, Kokkos::subview(buf, std::make_pair(i64(0), need)));
   }
@@ -1599,6 +1600,15 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
     try {
       requireHostMemory(peak_here, what.str(), "expected fewer points or a smaller \"Chebyshev points per dimension\"",
                         1.0, true);
+      if (isDeviceOnlyMemory<typename Device::memory_space>()) {
+        // On the GPU: the dense blocks twice at the end (the interpolation's and the output's),
+        // the output's low-rank part (<= the interpolation's bases and transfers), the blocks'
+        // buffer and the Chebyshev grids; the weights and the truncation stay on the host.
+        const double device_peak = 2.0 * dense_here + part_fraction * (est.basis + est.transfer + est.workspace) +
+                                   cp.chunk_bytes;
+        requireDeviceMemory(device_peak, what.str(),
+                            "expected fewer points or a smaller \"Chebyshev points per dimension\"", true);
+      }
     } catch (const std::exception& e) {
       if (!part) throw;
       failure = e.what();

@@ -495,12 +495,15 @@ H2MemoryEstimate estimateH2Memory(const ClusterTree& T, const BlockTree& B,
   return e;
 }
 
-void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter) {
+void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter, bool on_device) {
   std::ostringstream what;
   what << "frach2::buildH2Matrix: " << parameter << " (couplings " << formatBytes(est.coupling) << ", bases "
        << formatBytes(est.basis) << ", transfers " << formatBytes(est.transfer) << ", dense "
        << formatBytes(est.dense) << ")";
-  requireHostMemory(est.total(), what.str(), "expected a smaller value", 1.0, true);
+  if (on_device)  // (the host then holds the trees only)
+    requireDeviceMemory(est.total(), what.str(), "expected a smaller value or fewer points", true);
+  else
+    requireHostMemory(est.total(), what.str(), "expected a smaller value", 1.0, true);
 }
 
 }  // namespace frach2

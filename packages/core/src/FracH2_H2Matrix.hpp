@@ -146,8 +146,16 @@ PartDenseLayout partDenseLayout(const ClusterTree& tree, const BlockTree& blocks
                                 const std::vector<std::int64_t>& whole_offsets, bool symmetric);
 
 /// Throws std::invalid_argument naming `parameter` if the estimate exceeds the host's
-/// MemAvailable (when that can be read).
-void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter);
+/// MemAvailable (when that can be read) or, on_device, the GPU's free memory (cudaMemGetInfo),
+/// before anything is allocated.
+void checkH2MemoryFits(const H2MemoryEstimate& est, const std::string& parameter, bool on_device = false);
+
+/// True for memory the host cannot read (CudaSpace): the matrix's values live on the GPU, so
+/// the pre-allocation checks ask the device's free memory, not the host's.
+template <class MemorySpace>
+constexpr bool isDeviceOnlyMemory() {
+  return !Kokkos::SpaceAccessibility<Kokkos::HostSpace, MemorySpace>::accessible;
+}
 
 template <class Device>
 class H2Matrix;
@@ -246,7 +254,10 @@ class H2Matrix {
   /// best of the sweep in benchmarks/gpu/README.md.  Host execution spaces always use 1.
   void setTeamVectorLength(int lanes);
   int teamVectorLength() const { return vector_length_; }
-  static constexpr int kDefaultTeamVectorLength = 1;
+  /// 4: the sweep of 2026-12-23 on an H100 (benchmarks/gpu/README.md): the compressed apply at
+  /// N = 1,048,576 / 2,096,704 in 2.57 / 6.09 ms against 4.87 / 11.30 ms with 1 lane (8: 2.84 /
+  /// 5.87 ms; 16 and 32 slower; at N = 65,536 all of 1, 2, 4 within 12 %).
+  static constexpr int kDefaultTeamVectorLength = 4;
 
   // ---- storage access (for builders; see the layout above) ----
   ranks_type rank() const { return rank_; }

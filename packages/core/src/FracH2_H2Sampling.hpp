@@ -239,6 +239,18 @@ inline double samplingClock() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+/// y(:, 0:nv) -= x(:, 0:nv) on the views' execution space.  A function of its own, not inside
+/// ProductSampler: that class is a template on the product's type (a lambda), and CUDA cannot
+/// name a device lambda whose enclosing function's template arguments hold a closure type.
+template <class Exec, class Y, class X>
+void subtractColumns(const Y& y, const X& x, int nv) {
+  Kokkos::parallel_for(
+      "frach2::sample::subtract", Kokkos::RangePolicy<Exec>(0, static_cast<std::int64_t>(y.extent(0))),
+      KOKKOS_LAMBDA(const std::int64_t i) {
+        for (int v = 0; v < nv; ++v) y(i, v) -= x(i, v);
+      });
+}
+
 /// Products with M on host column-major blocks (N x nv): Om is copied to Device, M applied,
 /// optionally X Om subtracted (X: the part of the result known so far), the result copied
 /// back.  Counts columns and calls and times M.
@@ -270,12 +282,7 @@ class ProductSampler {
     st_.product_calls += 1;
     if (X) {
       X->applyClusterOrder(om, xo);
-      const std::int64_t n = n_;
-      Kokkos::parallel_for(
-          "frach2::sample::subtract", Kokkos::RangePolicy<typename Device::execution_space>(0, n),
-          KOKKOS_LAMBDA(const std::int64_t i) {
-            for (int v = 0; v < nv; ++v) y(i, v) -= xo(i, v);
-          });
+      subtractColumns<typename Device::execution_space>(y, xo, nv);
     }
     Yh.resize(n_, nv);
     Kokkos::deep_copy(HostMV(Yh.data(), n_, nv), y);

@@ -1,6 +1,10 @@
 // FracH2_Memory.cpp
 #include "FracH2_Memory.hpp"
 
+#include <Kokkos_Macros.hpp>
+#ifdef KOKKOS_ENABLE_CUDA
+#include <cuda_runtime_api.h>
+#endif
 #include <sys/mman.h>
 #ifdef __GLIBC__
 #include <malloc.h>
@@ -42,6 +46,47 @@ void requireHostMemory(double bytes, const std::string& what, const std::string&
   if (fraction != 1.0) os << "; at most " << 100 * fraction << " % of it is used";
   os << "); " << remedy;
   throw std::invalid_argument(os.str());
+}
+
+DeviceMemory deviceMemory() {
+  DeviceMemory m;
+#ifdef KOKKOS_ENABLE_CUDA
+  std::size_t free_b = 0, total_b = 0;
+  if (cudaMemGetInfo(&free_b, &total_b) == cudaSuccess) {
+    m.free = static_cast<std::int64_t>(free_b);
+    m.total = static_cast<std::int64_t>(total_b);
+  } else {
+    (void)cudaGetLastError();  // (the failed query's error is not a kernel's: clear it)
+  }
+#endif
+  return m;
+}
+
+void requireDeviceMemoryFits(double bytes, const DeviceMemory& device, const std::string& what,
+                             const std::string& remedy, bool estimated) {
+  if (device.free < 0 || !(bytes > double(device.free))) return;
+  std::ostringstream os;
+  os << what << " needs " << (estimated ? "an estimated " : "") << formatBytes(bytes)
+     << " of GPU memory, but only " << formatBytes(double(device.free)) << " of the card's "
+     << formatBytes(double(device.total)) << " is free (cudaMemGetInfo); " << remedy;
+  throw std::invalid_argument(os.str());
+}
+
+void requireDeviceMemory(double bytes, const std::string& what, const std::string& remedy, bool estimated) {
+  requireDeviceMemoryFits(bytes, deviceMemory(), what, remedy, estimated);
+}
+
+void checkDeviceErrors(const std::string& what) {
+#ifdef KOKKOS_ENABLE_CUDA
+  const cudaError_t e = cudaGetLastError();
+  if (e != cudaSuccess) {
+    std::ostringstream os;
+    os << what << ": a GPU kernel failed: " << cudaGetErrorName(e) << ": " << cudaGetErrorString(e);
+    throw std::runtime_error(os.str());
+  }
+#else
+  (void)what;
+#endif
 }
 
 std::int64_t peakResidentBytes() {

@@ -19,6 +19,30 @@ std::int64_t availableHostMemoryBytes();
 void requireHostMemory(double bytes, const std::string& what, const std::string& remedy, double fraction = 1.0,
                        bool estimated = false);
 
+/// Free and total memory of the current GPU in bytes (cudaMemGetInfo) in a CUDA build of
+/// Kokkos; {-1, -1} in a host-only build or when the query fails.
+struct DeviceMemory {
+  std::int64_t free = -1, total = -1;
+};
+DeviceMemory deviceMemory();
+
+/// The device's pre-allocation check: throws std::invalid_argument "<what> needs <bytes> of GPU
+/// memory, but only <free> of the card's <total> is free (cudaMemGetInfo); <remedy>" if bytes
+/// exceeds the free device memory.  No check in a host-only build (deviceMemory() = -1).
+void requireDeviceMemory(double bytes, const std::string& what, const std::string& remedy, bool estimated = false);
+
+/// What requireDeviceMemory checks, on given numbers (free < 0: no check), so that the refusal
+/// and its message can be tested without a GPU.
+void requireDeviceMemoryFits(double bytes, const DeviceMemory& device, const std::string& what,
+                             const std::string& remedy, bool estimated = false);
+
+/// Throws std::runtime_error "<what>: a GPU kernel failed: <CUDA error name>: <description>" if
+/// the device holds an error from a kernel launch (cudaGetLastError: a launch with too many
+/// resources, an invalid configuration) or from a kernel's execution (after a fence).  Kokkos
+/// 3.4 checks launches only with KOKKOS_ENABLE_DEBUG_BOUNDS_CHECK, so without this a failed
+/// launch leaves its output unwritten and nothing is said.  A no-op in a host-only build.
+void checkDeviceErrors(const std::string& what);
+
 /// Peak resident set size of this process (getrusage ru_maxrss) in bytes.
 std::int64_t peakResidentBytes();
 

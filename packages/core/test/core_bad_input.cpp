@@ -176,6 +176,26 @@ TEST(CoreBadInput, TeamVectorLength) {
   EXPECT_EQ(A.teamVectorLength(), 16);
 }
 
+// GPU memory: the refusal before allocation names what, the bytes needed and both of the card's
+// numbers (free, total); a host-only build has no device to ask (no check, no device error).
+TEST(CoreBadInput, DeviceMemoryRefusalNamesBothNumbers) {
+  DeviceMemory card;
+  card.free = std::int64_t(3) << 30;    // 3 GiB free
+  card.total = std::int64_t(80) << 30;  // of 80 GiB
+  EXPECT_INVALID(requireDeviceMemoryFits(4.0 * (1 << 30), card, "the test's matrix", "expected fewer points", true),
+                 "the test's matrix needs an estimated 4.00 GiB of GPU memory", "only 3.00 GiB of the card's 80.00 GiB",
+                 "expected fewer points");
+  EXPECT_NO_THROW(requireDeviceMemoryFits(2.0 * (1 << 30), card, "the test's matrix", "expected fewer points"));
+  card.free = -1;  // unknown: no check
+  EXPECT_NO_THROW(requireDeviceMemoryFits(1e30, card, "the test's matrix", "expected fewer points"));
+#ifndef KOKKOS_ENABLE_CUDA
+  EXPECT_EQ(deviceMemory().free, -1);
+  EXPECT_NO_THROW(requireDeviceMemory(1e30, "anything", "anything"));
+  EXPECT_NO_THROW(checkDeviceErrors("anything"));
+  static_assert(!isDeviceOnlyMemory<Kokkos::HostSpace>(), "host memory is not device-only");
+#endif
+}
+
 // A kernel with a NaN at one far pair and one with an infinite self-interaction: a clear
 // error naming the kernel, not a silently wrong matrix.
 namespace {

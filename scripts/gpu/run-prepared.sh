@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# On the GPU machine (device tool): the prepared GPU work of issue 12, from the binary compiled
+# here with CI's nvcc (sm_90) and carried as .gpu/prebuilt/frach2_h2_gpu_check.  Each part runs
+# under its own timeout and writes $OUT/<part>.log; a summary line per part goes to stdout and
+# $OUT/summary.txt.  Parts (in the order given; default: all, which needs two calls' time):
+#
+#   badinput   --bad-input: an H2 matrix larger than the card refused before allocation (4096^2
+#              points at m = 16), a failed kernel launch reported by checkDeviceErrors and by the
+#              next apply                                                          (~30 s)
+#   inverse    --inverse: Case 2 steady at N = 25,921 (Table 4, alpha 1.5) with the approximate
+#              inverse built on the device and PCG in device Views, u(0) against the host's
+#              (benchmarks/inverse.md: -0.2007066474)                              (~2-4 min)
+#   sweep256   the check at N = 65,536 against the host, team vector lengths 1 ... 32   (~1 min)
+#   sweep1024  N = 1,048,576 against the host (1 / 16 vectors), lanes 1, 4, 8, 16, 32   (~4 min)
+#   sweep1448  N = 2,096,704, device only, lanes 1, 4, 8, 16, 32                      (~3 min)
+#   belos25k   Belos PseudoBlockCG on device Views (frach2_belos_gpu_check, item 5): Case 2
+#              steady at N = 25,921 with the approximate inverse, u(0) against the host's (~2-4 min)
+#   belos1m    the same Belos CG at N = 1,048,576 (operator at 1e-6, m 10), 50 iterations,
+#              unpreconditioned: the time per iteration                           (~2 min)
+#
+#   run(command="bash scripts/gpu/run-prepared.sh badinput inverse sweep256", carry=[".gpu/prebuilt"], timeout_s=560)
+#   run(command="bash scripts/gpu/run-prepared.sh sweep1024 sweep1448", carry=[".gpu/prebuilt"], timeout_s=560)
+#
+# Rebuild the binary here first: JOBS=2 FRACH2_TARGETS=frach2_h2_gpu_check scripts/gpu/build-cuda.sh
+# and copy build-cuda/frach2/packages/core/gpu/frach2_h2_gpu_check to .gpu/prebuilt/ (with BUILT.txt).
+set -u
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo="$(cd "$here/../.." && pwd)"
+out="${OUT:-$repo/gpu-out}"
+mkdir -p "$out"
+P="$repo/.gpu/prebuilt/frach2_h2_gpu_check"
+if [[ ! -x "$P" ]]; then
+  echo "run-prepared: $P is missing: build it here (see the header) and carry .gpu/prebuilt" >&2
+  exit 2
+fi
+summary="$out/summary.txt"
+say() { echo "$*" | tee -a "$summary"; }
+say "== run-prepared $(date -u +%FT%TZ): $(cat "$repo/.gpu/prebuilt/BUILT.txt" 2>/dev/null | head -1)"
+nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>&1 | sed 's/^/GPU: /' | tee -a "$summary"
+parts=("$@")
+[[ ${#parts[@]} -eq 0 ]] && parts=(badinput inverse sweep256 sweep1024 sweep1448)
+status=0
+for part in "${parts[@]}"; do
+  case "$part" in
+    badinput) limit=90; args=(--bad-input --n-side 4096 --m 16) ;;
+    inverse) limit=330; args=(--inverse --n-side 161 --m 14 --alpha 1.5 --expect-u0 -0.2007066474) ;;
+    sweep256) limit=100; args=(--n-side 256 --host-reps 1 --reps 10 --lanes 1,2,4,8,16,32) ;;
+    sweep1024) limit=240; args=(--n-side 1024 --host-reps 1 --reps 10 --max-interp-vectors 1 --max-vectors 16 --lanes 1,4,8,16,32) ;;
+    sweep1448) limit=200; args=(--n-side 1448 --no-host --reps 10 --max-interp-vectors 1 --max-vectors 16 --lanes 1,4,8,16,32) ;;
+    belos25k) limit=330; args=(--n-side 161 --m 14 --eps 1e-10 --inverse --expect-u0 -0.2007066474) ;;
+    belos1m) limit=240; args=(--n-side 1024 --m 10 --eps 1e-6 --iterations 50) ;;
+    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, belos25k or belos1m)"; status=2; continue ;;
+  esac
+  prog="$P"
+  if [[ $part == belos* ]]; then
+    prog="$repo/.gpu/prebuilt/frach2_belos_gpu_check"
+    # (its static reference BLAS / LAPACK need libgfortran; build-belos.sh copies it beside)
+    export LD_LIBRARY_PATH="$repo/.gpu/prebuilt/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+    if [[ ! -x "$prog" ]]; then say "-- $part: $prog is missing (scripts/gpu/build-belos.sh, then build-cuda.sh)"; status=1; continue; fi
+  fi
+  t0=$(date +%s)
+  timeout "$limit" stdbuf -oL "$prog" "${args[@]}" > "$out/$part.log" 2>&1
+  rc=$?
+  [[ $rc -ne 0 ]] && status=1
+  say "-- $part: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
+  grep -E 'SUMMARY|h2_gpu_check|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
+done
+exit $status
