@@ -17,6 +17,8 @@
 #   FRACH2_GPU_DIR          output folder (default <repo>/.gpu)
 #   FRACH2_TRILINOS_ORIG    an already downloaded trilinos_13.2.0.orig.tar.gz (skips apt)
 #   FRACH2_KEEP_DOWNLOAD=1  keep the downloaded orig tarball in $FRACH2_GPU_DIR/download
+#
+#   fetch-kokkos.sh --orig  only download and check the orig tarball into $FRACH2_GPU_DIR/download
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -46,15 +48,23 @@ make_tarball() {
   log "tarball $tarball ($(du -h "$tarball" | cut -f1))"
 }
 
+# --orig: only the checked orig tarball, kept as $gpu_dir/download/$orig_name (build-belos.sh).
+orig_only=0
+[[ "${1:-}" == "--orig" ]] && orig_only=1
+if [[ $orig_only == 1 && -f "$gpu_dir/download/$orig_name" ]]; then
+  echo "$orig_sha256  $gpu_dir/download/$orig_name" | sha256sum -c --quiet - || die "SHA-256 mismatch for $gpu_dir/download/$orig_name"
+  exit 0
+fi
+
 # 1. Already there.
-if stamp_ok "$src"; then
+if [[ $orig_only == 0 ]] && stamp_ok "$src"; then
   log "patched source up to date: $src"
   [[ -f "$tarball" ]] || make_tarball
   exit 0
 fi
 
 # 2. From the tarball (GPU machine: no network).
-if [[ -f "$tarball" ]]; then
+if [[ $orig_only == 0 && -f "$tarball" ]]; then
   tmpx="$(mktemp -d "$gpu_dir/.unpack.XXXXXX")"
   tar -C "$tmpx" -xzf "$tarball"
   if stamp_ok "$tmpx/$(basename "$src")"; then
@@ -109,8 +119,12 @@ EOF
   [[ -f "$orig" ]] || die "download failed ($orig missing)"
 fi
 echo "$orig_sha256  $orig" | sha256sum -c --quiet - || die "SHA-256 mismatch for $orig"
-if [[ "${FRACH2_KEEP_DOWNLOAD:-0}" == 1 && "$orig" != "$gpu_dir/download/$orig_name" ]]; then
+if [[ ( "${FRACH2_KEEP_DOWNLOAD:-0}" == 1 || $orig_only == 1 ) && "$orig" != "$gpu_dir/download/$orig_name" ]]; then
   mkdir -p "$gpu_dir/download" && cp -f "$orig" "$gpu_dir/download/$orig_name"
+fi
+if [[ $orig_only == 1 ]]; then
+  log "orig tarball: $gpu_dir/download/$orig_name"
+  exit 0
 fi
 
 log "extracting packages/kokkos"

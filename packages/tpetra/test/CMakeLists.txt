@@ -11,3 +11,9 @@ if(FRACH2_ENABLE_MPI_TESTS)
   set_tests_properties(tpetra_mpi_np2 PROPERTIES PROCESSORS 2 TIMEOUT 900
                        ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1")
 endif()
+
+# Belos on the engine's Kokkos Views (FracH2_BelosKokkos.hpp, no Tpetra): Belos' traits tester,
+# CG / GMRES against a dense solve.
+add_executable(belos_kokkos_tests test_belos_kokkos.cpp ${FRACH2_SOURCE_DIR}/test/test_main.cpp)
+target_link_libraries(belos_kokkos_tests PRIVATE frach2_tpetra GTest::gtest)
+add_test(NAME belos_kokkos COMMAND belos_kokkos_tests)
