@@ -12,7 +12,7 @@
 #
 # BLAS / LAPACK: Debian's reference libblas.a / liblapack.a (static: the binary carries them;
 # it then needs only libgfortran.so.5 and libquadmath.so.0, copied to PREFIX/lib-runtime for
-# the GPU machine).  118 compile units, ~20 min on 2 cores, no GPU needed.
+# the GPU machine).  118 compile units, about 3 minutes on 2 cores (167 s measured), no GPU needed.
 #
 # Environment: JOBS (default nproc), FRACH2_GPU_DIR (default <repo>/.gpu).
 set -euo pipefail

@@ -21,8 +21,12 @@
 #   run(command="bash scripts/gpu/run-prepared.sh badinput inverse sweep256", carry=[".gpu/prebuilt"], timeout_s=560)
 #   run(command="bash scripts/gpu/run-prepared.sh sweep1024 sweep1448", carry=[".gpu/prebuilt"], timeout_s=560)
 #
-# Rebuild the binary here first: JOBS=2 FRACH2_TARGETS=frach2_h2_gpu_check scripts/gpu/build-cuda.sh
-# and copy build-cuda/frach2/packages/core/gpu/frach2_h2_gpu_check to .gpu/prebuilt/ (with BUILT.txt).
+# Rebuild the binaries here first:
+#   JOBS=2 scripts/gpu/build-belos.sh                       (once: .gpu/teuchos-belos, ~3 min)
+#   JOBS=2 FRACH2_TARGETS="frach2_h2_gpu_check frach2_belos_gpu_check" \
+#     FRACH2_CMAKE_ARGS="-DFRACH2_BELOS_DIR=$PWD/.gpu/teuchos-belos" scripts/gpu/build-cuda.sh
+# and copy build-cuda/frach2/packages/core/gpu/frach2_{h2,belos}_gpu_check to .gpu/prebuilt/ (with
+# BUILT.txt: what was built, from which commit).
 set -u
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"

@@ -20,6 +20,7 @@ target_link_libraries(frach2_h2_gpu_check PRIVATE frach2_core frach2_fracdiff)
 
 set(FRACH2_BELOS_DIR "" CACHE PATH "Install prefix of a Teuchos + Belos without Kokkos (scripts/gpu/build-belos.sh)")
 if(FRACH2_BELOS_DIR)
+  unset(Belos_DIR CACHE)  # FRACH2_BELOS_DIR decides, also when it changes in an existing build
   find_package(Belos REQUIRED CONFIG PATHS "${FRACH2_BELOS_DIR}" NO_DEFAULT_PATH)
   add_executable(frach2_belos_gpu_check ${FRACH2_SOURCE_DIR}/packages/tpetra/bench/bench_belos_kokkos.cpp)
   target_include_directories(frach2_belos_gpu_check PRIVATE ${FRACH2_SOURCE_DIR}/packages/tpetra/src
