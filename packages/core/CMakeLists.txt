@@ -39,7 +39,7 @@ endif()
 find_package(ZLIB QUIET)
 
 if(FRACH2_ENABLE_TESTS)
-  foreach(t core_tree core_host_parallel core_h2_apply core_h2_accuracy core_bad_input)
+  foreach(t core_tree core_host_parallel core_h2_apply core_h2_accuracy core_bad_input core_batched_qr)
     frach2_add_gtest(${t} SOURCES test/${t}.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
     target_include_directories(${t} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
     if(FRACH2_CORE_HAVE_FRACDIFF)

@@ -13,6 +13,8 @@
 #   sweep256   the check at N = 65,536 against the host, team vector lengths 1 ... 32   (~1 min)
 #   sweep1024  N = 1,048,576 against the host (1 / 16 vectors), lanes 1, 4, 8, 16, 32   (~4 min)
 #   sweep1448  N = 2,096,704, device only, lanes 1, 4, 8, 16, 32                      (~3 min)
+#   batchedqr  --batched-qr: the batched Householder QR (item 2's kernel) on 8,192 matrices of
+#              200 x 40 (batchedqr600: 2,048 of 600 x 100), device against host, GFLOP/s  (~1 min)
 #   belos25k   Belos PseudoBlockCG on device Views (frach2_belos_gpu_check, item 5): Case 2
 #              steady at N = 25,921 with the approximate inverse, u(0) against the host's (~2-4 min)
 #   belos1m    the same Belos CG at N = 1,048,576 (operator at 1e-6, m 10), 50 iterations,
@@ -51,9 +53,11 @@ for part in "${parts[@]}"; do
     sweep256) limit=100; args=(--n-side 256 --host-reps 1 --reps 10 --lanes 1,2,4,8,16,32) ;;
     sweep1024) limit=240; args=(--n-side 1024 --host-reps 1 --reps 10 --max-interp-vectors 1 --max-vectors 16 --lanes 1,4,8,16,32) ;;
     sweep1448) limit=200; args=(--n-side 1448 --no-host --reps 10 --max-interp-vectors 1 --max-vectors 16 --lanes 1,4,8,16,32) ;;
+    batchedqr) limit=120; args=(--batched-qr --qr-shape 200x40 --qr-count 8192 --reps 5 --host-reps 1) ;;
+    batchedqr600) limit=120; args=(--batched-qr --qr-shape 600x100 --qr-count 2048 --reps 5 --host-reps 1) ;;
     belos25k) limit=330; args=(--n-side 161 --m 14 --eps 1e-10 --inverse --expect-u0 -0.2007066474) ;;
     belos1m) limit=240; args=(--n-side 1024 --m 10 --eps 1e-6 --iterations 50) ;;
-    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, belos25k or belos1m)"; status=2; continue ;;
+    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, belos25k or belos1m)"; status=2; continue ;;
   esac
   prog="$P"
   if [[ $part == belos* ]]; then
@@ -67,6 +71,6 @@ for part in "${parts[@]}"; do
   rc=$?
   [[ $rc -ne 0 ]] && status=1
   say "-- $part: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
-  grep -E 'SUMMARY|h2_gpu_check|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
+  grep -E 'SUMMARY|h2_gpu_check|\[batched-qr\]|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
 done
 exit $status

@@ -19,7 +19,14 @@
 //                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]
 //                       [--seed 1] [--compress-eps 1e-5 (0: none)] [--no-host]
 //                       [--lanes 1,4,8,16,32] [--max-vectors 64] [--max-interp-vectors 64]
-//                       [--bad-input] [--inverse [--expect-u0 V]] [Kokkos options]
+//                       [--bad-input] [--inverse [--expect-u0 V]]
+//                       [--batched-qr [--qr-shape 200x40] [--qr-count 8192]] [Kokkos options]
+//
+// --batched-qr: instead of the check, frach2::batchedHouseholderQR + batchedFormThinQ (the
+// compression's per-node QRs as one device kernel, issue 12 item 2) on --qr-count random
+// matrices of --qr-shape, on the device and on the host from the same values: the median
+// time of --reps (device) / --host-reps (host) runs, GFLOP/s, and the factors and Q of both
+// (must agree to 1e-12 relative).
 //
 // --inverse: instead of the check, Case 2 steady with the approximate inverse on the device
 // (issue 12 items 4-5), the paper's Table 4 at --n-side 161 (N = 25,921): particles on the grid
@@ -63,6 +70,7 @@
 #include <string>
 #include <vector>
 
+#include "FracH2_BatchedQR.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Matrix.hpp"
@@ -96,6 +104,8 @@ struct Options {
   bool host = true;            // --no-host: device timings only
   bool bad_input = false;      // --bad-input: only the device's error checks (below)
   bool inverse = false;        // --inverse: Case 2 steady with the approximate inverse (below)
+  bool batched_qr = false;     // --batched-qr: the batched Householder QR, device vs host (below)
+  int qr_m = 200, qr_n = 40, qr_count = 8192;  // --qr-shape MxN, --qr-count
   double expect_u0 = std::numeric_limits<double>::quiet_NaN();
   std::vector<int> lanes;      // --lanes: team vector lengths to sweep (device, compressed)
   int max_nv = 64, max_interp_nv = 64;
@@ -119,6 +129,14 @@ Options parse(int argc, char** argv) {
     else if (std::strcmp(argv[i], "--no-host") == 0) o.host = false;
     else if (std::strcmp(argv[i], "--bad-input") == 0) o.bad_input = true;
     else if (std::strcmp(argv[i], "--inverse") == 0) o.inverse = true;
+    else if (std::strcmp(argv[i], "--batched-qr") == 0) o.batched_qr = true;
+    else if (is("--qr-count")) o.qr_count = std::atoi(argv[++i]);
+    else if (is("--qr-shape")) {
+      if (std::sscanf(argv[++i], "%dx%d", &o.qr_m, &o.qr_n) != 2 || o.qr_m < 0 || o.qr_n < 0) {
+        std::fprintf(stderr, "h2_gpu_check: --qr-shape %s: expected MxN, e.g. 200x40\n", argv[i]);
+        std::exit(2);
+      }
+    }
     else if (is("--expect-u0")) o.expect_u0 = std::atof(argv[++i]);
     else if (is("--max-vectors")) o.max_nv = std::atoi(argv[++i]);
     else if (is("--max-interp-vectors")) o.max_interp_nv = std::atoi(argv[++i]);
@@ -399,6 +417,105 @@ void axpbyOf(const V& y, double beta, double a, const V& x) {  // y = beta y + a
       KOKKOS_LAMBDA(const std::int64_t i) { y(i, 0) = beta * y(i, 0) + a * x(i, 0); });
 }
 
+// --batched-qr (see the header).  Returns the number of failed expectations.
+template <class Device>
+struct QrBatch {
+  using MS = typename Device::memory_space;
+  frach2::MatrixBatch<MS> batch;
+  Kokkos::View<double*, MS> tau, q;
+  Kokkos::View<std::int64_t*, MS> toff, qoff;
+};
+
+template <class Device>
+QrBatch<Device> makeQrBatch(const Options& o, const Kokkos::View<double*, Kokkos::HostSpace>& values) {
+  using MS = typename Device::memory_space;
+  QrBatch<Device> b;
+  const std::int64_t nb = o.qr_count;
+  const int p = std::min(o.qr_m, o.qr_n);
+  b.batch.offset = Kokkos::View<std::int64_t*, MS>("offset", nb);
+  b.batch.rows = Kokkos::View<int*, MS>("rows", nb);
+  b.batch.cols = Kokkos::View<int*, MS>("cols", nb);
+  b.toff = Kokkos::View<std::int64_t*, MS>("tau_offset", nb);
+  b.qoff = Kokkos::View<std::int64_t*, MS>("q_offset", nb);
+  auto off = Kokkos::create_mirror_view(b.batch.offset);
+  auto rows = Kokkos::create_mirror_view(b.batch.rows);
+  auto cols = Kokkos::create_mirror_view(b.batch.cols);
+  auto toff = Kokkos::create_mirror_view(b.toff);
+  auto qoff = Kokkos::create_mirror_view(b.qoff);
+  for (std::int64_t i = 0; i < nb; ++i) {
+    off(i) = i * o.qr_m * o.qr_n;
+    rows(i) = o.qr_m;
+    cols(i) = o.qr_n;
+    toff(i) = i * p;
+    qoff(i) = i * o.qr_m * p;
+  }
+  Kokkos::deep_copy(b.batch.offset, off);
+  Kokkos::deep_copy(b.batch.rows, rows);
+  Kokkos::deep_copy(b.batch.cols, cols);
+  Kokkos::deep_copy(b.toff, toff);
+  Kokkos::deep_copy(b.qoff, qoff);
+  b.batch.data = Kokkos::View<double*, MS>("data", values.extent(0));
+  b.tau = Kokkos::View<double*, MS>("tau", std::max<std::int64_t>(1, nb * p));
+  b.q = Kokkos::View<double*, MS>("q", std::max<std::int64_t>(1, nb * o.qr_m * p));
+  return b;
+}
+
+// The batch's QR and thin Q: median seconds over `reps` runs (each from the same values).
+template <class Device>
+double timeQr(QrBatch<Device>& b, const Kokkos::View<double*, Kokkos::HostSpace>& values, int reps) {
+  using Exec = typename Device::execution_space;
+  std::vector<double> t;
+  for (int r = 0; r < std::max(1, reps); ++r) {
+    Kokkos::deep_copy(b.batch.data, values);
+    Kokkos::fence();
+    const double t0 = now();
+    frach2::batchedHouseholderQR<Exec>(b.batch, b.tau, b.toff);
+    frach2::batchedFormThinQ<Exec>(b.batch, b.tau, b.toff, b.q, b.qoff);
+    Kokkos::fence();
+    t.push_back(now() - t0);
+  }
+  frach2::checkDeviceErrors("h2_gpu_check --batched-qr");
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
+int batchedQrRun(const Options& o) {
+  const std::int64_t per = std::int64_t(o.qr_m) * o.qr_n;
+  Kokkos::View<double*, Kokkos::HostSpace> values("values", std::max<std::int64_t>(1, per * o.qr_count));
+  std::mt19937_64 gen(o.seed);
+  std::normal_distribution<double> N01;
+  for (std::size_t i = 0; i < values.extent(0); ++i) values(i) = N01(gen);
+  const int p = std::min(o.qr_m, o.qr_n);
+  // QR (2 m n^2 - 2 n^3 / 3) and the thin Q (2 m p^2 - 2 p^3 / 3 for m >= n), per matrix.
+  const double flops = o.qr_count * (2.0 * o.qr_m * o.qr_n * double(p) - 2.0 * p * double(p) * p / 3.0 +
+                                     2.0 * o.qr_m * double(p) * p - 2.0 * p * double(p) * p / 3.0);
+  std::printf("batched-qr: device %s; %d matrices of %d x %d (%.1f MiB)\n", GpuDevice::execution_space::name(),
+              o.qr_count, o.qr_m, o.qr_n, values.extent(0) * 8.0 / 1048576.0);
+  auto dev = makeQrBatch<GpuDevice>(o, values);
+  const double td = timeQr(dev, values, o.reps);
+  auto host = makeQrBatch<HostDevice>(o, values);
+  const double th = timeQr(host, values, o.host ? o.host_reps : 0);
+  std::printf("[batched-qr] device %.6f s (%.1f GFLOP/s), host %s %.6f s (%.2f GFLOP/s)\n", td, flops / td * 1e-9,
+              HostDevice::execution_space::name(), th, flops / th * 1e-9);
+  auto rd = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), dev.batch.data);
+  auto qd = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), dev.q);
+  double dr = 0, nr = 0, dq = 0, nq = 0;
+  for (std::size_t i = 0; i < rd.extent(0); ++i) {
+    dr = std::max(dr, std::abs(rd(i) - host.batch.data(i)));
+    nr = std::max(nr, std::abs(host.batch.data(i)));
+  }
+  for (std::size_t i = 0; i < qd.extent(0); ++i) {
+    dq = std::max(dq, std::abs(qd(i) - host.q(i)));
+    nq = std::max(nq, std::abs(host.q(i)));
+  }
+  const bool ok = nr > 0 && dr <= 1e-12 * nr && dq <= 1e-12 * std::max(nq, 1.0);
+  std::printf("[batched-qr] device vs host: factors %.3e (max %.3g), Q %.3e: %s\n", dr, nr, dq, ok ? "OK" : "FAIL");
+  std::printf("\nSUMMARY batched-qr %d x %dx%d | device %.6f s %.1f GFLOP/s | host %.6f s | diff %.2e\n", o.qr_count,
+              o.qr_m, o.qr_n, td, flops / td * 1e-9, th, std::max(dr / nr, dq));
+  std::printf("h2_gpu_check --batched-qr: %s\n", ok ? "OK" : "FAILED");
+  return ok ? 0 : 1;
+}
+
 // --inverse (see the header).  Returns the number of failed expectations.
 template <class Device>
 int inverseRun(const Options& o) {
@@ -523,8 +640,8 @@ int main(int argc, char** argv) {
   Kokkos::initialize(argc, argv);
   {
     const Options o = parse(argc, argv);
-    if (o.bad_input || o.inverse) {
-      failures = o.bad_input ? badInputChecks(o) : inverseRun<GpuDevice>(o);
+    if (o.bad_input || o.inverse || o.batched_qr) {
+      failures = o.bad_input ? badInputChecks(o) : o.inverse ? inverseRun<GpuDevice>(o) : batchedQrRun(o);
       Kokkos::finalize();
       return failures == 0 ? 0 : 1;
     }

@@ -79,7 +79,8 @@
 // run on the HOST through Eigen in this first version, batched per level (or per chunk of
 // a level) as hostParallelFor over all host cores (std::thread: Debian's Kokkos has only the
 // Serial backend); their data live in host Views (Device data are mirrored).  A GPU version
-// would call batched QR/SVD instead.
+// would call batched QR/SVD instead: the QR exists as one Kokkos kernel over a level's matrices
+// (FracH2_BatchedQR.hpp, tested against Eigen; not called here yet), the SVD does not.
 #ifndef FRACH2_H2COMPRESS_HPP
 #define FRACH2_H2COMPRESS_HPP
 
