@@ -576,11 +576,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
     });
   } else if (problem == "Case 2 transient" || problem == "Case 2 steady") {
     MV q(rowMap, 1);
-    const double qNorm = std::pow(2 * M_PI, -0.5 * disc.dim);
-    fillLocal(q, [&](GlobalOrdinal g) {
-      const double r = norm2(point(disc, g), disc.dim);
-      return qNorm * std::exp(-0.5 * r * r);
-    });
+    fillLocal(q, [&](GlobalOrdinal g) { return case2Source(disc.dim, norm2(point(disc, g), disc.dim)); });
     MV u(rowMap, 1);
     u.putScalar(0.0);
     if (problem == "Case 2 transient") {

@@ -71,6 +71,7 @@
 #include <vector>
 
 #include "FracH2_BatchedQR.hpp"
+#include "FracH2_FundamentalSolution.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Matrix.hpp"
@@ -573,11 +574,7 @@ int inverseRun(const Options& o) {
   MV b("b", n, 1), u("u", n, 1), r("r", n, 1), z("z", n, 1), pv("p", n, 1), q("q", n, 1);
   {
     auto bh = Kokkos::create_mirror_view(b);
-    const double qn = 1.0 / (2.0 * M_PI);
-    for (std::int64_t i = 0; i < n; ++i) {
-      const double x = grid.coords[2 * i], y = grid.coords[2 * i + 1];
-      bh(i, 0) = -qn * std::exp(-0.5 * (x * x + y * y));
-    }
+    for (std::int64_t i = 0; i < n; ++i) bh(i, 0) = -frach2::case2Source(2, std::hypot(grid.coords[2 * i], grid.coords[2 * i + 1]));
     Kokkos::deep_copy(b, bh);
   }
   auto dot = [](const MV& a, const MV& c) { return dotOf<exec>(a, c); };

@@ -51,6 +51,19 @@ void requireBatchShape(const MatrixBatch<MS>& batch, std::int64_t tau_offsets, c
                                 std::to_string(batch.cols.extent(0)) + " column counts and " +
                                 std::to_string(tau_offsets) + " tau offsets: expected one of each per matrix");
 }
+
+/// c(k:m) -= tk v (v^T c(k:m)) with v(k) = 1 implied and v(i > k) stored: the reflector H_k applied
+/// to one column c by one team thread, its vector lanes over the rows.
+template <class Member>
+KOKKOS_INLINE_FUNCTION void applyReflector(const Member& team, const double* v, double tk, int k, int m, double* c) {
+  const double ck = c[k];  // (read by every lane before the reduction: lane 0 writes it below)
+  double w = 0;
+  Kokkos::parallel_reduce(
+      Kokkos::ThreadVectorRange(team, k + 1, m), [&](const int i, double& s) { s += v[i] * c[i]; }, w);
+  w = tk * (w + ck);
+  Kokkos::single(Kokkos::PerThread(team), [&]() { c[k] -= w; });
+  Kokkos::parallel_for(Kokkos::ThreadVectorRange(team, k + 1, m), [&](const int i) { c[i] -= w * v[i]; });
+}
 }  // namespace detail
 
 /// In-place Householder QR of every matrix of the batch (layout: see the header).
@@ -98,14 +111,7 @@ void batchedHouseholderQR(const MatrixBatch<MS>& batch, const Kokkos::View<doubl
           if (tk != 0.0) {
             // A(k:m, j) -= tau v (v^T A(k:m, j)) for the trailing columns j, one thread each.
             Kokkos::parallel_for(Kokkos::TeamThreadRange(team, k + 1, n), [&](const int j) {
-              double* aj = a + static_cast<std::int64_t>(j) * m;
-              const double ajk = aj[k];  // (read by every lane before the reduction: lane 0 writes it below)
-              double w = 0;
-              Kokkos::parallel_reduce(
-                  Kokkos::ThreadVectorRange(team, k + 1, m), [&](const int i, double& s) { s += ak[i] * aj[i]; }, w);
-              w = tk * (w + ajk);
-              Kokkos::single(Kokkos::PerThread(team), [&]() { aj[k] -= w; });
-              Kokkos::parallel_for(Kokkos::ThreadVectorRange(team, k + 1, m), [&](const int i) { aj[i] -= w * ak[i]; });
+              detail::applyReflector(team, ak, tk, k, m, a + static_cast<std::int64_t>(j) * m);
             });
           }
           team.team_barrier();
@@ -153,14 +159,7 @@ void batchedFormThinQ(const MatrixBatch<MS>& factored, const Kokkos::View<double
           if (tk != 0.0) {
             const double* v = a + static_cast<std::int64_t>(k) * m;  // v(k) = 1, v(i > k) stored
             Kokkos::parallel_for(Kokkos::TeamThreadRange(team, k, p), [&](const int j) {
-              double* qj = qb + static_cast<std::int64_t>(j) * m;
-              const double qjk = qj[k];  // (as above)
-              double w = 0;
-              Kokkos::parallel_reduce(
-                  Kokkos::ThreadVectorRange(team, k + 1, m), [&](const int i, double& s) { s += v[i] * qj[i]; }, w);
-              w = tk * (w + qjk);
-              Kokkos::single(Kokkos::PerThread(team), [&]() { qj[k] -= w; });
-              Kokkos::parallel_for(Kokkos::ThreadVectorRange(team, k + 1, m), [&](const int i) { qj[i] -= w * v[i]; });
+              detail::applyReflector(team, v, tk, k, m, qb + static_cast<std::int64_t>(j) * m);
             });
           }
           team.team_barrier();

@@ -415,6 +415,8 @@ double fundamentalSolution(int d, double alpha, double r_abs, double t) {
   return std::pow(tau, -d) * Phi(d, alpha, r_abs / tau);
 }
 
+double case2Source(int d, double r) { return std::pow(2.0 * M_PI, -0.5 * d) * std::exp(-0.5 * r * r); }
+
 double R_alpha(double alpha) {
   if (!(alpha > 1 && alpha <= 2))
     throw std::invalid_argument("R_alpha: alpha = " + formatNumber(alpha) +

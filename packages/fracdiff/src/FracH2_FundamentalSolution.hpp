@@ -32,6 +32,9 @@ double Phi(int d, double alpha, double r);
 /// G_alpha(x, t) = t^(-d/alpha) Phi(d, alpha, |x| / t^(1/alpha)) for t > 0, r_abs = |x| >= 0.
 double fundamentalSolution(int d, double alpha, double r_abs, double t);
 
+/// The source q of the paper's Case 2: the standard Gaussian (2 pi)^(-d/2) exp(-r^2 / 2) at |x| = r.
+double case2Source(int d, double r);
+
 /// R_alpha = 2 Gamma(1 - 1/alpha) / pi, the first absolute moment of Phi_{1,alpha} (A.4); 1 < alpha <= 2.
 double R_alpha(double alpha);
 

@@ -34,6 +34,7 @@
 #include <string>
 
 #include "FracH2_BelosKokkos.hpp"
+#include "FracH2_FundamentalSolution.hpp"
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_Hyperpower.hpp"
 #include "FracH2_Kernels.hpp"
@@ -136,10 +137,7 @@ int run(const Options& o) {
   auto b = Teuchos::rcp(new MV(n, 1)), u = Teuchos::rcp(new MV(n, 1));
   {
     auto bh = Kokkos::create_mirror_view(b->view());
-    for (std::int64_t i = 0; i < n; ++i) {
-      const double x = grid.coords[2 * i], y = grid.coords[2 * i + 1];
-      bh(i, 0) = -std::exp(-0.5 * (x * x + y * y)) / (2.0 * M_PI);
-    }
+    for (std::int64_t i = 0; i < n; ++i) bh(i, 0) = -frach2::case2Source(2, std::hypot(grid.coords[2 * i], grid.coords[2 * i + 1]));
     Kokkos::deep_copy(b->view(), bh);
   }
   auto problem = Teuchos::rcp(new Belos::LinearProblem<double, MV, OP>(negA, u, b));

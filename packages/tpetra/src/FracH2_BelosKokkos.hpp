@@ -216,6 +216,7 @@ void kmvTimesMat(double alpha, const KokkosMultiVector<MS>& a, const Teuchos::Se
 
 /// G(l, j) = a(:, l) . b(:, j) for all l < ka, j < kb (one pass over the rows).
 template <class MS>
+// (a named return type: nvcc refuses device lambdas in functions with a deduced one)
 Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace> kmvGram(const KokkosMultiVector<MS>& a,
                                                                      const KokkosMultiVector<MS>& b) {
   using exec = typename MS::execution_space;
@@ -236,11 +237,31 @@ Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace> kmvGram(const Kokk
             s);
         Kokkos::single(Kokkos::PerTeam(team), [&]() { Gd(l, j) = s; });
       });
-  auto Gh = Kokkos::create_mirror_view(Gd);
-  Kokkos::deep_copy(Gh, Gd);
-  Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace> out("frach2::kmv::gram_host", ka, kb);
-  Kokkos::deep_copy(out, Gh);
-  return out;
+  return Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Gd);
+}
+
+/// d(j) = a(:, j) . b(:, j) (one team per column, the rows over its threads).
+template <class MS>
+std::vector<double> kmvDots(const KokkosMultiVector<MS>& a, const KokkosMultiVector<MS>& b) {
+  using exec = typename MS::execution_space;
+  requireSameLength(a, b, "MvDot");
+  const int k = a.numVectors();
+  Kokkos::View<double*, MS> dd("frach2::kmv::dots", k);
+  const auto A = a.storage(), B = b.storage();
+  const auto ca = a.deviceColumns(), cb = b.deviceColumns();
+  const std::int64_t n = a.length();
+  Kokkos::parallel_for(
+      "frach2::kmv::dots", Kokkos::TeamPolicy<exec>(k, Kokkos::AUTO),
+      KOKKOS_LAMBDA(const typename Kokkos::TeamPolicy<exec>::member_type& team) {
+        const int j = team.league_rank();
+        double s = 0;
+        Kokkos::parallel_reduce(
+            Kokkos::TeamThreadRange(team, n), [&](const std::int64_t i, double& acc) { acc += A(i, ca(j)) * B(i, cb(j)); },
+            s);
+        Kokkos::single(Kokkos::PerTeam(team), [&]() { dd(j) = s; });
+      });
+  auto dh = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), dd);
+  return std::vector<double>(dh.data(), dh.data() + k);
 }
 
 /// Column norms (one team per column): TwoNorm, OneNorm, InfNorm.
@@ -375,10 +396,8 @@ class MultiVecTraits<double, frach2::KokkosMultiVector<MS>> {
     if (static_cast<int>(b.size()) < mv.numVectors())
       throw std::invalid_argument("frach2::KokkosMultiVector MvDot: the result holds " + std::to_string(b.size()) +
                                   " values for " + std::to_string(mv.numVectors()) + " columns");
-    for (int j = 0; j < mv.numVectors(); ++j) {  // the diagonal of the Gram matrix, column by column
-      const MV x(mv, {j}), y(A, {j});
-      b[j] = frach2::detail::kmvGram(x, y)(0, 0);
-    }
+    const auto d = frach2::detail::kmvDots(mv, A);
+    std::copy(d.begin(), d.end(), b.begin());
   }
   static void MvNorm(const MV& mv, std::vector<double>& normvec, NormType type = TwoNorm) {
     if (static_cast<int>(normvec.size()) < mv.numVectors())

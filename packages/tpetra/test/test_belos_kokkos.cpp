@@ -3,6 +3,7 @@
 // dense solve of the same operator (Eigen), with and without the approximate inverse.
 #include "FracH2_BelosKokkos.hpp"
 #include "FracH2_DDKernel.hpp"
+#include "FracH2_FundamentalSolution.hpp"
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_Hyperpower.hpp"
 #include "FracH2_ParticleSet.hpp"
@@ -63,10 +64,7 @@ struct System {
   Teuchos::RCP<MV> rhs() const {
     auto b = Teuchos::rcp(new MV(n(), 1));
     auto v = b->view();
-    for (std::int64_t i = 0; i < n(); ++i) {
-      const double x = grid.coords[2 * i], y = grid.coords[2 * i + 1];
-      v(i, 0) = -std::exp(-0.5 * (x * x + y * y)) / (2.0 * M_PI);
-    }
+    for (std::int64_t i = 0; i < n(); ++i) v(i, 0) = -case2Source(2, std::hypot(grid.coords[2 * i], grid.coords[2 * i + 1]));
     return b;
   }
   // The operator -A as a dense matrix (its products with the identity), and the solve.
