@@ -162,6 +162,13 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     // This rank keeps its part (built here; one rank: the whole K).
     using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
     auto D = Teuchos::rcp(new DistOp(rowMap, K, particles.volumes));
+    // Operator/H2/Execution space = Cuda: the whole matrix to the GPU (one rank; every rank
+    // learns a refusal)
+    collectively(comm, [&] {
+      const auto place = h2PlacementFromList(hp);
+      D->setExecutionSpace(place.first, place.second);
+    });
+    if (D->deviceMatrix() && comm.getRank() == 0) std::cout << "  operator on the device: " << D->deviceMatrix()->description() << "\n";
     b.A = D;
     if (distributed) {
       double mine = static_cast<double>(D->exchangeStats().stored_bytes), largest = 0;
@@ -191,8 +198,12 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
                                  : std::string()) + partNote + ")";
     const double sampled = b.sampledRelativeError;
     const int ranks = comm.getSize();
-    b.describe = [st, compressed, cstats, sampled, distributed, largestPart, ranks](JsonObject& j) {
+    const std::string device = D->deviceMatrix() ? D->deviceMatrix()->description() : std::string();
+    b.describe = [st, compressed, cstats, sampled, distributed, largestPart, ranks, device](JsonObject& j) {
       j.set("type", "H2").set("sampled_relative_error", sampled)
+          .set("execution_space", device.empty() ? "Host" : "Cuda");
+      if (!device.empty()) j.set("device", device);
+      j
           .set("ranks", static_cast<long long>(ranks))
           .set("largest_part_bytes", distributed ? largestPart : static_cast<double>(st.memory.totalBytes())).set("levels", st.num_levels).set("leaves", static_cast<long long>(st.num_leaves))
           .set("chebyshev_points", st.cheb_points).set("eta", st.eta)

@@ -75,12 +75,16 @@ if(Python3_Interpreter_FOUND)
   endif()
 endif()
 function(frach2_xml_run stem)
-  cmake_parse_arguments(ARG "" "SETS;EXPECT;SECOND_SETS;SECOND_KEY;SECOND_DIGITS" "" ${ARGN})
-  add_test(NAME xml_run_${stem}
+  cmake_parse_arguments(ARG "" "SETS;EXPECT;SECOND_SETS;SECOND_KEY;SECOND_DIGITS;SECOND_EXPECT;NAME" "" ${ARGN})
+  if(NOT ARG_NAME)
+    set(ARG_NAME ${stem})
+  endif()
+  add_test(NAME xml_run_${ARG_NAME}
            COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:frach2> -DXML=${FRACH2_SOURCE_DIR}/xml-params/${stem}.xml
-                   -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/xml_run_${stem} "-DSETS=${ARG_SETS}" "-DEXPECT=${ARG_EXPECT}"
+                   -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/xml_run_${ARG_NAME} "-DSETS=${ARG_SETS}" "-DEXPECT=${ARG_EXPECT}"
                    "-DSECOND_SETS=${ARG_SECOND_SETS}" "-DSECOND_KEY=${ARG_SECOND_KEY}"
-                   "-DSECOND_DIGITS=${ARG_SECOND_DIGITS}" -P ${CMAKE_CURRENT_SOURCE_DIR}/run_xml.cmake)
+                   "-DSECOND_DIGITS=${ARG_SECOND_DIGITS}" "-DSECOND_EXPECT=${ARG_SECOND_EXPECT}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/run_xml.cmake)
 endfunction()
 # Case 1, alpha 1.5, Nx 41, RK4 dt 0.01: the L1 error (21) and u(0, t_f) of
 # case1_dense_reference.csv (0.139902938008, 0.10588957329)
@@ -93,6 +97,14 @@ frach2_xml_run(case2-transient SETS "Discretization/Nx=21|Case 2 transient/Final
 # Disk, steady: the dense and the H2 operator (steady accuracy rule) agree in u(0)
 frach2_xml_run(disk-steady SETS "Discretization/Nx=31" EXPECT "converged=ON"
                SECOND_SETS "Operator/Type=H2" SECOND_KEY u_origin SECOND_DIGITS 7)
+# Execution space = Cuda through the device-library path (dlopen, the arrays, the rebuilt matrix,
+# the copies), with the library's source built against this host Kokkos (no GPU here; the CUDA
+# build of the same source runs on the GPU machine: scripts/gpu/run-frach2.sh): u(0) equal to the
+# host apply's to 14 digits, and the summary says where it ran.
+frach2_xml_run(case2-steady NAME case2-steady-device-library
+               SETS "Discretization/Nx=41|Operator/Type=H2" EXPECT "u_origin=-0.214082"
+               SECOND_SETS "Operator/H2/Execution space=Cuda|Operator/H2/Device library=$<TARGET_FILE:frach2_host_device_library>"
+               SECOND_KEY u_origin SECOND_DIGITS 16 SECOND_EXPECT "operator_details.execution_space=Cuda")
 # Operator check: the dense operator against the direct sum (rounding only)
 frach2_xml_run(operator-check SETS "Discretization/Nx=32" EXPECT "relative_error~e-1[3-9]$")
 

@@ -2,16 +2,18 @@
 # A static library for the host-only parts (trees, block tree, PNG, memory queries,
 # statistics); the device code (H2Matrix apply, interpolation build) is header-only
 # templates on the Kokkos device so that the same headers compile with nvcc.
-add_library(frach2_core STATIC
+set(FRACH2_CORE_SOURCES
   src/FracH2_ClusterTree.cpp
   src/FracH2_BlockTree.cpp
   src/FracH2_H2Stats.cpp
   src/FracH2_H2Matrix.cpp
   src/FracH2_Memory.cpp
+  src/FracH2_DeviceMatrix.cpp
   src/FracH2_TreePartition.cpp)
+add_library(frach2_core STATIC ${FRACH2_CORE_SOURCES})
 target_include_directories(frach2_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(frach2_core PUBLIC frach2_kokkos Eigen3::Eigen)
+target_link_libraries(frach2_core PUBLIC frach2_kokkos Eigen3::Eigen ${CMAKE_DL_LIBS})  # (dl: loadDeviceMatrix)
 add_library(FracH2::core ALIAS frach2_core)
 set_target_properties(frach2_core PROPERTIES EXPORT_NAME core)
 install(TARGETS frach2_core EXPORT FracH2Targets
@@ -37,6 +39,17 @@ if(NOT FRACH2_CORE_TESTS_USE_FRACDIFF)
   set(FRACH2_CORE_TEST_LIBS frach2_core)
 endif()
 find_package(ZLIB QUIET)
+
+if(FRACH2_ENABLE_TESTS AND FRACH2_ENABLE_TRILINOS)
+  # The CUDA operator library's source built against this (host) Kokkos, as a module for dlopen:
+  # test/ runs frach2's Execution space = Cuda path through it (FracH2_DeviceMatrix.hpp) without
+  # a GPU.  The engine's sources are compiled in (position-independent, hidden, like the real one).
+  add_library(frach2_host_device_library MODULE gpu/FracH2_CudaOperatorLibrary.cpp ${FRACH2_CORE_SOURCES})
+  target_include_directories(frach2_host_device_library PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_link_libraries(frach2_host_device_library PRIVATE frach2_kokkos Eigen3::Eigen ${CMAKE_DL_LIBS})
+  set_target_properties(frach2_host_device_library PROPERTIES CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+  target_link_options(frach2_host_device_library PRIVATE "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/gpu/cuda_operator.map")
+endif()
 
 if(FRACH2_ENABLE_TESTS)
   foreach(t core_tree core_host_parallel core_h2_apply core_h2_accuracy core_bad_input core_batched_qr)

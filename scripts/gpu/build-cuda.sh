@@ -71,7 +71,11 @@ if [[ ! -f "$kbuild/CMakeCache.txt" ]]; then
     -DKokkos_ENABLE_CUDA_LAMBDA=ON \
     -DKokkos_ARCH_"$arch"=ON \
     -DKokkos_ENABLE_TESTS=OFF \
-    -DKokkos_ENABLE_EXAMPLES=OFF
+    -DKokkos_ENABLE_EXAMPLES=OFF \
+    -DCMAKE_POSITION_INDEPENDENT_CODE=ON
+elif ! grep -q '^CMAKE_POSITION_INDEPENDENT_CODE:BOOL=ON' "$kbuild/CMakeCache.txt"; then
+  # (an older tree without it: libfrach2_cuda_operator.so links Kokkos into a shared library)
+  cmake "$kbuild" -DCMAKE_POSITION_INDEPENDENT_CODE=ON
 fi
 cmake --build "$kbuild" -j "$jobs"
 cmake --install "$kbuild" >/dev/null
@@ -89,6 +93,7 @@ cmake -S "$repo" -B "$fbuild" "${gen[@]}" \
   -DFRACH2_ENABLE_TESTS=OFF \
   -DFRACH2_ENABLE_BENCHMARKS=OFF \
   -DFRACH2_ENABLE_GPU_CHECK=ON \
+  -DCMAKE_POSITION_INDEPENDENT_CODE=ON \
   -DKokkos_ROOT="$kprefix" \
   -DCMAKE_CXX_COMPILER="$kprefix/bin/nvcc_wrapper" \
   ${FRACH2_CMAKE_ARGS:-}

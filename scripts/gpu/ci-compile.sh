@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # CI (no GPU, nvcc installed): fetch and patch Kokkos 3.4.01, build it for CUDA (sm_90)
 # and compile the GPU programs of packages/core/gpu (frach2_kokkos_cuda_smoke,
-# frach2_h2_gpu_check) without running them (they run through the device tool,
+# frach2_h2_gpu_check, libfrach2_cuda_operator.so) without running them (they run through the device tool,
 # ARCHITECTURE.md §7).  Called from .ci/run.
 #
 #   scripts/gpu/ci-compile.sh [BUILD_DIR]     (default <repo>/build-ci-cuda)
@@ -22,7 +22,7 @@ if ! command -v nvcc >/dev/null 2>&1 && ! ls /usr/local/cuda/bin/nvcc /usr/local
 fi
 
 start=$(date +%s)
-JOBS="${JOBS:-2}" FRACH2_TARGETS="frach2_kokkos_cuda_smoke frach2_h2_gpu_check" \
+JOBS="${JOBS:-2}" FRACH2_TARGETS="frach2_kokkos_cuda_smoke frach2_h2_gpu_check frach2_cuda_operator" \
   "$here/build-cuda.sh" "$build"
 for t in frach2_kokkos_cuda_smoke frach2_h2_gpu_check; do
   f="$build/frach2/packages/core/gpu/$t"
@@ -32,4 +32,13 @@ for t in frach2_kokkos_cuda_smoke frach2_h2_gpu_check; do
     cuobjdump --list-elf "$f" | grep -q sm_90 || { echo "[ci-compile] ERROR: no sm_90 code in $f" >&2; exit 1; }
   fi
 done
+# The CUDA operator library (frach2's Execution space = Cuda): sm_90 code, one exported symbol.
+so="$build/frach2/packages/core/gpu/libfrach2_cuda_operator.so"
+[[ -f "$so" ]] || { echo "[ci-compile] ERROR: $so was not built" >&2; exit 1; }
+if command -v cuobjdump >/dev/null 2>&1; then
+  cuobjdump --list-elf "$so" | grep -q sm_90 || { echo "[ci-compile] ERROR: no sm_90 code in $so" >&2; exit 1; }
+fi
+exports="$(nm -D --defined-only "$so" | awk '$2 ~ /^[TDBVW]$/ {print $3}' | sort -u)"
+[[ "$exports" == "frach2_create_device_matrix" ]] || {
+  echo "[ci-compile] ERROR: $so exports more than frach2_create_device_matrix: $(echo "$exports" | head -5)" >&2; exit 1; }
 echo "[ci-compile] GPU targets compiled (not run: no GPU here) in $(( $(date +%s) - start )) s"

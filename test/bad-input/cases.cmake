@@ -71,9 +71,20 @@ frach2_expect_failure(history_unwritable "nonexistent-dir"
 # CG needs a symmetric -A: non-uniform volumes are refused by name (GMRES is accepted).
 frach2_expect_failure(cg_nonuniform_volumes "Solver = CG needs a symmetric operator.*use Case 2 steady/Solver = GMRES"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonuniform-volumes.csv")
-# The GPU asked of a host-only frach2: refused by name, with the build the GPU needs.
+# The GPU asked of a frach2 without the CUDA operator library: refused by name, with the build
+# that makes it; a Device library that is missing or not FracH2's names the file.  (On 2 ranks the
+# refusal is the rank count's: one GPU holds the whole matrix.)
+set(_one_gpu "runs the whole H2 matrix on one GPU, i.e. frach2 on one MPI rank; this run has 2")
 frach2_expect_failure(execution_space_cuda
-  "Operator/H2/Execution space = \"Cuda\": this frach2 runs the H2 operator on the host only.*FRACH2_ENABLE_CUDA=ON"
+  "Operator/H2/Execution space = \"Cuda\" (needs FracH2's CUDA operator library libfrach2_cuda_operator.so.*FRACH2_BUILD_CUDA_OPERATOR=ON|${_one_gpu})"
   --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda")
+frach2_expect_failure(execution_space_cuda_missing_library
+  "Operator/H2/Execution space = \"Cuda\" (needs FracH2's CUDA operator library.*/nonexistent/libx.so|${_one_gpu})"
+  --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda"
+  --set "Operator/H2/Device library=/nonexistent/libx.so")
+frach2_expect_failure(execution_space_cuda_not_our_library
+  "Operator/H2/Execution space = \"Cuda\"(: libz.so.1 is not FracH2's CUDA operator library \\(no symbol frach2_create_device_matrix| ${_one_gpu})"
+  --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda"
+  --set "Operator/H2/Device library=libz.so.1")
 frach2_expect_failure(execution_space_unknown "\"Operator/H2/Execution space\" = \"GPU\" is not one of"
   --set "Operator/Type=H2" --set "Operator/H2/Execution space=GPU")

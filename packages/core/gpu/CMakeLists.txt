@@ -37,3 +37,18 @@ if(FRACH2_BELOS_DIR)
   target_link_libraries(frach2_belos_gpu_check PRIVATE frach2_core frach2_fracdiff ${Belos_LIBRARIES}
                         ${Belos_TPL_LIBRARIES} ${_frach2_fortran_rt})
 endif()
+
+# libfrach2_cuda_operator.so: the H2 matrix on the GPU for frach2 itself (Operator/H2/Execution
+# space = Cuda), loaded at run time by a frach2 built with Debian's host-only Trilinos
+# (FracH2_DeviceMatrix.hpp says why).  The CUDA Kokkos and the engine are linked in and hidden:
+# the library exports frach2_create_device_matrix alone (cuda_operator.map).  Needs
+# position-independent code in Kokkos and the engine (scripts/gpu/build-cuda.sh sets it).
+option(FRACH2_BUILD_CUDA_OPERATOR "Engine-only CUDA build: libfrach2_cuda_operator.so for frach2's Execution space = Cuda" ON)
+if(FRACH2_BUILD_CUDA_OPERATOR)
+  add_library(frach2_cuda_operator SHARED FracH2_CudaOperatorLibrary.cpp)
+  target_link_libraries(frach2_cuda_operator PRIVATE frach2_core)
+  set_target_properties(frach2_cuda_operator PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
+                        VISIBILITY_INLINES_HIDDEN ON)
+  target_link_options(frach2_cuda_operator PRIVATE "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cuda_operator.map"
+                      "-Wl,--exclude-libs,ALL" "-Wl,--no-undefined")
+endif()

@@ -72,6 +72,7 @@
 
 #include "FracH2_BlockTree.hpp"
 #include "FracH2_ClusterTree.hpp"
+#include "FracH2_DeviceMatrix.hpp"
 #include "FracH2_H2Stats.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_H2BlockKernels.hpp"
@@ -631,6 +632,37 @@ void requireFiniteValues(const H2Matrix<Device>& A, const std::string& what) {
        << "; expected finite kernel values at every pair of points";
     throw std::runtime_error(os.str());
   }
+}
+
+/// The inputs and stored values of the whole matrix A (host memory) for a device library
+/// (FracH2_DeviceMatrix.hpp: loadDeviceMatrix).  The pointers are A's: keep A alive while the
+/// library copies them (it does so inside its create function).
+template <class Device>
+H2MatrixArrays h2MatrixArrays(const H2Matrix<Device>& A) {
+  static_assert(Kokkos::SpaceAccessibility<Kokkos::HostSpace, typename Device::memory_space>::accessible,
+                "h2MatrixArrays: the matrix must be in host-accessible memory");
+  if (!A.share().whole())
+    throw std::invalid_argument("frach2::h2MatrixArrays: a part of a distributed matrix (a device holds whole matrices)");
+  H2MatrixArrays a;
+  a.tree = A.clusterTreePtr();
+  a.blocks = A.blockTreePtr();
+  a.ranks = A.rankHost();
+  a.symmetric = A.isSymmetric();
+  a.cheb_points = A.chebPoints();
+  a.dense_offsets = A.denseOffsetHost();
+  a.basis = A.basis().data();
+  a.basis_size = static_cast<std::int64_t>(A.basis().extent(0));
+  const int levels = A.clusterTree().numLevels();
+  for (int l = 0; l < levels; ++l) {
+    a.coupling_offsets.push_back(A.couplingOffsetHost(l));
+    a.transfer.push_back(A.transfer(l).data());
+    a.transfer_size.push_back(static_cast<std::int64_t>(A.transfer(l).extent(0)));
+    a.coupling.push_back(A.coupling(l).data());
+    a.coupling_size.push_back(static_cast<std::int64_t>(A.coupling(l).extent(0)));
+  }
+  a.dense = A.dense().data();
+  a.dense_size = static_cast<std::int64_t>(A.dense().extent(0));
+  return a;
 }
 
 }  // namespace frach2

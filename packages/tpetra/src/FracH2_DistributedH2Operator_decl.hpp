@@ -22,6 +22,7 @@
 // H2Matrix::HatExchange says the order).
 #pragma once
 
+#include "FracH2_DeviceMatrix.hpp"
 #include "FracH2_TpetraTypes.hpp"
 
 #include <Kokkos_Core.hpp>
@@ -89,6 +90,16 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   /// each a blocking Import before the work that reads it (for measurements: benchmarks/mpi).
   void setOverlapExchanges(bool overlap) { overlap_ = overlap; }
 
+  /// Operator/H2/Execution space: "Host" (the default: this process applies its part) or "Cuda":
+  /// the whole matrix is copied to the GPU by FracH2's CUDA operator library (loadDeviceMatrix,
+  /// FracH2_DeviceMatrix.hpp; `library`: Operator/H2/Device library, "" = the default search) and
+  /// every apply copies x (cluster order, volumes applied) there and K x back.  Cuda needs the
+  /// whole matrix, i.e. one MPI rank (std::invalid_argument otherwise, and for another space);
+  /// the library's refusal (no device, too little memory: both numbers) is its std::runtime_error.
+  void setExecutionSpace(const std::string& space, const std::string& library = "");
+  /// The device copy that applies (null: the host).
+  std::shared_ptr<const DeviceMatrix> deviceMatrix() const { return device_; }
+
  private:
   /// The row map (ids 0 .. N-1, N > 0) and the sizes of the matrix and the volumes; sets n_.
   void checkRowMap(std::int64_t matrix_rows, std::size_t num_volumes);
@@ -97,6 +108,7 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   Teuchos::RCP<const Tpetra::Import<LO, GO, NO>> toTree_, pointHalo_, hatHalo_;
   Teuchos::RCP<const Tpetra::Export<LO, GO, NO>> fromTree_;
   std::shared_ptr<const matrix_type> part_;
+  std::shared_ptr<DeviceMatrix> device_;  ///< setExecutionSpace("Cuda")
   std::vector<std::int64_t> colPointCluster_;  ///< cluster position of each point of pointColMap_
   std::vector<double> colVolume_;              ///< V of each point of pointColMap_
   std::vector<std::int64_t> hatOwned_;         ///< x^ rows of hatMap_'s entries, in order

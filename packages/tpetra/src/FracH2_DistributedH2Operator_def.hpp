@@ -136,6 +136,21 @@ template <class SC, class LO, class GO, class NO>
 DistributedH2Operator<SC, LO, GO, NO>::~DistributedH2Operator() = default;
 
 template <class SC, class LO, class GO, class NO>
+void DistributedH2Operator<SC, LO, GO, NO>::setExecutionSpace(const std::string& space, const std::string& library) {
+  const std::string what = "Operator/H2/Execution space = \"" + space + "\"";
+  if (space == "Host") {
+    device_.reset();
+    return;
+  }
+  if (space != "Cuda") throw std::invalid_argument(what + ": expected \"Host\" or \"Cuda\"");
+  if (!part_->share().whole())
+    throw std::invalid_argument(what + " runs the whole H2 matrix on one GPU, i.e. frach2 on one MPI rank; this run has " +
+                                std::to_string(part_->share().parts) + " (use Execution space = \"Host\" with MPI)");
+  const H2MatrixArrays arrays = h2MatrixArrays(*part_);
+  device_ = loadDeviceMatrix(arrays, space, library, what);
+}
+
+template <class SC, class LO, class GO, class NO>
 void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                   SC beta) const {
   requireApplyArguments(*rowMap_, X, Y, mode, "Distributed H2 operator::apply");
@@ -204,7 +219,11 @@ void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, 
   } else if (!whole) {
     haloPoints();  // (all of x in place before the apply; x^ exchanged in receive alone)
   }
-  part_->multiplyClusterOrder(xc, z, exchange);
+  if (device_) {  // (the whole matrix: no exchanges; xc, z are n x nv, LayoutLeft, contiguous)
+    device_->multiplyClusterOrder(xc.data(), z.data(), n_, nv);
+  } else {
+    part_->multiplyClusterOrder(xc, z, exchange);
+  }
   mv_type AX(treeMap_, nv, false);
   {
     auto a = AX.getLocalViewHost(Tpetra::Access::OverwriteAll);

@@ -13,6 +13,8 @@
 #include <Teuchos_ParameterList.hpp>
 
 #include <memory>
+#include <string>
+#include <utility>
 #include <vector>
 
 namespace frach2 {
@@ -25,6 +27,10 @@ struct H2Params;
 /// Operator/H2): the one place where the list's names become the engine's fields
 /// ("Minimum gap" is in smoothing lengths: min_gap = value * smoothingLength).
 H2Params h2ParamsFromList(const Teuchos::ParameterList& h2List, double smoothingLength);
+/// Where a validated "H2" list places the built operator: its "Execution space" ("Host" or
+/// "Cuda") and "Device library" ("" = the default search), defaults where absent, for
+/// DistributedH2Operator::setExecutionSpace.
+std::pair<std::string, std::string> h2PlacementFromList(const Teuchos::ParameterList& h2List);
 
 /// The device the host H^2 engine runs on inside the Tpetra adapter.
 using HostDevice = Kokkos::Device<Kokkos::DefaultHostExecutionSpace, Kokkos::HostSpace>;

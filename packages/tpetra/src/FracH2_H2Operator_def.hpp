@@ -42,10 +42,15 @@ Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidP
          "on x - y only): on a uniform grid nearly the whole near field is a few hundred distinct blocks, "
          "so its memory and most of its share of an apply vanish; no effect on scattered points");
   p->set("Execution space", std::string("Host"),
-         "Where the H2 matrix lives and is applied: Host (the Kokkos host space Tpetra's node uses). Cuda is "
-         "recognised and refused with the build it needs: Debian's Trilinos 13.2 is host-only, so the GPU runs "
-         "the engine's own programs (scripts/gpu/, ARCHITECTURE.md §7), not frach2",
+         "Where the H2 matrix is applied: Host (this process, Tpetra's host node) or Cuda (the whole matrix "
+         "copied to the GPU by FracH2's CUDA operator library, libfrach2_cuda_operator.so, which the engine-only "
+         "CUDA build makes: scripts/gpu/build-cuda.sh, FRACH2_BUILD_CUDA_OPERATOR; one MPI rank; every apply "
+         "copies x there and A x back). A build or machine without it is refused naming what is missing. "
+         "The operator is built and compressed on the host either way; the approximate inverse stays on the host",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Host", "Cuda"))));
+  p->set("Device library", std::string(""),
+         "Execution space = Cuda: the path of libfrach2_cuda_operator.so; empty = $FRACH2_DEVICE_LIBRARY, else "
+         "the dynamic loader's search (LD_LIBRARY_PATH), else beside the frach2 executable");
   p->set("Compression tolerance", 0.0,
          "Algebraic compression (the paper's §3.3) to this relative tolerance, in [0, 1); 0 = none (rank m^d "
          "everywhere)", dblRange(0.0, 1.0));

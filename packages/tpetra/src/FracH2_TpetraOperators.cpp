@@ -188,21 +188,14 @@ Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> crea
   return P;
 }
 
+std::pair<std::string, std::string> h2PlacementFromList(const Teuchos::ParameterList& hp) {
+  return {hp.isParameter("Execution space") ? hp.get<std::string>("Execution space") : std::string("Host"),
+          hp.isParameter("Device library") ? hp.get<std::string>("Device library") : std::string()};
+}
+
 H2Params h2ParamsFromList(const Teuchos::ParameterList& hp, double smoothingLength) {
-  if (hp.isParameter("Execution space") && hp.get<std::string>("Execution space") != "Host") {
-    // The Tpetra adapters run the engine on HostDevice; a CUDA Kokkos cannot share a process
-    // with Debian's Trilinos (its Teuchos links Trilinos' own host-only Kokkos).
-    throw std::invalid_argument(
-        "Operator/H2/Execution space = \"" + hp.get<std::string>("Execution space") +
-        "\": this frach2 runs the H2 operator on the host only (its Tpetra and Kokkos are Trilinos' own, "
-#ifdef KOKKOS_ENABLE_CUDA
-        "and its Tpetra adapters do not place the matrix on the GPU yet"
-#else
-        "built without CUDA: KOKKOS_ENABLE_CUDA is off"
-#endif
-        "); the GPU path is the engine-only build, cmake -DFRACH2_ENABLE_TRILINOS=OFF -DFRACH2_ENABLE_CUDA=ON "
-        "(scripts/gpu/build-cuda.sh, scripts/gpu/run-prepared.sh). Expected \"Host\"");
-  }
+  // (Execution space is not an H2Params field: DistributedH2Operator::setExecutionSpace places the
+  // built matrix, h2PlacementFromList)
   H2Params h2;
   h2.leaf_size = hp.get<int>("Leaf size");
   h2.eta = hp.get<double>("Eta");
@@ -254,7 +247,12 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
                                                         particles.coords.data(), particles.size(), particles.dim, 64)
                                    .first;
   }
-  sys.A = Teuchos::rcp(new DistOp(map, K, particles.volumes));
+  {
+    auto A = Teuchos::rcp(new DistOp(map, K, particles.volumes));
+    const auto place = h2PlacementFromList(hp);
+    A->setExecutionSpace(place.first, place.second);
+    sys.A = A;
+  }
   K.reset();
   sys.operatorMemory = sys.A->part().memoryStats();
   sys.negA = negatedOperator(sys.A);

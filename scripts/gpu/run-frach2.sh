@@ -1,0 +1,89 @@
+#!/usr/bin/env bash
+# On the GPU machine (device tool): frach2's XML problems with the H2 operator on the GPU
+# (Operator/H2/Execution space = Cuda), from the tarball scripts/gpu/pack-frach2.sh made here
+# (frach2 built against Debian's Trilinos + libfrach2_cuda_operator.so + the Debian libraries).
+# Each run writes $OUT/<name>.log and <name>.json (frach2's summary); with a host twin
+# (<name>-host) the script compares u(0) and the L1 error of the two.
+#
+#   bash scripts/gpu/run-frach2.sh PART...          (parts below; default: case2 case1-641)
+#   bash scripts/gpu/run-frach2.sh custom -- FRACH2_ARGS...   (any frach2 command line, on the GPU)
+#
+#   case2       xml-params/case2-steady.xml with Operator/Type = H2 (N = 6,561), GPU and host
+#   case1-641   xml-params/case1-transient.xml, H2, Nx = 641 (N = 410,881; Table 3's row), GPU and host
+#   case1-1281  the same at Nx = 1,281 (N = 1,640,961), GPU only (the 2-core VM's host run:
+#               benchmarks/paper/README.md)
+#
+#   run(command="bash scripts/gpu/run-frach2.sh case2 case1-641 case1-1281", carry=[".gpu/frach2-gpu.tar.xz"], timeout_s=600)
+set -u
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+repo="$(cd "$here/../.." && pwd)"
+out="${OUT:-$repo/gpu-out}"
+mkdir -p "$out"
+tarball="${FRACH2_GPU_TARBALL:-$repo/.gpu/frach2-gpu.tar.xz}"
+summary="$out/summary.txt"
+say() { echo "$*" | tee -a "$summary"; }
+[[ -f "$tarball" ]] || { say "run-frach2: $tarball is missing (scripts/gpu/pack-frach2.sh, then carry it)"; exit 2; }
+work="${TMPDIR:-/tmp}/frach2-gpu-run"
+rm -rf "$work"; mkdir -p "$work"
+tar -C "$work" -xJf "$tarball" || { say "run-frach2: cannot unpack $tarball"; exit 2; }
+pk="$work/frach2-gpu"
+say "== run-frach2 $(date -u +%FT%TZ): $(head -1 "$pk/PACKED.txt")"
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>&1 | sed 's/^/GPU: /' | tee -a "$summary"
+export LD_LIBRARY_PATH="$pk/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+export FRACH2_DEVICE_LIBRARY="$pk/lib/libfrach2_cuda_operator.so"
+# Debian's Open MPI as a singleton: its own components, no orted, shared memory and self only.
+export OMPI_MCA_mca_base_component_path="$pk/lib/openmpi3"
+export OMPI_MCA_ess_singleton_isolated=1 OMPI_MCA_btl=self,vader OMPI_MCA_pml=ob1 OMPI_MCA_mtl=^ofi,psm,psm2
+export OMPI_MCA_btl_vader_single_copy_mechanism=none OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
+[[ -d "$pk/share-openmpi" ]] && export OPAL_PKGDATADIR="$pk/share-openmpi"
+missing="$(ldd "$pk/bin/frach2" | grep 'not found')"
+[[ -n "$missing" ]] && say "run-frach2: frach2 lacks libraries on this machine:" && say "$missing"
+F="$pk/bin/frach2"
+cd "$out"
+status=0
+run() {  # name limit args...
+  local name="$1" limit="$2"; shift 2
+  local t0; t0=$(date +%s)
+  timeout "$limit" stdbuf -oL "$F" "$@" --summary "$out/$name.json" > "$out/$name.log" 2>&1
+  local rc=$?
+  [[ $rc -ne 0 ]] && status=1
+  say "-- $name: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
+  grep -E 'operator on the device|Operator|u\(0\)|L1 error|time integration|operator construction|iterations|Total|ERROR|rror:' "$out/$name.log" | head -14 | tee -a "$summary"
+}
+compare() {  # gpu host
+  [[ -f "$out/$1.json" && -f "$out/$2.json" ]] || { say "   (no comparison: a run wrote no summary)"; return; }
+  python3 - "$out/$1.json" "$out/$2.json" <<'PY' | tee -a "$summary"
+import json, sys
+g, h = (json.load(open(p)) for p in sys.argv[1:3])
+for k in ("u_origin", "l1_error"):
+    if k in g and k in h:
+        a, b = g[k], h[k]
+        print(f"   {k}: GPU {a:.15g}  host {b:.15g}  rel.diff {abs(a - b) / max(abs(b), 1e-300):.3e}")
+for k in ("operator_construction", "time_integration", "solve", "total"):
+    tg, th = g.get("timings", {}).get(k), h.get("timings", {}).get(k)
+    if tg is not None and th is not None:
+        print(f"   {k}: GPU {tg:.3f} s  host {th:.3f} s  ({th / max(tg, 1e-9):.1f}x)")
+PY
+}
+CUDA=(--set "Operator/H2/Execution space=Cuda")
+parts=("$@")
+[[ ${#parts[@]} -eq 0 ]] && parts=(case2 case1-641)
+i=0
+while [[ $i -lt ${#parts[@]} ]]; do
+  part="${parts[$i]}"; i=$((i + 1))
+  case "$part" in
+    case2)
+      a=("$repo/xml-params/case2-steady.xml" --set "Operator/Type=H2")
+      run case2-gpu 200 "${a[@]}" "${CUDA[@]}"; run case2-host 200 "${a[@]}"; compare case2-gpu case2-host ;;
+    case1-641)
+      a=("$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=641")
+      run case1-641-gpu 240 "${a[@]}" "${CUDA[@]}"; run case1-641-host 240 "${a[@]}"; compare case1-641-gpu case1-641-host ;;
+    case1-1281)
+      run case1-1281-gpu 400 "$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=1281" "${CUDA[@]}" ;;
+    custom)
+      [[ "${parts[$i]:-}" == "--" ]] && i=$((i + 1))
+      run custom 580 "${parts[@]:$i}"; i=${#parts[@]} ;;
+    *) say "run-frach2: unknown part '$part' (expected case2, case1-641, case1-1281 or custom -- ARGS)"; status=2 ;;
+  esac
+done
+exit $status
