@@ -15,6 +15,9 @@
 #   sweep1448  N = 2,096,704, device only, lanes 1, 4, 8, 16, 32                      (~3 min)
 #   batchedqr  --batched-qr: the batched Householder QR (item 2's kernel) on 8,192 matrices of
 #              200 x 40 (batchedqr600: 2,048 of 600 x 100), device against host, GFLOP/s  (~1 min)
+#   apply1m    N = 1,048,576 device only: compression, compressed apply 1 / 16 vectors, 20 reps (~1 min)
+#   apply1m-profile, apply2m-profile   the same (2m: N = 2,096,704) with --profile: ms per phase
+#              of the apply, fenced, in a pass of its own (needs a binary with --profile)   (~1-2 min)
 #   belos25k   Belos PseudoBlockCG on device Views (frach2_belos_gpu_check, item 5): Case 2
 #              steady at N = 25,921 with the approximate inverse, u(0) against the host's (~2-4 min)
 #   belos1m    the same Belos CG at N = 1,048,576 (operator at 1e-6, m 10), 50 iterations,
@@ -34,14 +37,16 @@ here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
 out="${OUT:-$repo/gpu-out}"
 mkdir -p "$out"
-P="$repo/.gpu/prebuilt/frach2_h2_gpu_check"
+# FRACH2_PREBUILT: another folder of the two binaries (e.g. an older build, for before / after)
+pre="${FRACH2_PREBUILT:-$repo/.gpu/prebuilt}"
+P="$pre/frach2_h2_gpu_check"
 if [[ ! -x "$P" ]]; then
   echo "run-prepared: $P is missing: build it here (see the header) and carry .gpu/prebuilt" >&2
   exit 2
 fi
 summary="$out/summary.txt"
 say() { echo "$*" | tee -a "$summary"; }
-say "== run-prepared $(date -u +%FT%TZ): $(cat "$repo/.gpu/prebuilt/BUILT.txt" 2>/dev/null | head -1)"
+say "== run-prepared $(date -u +%FT%TZ): $(cat "$pre/BUILT.txt" 2>/dev/null | head -1)"
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>&1 | sed 's/^/GPU: /' | tee -a "$summary"
 parts=("$@")
 [[ ${#parts[@]} -eq 0 ]] && parts=(badinput inverse sweep256 sweep1024 sweep1448)
@@ -55,15 +60,18 @@ for part in "${parts[@]}"; do
     sweep1448) limit=200; args=(--n-side 1448 --no-host --reps 10 --max-interp-vectors 1 --max-vectors 16 --lanes 1,4,8,16,32) ;;
     batchedqr) limit=120; args=(--batched-qr --qr-shape 200x40 --qr-count 8192 --reps 5 --host-reps 1) ;;
     batchedqr600) limit=120; args=(--batched-qr --qr-shape 600x100 --qr-count 2048 --reps 5 --host-reps 1) ;;
+    apply1m) limit=150; args=(--n-side 1024 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16) ;;
+    apply1m-profile) limit=150; args=(--n-side 1024 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --profile) ;;
+    apply2m-profile) limit=200; args=(--n-side 1448 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --profile) ;;
     belos25k) limit=330; args=(--n-side 161 --m 14 --eps 1e-10 --inverse --expect-u0 -0.2007066474) ;;
     belos1m) limit=240; args=(--n-side 1024 --m 10 --eps 1e-6 --iterations 50) ;;
-    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, belos25k or belos1m)"; status=2; continue ;;
+    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, apply1m, apply1m-profile, apply2m-profile, belos25k or belos1m)"; status=2; continue ;;
   esac
   prog="$P"
   if [[ $part == belos* ]]; then
-    prog="$repo/.gpu/prebuilt/frach2_belos_gpu_check"
+    prog="$pre/frach2_belos_gpu_check"
     # (its static reference BLAS / LAPACK need libgfortran; build-belos.sh copies it beside)
-    export LD_LIBRARY_PATH="$repo/.gpu/prebuilt/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+    export LD_LIBRARY_PATH="$pre/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
     if [[ ! -x "$prog" ]]; then say "-- $part: $prog is missing (scripts/gpu/build-belos.sh, then build-cuda.sh)"; status=1; continue; fi
   fi
   t0=$(date +%s)
@@ -71,6 +79,6 @@ for part in "${parts[@]}"; do
   rc=$?
   [[ $rc -ne 0 ]] && status=1
   say "-- $part: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
-  grep -E 'SUMMARY|h2_gpu_check|\[batched-qr\]|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
+  grep -E 'SUMMARY|h2_gpu_check|phases|stages|compressed apply nv|\[batched-qr\]|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
 done
 exit $status

@@ -51,6 +51,11 @@
 // each of these team vector lengths (H2Matrix::setTeamVectorLength): its median time and its
 // difference from the default's product (must be <= --tol, else the check fails).
 //
+// --profile: after each compressed apply's timing, a second pass with a fence and a clock after
+// each phase (leaf upsweep, transfer upsweep, coupling, downsweep, leaves + dense; FracH2's
+// detail::applyProfile): milliseconds per apply and phase.  The fences cost a little; the
+// medians above are without them.
+//
 // Defaults: N = 256^2 = 65,536 points on [-1, 1]^2, h = 2/(n_side-1), smoothing length
 // s = 2h (ARCHITECTURE.md §4).  Times are wall-clock seconds with Kokkos::fence() around each
 // region; apply times are medians over --reps (device) / --host-reps (host) applies after
@@ -110,6 +115,7 @@ struct Options {
   double expect_u0 = std::numeric_limits<double>::quiet_NaN();
   std::vector<int> lanes;      // --lanes: team vector lengths to sweep (device, compressed)
   int max_nv = 64, max_interp_nv = 64;
+  bool profile = false;        // --profile: the compressed apply's phases, fenced (a pass of its own)
 };
 
 Options parse(int argc, char** argv) {
@@ -131,6 +137,7 @@ Options parse(int argc, char** argv) {
     else if (std::strcmp(argv[i], "--bad-input") == 0) o.bad_input = true;
     else if (std::strcmp(argv[i], "--inverse") == 0) o.inverse = true;
     else if (std::strcmp(argv[i], "--batched-qr") == 0) o.batched_qr = true;
+    else if (std::strcmp(argv[i], "--profile") == 0) o.profile = true;
     else if (is("--qr-count")) o.qr_count = std::atoi(argv[++i]);
     else if (is("--qr-shape")) {
       if (std::sscanf(argv[++i], "%dx%d", &o.qr_m, &o.qr_n) != 2 || o.qr_m < 0 || o.qr_n < 0) {
@@ -269,10 +276,18 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
   if (o.compress_eps > 0) {
     Kokkos::fence();
     t0 = now();
-    C = frach2::compress(A, o.compress_eps);
+    frach2::CompressionStats cs;
+    C = frach2::compress(A, o.compress_eps, &cs);
     Kokkos::fence();
     r.compress_s = now() - t0;
     r.cmem = C.memoryStats();
+    // (where the compression's time goes: its stages, for issue 12 item 2)
+    std::printf("[%s] compression stages (s): orthogonalise %.3f, weights %.3f (blocks %.3f, linear algebra %.3f), "
+                "truncate %.3f, project %.3f (blocks %.3f, linear algebra %.3f); the rest %.3f (copies, setup)\n",
+                name, cs.t_ortho, cs.t_weights_kernel + cs.t_weights_la, cs.t_weights_kernel, cs.t_weights_la,
+                cs.t_truncate, cs.t_project_kernel + cs.t_project_la, cs.t_project_kernel, cs.t_project_la,
+                r.compress_s - (cs.t_ortho + cs.t_weights_kernel + cs.t_weights_la + cs.t_truncate +
+                                cs.t_project_kernel + cs.t_project_la));
     int max_rank = 0;
     for (int v : C.structure().max_rank_per_level) max_rank = std::max(max_rank, v);
     std::printf("[%s] compression to %.0e: %.3f s, %.1f MiB (dense %.1f, low rank %.1f), max rank %d\n", name,
@@ -293,6 +308,19 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
       const double gflops = 2.0 * (r.cmem.totalBytes() / 8.0) * nv / r.capply_s[k] / 1e9;
       std::printf("[%s] compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s on the stored entries)\n", name,
                   nv, r.capply_s[k], gflops);
+      if (o.profile) {  // the phases, fenced, in a pass of their own (the times above have no fences)
+        auto& pr = frach2::detail::applyProfile();
+        HostMV unused;
+        frach2::detail::applyProfileEnabled() = true;
+        (void)timeApply(C, X, Y, 0, unused);  // (warm-up pass with the profile off below)
+        pr = frach2::detail::ApplyProfile();
+        (void)timeApply(C, X, Y, reps, unused);
+        frach2::detail::applyProfileEnabled() = false;
+        std::printf("[%s] compressed apply nv = %2d phases (fenced, ms per apply over %ld):", name, nv, pr.applies);
+        for (int p = 0; p < static_cast<int>(frach2::detail::ApplyPhase::Count); ++p)
+          std::printf(" %s %.4f;", frach2::detail::ApplyProfile::name(p), 1e3 * pr.seconds[p] / std::max(1L, pr.applies));
+        std::printf("\n");
+      }
     }
   }
   // The team vector length sweep (device only: the host ignores it).

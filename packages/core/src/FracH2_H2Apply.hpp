@@ -111,6 +111,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
   const bool sweep_blocks = false;
 #endif
 
+  // FRACH2_APPLY_PROFILE=1 (benchmarks): a fence and a clock after each phase (detail::applyProfile)
+  detail::ApplyPhaseClock profile;
   // (this path reads the halo points only in its last phase but fetches them first: no overlap)
   if (distributed && exchange.halo_points) exchange.halo_points();
   if (top >= 0) {
@@ -135,17 +137,17 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
               return;
             }
           }
-          for (int v = 0; v < nv; ++v) {
-            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
-                                 [&](const int k) { xhat(o + k, v) = 0.0; });
-            for (int p = 0; p < n; ++p) {
-              const double xp = Xc(b + p, v);
-              const double* row = Ut + static_cast<index_type>(p) * r;
-              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
-                                   [&](const int k) { xhat(o + k, v) += row[k] * xp; });
-            }
-          }
+          // A thread per coefficient k sums in a register and writes x^_t(k) once (it was a
+          // read-modify-write of x^ per point); the threads of a team read each row of U_t
+          // (row-major) coalesced.  Same order of the sums as before: the same numbers.
+          for (int v = 0; v < nv; ++v)
+            Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int k) {
+              double acc = 0.0;
+              for (int p = 0; p < n; ++p) acc += Ut[static_cast<index_type>(p) * r + k] * Xc(b + p, v);
+              xhat(o + k, v) = acc;
+            });
         });
+    profile.phase(detail::ApplyPhase::UpsweepLeaves);
     // 2. transfer upsweep: x^_t = sum_c E_c^T x^_c (a part: its subtrees, the exchange, the shared levels)
     bool exchanged = !distributed;
     auto exchangeOnce = [&]() {
@@ -183,24 +185,22 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
                 return;
               }
             }
-            for (int v = 0; v < nv; ++v) {
-              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
-                                   [&](const int j) { xhat(o + j, v) = 0.0; });
-              for (int c = 0; c < 2; ++c) {
-                const index_type ch = 2 * t + 1 + c;
-                const int rc = rank(ch);
-                const index_type oc = hoff(ch);
-                const double* Ec = E.data() + eoff(ch - bc);
-                for (int kc = 0; kc < rc; ++kc) {
-                  const double xk = xhat(oc + kc, v);
-                  const double* row = Ec + static_cast<index_type>(kc) * r;
-                  Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r),
-                                       [&](const int j) { xhat(o + j, v) += row[j] * xk; });
+            // (as in the leaf upsweep: a register sum per coefficient j, one write)
+            for (int v = 0; v < nv; ++v)
+              Kokkos::parallel_for(Kokkos::TeamThreadRange(team, r), [&](const int j) {
+                double acc = 0.0;
+                for (int c = 0; c < 2; ++c) {
+                  const index_type ch = 2 * t + 1 + c;
+                  const int rc = rank(ch);
+                  const index_type oc = hoff(ch);
+                  const double* Ec = E.data() + eoff(ch - bc);
+                  for (int kc = 0; kc < rc; ++kc) acc += Ec[static_cast<index_type>(kc) * r + j] * xhat(oc + kc, v);
                 }
-              }
-            }
+                xhat(o + j, v) = acc;
+              });
           });
     }
+    profile.phase(detail::ApplyPhase::UpsweepTransfers);
     exchangeOnce();
     // 3. coupling: y^_t = sum_s S_ts x^_s, one team per block row
     for (int l = top; l <= L; ++l) {
@@ -264,6 +264,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
             Kokkos::subview(hoff, std::make_pair(index_type(1), static_cast<index_type>(hoff.extent(0)))), W, yhat,
             nv);
     }
+    profile.phase(detail::ApplyPhase::Coupling);
     // 4. downsweep: y^_c += E_c y^_parent
     for (int l = top + 1; l <= L; ++l) {
       auto E = transfer_[l];
@@ -297,6 +298,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
           });
     }
   }
+  if (top >= 0) profile.phase(detail::ApplyPhase::Downsweep);
   // 5. leaves: z_t = U_t y^_t + sum_s D_ts x_s
   {
     auto D = dense_;
@@ -375,6 +377,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
       detail::gatherPairSlots<execution_space>("frach2::dense_pairs", nleaves, lb, dptr, dcol, dwslot, nbeg, nend,
                                                W, Z, nv);
   }
+  profile.phase(detail::ApplyPhase::Leaves);
 }
 
 template <class Device>

@@ -15,6 +15,9 @@
 #include <string>
 #include <type_traits>
 #include <vector>
+#include <chrono>
+#include <cstdlib>
+
 #include <Kokkos_Core.hpp>
 #include "FracH2_BlockTree.hpp"
 #include "FracH2_ClusterTree.hpp"
@@ -24,6 +27,50 @@
 namespace frach2 {
 
 namespace detail {
+
+/// The phases of the Kokkos-kernel apply (multiplyClusterOrder's numbered steps).
+enum class ApplyPhase { UpsweepLeaves, UpsweepTransfers, Coupling, Downsweep, Leaves, Count };
+/// Seconds per phase summed over the applies since the last reset, while applyProfileEnabled()
+/// (benchmarks: h2_gpu_check --profile prints them).  The fences it adds make the apply itself slower
+/// (no overlap of one phase's tail with the next's launch), so timings are taken without it.
+struct ApplyProfile {
+  double seconds[static_cast<int>(ApplyPhase::Count)] = {};
+  long applies = 0;
+  static const char* name(int p) {
+    static const char* n[] = {"upsweep leaves", "upsweep transfers", "coupling", "downsweep", "leaves + dense"};
+    return n[p];
+  }
+};
+/// On from the start with FRACH2_APPLY_PROFILE=1; a benchmark may switch it for one pass.
+inline bool& applyProfileEnabled() {
+  static bool on = [] {
+    const char* e = std::getenv("FRACH2_APPLY_PROFILE");
+    return e && *e && *e != '0';
+  }();
+  return on;
+}
+inline ApplyProfile& applyProfile() {
+  static ApplyProfile p;
+  return p;
+}
+/// One apply's clock: phase(p) fences and adds the time since the previous mark to phase p.
+struct ApplyPhaseClock {
+  bool on = applyProfileEnabled();
+  std::chrono::steady_clock::time_point last;
+  ApplyPhaseClock() {
+    if (!on) return;
+    Kokkos::fence();
+    last = std::chrono::steady_clock::now();
+    ++applyProfile().applies;
+  }
+  void phase(ApplyPhase p) {
+    if (!on) return;
+    Kokkos::fence();
+    const auto now = std::chrono::steady_clock::now();
+    applyProfile().seconds[static_cast<int>(p)] += std::chrono::duration<double>(now - last).count();
+    last = now;
+  }
+};
 /// Dot product with 8 independent partial sums: no long dependency chain (the compiler
 /// may not reassociate a plain reduction), so the host apply is bandwidth- not
 /// latency-bound.
