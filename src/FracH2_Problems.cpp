@@ -669,6 +669,9 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         });
         hb = OperatorBundle();
         const double tInverse = secondsSince(tInv);
+        // The preconditioner follows Operator/H2/Execution space: on the GPU, its applies too.
+        const auto place = h2PlacementFromList(p.sublist("Operator").sublist("H2"));
+        collectively(*comm, [&] { inv->setExecutionSpace(place.first, place.second); });
         const auto& hs = inv->stats();
         // (the parts' bytes added over the ranks)
         auto mem = inv->inverse().memoryStats();
@@ -690,14 +693,16 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
             .set("lambda_max", hs.lambda_max)
             .set("seconds", tInverse)
             .set("dense_bytes", static_cast<long long>(mem.dense_bytes))
-            .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()));
+            .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()))
+            .set("execution_space", place.first);
         std::string res;
         for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
         ji.set("residual_per_iteration", res);
         table.row("approximate inverse", std::to_string(hs.iterations.size()) + " hyperpower iterations, ||(-A + sigma I) X - I||_2 ~ " +
                                              fmt(hs.final_residual, 3) + ", " + fmt(tInverse, 4) + " s, " +
                                              fmt(mem.totalBytes() / 1e6, 4) + " MB (dense " + fmt(mem.dense_bytes / 1e6, 4) +
-                                             ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")");
+                                             ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +
+                                             (place.first == "Host" ? std::string() : ", applied on " + place.first));
         prec = inv;
       }
       auto B = Teuchos::rcp(new MV(rowMap, 1));

@@ -105,6 +105,13 @@ frach2_xml_run(case2-steady NAME case2-steady-device-library
                SETS "Discretization/Nx=41|Operator/Type=H2" EXPECT "u_origin=-0.214082"
                SECOND_SETS "Operator/H2/Execution space=Cuda|Operator/H2/Device library=$<TARGET_FILE:frach2_host_device_library>"
                SECOND_KEY u_origin SECOND_DIGITS 16 SECOND_EXPECT "operator_details.execution_space=Cuda")
+# ... and the approximate inverse (it follows Operator/H2/Execution space) applied there too.
+frach2_xml_run(case2-steady NAME case2-steady-inverse-device-library
+               SETS "Discretization/Nx=41|Operator/Type=H2|Case 2 steady/Preconditioner=Approximate inverse"
+               EXPECT "u_origin=-0.214082"
+               SECOND_SETS "Operator/H2/Execution space=Cuda|Operator/H2/Device library=$<TARGET_FILE:frach2_host_device_library>"
+               SECOND_KEY u_origin SECOND_DIGITS 16
+               SECOND_EXPECT "operator_details.execution_space=Cuda|approximate_inverse.execution_space=Cuda")
 # Operator check: the dense operator against the direct sum (rounding only)
 frach2_xml_run(operator-check SETS "Discretization/Nx=32" EXPECT "relative_error~e-1[3-9]$")
 

@@ -10,6 +10,8 @@
 #
 #   case2       xml-params/case2-steady.xml with Operator/Type = H2 (N = 6,561), GPU and host
 #   case1-641   xml-params/case1-transient.xml, H2, Nx = 641 (N = 410,881; Table 3's row), GPU and host
+#   case2-inverse  Table 4's problem: case2-steady.xml, H2, Nx = 161 (N = 25,921), the approximate
+#               inverse (built on the host) as preconditioner, operator and inverse applied on the GPU; and host
 #   case1-1281  the same at Nx = 1,281 (N = 1,640,961), GPU only (the 2-core VM's host run:
 #               benchmarks/paper/README.md)
 #
@@ -59,7 +61,7 @@ for k in ("u_origin", "l1_error"):
     if k in g and k in h:
         a, b = g[k], h[k]
         print(f"   {k}: GPU {a:.15g}  host {b:.15g}  rel.diff {abs(a - b) / max(abs(b), 1e-300):.3e}")
-for k in ("operator_construction", "time_integration", "solve", "total"):
+for k in ("operator_construction", "approximate_inverse", "time_integration", "solve", "total"):
     tg, th = g.get("timings", {}).get(k), h.get("timings", {}).get(k)
     if tg is not None and th is not None:
         print(f"   {k}: GPU {tg:.3f} s  host {th:.3f} s  ({th / max(tg, 1e-9):.1f}x)")
@@ -78,12 +80,17 @@ while [[ $i -lt ${#parts[@]} ]]; do
     case1-641)
       a=("$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=641")
       run case1-641-gpu 240 "${a[@]}" "${CUDA[@]}"; run case1-641-host 240 "${a[@]}"; compare case1-641-gpu case1-641-host ;;
+    case2-inverse)
+      a=("$repo/xml-params/case2-steady.xml" --set "Operator/Type=H2" --set "Discretization/Nx=161"
+         --set "Case 2 steady/Preconditioner=Approximate inverse")
+      run case2-inverse-gpu 280 "${a[@]}" "${CUDA[@]}"; run case2-inverse-host 280 "${a[@]}"
+      compare case2-inverse-gpu case2-inverse-host ;;
     case1-1281)
       run case1-1281-gpu 400 "$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=1281" "${CUDA[@]}" ;;
     custom)
       [[ "${parts[$i]:-}" == "--" ]] && i=$((i + 1))
       run custom 580 "${parts[@]:$i}"; i=${#parts[@]} ;;
-    *) say "run-frach2: unknown part '$part' (expected case2, case1-641, case1-1281 or custom -- ARGS)"; status=2 ;;
+    *) say "run-frach2: unknown part '$part' (expected case2, case1-641, case2-inverse, case1-1281 or custom -- ARGS)"; status=2 ;;
   esac
 done
 exit $status

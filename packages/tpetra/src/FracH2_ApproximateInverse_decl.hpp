@@ -88,6 +88,10 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   std::int64_t storedBytesAllRanks() const;
   /// Seconds of compute().
   double computeSeconds() const { return compute_seconds_; }
+  /// Applies the computed inverse on a device (DistributedH2Operator::setExecutionSpace: "Host" or
+  /// "Cuda" with FracH2's CUDA operator library, one MPI rank); frach2 follows Operator/H2/Execution
+  /// space.  The inverse is computed on the host either way.  Throws std::logic_error before compute().
+  void setExecutionSpace(const std::string& space, const std::string& library = "");
 
  private:
   void requireComputed(const char* what) const;
@@ -98,7 +102,7 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   bool initialized_ = false, computed_ = false;
   double volume_ = 0;
   double compute_seconds_ = 0;
-  Teuchos::RCP<const distributed_type> X_;  ///< the inverse, this rank's part
+  Teuchos::RCP<distributed_type> X_;  ///< the inverse, this rank's part
   std::shared_ptr<HyperpowerStats> stats_;
 };
 

@@ -231,6 +231,12 @@ std::int64_t ApproximateInverse<SC, LO, GO, NO>::storedBytesAllRanks() const {
 }
 
 template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::setExecutionSpace(const std::string& space, const std::string& library) {
+  requireComputed("setExecutionSpace");
+  X_->setExecutionSpace(space, library);
+}
+
+template <class SC, class LO, class GO, class NO>
 void ApproximateInverse<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                SC beta) const {
   requireComputed("apply()");

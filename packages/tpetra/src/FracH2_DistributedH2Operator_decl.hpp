@@ -104,6 +104,8 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   /// The row map (ids 0 .. N-1, N > 0) and the sizes of the matrix and the volumes; sets n_.
   void checkRowMap(std::int64_t matrix_rows, std::size_t num_volumes);
   void setUp(const std::vector<double>& volumes);  // the halos and Imports of part_
+  /// apply for one rank with the whole matrix and the row map 0 .. N-1 in order (direct_).
+  void directApply(const mv_type& X, mv_type& Y, SC alpha, SC beta) const;
   Teuchos::RCP<const map_type> rowMap_, treeMap_, pointColMap_, hatMap_, hatColMap_;
   Teuchos::RCP<const Tpetra::Import<LO, GO, NO>> toTree_, pointHalo_, hatHalo_;
   Teuchos::RCP<const Tpetra::Export<LO, GO, NO>> fromTree_;
@@ -119,6 +121,8 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   mutable Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace> xc_, z_;
   ExchangeStats stats_;
   bool overlap_ = true;
+  bool direct_ = false;                  ///< setUp: directApply serves every apply
+  mutable Teuchos::RCP<mv_type> ax_;     ///< directApply's A x in row-map order, reused
 };
 
 }  // namespace frach2

@@ -6,6 +6,7 @@
 
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_H2Slice.hpp"
+#include "FracH2_HostParallel.hpp"
 
 #include <Tpetra_Export.hpp>
 #include <Tpetra_Import.hpp>
@@ -119,6 +120,10 @@ void DistributedH2Operator<SC, LO, GO, NO>::setUp(const std::vector<double>& vol
                                            Teuchos::ArrayView<const GO>(col.data(), col.size()), 0, comm));
     hatHalo_ = Teuchos::rcp(new Tpetra::Import<LO, GO, NO>(hatMap_, hatColMap_));
   }
+  // One rank with the whole matrix and the points 0 .. N-1 in order as its row map (frach2's):
+  // apply gathers x into cluster order and scatters A x back itself (directApply).
+  direct_ = sh.whole() && comm->getSize() == 1 && rowMap_->isContiguous() && rowMap_->getMinGlobalIndex() == 0 &&
+            static_cast<std::int64_t>(rowMap_->getNodeNumElements()) == n_;
   // A row map other than the tree map: X in, A X out, inside apply.
   if (!rowMap_->isSameAs(*treeMap_)) {
     toTree_ = Teuchos::rcp(new Tpetra::Import<LO, GO, NO>(rowMap_, treeMap_));
@@ -151,10 +156,51 @@ void DistributedH2Operator<SC, LO, GO, NO>::setExecutionSpace(const std::string&
 }
 
 template <class SC, class LO, class GO, class NO>
+void DistributedH2Operator<SC, LO, GO, NO>::directApply(const mv_type& X, mv_type& Y, SC alpha, SC beta) const {
+  // Without the Import to the tree map, the Export back and the temporary multivectors of the
+  // general path: at N = 1.6M on an H100 they were most of a GPU apply (benchmarks/gpu/README.md).
+  const int nv = static_cast<int>(X.getNumVectors());
+  using mv = typename matrix_type::multivector_type;
+  if (static_cast<int>(xc_.extent(1)) != nv) {
+    xc_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::xc", Kokkos::WithoutInitializing), n_, nv);
+    z_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
+  }
+  if (ax_.is_null() || static_cast<int>(ax_->getNumVectors()) != nv) ax_ = Teuchos::rcp(new mv_type(rowMap_, nv, false));
+  const mv xc = xc_, z = z_;
+  const auto& perm = part_->clusterTree().perm();  // cluster position c holds input point perm[c]
+  const std::int64_t chunk = 16384, chunks = (n_ + chunk - 1) / chunk;
+  {
+    auto xv = X.getLocalViewHost(Tpetra::Access::ReadOnly);
+    detail::hostParallelFor(0, chunks, [&](std::int64_t q) {
+      const std::int64_t c1 = std::min(n_, (q + 1) * chunk);
+      for (int v = 0; v < nv; ++v)
+        for (std::int64_t c = q * chunk; c < c1; ++c) xc(c, v) = colVolume_[c] * xv(perm[c], v);
+    });
+  }
+  if (device_)
+    device_->multiplyClusterOrder(xc.data(), z.data(), n_, nv);
+  else
+    part_->multiplyClusterOrder(xc, z);
+  {
+    auto a = ax_->getLocalViewHost(Tpetra::Access::OverwriteAll);
+    detail::hostParallelFor(0, chunks, [&](std::int64_t q) {
+      const std::int64_t c1 = std::min(n_, (q + 1) * chunk);
+      for (int v = 0; v < nv; ++v)
+        for (std::int64_t c = q * chunk; c < c1; ++c) a(perm[c], v) = z(c, v);
+    });
+  }
+  updateApplyResult(Y, alpha, *ax_, beta);
+}
+
+template <class SC, class LO, class GO, class NO>
 void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                   SC beta) const {
   requireApplyArguments(*rowMap_, X, Y, mode, "Distributed H2 operator::apply");
   const int nv = static_cast<int>(X.getNumVectors());
+  if (direct_) {
+    directApply(X, Y, alpha, beta);
+    return;
+  }
   // X on the tree map, then with the halo points.
   Teuchos::RCP<const mv_type> Xt = Teuchos::rcpFromRef(X);
   if (!toTree_.is_null()) {

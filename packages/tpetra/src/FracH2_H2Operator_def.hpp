@@ -46,7 +46,7 @@ Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidP
          "copied to the GPU by FracH2's CUDA operator library, libfrach2_cuda_operator.so, which the engine-only "
          "CUDA build makes: scripts/gpu/build-cuda.sh, FRACH2_BUILD_CUDA_OPERATOR; one MPI rank; every apply "
          "copies x there and A x back). A build or machine without it is refused naming what is missing. "
-         "The operator is built and compressed on the host either way; the approximate inverse stays on the host",
+         "The operator is built and compressed on the host either way; an approximate inverse preconditioner is built on the host and follows this setting",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Host", "Cuda"))));
   p->set("Device library", std::string(""),
          "Execution space = Cuda: the path of libfrach2_cuda_operator.so; empty = $FRACH2_DEVICE_LIBRARY, else "
