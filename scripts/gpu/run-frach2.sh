@@ -2,8 +2,9 @@
 # On the GPU machine (device tool): frach2's XML problems with the H2 operator on the GPU
 # (Operator/H2/Execution space = Cuda), from the tarball scripts/gpu/pack-frach2.sh made here
 # (frach2 built against Debian's Trilinos + libfrach2_cuda_operator.so + the Debian libraries).
-# Each run writes $OUT/<name>.log and <name>.json (frach2's summary); with a host twin
-# (<name>-host) the script compares u(0) and the L1 error of the two.
+# Each run writes <name>.log and <name>.json (frach2's summary) into $OUT/runs.tar.gz (the device
+# tool returns at most 8 files), the summary lines into $OUT/summary.txt; with a host twin
+# (<name>-host) the script compares u(0), the L1 error and the times of the two.
 #
 #   bash scripts/gpu/run-frach2.sh PART...          (parts below; default: case2 case1-641)
 #   bash scripts/gpu/run-frach2.sh custom -- FRACH2_ARGS...   (any frach2 command line, on the GPU)
@@ -41,20 +42,25 @@ export OMPI_MCA_btl_vader_single_copy_mechanism=none OMPI_ALLOW_RUN_AS_ROOT=1 OM
 missing="$(ldd "$pk/bin/frach2" | grep 'not found')"
 [[ -n "$missing" ]] && say "run-frach2: frach2 lacks libraries on this machine:" && say "$missing"
 F="$pk/bin/frach2"
-cd "$out"
+# The device tool brings back at most 8 files: the runs' logs and summaries go into runs/, packed as
+# runs.tar.gz at the end (no field files: VTK / PNG / profile off).
+runs="$out/runs"
+mkdir -p "$runs"
+cd "$runs"
+NOFIELDS=(--set "Output/VTK file=" --set "Output/PNG file=" --set "Output/Profile file=")
 status=0
 run() {  # name limit args...
   local name="$1" limit="$2"; shift 2
   local t0; t0=$(date +%s)
-  timeout "$limit" stdbuf -oL "$F" "$@" --summary "$out/$name.json" > "$out/$name.log" 2>&1
+  timeout "$limit" stdbuf -oL "$F" "$@" "${NOFIELDS[@]}" --summary "$runs/$name.json" > "$runs/$name.log" 2>&1
   local rc=$?
   [[ $rc -ne 0 ]] && status=1
   say "-- $name: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
-  grep -E 'operator on the device|Operator|u\(0\)|L1 error|time integration|operator construction|iterations|Total|ERROR|rror:' "$out/$name.log" | head -14 | tee -a "$summary"
+  grep -E 'operator on the device|Operator|u\(0\)|L1 error|time integration|operator construction|approximate inverse|iterations|step 100/|Total|ERROR|rror:' "$runs/$name.log" | head -16 | tee -a "$summary"
 }
 compare() {  # gpu host
-  [[ -f "$out/$1.json" && -f "$out/$2.json" ]] || { say "   (no comparison: a run wrote no summary)"; return; }
-  python3 - "$out/$1.json" "$out/$2.json" <<'PY' | tee -a "$summary"
+  [[ -f "$runs/$1.json" && -f "$runs/$2.json" ]] || { say "   (no comparison: a run wrote no summary)"; return; }
+  python3 - "$runs/$1.json" "$runs/$2.json" <<'PY' | tee -a "$summary"
 import json, sys
 g, h = (json.load(open(p)) for p in sys.argv[1:3])
 for k in ("u_origin", "l1_error"):
@@ -93,4 +99,5 @@ while [[ $i -lt ${#parts[@]} ]]; do
     *) say "run-frach2: unknown part '$part' (expected case2, case1-641, case2-inverse, case1-1281 or custom -- ARGS)"; status=2 ;;
   esac
 done
+tar -C "$out" -czf "$out/runs.tar.gz" runs && rm -rf "$runs"
 exit $status

@@ -51,6 +51,10 @@
 // each of these team vector lengths (H2Matrix::setTeamVectorLength): its median time and its
 // difference from the default's product (must be <= --tol, else the check fails).
 //
+// --leaf-lanes: after that, the leaf kernel's own lanes (H2Matrix::setLeafTeamVectorLength: z_t =
+// U_t y^_t + the dense near field) swept with the others at the default, same checks; with
+// --profile also the phases of the one-vector apply.
+//
 // --profile: after each compressed apply's timing, a second pass with a fence and a clock after
 // each phase (leaf upsweep, transfer upsweep, coupling, downsweep, leaves + dense; FracH2's
 // detail::applyProfile): milliseconds per apply and phase.  The fences cost a little; the
@@ -114,6 +118,7 @@ struct Options {
   int qr_m = 200, qr_n = 40, qr_count = 8192;  // --qr-shape MxN, --qr-count
   double expect_u0 = std::numeric_limits<double>::quiet_NaN();
   std::vector<int> lanes;      // --lanes: team vector lengths to sweep (device, compressed)
+  std::vector<int> leaf_lanes; // --leaf-lanes: the leaf kernel's own lanes to sweep (device, compressed)
   int max_nv = 64, max_interp_nv = 64;
   bool profile = false;        // --profile: the compressed apply's phases, fenced (a pass of its own)
 };
@@ -151,6 +156,10 @@ Options parse(int argc, char** argv) {
     else if (is("--lanes")) {
       for (char* tok = std::strtok(argv[++i], ","); tok != nullptr; tok = std::strtok(nullptr, ","))
         o.lanes.push_back(std::atoi(tok));
+    }
+    else if (is("--leaf-lanes")) {
+      for (char* tok = std::strtok(argv[++i], ","); tok != nullptr; tok = std::strtok(nullptr, ","))
+        o.leaf_lanes.push_back(std::atoi(tok));
     }
     // anything else is left to Kokkos (it ignores what it does not know)
   }
@@ -344,6 +353,40 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
       }
     }
     C.setTeamVectorLength(dflt);
+  }
+  // The leaf kernel's own lanes (setLeafTeamVectorLength), the others at the default.
+  if (o.compress_eps > 0 && sweep_lanes && !o.leaf_lanes.empty()) {
+    for (int lanes : o.leaf_lanes) {
+      C.setLeafTeamVectorLength(lanes);
+      for (int k = 0; k < 2; ++k) {
+        if (r.cy[k].extent(1) == 0) continue;  // (--max-vectors)
+        const int nv = static_cast<int>(xs[k].extent(1));
+        auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
+        MV Y("Y", n, nv);
+        HostMV yl;
+        const double t = timeApply(C, X, Y, reps, yl);
+        const double rd = relDiff(yl, r.cy[k]);
+        const bool ok = rd <= o.tol;  // false for NaN
+        if (!ok) ++r.failures;
+        std::printf("[%s] leaf lanes %2d (others %d): compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s), vs "
+                    "default: %.3e %s\n",
+                    name, lanes, C.teamVectorLength(), nv, t, 2.0 * (r.cmem.totalBytes() / 8.0) * nv / t / 1e9, rd,
+                    ok ? "OK" : "FAIL");
+        if (o.profile && k == 0) {
+          auto& pr = frach2::detail::applyProfile();
+          HostMV unused;
+          frach2::detail::applyProfileEnabled() = true;
+          pr = frach2::detail::ApplyProfile();
+          (void)timeApply(C, X, Y, reps, unused);
+          frach2::detail::applyProfileEnabled() = false;
+          std::printf("[%s] leaf lanes %2d: nv = %2d phases (fenced, ms per apply):", name, lanes, nv);
+          for (int p = 0; p < static_cast<int>(frach2::detail::ApplyPhase::Count); ++p)
+            std::printf(" %s %.4f;", frach2::detail::ApplyProfile::name(p), 1e3 * pr.seconds[p] / std::max(1L, pr.applies));
+          std::printf("\n");
+        }
+      }
+    }
+    C.setLeafTeamVectorLength(0);
   }
   return r;
 }

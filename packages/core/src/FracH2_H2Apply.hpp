@@ -91,6 +91,8 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
   // upsweeps keep one lane: their threads own output rows and write outside vector ranges).
   const int lanes =
       std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value ? 1 : vector_length_;
+  const int leaf_lanes =
+      std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value ? 1 : leafTeamVectorLength();
   auto withScratch = [&](team_policy pol, std::size_t extra = 0) {
     if (use_scratch) pol.set_scratch_size(0, Kokkos::PerTeam(scratch_bytes + extra));
     return pol;
@@ -310,7 +312,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
     const index_type le = sh.row_end[L];  // (lb .. le: the paired columns)
     const std::ptrdiff_t ldz = static_cast<std::ptrdiff_t>(Z.stride(1));
     Kokkos::parallel_for(
-        "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO, lanes), dense_scratch_bytes),
+        "frach2::leaves_dense", withScratch(team_policy(nleaves, Kokkos::AUTO, leaf_lanes), dense_scratch_bytes),
         KOKKOS_LAMBDA(const member_type& team) {
           const index_type i = team.league_rank();
           const index_type t = lb + i;

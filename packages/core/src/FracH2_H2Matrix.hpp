@@ -259,6 +259,11 @@ class H2Matrix {
   /// N = 1,048,576 / 2,096,704 in 2.57 / 6.09 ms against 4.87 / 11.30 ms with 1 lane (8: 2.84 /
   /// 5.87 ms; 16 and 32 slower; at N = 65,536 all of 1, 2, 4 within 12 %).
   static constexpr int kDefaultTeamVectorLength = 4;
+  /// The lanes of the leaf kernel alone (z_t = U_t y^_t + the dense near field: rows of |t| = 64
+  /// columns, longer than the coupling blocks' ranks, so it may want more lanes); 0 (the default):
+  /// teamVectorLength().  Same rule for the values.
+  void setLeafTeamVectorLength(int lanes);
+  int leafTeamVectorLength() const { return leaf_vector_length_ > 0 ? leaf_vector_length_ : vector_length_; }
 
   // ---- storage access (for builders; see the layout above) ----
   ranks_type rank() const { return rank_; }
@@ -337,6 +342,7 @@ class H2Matrix {
   // apply work arrays (capacity grows with the number of vectors)
   mutable multivector_type xhat_, yhat_, xc_, z_, w_;
   int vector_length_ = kDefaultTeamVectorLength;  // setTeamVectorLength
+  int leaf_vector_length_ = 0;                     // setLeafTeamVectorLength (0: vector_length_)
 };
 
 template <class Device>
@@ -345,6 +351,14 @@ void H2Matrix<Device>::setTeamVectorLength(int lanes) {
     throw std::invalid_argument("frach2::H2Matrix::setTeamVectorLength: lanes = " + std::to_string(lanes) +
                                 ", expected a power of two in [1, 32]");
   vector_length_ = lanes;
+}
+
+template <class Device>
+void H2Matrix<Device>::setLeafTeamVectorLength(int lanes) {
+  if (lanes != 0 && (lanes < 1 || lanes > 32 || (lanes & (lanes - 1)) != 0))
+    throw std::invalid_argument("frach2::H2Matrix::setLeafTeamVectorLength: lanes = " + std::to_string(lanes) +
+                                ", expected 0 (the team vector length) or a power of two in [1, 32]");
+  leaf_vector_length_ = lanes;
 }
 
 
