@@ -127,10 +127,18 @@ class CudaMatrix final : public DeviceMatrix {
       x_ = mv(Kokkos::view_alloc("frach2::cuda_operator::x", Kokkos::WithoutInitializing), n, nv);
       z_ = mv(Kokkos::view_alloc("frach2::cuda_operator::z", Kokkos::WithoutInitializing), n, nv);
     }
+    const std::size_t bytes = sizeof(double) * static_cast<std::size_t>(n) * static_cast<std::size_t>(nv);
+    pin(pinned_x_, X, bytes);
+    pin(pinned_z_, Z, bytes);
     Kokkos::deep_copy(x_, host_cmv(X, n, nv));
     A_.multiplyClusterOrder(x_, z_);
     Kokkos::deep_copy(host_mv(Z, n, nv), z_);
     checkDeviceErrors("frach2 (CUDA operator library): the H2 apply");
+  }
+
+  ~CudaMatrix() override {
+    unpin(pinned_x_);
+    unpin(pinned_z_);
   }
 
   std::string description() const override {
@@ -142,6 +150,38 @@ class CudaMatrix final : public DeviceMatrix {
   double deviceBytes() const override { return bytes_; }
 
  private:
+  /// The caller's x and z buffers page-locked (cudaHostRegister) while they are the ones it
+  /// passes: its buffers are reused apply after apply (DistributedH2Operator keeps them), and a
+  /// copy from pageable memory goes through the driver's staging buffer at a fraction of the link's
+  /// speed.  A buffer the driver will not register is copied pageable, as before.
+  struct Pinned {
+    const void* ptr = nullptr;
+    std::size_t bytes = 0;
+    bool registered = false;
+  };
+  static void unpin(Pinned& p) {
+#ifdef KOKKOS_ENABLE_CUDA
+    if (p.registered) {
+      (void)cudaHostUnregister(const_cast<void*>(p.ptr));
+      (void)cudaGetLastError();  // (an unregister of a buffer the caller freed meanwhile: not a kernel's error)
+    }
+#endif
+    p = Pinned();
+  }
+  static void pin(Pinned& p, const void* ptr, std::size_t bytes) {
+    if (p.ptr == ptr && p.bytes == bytes) return;
+    unpin(p);
+    p.ptr = ptr;
+    p.bytes = bytes;
+#ifdef KOKKOS_ENABLE_CUDA
+    if (!std::getenv("FRACH2_CUDA_NO_PIN")) {
+      p.registered = cudaHostRegister(const_cast<void*>(ptr), bytes, cudaHostRegisterDefault) == cudaSuccess;
+      if (!p.registered) (void)cudaGetLastError();
+    }
+#endif
+  }
+  Pinned pinned_x_, pinned_z_;
+
   matrix_type A_;
   mv x_, z_;
   double bytes_ = 0;
