@@ -19,6 +19,9 @@
 #   apply1m-profile, apply2m-profile   the same (2m: N = 2,096,704) with --profile: ms per phase
 #              of the apply, fenced, in a pass of its own (needs a binary with --profile)   (~1-2 min)
 #   leaflanes1m, leaflanes2m   apply1m-profile plus the leaf kernel's own lanes 4, 8, 16, 32 (--leaf-lanes)
+#   lean1m     --lean: buildCompressedH2Matrix (frach2's build, never the uncompressed matrix) at
+#              N = 1,048,576 on the device (twice) and the host, stages, error, apply   (~2 min)
+#   lean2m     the same at N = 2,096,704, device only                              (~1-2 min)
 #   belos25k   Belos PseudoBlockCG on device Views (frach2_belos_gpu_check, item 5): Case 2
 #              steady at N = 25,921 with the approximate inverse, u(0) against the host's (~2-4 min)
 #   belos1m    the same Belos CG at N = 1,048,576 (operator at 1e-6, m 10), 50 iterations,
@@ -66,9 +69,11 @@ for part in "${parts[@]}"; do
     apply2m-profile) limit=200; args=(--n-side 1448 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --profile) ;;
     leaflanes1m) limit=150; args=(--n-side 1024 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --leaf-lanes 4,8,16,32 --profile) ;;
     leaflanes2m) limit=200; args=(--n-side 1448 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --leaf-lanes 4,8,16,32 --profile) ;;
+    lean1m) limit=200; args=(--lean --n-side 1024 --reps 10 --host-reps 1) ;;
+    lean2m) limit=200; args=(--lean --n-side 1448 --no-host --reps 10) ;;
     belos25k) limit=330; args=(--n-side 161 --m 14 --eps 1e-10 --inverse --expect-u0 -0.2007066474) ;;
     belos1m) limit=240; args=(--n-side 1024 --m 10 --eps 1e-6 --iterations 50) ;;
-    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, belos25k or belos1m)"; status=2; continue ;;
+    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, lean1m, lean2m, belos25k or belos1m)"; status=2; continue ;;
   esac
   prog="$P"
   if [[ $part == belos* ]]; then
@@ -82,6 +87,6 @@ for part in "${parts[@]}"; do
   rc=$?
   [[ $rc -ne 0 ]] && status=1
   say "-- $part: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
-  grep -E 'SUMMARY|h2_gpu_check|phases|stages|compressed apply nv|leaf lanes|\[batched-qr\]|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
+  grep -E 'SUMMARY|h2_gpu_check|phases|stages|compressed apply nv|leaf lanes|lean build|\[batched-qr\]|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
 done
 exit $status
