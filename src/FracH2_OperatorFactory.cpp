@@ -65,6 +65,8 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
   if (type == "H2") {
     const auto& hp = params.sublist("Operator").sublist("H2");
     H2Params h2 = h2ParamsFromList(hp, s);
+    // Execution space = Cuda that cannot work is refused before the build (one rank, the library)
+    collectively(comm, [&] { requireH2Placement(hp, comm); });
     const double eps = hp.isParameter("Compression tolerance") ? hp.get<double>("Compression tolerance") : 0.0;
     const bool compressed = eps > 0;
     // The operator is a DistributedH2Operator: each rank keeps the block rows of its subtrees

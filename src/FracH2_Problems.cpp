@@ -659,6 +659,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         if (h2.is_null()) {
           Teuchos::ParameterList q(p);
           q.sublist("Operator").set("Type", std::string("H2"));
+          // (the inverse is built from it on the host; only the inverse may go to the device)
+          q.sublist("Operator").sublist("H2").set("Execution space", std::string("Host"));
           hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
           h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
         }
@@ -694,7 +696,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
             .set("seconds", tInverse)
             .set("dense_bytes", static_cast<long long>(mem.dense_bytes))
             .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()))
-            .set("execution_space", place.first);
+            .set("execution_space", inv->deviceMatrix() ? "Cuda" : "Host");
+        if (inv->deviceMatrix()) ji.set("device", inv->deviceMatrix()->description());
         std::string res;
         for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
         ji.set("residual_per_iteration", res);
@@ -702,7 +705,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
                                              fmt(hs.final_residual, 3) + ", " + fmt(tInverse, 4) + " s, " +
                                              fmt(mem.totalBytes() / 1e6, 4) + " MB (dense " + fmt(mem.dense_bytes / 1e6, 4) +
                                              ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +
-                                             (place.first == "Host" ? std::string() : ", applied on " + place.first));
+                                             (inv->deviceMatrix() ? ", applied on " + inv->deviceMatrix()->description()
+                                                                  : std::string()));
         prec = inv;
       }
       auto B = Teuchos::rcp(new MV(rowMap, 1));

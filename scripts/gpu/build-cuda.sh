@@ -73,7 +73,7 @@ if [[ ! -f "$kbuild/CMakeCache.txt" ]]; then
     -DKokkos_ENABLE_TESTS=OFF \
     -DKokkos_ENABLE_EXAMPLES=OFF \
     -DCMAKE_POSITION_INDEPENDENT_CODE=ON
-elif ! grep -q '^CMAKE_POSITION_INDEPENDENT_CODE:BOOL=ON' "$kbuild/CMakeCache.txt"; then
+elif ! grep -Eq '^CMAKE_POSITION_INDEPENDENT_CODE:[A-Z]+=(ON|TRUE|1)$' "$kbuild/CMakeCache.txt"; then
   # (an older tree without it: libfrach2_cuda_operator.so links Kokkos into a shared library)
   cmake "$kbuild" -DCMAKE_POSITION_INDEPENDENT_CODE=ON
 fi

@@ -38,7 +38,7 @@ so="$build/frach2/packages/core/gpu/libfrach2_cuda_operator.so"
 if command -v cuobjdump >/dev/null 2>&1; then
   cuobjdump --list-elf "$so" | grep -q sm_90 || { echo "[ci-compile] ERROR: no sm_90 code in $so" >&2; exit 1; }
 fi
-exports="$(nm -D --defined-only "$so" | awk '$2 ~ /^[TDBVW]$/ {print $3}' | sort -u)"
+exports="$(nm -D --defined-only "$so" | awk '{print $NF}' | sort -u)"
 [[ "$exports" == "frach2_create_device_matrix" ]] || {
   echo "[ci-compile] ERROR: $so exports more than frach2_create_device_matrix: $(echo "$exports" | head -5)" >&2; exit 1; }
 echo "[ci-compile] GPU targets compiled (not run: no GPU here) in $(( $(date +%s) - start )) s"

@@ -23,8 +23,9 @@ die() { echo "[pack-frach2] ERROR: $*" >&2; exit 1; }
 [[ -x "$exe" ]] || die "$exe is missing (ninja -C $hb frach2)"
 [[ -f "$lib" ]] || die "$lib is missing (FRACH2_TARGETS=frach2_cuda_operator scripts/gpu/build-cuda.sh $cb)"
 # The library exports its entry point and nothing of Kokkos (cuda_operator.map).
-if nm -D --defined-only "$lib" | grep -q 'Kokkos'; then die "$lib exports Kokkos symbols (version script not applied?)"; fi
-nm -D --defined-only "$lib" | grep -q ' frach2_create_device_matrix$' || die "$lib lacks frach2_create_device_matrix"
+exports="$(nm -D --defined-only "$lib")"  # (not piped into grep -q: pipefail and SIGPIPE)
+if grep Kokkos <<<"$exports" >/dev/null; then die "$lib exports Kokkos symbols (version script not applied?)"; fi
+grep ' frach2_create_device_matrix$' <<<"$exports" >/dev/null || die "$lib lacks frach2_create_device_matrix"
 
 stage="$(mktemp -d)"
 trap 'rm -rf "$stage"' EXIT
@@ -34,8 +35,10 @@ cp "$exe" "$dst/bin/"
 cp "$lib" "$dst/lib/"
 # glibc, libstdc++ and libgcc_s are the GPU machine's own (newer, backward compatible).
 system_lib() { [[ "$1" =~ /(libc|libm|libdl|libpthread|librt|ld-linux-x86-64|libstdc\+\+|libgcc_s)\.so ]]; }
-copy_deps() {  # the resolved dependencies of $1 (ldd), except the system's
-  ldd "$1" | awk '/=> \//{print $3}' | while read -r so; do
+copy_deps() {  # the resolved dependencies of $1 (ldd), except the system's; an unresolved one stops
+  local deps; deps="$(ldd "$1")"
+  if grep 'not found' <<<"$deps" >/dev/null; then die "$1 has unresolved libraries: $(grep 'not found' <<<"$deps" | tr -s ' \t\n' ' ')"; fi
+  awk '/=> \//{print $3}' <<<"$deps" | while read -r so; do
     system_lib "$so" && continue
     [[ -e "$dst/lib/$(basename "$so")" ]] || cp -L "$so" "$dst/lib/"
   done

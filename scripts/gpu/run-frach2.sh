@@ -19,6 +19,8 @@
 #               benchmarks/paper/README.md)
 #
 #   run(command="bash scripts/gpu/run-frach2.sh case2 case1-641 case1-1281", carry=[".gpu/frach2-gpu.tar.xz"], timeout_s=600)
+# (each part's limit is its own; keep a call's parts inside the tool's 600 s: these three took 110-140 s
+#  on an H100, case2-inverse alone more than 280 s)
 set -u
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
@@ -60,19 +62,22 @@ run() {  # name limit args...
   say "-- $name: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
   grep -E 'operator on the device|Operator|u\(0\)|L1 error|time integration|operator construction|approximate inverse|iterations|step 100/|Total|ERROR|rror:' "$runs/$name.log" | head -16 | tee -a "$summary"
 }
-compare() {  # gpu host
+pack_runs() { tar -C "$out" -czf "$out/runs.tar.gz" runs; }  # (after every part: a killed call keeps what ran)
+compare() {  # first second [label1 label2]
+  local l1="${3:-GPU}" l2="${4:-host}"
   [[ -f "$runs/$1.json" && -f "$runs/$2.json" ]] || { say "   (no comparison: a run wrote no summary)"; return; }
-  python3 - "$runs/$1.json" "$runs/$2.json" <<'PY' | tee -a "$summary"
+  python3 - "$runs/$1.json" "$runs/$2.json" "$l1" "$l2" <<'PY' | tee -a "$summary"
 import json, sys
 g, h = (json.load(open(p)) for p in sys.argv[1:3])
+l1, l2 = sys.argv[3], sys.argv[4]
 for k in ("u_origin", "l1_error"):
     if k in g and k in h:
         a, b = g[k], h[k]
-        print(f"   {k}: GPU {a:.15g}  host {b:.15g}  rel.diff {abs(a - b) / max(abs(b), 1e-300):.3e}")
+        print(f"   {k}: {l1} {a:.15g}  {l2} {b:.15g}  rel.diff {abs(a - b) / max(abs(b), 1e-300):.3e}")
 for k in ("operator_construction", "approximate_inverse", "time_integration", "solve", "total"):
     tg, th = g.get("timings", {}).get(k), h.get("timings", {}).get(k)
     if tg is not None and th is not None:
-        print(f"   {k}: GPU {tg:.3f} s  host {th:.3f} s  ({th / max(tg, 1e-9):.1f}x)")
+        print(f"   {k}: {l1} {tg:.3f} s  {l2} {th:.3f} s  ({th / max(tg, 1e-9):.1f}x)")
 PY
 }
 CUDA=(--set "Operator/H2/Execution space=Cuda")
@@ -92,7 +97,7 @@ while [[ $i -lt ${#parts[@]} ]]; do
       a=("$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=641")
       run case1-641-gpu-pinned 240 "${a[@]}" "${CUDA[@]}"
       export FRACH2_CUDA_NO_PIN=1; run case1-641-gpu-pageable 240 "${a[@]}" "${CUDA[@]}"; unset FRACH2_CUDA_NO_PIN
-      compare case1-641-gpu-pinned case1-641-gpu-pageable ;;
+      compare case1-641-gpu-pinned case1-641-gpu-pageable pinned pageable ;;
     case2-inverse)
       a=("$repo/xml-params/case2-steady.xml" --set "Operator/Type=H2" --set "Discretization/Nx=161"
          --set "Case 2 steady/Preconditioner=Approximate inverse")
@@ -105,6 +110,7 @@ while [[ $i -lt ${#parts[@]} ]]; do
       run custom 580 "${parts[@]:$i}"; i=${#parts[@]} ;;
     *) say "run-frach2: unknown part '$part' (expected case2, case1-641, case1-641-pin, case2-inverse, case1-1281 or custom -- ARGS)"; status=2 ;;
   esac
+  pack_runs
 done
-tar -C "$out" -czf "$out/runs.tar.gz" runs && rm -rf "$runs"
+pack_runs && rm -rf "$runs"
 exit $status

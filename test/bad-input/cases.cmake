@@ -86,5 +86,12 @@ frach2_expect_failure(execution_space_cuda_not_our_library
   "Operator/H2/Execution space = \"Cuda\"(: libz.so.1 is not FracH2's CUDA operator library \\(no symbol frach2_create_device_matrix| ${_one_gpu})"
   --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda"
   --set "Operator/H2/Device library=libz.so.1")
+# (the default search must not find a library the runner's environment names)
+foreach(_t execution_space_cuda execution_space_cuda_missing_library execution_space_cuda_not_our_library)
+  set_tests_properties(cli_${_t} PROPERTIES ENVIRONMENT "FRACH2_DEVICE_LIBRARY=")
+  if(FRACH2_ENABLE_MPI_TESTS)
+    set_tests_properties(cli_${_t}_np2 PROPERTIES ENVIRONMENT "FRACH2_DEVICE_LIBRARY=")
+  endif()
+endforeach()
 frach2_expect_failure(execution_space_unknown "\"Operator/H2/Execution space\" = \"GPU\" is not one of"
   --set "Operator/Type=H2" --set "Operator/H2/Execution space=GPU")

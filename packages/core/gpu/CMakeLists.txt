@@ -47,6 +47,8 @@ option(FRACH2_BUILD_CUDA_OPERATOR "Engine-only CUDA build: libfrach2_cuda_operat
 if(FRACH2_BUILD_CUDA_OPERATOR)
   add_library(frach2_cuda_operator SHARED FracH2_CudaOperatorLibrary.cpp)
   target_link_libraries(frach2_cuda_operator PRIVATE frach2_core)
+  set_target_properties(frach2_core PROPERTIES POSITION_INDEPENDENT_CODE ON)  # (linked into a shared library;
+  # the Kokkos it links must be PIC too: build-cuda.sh builds it so)
   set_target_properties(frach2_cuda_operator PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
                         VISIBILITY_INLINES_HIDDEN ON)
   target_link_options(frach2_cuda_operator PRIVATE "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cuda_operator.map"

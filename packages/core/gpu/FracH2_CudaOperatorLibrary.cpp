@@ -59,7 +59,18 @@ void initializeKokkosOnce() {
     }
 #endif
     Kokkos::InitArguments args;
-    if (const char* d = std::getenv("FRACH2_CUDA_DEVICE")) args.device_id = std::atoi(d);
+    if (const char* d = std::getenv("FRACH2_CUDA_DEVICE"); d && *d) {
+      char* end = nullptr;
+      const long id = std::strtol(d, &end, 10);
+#ifdef KOKKOS_ENABLE_CUDA
+      if (*end != '\0' || id < 0 || id >= count)
+        throw std::runtime_error(std::string("FRACH2_CUDA_DEVICE = \"") + d + "\": expected a device number in [0, " +
+                                 std::to_string(count) + ")");
+#else
+      if (*end != '\0' || id < 0) throw std::runtime_error(std::string("FRACH2_CUDA_DEVICE = \"") + d + "\": expected a device number");
+#endif
+      args.device_id = static_cast<int>(id);
+    }
     Kokkos::initialize(args);
     std::atexit([] {
       if (Kokkos::is_initialized()) Kokkos::finalize();
@@ -107,7 +118,9 @@ class CudaMatrix final : public DeviceMatrix {
     };
     copy(A_.basis(), a.basis, a.basis_size, "leaf bases");
     for (int l = 0; l < levels; ++l) {
-      if (A_.couplingOffsetHost(l) != a.coupling_offsets[l]) same("coupling offsets", 0, 1);
+      if (A_.couplingOffsetHost(l) != a.coupling_offsets[l])
+        throw std::invalid_argument(who + ": the rebuilt coupling offsets of level " + std::to_string(l) +
+                                    " differ from the host's: library and program built from other sources?");
       if (l > 0) copy(A_.transfer(l), a.transfer[l], a.transfer_size[l], "transfers");
       copy(A_.coupling(l), a.coupling[l], a.coupling_size[l], "coupling blocks");
     }
@@ -136,7 +149,9 @@ class CudaMatrix final : public DeviceMatrix {
     checkDeviceErrors("frach2 (CUDA operator library): the H2 apply");
   }
 
-  ~CudaMatrix() override {
+  ~CudaMatrix() override { releaseHostBuffers(); }
+
+  void releaseHostBuffers() override {
     unpin(pinned_x_);
     unpin(pinned_z_);
   }
@@ -153,7 +168,8 @@ class CudaMatrix final : public DeviceMatrix {
   /// The caller's x and z buffers page-locked (cudaHostRegister) while they are the ones it
   /// passes: its buffers are reused apply after apply (DistributedH2Operator keeps them), and a
   /// copy from pageable memory goes through the driver's staging buffer at a fraction of the link's
-  /// speed.  A buffer the driver will not register is copied pageable, as before.
+  /// speed.  A buffer the driver will not register is copied pageable, as before.  The caller
+  /// calls releaseHostBuffers before it frees or replaces them (the contract of DeviceMatrix).
   struct Pinned {
     const void* ptr = nullptr;
     std::size_t bytes = 0;

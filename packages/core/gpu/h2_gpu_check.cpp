@@ -76,6 +76,7 @@
 #include <Kokkos_Core.hpp>
 
 #include <algorithm>
+#include <type_traits>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -328,7 +329,9 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
       const double gflops = 2.0 * (r.cmem.totalBytes() / 8.0) * nv / r.capply_s[k] / 1e9;
       std::printf("[%s] compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s on the stored entries)\n", name,
                   nv, r.capply_s[k], gflops);
-      if (o.profile) {  // the phases, fenced, in a pass of their own (the times above have no fences)
+      // the phases, fenced, in a pass of their own (the times above have no fences); not on the host,
+      // whose AVX2 apply has phases of its own (multiplyClusterOrderHost) and no clock
+      if (o.profile && !std::is_same<typename Device::execution_space, Kokkos::DefaultHostExecutionSpace>::value) {
         auto& pr = frach2::detail::applyProfile();
         HostMV unused;
         frach2::detail::applyProfileEnabled() = true;

@@ -3,6 +3,8 @@
 #include <dlfcn.h>
 #include <unistd.h>
 
+#include <sys/stat.h>
+
 #include <climits>
 #include <cstdlib>
 #include <mutex>
@@ -55,6 +57,10 @@ LoadedLibrary openLibrary(const std::string& library, const std::string& what) {
     void* h = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
     if (!h) {
       const char* e = dlerror();
+      struct stat st;
+      if (path.find('/') != std::string::npos && ::stat(path.c_str(), &st) == 0)  // there, but not loadable
+        throw std::invalid_argument(what + ": " + path + " exists but cannot be loaded: " + (e ? e : "?") +
+                                    " (a library it needs, e.g. libcudart.so.13, missing on this machine?)");
       errors += std::string(errors.empty() ? "" : "; ") + (e ? e : (path + ": not loadable").c_str());
       continue;
     }
@@ -85,10 +91,19 @@ std::shared_ptr<DeviceMatrix> loadDeviceMatrix(const H2MatrixArrays& arrays, con
   if (space != "Cuda")
     throw std::invalid_argument(what + ": execution space \"" + space + "\" has no device library (expected \"Cuda\")");
   const LoadedLibrary lib = openLibrary(library, what);
+  if (arrays.api != kDeviceMatrixApi)
+    throw std::invalid_argument(what + ": the arrays are of device-matrix API " + std::to_string(arrays.api) +
+                                ", this program's is " + std::to_string(kDeviceMatrixApi));
   std::string error;
   DeviceMatrix* d = lib.create(&arrays, &error);
   if (!d) throw std::runtime_error(what + ": " + lib.path + " refused the H2 matrix: " + error);
   return std::shared_ptr<DeviceMatrix>(d);
+}
+
+void requireDeviceLibrary(const std::string& space, const std::string& library, const std::string& what) {
+  if (space != "Cuda")
+    throw std::invalid_argument(what + ": execution space \"" + space + "\" has no device library (expected \"Cuda\")");
+  (void)openLibrary(library, what);
 }
 
 }  // namespace frach2

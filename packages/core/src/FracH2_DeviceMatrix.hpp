@@ -26,7 +26,7 @@ class ClusterTree;
 class BlockTree;
 
 /// Bumped whenever H2MatrixArrays or DeviceMatrix change (the loader refuses a library of another).
-constexpr int kDeviceMatrixApi = 1;
+constexpr int kDeviceMatrixApi = 2;
 /// The library's file name (found as the loader says: loadDeviceMatrix).
 constexpr const char* kCudaOperatorLibrary = "libfrach2_cuda_operator.so";
 /// Its entry point: DeviceMatrix* frach2_create_device_matrix(const H2MatrixArrays*, std::string* error).
@@ -67,6 +67,9 @@ class DeviceMatrix {
   virtual std::string description() const = 0;
   /// Bytes of device memory the stored matrix occupies.
   virtual double deviceBytes() const = 0;
+  /// The caller is about to free or replace the host buffers it passed to multiplyClusterOrder
+  /// (the library page-locks them while they are the ones it sees): unlock them now.
+  virtual void releaseHostBuffers() = 0;
 };
 
 /// The device library's entry point (extern "C" in the library): a new DeviceMatrix, or null with
@@ -84,6 +87,10 @@ using CreateDeviceMatrixFn = DeviceMatrix* (*)(const H2MatrixArrays*, std::strin
 /// loaded until the process ends.
 std::shared_ptr<DeviceMatrix> loadDeviceMatrix(const H2MatrixArrays& arrays, const std::string& space,
                                                const std::string& library, const std::string& what);
+
+/// The same checks as loadDeviceMatrix before any matrix exists (the space, the library found and
+/// of this API), so that a run is refused before its build, not after.
+void requireDeviceLibrary(const std::string& space, const std::string& library, const std::string& what);
 
 }  // namespace frach2
 

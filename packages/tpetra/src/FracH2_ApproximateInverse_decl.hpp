@@ -92,6 +92,8 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   /// "Cuda" with FracH2's CUDA operator library, one MPI rank); frach2 follows Operator/H2/Execution
   /// space.  The inverse is computed on the host either way.  Throws std::logic_error before compute().
   void setExecutionSpace(const std::string& space, const std::string& library = "");
+  /// The device copy that applies the inverse (null: the host).
+  std::shared_ptr<const DeviceMatrix> deviceMatrix() const;
 
  private:
   void requireComputed(const char* what) const;

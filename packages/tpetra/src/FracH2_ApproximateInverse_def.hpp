@@ -237,6 +237,11 @@ void ApproximateInverse<SC, LO, GO, NO>::setExecutionSpace(const std::string& sp
 }
 
 template <class SC, class LO, class GO, class NO>
+std::shared_ptr<const DeviceMatrix> ApproximateInverse<SC, LO, GO, NO>::deviceMatrix() const {
+  return X_.is_null() ? nullptr : X_->deviceMatrix();
+}
+
+template <class SC, class LO, class GO, class NO>
 void ApproximateInverse<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                SC beta) const {
   requireComputed("apply()");

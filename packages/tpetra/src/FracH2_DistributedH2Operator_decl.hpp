@@ -110,7 +110,6 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   Teuchos::RCP<const Tpetra::Import<LO, GO, NO>> toTree_, pointHalo_, hatHalo_;
   Teuchos::RCP<const Tpetra::Export<LO, GO, NO>> fromTree_;
   std::shared_ptr<const matrix_type> part_;
-  std::shared_ptr<DeviceMatrix> device_;  ///< setExecutionSpace("Cuda")
   std::vector<std::int64_t> colPointCluster_;  ///< cluster position of each point of pointColMap_
   std::vector<double> colVolume_;              ///< V of each point of pointColMap_
   std::vector<std::int64_t> hatOwned_;         ///< x^ rows of hatMap_'s entries, in order
@@ -119,6 +118,10 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
   /// x (volumes applied) and A x in cluster order, reused by every apply with as many vectors
   /// (full length: the part reads only its points and halo, writes only its rows).
   mutable Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace> xc_, z_;
+  /// setExecutionSpace("Cuda"); declared after xc_, z_ so that it goes first (it page-locks them)
+  std::shared_ptr<DeviceMatrix> device_;
+  /// (re)allocates xc_, z_ for nv vectors, telling device_ first
+  void ensureClusterBuffers(int nv) const;
   ExchangeStats stats_;
   bool overlap_ = true;
   bool direct_ = false;                  ///< setUp: directApply serves every apply

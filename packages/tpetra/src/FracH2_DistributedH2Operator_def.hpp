@@ -138,12 +138,15 @@ void DistributedH2Operator<SC, LO, GO, NO>::setUp(const std::vector<double>& vol
 }
 
 template <class SC, class LO, class GO, class NO>
-DistributedH2Operator<SC, LO, GO, NO>::~DistributedH2Operator() = default;
+DistributedH2Operator<SC, LO, GO, NO>::~DistributedH2Operator() {
+  if (device_) device_->releaseHostBuffers();  // (before xc_, z_ are freed)
+}
 
 template <class SC, class LO, class GO, class NO>
 void DistributedH2Operator<SC, LO, GO, NO>::setExecutionSpace(const std::string& space, const std::string& library) {
   const std::string what = "Operator/H2/Execution space = \"" + space + "\"";
   if (space == "Host") {
+    if (device_) device_->releaseHostBuffers();
     device_.reset();
     return;
   }
@@ -152,7 +155,18 @@ void DistributedH2Operator<SC, LO, GO, NO>::setExecutionSpace(const std::string&
     throw std::invalid_argument(what + " runs the whole H2 matrix on one GPU, i.e. frach2 on one MPI rank; this run has " +
                                 std::to_string(part_->share().parts) + " (use Execution space = \"Host\" with MPI)");
   const H2MatrixArrays arrays = h2MatrixArrays(*part_);
+  if (device_) device_->releaseHostBuffers();
+  device_.reset();  // (its card memory first: the new copy is checked against what is free)
   device_ = loadDeviceMatrix(arrays, space, library, what);
+}
+
+template <class SC, class LO, class GO, class NO>
+void DistributedH2Operator<SC, LO, GO, NO>::ensureClusterBuffers(int nv) const {
+  if (static_cast<int>(xc_.extent(1)) == nv && xc_.extent(0) == static_cast<std::size_t>(n_)) return;
+  if (device_) device_->releaseHostBuffers();  // (it page-locked the old ones)
+  using mv = typename matrix_type::multivector_type;
+  xc_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::xc", Kokkos::WithoutInitializing), n_, nv);
+  z_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
 }
 
 template <class SC, class LO, class GO, class NO>
@@ -161,10 +175,7 @@ void DistributedH2Operator<SC, LO, GO, NO>::directApply(const mv_type& X, mv_typ
   // general path: at N = 1.6M on an H100 they were most of a GPU apply (benchmarks/gpu/README.md).
   const int nv = static_cast<int>(X.getNumVectors());
   using mv = typename matrix_type::multivector_type;
-  if (static_cast<int>(xc_.extent(1)) != nv) {
-    xc_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::xc", Kokkos::WithoutInitializing), n_, nv);
-    z_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
-  }
+  ensureClusterBuffers(nv);
   if (ax_.is_null() || static_cast<int>(ax_->getNumVectors()) != nv) ax_ = Teuchos::rcp(new mv_type(rowMap_, nv, false));
   const mv xc = xc_, z = z_;
   const auto& perm = part_->clusterTree().perm();  // cluster position c holds input point perm[c]
@@ -210,10 +221,7 @@ void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, 
   }
   using mv = typename matrix_type::multivector_type;
   // (kept between applies: CG applies the operator hundreds of times)
-  if (static_cast<int>(xc_.extent(1)) != nv) {
-    xc_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::xc", Kokkos::WithoutInitializing), n_, nv);
-    z_ = mv(Kokkos::view_alloc("frach2::DistributedH2Operator::z", Kokkos::WithoutInitializing), n_, nv);
-  }
+  ensureClusterBuffers(nv);
   const mv xc = xc_, z = z_;
   // The two exchanges are posted before the work that does not need them and completed where
   // it does (H2Matrix::HatExchange): the halo points during the upsweep of this rank's subtrees,

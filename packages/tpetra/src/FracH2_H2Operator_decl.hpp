@@ -10,6 +10,7 @@
 #include "FracH2_ReplicatedApply_decl.hpp"
 
 #include <Kokkos_Core.hpp>
+#include <Teuchos_Comm.hpp>
 #include <Teuchos_ParameterList.hpp>
 
 #include <memory>
@@ -31,6 +32,9 @@ H2Params h2ParamsFromList(const Teuchos::ParameterList& h2List, double smoothing
 /// "Cuda") and "Device library" ("" = the default search), defaults where absent, for
 /// DistributedH2Operator::setExecutionSpace.
 std::pair<std::string, std::string> h2PlacementFromList(const Teuchos::ParameterList& h2List);
+/// Refuses a placement that cannot work before anything is built: Cuda on more than one rank, or
+/// without FracH2's CUDA operator library (requireDeviceLibrary); std::invalid_argument naming it.
+void requireH2Placement(const Teuchos::ParameterList& h2List, const Teuchos::Comm<int>& comm);
 
 /// The device the host H^2 engine runs on inside the Tpetra adapter.
 using HostDevice = Kokkos::Device<Kokkos::DefaultHostExecutionSpace, Kokkos::HostSpace>;

@@ -145,6 +145,8 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     const Teuchos::RCP<Inverse> P = createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
                                                              h2ParamsFromList(p.sublist("H2"), smoothingLength),
                                                              p.sublist("Approximate inverse"));
+    const auto place = h2PlacementFromList(p.sublist("H2"));  // (as the operator: Execution space)
+    P->setExecutionSpace(place.first, place.second);
     sys.approximateInverse = P;
     sys.preconditioner = P;
   } else if (which == "Diagonal") {
@@ -188,6 +190,16 @@ Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> crea
   return P;
 }
 
+void requireH2Placement(const Teuchos::ParameterList& hp, const Teuchos::Comm<int>& comm) {
+  const auto place = h2PlacementFromList(hp);
+  if (place.first == "Host") return;
+  const std::string what = "Operator/H2/Execution space = \"" + place.first + "\"";
+  if (comm.getSize() > 1)
+    throw std::invalid_argument(what + " runs the whole H2 matrix on one GPU, i.e. frach2 on one MPI rank; this run has " +
+                                std::to_string(comm.getSize()) + " (use Execution space = \"Host\" with MPI)");
+  requireDeviceLibrary(place.first, place.second, what);
+}
+
 std::pair<std::string, std::string> h2PlacementFromList(const Teuchos::ParameterList& hp) {
   return {hp.isParameter("Execution space") ? hp.get<std::string>("Execution space") : std::string("Host"),
           hp.isParameter("Device library") ? hp.get<std::string>("Device library") : std::string()};
@@ -214,6 +226,7 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
   const auto& hp = p.sublist("H2");
   const H2Params h2 = h2ParamsFromList(hp, smoothingLength);
   const double eps = hp.get<double>("Compression tolerance");
+  requireH2Placement(hp, *map->getComm());  // (before the build: a refusal costs nothing)
   FractionalSystem sys;
   const auto t0 = std::chrono::steady_clock::now();
   using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
