@@ -125,7 +125,6 @@ class CudaMatrix final : public DeviceMatrix {
       copy(A_.coupling(l), a.coupling[l], a.coupling_size[l], "coupling blocks");
     }
     copy(A_.dense(), a.dense, a.dense_size, "dense blocks");
-    if (a.team_vector_length > 0) A_.setTeamVectorLength(a.team_vector_length);
     Kokkos::fence();
     checkDeviceErrors("frach2 (CUDA operator library): copying the H2 matrix to the GPU");
     bytes_ = bytes;

@@ -239,6 +239,23 @@ double timeApply(const frach2::H2Matrix<Device>& A, const MV& X, const MV& Y, in
   return median(ts);
 }
 
+// A pass of applies with the fenced phase clock on (FracH2's detail::applyProfile), printed as ms per
+// apply and phase after `label` (the timed medians are taken without it).
+template <class Device, class MV>
+void printProfiledPass(const frach2::H2Matrix<Device>& C, const MV& X, const MV& Y, int reps, const std::string& label) {
+  auto& pr = frach2::detail::applyProfile();
+  HostMV unused;
+  frach2::detail::applyProfileEnabled() = true;
+  (void)timeApply(C, X, Y, 0, unused);  // (warm-up: the clock's first pass)
+  pr = frach2::detail::ApplyProfile();
+  (void)timeApply(C, X, Y, reps, unused);
+  frach2::detail::applyProfileEnabled() = false;
+  std::printf("%s phases (fenced, ms per apply over %ld):", label.c_str(), pr.applies);
+  for (int p = 0; p < static_cast<int>(frach2::detail::ApplyPhase::Count); ++p)
+    std::printf(" %s %.4f;", frach2::detail::ApplyProfile::name(p), 1e3 * pr.seconds[p] / std::max(1L, pr.applies));
+  std::printf("\n");
+}
+
 // Read bandwidth of Device's memory: a sum over a 1 GiB array (median of 10 after a warm-up).
 template <class Device>
 double readBandwidth() {
@@ -331,76 +348,40 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
                   nv, r.capply_s[k], gflops);
       // the phases, fenced, in a pass of their own (the times above have no fences); not on the host,
       // whose AVX2 apply has phases of its own (multiplyClusterOrderHost) and no clock
-      if (o.profile && !std::is_same<typename Device::execution_space, Kokkos::DefaultHostExecutionSpace>::value) {
-        auto& pr = frach2::detail::applyProfile();
-        HostMV unused;
-        frach2::detail::applyProfileEnabled() = true;
-        (void)timeApply(C, X, Y, 0, unused);  // (warm-up pass with the profile off below)
-        pr = frach2::detail::ApplyProfile();
-        (void)timeApply(C, X, Y, reps, unused);
-        frach2::detail::applyProfileEnabled() = false;
-        std::printf("[%s] compressed apply nv = %2d phases (fenced, ms per apply over %ld):", name, nv, pr.applies);
-        for (int p = 0; p < static_cast<int>(frach2::detail::ApplyPhase::Count); ++p)
-          std::printf(" %s %.4f;", frach2::detail::ApplyProfile::name(p), 1e3 * pr.seconds[p] / std::max(1L, pr.applies));
-        std::printf("\n");
-      }
+      if (o.profile && !std::is_same<typename Device::execution_space, Kokkos::DefaultHostExecutionSpace>::value)
+        printProfiledPass(C, X, Y, reps, "[" + std::string(name) + "] compressed apply nv = " + std::to_string(nv));
     }
   }
-  // The team vector length sweep (device only: the host ignores it).
+  // The lanes sweeps (device only: the host ignores them): each value set by `set`, the compressed
+  // apply of 1 and 16 vectors timed and checked against the default's product (<= --tol), the
+  // phases of the one-vector apply with --profile; `reset` restores the default.
+  auto sweep = [&](const char* what, const std::vector<int>& values, auto&& set, auto&& reset, bool profile) {
+    for (int lanes : values) {
+      set(lanes);
+      for (int k = 0; k < 2; ++k) {
+        if (r.cy[k].extent(1) == 0) continue;  // (--max-vectors)
+        const int nv = static_cast<int>(xs[k].extent(1));
+        auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
+        MV Y("Y", n, nv);
+        HostMV yl;
+        const double t = timeApply(C, X, Y, reps, yl);
+        const double rd = relDiff(yl, r.cy[k]);
+        const bool ok = rd <= o.tol;  // false for NaN
+        if (!ok) ++r.failures;
+        const std::string label = "[" + std::string(name) + "] " + what + " " + std::to_string(lanes);
+        std::printf("%s: compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s), vs default: %.3e %s\n",
+                    label.c_str(), nv, t, 2.0 * (r.cmem.totalBytes() / 8.0) * nv / t / 1e9, rd, ok ? "OK" : "FAIL");
+        if (profile && k == 0) printProfiledPass(C, X, Y, reps, label + ": nv = 1");
+      }
+    }
+    reset();
+  };
   if (o.compress_eps > 0 && sweep_lanes) {
     const int dflt = C.teamVectorLength();
-    for (int lanes : o.lanes) {
-      C.setTeamVectorLength(lanes);
-      for (int k = 0; k < 2; ++k) {
-        if (r.cy[k].extent(1) == 0) continue;  // (--max-vectors)
-        const int nv = static_cast<int>(xs[k].extent(1));
-        auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
-        MV Y("Y", n, nv);
-        HostMV yl;
-        const double t = timeApply(C, X, Y, reps, yl);
-        const double rd = relDiff(yl, r.cy[k]);
-        const bool ok = rd <= o.tol;  // false for NaN
-        if (!ok) ++r.failures;
-        std::printf("[%s] lanes %2d: compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s), vs lanes %d: %.3e %s\n",
-                    name, lanes, nv, t, 2.0 * (r.cmem.totalBytes() / 8.0) * nv / t / 1e9, dflt, rd,
-                    ok ? "OK" : "FAIL");
-      }
-    }
-    C.setTeamVectorLength(dflt);
-  }
-  // The leaf kernel's own lanes (setLeafTeamVectorLength), the others at the default.
-  if (o.compress_eps > 0 && sweep_lanes && !o.leaf_lanes.empty()) {
-    for (int lanes : o.leaf_lanes) {
-      C.setLeafTeamVectorLength(lanes);
-      for (int k = 0; k < 2; ++k) {
-        if (r.cy[k].extent(1) == 0) continue;  // (--max-vectors)
-        const int nv = static_cast<int>(xs[k].extent(1));
-        auto X = Kokkos::create_mirror_view_and_copy(mem_space(), xs[k]);
-        MV Y("Y", n, nv);
-        HostMV yl;
-        const double t = timeApply(C, X, Y, reps, yl);
-        const double rd = relDiff(yl, r.cy[k]);
-        const bool ok = rd <= o.tol;  // false for NaN
-        if (!ok) ++r.failures;
-        std::printf("[%s] leaf lanes %2d (others %d): compressed apply nv = %2d: median %.6f s (%.1f GFLOP/s), vs "
-                    "default: %.3e %s\n",
-                    name, lanes, C.teamVectorLength(), nv, t, 2.0 * (r.cmem.totalBytes() / 8.0) * nv / t / 1e9, rd,
-                    ok ? "OK" : "FAIL");
-        if (o.profile && k == 0) {
-          auto& pr = frach2::detail::applyProfile();
-          HostMV unused;
-          frach2::detail::applyProfileEnabled() = true;
-          pr = frach2::detail::ApplyProfile();
-          (void)timeApply(C, X, Y, reps, unused);
-          frach2::detail::applyProfileEnabled() = false;
-          std::printf("[%s] leaf lanes %2d: nv = %2d phases (fenced, ms per apply):", name, lanes, nv);
-          for (int p = 0; p < static_cast<int>(frach2::detail::ApplyPhase::Count); ++p)
-            std::printf(" %s %.4f;", frach2::detail::ApplyProfile::name(p), 1e3 * pr.seconds[p] / std::max(1L, pr.applies));
-          std::printf("\n");
-        }
-      }
-    }
-    C.setLeafTeamVectorLength(0);
+    sweep("lanes", o.lanes, [&](int v) { C.setTeamVectorLength(v); }, [&] { C.setTeamVectorLength(dflt); }, false);
+    // the leaf kernel's own lanes (setLeafTeamVectorLength), the others at the default
+    sweep("leaf lanes", o.leaf_lanes, [&](int v) { C.setLeafTeamVectorLength(v); },
+          [&] { C.setLeafTeamVectorLength(0); }, o.profile);
   }
   return r;
 }

@@ -26,7 +26,7 @@ class ClusterTree;
 class BlockTree;
 
 /// Bumped whenever H2MatrixArrays or DeviceMatrix change (the loader refuses a library of another).
-constexpr int kDeviceMatrixApi = 2;
+constexpr int kDeviceMatrixApi = 3;
 /// The library's file name (found as the loader says: loadDeviceMatrix).
 constexpr const char* kCudaOperatorLibrary = "libfrach2_cuda_operator.so";
 /// Its entry point: DeviceMatrix* frach2_create_device_matrix(const H2MatrixArrays*, std::string* error).
@@ -51,8 +51,6 @@ struct H2MatrixArrays {
   std::vector<std::int64_t> transfer_size, coupling_size;
   const double* dense = nullptr;
   std::int64_t dense_size = 0;
-  /// Team vector lanes of the device apply (0: H2Matrix's default).
-  int team_vector_length = 0;
 };
 
 /// A whole H2 matrix in a device's memory.

@@ -345,19 +345,24 @@ class H2Matrix {
   int leaf_vector_length_ = 0;                     // setLeafTeamVectorLength (0: vector_length_)
 };
 
+namespace detail {
+/// The team vector lengths H2Matrix accepts: a power of two in [1, 32] (Kokkos::Cuda's limit).
+inline void checkTeamVectorLength(int lanes, const char* who, const char* alternative = "") {
+  if (lanes < 1 || lanes > 32 || (lanes & (lanes - 1)) != 0)
+    throw std::invalid_argument(std::string("frach2::H2Matrix::") + who + ": lanes = " + std::to_string(lanes) +
+                                ", expected " + alternative + "a power of two in [1, 32]");
+}
+}  // namespace detail
+
 template <class Device>
 void H2Matrix<Device>::setTeamVectorLength(int lanes) {
-  if (lanes < 1 || lanes > 32 || (lanes & (lanes - 1)) != 0)
-    throw std::invalid_argument("frach2::H2Matrix::setTeamVectorLength: lanes = " + std::to_string(lanes) +
-                                ", expected a power of two in [1, 32]");
+  detail::checkTeamVectorLength(lanes, "setTeamVectorLength");
   vector_length_ = lanes;
 }
 
 template <class Device>
 void H2Matrix<Device>::setLeafTeamVectorLength(int lanes) {
-  if (lanes != 0 && (lanes < 1 || lanes > 32 || (lanes & (lanes - 1)) != 0))
-    throw std::invalid_argument("frach2::H2Matrix::setLeafTeamVectorLength: lanes = " + std::to_string(lanes) +
-                                ", expected 0 (the team vector length) or a power of two in [1, 32]");
+  if (lanes != 0) detail::checkTeamVectorLength(lanes, "setLeafTeamVectorLength", "0 (the team vector length) or ");
   leaf_vector_length_ = lanes;
 }
 
