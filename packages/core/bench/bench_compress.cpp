@@ -133,6 +133,7 @@ int main(int argc, char** argv) {
   double eta = 0.8, alpha = 1.5, eps = 1e-5;
   std::int64_t leaf = 64, two_phase_max = 65536, fig6 = 0;
   std::string csv;
+  CompressionParams::Weights weights = CompressionParams::Weights::Auto;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -149,9 +150,16 @@ int main(int argc, char** argv) {
     else if (a == "--two-phase-max") two_phase_max = std::atoll(next());
     else if (a == "--fig6") fig6 = std::atoll(next());
     else if (a == "--csv") csv = next();
+    else if (a == "--weights") {
+      const std::string v = next();
+      if (v == "qr") weights = CompressionParams::Weights::Qr;
+      else if (v == "gram") weights = CompressionParams::Weights::Gram;
+      else if (v == "auto") weights = CompressionParams::Weights::Auto;
+      else { std::fprintf(stderr, "--weights %s: expected qr, gram or auto\n", v.c_str()); return 2; }
+    }
     else if (a == "--help" || a == "-h") {
       std::printf("usage: %s [N ...] [--eps E] [--m M] [--eta E] [--leaf L] [--alpha A] [--reps R] "
-                  "[--two-phase-max N] [--fig6 N] [--passes P (refinement passes, 1)] [--csv PREFIX]\n", argv[0]);
+                  "[--two-phase-max N] [--fig6 N] [--passes P (refinement passes, 1)] [--csv PREFIX] [--weights auto|qr|gram]\n", argv[0]);
       return 0;
     } else Ns.push_back(std::atoll(a.c_str()));
   }
@@ -204,6 +212,7 @@ int main(int argc, char** argv) {
         CompressionParams cp2;
         cp2.eps = eps;
         cp2.max_refinement_passes = passes;
+        cp2.weights = weights;
         auto C = compress(A, cp2, &st);
         const double tc = now() - t0;
         const double cpu = cpuSeconds() - c0, wall = now() - w0;
@@ -224,6 +233,7 @@ int main(int argc, char** argv) {
       CompressionParams cp;
       cp.eps = eps;
       cp.max_refinement_passes = passes;
+      cp.weights = weights;
       cp.check_rows = nrows;
       CompressionStats st;
       const double c0 = cpuSeconds();

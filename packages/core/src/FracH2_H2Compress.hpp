@@ -136,6 +136,21 @@ struct CompressionParams {
   /// buildCompressedH2Matrix: orthogonalise the interpolation bases of congruent subtrees once
   /// (congruentNodes; the same result to rounding, less memory on grids).  false: per node.
   bool share_congruent_bases = true;
+  /// "Compression weights": how the block-row weights are held (the rank criterion is the same).
+  ///  Qr: Z_t from the Householder QR of the stacked blocks (below), accurate to rounding.
+  ///  Gram: the r1_t x r1_t Gram matrix G_t = W_t W_t^T, sums of per-class products S~ S~^T (one
+  ///    per class of congruent blocks, GEMMs only) and E'_t G_parent E'_t^T; the truncation takes
+  ///    the eigenvalues of Ehat G Ehat^T.  2-2.5x faster (benchmarks/compression.md).  Squaring
+  ///    resolves singular values down to ~1e-8 of a node's ||Z_t|| only: measured on the 2D
+  ///    grids of bench_compress, the same ranks, bound and error as Qr at 1e-5 ... 1e-8, the
+  ///    bound 16 % larger at 1e-10, and at 1e-12 the error 3x Qr's and the bound near eps.
+  ///  Auto (default): Gram for eps >= gram_min_eps, else Qr.
+  enum class Weights { Auto, Qr, Gram };
+  Weights weights = Weights::Auto;
+  double gram_min_eps = 1e-9;  ///< Auto: the smallest eps that takes Gram
+  bool gramWeights() const {
+    return weights == Weights::Gram || (weights == Weights::Auto && eps >= gram_min_eps);
+  }
 };
 
 /// What compression did: ranks per level, memory before/after per part, error bound, times.
@@ -162,6 +177,7 @@ struct CompressionStats {
   /// lean build: coupling blocks the weights and the projection asked for, and those evaluated
   /// (one per class of congruent blocks, CongruentBlocks in the weights' and projection's chunks)
   std::int64_t coupling_blocks_requested = 0, coupling_blocks_evaluated = 0;
+  bool gram_weights = false;  ///< the weights were Gram matrices (CompressionParams::Weights)
   // seconds (fenced)
   double t_tree = 0, t_bases = 0, t_dense = 0;        // (lean build) interpolation parts
   double t_ortho = 0;                                 // orthogonalisation
@@ -185,7 +201,7 @@ struct CompressionStats {
     os << "compression: eps " << eps << ", ||A||_F " << norm_fro << " (dense " << norm_fro_dense
        << "), tau " << threshold << " (" << threshold_tries << " tr" << (threshold_tries == 1 ? "y" : "ies")
        << ", " << refinement_passes << " refinement pass" << (refinement_passes == 1 ? "" : "es")
-       << "), error bound " << error_bound << "\n";
+       << "), error bound " << error_bound << ", weights " << (gram_weights ? "Gram" : "QR") << "\n";
     if (congruent_nodes_shared > 0)
       os << "  orthogonalised bases of " << congruent_nodes_shared
          << " nodes shared with congruent nodes (translates)\n";
@@ -423,8 +439,10 @@ struct CompressCore {
   /// Truncation factors per node (row-major): G_t (k_t x r1_t: new basis in the orthonormal
   /// one) and P_t ((k_c1 + k_c2) x k_t: the new transfers of t's children, stacked).
   std::vector<std::vector<double>> Gn, Pn;
-  /// Block-row weights Z_t (r1_t x w_t, row-major) per node, from the downsweep.
+  /// Block-row weights Z_t (r1_t x w_t, row-major) per node, from the downsweep; with `gram`,
+  /// the Gram matrix G_t = Z_t Z_t^T (r1_t x r1_t, w_t = r1_t, or w_t = 0: no far field).
   std::vector<std::vector<double>> Zn;
+  bool gram = false;  ///< CompressionParams::gramWeights()
   /// > 0: each Z_t is cut to the columns of a pivoted QR whose remainder has Frobenius norm
   /// <= z_drop (memory: Z is the largest workspace).  The singular values the truncation
   /// compares with tau then move by <= z_drop^2 / (2 tau) and D by <= r1_t z_drop^2 per node;
@@ -432,7 +450,7 @@ struct CompressCore {
   double z_drop = 0;
   i64 shared_nodes = 0;  // nodes whose Q/R live in a congruent node's storage (orthogonalize)
   HostVals Q, R, E1;
-  HostVals raw, til;
+  HostVals raw, til, gprod;
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
   /// Non-null (buildCompressedH2Matrix, a translation-invariant kernel, the whole matrix): the
@@ -609,7 +627,7 @@ struct CompressCore {
   bool active(i64 t) const { return top >= 0 && ClusterTree::levelOf(t) >= top; }
   /// Frees the factors and buffers of the four stages (the ranks stay, for rankStats).
   void releaseWorkspace() {
-    Q = R = E1 = H = raw = til = HostVals();
+    Q = R = E1 = H = raw = til = gprod = HostVals();
     std::vector<std::vector<double>>().swap(Zn);
     std::vector<std::vector<double>>().swap(Gn);
     std::vector<std::vector<double>>().swap(Pn);
@@ -821,6 +839,27 @@ struct CompressCore {
         for (std::size_t u = 0; u < evals.size(); ++u)
           toff[u + 1] = toff[u] + i64(r1[evals[u].row]) * r1[evals[u].col];
         growHost(til, toff.back(), "frach2::compress::tilde");
+        // Gram weights: per class the products its entries add, S~ S~^T (as a row: block (t, s))
+        // and S~^T S~ (as a column: block (s, t)), once per class.
+        std::vector<i64> prow_off, pcol_off;
+        if (gram) {
+          std::vector<char> as_row(evals.size(), 0), as_col(evals.size(), 0);
+          for (std::size_t q = 0; q < reqs.size(); ++q) {
+            if (to_row[q]) as_row[cls[q]] = 1;
+            if (to_col[q]) as_col[cls[q]] = 1;
+          }
+          prow_off.assign(evals.size() + 1, 0);
+          pcol_off.assign(evals.size() + 1, 0);
+          i64 po = 0;
+          for (std::size_t u = 0; u < evals.size(); ++u) {
+            prow_off[u] = po;
+            po += as_row[u] ? i64(r1[evals[u].row]) * r1[evals[u].row] : 0;
+            pcol_off[u] = po;
+            po += as_col[u] ? i64(r1[evals[u].col]) * r1[evals[u].col] : 0;
+          }
+          prow_off[evals.size()] = pcol_off[evals.size()] = po;
+          growHost(gprod, po, "frach2::compress::gram_products");
+        }
         std::vector<double> nrm(evals.size(), 0.0);
         hostParallelFor(0, static_cast<i64>(evals.size()),
             [&](const i64 u) {
@@ -832,6 +871,12 @@ struct CompressCore {
               MapM St(til.data() + toff[u], r1[r], r1[c]);
               St.noalias() = (Rr * S) * Rc.transpose();
               nrm[u] = St.squaredNorm();
+              if (gram) {
+                if (pcol_off[u] > prow_off[u])
+                  MapM(gprod.data() + prow_off[u], r1[r], r1[r]).noalias() = St * St.transpose();
+                if (prow_off[u + 1] > pcol_off[u])
+                  MapM(gprod.data() + pcol_off[u], r1[c], r1[c]).noalias() = St.transpose() * St;
+              }
             });
         for (std::size_t q = 0; q < reqs.size(); ++q)
           norm2_far += count * nrm[cls[q]] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
@@ -841,6 +886,28 @@ struct CompressCore {
               if (rt == 0 || w[t] == 0) return;
               const i64 p = ClusterTree::parent(t);
               const int wp = (l > top) ? w[p] : 0;
+              if (gram) {  // G_t = E'_t G_p E'_t^T + the class products of its blocks
+                Zn[t].assign(std::size_t(rt) * rt, 0.0);
+                MapM G(Zn[t].data(), rt, rt);
+                bool any = false;
+                if (wp > 0) {
+                  CMapM Et(E1.data() + E1_off[t], rt, r1[p]);
+                  G.noalias() = Et * CMapM(Zn[p].data(), r1[p], r1[p]) * Et.transpose();
+                  any = true;
+                }
+                for (const auto& cq : contrib[t - ta]) {
+                  const i64 u = cls[cq.first];
+                  G += CMapM(gprod.data() + (cq.second ? prow_off[u] : pcol_off[u]), rt, rt);
+                  any = true;
+                }
+                if (!any) {
+                  w[t] = 0;
+                  std::vector<double>().swap(Zn[t]);
+                } else {
+                  w[t] = rt;
+                }
+                return;
+              }
               i64 m = wp;
               for (const auto& cq : contrib[t - ta]) {
                 const BlockReq& rq = reqs[cq.first];
@@ -948,7 +1015,21 @@ struct CompressCore {
             const int mrows = static_cast<int>(Ehat.rows());
             int kt = 0;
             Eigen::MatrixXd Ukeep;
-            if (wt > 0 && mrows > 0) {
+            if (wt > 0 && mrows > 0 && gram) {
+              // The left singular vectors and sigma^2 of Ehat Z_t: the eigenpairs of Ehat G_t Ehat^T
+              // (ascending; negative rounding noise counts as 0).
+              const Eigen::MatrixXd C = Ehat * CMapM(Zn[t].data(), rt, rt) * Ehat.transpose();
+              Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(C);
+              const auto& ev = es.eigenvalues();
+              double d = 0;
+              for (int i = mrows - 1; i >= 0; --i) {
+                const double lam = std::max(ev(i), 0.0);
+                if (std::sqrt(lam) > tau && kt == mrows - 1 - i) ++kt;
+                else d += lam;
+              }
+              drop[t] = d;
+              Ukeep = es.eigenvectors().rightCols(kt).rowwise().reverse();
+            } else if (wt > 0 && mrows > 0) {
               Eigen::MatrixXd W = Ehat * CMapM(Zn[t].data(), rt, wt);
               Eigen::BDCSVD<Eigen::MatrixXd> svd(W, Eigen::ComputeThinU);
               const auto& sv = svd.singularValues();
@@ -1082,6 +1163,7 @@ struct CompressCore {
     std::vector<std::vector<double>>().swap(Gn);
     std::vector<std::vector<double>>().swap(Pn);
     til = HostVals();
+    gprod = HostVals();
     Q = HostVals();
     R = HostVals();
     E1 = HostVals();
@@ -1285,6 +1367,8 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   CompressCore core;
   core.chunk_bytes = params.chunk_bytes;
   core.kappa = params.kappa;
+  core.gram = params.gramWeights();
+  st.gram_weights = core.gram;
   core.init(T, B, A.isSymmetric(), A.rankHost());
   if (part) core.setPartition(*partition, A.share().part, exchange);
   if (tau_fixed <= 0) {
@@ -1584,7 +1668,8 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
     // theirs) + bases + block buffers; at the end dense twice (temporary and output) + the
     // compressed low-rank part (<= the bases).  Case 1, Nx = 1,281, 1e-6: 6.3 GB estimated;
     // peak RSS of the whole run 5.0-5.9 GB (benchmarks/paper/README.md).
-    const double lowrank = (0.8 + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
+    // (Gram weights: Z_t is r1_t x r1_t, <= 1 x the transfers, uncut)
+    const double lowrank = ((cp.gramWeights() ? 1.3 : 0.8) + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
     const double peak = std::max(est.dense + lowrank + 3.0 * cp.chunk_bytes, 2.0 * est.dense + est.basis) +
                         est.workspace;
     // (a part: its share of the low-rank part, its own dense layout)
@@ -1621,6 +1706,8 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   CompressCore core;
   core.chunk_bytes = cp.chunk_bytes;
   core.kappa = cp.kappa;
+  core.gram = cp.gramWeights();
+  st.gram_weights = core.gram;
   core.init(T, B, symmetric, ranks0);
   if (part) {
     core.setPartition(partition, ex->part(), ex);
@@ -1829,7 +1916,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
     core.z_drop = sum_r1 > 0 ? 1e-3 * 0.9 * std::sqrt(cp.eps * cp.eps * core.norm2_dense / (c * sum_r1)) : 0.0;
   }
   core.weights(src, st.t_weights_kernel, st.t_weights_la);
-  core.raw = core.til = HostVals();  // the block buffers are regrown by the projection
+  core.raw = core.til = core.gprod = HostVals();  // the block buffers are regrown by the projection
   traceMemory("weights");
   t0 = compressClock();
   core.chooseRanks(cp.eps, st);

@@ -460,3 +460,91 @@ TEST(CoreH2Compress, BoundHoldsForAnyThresholdConstant) {
   bad.kappa = 0.0;
   EXPECT_THROW((void)compress(A, bad), std::invalid_argument);
 }
+
+// The Gram weights (CompressionParams::Weights::Gram: GEMMs and small eigenproblems) against
+// the QR of the stacked blocks, on a grid (congruent blocks once), a random cloud (every block
+// its own) and a non-symmetric kernel, for the two-phase and the lean build: both reach eps
+// against the kernel, within a few percent of each other's memory, and their products agree to
+// the tolerance.  Auto takes Gram from gram_min_eps up and the QR below (the stats say which).
+TEST(CoreH2Compress, GramWeightsMatchQr) {
+  struct Case {
+    const char* name;
+    Points P;
+    double eta;
+  };
+  const std::vector<Case> cases = {{"grid 72^2", uniformGrid(2, -1, 1, 72), 0.8},
+                                   {"random cloud", randomCloud(2, 3000, -1, 1), 0.6}};
+  auto relDiff = [](const H2Matrix<Device>& A, const H2Matrix<Device>& B, std::int64_t n) {
+    MV X = randomMV(n, 2, 11), YA("YA", n, 2), YB("YB", n, 2);
+    A.apply(X, YA);
+    B.apply(X, YB);
+    double num = 0, den = 0;
+    for (int v = 0; v < 2; ++v)
+      for (std::int64_t i = 0; i < n; ++i) {
+        num += (YA(i, v) - YB(i, v)) * (YA(i, v) - YB(i, v));
+        den += YB(i, v) * YB(i, v);
+      }
+    return std::sqrt(num / den);
+  };
+  for (const Case& c : cases) {
+    DDKernelForTests k(2, 1.5, 2.0 * c.P.h);
+    const Reference R = reference(k, c.P);
+    const H2Params hp = h2params(10, c.eta);
+    auto A = buildH2Matrix<Device>(c.P.x.data(), c.P.n, 2, k, hp);
+    for (double eps : {1e-4, 1e-7}) {
+      CompressionParams qr, gram;
+      qr.eps = gram.eps = eps;
+      qr.weights = CompressionParams::Weights::Qr;
+      gram.weights = CompressionParams::Weights::Gram;
+      CompressionStats sq, sg, lq, lg;
+      auto Cq = compress(A, qr, &sq);
+      auto Cg = compress(A, gram, &sg);
+      auto Lq = buildCompressedH2Matrix<Device>(c.P.x.data(), c.P.n, 2, k, hp, qr, &lq);
+      auto Lg = buildCompressedH2Matrix<Device>(c.P.x.data(), c.P.n, 2, k, hp, gram, &lg);
+      EXPECT_FALSE(sq.gram_weights);
+      EXPECT_TRUE(sg.gram_weights);
+      EXPECT_FALSE(lq.gram_weights);
+      EXPECT_TRUE(lg.gram_weights);
+      const double eq = applyError(Cq, R), eg = applyError(Cg, R), elg = applyError(Lg, R);
+      const double d2 = relDiff(Cg, Cq, c.P.n), dl = relDiff(Lg, Lq, c.P.n);
+      std::printf("  %s eps %.0e: error QR %.3e Gram %.3e (lean %.3e), bound QR %.3e Gram %.3e, low rank MB QR %.3f "
+                  "Gram %.3f, Gram vs QR %.2e (lean %.2e)\n",
+                  c.name, eps, eq, eg, elg, sq.error_bound, sg.error_bound, sq.after.lowRankBytes() / 1e6,
+                  sg.after.lowRankBytes() / 1e6, d2, dl);
+      for (const CompressionStats* s : {&sq, &sg, &lq, &lg}) EXPECT_LE(s->error_bound, eps * (1 + 1e-12));
+      EXPECT_LE(eg, 2 * eps) << c.name;
+      EXPECT_LE(elg, 2 * eps) << c.name;
+      EXPECT_NEAR(double(sg.after.lowRankBytes()), double(sq.after.lowRankBytes()), 0.03 * sq.after.lowRankBytes());
+      EXPECT_NEAR(double(lg.after.lowRankBytes()), double(lq.after.lowRankBytes()), 0.03 * lq.after.lowRankBytes());
+      EXPECT_NEAR(sg.norm_fro, sq.norm_fro, 1e-12 * sq.norm_fro);
+      EXPECT_LT(d2, 2 * eps);
+      EXPECT_LT(dl, 2 * eps);
+    }
+    // Auto: Gram at and above gram_min_eps, the QR below it.
+    CompressionParams au;
+    au.eps = au.gram_min_eps;
+    EXPECT_TRUE(au.gramWeights());
+    au.eps = 0.5 * au.gram_min_eps;
+    EXPECT_FALSE(au.gramWeights());
+    CompressionStats sa;
+    au.eps = 1e-5;
+    (void)compress(A, au, &sa);
+    EXPECT_TRUE(sa.gram_weights);
+  }
+  // A non-symmetric kernel (the weights stack rows and columns).
+  const Points P = uniformGrid(2, -1, 1, 40);
+  TestNonsymKernel k(2);
+  const Reference R = reference(k, P, 1.0);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(8, 0.8));
+  CompressionParams qr, gram;
+  qr.eps = gram.eps = 1e-5;
+  qr.weights = CompressionParams::Weights::Qr;
+  gram.weights = CompressionParams::Weights::Gram;
+  CompressionStats sq, sg;
+  auto Cq = compress(A, qr, &sq);
+  auto Cg = compress(A, gram, &sg);
+  EXPECT_LE(applyError(Cg, R), 2e-5);
+  EXPECT_LE(sg.error_bound, 1e-5);
+  EXPECT_NEAR(double(sg.after.lowRankBytes()), double(sq.after.lowRankBytes()), 0.03 * sq.after.lowRankBytes());
+  EXPECT_LT(relDiff(Cg, Cq, P.n), 2e-5);
+}
