@@ -115,7 +115,13 @@ TEST(DistributedH2OperatorMpi, PartsBuiltOnTheirRanksEqualTheWholeBuild) {
     EXPECT_EQ(part->rankHost(), whole.rankHost());
     EXPECT_NEAR(sp.norm_fro, sw.norm_fro, 1e-12 * sw.norm_fro);
     EXPECT_NEAR(sp.threshold, sw.threshold, 1e-10 * sw.threshold);
-    EXPECT_NEAR(sp.error_bound, sw.error_bound, 1e-8 * sw.error_bound + 1e-15);
+    // QR weights: the same numbers to rounding.  Gram weights (the default from 1e-9 up): the
+    // squaring amplifies the summation order's rounding in the singular values near tau, so the
+    // bound agrees to 1e-3 and the products to 1e-2 eps (measured on 2-4 ranks: the grid 7e-14,
+    // the non-symmetric cloud's bound 1e-5 relative and products 1.3-1.9e-3 eps).
+    const bool exact = !cp.gramWeights();
+    EXPECT_EQ(sp.gram_weights, cp.gramWeights());
+    EXPECT_NEAR(sp.error_bound, sw.error_bound, (exact ? 1e-8 : 1e-3) * sw.error_bound + 1e-15);
     EXPECT_EQ(sp.refinement_passes, sw.refinement_passes);
     EXPECT_LE(sp.measured_error, 2 * cp.eps);
     if (comm->getSize() == 1) {
@@ -132,7 +138,11 @@ TEST(DistributedH2OperatorMpi, PartsBuiltOnTheirRanksEqualTheWholeBuild) {
       EXPECT_LT(a.totalBytes(), whole.memoryStats().totalBytes());
       EXPECT_NEAR(sp.measured_error, sw.measured_error, 0.05 * sw.measured_error);  // another summation order
     }
-    EXPECT_LE(partProductDiff(*part, whole, partition, ex), 1e-12);
+    const double diff = partProductDiff(*part, whole, partition, ex);
+    if (comm->getRank() == 0)
+      std::printf("  %s, %s weights: part vs whole product %.2e, bound %.6e vs %.6e\n", what, exact ? "QR" : "Gram",
+                  diff, sp.error_bound, sw.error_bound);
+    EXPECT_LE(diff, exact || comm->getSize() == 1 ? 1e-12 : 1e-2 * cp.eps);
     return part;
   };
   {
@@ -144,6 +154,11 @@ TEST(DistributedH2OperatorMpi, PartsBuiltOnTheirRanksEqualTheWholeBuild) {
     cp.eps = 1e-7;
     cp.print_warning = false;
     const auto part = check("DD kernel, grid", ps, k, hp, cp);
+    {
+      CompressionParams qr = cp;
+      qr.weights = CompressionParams::Weights::Qr;
+      check("DD kernel, grid", ps, k, hp, qr);
+    }
     // as a Tpetra operator: the products of the replicated operator on the whole build
     const auto whole = std::make_shared<const H2Matrix<HostDevice>>(
         buildCompressedH2Matrix<HostDevice>(ps.coords.data(), ps.size(), ps.dim, k, hp, cp));
@@ -169,6 +184,9 @@ TEST(DistributedH2OperatorMpi, PartsBuiltOnTheirRanksEqualTheWholeBuild) {
     cp.max_refinement_passes = 0;
     cp.print_warning = false;
     check("non-symmetric kernel, cloud", ps, SkewKernel{}, hp, cp);
+    CompressionParams qr = cp;
+    qr.weights = CompressionParams::Weights::Qr;
+    check("non-symmetric kernel, cloud", ps, SkewKernel{}, hp, qr);
     if (comm->getSize() > 1) {  // with a refinement pass: a clear error on every rank
       cp.max_refinement_passes = 1;
       try {
