@@ -87,6 +87,8 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
               buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
         CompressionParams cp;
         cp.eps = eps;
+        if (hp.isParameter("Compression weights"))
+          cp.weights = CompressionParams::weightsFromName(hp.get<std::string>("Compression weights"));
         cp.print_warning = false;  // reported once, below, by rank 0
         if (builtAsParts)
           return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2MatrixPart<HostDevice>(
@@ -221,6 +223,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
       if (!compressed) return;
       auto& c = j.object("compression");
       c.set("tolerance", cstats->eps).set("error_bound", cstats->error_bound)
+          .set("weights", std::string(cstats->gram_weights ? "Gram" : "QR"))
           .set("measured_error", cstats->measured_error).set("tolerance_reached", cstats->tolerance_reached)
           .set("low_rank_bytes_before", static_cast<long long>(cstats->before.lowRankBytes()))
           .set("low_rank_bytes_after", static_cast<long long>(cstats->after.lowRankBytes()))

@@ -112,6 +112,12 @@ frach2_xml_run(case2-steady NAME case2-steady-inverse-device-library
                SECOND_SETS "Operator/H2/Execution space=Cuda|Operator/H2/Device library=$<TARGET_FILE:frach2_host_device_library>"
                SECOND_KEY u_origin SECOND_DIGITS 16
                SECOND_EXPECT "operator_details.execution_space=Cuda|approximate_inverse.execution_space=Cuda")
+# Operator/H2/Compression weights: the QR and the Gram weights (Auto's choice at this eps, 1e-6)
+# give the same run to 9 digits of u(0), and the summary says which ran.
+frach2_xml_run(case1-transient NAME case1-transient-weights
+               SETS "Discretization/Nx=41|Operator/Type=H2|Operator/H2/Compression weights=QR" EXPECT "l1_error=0.13990"
+               SECOND_SETS "Operator/H2/Compression weights=Auto" SECOND_KEY u_origin SECOND_DIGITS 11
+               SECOND_EXPECT "operator_details.compression.weights=Gram")
 # Operator check: the dense operator against the direct sum (rounding only)
 frach2_xml_run(operator-check SETS "Discretization/Nx=32" EXPECT "relative_error~e-1[3-9]$")
 

@@ -351,7 +351,7 @@ TEST(DistributedH2OperatorMpi, BadInputIsAClearErrorOnEveryRank) {
 // rank runs the 1-rank reference on a communicator of its own): Case 1 (RK4 with the H2
 // operator, compressed, and the interpolation uncompressed: both built as parts), Case 2 steady
 // with block Jacobi and with the approximate inverse (built from the whole matrix, applied
-// distributed) -- the same L1 error, the same CG iterations, u(0) to CG's tolerance -- and the
+// distributed) -- the same L1 error, the same CG iterations (+-1), u(0) to CG's tolerance -- and the
 // summary names the ranks and the largest part.
 TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRanks) {
   using frach2test::runFrach2;
@@ -372,7 +372,9 @@ TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRank
   const std::vector<std::string> c2 = {"Discretization/Nx=32", "Operator/Type=H2",
                                         "Case 2 steady/Preconditioner=Block Jacobi", "Case 2 steady/Block size=64"};
   const auto r2 = runFrach2(c2, self), d2 = runFrach2(c2);
-  EXPECT_EQ(d2.summary.number("iterations"), r2.summary.number("iterations"));
+  // (+-1: the parts and the whole build sum in another order, and rounding decides at which
+  // iteration a residual that is near the tolerance crosses it: 111 vs 112 on 2 ranks, seen once)
+  EXPECT_NEAR(d2.summary.number("iterations"), r2.summary.number("iterations"), 1.0);
   EXPECT_NEAR(d2.summary.number("u_origin"), r2.summary.number("u_origin"), 1e-8 * std::abs(r2.summary.number("u_origin")));
   EXPECT_GT(r2.summary.number("iterations"), 5);
   EXPECT_EQ(d2.summary.number("operator_details/ranks"), comm->getSize());

@@ -95,3 +95,6 @@ foreach(_t execution_space_cuda execution_space_cuda_missing_library execution_s
 endforeach()
 frach2_expect_failure(execution_space_unknown "\"Operator/H2/Execution space\" = \"GPU\" is not one of"
   --set "Operator/Type=H2" --set "Operator/H2/Execution space=GPU")
+# The compression's weights: a name it does not know is refused with the valid ones.
+frach2_expect_failure(compression_weights_unknown "\"Operator/H2/Compression weights\" = \"Gramm\" is not one of"
+  --set "Operator/Type=H2" --set "Operator/H2/Compression weights=Gramm")

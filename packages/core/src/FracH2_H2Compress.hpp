@@ -151,6 +151,14 @@ struct CompressionParams {
   bool gramWeights() const {
     return weights == Weights::Gram || (weights == Weights::Auto && eps >= gram_min_eps);
   }
+  /// The XML name ("Compression weights": "Auto", "QR", "Gram"); anything else throws, naming it.
+  static Weights weightsFromName(const std::string& name) {
+    if (name == "Auto") return Weights::Auto;
+    if (name == "QR") return Weights::Qr;
+    if (name == "Gram") return Weights::Gram;
+    throw std::invalid_argument("frach2: \"Compression weights\" = \"" + name +
+                                "\", expected \"Auto\", \"QR\" or \"Gram\"");
+  }
 };
 
 /// What compression did: ranks per level, memory before/after per part, error bound, times.
@@ -254,15 +262,18 @@ using HostVals = Kokkos::View<double*, Kokkos::HostSpace>;
 using i64 = std::int64_t;
 
 /// FRACH2_TRACE_MEMORY=1: the resident and peak memory after each phase of a compression
-/// (stderr), to see which workspace sets the peak (benchmarks/paper/README.md).
+/// (stderr), to see which workspace sets the peak (benchmarks/paper/README.md), and the time
+/// since the first trace (which phases the stage times leave out).
 inline void traceMemory(const char* phase) {
   static const bool on = [] {
     const char* v = std::getenv("FRACH2_TRACE_MEMORY");
     return v != nullptr && v[0] == '1';
   }();
+  static const auto t0 = std::chrono::steady_clock::now();
   if (on)
-    std::fprintf(stderr, "frach2 memory: %-28s resident %8.1f MB, peak %8.1f MB\n", phase,
-                 currentResidentBytes() / 1e6, peakResidentBytes() / 1e6);
+    std::fprintf(stderr, "frach2 memory: %-28s resident %8.1f MB, peak %8.1f MB, at %.3f s\n", phase,
+                 currentResidentBytes() / 1e6, peakResidentBytes() / 1e6,
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
 }
 
 inline double compressClock() {
@@ -443,6 +454,12 @@ struct CompressCore {
   /// the Gram matrix G_t = Z_t Z_t^T (r1_t x r1_t, w_t = r1_t, or w_t = 0: no far field).
   std::vector<std::vector<double>> Zn;
   bool gram = false;  ///< CompressionParams::gramWeights()
+  /// gram: the G_t of this part's rows (levels top..L) in one huge-page pool, r1_t^2 each (per-node
+  /// vectors made every first touch a 4 KB page fault: a third of the weights' time on the VM).
+  HostVals Zg;
+  std::vector<i64> zg_off;
+  double* gramOf(i64 t) { return Zg.data() + zg_off[t]; }
+  const double* gramOf(i64 t) const { return Zg.data() + zg_off[t]; }
   /// > 0: each Z_t is cut to the columns of a pivoted QR whose remainder has Frobenius norm
   /// <= z_drop (memory: Z is the largest workspace).  The singular values the truncation
   /// compares with tau then move by <= z_drop^2 / (2 tau) and D by <= r1_t z_drop^2 per node;
@@ -629,6 +646,7 @@ struct CompressCore {
   void releaseWorkspace() {
     Q = R = E1 = H = raw = til = gprod = HostVals();
     std::vector<std::vector<double>>().swap(Zn);
+    Zg = HostVals();
     std::vector<std::vector<double>>().swap(Gn);
     std::vector<std::vector<double>>().swap(Pn);
     releaseFreedHeap();
@@ -750,6 +768,15 @@ struct CompressCore {
       }
     }
     Zn.assign(nn, std::vector<double>());
+    if (gram) {
+      zg_off.assign(nn + 1, 0);
+      for (i64 t = 0; t < nn; ++t) {
+        const int l = ClusterTree::levelOf(t);
+        const bool row = l >= top && t >= rowBegin(l) && t < rowEnd(l);
+        zg_off[t + 1] = zg_off[t] + (row ? i64(r1[t]) * r1[t] : 0);
+      }
+      Zg = hostAlloc("frach2::compress::gram", zg_off[nn]);
+    }
 
     for (int l = top; l <= L; ++l) {
       const auto& ptr = B->couplingRowPtr(l);
@@ -869,7 +896,11 @@ struct CompressCore {
               CMapM Rr(R.data() + R_off[r], r1[r], r0[r]);
               CMapM Rc(R.data() + R_off[c], r1[c], r0[c]);
               MapM St(til.data() + toff[u], r1[r], r1[c]);
-              St.noalias() = (Rr * S) * Rc.transpose();
+              // (the product R_r S in thread scratch: an Eigen temporary per block was a fresh
+              // heap block, i.e. page faults and zeroing, on every call)
+              MapM RS(scratch(1, std::size_t(r1[r]) * r0[c]), r1[r], r0[c]);
+              RS.noalias() = Rr * S;
+              St.noalias() = RS * Rc.transpose();
               nrm[u] = St.squaredNorm();
               if (gram) {
                 if (pcol_off[u] > prow_off[u])
@@ -887,25 +918,22 @@ struct CompressCore {
               const i64 p = ClusterTree::parent(t);
               const int wp = (l > top) ? w[p] : 0;
               if (gram) {  // G_t = E'_t G_p E'_t^T + the class products of its blocks
-                Zn[t].assign(std::size_t(rt) * rt, 0.0);
-                MapM G(Zn[t].data(), rt, rt);
+                MapM G(gramOf(t), rt, rt);
                 bool any = false;
                 if (wp > 0) {
                   CMapM Et(E1.data() + E1_off[t], rt, r1[p]);
-                  G.noalias() = Et * CMapM(Zn[p].data(), r1[p], r1[p]) * Et.transpose();
+                  MapM EG(scratch(1, std::size_t(rt) * r1[p]), rt, r1[p]);  // (scratch: see S~)
+                  EG.noalias() = Et * CMapM(gramOf(p), r1[p], r1[p]);
+                  G.noalias() = EG * Et.transpose();
                   any = true;
                 }
+                if (!any) G.setZero();
                 for (const auto& cq : contrib[t - ta]) {
                   const i64 u = cls[cq.first];
                   G += CMapM(gprod.data() + (cq.second ? prow_off[u] : pcol_off[u]), rt, rt);
                   any = true;
                 }
-                if (!any) {
-                  w[t] = 0;
-                  std::vector<double>().swap(Zn[t]);
-                } else {
-                  w[t] = rt;
-                }
+                w[t] = any ? rt : 0;
                 return;
               }
               i64 m = wp;
@@ -1018,7 +1046,9 @@ struct CompressCore {
             if (wt > 0 && mrows > 0 && gram) {
               // The left singular vectors and sigma^2 of Ehat Z_t: the eigenpairs of Ehat G_t Ehat^T
               // (ascending; negative rounding noise counts as 0).
-              const Eigen::MatrixXd C = Ehat * CMapM(Zn[t].data(), rt, rt) * Ehat.transpose();
+              MapM EG(scratch(1, std::size_t(mrows) * rt), mrows, rt);  // (scratch: see S~)
+              EG.noalias() = Ehat * CMapM(gramOf(t), rt, rt);
+              const Eigen::MatrixXd C = EG * Ehat.transpose();
               Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(C);
               const auto& ev = es.eigenvalues();
               double d = 0;
@@ -1168,6 +1198,7 @@ struct CompressCore {
     R = HostVals();
     E1 = HostVals();
     std::vector<std::vector<double>>().swap(Zn);
+    Zg = HostVals();
     releaseFreedHeap();
     t_la += compressClock() - tk;
     // Couplings.
@@ -1405,6 +1436,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   core.chooseRanks(params.eps, st, tau_fixed, norm2_fixed);
   st.t_truncate += compressClock() - t0;
   std::vector<std::vector<double>>().swap(core.Zn);
+  core.Zg = HostVals();
   releaseFreedHeap();
   H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
                        A.chebPoints(), /*zero_fill=*/false,  // dense: allocated (A's layout), not touched here
@@ -1627,6 +1659,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   const TreeShare share = part ? shareOf(T, partition, ex->part()) : wholeTreeShare(T);
   const double part_fraction = part ? double(partition.numPoints(ex->part())) / double(T.numPoints()) : 1.0;
   st.t_tree = compressClock() - t0;
+  traceMemory("trees");
   const int m = hp.cheb_points;
   const double rd = std::pow(double(m), dim);
   if (rd > 4096) {
@@ -1703,6 +1736,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
       throw std::runtime_error(failure.empty() ? "frach2::buildCompressedH2MatrixPart: another part is out of memory"
                                                : failure);
   }
+  traceMemory("layouts and estimate");
   CompressCore core;
   core.chunk_bytes = cp.chunk_bytes;
   core.kappa = cp.kappa;
@@ -1923,9 +1957,11 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   traceMemory("truncated");
   st.t_truncate = compressClock() - t0;
   std::vector<std::vector<double>>().swap(core.Zn);
+  core.Zg = HostVals();
   releaseFreedHeap();
 
   H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout, share);
+  traceMemory("output allocated");
   core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la);
   st.coupling_blocks_requested = core.blocks_requested;
   st.coupling_blocks_evaluated = core.blocks_evaluated;
@@ -1941,6 +1977,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   Dtmp = Kokkos::View<double*, mem>();
   Kokkos::fence();
   st.t_dense += compressClock() - t0;
+  traceMemory("dense copied");
   {  // input/orthonormal ranks of the first pass (refinement keeps the rank_* of the result)
     CompressionStats tmp;
     core.rankStats(tmp);
@@ -1967,7 +2004,9 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
       if (cp.print_warning) std::fprintf(stderr, "frach2 WARNING: %s\n", st.warning.c_str());
     }
   }
+  traceMemory("error measured");
   requireFiniteValues(out, "the kernel (compressed build)");
+  traceMemory("values checked");
   if (stats) *stats = st;
   if (partition_out) *partition_out = part ? partition : TreePartition{};
   return out;

@@ -56,7 +56,8 @@ class H2Operator : public ReplicatedInputOperator<SC, LO, GO, NO> {
   /// "Chebyshev points per dimension" (int, 10), "Share congruent dense blocks" (bool, true:
   /// near-field blocks that are translates of each other stored once): the H2Params of
   /// buildH2Matrix (h2ParamsFromList), and
-  /// "Compression tolerance" (double, 0 = none): CompressionParams::eps, with the meanings
+  /// "Compression tolerance" (double, 0 = none): CompressionParams::eps, "Compression weights"
+  /// (string, "Auto"; "QR", "Gram": CompressionParams::weights), with the meanings
   /// and defaults frach2's Operator/H2 sublist uses (createFractionalSystem builds from it).
   static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();
 

@@ -54,6 +54,13 @@ Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidP
   p->set("Compression tolerance", 0.0,
          "Algebraic compression (the paper's §3.3) to this relative tolerance, in [0, 1); 0 = none (rank m^d "
          "everywhere)", dblRange(0.0, 1.0));
+  p->set("Compression weights", std::string("Auto"),
+         "How the compression holds each cluster's block-row weights (the rank rule is the same): QR (the "
+         "R factor of the stacked blocks, accurate to rounding), Gram (their Gram matrix: products formed once "
+         "per class of congruent blocks, 2-5x faster; the squaring resolves singular values to ~1e-8 of a "
+         "cluster's weight, so below 1e-9 its bound and error grow) or Auto (Gram for a Compression tolerance "
+         ">= 1e-9, else QR)",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Auto", "QR", "Gram"))));
   return p;
 }
 

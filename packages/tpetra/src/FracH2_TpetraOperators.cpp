@@ -235,6 +235,7 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
   if (eps > 0) {
     CompressionParams cp;
     cp.eps = eps;
+    cp.weights = CompressionParams::weightsFromName(hp.get<std::string>("Compression weights"));
     cp.print_warning = false;
     CompressionStats cs;
     if (oneRank) {
