@@ -25,6 +25,10 @@
 //    Z_t Z_t^T = W_t W_t^T: Z_t^T = R of the QR of the stacked matrix
 //    [ (E'_t Z_parent)^T ; S~_ts1^T ; ... ]  (r1_t columns).  For a non-symmetric kernel
 //    the column blocks S~_st are stacked as well (the one basis must serve rows and columns).
+//    Gram weights (CompressionParams::Weights, the default for eps >= 1e-9): G_t = W_t W_t^T
+//    itself, G_t = E'_t G_parent E'_t^T + sum S~_ts S~_ts^T (+ S~_st^T S~_st), the products
+//    formed once per class of congruent blocks: GEMMs only, no stack.  Step 3 then takes the
+//    eigenpairs of Ehat G_t Ehat^T (the left singular vectors and sigma^2 of Ehat Z_t).
 //  3 Truncation (upsweep).  Leaf: SVD Z_t = P S W^T; the new basis is Q_t P(:,1:k).
 //    Parent: Ehat_p = [G_c1 E'_c1; G_c2 E'_c2] (G_c = new child basis^T x old child basis),
 //    SVD of Ehat_p Z_p = P S W^T; the new transfers are the row blocks of P(:,1:k) and
