@@ -25,7 +25,7 @@
 //    Z_t Z_t^T = W_t W_t^T: Z_t^T = R of the QR of the stacked matrix
 //    [ (E'_t Z_parent)^T ; S~_ts1^T ; ... ]  (r1_t columns).  For a non-symmetric kernel
 //    the column blocks S~_st are stacked as well (the one basis must serve rows and columns).
-//    Gram weights (CompressionParams::Weights, the default for eps >= 1e-9): G_t = W_t W_t^T
+//    Gram weights (CompressionParams::Weights, the default for eps >= 1e-8): G_t = W_t W_t^T
 //    itself, G_t = E'_t G_parent E'_t^T + sum S~_ts S~_ts^T (+ S~_st^T S~_st), the products
 //    formed once per class of congruent blocks: GEMMs only, no stack.  Step 3 then takes the
 //    eigenpairs of Ehat G_t Ehat^T (the left singular vectors and sigma^2 of Ehat Z_t).
@@ -144,14 +144,16 @@ struct CompressionParams {
   ///  Qr: Z_t from the Householder QR of the stacked blocks (below), accurate to rounding.
   ///  Gram: the r1_t x r1_t Gram matrix G_t = W_t W_t^T, sums of per-class products S~ S~^T (one
   ///    per class of congruent blocks, GEMMs only) and E'_t G_parent E'_t^T; the truncation takes
-  ///    the eigenvalues of Ehat G Ehat^T.  2-2.5x faster (benchmarks/compression.md).  Squaring
+  ///    the eigenvalues of Ehat G Ehat^T.  2-3.5x faster (benchmarks/compression.md).  Squaring
   ///    resolves singular values down to ~1e-8 of a node's ||Z_t|| only: measured on the 2D
   ///    grids of bench_compress, the same ranks, bound and error as Qr at 1e-5 ... 1e-8, the
-  ///    bound 16 % larger at 1e-10, and at 1e-12 the error 3x Qr's and the bound near eps.
+  ///    bound 16 % larger at 1e-10, and at 1e-12 the error 3x Qr's and the bound near eps; Auto
+  ///    stops at 1e-8 (about the square root of the unit roundoff: below it each dropped eigenvalue's
+  ///    rounding, ~1e-16 lambda_max, is no longer small next to the budget eps^2 ||A||^2).
   ///  Auto (default): Gram for eps >= gram_min_eps, else Qr.
   enum class Weights { Auto, Qr, Gram };
   Weights weights = Weights::Auto;
-  double gram_min_eps = 1e-9;  ///< Auto: the smallest eps that takes Gram
+  double gram_min_eps = 1e-8;  ///< Auto: the smallest eps that takes Gram (~sqrt of the unit roundoff)
   bool gramWeights() const {
     return weights == Weights::Gram || (weights == Weights::Auto && eps >= gram_min_eps);
   }
@@ -458,12 +460,25 @@ struct CompressCore {
   /// the Gram matrix G_t = Z_t Z_t^T (r1_t x r1_t, w_t = r1_t, or w_t = 0: no far field).
   std::vector<std::vector<double>> Zn;
   bool gram = false;  ///< CompressionParams::gramWeights()
-  /// gram: the G_t of this part's rows (levels top..L) in one huge-page pool, r1_t^2 each (per-node
-  /// vectors made every first touch a 4 KB page fault: a third of the weights' time on the VM).
+  /// gram: the G_t of this part's rows (levels top..L) in one huge-page pool (per-node vectors
+  /// made every first touch a 4 KB page fault: a third of the weights' time on the VM), each its
+  /// lower triangle by rows, r1_t (r1_t + 1) / 2 values (half the memory; unpacked into thread
+  /// scratch where used, O(r^2) next to the O(r^3) products).
   HostVals Zg;
   std::vector<i64> zg_off;
-  double* gramOf(i64 t) { return Zg.data() + zg_off[t]; }
-  const double* gramOf(i64 t) const { return Zg.data() + zg_off[t]; }
+  /// G_t (r1_t x r1_t, row-major, symmetric) into `full`.
+  void unpackGram(i64 t, double* full) const {
+    const int n = r1[t];
+    const double* g = Zg.data() + zg_off[t];
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j <= i; ++j) full[i64(i) * n + j] = full[i64(j) * n + i] = g[i64(i) * (i + 1) / 2 + j];
+  }
+  void packGram(i64 t, const double* full) {
+    const int n = r1[t];
+    double* g = Zg.data() + zg_off[t];
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j <= i; ++j) g[i64(i) * (i + 1) / 2 + j] = full[i64(i) * n + j];
+  }
   /// > 0: each Z_t is cut to the columns of a pivoted QR whose remainder has Frobenius norm
   /// <= z_drop (memory: Z is the largest workspace).  The singular values the truncation
   /// compares with tau then move by <= z_drop^2 / (2 tau) and D by <= r1_t z_drop^2 per node;
@@ -777,7 +792,7 @@ struct CompressCore {
       for (i64 t = 0; t < nn; ++t) {
         const int l = ClusterTree::levelOf(t);
         const bool row = l >= top && t >= rowBegin(l) && t < rowEnd(l);
-        zg_off[t + 1] = zg_off[t] + (row ? i64(r1[t]) * r1[t] : 0);
+        zg_off[t + 1] = zg_off[t] + (row ? i64(r1[t]) * (r1[t] + 1) / 2 : 0);
       }
       Zg = hostAlloc("frach2::compress::gram", zg_off[nn]);
     }
@@ -803,8 +818,10 @@ struct CompressCore {
         };
         while (e < nrow) {
           double rb = 0;  // the row's blocks in no class of the chunk yet
+          // (gram: and its class's two products S~ S~^T, S~^T S~, in the same budget)
           forRowBlocks(e, [&](i64 r, i64 c) {
-            if (classes.find(r, c) < 0) rb += 8.0 * double(r0[r]) * r0[c];
+            if (classes.find(r, c) < 0)
+              rb += 8.0 * (double(r0[r]) * r0[c] + (gram ? double(r1[r]) * r1[r] + double(r1[c]) * r1[c] : 0.0));
           });
           if (e > a && bytes + rb > chunk_bytes) break;
           bytes += rb;
@@ -922,22 +939,30 @@ struct CompressCore {
               const i64 p = ClusterTree::parent(t);
               const int wp = (l > top) ? w[p] : 0;
               if (gram) {  // G_t = E'_t G_p E'_t^T + the class products of its blocks
-                MapM G(gramOf(t), rt, rt);
+                MapM G(scratch(2, std::size_t(rt) * rt), rt, rt);
                 bool any = false;
                 if (wp > 0) {
                   CMapM Et(E1.data() + E1_off[t], rt, r1[p]);
+                  double* Gp = scratch(0, std::size_t(r1[p]) * r1[p]);
+                  unpackGram(p, Gp);
                   MapM EG(scratch(1, std::size_t(rt) * r1[p]), rt, r1[p]);  // (scratch: see S~)
-                  EG.noalias() = Et * CMapM(gramOf(p), r1[p], r1[p]);
+                  EG.noalias() = Et * CMapM(Gp, r1[p], r1[p]);
                   G.noalias() = EG * Et.transpose();
                   any = true;
                 }
                 if (!any) G.setZero();
+                i64 height = wp;  // the QR path's stack height: rank(W_t) <= min(height, r1_t)
                 for (const auto& cq : contrib[t - ta]) {
                   const i64 u = cls[cq.first];
                   G += CMapM(gprod.data() + (cq.second ? prow_off[u] : pcol_off[u]), rt, rt);
+                  height += r1[cq.second ? reqs[cq.first].col : reqs[cq.first].row];
                   any = true;
                 }
-                w[t] = any ? rt : 0;
+                // w_t: the most singular values W_t can have (the truncation keeps no more: the
+                // other eigenvalues of G_t are rounding noise, which a tau below ~1e-8 sigma_max
+                // would otherwise keep)
+                w[t] = any ? static_cast<int>(std::min<i64>(height, rt)) : 0;
+                if (any) packGram(t, G.data());
                 return;
               }
               i64 m = wp;
@@ -1050,15 +1075,23 @@ struct CompressCore {
             if (wt > 0 && mrows > 0 && gram) {
               // The left singular vectors and sigma^2 of Ehat Z_t: the eigenpairs of Ehat G_t Ehat^T
               // (ascending; negative rounding noise counts as 0).
-              MapM EG(scratch(1, std::size_t(mrows) * rt), mrows, rt);  // (scratch: see S~)
-              EG.noalias() = Ehat * CMapM(gramOf(t), rt, rt);
-              const Eigen::MatrixXd C = EG * Ehat.transpose();
+              double* Gt = scratch(2, std::size_t(rt) * rt);
+              unpackGram(t, Gt);
+              Eigen::MatrixXd C;
+              if (l == L) {  // (Ehat = I)
+                C = CMapM(Gt, rt, rt);
+              } else {
+                MapM EG(scratch(1, std::size_t(mrows) * rt), mrows, rt);  // (scratch: see S~)
+                EG.noalias() = Ehat * CMapM(Gt, rt, rt);
+                C.noalias() = EG * Ehat.transpose();
+              }
               Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(C);
               const auto& ev = es.eigenvalues();
+              const int kmax = std::min(wt, mrows);  // (rank(Ehat Z_t) <= w_t)
               double d = 0;
               for (int i = mrows - 1; i >= 0; --i) {
                 const double lam = std::max(ev(i), 0.0);
-                if (std::sqrt(lam) > tau && kt == mrows - 1 - i) ++kt;
+                if (std::sqrt(lam) > tau && kt == mrows - 1 - i && kt < kmax) ++kt;
                 else d += lam;
               }
               drop[t] = d;
@@ -1436,6 +1469,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
                          });
   };
   core.weights(fetch, st.t_weights_kernel, st.t_weights_la);
+  core.gprod = HostVals();  // (the weights' class products: not needed from here on)
   t0 = compressClock();
   core.chooseRanks(params.eps, st, tau_fixed, norm2_fixed);
   st.t_truncate += compressClock() - t0;
@@ -1705,8 +1739,8 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
     // theirs) + bases + block buffers; at the end dense twice (temporary and output) + the
     // compressed low-rank part (<= the bases).  Case 1, Nx = 1,281, 1e-6: 6.3 GB estimated;
     // peak RSS of the whole run 5.0-5.9 GB (benchmarks/paper/README.md).
-    // (Gram weights: Z_t is r1_t x r1_t, <= 1 x the transfers, uncut)
-    const double lowrank = ((cp.gramWeights() ? 1.3 : 0.8) + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
+    // (Gram weights: G_t's triangle, r1_t (r1_t + 1) / 2 per node, <= 0.5 x the transfers, uncut)
+    const double lowrank = ((cp.gramWeights() ? 0.9 : 0.8) + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
     const double peak = std::max(est.dense + lowrank + 3.0 * cp.chunk_bytes, 2.0 * est.dense + est.basis) +
                         est.workspace;
     // (a part: its share of the low-rank part, its own dense layout)

@@ -494,6 +494,8 @@ TEST(CoreH2Compress, GramWeightsMatchQr) {
     for (double eps : {1e-4, 1e-7}) {
       CompressionParams qr, gram;
       qr.eps = gram.eps = eps;
+      // (1e-7: small chunks, so that a level's rows span many chunks and pairs cross them)
+      if (eps < 1e-5) qr.chunk_bytes = gram.chunk_bytes = 2e4;
       qr.weights = CompressionParams::Weights::Qr;
       gram.weights = CompressionParams::Weights::Gram;
       CompressionStats sq, sg, lq, lg;

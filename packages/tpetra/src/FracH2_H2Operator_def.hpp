@@ -57,9 +57,9 @@ Teuchos::RCP<const Teuchos::ParameterList> H2Operator<SC, LO, GO, NO>::getValidP
   p->set("Compression weights", std::string("Auto"),
          "How the compression holds each cluster's block-row weights (the rank rule is the same): QR (the "
          "R factor of the stacked blocks, accurate to rounding), Gram (their Gram matrix: products formed once "
-         "per class of congruent blocks, 2-5x faster; the squaring resolves singular values to ~1e-8 of a "
-         "cluster's weight, so below 1e-9 its bound and error grow) or Auto (Gram for a Compression tolerance "
-         ">= 1e-9, else QR)",
+         "per class of congruent blocks, 2-3.5x faster; the squaring resolves singular values to ~1e-8 of a "
+         "cluster's weight, so below ~1e-10 its bound and error grow) or Auto (Gram for a Compression tolerance "
+         ">= 1e-8, else QR). The operator's compression only: an approximate inverse's recompressions take Auto",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Auto", "QR", "Gram"))));
   return p;
 }
