@@ -288,6 +288,7 @@ int main(int argc, char** argv) {
       hp.leaf_size = leaf;
       CompressionParams cp;
       cp.eps = 1e-8;
+      cp.weights = weights;
       cp.check_rows = 256;
       cp.print_warning = false;
       CompressionStats st0;
@@ -300,7 +301,10 @@ int main(int argc, char** argv) {
       std::printf("| eps | low-rank GB | dense GB | rel. error | max rank per level (0..L) |\n|--:|--:|--:|--:|---|\n");
       for (double e : {1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8}) {
         CompressionStats st;
-        H2Matrix<Device> C = e == 1e-8 ? C0 : compress(C0, e, &st);
+        CompressionParams ce;
+        ce.eps = e;
+        ce.weights = weights;
+        H2Matrix<Device> C = e == 1e-8 ? C0 : compress(C0, ce, &st);
         if (e == 1e-8) st = st0;
         const auto me = measureRelativeError(C, k, P.x.data(), P.n, 2, 256);
         std::printf("| %.0e | %.4f | %.3f | %.2e | %s |\n", e, st.after.lowRankBytes() / 1e9,
