@@ -151,15 +151,16 @@ int main(int argc, char** argv) {
     else if (a == "--fig6") fig6 = std::atoll(next());
     else if (a == "--csv") csv = next();
     else if (a == "--weights") {
-      const std::string v = next();
-      if (v == "qr") weights = CompressionParams::Weights::Qr;
-      else if (v == "gram") weights = CompressionParams::Weights::Gram;
-      else if (v == "auto") weights = CompressionParams::Weights::Auto;
-      else { std::fprintf(stderr, "--weights %s: expected qr, gram or auto\n", v.c_str()); return 2; }
+      try {
+        weights = CompressionParams::weightsFromName(next());
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "--weights: %s\n", e.what());
+        return 2;
+      }
     }
     else if (a == "--help" || a == "-h") {
       std::printf("usage: %s [N ...] [--eps E] [--m M] [--eta E] [--leaf L] [--alpha A] [--reps R] "
-                  "[--two-phase-max N] [--fig6 N] [--passes P (refinement passes, 1)] [--csv PREFIX] [--weights auto|qr|gram]\n", argv[0]);
+                  "[--two-phase-max N] [--fig6 N] [--passes P (refinement passes, 1)] [--csv PREFIX] [--weights Auto|QR|Gram]\n", argv[0]);
       return 0;
     } else Ns.push_back(std::atoll(a.c_str()));
   }

@@ -456,10 +456,9 @@ struct CompressCore {
   /// Truncation factors per node (row-major): G_t (k_t x r1_t: new basis in the orthonormal
   /// one) and P_t ((k_c1 + k_c2) x k_t: the new transfers of t's children, stacked).
   std::vector<std::vector<double>> Gn, Pn;
-  /// Block-row weights Z_t (r1_t x w_t, row-major) per node, from the downsweep; with `gram`,
-  /// the Gram matrix G_t = Z_t Z_t^T (r1_t x r1_t, w_t = r1_t, or w_t = 0: no far field).
+  /// Block-row weights Z_t (r1_t x w_t, row-major) per node, from the downsweep (QR weights).
   std::vector<std::vector<double>> Zn;
-  bool gram = false;  ///< CompressionParams::gramWeights()
+  bool gram = false;  ///< CompressionParams::gramWeights() (configure)
   /// gram: the G_t of this part's rows (levels top..L) in one huge-page pool (per-node vectors
   /// made every first touch a 4 KB page fault: a third of the weights' time on the VM), each its
   /// lower triangle by rows, r1_t (r1_t + 1) / 2 values (half the memory; unpacked into thread
@@ -478,6 +477,18 @@ struct CompressCore {
     double* g = Zg.data() + zg_off[t];
     for (int i = 0; i < n; ++i)
       for (int j = 0; j <= i; ++j) g[i64(i) * (i + 1) / 2 + j] = full[i64(i) * n + j];
+  }
+  /// The weights (Z_t or G_t), once the truncation has used them.
+  void releaseWeights() {
+    std::vector<std::vector<double>>().swap(Zn);
+    Zg = HostVals();
+  }
+  /// The settings a compression takes from its parameters.
+  void configure(const CompressionParams& p, CompressionStats& st) {
+    chunk_bytes = p.chunk_bytes;
+    kappa = p.kappa;
+    gram = p.gramWeights();
+    st.gram_weights = gram;
   }
   /// > 0: each Z_t is cut to the columns of a pivoted QR whose remainder has Frobenius norm
   /// <= z_drop (memory: Z is the largest workspace).  The singular values the truncation
@@ -664,8 +675,7 @@ struct CompressCore {
   /// Frees the factors and buffers of the four stages (the ranks stay, for rankStats).
   void releaseWorkspace() {
     Q = R = E1 = H = raw = til = gprod = HostVals();
-    std::vector<std::vector<double>>().swap(Zn);
-    Zg = HostVals();
+    releaseWeights();
     std::vector<std::vector<double>>().swap(Gn);
     std::vector<std::vector<double>>().swap(Pn);
     releaseFreedHeap();
@@ -786,7 +796,7 @@ struct CompressCore {
         w[t] = static_cast<int>(std::min<i64>(m, r1[t]));
       }
     }
-    Zn.assign(nn, std::vector<double>());
+    if (!gram) Zn.assign(nn, std::vector<double>());
     if (gram) {
       zg_off.assign(nn + 1, 0);
       for (i64 t = 0; t < nn; ++t) {
@@ -940,7 +950,6 @@ struct CompressCore {
               const int wp = (l > top) ? w[p] : 0;
               if (gram) {  // G_t = E'_t G_p E'_t^T + the class products of its blocks
                 MapM G(scratch(2, std::size_t(rt) * rt), rt, rt);
-                bool any = false;
                 if (wp > 0) {
                   CMapM Et(E1.data() + E1_off[t], rt, r1[p]);
                   double* Gp = scratch(0, std::size_t(r1[p]) * r1[p]);
@@ -948,21 +957,20 @@ struct CompressCore {
                   MapM EG(scratch(1, std::size_t(rt) * r1[p]), rt, r1[p]);  // (scratch: see S~)
                   EG.noalias() = Et * CMapM(Gp, r1[p], r1[p]);
                   G.noalias() = EG * Et.transpose();
-                  any = true;
+                } else {
+                  G.setZero();
                 }
-                if (!any) G.setZero();
                 i64 height = wp;  // the QR path's stack height: rank(W_t) <= min(height, r1_t)
                 for (const auto& cq : contrib[t - ta]) {
                   const i64 u = cls[cq.first];
                   G += CMapM(gprod.data() + (cq.second ? prow_off[u] : pcol_off[u]), rt, rt);
                   height += r1[cq.second ? reqs[cq.first].col : reqs[cq.first].row];
-                  any = true;
                 }
                 // w_t: the most singular values W_t can have (the truncation keeps no more: the
                 // other eigenvalues of G_t are rounding noise, which a tau below ~1e-8 sigma_max
-                // would otherwise keep)
-                w[t] = any ? static_cast<int>(std::min<i64>(height, rt)) : 0;
-                if (any) packGram(t, G.data());
+                // would otherwise keep); 0: no far field
+                w[t] = static_cast<int>(std::min<i64>(height, rt));
+                if (w[t] > 0) packGram(t, G.data());
                 return;
               }
               i64 m = wp;
@@ -1234,8 +1242,7 @@ struct CompressCore {
     Q = HostVals();
     R = HostVals();
     E1 = HostVals();
-    std::vector<std::vector<double>>().swap(Zn);
-    Zg = HostVals();
+    releaseWeights();
     releaseFreedHeap();
     t_la += compressClock() - tk;
     // Couplings.
@@ -1433,10 +1440,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
         "symmetric kernel or \"Maximum refinement passes\" = 0");
   HostMirrorOf<Device> H(A);
   CompressCore core;
-  core.chunk_bytes = params.chunk_bytes;
-  core.kappa = params.kappa;
-  core.gram = params.gramWeights();
-  st.gram_weights = core.gram;
+  core.configure(params, st);
   core.init(T, B, A.isSymmetric(), A.rankHost());
   if (part) core.setPartition(*partition, A.share().part, exchange);
   if (tau_fixed <= 0) {
@@ -1473,8 +1477,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   t0 = compressClock();
   core.chooseRanks(params.eps, st, tau_fixed, norm2_fixed);
   st.t_truncate += compressClock() - t0;
-  std::vector<std::vector<double>>().swap(core.Zn);
-  core.Zg = HostVals();
+  core.releaseWeights();
   releaseFreedHeap();
   H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
                        A.chebPoints(), /*zero_fill=*/false,  // dense: allocated (A's layout), not touched here
@@ -1776,10 +1779,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   }
   traceMemory("layouts and estimate");
   CompressCore core;
-  core.chunk_bytes = cp.chunk_bytes;
-  core.kappa = cp.kappa;
-  core.gram = cp.gramWeights();
-  st.gram_weights = core.gram;
+  core.configure(cp, st);
   core.init(T, B, symmetric, ranks0);
   if (part) {
     core.setPartition(partition, ex->part(), ex);
@@ -1994,8 +1994,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   core.chooseRanks(cp.eps, st);
   traceMemory("truncated");
   st.t_truncate = compressClock() - t0;
-  std::vector<std::vector<double>>().swap(core.Zn);
-  core.Zg = HostVals();
+  core.releaseWeights();
   releaseFreedHeap();
 
   H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout, share);
