@@ -22,6 +22,12 @@
 #   lean1m     --lean: buildCompressedH2Matrix (frach2's build, never the uncompressed matrix) at
 #              N = 1,048,576 on the device (twice) and the host, stages, error, apply   (~2 min)
 #   lean2m     the same at N = 2,096,704, device only                              (~1-2 min)
+#   lean1m-hostla, lean1m-p0   lean1m device only, with the weights' and the projection's products
+#              on the host threads (--host-la) / without the refinement pass (--passes 0)   (~30 s)
+#
+# The binary: $FRACH2_PREBUILT/frach2_h2_gpu_check, or one compiled for the host ISA
+# (FRACH2_GPU_HOST_MARCH) in $FRACH2_PREBUILT/x86-64-v4 or x86-64-v3 when this CPU runs it
+# (FRACH2_ISA=portable: the first always).
 #   belos25k   Belos PseudoBlockCG on device Views (frach2_belos_gpu_check, item 5): Case 2
 #              steady at N = 25,921 with the approximate inverse, u(0) against the host's (~2-4 min)
 #   belos1m    the same Belos CG at N = 1,048,576 (operator at 1e-6, m 10), 50 iterations,
@@ -43,14 +49,27 @@ out="${OUT:-$repo/gpu-out}"
 mkdir -p "$out"
 # FRACH2_PREBUILT: another folder of the two binaries (e.g. an older build, for before / after)
 pre="${FRACH2_PREBUILT:-$repo/.gpu/prebuilt}"
+# A binary compiled for the host ISA (FRACH2_GPU_HOST_MARCH: the compression's host Eigen code
+# vectorised for AVX2 / AVX-512) in $pre/x86-64-v4 or $pre/x86-64-v3, if this CPU runs it.
+isa=portable
+for v in x86-64-v4 x86-64-v3; do
+  [[ ${FRACH2_ISA:-} == portable ]] && break
+  [[ -x "$pre/$v/frach2_h2_gpu_check" ]] || continue
+  if [[ $v == x86-64-v4 ]] && ! grep -qw avx512f /proc/cpuinfo; then continue; fi
+  if ! { grep -qw avx2 /proc/cpuinfo && grep -qw fma /proc/cpuinfo; }; then continue; fi
+  isa=$v
+  break
+done
 P="$pre/frach2_h2_gpu_check"
+[[ $isa != portable ]] && P="$pre/$isa/frach2_h2_gpu_check"
 if [[ ! -x "$P" ]]; then
   echo "run-prepared: $P is missing: build it here (see the header) and carry .gpu/prebuilt" >&2
   exit 2
 fi
 summary="$out/summary.txt"
 say() { echo "$*" | tee -a "$summary"; }
-say "== run-prepared $(date -u +%FT%TZ): $(cat "$pre/BUILT.txt" 2>/dev/null | head -1)"
+say "== run-prepared $(date -u +%FT%TZ): $(cat "$(dirname "$P")/BUILT.txt" 2>/dev/null | head -1) [host ISA: $isa]"
+say "CPU: $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'); nproc $(nproc); cgroup cpu.max $(cat /sys/fs/cgroup/cpu.max 2>/dev/null || echo n/a)"
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>&1 | sed 's/^/GPU: /' | tee -a "$summary"
 parts=("$@")
 [[ ${#parts[@]} -eq 0 ]] && parts=(badinput inverse sweep256 sweep1024 sweep1448)
@@ -71,9 +90,11 @@ for part in "${parts[@]}"; do
     leaflanes2m) limit=200; args=(--n-side 1448 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --leaf-lanes 4,8,16,32 --profile) ;;
     lean1m) limit=200; args=(--lean --n-side 1024 --reps 10 --host-reps 1) ;;
     lean2m) limit=200; args=(--lean --n-side 1448 --no-host --reps 10) ;;
+    lean1m-hostla) limit=150; args=(--lean --n-side 1024 --no-host --reps 10 --host-la) ;;
+    lean1m-p0) limit=150; args=(--lean --n-side 1024 --no-host --reps 10 --passes 0) ;;
     belos25k) limit=330; args=(--n-side 161 --m 14 --eps 1e-10 --inverse --expect-u0 -0.2007066474) ;;
     belos1m) limit=240; args=(--n-side 1024 --m 10 --eps 1e-6 --iterations 50) ;;
-    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, lean1m, lean2m, belos25k or belos1m)"; status=2; continue ;;
+    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, lean1m, lean2m, lean1m-hostla, lean1m-p0, belos25k or belos1m)"; status=2; continue ;;
   esac
   prog="$P"
   if [[ $part == belos* ]]; then

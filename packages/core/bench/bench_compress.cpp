@@ -134,6 +134,7 @@ int main(int argc, char** argv) {
   std::int64_t leaf = 64, two_phase_max = 65536, fig6 = 0;
   std::string csv;
   CompressionParams::Weights weights = CompressionParams::Weights::Auto;
+  CompressionParams::LinearAlgebra la = CompressionParams::LinearAlgebra::Auto;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -158,9 +159,16 @@ int main(int argc, char** argv) {
         return 2;
       }
     }
+    else if (a == "--la") {  // CompressionParams::linear_algebra of the lean build
+      const std::string v = next();
+      if (v == "Host") la = CompressionParams::LinearAlgebra::Host;
+      else if (v == "Device") la = CompressionParams::LinearAlgebra::Device;
+      else if (v == "Auto") la = CompressionParams::LinearAlgebra::Auto;
+      else { std::fprintf(stderr, "--la %s: expected Auto, Host or Device\n", v.c_str()); return 2; }
+    }
     else if (a == "--help" || a == "-h") {
       std::printf("usage: %s [N ...] [--eps E] [--m M] [--eta E] [--leaf L] [--alpha A] [--reps R] "
-                  "[--two-phase-max N] [--fig6 N] [--passes P (refinement passes, 1)] [--csv PREFIX] [--weights Auto|QR|Gram]\n", argv[0]);
+                  "[--two-phase-max N] [--fig6 N] [--passes P (refinement passes, 1)] [--csv PREFIX] [--weights Auto|QR|Gram] [--la Auto|Host|Device]\n", argv[0]);
       return 0;
     } else Ns.push_back(std::atoll(a.c_str()));
   }
@@ -214,6 +222,7 @@ int main(int argc, char** argv) {
         cp2.eps = eps;
         cp2.max_refinement_passes = passes;
         cp2.weights = weights;
+        cp2.linear_algebra = la;
         auto C = compress(A, cp2, &st);
         const double tc = now() - t0;
         const double cpu = cpuSeconds() - c0, wall = now() - w0;
@@ -235,6 +244,7 @@ int main(int argc, char** argv) {
       cp.eps = eps;
       cp.max_refinement_passes = passes;
       cp.weights = weights;
+      cp.linear_algebra = la;
       cp.check_rows = nrows;
       CompressionStats st;
       const double c0 = cpuSeconds();

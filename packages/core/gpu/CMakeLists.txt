@@ -18,6 +18,19 @@ endif()
 add_executable(frach2_h2_gpu_check h2_gpu_check.cpp)
 target_link_libraries(frach2_h2_gpu_check PRIVATE frach2_core frach2_fracdiff)
 
+# The compression's small dense algebra runs on the host through Eigen, which vectorises for the
+# ISA it is compiled for: nvcc's host pass targets plain x86-64 (SSE2) unless told, 2-4x slower
+# per core than AVX2/AVX-512 (benchmarks/gpu/README.md).  FRACH2_GPU_HOST_MARCH = e.g. x86-64-v3
+# (AVX2 + FMA) or x86-64-v4 (AVX-512) for the GPU machine's CPU; scripts/gpu/run-prepared.sh
+# picks the binary the CPU can run.  Empty (default): portable.
+set(FRACH2_GPU_HOST_MARCH "" CACHE STRING "Host ISA (-march=) of the GPU programs' host code, e.g. x86-64-v3; empty: portable")
+function(frach2_gpu_host_arch tgt)
+  if(FRACH2_GPU_HOST_MARCH)
+    target_compile_options(${tgt} PRIVATE -march=${FRACH2_GPU_HOST_MARCH})
+  endif()
+endfunction()
+frach2_gpu_host_arch(frach2_h2_gpu_check)
+
 set(FRACH2_BELOS_DIR "" CACHE PATH "Install prefix of a Teuchos + Belos without Kokkos (scripts/gpu/build-belos.sh)")
 if(FRACH2_BELOS_DIR)
   unset(Belos_DIR CACHE)  # FRACH2_BELOS_DIR decides, also when it changes in an existing build
@@ -47,6 +60,7 @@ option(FRACH2_BUILD_CUDA_OPERATOR "Engine-only CUDA build: libfrach2_cuda_operat
 if(FRACH2_BUILD_CUDA_OPERATOR)
   add_library(frach2_cuda_operator SHARED FracH2_CudaOperatorLibrary.cpp)
   target_link_libraries(frach2_cuda_operator PRIVATE frach2_core)
+  frach2_gpu_host_arch(frach2_cuda_operator)
   set_target_properties(frach2_core PROPERTIES POSITION_INDEPENDENT_CODE ON)  # (linked into a shared library;
   # the Kokkos it links must be PIC too: build-cuda.sh builds it so)
   set_target_properties(frach2_cuda_operator PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden

@@ -58,7 +58,10 @@
 // kernel, m, eta, leaf, --compress-eps; frach2's minimum gap 0 here as in the check), each with its
 // stage times and its measured error against direct sums (check rows), then a compressed apply of
 // one and 16 vectors; device vs host product (same algorithm: equal to rounding when the ranks
-// agree) must be within 1e-10 unless the ranks differ.
+// agree) must be within 1e-10 unless the ranks differ.  --passes P sets the refinement passes,
+// --host-la keeps the batched products of the weights and the projection on the host threads
+// (CompressionParams::linear_algebra = Host; by default they run on the device: the same binary
+// then measures both).
 //
 // --leaf-lanes: after that, the leaf kernel's own lanes (H2Matrix::setLeafTeamVectorLength: z_t =
 // U_t y^_t + the dense near field) swept with the others at the default, same checks; with
@@ -132,6 +135,8 @@ struct Options {
   int max_nv = 64, max_interp_nv = 64;
   bool profile = false;        // --profile: the compressed apply's phases, fenced (a pass of its own)
   bool lean = false;           // --lean: buildCompressedH2Matrix (frach2's build: never the uncompressed matrix)
+  int passes = -1;             // --passes P: CompressionParams::max_refinement_passes (-1: the default)
+  bool host_la = false;        // --host-la: CompressionParams::linear_algebra = Host on the device too
 };
 
 Options parse(int argc, char** argv) {
@@ -155,6 +160,8 @@ Options parse(int argc, char** argv) {
     else if (std::strcmp(argv[i], "--batched-qr") == 0) o.batched_qr = true;
     else if (std::strcmp(argv[i], "--profile") == 0) o.profile = true;
     else if (std::strcmp(argv[i], "--lean") == 0) o.lean = true;
+    else if (std::strcmp(argv[i], "--host-la") == 0) o.host_la = true;
+    else if (is("--passes")) o.passes = std::atoi(argv[++i]);
     else if (is("--qr-count")) o.qr_count = std::atoi(argv[++i]);
     else if (is("--qr-shape")) {
       if (std::sscanf(argv[++i], "%dx%d", &o.qr_m, &o.qr_n) != 2 || o.qr_m < 0 || o.qr_n < 0) {
@@ -719,6 +726,8 @@ LeanRun<Device> leanRun(const char* name, const std::vector<double>& coords, std
   params.cheb_points = o.m;
   frach2::CompressionParams cp;
   cp.eps = o.compress_eps;
+  if (o.passes >= 0) cp.max_refinement_passes = o.passes;
+  if (o.host_la) cp.linear_algebra = frach2::CompressionParams::LinearAlgebra::Host;
   frach2::H2Matrix<Device> C;
   for (int b = 0; b < std::max(1, builds); ++b) {
     C = frach2::H2Matrix<Device>();
@@ -734,10 +743,11 @@ LeanRun<Device> leanRun(const char* name, const std::vector<double>& coords, std
                           cs.t_truncate + cs.t_project_kernel + cs.t_project_la + cs.t_check;
     std::printf("[%s] lean build #%d to %.0e: %.3f s; stages (s): tree %.3f, bases %.3f, dense %.3f, orthogonalise "
                 "%.3f, weights (blocks %.3f, linear algebra %.3f), truncate %.3f, project (blocks %.3f, linear algebra "
-                "%.3f), error check %.3f; the rest %.3f\n",
+                "%.3f), error check %.3f; the rest %.3f [weights %s, products on the %s, %d refinement pass%s]\n",
                 name, b + 1, o.compress_eps, r.build_s, cs.t_tree, cs.t_bases, cs.t_dense, cs.t_ortho,
                 cs.t_weights_kernel, cs.t_weights_la, cs.t_truncate, cs.t_project_kernel, cs.t_project_la, cs.t_check,
-                r.build_s - stages);
+                r.build_s - stages, cs.gram_weights ? "Gram" : "QR", cs.device_linear_algebra ? "device" : "host",
+                cs.refinement_passes, cs.refinement_passes == 1 ? "" : "es");
   }
   const auto mem = C.memoryStats();
   r.bytes = double(mem.totalBytes());

@@ -85,6 +85,11 @@
 // Serial backend); their data live in host Views (Device data are mirrored).  A GPU version
 // would call batched QR/SVD instead: the QR exists as one Kokkos kernel over a level's matrices
 // (FracH2_BatchedQR.hpp, tested against Eigen; not called here yet), the SVD does not.
+// The two largest batches of products, the Gram weights' rows and the projection of the coupling
+// blocks, run as Kokkos team kernels in Device's execution space where
+// CompressionParams::linear_algebra says so (by default on a GPU; FracH2_CompressDevice.hpp):
+// then only the class products and the projectors go up to the device and the Gram pool comes
+// back once for the truncation.
 #ifndef FRACH2_H2COMPRESS_HPP
 #define FRACH2_H2COMPRESS_HPP
 
@@ -116,6 +121,7 @@
 #include "FracH2_BlockTree.hpp"
 #include "FracH2_Chebyshev.hpp"
 #include "FracH2_ClusterTree.hpp"
+#include "FracH2_CompressDevice.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_HostParallel.hpp"
@@ -157,6 +163,21 @@ struct CompressionParams {
   bool gramWeights() const {
     return weights == Weights::Gram || (weights == Weights::Auto && eps >= gram_min_eps);
   }
+  /// Where buildCompressedH2Matrix runs its two largest batches of small products, the Gram
+  /// weights' G_t = E'_t G_parent E'_t^T + class products (one per node) and the projection
+  /// S' = H_t S H_s^T (one per coupling block): FracH2_CompressDevice.hpp.
+  ///  Auto (default): in Device's execution space when Device's memory is not the host's (a GPU),
+  ///    else on the host threads (Eigen).
+  ///  Host: on the host threads.
+  ///  Device: in Device's execution space, also on a host build (how the tests compare the two).
+  /// The QR weights, the orthogonalisation, the truncation's eigenproblems, the refinement passes,
+  /// compress(A) and a part of a distributed matrix stay on the host threads.
+  enum class LinearAlgebra { Auto, Host, Device };
+  LinearAlgebra linear_algebra = LinearAlgebra::Auto;
+  /// linear_algebra on Device: the device work arrays per launch (the parent's G and G E'^T per
+  /// row; H_s^T and S H_s^T per block where they do not fit in team scratch); larger batches are
+  /// launched in parts.
+  double device_work_bytes = 256e6;
   /// The XML name ("Compression weights": "Auto", "QR", "Gram"); anything else throws, naming it.
   static Weights weightsFromName(const std::string& name) {
     if (name == "Auto") return Weights::Auto;
@@ -192,6 +213,7 @@ struct CompressionStats {
   /// (one per class of congruent blocks, CongruentBlocks in the weights' and projection's chunks)
   std::int64_t coupling_blocks_requested = 0, coupling_blocks_evaluated = 0;
   bool gram_weights = false;  ///< the weights were Gram matrices (CompressionParams::Weights)
+  bool device_linear_algebra = false;  ///< CompressionParams::linear_algebra took Device's execution space
   // seconds (fenced)
   double t_tree = 0, t_bases = 0, t_dense = 0;        // (lean build) interpolation parts
   double t_ortho = 0;                                 // orthogonalisation
@@ -215,7 +237,8 @@ struct CompressionStats {
     os << "compression: eps " << eps << ", ||A||_F " << norm_fro << " (dense " << norm_fro_dense
        << "), tau " << threshold << " (" << threshold_tries << " tr" << (threshold_tries == 1 ? "y" : "ies")
        << ", " << refinement_passes << " refinement pass" << (refinement_passes == 1 ? "" : "es")
-       << "), error bound " << error_bound << ", weights " << (gram_weights ? "Gram" : "QR") << "\n";
+       << "), error bound " << error_bound << ", weights " << (gram_weights ? "Gram" : "QR")
+       << (device_linear_algebra ? ", products on the device" : "") << "\n";
     if (congruent_nodes_shared > 0)
       os << "  orthogonalised bases of " << congruent_nodes_shared
          << " nodes shared with congruent nodes (translates)\n";
@@ -459,6 +482,10 @@ struct CompressCore {
   /// Block-row weights Z_t (r1_t x w_t, row-major) per node, from the downsweep (QR weights).
   std::vector<std::vector<double>> Zn;
   bool gram = false;  ///< CompressionParams::gramWeights() (configure)
+  /// The Gram rows and the projection in Device's execution space (FracH2_CompressDevice.hpp;
+  /// buildCompressedH2Matrix sets it from CompressionParams::linear_algebra).
+  bool device_la = false;
+  double device_work_bytes = 256e6;  ///< CompressionParams::device_work_bytes
   /// gram: the G_t of this part's rows (levels top..L) in one huge-page pool (per-node vectors
   /// made every first touch a 4 KB page fault: a third of the weights' time on the VM), each its
   /// lower triangle by rows, r1_t (r1_t + 1) / 2 values (half the memory; unpacked into thread
@@ -488,6 +515,7 @@ struct CompressCore {
     chunk_bytes = p.chunk_bytes;
     kappa = p.kappa;
     gram = p.gramWeights();
+    device_work_bytes = p.device_work_bytes;
     st.gram_weights = gram;
   }
   /// > 0: each Z_t is cut to the columns of a pivoted QR whose remainder has Frobenius norm
@@ -781,9 +809,13 @@ struct CompressCore {
 
   // ---------------------------------------------------------------- 2 weights (downsweep)
   /// fetch(l, reqs, out): writes the raw blocks (r0_row x r0_col) at out + req.off.
-  template <class FetchFn>
+  template <class Device, class FetchFn>
   void weights(FetchFn&& fetch, double& t_kernel, double& t_la) {
     if (top < 0) return;
+    using dmem = typename Device::memory_space;
+    using DevVals = Kokkos::View<double*, dmem>;
+    const bool on_device = gram && device_la;
+    DevVals Zg_d, E1_d, prod_d, work_d;  // on_device: the pool, E', the chunk's class products, work
     // Stack heights -> widths w_t.
     for (int l = top; l <= L; ++l) {
       const auto& ptr = B->couplingRowPtr(l);
@@ -805,6 +837,11 @@ struct CompressCore {
         zg_off[t + 1] = zg_off[t] + (row ? i64(r1[t]) * (r1[t] + 1) / 2 : 0);
       }
       Zg = hostAlloc("frach2::compress::gram", zg_off[nn]);
+      if (on_device) {
+        Zg_d = DevVals(Kokkos::view_alloc("frach2::compress::gram_device", Kokkos::WithoutInitializing), zg_off[nn]);
+        E1_d = DevVals(Kokkos::view_alloc("frach2::compress::E1_device", Kokkos::WithoutInitializing), E1.extent(0));
+        Kokkos::deep_copy(E1_d, E1);
+      }
     }
 
     for (int l = top; l <= L; ++l) {
@@ -942,6 +979,49 @@ struct CompressCore {
             });
         for (std::size_t q = 0; q < reqs.size(); ++q)
           norm2_far += count * nrm[cls[q]] * (symmetric ? double(to_row[q] + to_col[q]) : double(to_row[q]));
+        if (on_device) {
+          // G_t for the rows of the chunk in Device's execution space: the same sums as the host
+          // branch below (w_t and the rows' product lists here, the products by gramRowsOnDevice).
+          GramRowBatch gb;
+          for (i64 t = ta; t < te; ++t) {
+            const int rt = r1[t];
+            if (rt == 0 || w[t] == 0) continue;
+            const i64 p = ClusterTree::parent(t);
+            const int wp = (l > top) ? w[p] : 0;
+            i64 height = wp;
+            const std::size_t c_begin = gb.c_off.size();
+            for (const auto& cq : contrib[t - ta]) {
+              const i64 u = cls[cq.first];
+              gb.c_off.push_back(cq.second ? prow_off[u] : pcol_off[u]);
+              height += r1[cq.second ? reqs[cq.first].col : reqs[cq.first].row];
+            }
+            w[t] = static_cast<int>(std::min<i64>(height, rt));
+            if (w[t] == 0) {
+              gb.c_off.resize(c_begin);
+              continue;
+            }
+            gb.g_off.push_back(zg_off[t]);
+            gb.gp_off.push_back(wp > 0 ? zg_off[p] : -1);
+            gb.e_off.push_back(wp > 0 ? E1_off[t] : 0);
+            gb.rt.push_back(rt);
+            gb.rp.push_back(wp > 0 ? r1[p] : 0);
+            gb.c_ptr.push_back(static_cast<i64>(gb.c_off.size()));
+          }
+          const i64 po = prow_off[evals.size()];
+          if (static_cast<i64>(prod_d.extent(0)) < po) {
+            const i64 cap = std::max<i64>(po, static_cast<i64>(1.25 * double(prod_d.extent(0))));
+            prod_d = DevVals();
+            prod_d = DevVals(Kokkos::view_alloc("frach2::compress::gram_products_device", Kokkos::WithoutInitializing),
+                             static_cast<std::size_t>(cap));
+          }
+          if (po > 0)
+            Kokkos::deep_copy(Kokkos::subview(prod_d, std::make_pair(i64(0), po)),
+                              Kokkos::subview(gprod, std::make_pair(i64(0), po)));
+          gramRowsOnDevice<Device>(Zg_d, E1_d, prod_d, gb, work_d, device_work_bytes);
+          t_la += compressClock() - tk;
+          a = e;
+          continue;
+        }
         // Z_t for the rows of the chunk.
         hostParallelFor(ta, te, [&](const i64 t) {
               const int rt = r1[t];
@@ -1028,6 +1108,11 @@ struct CompressCore {
         t_la += compressClock() - tk;
         a = e;
       }
+    }
+    if (on_device) {  // the truncation reads G on the host
+      const double tk = compressClock();
+      Kokkos::deep_copy(Zg, Zg_d);
+      t_la += compressClock() - tk;
     }
     if (distributed()) norm2_far = exchange->sumAll(norm2_far);
   }
@@ -1197,8 +1282,13 @@ struct CompressCore {
   // ---------------------------------------------------------------- 4 output
   /// Fill the low-rank part of `out` (ranks k): leaf bases Q_t G_t^T, transfers from P,
   /// couplings S' = H_t S H_s^T from fetch(); dense is the caller's.
-  template <class Device, class FetchFn>
-  void fillOutput(H2Matrix<Device>& out, FetchFn&& fetch, double& t_kernel, double& t_la) {
+  /// device_fetch (optional; with device_la): (l, reqs) -> a Device View holding the raw blocks
+  /// at their .off; the projection then runs in Device's execution space and writes `out` there.
+  template <class Device, class FetchFn, class DeviceFetchFn = std::nullptr_t>
+  void fillOutput(H2Matrix<Device>& out, FetchFn&& fetch, double& t_kernel, double& t_la,
+                  DeviceFetchFn&& device_fetch = nullptr) {
+    using dmem = typename Device::memory_space;
+    using DevVals = Kokkos::View<double*, dmem>;
     double tk = compressClock();
     // Bases.
     {
@@ -1244,15 +1334,25 @@ struct CompressCore {
     E1 = HostVals();
     releaseWeights();
     releaseFreedHeap();
+    // The projectors on Device (device_la with a device source of the raw blocks).
+    constexpr bool has_device_fetch = !std::is_same<std::decay_t<DeviceFetchFn>, std::nullptr_t>::value;
+    DevVals H_d, work_d;
+    if (has_device_fetch && device_la) {
+      H_d = DevVals(Kokkos::view_alloc("frach2::compress::H_device", Kokkos::WithoutInitializing), H.extent(0));
+      Kokkos::deep_copy(H_d, H);
+    }
     t_la += compressClock() - tk;
-    // Couplings.
+    // Couplings, a chunk of blocks at a time (the raw blocks of its classes within chunk_bytes).
     for (int l = top < 0 ? L + 1 : top; l <= L; ++l) {
       if (B->numCoupling(l) == 0) continue;
       const auto Pb = primaryBlocksOf(l);
-      auto So = Kokkos::create_mirror_view(out.coupling(l));
       const auto& ooff = out.couplingOffsetHost(l);
       const auto& col = B->couplingCol(l);
       const i64 np = static_cast<i64>(Pb.block.size());
+      const bool on_device = has_device_fetch && device_la;
+      // (host: the level's values in a host mirror, copied up at the end; device: written in place)
+      auto So = on_device ? typename H2Matrix<Device>::values_type::HostMirror()
+                          : Kokkos::create_mirror_view(out.coupling(l));
       CongruentBlocks classes(*T, distributed() ? nullptr : block_congruence);
       i64 a = 0;
       while (a < np) {
@@ -1276,6 +1376,29 @@ struct CompressCore {
         }
         blocks_requested += static_cast<i64>(reqs.size());
         blocks_evaluated += static_cast<i64>(evals.size());
+        if constexpr (has_device_fetch) {
+          if (on_device) {  // the raw blocks stay on Device; S' written in place there
+            ProjectBatch pb;
+            for (const BlockReq& rq : reqs) {
+              pb.ht_off.push_back(H_off[rq.row]);
+              pb.hs_off.push_back(H_off[rq.col]);
+              pb.raw_off.push_back(rq.off);
+              pb.out_off.push_back(ooff[localEntry(l, rq.bidx)]);
+              pb.kt.push_back(k[rq.row]);
+              pb.ks.push_back(k[rq.col]);
+              pb.r0t.push_back(r0[rq.row]);
+              pb.r0s.push_back(r0[rq.col]);
+            }
+            tk = compressClock();
+            DevVals raw_d = device_fetch(l, evals);
+            t_kernel += compressClock() - tk;
+            tk = compressClock();
+            projectBlocksOnDevice<Device>(H_d, raw_d, out.coupling(l), pb, work_d, device_work_bytes);
+            t_la += compressClock() - tk;
+            a = e;
+            continue;
+          }
+        }
         tk = compressClock();
         growHost(raw, off, "frach2::compress::raw");
         fetch(l, evals, raw.data());
@@ -1295,7 +1418,7 @@ struct CompressCore {
         t_la += compressClock() - tk;
         a = e;
       }
-      Kokkos::deep_copy(out.coupling(l), So);
+      if (!on_device) Kokkos::deep_copy(out.coupling(l), So);
     }
   }
 
@@ -1369,9 +1492,10 @@ struct KernelBlockSource {
   Kokkos::View<int*, mem> rank;                   // r0 per node
   std::vector<int> rank_host;
   Kokkos::View<double*, mem> buf;
-  void operator()(int /*l*/, const std::vector<BlockReq>& reqs, double* out) {
+  /// The raw blocks of reqs into buf (Device memory) at their .off; returns the entries used.
+  i64 evaluate(const std::vector<BlockReq>& reqs) {
     const i64 nq = static_cast<i64>(reqs.size());
-    if (nq == 0) return;
+    if (nq == 0) return 0;
     std::vector<i64> rows(nq), cols(nq), offs(nq);
     for (i64 q = 0; q < nq; ++q) {
       rows[q] = reqs[q].row;
@@ -1412,6 +1536,12 @@ struct KernelBlockSource {
         });
     Kokkos::fence();
     if (isDeviceOnlyMemory<mem>()) checkDeviceErrors("frach2::buildCompressedH2Matrix (the coupling blocks' kernel)");
+    return need;
+  }
+  /// The raw blocks of reqs, copied to the host at out + .off.
+  void operator()(int /*l*/, const std::vector<BlockReq>& reqs, double* out) {
+    const i64 need = evaluate(reqs);
+    if (need == 0) return;
     Kokkos::View<double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> hout(out, need);
     Kokkos::deep_copy(hout, Kokkos::subview(buf, std::make_pair(i64(0), need)));
   }
@@ -1472,7 +1602,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
                            }
                          });
   };
-  core.weights(fetch, st.t_weights_kernel, st.t_weights_la);
+  core.weights<Device>(fetch, st.t_weights_kernel, st.t_weights_la);
   core.gprod = HostVals();  // (the weights' class products: not needed from here on)
   t0 = compressClock();
   core.chooseRanks(params.eps, st, tau_fixed, norm2_fixed);
@@ -1667,6 +1797,12 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   checkKappa(cp.kappa);
   checkRefinementPasses(cp.max_refinement_passes);
   checkChebPoints(hp.cheb_points);
+  if (!(cp.device_work_bytes > 0) || !std::isfinite(cp.device_work_bytes)) {
+    std::ostringstream os;
+    os << "frach2::buildCompressedH2Matrix: CompressionParams::device_work_bytes = " << cp.device_work_bytes
+       << ", expected a finite number > 0";
+    throw std::invalid_argument(os.str());
+  }
   if (!(hp.eta > 0.0) || !std::isfinite(hp.eta)) {
     std::ostringstream os;
     os << "frach2::buildCompressedH2Matrix: \"Eta\" = " << hp.eta << ", expected a finite number > 0";
@@ -1699,6 +1835,10 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   if (part) partition = partitionTree(T, ex->parts());
   const TreeShare share = part ? shareOf(T, partition, ex->part()) : wholeTreeShare(T);
   const double part_fraction = part ? double(partition.numPoints(ex->part())) / double(T.numPoints()) : 1.0;
+  // CompressionParams::linear_algebra (the whole matrix only: a part stays on the host threads)
+  const bool device_la = !part && (cp.linear_algebra == CompressionParams::LinearAlgebra::Device ||
+                                   (cp.linear_algebra == CompressionParams::LinearAlgebra::Auto &&
+                                    isDeviceOnlyMemory<mem>()));
   st.t_tree = compressClock() - t0;
   traceMemory("trees");
   const int m = hp.cheb_points;
@@ -1764,8 +1904,17 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
         // On the GPU: the dense blocks twice at the end (the interpolation's and the output's),
         // the output's low-rank part (<= the interpolation's bases and transfers), the blocks'
         // buffer and the Chebyshev grids; the weights and the truncation stay on the host.
-        const double device_peak = 2.0 * dense_here + part_fraction * (est.basis + est.transfer + est.workspace) +
-                                   cp.chunk_bytes;
+        double device_peak = 2.0 * dense_here + part_fraction * (est.basis + est.transfer + est.workspace) +
+                             cp.chunk_bytes;
+        // (device_la: during the projection also the projectors H (<= the transfers) and the work;
+        // with Gram weights, during the weights the pool (<= 0.5 x the transfers), E' (<= the
+        // transfers' owned fraction), the class products (in the chunk) and the work)
+        if (device_la) {
+          device_peak += est.transfer + cp.device_work_bytes;
+          if (cp.gramWeights())
+            device_peak = std::max(device_peak, dense_here + (0.5 + owned) * est.transfer + est.workspace +
+                                                    2.0 * cp.chunk_bytes + cp.device_work_bytes);
+        }
         requireDeviceMemory(device_peak, what.str(),
                             "expected fewer points or a smaller \"Chebyshev points per dimension\"", true);
       }
@@ -1780,6 +1929,8 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   traceMemory("layouts and estimate");
   CompressCore core;
   core.configure(cp, st);
+  core.device_la = device_la;
+  st.device_linear_algebra = device_la;
   core.init(T, B, symmetric, ranks0);
   if (part) {
     core.setPartition(partition, ex->part(), ex);
@@ -1987,7 +2138,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
     const double c = symmetric ? 2.0 : 1.0;
     core.z_drop = sum_r1 > 0 ? 1e-3 * 0.9 * std::sqrt(cp.eps * cp.eps * core.norm2_dense / (c * sum_r1)) : 0.0;
   }
-  core.weights(src, st.t_weights_kernel, st.t_weights_la);
+  core.weights<Device>(src, st.t_weights_kernel, st.t_weights_la);
   core.raw = core.til = core.gprod = HostVals();  // the block buffers are regrown by the projection
   traceMemory("weights");
   t0 = compressClock();
@@ -1999,7 +2150,11 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
 
   H2Matrix<Device> out1(tree, blocks, core.outputRanks(), symmetric, m, /*zero_fill=*/false, dense_layout, share);
   traceMemory("output allocated");
-  core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la);
+  core.fillOutput(out1, src, st.t_project_kernel, st.t_project_la,
+                  [&](int, const std::vector<BlockReq>& reqs) {
+                    src.evaluate(reqs);
+                    return src.buf;
+                  });
   st.coupling_blocks_requested = core.blocks_requested;
   st.coupling_blocks_evaluated = core.blocks_evaluated;
   traceMemory("projected");

@@ -461,6 +461,108 @@ TEST(CoreH2Compress, BoundHoldsForAnyThresholdConstant) {
   EXPECT_THROW((void)compress(A, bad), std::invalid_argument);
 }
 
+// CompressionParams::linear_algebra = Device: the Gram rows and the projection as Kokkos team
+// kernels (FracH2_CompressDevice.hpp; here in the host execution space) against the host path
+// (Eigen on the host threads): the same ranks and bound, the same products to rounding.  On a
+// host build the teams have one thread: the GPU's teams are checked by h2_gpu_check --lean
+// (device build against the host build, the same ranks, products within 1e-10).
+TEST(CoreH2Compress, DeviceLinearAlgebraMatchesHost) {
+  auto relDiff = [](const H2Matrix<Device>& A, const H2Matrix<Device>& B, std::int64_t n) {
+    MV X = randomMV(n, 3, 7), YA("YA", n, 3), YB("YB", n, 3);
+    A.apply(X, YA);
+    B.apply(X, YB);
+    double num = 0, den = 0;
+    for (int v = 0; v < 3; ++v)
+      for (std::int64_t i = 0; i < n; ++i) {
+        num += (YA(i, v) - YB(i, v)) * (YA(i, v) - YB(i, v));
+        den += YB(i, v) * YB(i, v);
+      }
+    return std::sqrt(num / den);
+  };
+  // tol: of the products (relative) and of the bound.  A non-symmetric Gram build is less
+  // reproducible: the summation order's rounding in G (here the order of the products) moves
+  // nearly equal eigenvalues' vectors (measured 2e-11 on the products, 1.5e-6 on the bound: as
+  // between the parts of a distributed build, core_h2_compress's distributed test).
+  auto compare = [&](const char* name, const H2Matrix<Device>& Ld, const CompressionStats& sd,
+                     const H2Matrix<Device>& Lh, const CompressionStats& sh, std::int64_t n, double eps,
+                     double tol_products = 1e-12, double tol_bound = 1e-9) {
+    EXPECT_TRUE(sd.device_linear_algebra) << name;
+    EXPECT_FALSE(sh.device_linear_algebra) << name;
+    EXPECT_EQ(Ld.rankHost(), Lh.rankHost()) << name;
+    EXPECT_NEAR(sd.error_bound, sh.error_bound, tol_bound * sh.error_bound) << name;
+    EXPECT_NEAR(sd.norm_fro, sh.norm_fro, 1e-13 * sh.norm_fro) << name;
+    EXPECT_EQ(sd.after.lowRankBytes(), sh.after.lowRankBytes()) << name;
+    EXPECT_EQ(sd.coupling_blocks_requested, sh.coupling_blocks_requested) << name;
+    EXPECT_EQ(sd.coupling_blocks_evaluated, sh.coupling_blocks_evaluated) << name;
+    EXPECT_LE(sd.error_bound, eps * (1 + 1e-12)) << name;
+    EXPECT_LE(sd.measured_error, 2 * eps) << name;
+    const double d = relDiff(Ld, Lh, n);
+    std::printf("  %s eps %.0e: device vs host products %.2e, ranks equal %d, bound %.4e / %.4e\n", name, eps, d,
+                int(Ld.rankHost() == Lh.rankHost()), sd.error_bound, sh.error_bound);
+    EXPECT_LT(d, tol_products) << name;
+  };
+  struct Case {
+    const char* name;
+    Points P;
+    double eta;
+    double chunk;       // CompressionParams::chunk_bytes
+    double work;        // CompressionParams::device_work_bytes (small: launches in parts)
+    int passes;         // refinement passes (0: the device pass's output is the result)
+    double eps = 1e-6;
+    int m = 10;  // (12: r0 = 144, the projection's H_s^T and S H_s^T past 40 kB of team scratch)
+    // the bounds' agreement: Gram's dropped eigenvalues carry ~u lambda_max of rounding, relative
+    // u / eps^2 of the bound in the worst case (measured at 1e-7: 1.5e-8)
+    double tol_bound = 1e-9;
+  };
+  const std::vector<Case> cases = {
+      {"grid 72^2", uniformGrid(2, -1, 1, 72), 0.8, 256e6, 256e6, 1},
+      {"grid 72^2, small chunks and work, no refinement", uniformGrid(2, -1, 1, 72), 0.8, 2e4, 2e5, 0},
+      {"random cloud", randomCloud(2, 3000, -1, 1), 0.6, 256e6, 256e6, 1},
+      {"random cloud, small work, no refinement", randomCloud(2, 3000, -1, 1), 0.6, 256e6, 1e5, 0},
+      {"grid 72^2, m 12, small work", uniformGrid(2, -1, 1, 72), 0.8, 256e6, 1e6, 1, 1e-7, 12, 1e-6}};
+  for (const Case& c : cases) {
+    DDKernelForTests k(2, 1.5, 2.0 * c.P.h);
+    const H2Params hp = h2params(c.m, c.eta);
+    for (auto weights : {CompressionParams::Weights::Gram, CompressionParams::Weights::Qr}) {
+      CompressionParams host, dev;
+      host.eps = dev.eps = c.eps;
+      host.chunk_bytes = dev.chunk_bytes = c.chunk;
+      dev.device_work_bytes = c.work;
+      host.max_refinement_passes = dev.max_refinement_passes = c.passes;
+      host.weights = dev.weights = weights;
+      host.check_rows = dev.check_rows = 200;
+      host.linear_algebra = CompressionParams::LinearAlgebra::Host;
+      dev.linear_algebra = CompressionParams::LinearAlgebra::Device;
+      CompressionStats sh, sd;
+      auto Lh = buildCompressedH2Matrix<Device>(c.P.x.data(), c.P.n, 2, k, hp, host, &sh);
+      auto Ld = buildCompressedH2Matrix<Device>(c.P.x.data(), c.P.n, 2, k, hp, dev, &sd);
+      EXPECT_EQ(sd.gram_weights, weights == CompressionParams::Weights::Gram);
+      compare(c.name, Ld, sd, Lh, sh, c.P.n, c.eps, 1e-12, c.tol_bound);
+    }
+  }
+  // A non-symmetric kernel (rows and columns in the weights; both blocks of a pair projected).
+  const Points P = uniformGrid(2, -1, 1, 40);
+  TestNonsymKernel k(2);
+  CompressionParams host, dev;
+  host.eps = dev.eps = 1e-5;
+  host.weights = dev.weights = CompressionParams::Weights::Gram;
+  host.linear_algebra = CompressionParams::LinearAlgebra::Host;
+  dev.linear_algebra = CompressionParams::LinearAlgebra::Device;
+  CompressionStats sh, sd;
+  auto Lh = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(8, 0.8), host, &sh);
+  auto Ld = buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(8, 0.8), dev, &sd);
+  compare("non-symmetric grid 40^2", Ld, sd, Lh, sh, P.n, 1e-5, 1e-3 * 1e-5, 1e-4);
+  // Auto on a host build: the host threads.
+  CompressionParams au;
+  CompressionStats sa;
+  (void)buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(8, 0.8), au, &sa);
+  EXPECT_FALSE(sa.device_linear_algebra);
+  CompressionParams bad;
+  bad.device_work_bytes = 0;
+  EXPECT_THROW((void)buildCompressedH2Matrix<Device>(P.x.data(), P.n, 2, k, h2params(8, 0.8), bad),
+               std::invalid_argument);
+}
+
 // The Gram weights (CompressionParams::Weights::Gram: GEMMs and small eigenproblems) against
 // the QR of the stacked blocks, on a grid (congruent blocks once), a random cloud (every block
 // its own) and a non-symmetric kernel, for the two-phase and the lean build: both reach eps
