@@ -101,6 +101,7 @@
 #include <thread>
 #include <mutex>
 #include <exception>
+#include <functional>
 #include <cstdlib>
 #include <atomic>
 #include <chrono>
@@ -486,6 +487,11 @@ struct CompressCore {
   /// buildCompressedH2Matrix sets it from CompressionParams::linear_algebra).
   bool device_la = false;
   double device_work_bytes = 256e6;  ///< CompressionParams::device_work_bytes
+  /// Optional (compressPass: the input's stored blocks, host-readable): block rq of level l where it
+  /// is stored, and whether it is stored as its transpose (r0_col x r0_row).  The projection then
+  /// reads the blocks in place instead of copying each chunk into `raw` (the refinement pass, where
+  /// every block is its own class: the copy and its fresh pages were most of its projection).
+  std::function<const double*(int, const BlockReq&, bool&)> stored_block;
   /// gram: the G_t of this part's rows (levels top..L) in one huge-page pool (per-node vectors
   /// made every first touch a 4 KB page fault: a third of the weights' time on the VM), each its
   /// lower triangle by rows, r1_t (r1_t + 1) / 2 values (half the memory; unpacked into thread
@@ -1399,9 +1405,12 @@ struct CompressCore {
             continue;
           }
         }
+        const bool in_place = static_cast<bool>(stored_block);
         tk = compressClock();
-        growHost(raw, off, "frach2::compress::raw");
-        fetch(l, evals, raw.data());
+        if (!in_place) {
+          growHost(raw, off, "frach2::compress::raw");
+          fetch(l, evals, raw.data());
+        }
         t_kernel += compressClock() - tk;
         tk = compressClock();
         hostParallelFor(0, e - a, [&](const i64 q) {
@@ -1409,11 +1418,17 @@ struct CompressCore {
           const i64 t = rq.row, s = rq.col;
           const int kt = k[t], ks = k[s];
           if (kt == 0 || ks == 0) return;
-          CMapM S(raw.data() + rq.off, r0[t], r0[s]);
           CMapM Ht(H.data() + H_off[t], kt, r0[t]);
           CMapM Hs(H.data() + H_off[s], ks, r0[s]);
-          RowMat Sp = Ht * (S * Hs.transpose());
-          MapM(So.data() + ooff[localEntry(l, rq.bidx)], kt, ks) = Sp;  // (symmetric: the mirror shares it)
+          MapM SH(scratch(0, std::size_t(r0[t]) * ks), r0[t], ks);  // S H_s^T (thread scratch: see S~)
+          bool transposed = false;
+          const double* src = in_place ? stored_block(l, rq, transposed) : raw.data() + rq.off;
+          if (transposed)
+            SH.noalias() = CMapM(src, r0[s], r0[t]).transpose() * Hs.transpose();
+          else
+            SH.noalias() = CMapM(src, r0[t], r0[s]) * Hs.transpose();
+          // (symmetric: the mirror shares it)
+          MapM(So.data() + ooff[localEntry(l, rq.bidx)], kt, ks).noalias() = Ht * SH;
         });
         t_la += compressClock() - tk;
         a = e;
@@ -1569,6 +1584,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
         "frach2::compress: recompressing a part of a distributed non-symmetric matrix is not supported; expected a "
         "symmetric kernel or \"Maximum refinement passes\" = 0");
   HostMirrorOf<Device> H(A);
+  traceMemory("pass: host mirror");
   CompressCore core;
   core.configure(params, st);
   core.init(T, B, A.isSymmetric(), A.rankHost());
@@ -1586,6 +1602,7 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
                        return H.transfer[l].data() + H.transfer_off[l](c - A.share().transfer_begin[l]);
                      });
   st.t_ortho += compressClock() - t0;
+  traceMemory("pass: orthogonalised");
   auto fetch = [&](int l, const std::vector<BlockReq>& reqs, double* out) {
     const auto& off = A.couplingOffsetHost(l);
     hostParallelFor(0, static_cast<i64>(reqs.size()),
@@ -1604,16 +1621,24 @@ H2Matrix<Device> compressPass(const H2Matrix<Device>& A, const CompressionParams
   };
   core.weights<Device>(fetch, st.t_weights_kernel, st.t_weights_la);
   core.gprod = HostVals();  // (the weights' class products: not needed from here on)
+  core.raw = HostVals();
+  traceMemory("pass: weights");
+  core.stored_block = [&](int l, const BlockReq& rq, bool& transposed) -> const double* {
+    transposed = core.readsTransposed(rq.row, rq.col);
+    return H.coupling[l].data() + A.couplingOffsetHost(l)[core.localEntry(l, rq.bidx)];
+  };
   t0 = compressClock();
   core.chooseRanks(params.eps, st, tau_fixed, norm2_fixed);
   st.t_truncate += compressClock() - t0;
   core.releaseWeights();
   releaseFreedHeap();
+  traceMemory("pass: truncated");
   H2Matrix<Device> out(A.clusterTreePtr(), A.blockTreePtr(), core.outputRanks(), A.isSymmetric(),
                        A.chebPoints(), /*zero_fill=*/false,  // dense: allocated (A's layout), not touched here
                        A.denseOffsetHost(), A.share());
   core.fillOutput(out, fetch, st.t_project_kernel, st.t_project_la);
   core.rankStats(st);
+  traceMemory("pass: projected");
   return out;
 }
 
