@@ -97,6 +97,22 @@ void epsSweep(const char* name, const Points& P, const K& k, int m, double eta,
   }
 }
 
+
+/// ||A X - B X||_F / ||B X||_F for nv random vectors (seed): two builds of one matrix compared.
+double productDifference(const H2Matrix<Device>& A, const H2Matrix<Device>& B, std::int64_t n, int nv,
+                         unsigned seed) {
+  MV X = randomMV(n, nv, seed), YA("YA", n, nv), YB("YB", n, nv);
+  A.apply(X, YA);
+  B.apply(X, YB);
+  double num = 0, den = 0;
+  for (int v = 0; v < nv; ++v)
+    for (std::int64_t i = 0; i < n; ++i) {
+      num += (YA(i, v) - YB(i, v)) * (YA(i, v) - YB(i, v));
+      den += YB(i, v) * YB(i, v);
+    }
+  return std::sqrt(num / den);
+}
+
 }  // namespace
 
 TEST(CoreH2Compress, Grid2D_N16384_Alpha15_EpsSweep) {
@@ -468,16 +484,7 @@ TEST(CoreH2Compress, BoundHoldsForAnyThresholdConstant) {
 // (device build against the host build, the same ranks, products within 1e-10).
 TEST(CoreH2Compress, DeviceLinearAlgebraMatchesHost) {
   auto relDiff = [](const H2Matrix<Device>& A, const H2Matrix<Device>& B, std::int64_t n) {
-    MV X = randomMV(n, 3, 7), YA("YA", n, 3), YB("YB", n, 3);
-    A.apply(X, YA);
-    B.apply(X, YB);
-    double num = 0, den = 0;
-    for (int v = 0; v < 3; ++v)
-      for (std::int64_t i = 0; i < n; ++i) {
-        num += (YA(i, v) - YB(i, v)) * (YA(i, v) - YB(i, v));
-        den += YB(i, v) * YB(i, v);
-      }
-    return std::sqrt(num / den);
+    return productDifference(A, B, n, 3, 7);
   };
   // tol: of the products (relative) and of the bound.  A non-symmetric Gram build is less
   // reproducible: the summation order's rounding in G (here the order of the products) moves
@@ -577,16 +584,7 @@ TEST(CoreH2Compress, GramWeightsMatchQr) {
   const std::vector<Case> cases = {{"grid 72^2", uniformGrid(2, -1, 1, 72), 0.8},
                                    {"random cloud", randomCloud(2, 3000, -1, 1), 0.6}};
   auto relDiff = [](const H2Matrix<Device>& A, const H2Matrix<Device>& B, std::int64_t n) {
-    MV X = randomMV(n, 2, 11), YA("YA", n, 2), YB("YB", n, 2);
-    A.apply(X, YA);
-    B.apply(X, YB);
-    double num = 0, den = 0;
-    for (int v = 0; v < 2; ++v)
-      for (std::int64_t i = 0; i < n; ++i) {
-        num += (YA(i, v) - YB(i, v)) * (YA(i, v) - YB(i, v));
-        den += YB(i, v) * YB(i, v);
-      }
-    return std::sqrt(num / den);
+    return productDifference(A, B, n, 2, 11);
   };
   for (const Case& c : cases) {
     DDKernelForTests k(2, 1.5, 2.0 * c.P.h);
