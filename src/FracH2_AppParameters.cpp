@@ -189,13 +189,20 @@ std::vector<ParamSpec> makeSpecs() {
 
   add("Case 2 steady/Solver", T::String, "CG",
       "Belos solver (Belos::SolverFactory name) for -A U = -q");
-  add("Case 2 steady/Preconditioner", T::String, "Block Jacobi",
-      "Preconditioner: None, Diagonal (point Jacobi), Block Jacobi (exact inverses of the "
+  add("Case 2 steady/Preconditioner", T::String, "Automatic",
+      "Preconditioner: Automatic (Block Jacobi or the approximate inverse, whichever is predicted "
+      "to reach the answers of 'Number of solves' CG solves sooner, from a probe of a few CG "
+      "iterations and timed applies; the summary's 'preconditioner choice' row says which and "
+      "why; CG only), None, Diagonal (point Jacobi), Block Jacobi (exact inverses of the "
       "diagonal blocks of the k-d tree's leaf clusters of 'Block size' points) or Approximate "
       "inverse (the paper's hyperpower H2 inverse of -A + sigma I, sublist 'Approximate inverse'; "
       "with Operator/Type = Dense it is built from an H2 matrix of the same kernel with the "
       "Operator/H2 parameters)")
-      .choices = {"None", "Diagonal", "Block Jacobi", "Approximate inverse"};
+      .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse"};
+  range(add("Case 2 steady/Number of solves", T::Int, "1",
+            "Preconditioner = Automatic: the number of solves with this matrix the choice is made "
+            "for (the approximate inverse's construction pays off over many right-hand sides)"),
+        1, false, 1e9, false);
   // The approximate inverse's parameters: the library's own list (one meaning, one place).
   addLibraryList("Case 2 steady/Approximate inverse/",
                  *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());

@@ -12,6 +12,7 @@
 #include "FracH2_Collective.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_OperatorFactory.hpp"
+#include "FracH2_PreconditionerChoice.hpp"
 
 #include "FracH2_FundamentalSolution.hpp"
 #include "FracH2_DDKernel.hpp"
@@ -638,37 +639,92 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       }
       auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
       Teuchos::RCP<const operator_type> prec;
-      if (c.get<std::string>("Preconditioner") == "Diagonal") {
-        prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
-      } else if (c.get<std::string>("Preconditioner") == "Block Jacobi") {
+      using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+      std::string pcName = c.get<std::string>("Preconditioner");
+      const int nSolves = c.get<int>("Number of solves");
+      const double cgTol = c.sublist("Belos").get<double>("Convergence Tolerance");
+      auto blockJacobi = [&] {
         std::int64_t nBlocks = 0;
         // The LU memory check may fail on some ranks only: all stop with its message.
-        prec = collectively(*comm, [&] {
+        auto bj = collectively(*comm, [&] {
           return createBlockJacobiPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, c.get<int>("Block size"),
                                                  &nBlocks);
         });
         js.set("preconditioner_blocks", static_cast<long long>(nBlocks));
-      } else if (c.get<std::string>("Preconditioner") == "Approximate inverse") {
-        using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-        // The inverse is built from the whole H2 matrix of the kernel on every rank
-        // (createApproximateInverse: the operator's own on one rank, else one built at the
-        // inverse's Operator tolerance) and applied distributed; a dense operator: an H2
-        // operator with the Operator/H2 parameters first.
-        auto h2 = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
-        OperatorBundle hb;
+        return bj;
+      };
+      // The H2 operator the approximate inverse is built from: A itself, or for a dense A an H2
+      // operator with the Operator/H2 parameters (on the host; only the inverse may go to the device).
+      Teuchos::RCP<const DistOp> h2;
+      OperatorBundle hb;
+      auto inverseSource = [&] {
+        if (!h2.is_null()) return;
+        h2 = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
         if (h2.is_null()) {
           Teuchos::ParameterList q(p);
           q.sublist("Operator").set("Type", std::string("H2"));
-          // (the inverse is built from it on the host; only the inverse may go to the device)
           q.sublist("Operator").sublist("H2").set("Execution space", std::string("Host"));
           hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
           h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
         }
+      };
+      if (pcName == "Automatic") {
+        // Block Jacobi or the approximate inverse, by the predicted time to the answers of
+        // Number of solves solves (FracH2_PreconditionerChoice.hpp); the model predicts CG.
+        if (solver != "CG")
+          throw std::invalid_argument("Case 2 steady/Preconditioner = Automatic cannot judge Solver = \"" + solver +
+                                      "\": its model predicts CG's iterations (and the approximate inverse needs CG's "
+                                      "symmetric operator); name the Preconditioner (e.g. \"Block Jacobi\") for this solver");
+        const auto tBJ = Clock::now();
+        prec = blockJacobi();
+        const double bjSetup = secondsSince(tBJ);
+        inverseSource();
+        Teuchos::ParameterList ip(c.sublist("Approximate inverse"));
+        ip.validateParametersAndSetDefaults(
+            *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
+        const auto choice = collectively(*comm, [&] {
+          return choosePreconditioner(negA, prec, bjSetup, h2, h2->part(), ip, nSolves, cgTol);
+        });
+        timings.set("preconditioner_choice", choice.probe_seconds);
+        auto& jc = js.object("preconditioner_choice");
+        jc.set("choice", choice.choice).set("number_of_solves", static_cast<long long>(nSolves))
+            .set("reason", choice.reason).set("probe_seconds", choice.probe_seconds)
+            .set("block_jacobi_predicted_seconds", choice.blockJacobiTotal())
+            .set("block_jacobi_predicted_iterations", static_cast<long long>(choice.bj_iterations))
+            .set("block_jacobi_iteration_seconds", choice.bj_iteration_seconds)
+            .set("condition_estimate", choice.condition_estimate)
+            .set("inverse_predicted_seconds", choice.inverseTotal())
+            .set("inverse_predicted_construction_seconds", choice.inverse_construction_seconds)
+            .set("inverse_predicted_iterations", static_cast<long long>(choice.inverse_iterations))
+            .set("inverse_predicted_hyperpower_iterations", static_cast<long long>(choice.hyperpower_iterations))
+            .set("inverse_predicted_columns_per_iteration", static_cast<long long>(choice.columns_per_iteration))
+            .set("column_seconds", choice.column_seconds)
+            .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0);
+        table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
+        if (choice.choice == "Approximate inverse") {
+          prec = Teuchos::null;
+          pcName = choice.choice;
+        } else {
+          pcName = "Block Jacobi";
+          h2 = Teuchos::null;  // (a dense A's throw-away H2 operator is not needed)
+          hb = OperatorBundle();
+        }
+      } else if (pcName == "Diagonal") {
+        prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
+      } else if (pcName == "Block Jacobi") {
+        prec = blockJacobi();
+      }
+      if (pcName == "Approximate inverse") {
+        // The inverse is built from the whole H2 matrix of the kernel on every rank
+        // (createApproximateInverse: the operator's own on one rank, else one built at the
+        // inverse's Operator tolerance) and applied distributed.
+        inverseSource();
         const H2Params h2p = h2ParamsFromList(p.sublist("Operator").sublist("H2"), disc.s);
         const auto tInv = Clock::now();
         auto inv = collectively(*comm, [&] {
           return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, c.sublist("Approximate inverse"));
         });
+        h2 = Teuchos::null;
         hb = OperatorBundle();
         const double tInverse = secondsSince(tInv);
         // The preconditioner follows Operator/H2/Execution space: on the GPU, its applies too.
@@ -736,10 +792,10 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       const double rel = nr[0] / nq[0];
       const double u0 = valueAt(*X, origin);
       timings.set("solve", tSolve);
-      js.set("solver", solver).set("preconditioner", c.get<std::string>("Preconditioner"))
+      js.set("solver", solver).set("preconditioner", pcName)
           .set("converged", sr.converged).set("iterations", sr.iterations)
           .set("final_relative_residual", rel).set("u_origin", u0);
-      table.row("solver", "Belos " + solver + ", preconditioner " + c.get<std::string>("Preconditioner"));
+      table.row("solver", "Belos " + solver + ", preconditioner " + pcName);
       table.row("iterations", std::to_string(sr.iterations) + (sr.converged ? " (converged)" : " (NOT converged)"));
       table.row("||A U - q|| / ||q||", fmt(rel, 4));
       table.row("solve", fmt(tSolve, 4) + " s");

@@ -103,6 +103,40 @@ TEST(Case2SteadyH2, ApproximateInversePreconditioner) {
   EXPECT_LT(1.5 * its[1], its[0]);
 }
 
+// Preconditioner = Automatic (the default): Block Jacobi for one solve, the approximate inverse
+// when its construction is spread over enough solves; the model's iteration counts against the
+// iterations CG then takes (the times are measured, so only the counts are asserted), and both
+// choices give the same u(0) (the same operator).
+TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
+  std::vector<double> u, its, predicted;
+  std::vector<std::string> chosen;
+  for (const std::string n : {"1", "1000000"}) {
+    const auto out = runFrach2({"Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=" + n});
+    chosen.push_back(out.summary.encoded("preconditioner"));
+    EXPECT_EQ(chosen.back(), out.summary.encoded("preconditioner_choice/choice"));
+    u.push_back(out.summary.number("u_origin"));
+    its.push_back(out.summary.number("iterations"));
+    const bool inv = chosen.back() == "\"Approximate inverse\"";
+    predicted.push_back(out.summary.number(inv ? "preconditioner_choice/inverse_predicted_iterations"
+                                               : "preconditioner_choice/block_jacobi_predicted_iterations"));
+    const double be = out.summary.number("preconditioner_choice/break_even_solves");
+    std::printf("  Number of solves %s: %s, CG %.0f iterations (predicted %.0f), break-even %.1f solves\n",
+                n.c_str(), chosen.back().c_str(), its.back(), predicted.back(), be);
+    EXPECT_GT(be, 1.0) << "one solve: the construction must cost more than Block Jacobi saves";
+    EXPECT_LT(be, 1e6);
+  }
+  EXPECT_EQ(chosen[0], "\"Block Jacobi\"");
+  EXPECT_EQ(chosen[1], "\"Approximate inverse\"");
+  EXPECT_LT(its[1], 0.5 * its[0]) << "the inverse must save CG iterations to be worth choosing";
+  // The model's CG iterations within 3x (measured here: Block Jacobi 408 predicted for 210, the
+  // inverse 29 for 56; at Nx = 161: 316 / 402 and 29 / 28, benchmarks/inverse.md).
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_GT(predicted[k], its[k] / 3.0) << "model's CG iterations, choice " << k;
+    EXPECT_LT(predicted[k], 3.0 * its[k]) << "model's CG iterations, choice " << k;
+  }
+  EXPECT_NEAR(u[1], u[0], 1e-6 * std::abs(u[0]));  // (CG to 1e-10; cond(-A) ~ 1e5)
+}
+
 // Non-uniform volumes: -A is not symmetric; CG is refused (cli_cg_nonuniform_volumes),
 // GMRES solves it to its tolerance.
 TEST(Case2SteadyFile, NonUniformVolumesSolveWithGmres) {

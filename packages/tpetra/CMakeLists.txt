@@ -2,6 +2,7 @@
 # Target FracH2::tpetra.  Tpetra/Belos headers stay in these few translation units.
 add_library(frach2_tpetra
   src/FracH2_TpetraOperators.cpp
+  src/FracH2_PreconditionerChoice.cpp
   src/FracH2_BelosSolve.cpp)
 target_include_directories(frach2_tpetra PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

@@ -317,9 +317,45 @@ class ProductSampler {
   MV omega_, y_, xo_;
 };
 
+/// The colouring of the dense sampling pass: leaves coloured so that each row meets at most
+/// one sampled leaf of a colour (Cand(t) = the dense blocks of row t).  color: per leaf (-1:
+/// in no dense block); returns the number of colours.
+inline int colorDenseLeaves(const ClusterTree& T, const BlockTree& B, std::vector<int>& color) {
+  using i64 = std::int64_t;
+  const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  const auto& dptr = B.denseRowPtr();
+  const auto& dcol = B.denseCol();
+  const i64 nleaves = T.numLeaves();
+  std::vector<std::vector<i64>> cand(nleaves);
+  std::vector<char> sampled(nleaves, 0);
+  for (i64 i = 0; i < nleaves; ++i)
+    for (i64 k = dptr[i]; k < dptr[i + 1]; ++k) {
+      cand[i].push_back(dcol[k] - lb);
+      sampled[dcol[k] - lb] = 1;
+    }
+  return colorColumns(nleaves, cand, sampled, color);
+}
+
+}  // namespace detail
+
+/// Product columns of the dense sampling pass (colours x the largest leaf): what every
+/// iterate of the approximate inverse spends on its near field alone (the cost model of
+/// "Preconditioner = Automatic", FracH2_PreconditionerChoice.hpp, starts from it).
+template <class Device>
+std::int64_t denseSamplingColumns(const H2Matrix<Device>& M) {
+  const ClusterTree& T = M.clusterTree();
+  std::vector<int> color;
+  const int ncol = detail::colorDenseLeaves(T, M.blockTree(), color);
+  std::int64_t wmax = 0;
+  for (std::int64_t t = ClusterTree::levelBegin(T.leafLevel()); t < T.numNodes(); ++t) wmax = std::max(wmax, T.size(t));
+  return static_cast<std::int64_t>(ncol) * wmax;
+}
+
+namespace detail {
+
 /// The dense near field of X from products: D_ts = (M - X) restricted to (t, s), X holding
-/// every coupling block (its dense part zero).  Leaves coloured so that each row meets at
-/// most one sampled leaf of a colour; Omega = the identity on the rows of those leaves.
+/// every coupling block (its dense part zero).  Colours: colorDenseLeaves; Omega = the
+/// identity on the rows of the leaves of one colour.
 template <class Device, class Sampler>
 void sampleDenseBlocks(H2Matrix<Device>& X, Sampler& S, const SamplingParams& params, SamplingStats& st) {
   using i64 = std::int64_t;
@@ -333,15 +369,8 @@ void sampleDenseBlocks(H2Matrix<Device>& X, Sampler& S, const SamplingParams& pa
   const auto& dptr = B.denseRowPtr();
   const auto& dcol = B.denseCol();
   const i64 nleaves = T.numLeaves();
-  std::vector<std::vector<i64>> cand(nleaves);
-  std::vector<char> sampled(nleaves, 0);
-  for (i64 i = 0; i < nleaves; ++i)
-    for (i64 k = dptr[i]; k < dptr[i + 1]; ++k) {
-      cand[i].push_back(dcol[k] - lb);
-      sampled[dcol[k] - lb] = 1;
-    }
   std::vector<int> color;
-  const int ncol = colorColumns(nleaves, cand, sampled, color);
+  const int ncol = colorDenseLeaves(T, B, color);
   st.dense_colors = ncol;
   i64 wmax = 0;
   for (i64 t = lb; t < T.numNodes(); ++t) wmax = std::max(wmax, T.size(t));

@@ -14,8 +14,11 @@
 //   "H2" sublist:   H2Operator::getValidParameters(), with the steady solve's accuracy as the
 //                   default here (Chebyshev points 14, Compression tolerance 1e-10: the steady
 //                   solve amplifies the operator's error ~1e5, README "Accuracy");
-//   "Preconditioner": "Approximate inverse" (default; the hyperpower H2 inverse of
-//                   -A + sigma I), "Block Jacobi", "Diagonal" or "None";
+//   "Preconditioner": "Automatic" (default: Block Jacobi or the approximate inverse, whichever
+//                   is predicted to reach the answers of "Number of solves" (1) CG solves to
+//                   "Convergence tolerance" (1e-10) sooner; sys.choice says which and why:
+//                   FracH2_PreconditionerChoice.hpp), "Approximate inverse" (the hyperpower H2
+//                   inverse of -A + sigma I), "Block Jacobi", "Diagonal" or "None";
 //   "Approximate inverse" sublist: ApproximateInverse::getValidParameters();
 //   "Block size":   Block Jacobi's points per block (256).
 // Declarations only: defined and instantiated for FracH2's Tpetra types in
@@ -27,6 +30,7 @@
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Stats.hpp"
 #include "FracH2_ParticleSet.hpp"
+#include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_TpetraTypes.hpp"
 
 #include <Teuchos_ParameterList.hpp>
@@ -47,6 +51,7 @@ struct FractionalSystem {
   double preconditionerSeconds = 0;  ///< initialize + compute of the preconditioner
   double operatorSampledError = 0;   ///< ||A - A_exact|| / ||A_exact|| measured on 64 sampled rows
   H2MemoryStats operatorMemory;      ///< of this rank's part of A's H2 matrix (one rank: all of it)
+  PreconditionerChoice choice;       ///< "Automatic": what it chose and why (empty choice otherwise)
 };
 
 /// The valid parameters of createFractionalSystem, with their defaults and documentation.

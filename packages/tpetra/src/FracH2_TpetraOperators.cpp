@@ -6,6 +6,7 @@
 #include "FracH2_BlockJacobi_def.hpp"
 #include "FracH2_ApproximateInverse_def.hpp"
 #include "FracH2_FractionalSystem.hpp"
+#include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_CommPartExchange.hpp"
 
 #include "FracH2_ClusterTree.hpp"
@@ -48,12 +49,20 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "Algebraic compression to this relative tolerance, in [0, 1); 0 = none; 1e-10 here (see Chebyshev "
          "points)", Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(0.0, 1.0)));
   p->set("H2", h2, "The H2 operator A (H2Operator::getValidParameters, steady-solve defaults)");
-  p->set("Preconditioner", std::string("Approximate inverse"),
-         "Preconditioner of -A: \"Approximate inverse\" (hyperpower H2 inverse of -A + sigma I, sublist "
-         "\"Approximate inverse\"), \"Block Jacobi\" (exact inverses of k-d tree blocks of \"Block size\" "
-         "points), \"Diagonal\" or \"None\"",
+  p->set("Preconditioner", std::string("Automatic"),
+         "Preconditioner of -A: \"Automatic\" (Block Jacobi or the approximate inverse, whichever is predicted "
+         "to reach the answers of \"Number of solves\" CG solves to \"Convergence tolerance\" sooner: "
+         "FracH2_PreconditionerChoice.hpp; FractionalSystem::choice says which and why), \"Approximate inverse\" "
+         "(hyperpower H2 inverse of -A + sigma I, sublist \"Approximate inverse\"), \"Block Jacobi\" (exact "
+         "inverses of k-d tree blocks of \"Block size\" points), \"Diagonal\" or \"None\"",
          Teuchos::rcp(new Teuchos::StringValidator(
-             Teuchos::tuple<std::string>("Approximate inverse", "Block Jacobi", "Diagonal", "None"))));
+             Teuchos::tuple<std::string>("Automatic", "Approximate inverse", "Block Jacobi", "Diagonal", "None"))));
+  p->set("Number of solves", 1,
+         "Automatic: the CG solves with this matrix the choice is made for (>= 1; the approximate inverse's "
+         "construction pays off over many right-hand sides)",
+         Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1 << 30)));
+  p->set("Convergence tolerance", 1e-10, "Automatic: the relative residual the CG solves will stop at, in (0, 1)",
+         Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(1e-300, 1.0)));
   p->set("Approximate inverse", *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
          "Parameters of the approximate inverse (ApproximateInverse::getValidParameters)");
   p->set("Block size", 256, "Block Jacobi: maximum points per block (>= 1)",
@@ -137,10 +146,23 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   const Teuchos::ParameterList p = validatedSystemParameters(params);
   const auto map = sys.A->getRangeMap();
   checkParticles(map, particles);
-  const std::string which = p.get<std::string>("Preconditioner");
+  std::string which = p.get<std::string>("Preconditioner");
   const auto t0 = std::chrono::steady_clock::now();
   sys.preconditioner = Teuchos::null;
   sys.approximateInverse = Teuchos::null;
+  sys.choice = PreconditionerChoice();
+  if (which == "Automatic") {
+    if (sys.negA.is_null()) sys.negA = negatedOperator(sys.A);
+    Teuchos::RCP<const operator_type> bj =
+        createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
+    const double bjSetup = secondsSince(t0);
+    Teuchos::ParameterList ip(p.sublist("Approximate inverse"));
+    ip.validateParametersAndSetDefaults(*Inverse::getValidParameters());
+    sys.choice = choosePreconditioner(sys.negA, bj, bjSetup, sys.A, sys.A->part(), ip,
+                                      p.get<int>("Number of solves"), p.get<double>("Convergence tolerance"));
+    which = sys.choice.choice;
+    if (which == "Block Jacobi") sys.preconditioner = bj;
+  }
   if (which == "Approximate inverse") {
     const Teuchos::RCP<Inverse> P = createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
                                                              h2ParamsFromList(p.sublist("H2"), smoothingLength),
@@ -151,7 +173,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     sys.preconditioner = P;
   } else if (which == "Diagonal") {
     sys.preconditioner = createDiagonalPreconditioner(map, particles, alpha, smoothingLength);
-  } else if (which == "Block Jacobi") {
+  } else if (which == "Block Jacobi" && sys.preconditioner.is_null()) {
     sys.preconditioner =
         createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
   }

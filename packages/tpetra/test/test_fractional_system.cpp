@@ -117,6 +117,29 @@ TEST(FractionalSystem, DefaultsSolveLikeTheDenseSystem) {
   EXPECT_TRUE(none.preconditioner.is_null());
 }
 
+// The default, Automatic: one solve gets Block Jacobi (the inverse's construction costs more
+// than its iterations save), and says so; many solves get the approximate inverse.
+TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
+  const Problem pb;
+  const FractionalSystem one = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, Teuchos::ParameterList());
+  EXPECT_EQ(one.choice.choice, "Block Jacobi") << one.choice.reason;
+  EXPECT_TRUE(one.approximateInverse.is_null());
+  ASSERT_FALSE(one.preconditioner.is_null());
+  EXPECT_NE(one.choice.reason.find("break-even"), std::string::npos) << one.choice.reason;
+  EXPECT_GT(one.choice.break_even_solves, 1.0);
+  Teuchos::ParameterList many;
+  many.set("Number of solves", 1000000);
+  const FractionalSystem lots = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, many);
+  EXPECT_EQ(lots.choice.choice, "Approximate inverse") << lots.choice.reason;
+  EXPECT_FALSE(lots.approximateInverse.is_null());
+  Teuchos::RCP<multivector_type> X1, X2;
+  const SolveResult r1 = cg(one, pb, X1), r2 = cg(lots, pb, X2);
+  ASSERT_TRUE(r1.converged && r2.converged);
+  EXPECT_LT(r2.iterations, r1.iterations);
+  const Eigen::VectorXd u1 = pb.gathered(*X1), u2 = pb.gathered(*X2);
+  EXPECT_LT((u1 - u2).norm() / u1.norm(), 1e-6);  // (two CG solves to 1e-10; cond(-A) ~ 1e4 here)
+}
+
 // Block Jacobi and Diagonal against their definitions: y = blockdiag(B_tt)^{-1} x with the
 // blocks the leaves of a k-d tree ("Block size" points at most), and y = x / diag(-A).
 TEST(FractionalSystem, BlockJacobiAndDiagonalMatchTheirDenseDefinitions) {
@@ -210,6 +233,9 @@ TEST(FractionalSystem, BadInputIsNamed) {
   order.sublist("Approximate inverse").set("Order", 1);
   expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, order); }, "Order");
   expectError([&] { createFractionalSystem(pb.map, pb.ps, 2.5, pb.s, systemParams("None")); }, "alpha");
+  Teuchos::ParameterList solves = systemParams("Automatic");
+  solves.set("Number of solves", 0);
+  expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, solves); }, "Number of solves");
   auto small = Teuchos::rcp(new map_type(pb.ps.size() - 1, 0, pb.map->getComm()));
   expectError([&] { createFractionalSystem(small, pb.ps, kAlpha, pb.s, systemParams("None")); }, "map");
   ParticleSet empty;

@@ -1,0 +1,198 @@
+// "Preconditioner = Automatic" (FracH2_PreconditionerChoice.hpp: the model and its constants).
+#include "FracH2_PreconditionerChoice.hpp"
+
+#include "FracH2_H2Sampling.hpp"
+
+#include <Eigen/Dense>
+#include <Teuchos_CommHelpers.hpp>
+#include <Tpetra_MultiVector.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+namespace frach2 {
+
+namespace {
+
+double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+/// The same pseudo-random entries for a global index on any number of ranks (splitmix64 of
+/// the seed, the index and the column: cheap, unlike seeding a generator per entry).
+void fillRandom(multivector_type& X, unsigned seed) {
+  const auto map = X.getMap();
+  for (std::size_t j = 0; j < X.getNumVectors(); ++j) {
+    auto d = X.getDataNonConst(j);
+    for (std::size_t i = 0; i < X.getLocalLength(); ++i) {
+      std::uint64_t z = (static_cast<std::uint64_t>(map->getGlobalElement(static_cast<LocalOrdinal>(i))) * 64 + j) ^
+                        (static_cast<std::uint64_t>(seed) << 40);
+      z += 0x9e3779b97f4a7c15ULL;
+      z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+      z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+      z ^= z >> 31;
+      d[i] = 2.0 * static_cast<double>(z >> 11) / 9007199254740992.0 - 1.0;
+    }
+  }
+}
+
+/// Best of `reps` timings of f (seconds).
+template <class F>
+double bestTime(int reps, F&& f) {
+  double best = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < reps; ++k) {
+    const double t0 = now();
+    f();
+    best = std::min(best, now() - t0);
+  }
+  return best;
+}
+
+double maxOverRanks(const Teuchos::Comm<int>& comm, double v) {
+  double r = v;
+  Teuchos::reduceAll(comm, Teuchos::REDUCE_MAX, 1, &v, &r);
+  return r;
+}
+
+int cgIterationBound(double kappa, double tol) {
+  return static_cast<int>(std::ceil(0.5 * std::sqrt(std::max(1.0, kappa)) * std::log(2.0 / tol)));
+}
+
+}  // namespace
+
+PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type>& negA,
+                                          const Teuchos::RCP<const operator_type>& blockJacobi,
+                                          double bjSetupSeconds, const Teuchos::RCP<const operator_type>& h2Operator,
+                                          const H2Matrix<HostDevice>& h2Matrix,
+                                          const Teuchos::ParameterList& inverseParams, int numberOfSolves,
+                                          double cgTolerance, int probe) {
+  const std::string who = "Preconditioner = Automatic: ";
+  if (numberOfSolves < 1)
+    throw std::invalid_argument(who + "\"Number of solves\" = " + std::to_string(numberOfSolves) +
+                                " must be >= 1 (the solves with one matrix the choice is made for)");
+  if (!(cgTolerance > 0 && cgTolerance < 1))
+    throw std::invalid_argument(who + "the CG tolerance must lie in (0, 1)");
+  if (negA.is_null() || blockJacobi.is_null() || h2Operator.is_null())
+    throw std::invalid_argument(who + "null operator");
+  if (probe < 4) throw std::invalid_argument(who + "probe iterations must be >= 4");
+  const auto comm = negA->getRangeMap()->getComm();
+  const double t_begin = now();
+  PreconditionerChoice c;
+  c.number_of_solves = numberOfSolves;
+  c.bj_setup_seconds = maxOverRanks(*comm, bjSetupSeconds);
+  const int v = inverseParams.get<int>("Order");
+  const double rtol = inverseParams.get<double>("Residual tolerance");
+
+  // 1. The probe: `probe` iterations of Block-Jacobi CG on a random right-hand side (the
+  //    Lanczos process of M^{-1}(-A)), timed.
+  const auto map = negA->getRangeMap();
+  multivector_type r(map, 1), z(map, 1), p(map, 1), q(map, 1);
+  fillRandom(r, 12345);
+  std::vector<double> alphas, betas;
+  Teuchos::Array<double> d1(1), d2(1);
+  comm->barrier();
+  const double t_probe = now();
+  blockJacobi->apply(r, z);
+  p.assign(z);
+  r.dot(z, d1());
+  double rz = d1[0];
+  for (int k = 0; k < probe; ++k) {
+    negA->apply(p, q);
+    p.dot(q, d2());
+    if (!(d2[0] > 0) || !(rz > 0))
+      throw std::runtime_error(who + "cannot judge this problem: -A preconditioned by Block Jacobi is not positive "
+                               "definite (CG curvature " + std::to_string(d2[0]) + " at probe iteration " +
+                               std::to_string(k + 1) + "); neither preconditioned CG applies");
+    const double a = rz / d2[0];
+    r.update(-a, q, 1.0);
+    blockJacobi->apply(r, z);
+    r.dot(z, d1());
+    const double b = d1[0] / rz;
+    p.update(1.0, z, b);
+    rz = d1[0];
+    alphas.push_back(a);
+    betas.push_back(b);
+    if (!(rz > 0)) break;  // converged to rounding: the Ritz values so far are all there is
+  }
+  c.bj_iteration_seconds = maxOverRanks(*comm, (now() - t_probe) / std::max<std::size_t>(1, alphas.size()));
+  // Lanczos tridiagonal from the CG coefficients: T_kk = 1/a_k + b_{k-1}/a_{k-1},
+  // T_{k,k+1} = sqrt(b_k)/a_k.
+  const int m = static_cast<int>(alphas.size());
+  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(m, m);
+  for (int k = 0; k < m; ++k) {
+    T(k, k) = 1.0 / alphas[k] + (k > 0 ? betas[k - 1] / alphas[k - 1] : 0.0);
+    if (k + 1 < m) T(k, k + 1) = T(k + 1, k) = std::sqrt(betas[k]) / alphas[k];
+  }
+  const Eigen::VectorXd ritz = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(T, Eigen::EigenvaluesOnly).eigenvalues();
+  if (!(ritz(0) > 0))
+    throw std::runtime_error(who + "cannot judge this problem: a Ritz value " + std::to_string(ritz(0)) +
+                             " <= 0 of -A preconditioned by Block Jacobi (not positive definite)");
+  c.condition_estimate = ritz(m - 1) / ritz(0);
+  {  // (the same estimate on every rank: the coefficients are global dot products)
+    double k0 = c.condition_estimate;
+    c.condition_estimate = maxOverRanks(*comm, k0);
+  }
+  c.bj_iterations =
+      static_cast<int>(std::ceil(kBlockJacobiIterationFactor * cgIterationBound(c.condition_estimate, cgTolerance)));
+
+  // 2. Applies: Block Jacobi's and the H2 operator's (one vector), and the H2 operator's
+  //    64-column product (the inverse's sampling runs 64 columns per product).
+  multivector_type x1(map, 1), y1(map, 1);
+  fillRandom(x1, 7);
+  const double t_bj1 = maxOverRanks(*comm, bestTime(3, [&] { blockJacobi->apply(x1, y1); }));
+  const auto hmap = h2Operator->getDomainMap();
+  multivector_type h1(hmap, 1), g1(h2Operator->getRangeMap(), 1);
+  fillRandom(h1, 8);
+  const double t_h2 = maxOverRanks(*comm, bestTime(3, [&] { h2Operator->apply(h1, g1); }));
+  multivector_type h64(hmap, 64), g64(h2Operator->getRangeMap(), 64);
+  fillRandom(h64, 9);
+  const int P = comm->getSize();
+  // (the inverse is built whole on every rank: the whole product's work falls on each)
+  c.column_seconds = maxOverRanks(*comm, bestTime(2, [&] { h2Operator->apply(h64, g64); })) / 64.0 * P;
+
+  // 3. The inverse's construction.
+  // (the part's block tree may be a rank's rows only: the largest over the ranks)
+  c.dense_columns =
+      static_cast<std::int64_t>(maxOverRanks(*comm, static_cast<double>(denseSamplingColumns(h2Matrix))));
+  c.columns_per_iteration = static_cast<std::int64_t>(std::llround(kColumnsPerDenseColumn * c.dense_columns));
+  {
+    const double r_stop = rtol > 0 ? rtol : 0.1;
+    double mu = 1.0 / std::max(1.0, c.condition_estimate);
+    int it = 0;
+    while (1.0 - mu >= r_stop && it < inverseParams.get<int>("Iterations")) {
+      mu = 1.0 - std::pow(1.0 - mu, v);
+      ++it;
+    }
+    c.hyperpower_iterations = std::min(inverseParams.get<int>("Iterations"), std::max(1, it) + kExtraIterations);
+    c.inverse_iterations = cgIterationBound((1.0 + r_stop) / (1.0 - r_stop), cgTolerance);
+  }
+  c.inverse_construction_seconds = c.hyperpower_iterations * static_cast<double>(c.columns_per_iteration) *
+                                   (2 * v - 1) * kProductCost * c.column_seconds / kProductShare;
+  c.inverse_iteration_seconds = std::max(0.0, c.bj_iteration_seconds - t_bj1) + kInverseApplyRatio * t_h2;
+  const double perSolveSaving =
+      c.bj_iterations * c.bj_iteration_seconds - c.inverse_iterations * c.inverse_iteration_seconds;
+  c.break_even_solves = perSolveSaving > 0 ? (c.inverse_construction_seconds - c.bj_setup_seconds) / perSolveSaving
+                                           : std::numeric_limits<double>::infinity();
+  c.choice = c.inverseTotal() < c.blockJacobiTotal() ? "Approximate inverse" : "Block Jacobi";
+  c.probe_seconds = maxOverRanks(*comm, now() - t_begin);
+  std::ostringstream os;
+  os << std::setprecision(3) << c.choice << " for " << numberOfSolves << (numberOfSolves == 1 ? " solve" : " solves")
+     << ": predicted Block Jacobi " << c.blockJacobiTotal() << " s (" << c.bj_iterations << " CG iterations x "
+     << c.bj_iteration_seconds * 1e3 << " ms, kappa ~ " << c.condition_estimate << "), approximate inverse "
+     << c.inverseTotal() << " s (construction " << c.inverse_construction_seconds << " s: "
+     << c.hyperpower_iterations << " iterations x " << c.columns_per_iteration << " columns x " << (2 * v - 1)
+     << " products x " << c.column_seconds * 1e3 << " ms; " << c.inverse_iterations << " CG iterations x "
+     << c.inverse_iteration_seconds * 1e3 << " ms); break-even after ";
+  if (std::isfinite(c.break_even_solves))
+    os << std::max(1.0, std::ceil(c.break_even_solves)) << " solves";
+  else
+    os << "no number of solves";
+  c.reason = os.str();
+  return c;
+}
+
+}  // namespace frach2

@@ -1,0 +1,111 @@
+// FracH2_PreconditionerChoice.hpp -- "Preconditioner = Automatic": Block Jacobi or the
+// approximate inverse, whichever is predicted to reach the answers of "Number of solves" CG
+// solves with one matrix sooner.
+//
+//   PreconditionerChoice c = choosePreconditioner(negA, blockJacobi, bjSetupSeconds, h2Operator,
+//                                                 h2Matrix, inverseParams, numberOfSolves, cgTolerance);
+//   c.choice   // "Block Jacobi" or "Approximate inverse"; c.reason says why, with the numbers
+//
+// THE MODEL (every input measured on this problem, on this machine, before either is used;
+// its constants are measured ratios, benchmarks/inverse.md "Automatic"):
+//   Block Jacobi, n solves:   n x I_BJ x t_BJ
+//     t_BJ  seconds per CG iteration, measured: a probe of `probe` CG iterations with Block
+//           Jacobi on a random right-hand side (the operator, the preconditioner and CG's
+//           vector work, as Belos does them).
+//     I_BJ  iterations to the tolerance: the probe's CG coefficients are a Lanczos process, so
+//           its tridiagonal's extreme eigenvalues (Ritz values) estimate cond(M^{-1}(-A)) = kappa;
+//           I_BJ = ceil(sqrt(kappa)/2 ln(2/tol)) (the CG bound) x kBlockJacobiIterationFactor
+//           (after a short probe the smallest Ritz value is too large, so kappa is
+//           underestimated; the factor is the measured ratio).
+//   Approximate inverse, n solves:   T_build + n x I_X x t_X
+//     T_build = P x S x (2v - 1) x kProductCost x t_col / kProductShare
+//       t_col  seconds per column of a many-vector product with the H2 matrix the inverse's
+//              products use (measured: one 64-column apply of h2Operator; built whole on every
+//              rank, so x the number of ranks),
+//       S      sampled columns per iteration: the dense pass's (colours of the near field x the
+//              largest leaf, from the block tree) x kColumnsPerDenseColumn (the coupling levels;
+//              measured ratio),
+//       P      hyperpower iterations to "Residual tolerance" r: the scalar recursion
+//              mu <- 1 - (1 - mu)^v of the smallest eigenvalue of B X' from mu_0 = 1 / kappa
+//              (the Block Jacobi start's B is conditioned like the probe's M^{-1}(-A)),
+//              + kExtraIterations (the compression floor slows the last ones: measured),
+//       2v - 1 products per column (v - 1 with the operator's copy at "Operator tolerance", v with
+//              the iterate), kProductCost: their cost against 2v - 1 of the operator's own,
+//       kProductShare   the products' share of a construction (profiled: 0.75).
+//     I_X  = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r)),
+//     t_X  = t_BJ - (Block Jacobi's apply) + kInverseApplyRatio x (one apply of h2Operator).
+//   Break-even: the number of solves from which the inverse's total is the smaller.
+// The choice is the smaller predicted total for numberOfSolves; on several ranks every input is
+// the maximum over the ranks, so every rank makes the same choice.
+//
+// ERRORS (std::invalid_argument naming the input): numberOfSolves < 1, a cgTolerance outside
+// (0, 1), null operators; std::runtime_error when the problem cannot be judged: the probe finds
+// M^{-1}(-A) not positive definite (a non-positive CG curvature or Ritz value: CG, hence both
+// predictions, would not apply).
+#pragma once
+
+#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_TpetraTypes.hpp"
+
+#include <Teuchos_ParameterList.hpp>
+#include <Teuchos_RCP.hpp>
+
+#include <cstdint>
+#include <string>
+
+namespace frach2 {
+
+struct PreconditionerChoice {
+  std::string choice;          ///< "Block Jacobi" or "Approximate inverse"
+  std::string reason;          ///< one line: the prediction that decided, with its numbers
+  int number_of_solves = 1;
+  double probe_seconds = 0;    ///< the measurements behind the prediction (probe CG, applies)
+  // Block Jacobi
+  double bj_setup_seconds = 0;       ///< measured (given)
+  double bj_iteration_seconds = 0;   ///< measured: one CG iteration with Block Jacobi
+  double condition_estimate = 0;     ///< kappa(M^{-1}(-A)) from the probe's Ritz values
+  int bj_iterations = 0;             ///< predicted CG iterations per solve
+  // Approximate inverse (predicted)
+  double column_seconds = 0;         ///< measured: per column of a 64-column product
+  std::int64_t dense_columns = 0;    ///< the dense sampling pass's columns (colours x leaf)
+  std::int64_t columns_per_iteration = 0;
+  int hyperpower_iterations = 0;
+  double inverse_construction_seconds = 0;
+  double inverse_iteration_seconds = 0;
+  int inverse_iterations = 0;
+  double break_even_solves = 0;      ///< solves from which the inverse wins (inf: never)
+  double blockJacobiTotal() const { return bj_setup_seconds + number_of_solves * bj_iterations * bj_iteration_seconds; }
+  double inverseTotal() const {
+    return inverse_construction_seconds + number_of_solves * inverse_iterations * inverse_iteration_seconds;
+  }
+};
+
+/// Measured ratios of the model (benchmarks/inverse.md, "Automatic"; calibrated on Case 2 steady,
+/// Nx = 161, alpha = 1.5, the H2 operator at the steady defaults, the inverse's defaults: 402
+/// Block Jacobi iterations against the CG bound's 316 from a 30-iteration probe; 4,517 sampled
+/// columns per iteration on average against 1,098 of the dense pass; 6 iterations against the
+/// recursion's 4; 4.04 ms of products per column against 0.885 ms per column of the operator
+/// itself, i.e. 0.65 x 7; products 77 % of the 143 s).
+constexpr double kBlockJacobiIterationFactor = 1.25;
+constexpr double kColumnsPerDenseColumn = 4.1;
+constexpr int kExtraIterations = 2;
+constexpr double kProductCost = 0.65;
+constexpr double kProductShare = 0.77;
+constexpr double kInverseApplyRatio = 1.5;
+
+/// Predicts both and chooses (collective over negA's ranks).  negA: what CG solves with;
+/// blockJacobi: its Block Jacobi preconditioner (already set up, in bjSetupSeconds);
+/// h2Operator: the H2 operator whose products the inverse's construction would use (A itself,
+/// or for a dense A the H2 operator the inverse is built from) and h2Matrix its matrix (this
+/// rank's part: the block tree's near field); inverseParams: the approximate inverse's
+/// parameters (validated; Order and Residual tolerance are read); probe: CG iterations of the
+/// probe (>= 4).
+PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type>& negA,
+                                          const Teuchos::RCP<const operator_type>& blockJacobi,
+                                          double bjSetupSeconds, const Teuchos::RCP<const operator_type>& h2Operator,
+                                          const H2Matrix<HostDevice>& h2Matrix,
+                                          const Teuchos::ParameterList& inverseParams, int numberOfSolves,
+                                          double cgTolerance, int probe = 30);
+
+}  // namespace frach2
