@@ -668,6 +668,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
           h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
         }
       };
+      bool automaticInverse = false;  // Automatic chose the inverse: built as far as it pays (below)
       if (pcName == "Automatic") {
         // Block Jacobi or the approximate inverse, by the predicted time to the answers of
         // Number of solves solves (FracH2_PreconditionerChoice.hpp); the model predicts CG.
@@ -698,12 +699,16 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
             .set("inverse_predicted_iterations", static_cast<long long>(choice.inverse_iterations))
             .set("inverse_predicted_hyperpower_iterations", static_cast<long long>(choice.hyperpower_iterations))
             .set("inverse_predicted_columns_per_iteration", static_cast<long long>(choice.columns_per_iteration))
+            .set("inverse_predicted_residual", choice.inverse_residual)
+            .set("dense_sampling_columns", static_cast<long long>(choice.dense_columns))
+            .set("coupling_levels", static_cast<long long>(choice.coupling_levels))
             .set("column_seconds", choice.column_seconds)
             .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0);
         table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
         if (choice.choice == "Approximate inverse") {
           prec = Teuchos::null;
           pcName = choice.choice;
+          automaticInverse = true;
         } else {
           pcName = "Block Jacobi";
           h2 = Teuchos::null;  // (a dense A's throw-away H2 operator is not needed)
@@ -721,8 +726,15 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         inverseSource();
         const H2Params h2p = h2ParamsFromList(p.sublist("Operator").sublist("H2"), disc.s);
         const auto tInv = Clock::now();
+        Teuchos::ParameterList invList(c.sublist("Approximate inverse"));
+        // Automatic: the iterations stop where one more costs more CG time than it saves over
+        // Number of solves solves (Time-to-solution solves, unless set).
+        if (automaticInverse && invList.get<int>("Time-to-solution solves") == 0) {
+          invList.set("Time-to-solution solves", nSolves);
+          invList.set("CG tolerance", cgTol);
+        }
         auto inv = collectively(*comm, [&] {
-          return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, c.sublist("Approximate inverse"));
+          return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, invList);
         });
         h2 = Teuchos::null;
         hb = OperatorBundle();
@@ -747,6 +759,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
             .set("residual_estimate", hs.final_residual)
             .set("returned_iteration", static_cast<long long>(hs.returned_iteration))
             .set("diverged", hs.diverged)
+            .set("stopped_for_time_to_solution", hs.stopped_for_time)
             .set("final_tolerance_rejected", hs.final_tolerance_rejected)
             .set("lambda_max", hs.lambda_max)
             .set("seconds", tInverse)
@@ -757,7 +770,9 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         std::string res;
         for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
         ji.set("residual_per_iteration", res);
-        table.row("approximate inverse", std::to_string(hs.iterations.size()) + " hyperpower iterations, ||(-A + sigma I) X - I||_2 ~ " +
+        table.row("approximate inverse", std::to_string(hs.iterations.size()) + " hyperpower iterations" +
+                                             (hs.stopped_for_time ? " (stopped for time to solution)" : "") +
+                                             ", ||(-A + sigma I) X - I||_2 ~ " +
                                              fmt(hs.final_residual, 3) + ", " + fmt(tInverse, 4) + " s, " +
                                              fmt(mem.totalBytes() / 1e6, 4) + " MB (dense " + fmt(mem.dense_bytes / 1e6, 4) +
                                              ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +

@@ -123,6 +123,6 @@ if(FRACH2_ENABLE_BENCHMARKS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_c
   target_link_libraries(frach2_bench_compress PRIVATE ${FRACH2_CORE_TEST_LIBS})
   frach2_compress_target_options(frach2_bench_compress)
   add_executable(frach2_bench_inverse bench/bench_inverse.cpp)
-  target_link_libraries(frach2_bench_inverse PRIVATE ${FRACH2_CORE_TEST_LIBS})
+  target_link_libraries(frach2_bench_inverse PRIVATE ${FRACH2_CORE_TEST_LIBS} ${CMAKE_DL_LIBS})
   frach2_compress_target_options(frach2_bench_inverse)
 endif()

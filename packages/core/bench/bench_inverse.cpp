@@ -11,8 +11,9 @@
 //   --only-fixed: preconditioner 2 only (Fig. 8: one inverse per sigma)
 //   --diag-maxit K (100000): at most K CG iterations with the diagonal (-1 printed if not converged)
 //   --history FILE: CG's relative residual per iteration (diagonal and preconditioners; Fig. 9)
-//   --rates: also the many-vector apply rate (vectors / s, GFLOP/s) of the operator, of its
-//            1e-6 copy (the products' operator) and of preconditioner 2, for 1 ... 64 vectors
+//   --rates: also the many-vector apply rate (vectors / s, GFLOP/s of the apply's own flops) of the
+//            operator, of its 1e-6 copy (the products' operator) and of preconditioner 2, for 1 ... 256
+//            vectors, beside OpenBLAS dgemm on the same threads (OPENBLAS_NUM_THREADS)
 //   --rates-only: only the rates of the operator and its 1e-6 copy (no inverse, no CG)
 //   (FRACH2_HOST_THREADS=1 in the environment: the one-thread apply, for the comparison)
 //
@@ -22,6 +23,9 @@
 // (point Jacobi: a scaled identity on a uniform grid), preconditioner 1 (hyperpower until
 // the residual estimate is below --tol) and preconditioner 2 (--fixed iterations): CG
 // iterations, construction time, memory, per-iteration residual estimates and times.
+#include <dlfcn.h>
+
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -46,17 +50,77 @@ double now() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-/// Many-vector apply rate of A: vectors per second and GFLOP/s (2 flops per stored double per
-/// vector) for nv = 1, 8, 16, 32, 64, best of a few repetitions of at least ~0.3 s.
+/// Flops of one vector through A's apply as the apply does them (2 per multiply-add): the leaf
+/// bases up and down, the transfers up and down, every coupling block of the block tree (both
+/// orientations of a symmetric pair are applied) and every dense block (congruent blocks share
+/// storage but are each applied).  Counting stored doubles instead undercounts a near field of
+/// shared blocks (the operator at N = 25,921: 1 MB stored for 7,084 applied blocks).
+double applyFlopsPerVector(const H2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>& A) {
+  const ClusterTree& T = A.clusterTree();
+  const BlockTree& B = A.blockTree();
+  const auto& rank = A.rankHost();
+  double f = 0;
+  for (std::int64_t t = ClusterTree::levelBegin(T.leafLevel()); t < T.numNodes(); ++t)
+    f += 2.0 * 2.0 * T.size(t) * rank[t];  // leaf basis: up and down
+  for (std::int64_t t = 1; t < T.numNodes(); ++t)
+    f += 2.0 * 2.0 * rank[t] * rank[ClusterTree::parent(t)];  // transfer: up and down
+  for (int l = 0; l < T.numLevels(); ++l) {
+    const auto& ptr = B.couplingRowPtr(l);
+    const auto& col = B.couplingCol(l);
+    const std::int64_t lb = ClusterTree::levelBegin(l);
+    for (std::size_t i = 0; i + 1 < ptr.size(); ++i)
+      for (std::int64_t k = ptr[i]; k < ptr[i + 1]; ++k) f += 2.0 * rank[lb + i] * rank[col[k]];
+  }
+  const auto& dptr = B.denseRowPtr();
+  const auto& dcol = B.denseCol();
+  const std::int64_t lb = ClusterTree::levelBegin(T.leafLevel());
+  for (std::size_t i = 0; i + 1 < dptr.size(); ++i)
+    for (std::int64_t k = dptr[i]; k < dptr[i + 1]; ++k) f += 2.0 * T.size(lb + i) * T.size(dcol[k]);
+  return f;
+}
+
+/// The reference the product is measured against: OpenBLAS' dgemm on the same cores
+/// (libblas.so.3 of the Debian alternative, loaded at run time so the build needs no BLAS
+/// headers), C = A B with A n x n (the block of a level's GEMMs: 64 = a leaf, 512 = a large
+/// marshalled batch) and B n x nv.  0 if no BLAS could be loaded.
+double dgemmGflops(int n, int nv) {
+  using Dgemm = void (*)(const char*, const char*, const int*, const int*, const int*, const double*, const double*,
+                         const int*, const double*, const int*, const double*, double*, const int*);
+  static Dgemm dgemm = [] {
+    void* h = dlopen("libblas.so.3", RTLD_NOW | RTLD_LOCAL);
+    return h ? reinterpret_cast<Dgemm>(dlsym(h, "dgemm_")) : nullptr;
+  }();
+  if (!dgemm) return 0;
+  // Many independent products (as a level's blocks), 64 MB of A in all: from memory, as in the apply.
+  const int count = std::max(1, static_cast<int>((64 << 20) / (8.0 * n * n)));
+  std::vector<double> a(static_cast<std::size_t>(count) * n * n), b(static_cast<std::size_t>(n) * nv), c(b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) a[i] = std::sin(0.1 * i);
+  for (std::size_t i = 0; i < b.size(); ++i) b[i] = std::cos(0.3 * i);
+  const double one = 1, zero = 0;
+  double best = 1e300;
+  for (int rep = 0; rep < 3; ++rep) {
+    const double t0 = now();
+    for (int k = 0; k < count; ++k)
+      dgemm("N", "N", &n, &nv, &n, &one, a.data() + static_cast<std::size_t>(k) * n * n, &n, b.data(), &n, &zero,
+            c.data(), &n);
+    best = std::min(best, now() - t0);
+  }
+  return 2.0 * n * n * nv * count / best / 1e9;
+}
+
+/// Many-vector apply rate of A: vectors per second and GFLOP/s (the apply's own flops,
+/// applyFlopsPerVector) for nv = 1, 8, 16, 32, 64, 256, best of a few repetitions of at least
+/// ~0.3 s; then OpenBLAS dgemm at the same widths (dgemmGflops) for the ratio.
 void applyRates(const H2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>& A, const char* what) {
   const std::int64_t n = A.numRows();
   const double stored = A.memoryStats().totalBytes() / 8.0;
-  std::printf("   apply rate of %s (N = %lld, %.1f MB):", what, (long long)n, stored * 8 / 1e6);
-  for (int nv : {1, 8, 16, 32, 64}) {
+  const double flops = applyFlopsPerVector(A);
+  std::printf("   apply rate of %s (N = %lld, %.1f MB, %.1f MFLOP per vector):", what, (long long)n, stored * 8 / 1e6,
+              flops / 1e6);
+  for (int nv : {1, 8, 16, 32, 64, 256}) {
     MV X("X", n, nv), Y("Y", n, nv);
     for (int v = 0; v < nv; ++v)
       for (std::int64_t i = 0; i < n; ++i) X(i, v) = std::sin(0.37 * i + v);
-    A.applyClusterOrder(X, Y);  // warm-up (work arrays)
     double best = 1e300;
     for (int rep = 0; rep < 3; ++rep) {
       int calls = 0;
@@ -69,8 +133,11 @@ void applyRates(const H2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>& 
       } while (t < 0.3);
       best = std::min(best, t / calls);
     }
-    std::printf(" | nv %d: %.2f ms, %.0f vec/s, %.1f GFLOP/s", nv, best * 1e3, nv / best, 2 * stored * nv / best / 1e9);
+    std::printf(" | nv %d: %.2f ms, %.0f vec/s, %.1f GFLOP/s", nv, best * 1e3, nv / best, flops * nv / best / 1e9);
   }
+  std::printf("\n   OpenBLAS dgemm on the same threads (many n x n blocks times n x nv, from memory):");
+  for (int nb : {64, 512})
+    for (int nv : {16, 64, 256}) std::printf(" | n %d nv %d: %.1f GFLOP/s", nb, nv, dgemmGflops(nb, nv));
   std::printf("\n");
   std::fflush(stdout);
 }

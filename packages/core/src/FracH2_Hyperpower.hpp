@@ -70,6 +70,14 @@
 // allowed iteration, every iterate is built to iterate_eps, which sets the final residual.
 // Measured (Case 2 steady, N = 6,561, order 4, 10 iterations): 134 s -> 91 s, the same
 // residuals (0.996 ... 0.577), 44 -> 46 CG iterations.
+// TIME TO SOLUTION (HyperpowerParams::solves = n >= 1): after an iterate with residual r < 1
+// (not the last allowed), the next one is predicted to give r^v (exact products: optimistic, so
+// the rule errs on the side of going on) and to cost this one's seconds x its growth over the
+// previous one (in [1, 2]); CG's iterations with an iterate of residual r are bounded by
+// I(r) = sqrt((1 + r) / (1 - r)) / 2 ln(2 / cg_tolerance) (cond(At X) <= (1 + r) / (1 - r)).  The
+// iteration stops when n (I(r) - I(r^v)) x cg_iteration_seconds, the CG time the next iterate
+// would save, is below its cost: for one solve the first usable iterate, for many the full
+// iteration.  It adds to Residual tolerance (which still stops it), not replaces it.
 // FINAL RECOMPRESSION: every iterate is compressed to its tolerance; the returned one is then
 // recompressed to final_eps and its residual estimated again.  If that pushes the estimate
 // past max(0.1, 1.5 x the iterate's) (or to 1), the iterate is kept (a warning): the error a
@@ -132,6 +140,17 @@ inline void checkHyperpowerParams(const HyperpowerParams& p) {
   unit(p.final_eps, "Final tolerance");
   if (p.block_size < 1) bad("\"Sample block size\" = " + std::to_string(p.block_size) + " must be >= 1");
   if (p.power_iterations < 2) bad("\"Power iterations\" = " + std::to_string(p.power_iterations) + " must be >= 2");
+  if (p.solves < 0) bad("\"Time-to-solution solves\" = " + std::to_string(p.solves) + " must be >= 0 (0: off)");
+  if (p.solves > 0) unit(p.cg_tolerance, "CG tolerance");
+  if (!(p.cg_iteration_seconds >= 0) || !std::isfinite(p.cg_iteration_seconds))
+    bad("\"CG iteration seconds\" must be a finite number >= 0 (0: measured)");
+}
+
+/// CG's iteration bound for cond <= (1 + r) / (1 - r) to the relative residual tol (TIME TO
+/// SOLUTION; continuous, for differences).
+inline double cgIterationsForResidual(double r, double tol) {
+  if (!(r < 1)) return std::numeric_limits<double>::infinity();
+  return 0.5 * std::sqrt((1 + r) / (1 - r)) * std::log(2.0 / tol);
 }
 
 /// The constants of the graded iterate tolerances (GRADED TOLERANCES above): eps_p = c / kappa_p
@@ -559,6 +578,38 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     if (params.tolerance > 0 && it.residual < params.tolerance) {
       st.converged = true;
       break;
+    }
+    // TIME TO SOLUTION (see the top of the file).
+    if (params.solves > 0 && it.residual < 1 && p + 1 < params.max_iterations) {
+      double tcg = params.cg_iteration_seconds;
+      if (!(tcg > 0)) {
+        MV x1("frach2::hyperpower::x1", N, 1), y1("frach2::hyperpower::y1", N, 1);
+        Kokkos::deep_copy(x1, 1.0);
+        double best_t = std::numeric_limits<double>::infinity();
+        for (int k = 0; k < 3; ++k) {
+          const double t0 = hpClock();
+          applyX(x1, y1);
+          Kokkos::fence();
+          best_t = std::min(best_t, hpClock() - t0);
+        }
+        tcg = 2.0 * best_t;
+      }
+      const double i_now = cgIterationsForResidual(it.residual, params.cg_tolerance);
+      const double i_next = cgIterationsForResidual(std::pow(it.residual, params.order), params.cg_tolerance);
+      st.iterations.back().cg_iterations = i_now;
+      const double growth =
+          p > 0 ? std::clamp(it.seconds / std::max(1e-9, st.iterations[p - 1].seconds), 1.0, 2.0) : 1.5;
+      const double cost = it.seconds * growth, saved = params.solves * (i_now - i_next) * tcg;
+      if (saved < cost) {
+        st.stopped_for_time = true;
+        std::ostringstream os;
+        os << std::setprecision(3) << "approximate inverse: stopping for time to solution: iteration "
+           << it.iteration + 1 << " would cost ~" << cost << " s and save ~" << saved << " s of CG over "
+           << params.solves << " solve(s) (" << i_now << " -> " << i_next << " iterations x " << tcg * 1e3
+           << " ms)\n";
+        say(os.str());
+        break;
+      }
     }
   }
   // The returned iterate: the one with the smallest residual estimate (the last, unless the

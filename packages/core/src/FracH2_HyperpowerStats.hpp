@@ -51,6 +51,13 @@ struct HyperpowerParams {
   bool error_on_divergence = false;  ///< "On divergence" = "Error"; default "Best iterate": return the
                                      ///< iterate with the smallest residual estimate if it is < 1
                                      ///< (a warning), an error only if none is
+  int solves = 0;                ///< "Time-to-solution solves": 0 = off; n >= 1: also stop when the
+                                 ///< next iteration is predicted to cost more than the CG time it
+                                 ///< saves over n solves (FracH2_Hyperpower.hpp, TIME TO SOLUTION)
+  double cg_tolerance = 1e-10;   ///< "CG tolerance": the solves' relative residual (that prediction)
+  double cg_iteration_seconds = 0;  ///< "CG iteration seconds": one CG iteration with the inverse;
+                                    ///< 0 = 2 x one apply of the iterate (measured: the operator and
+                                    ///< the inverse are of a size, N = 25,921: 14.4 ms against 2 x 6)
   std::ostream* log = nullptr;   ///< per-iteration progress lines (null: silent)
 };
 
@@ -68,6 +75,8 @@ struct HyperpowerIterationInfo {
   double eps = 0;              ///< the tolerance this iterate was sampled and compressed to
   std::int64_t product_columns = 0;
   std::int64_t bytes = 0;      ///< memory of the compressed iterate
+  double cg_iterations = 0;    ///< TIME TO SOLUTION: the CG bound's iterations with this iterate
+                               ///< (0 when the rule is off)
   std::vector<int> max_rank_per_level;
 };
 
@@ -78,6 +87,8 @@ struct HyperpowerStats {
   double total_seconds = 0;
   bool converged = false;      ///< tolerance > 0 and reached
   bool stalled = false;        ///< stopped at the accuracy floor (see FracH2_Hyperpower.hpp)
+  bool stopped_for_time = false;  ///< TIME TO SOLUTION: the next iteration would have cost more
+                                  ///< than it saves over HyperpowerParams::solves solves
   bool diverged = false;       ///< the iteration diverged; the best earlier iterate was returned
   int returned_iteration = 0;  ///< which iterate is returned (1-based)
   bool final_tolerance_rejected = false;  ///< the recompression to final_eps pushed the residual

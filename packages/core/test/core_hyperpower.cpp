@@ -368,6 +368,46 @@ TEST(Hyperpower, BlockJacobiStartIsTheIterationOnTheScaledOperator) {
   EXPECT_LE(its, itsExact + 3);
 }
 
+// TIME TO SOLUTION: one solve stops at the first usable iterate (the next iteration costs more
+// than it could save of one CG solve); a huge number of solves runs as without the rule, to
+// the residual tolerance; the CG iterations the rule predicts bound what CG takes with the
+// iterate it returns (dense check).
+TEST(Hyperpower, TimeToSolutionStopsWhereTheNextIterationDoesNotPay) {
+  const Problem p = problem();
+  const std::int64_t n = p.P.n;
+  HyperpowerParams hp;
+  hp.order = 4;
+  hp.sigma = 1e-3;
+  hp.max_iterations = 12;
+  hp.tolerance = 0.05;
+  hp.iterate_eps = 1e-7;
+  hp.final_eps = 1e-7;
+  const HpRun off = run(p, hp);
+  hp.solves = 1000000000;
+  hp.cg_iteration_seconds = 1.0;  // (fixed: the outcome must not depend on the machine's speed)
+  const HpRun many = run(p, hp);
+  hp.solves = 1;
+  hp.cg_iteration_seconds = 1e-9;  // one solve, CG nearly free: no iteration pays beyond a usable one
+  const HpRun one = run(p, hp);
+  std::printf("  iterations: rule off %zu, 1e9 solves %zu, one solve %zu (residual %.3f)\n", off.st.iterations.size(),
+              many.st.iterations.size(), one.st.iterations.size(), one.st.final_residual);
+  EXPECT_FALSE(off.st.stopped_for_time);
+  EXPECT_FALSE(many.st.stopped_for_time);
+  EXPECT_EQ(many.st.iterations.size(), off.st.iterations.size());
+  EXPECT_TRUE(many.st.converged);
+  EXPECT_TRUE(one.st.stopped_for_time);
+  EXPECT_LT(one.st.iterations.size(), off.st.iterations.size());
+  ASSERT_LT(one.st.final_residual, 1.0);
+  // The bound the rule used against CG on the dense matrices with the returned iterate.
+  const Eigen::MatrixXd A0 = -p.h * p.h * dense(p.K);
+  const Eigen::MatrixXd At = A0 + hp.sigma * Eigen::MatrixXd::Identity(n, n);
+  const int its = pcg(At, &one.Xd, Eigen::VectorXd::Ones(n), 1e-10);
+  const double bound = one.st.iterations.back().cg_iterations;
+  std::printf("  one solve: CG on -A + sigma I %d iterations, the rule's bound %.1f\n", its, bound);
+  EXPECT_GT(bound, 0.0);
+  EXPECT_LE(its, 1.5 * bound + 5);
+}
+
 TEST(Hyperpower, BadInput) {
   const Problem p = problem();
   const double vol = p.h * p.h;
@@ -381,6 +421,14 @@ TEST(Hyperpower, BadInput) {
   };
   HyperpowerParams hp;
   hp.max_iterations = 1;
+  {
+    HyperpowerParams t = hp;
+    t.solves = -1;
+    expectError(t, -p.h * p.h, "Time-to-solution solves");
+    t.solves = 3;
+    t.cg_tolerance = 0;
+    expectError(t, -p.h * p.h, "CG tolerance");
+  }
   HyperpowerParams b = hp;
   b.order = 1;
   expectError(b, -vol, "Order");

@@ -36,6 +36,9 @@ inline HyperpowerParams toHyperpowerParams(const Teuchos::ParameterList& p) {
   hp.block_size = p.get<int>("Sample block size");
   hp.seed = static_cast<unsigned>(p.get<int>("Random seed"));
   hp.error_on_divergence = p.get<std::string>("On divergence") == "Error";
+  hp.solves = p.get<int>("Time-to-solution solves");
+  hp.cg_tolerance = p.get<double>("CG tolerance");
+  hp.cg_iteration_seconds = p.get<double>("CG iteration seconds");
   return hp;
 }
 /// A, or an error naming it if it is null (before the delegating constructor reads it).
@@ -104,6 +107,18 @@ Teuchos::RCP<const Teuchos::ParameterList> ApproximateInverse<SC, LO, GO, NO>::g
          "iterations (alpha 1.9 ... 1.1; 14-50 after a 7th iteration to < 0.2), and one iteration more costs as much "
          "as ~250 CG iterations there",
          dblRange(0.0, 1.0));
+  p->set("Time-to-solution solves", 0,
+         "0 = off; n >= 1: also stop when the next iteration is predicted to cost more than the CG time it "
+         "saves over n solves with this inverse (its residual r bounds CG's iterations by sqrt((1+r)/(1-r))/2 "
+         "ln(2/CG tolerance); the next iterate's r by r^Order; its cost by this one's x its growth). frach2's "
+         "Preconditioner = Automatic sets it to Number of solves when it picks the inverse",
+         intRange(0, 1 << 30));
+  p->set("CG tolerance", 1e-10, "Time-to-solution solves: the relative residual the CG solves stop at, in (0, 1)",
+         dblRange(0.0, 1.0));
+  p->set("CG iteration seconds", 0.0,
+         "Time-to-solution solves: seconds of one CG iteration with the inverse (0 = twice one apply of the "
+         "iterate, measured: the operator and the inverse are of about one size)",
+         dblRange(0.0, 1e300));
   p->set("Iterate tolerance", 1e-5, "Relative accuracy of the iterates (sampling and compression), in (0, 1): "
          "the tightest; early iterates, small in norm, get a looser one (see Loosest iterate tolerance)",
          dblRange(0.0, 1.0));

@@ -158,25 +158,48 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   // (the part's block tree may be a rank's rows only: the largest over the ranks)
   c.dense_columns =
       static_cast<std::int64_t>(maxOverRanks(*comm, static_cast<double>(denseSamplingColumns(h2Matrix))));
-  c.columns_per_iteration = static_cast<std::int64_t>(std::llround(kColumnsPerDenseColumn * c.dense_columns));
-  {
-    const double r_stop = rtol > 0 ? rtol : 0.1;
-    double mu = 1.0 / std::max(1.0, c.condition_estimate);
-    int it = 0;
-    while (1.0 - mu >= r_stop && it < inverseParams.get<int>("Iterations")) {
-      mu = 1.0 - std::pow(1.0 - mu, v);
-      ++it;
-    }
-    c.hyperpower_iterations = std::min(inverseParams.get<int>("Iterations"), std::max(1, it) + kExtraIterations);
-    c.inverse_iterations = cgIterationBound((1.0 + r_stop) / (1.0 - r_stop), cgTolerance);
+  {  // the coupling pass samples every level with coupling blocks: its share grows with their number
+    const BlockTree& B = h2Matrix.blockTree();
+    int levels = 0;
+    for (int l = 0; l < h2Matrix.clusterTree().numLevels(); ++l) levels += B.couplingCol(l).empty() ? 0 : 1;
+    c.coupling_levels = static_cast<int>(maxOverRanks(*comm, static_cast<double>(levels)));
+    c.columns_per_iteration = static_cast<std::int64_t>(
+        std::llround(c.dense_columns * (1.0 + kColumnsPerDenseColumnPerLevel * c.coupling_levels)));
   }
-  c.inverse_construction_seconds = c.hyperpower_iterations * static_cast<double>(c.columns_per_iteration) *
-                                   (2 * v - 1) * kProductCost * c.column_seconds / kProductShare;
+  // Per iterate p: its residual from the recursion, its construction so far, CG's iterations with
+  // it; the inverse is built to the p with the smallest total for numberOfSolves solves, as the
+  // library's TIME TO SOLUTION rule (which Automatic turns on) stops it, or to Residual tolerance.
   c.inverse_iteration_seconds = std::max(0.0, c.bj_iteration_seconds - t_bj1) + kInverseApplyRatio * t_h2;
-  const double perSolveSaving =
-      c.bj_iterations * c.bj_iteration_seconds - c.inverse_iterations * c.inverse_iteration_seconds;
-  c.break_even_solves = perSolveSaving > 0 ? (c.inverse_construction_seconds - c.bj_setup_seconds) / perSolveSaving
-                                           : std::numeric_limits<double>::infinity();
+  const double perIteration =
+      static_cast<double>(c.columns_per_iteration) * (2 * v - 1) * kProductCost * c.column_seconds / kProductShare;
+  std::vector<double> buildAt, itsAt;  // per iterate p (1-based: index p - 1)
+  {
+    const int maxIt = inverseParams.get<int>("Iterations");
+    double mu = 1.0 / std::max(1.0, c.condition_estimate), bestTotal = std::numeric_limits<double>::infinity();
+    for (int p = 1; p <= maxIt; ++p) {
+      // the first kExtraIterations only rescale (measured: 0.988 0.992 at N = 25,921), then mu <- 1 - (1 - mu)^v
+      if (p > kExtraIterations) mu = 1.0 - std::pow(1.0 - mu, v);
+      const double r = 1.0 - mu;
+      const int its = cgIterationBound((1.0 + r) / (1.0 - r), cgTolerance);
+      buildAt.push_back(p * perIteration);
+      itsAt.push_back(its);
+      const double total = p * perIteration + numberOfSolves * its * c.inverse_iteration_seconds;
+      if (total < bestTotal) {
+        bestTotal = total;
+        c.hyperpower_iterations = p;
+        c.inverse_iterations = its;
+        c.inverse_residual = r;
+      }
+      if (rtol > 0 && r < rtol) break;
+    }
+  }
+  c.inverse_construction_seconds = c.hyperpower_iterations * perIteration;
+  // Break-even: the fewest solves for which some iterate's total is below Block Jacobi's.
+  c.break_even_solves = std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < buildAt.size(); ++k) {
+    const double saving = c.bj_iterations * c.bj_iteration_seconds - itsAt[k] * c.inverse_iteration_seconds;
+    if (saving > 0) c.break_even_solves = std::min(c.break_even_solves, (buildAt[k] - c.bj_setup_seconds) / saving);
+  }
   c.choice = c.inverseTotal() < c.blockJacobiTotal() ? "Approximate inverse" : "Block Jacobi";
   c.probe_seconds = maxOverRanks(*comm, now() - t_begin);
   std::ostringstream os;
@@ -184,7 +207,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
      << ": predicted Block Jacobi " << c.blockJacobiTotal() << " s (" << c.bj_iterations << " CG iterations x "
      << c.bj_iteration_seconds * 1e3 << " ms, kappa ~ " << c.condition_estimate << "), approximate inverse "
      << c.inverseTotal() << " s (construction " << c.inverse_construction_seconds << " s: "
-     << c.hyperpower_iterations << " iterations x " << c.columns_per_iteration << " columns x " << (2 * v - 1)
+     << c.hyperpower_iterations << " iterations to a residual ~" << c.inverse_residual << " x " << c.columns_per_iteration << " columns x " << (2 * v - 1)
      << " products x " << c.column_seconds * 1e3 << " ms; " << c.inverse_iterations << " CG iterations x "
      << c.inverse_iteration_seconds * 1e3 << " ms); break-even after ";
   if (std::isfinite(c.break_even_solves))

@@ -9,7 +9,7 @@
 // THE MODEL (every input measured on this problem, on this machine, before either is used;
 // its constants are measured ratios, benchmarks/inverse.md "Automatic"):
 //   Block Jacobi, n solves:   n x I_BJ x t_BJ
-//     t_BJ  seconds per CG iteration, measured: a probe of `probe` CG iterations with Block
+//     t_BJ  seconds per CG iteration, measured: a probe of `probe` (30) CG iterations with Block
 //           Jacobi on a random right-hand side (the operator, the preconditioner and CG's
 //           vector work, as Belos does them).
 //     I_BJ  iterations to the tolerance: the probe's CG coefficients are a Lanczos process, so
@@ -18,21 +18,25 @@
 //           (after a short probe the smallest Ritz value is too large, so kappa is
 //           underestimated; the factor is the measured ratio).
 //   Approximate inverse, n solves:   T_build + n x I_X x t_X
-//     T_build = P x S x (2v - 1) x kProductCost x t_col / kProductShare
+//     T_build = P x T_iter,  T_iter = S x (2v - 1) x kProductCost x t_col / kProductShare
 //       t_col  seconds per column of a many-vector product with the H2 matrix the inverse's
 //              products use (measured: one 64-column apply of h2Operator; built whole on every
 //              rank, so x the number of ranks),
 //       S      sampled columns per iteration: the dense pass's (colours of the near field x the
-//              largest leaf, from the block tree) x kColumnsPerDenseColumn (the coupling levels;
-//              measured ratio),
-//       P      hyperpower iterations to "Residual tolerance" r: the scalar recursion
-//              mu <- 1 - (1 - mu)^v of the smallest eigenvalue of B X' from mu_0 = 1 / kappa
-//              (the Block Jacobi start's B is conditioned like the probe's M^{-1}(-A)),
-//              + kExtraIterations (the compression floor slows the last ones: measured),
+//              largest leaf, from the block tree) x (1 + kColumnsPerDenseColumnPerLevel x the
+//              levels with coupling blocks: each is sampled with its own colours; measured ratio),
+//       P      hyperpower iterations: per iterate p the residual r_p = 1 - mu_p from the scalar
+//              recursion mu <- 1 - (1 - mu)^v of the smallest eigenvalue of B X', mu_0 = 1 / kappa
+//              (the Block Jacobi start's B is conditioned like the probe's M^{-1}(-A)), the first
+//              kExtraIterations only rescaling (measured); P is the p with the smallest total
+//              p x T_iter + n x I(r_p) x t_X (the library's TIME TO SOLUTION rule, which Automatic
+//              turns on, stops there), at most the p where r_p < "Residual tolerance",
 //       2v - 1 products per column (v - 1 with the operator's copy at "Operator tolerance", v with
 //              the iterate), kProductCost: their cost against 2v - 1 of the operator's own,
 //       kProductShare   the products' share of a construction (profiled: 0.75).
-//     I_X  = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r)),
+//     I_X  = I(r_P) = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r):
+//            measured at N = 25,921, alpha = 1.5 after 3 / 4 / 5 / 6 iterations: 129 / 71 / 41 / 28 CG
+//            iterations against the bound's 141 / 74 / 40 / 21),
 //     t_X  = t_BJ - (Block Jacobi's apply) + kInverseApplyRatio x (one apply of h2Operator).
 //   Break-even: the number of solves from which the inverse's total is the smaller.
 // The choice is the smaller predicted total for numberOfSolves; on several ranks every input is
@@ -69,8 +73,10 @@ struct PreconditionerChoice {
   // Approximate inverse (predicted)
   double column_seconds = 0;         ///< measured: per column of a 64-column product
   std::int64_t dense_columns = 0;    ///< the dense sampling pass's columns (colours x leaf)
+  int coupling_levels = 0;           ///< levels of the block tree with coupling blocks
   std::int64_t columns_per_iteration = 0;
-  int hyperpower_iterations = 0;
+  int hyperpower_iterations = 0;     ///< the iterate with the smallest predicted total
+  double inverse_residual = 0;       ///< its predicted ||B X' - I||
   double inverse_construction_seconds = 0;
   double inverse_iteration_seconds = 0;
   int inverse_iterations = 0;
@@ -88,7 +94,7 @@ struct PreconditionerChoice {
 /// recursion's 4; 4.04 ms of products per column against 0.885 ms per column of the operator
 /// itself, i.e. 0.65 x 7; products 77 % of the 143 s).
 constexpr double kBlockJacobiIterationFactor = 1.25;
-constexpr double kColumnsPerDenseColumn = 4.1;
+constexpr double kColumnsPerDenseColumnPerLevel = 0.445;  // (4.11 = 1 + 0.445 x its 7 coupling levels)
 constexpr int kExtraIterations = 2;
 constexpr double kProductCost = 0.65;
 constexpr double kProductShare = 0.77;

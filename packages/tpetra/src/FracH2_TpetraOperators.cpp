@@ -164,9 +164,15 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     if (which == "Block Jacobi") sys.preconditioner = bj;
   }
   if (which == "Approximate inverse") {
+    Teuchos::ParameterList invList(p.sublist("Approximate inverse"));
+    // Automatic: built as far as it pays over Number of solves (Time-to-solution solves, unless set).
+    if (p.get<std::string>("Preconditioner") == "Automatic" && invList.get<int>("Time-to-solution solves") == 0) {
+      invList.set("Time-to-solution solves", p.get<int>("Number of solves"));
+      invList.set("CG tolerance", p.get<double>("Convergence tolerance"));
+    }
     const Teuchos::RCP<Inverse> P = createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
                                                              h2ParamsFromList(p.sublist("H2"), smoothingLength),
-                                                             p.sublist("Approximate inverse"));
+                                                             invList);
     const auto place = h2PlacementFromList(p.sublist("H2"));  // (as the operator: Execution space)
     P->setExecutionSpace(place.first, place.second);
     sys.approximateInverse = P;
