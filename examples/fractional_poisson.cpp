@@ -6,8 +6,8 @@
 //
 // -A is symmetric positive definite on a uniform grid, so we solve (-A) U = -q with
 // Belos' CG.  H2: one call (frach2::createFractionalSystem) builds the H2 operator at the
-// steady solve's accuracy, -A and the approximate-inverse preconditioner from a
-// ParameterList; Dense: the exact operator, -A by frach2::negatedOperator, no preconditioner.
+// steady solve's accuracy, -A and the preconditioner it predicts to be fastest (Automatic:
+// Block Jacobi or the approximate inverse) from a ParameterList; Dense: the exact operator, -A by frach2::negatedOperator, no preconditioner.
 //
 //   fractional_poisson [Nx] [alpha] [Dense|H2] [u0_reference]   (defaults 41 1.5 H2)
 //
@@ -56,16 +56,23 @@ int main(int argc, char** argv) {
       }));
       negA = negatedOperator(A);
     } else {
-      Teuchos::ParameterList params;  // defaults: H2 at 1e-10, "Approximate inverse" (5 iterations)
+      // Defaults: H2 at 1e-10 and Preconditioner = "Automatic": Block Jacobi or the approximate
+      // inverse, whichever is predicted to reach the answer of "Number of solves" (1) solves
+      // sooner.  One solve gets Block Jacobi; a program that reuses the preconditioner for many
+      // right-hand sides sets "Number of solves" (or "Preconditioner" = "Approximate inverse").
+      Teuchos::ParameterList params;
       params.sublist("Approximate inverse").set("Verbose", true);
       const FractionalSystem sys = createFractionalSystem(map, ps, alpha, s, params);
       negA = sys.negA;
       prec = sys.preconditioner;
-      if (comm->getRank() == 0)
+      if (comm->getRank() == 0) {
         std::cout << "H2 operator " << sys.operatorMemory.totalBytes() / 1e6 << " MB (error "
-                  << sys.operatorSampledError << "), built in " << sys.operatorSeconds
-                  << " s; approximate inverse " << sys.approximateInverse->stats().memory.totalBytes() / 1e6
-                  << " MB in " << sys.preconditionerSeconds << " s\n";
+                  << sys.operatorSampledError << "), built in " << sys.operatorSeconds << " s\n"
+                  << "preconditioner: " << sys.choice.reason << "\n";
+        if (!sys.approximateInverse.is_null())
+          std::cout << "approximate inverse " << sys.approximateInverse->stats().memory.totalBytes() / 1e6 << " MB in "
+                    << sys.preconditionerSeconds << " s\n";
+      }
     }
     // 3. Right-hand side -q and the initial guess 0.
     auto B = Teuchos::rcp(new multivector_type(map, 1));

@@ -672,10 +672,12 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       if (pcName == "Automatic") {
         // Block Jacobi or the approximate inverse, by the predicted time to the answers of
         // Number of solves solves (FracH2_PreconditionerChoice.hpp); the model predicts CG.
-        if (solver != "CG")
+        if (solver != "CG") {
+          belosValidParameters(solver);  // (an unknown solver is named as such first)
           throw std::invalid_argument("Case 2 steady/Preconditioner = Automatic cannot judge Solver = \"" + solver +
                                       "\": its model predicts CG's iterations (and the approximate inverse needs CG's "
                                       "symmetric operator); name the Preconditioner (e.g. \"Block Jacobi\") for this solver");
+        }
         const auto tBJ = Clock::now();
         prec = blockJacobi();
         const double bjSetup = secondsSince(tBJ);

@@ -181,6 +181,8 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
       if (p > kExtraIterations) mu = 1.0 - std::pow(1.0 - mu, v);
       const double r = 1.0 - mu;
       const int its = cgIterationBound((1.0 + r) / (1.0 - r), cgTolerance);
+      // (the rescaling iterates are no better than Block Jacobi: not candidates)
+      if (p <= kExtraIterations && p < maxIt) continue;
       buildAt.push_back(p * perIteration);
       itsAt.push_back(its);
       const double total = p * perIteration + numberOfSolves * its * c.inverse_iteration_seconds;
@@ -198,7 +200,8 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   c.break_even_solves = std::numeric_limits<double>::infinity();
   for (std::size_t k = 0; k < buildAt.size(); ++k) {
     const double saving = c.bj_iterations * c.bj_iteration_seconds - itsAt[k] * c.inverse_iteration_seconds;
-    if (saving > 0) c.break_even_solves = std::min(c.break_even_solves, (buildAt[k] - c.bj_setup_seconds) / saving);
+    if (saving > 0)
+      c.break_even_solves = std::min(c.break_even_solves, std::max(0.0, buildAt[k] - c.bj_setup_seconds) / saving);
   }
   c.choice = c.inverseTotal() < c.blockJacobiTotal() ? "Approximate inverse" : "Block Jacobi";
   c.probe_seconds = maxOverRanks(*comm, now() - t_begin);
