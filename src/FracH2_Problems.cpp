@@ -669,6 +669,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         }
       };
       bool automaticInverse = false;  // Automatic chose the inverse: built as far as it pays (below)
+      double automaticCgSeconds = 0;  // (its predicted CG iteration: the same on every rank)
       if (pcName == "Automatic") {
         // Block Jacobi or the approximate inverse, by the predicted time to the answers of
         // Number of solves solves (FracH2_PreconditionerChoice.hpp); the model predicts CG.
@@ -711,6 +712,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
           prec = Teuchos::null;
           pcName = choice.choice;
           automaticInverse = true;
+          automaticCgSeconds = choice.inverse_iteration_seconds;
         } else {
           pcName = "Block Jacobi";
           h2 = Teuchos::null;  // (a dense A's throw-away H2 operator is not needed)
@@ -734,6 +736,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         if (automaticInverse && invList.get<int>("Time-to-solution solves") == 0) {
           invList.set("Time-to-solution solves", nSolves);
           invList.set("CG tolerance", cgTol);
+          invList.set("CG iteration seconds", automaticCgSeconds);
         }
         auto inv = collectively(*comm, [&] {
           return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, invList);

@@ -138,6 +138,27 @@ TEST(ApproximateInverseMpi, AppliesTheSameOnAnyNumberOfRanks) {
   EXPECT_GE(allRanks, oneRank);  // (the parts overlap at their boundaries)
 }
 
+// The time-to-solution rule reads timings, which differ between ranks; they are agreed, so
+// every rank stops at the same iterate (else the parts would come from different iterates).
+TEST(ApproximateInverseMpi, TimeToSolutionStopsAtTheSameIterateOnEveryRank) {
+  const auto comm = Tpetra::getDefaultComm();
+  Fixture D(makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {28, 28, 1}), comm, false);
+  Teuchos::ParameterList pl;
+  pl.set("Order", 4).set("Regularization", 1e-3).set("Iterations", 8).set("Time-to-solution solves", 20);
+  Inverse P(D.map, D.K, D.ps.volumes);
+  P.setParameters(pl);
+  P.compute();
+  const int mine = static_cast<int>(P.stats().iterations.size());
+  int lo = 0, hi = 0;
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MIN, mine, Teuchos::outArg(lo));
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, mine, Teuchos::outArg(hi));
+  if (comm->getRank() == 0)
+    std::printf("  %d ranks: %d iterations (stopped for time: %d), residual %.3f\n", comm->getSize(), mine,
+                static_cast<int>(P.stats().stopped_for_time), P.stats().final_residual);
+  EXPECT_EQ(lo, hi);
+  EXPECT_LT(P.stats().final_residual, 1.0);
+}
+
 TEST(ApproximateInverseMpi, BadInput) {
   Fixture S(makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {12, 12, 1}));
   auto expectError = [](const std::function<void()>& f, const std::string& needle) {

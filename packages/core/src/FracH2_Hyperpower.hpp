@@ -599,7 +599,12 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       st.iterations.back().cg_iterations = i_now;
       const double growth =
           p > 0 ? std::clamp(it.seconds / std::max(1e-9, st.iterations[p - 1].seconds), 1.0, 2.0) : 1.5;
-      const double cost = it.seconds * growth, saved = params.solves * (i_now - i_next) * tcg;
+      double cost = it.seconds * growth;
+      if (params.agree) {
+        cost = params.agree(cost);
+        tcg = params.agree(tcg);
+      }
+      const double saved = params.solves * (i_now - i_next) * tcg;
       if (saved < cost) {
         st.stopped_for_time = true;
         std::ostringstream os;

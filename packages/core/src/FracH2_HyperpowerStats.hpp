@@ -5,6 +5,7 @@
 #define FRACH2_HYPERPOWER_STATS_HPP
 
 #include <cstdint>
+#include <functional>
 #include <ostream>
 #include <vector>
 
@@ -58,6 +59,10 @@ struct HyperpowerParams {
   double cg_iteration_seconds = 0;  ///< "CG iteration seconds": one CG iteration with the inverse;
                                     ///< 0 = 2 x one apply of the iterate (measured: the operator and
                                     ///< the inverse are of a size, N = 25,921: 14.4 ms against 2 x 6)
+  /// TIME TO SOLUTION on several processes running the same iterations (ApproximateInverse on
+  /// MPI ranks): agrees a measured time over them (the largest), so that all stop at the same
+  /// iterate; called the same number of times on each.  Null: the value itself.
+  std::function<double(double)> agree;
   std::ostream* log = nullptr;   ///< per-iteration progress lines (null: silent)
 };
 

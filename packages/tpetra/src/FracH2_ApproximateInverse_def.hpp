@@ -7,6 +7,7 @@
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_Hyperpower.hpp"
 
+#include <Teuchos_CommHelpers.hpp>
 #include <Teuchos_StandardParameterEntryValidators.hpp>
 #include <Tpetra_Map.hpp>
 
@@ -189,6 +190,14 @@ void ApproximateInverse<SC, LO, GO, NO>::compute() {
   HyperpowerParams hp = detail::toHyperpowerParams(params_);
   const bool verbose = params_.get<bool>("Verbose") && rowMap_->getComm()->getRank() == 0;
   if (verbose) hp.log = &std::cout;
+  // Every rank runs the same iterations; the time-to-solution rule's timings differ between
+  // ranks, so its inputs are agreed (the largest): every rank stops at the same iterate.
+  const auto comm = rowMap_->getComm();
+  hp.agree = [comm](double v) {
+    double r = v;
+    Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 1, &v, &r);
+    return r;
+  };
   // The products run on a cheaper copy of the operator (the answer does not depend on it).
   CompressionParams cp;
   cp.eps = params_.get<double>("Operator tolerance");

@@ -169,6 +169,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     if (p.get<std::string>("Preconditioner") == "Automatic" && invList.get<int>("Time-to-solution solves") == 0) {
       invList.set("Time-to-solution solves", p.get<int>("Number of solves"));
       invList.set("CG tolerance", p.get<double>("Convergence tolerance"));
+      invList.set("CG iteration seconds", sys.choice.inverse_iteration_seconds);
     }
     const Teuchos::RCP<Inverse> P = createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
                                                              h2ParamsFromList(p.sublist("H2"), smoothingLength),
