@@ -635,7 +635,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
             throw std::invalid_argument(
                 "Case 2 steady/Solver = CG needs a symmetric operator, but the particle volumes differ (V_0 = " +
                 fmt(vol[0], 6) + ", V_" + std::to_string(i) + " = " + fmt(vol[i], 6) +
-                "): -A = -K diag(V) is not symmetric; use Case 2 steady/Solver = GMRES");
+                "): -A = -K diag(V) is not symmetric; use Case 2 steady/Solver = GMRES (with a named Preconditioner: "
+                "Block Jacobi, Diagonal or None)");
       }
       auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
       Teuchos::RCP<const operator_type> prec;
@@ -682,17 +683,21 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         const auto tBJ = Clock::now();
         prec = blockJacobi();
         const double bjSetup = secondsSince(tBJ);
-        inverseSource();
+        const auto tSource = Clock::now();
+        const bool built = Teuchos::rcp_dynamic_cast<const DistOp>(op.A).is_null();
+        inverseSource();  // (a dense A: an H2 operator to time the inverse's products on)
+        const double sourceSeconds = built ? secondsSince(tSource) : 0.0;
         Teuchos::ParameterList ip(c.sublist("Approximate inverse"));
         ip.validateParametersAndSetDefaults(
             *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
         const auto choice = collectively(*comm, [&] {
-          return choosePreconditioner(negA, prec, bjSetup, h2, h2->part(), ip, nSolves, cgTol);
+          return choosePreconditioner(negA, prec, bjSetup, h2, h2->part(), ip, nSolves, cgTol, sourceSeconds);
         });
-        timings.set("preconditioner_choice", choice.probe_seconds);
+        timings.set("preconditioner_choice", choice.probe_seconds + choice.source_seconds);
         auto& jc = js.object("preconditioner_choice");
         jc.set("choice", choice.choice).set("number_of_solves", static_cast<long long>(nSolves))
             .set("reason", choice.reason).set("probe_seconds", choice.probe_seconds)
+            .set("source_seconds", choice.source_seconds)
             .set("block_jacobi_predicted_seconds", choice.blockJacobiTotal())
             .set("block_jacobi_predicted_iterations", static_cast<long long>(choice.bj_iterations))
             .set("block_jacobi_iteration_seconds", choice.bj_iteration_seconds)

@@ -135,7 +135,7 @@ TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
   // Nx = 161: 27 for 21-51, benchmarks/inverse.md).
   EXPECT_GT(predicted[0], its[0] / 3.0);
   EXPECT_LT(predicted[0], 3.0 * its[0]);
-  EXPECT_GT(predicted[1], 0.0);
+  EXPECT_GT(predicted[1], its[1] / 4.0);
   EXPECT_LT(predicted[1], 1.5 * its[1]);
   EXPECT_NEAR(u[1], u[0], 1e-6 * std::abs(u[0]));  // (CG to 1e-10; cond(-A) ~ 1e5)
 }

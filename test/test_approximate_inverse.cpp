@@ -144,7 +144,9 @@ TEST(ApproximateInverseMpi, TimeToSolutionStopsAtTheSameIterateOnEveryRank) {
   const auto comm = Tpetra::getDefaultComm();
   Fixture D(makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {28, 28, 1}), comm, false);
   Teuchos::ParameterList pl;
-  pl.set("Order", 4).set("Regularization", 1e-3).set("Iterations", 8).set("Time-to-solution solves", 20);
+  // (Residual tolerance 0: only the rule can stop it before Iterations)
+  pl.set("Order", 4).set("Regularization", 1e-3).set("Iterations", 8).set("Residual tolerance", 0.0)
+      .set("Time-to-solution solves", 20);
   Inverse P(D.map, D.K, D.ps.volumes);
   P.setParameters(pl);
   P.compute();
@@ -156,6 +158,10 @@ TEST(ApproximateInverseMpi, TimeToSolutionStopsAtTheSameIterateOnEveryRank) {
     std::printf("  %d ranks: %d iterations (stopped for time: %d), residual %.3f\n", comm->getSize(), mine,
                 static_cast<int>(P.stats().stopped_for_time), P.stats().final_residual);
   EXPECT_EQ(lo, hi);
+  int stopped = 0;
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MIN, static_cast<int>(P.stats().stopped_for_time), Teuchos::outArg(stopped));
+  EXPECT_EQ(stopped, 1) << "every rank stopped for time to solution";
+  EXPECT_LT(mine, 8);
   EXPECT_LT(P.stats().final_residual, 1.0);
 }
 

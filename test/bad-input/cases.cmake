@@ -105,3 +105,5 @@ frach2_expect_failure(preconditioner_unknown "\"Case 2 steady/Preconditioner\" =
   --set "Case 2 steady/Preconditioner=Multigrid")
 frach2_expect_failure(automatic_gmres "Preconditioner = Automatic cannot judge Solver = \"GMRES\""
   --set "Discretization/Nx=21" --set "Case 2 steady/Solver=GMRES")
+frach2_expect_failure(automatic_chebyshev "Automatic: cannot judge an approximate inverse with Start = \"Block Jacobi\" and Polynomial = \"Chebyshev\""
+  --set "Discretization/Nx=21" --set "Case 2 steady/Approximate inverse/Polynomial=Chebyshev")

@@ -72,8 +72,8 @@
 // residuals (0.996 ... 0.577), 44 -> 46 CG iterations.
 // TIME TO SOLUTION (HyperpowerParams::solves = n >= 1): after an iterate with residual r < 1
 // (not the last allowed), the next one is predicted to give r^v (exact products: optimistic, so
-// the rule errs on the side of going on) and to cost this one's seconds x its growth over the
-// previous one (in [1, 2]); CG's iterations with an iterate of residual r are bounded by
+// the rule errs on the side of going on; v = Order) and to cost this one's seconds x its growth
+// over the previous one (in [1, 2]; 1.5 after the first iteration); CG's iterations with an iterate of residual r are bounded by
 // I(r) = sqrt((1 + r) / (1 - r)) / 2 ln(2 / cg_tolerance) (cond(At X) <= (1 + r) / (1 - r)).  The
 // iteration stops when n (I(r) - I(r^v)) x cg_iteration_seconds, the CG time the next iterate
 // would save, is below its cost: for one solve the first usable iterate, for many the full
@@ -579,8 +579,10 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       st.converged = true;
       break;
     }
-    // TIME TO SOLUTION (see the top of the file).
-    if (params.solves > 0 && it.residual < 1 && p + 1 < params.max_iterations) {
+    // TIME TO SOLUTION (see the top of the file).  With `agree` (several ranks running these
+    // iterations), each timing and the decision itself are agreed on every iteration, whatever
+    // this rank's residual: the collective calls are the same on every rank.
+    if (params.solves > 0 && p + 1 < params.max_iterations) {
       double tcg = params.cg_iteration_seconds;
       if (!(tcg > 0)) {
         MV x1("frach2::hyperpower::x1", N, 1), y1("frach2::hyperpower::y1", N, 1);
@@ -594,9 +596,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
         }
         tcg = 2.0 * best_t;
       }
-      const double i_now = cgIterationsForResidual(it.residual, params.cg_tolerance);
-      const double i_next = cgIterationsForResidual(std::pow(it.residual, params.order), params.cg_tolerance);
-      st.iterations.back().cg_iterations = i_now;
+      // the next iteration's cost: this one's x its growth over the previous one, in [1, 2]
+      // (after the first: 1.5, the growth measured from iteration 1 to 2 at N = 25,921 was 1.9)
       const double growth =
           p > 0 ? std::clamp(it.seconds / std::max(1e-9, st.iterations[p - 1].seconds), 1.0, 2.0) : 1.5;
       double cost = it.seconds * growth;
@@ -604,8 +605,13 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
         cost = params.agree(cost);
         tcg = params.agree(tcg);
       }
+      const double i_now = cgIterationsForResidual(it.residual, params.cg_tolerance);
+      const double i_next = cgIterationsForResidual(std::pow(it.residual, params.order), params.cg_tolerance);
       const double saved = params.solves * (i_now - i_next) * tcg;
-      if (saved < cost) {
+      bool stop = it.residual < 1 && saved < cost;  // (r >= 1: not a usable preconditioner yet)
+      if (params.agree) stop = params.agree(stop ? 1.0 : 0.0) > 0.5;
+      if (it.residual < 1) st.iterations.back().cg_iterations = i_now;
+      if (stop) {
         st.stopped_for_time = true;
         std::ostringstream os;
         os << std::setprecision(3) << "approximate inverse: stopping for time to solution: iteration "

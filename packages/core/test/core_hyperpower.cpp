@@ -388,7 +388,13 @@ TEST(Hyperpower, TimeToSolutionStopsWhereTheNextIterationDoesNotPay) {
   const HpRun many = run(p, hp);
   hp.solves = 1;
   hp.cg_iteration_seconds = 1e-9;  // one solve, CG nearly free: no iteration pays beyond a usable one
+  int agreed = 0;  // (ranks' agreement: every timing and the decision go through it, each iteration)
+  hp.agree = [&](double v) {
+    ++agreed;
+    return v;
+  };
   const HpRun one = run(p, hp);
+  EXPECT_EQ(agreed, 3 * static_cast<int>(one.st.iterations.size()));
   std::printf("  iterations: rule off %zu, 1e9 solves %zu, one solve %zu (residual %.3f)\n", off.st.iterations.size(),
               many.st.iterations.size(), one.st.iterations.size(), one.st.final_residual);
   EXPECT_FALSE(off.st.stopped_for_time);

@@ -59,7 +59,8 @@ double maxOverRanks(const Teuchos::Comm<int>& comm, double v) {
 }
 
 int cgIterationBound(double kappa, double tol) {
-  return static_cast<int>(std::ceil(0.5 * std::sqrt(std::max(1.0, kappa)) * std::log(2.0 / tol)));
+  const double its = std::ceil(0.5 * std::sqrt(std::max(1.0, kappa)) * std::log(2.0 / tol));
+  return std::isfinite(its) ? static_cast<int>(std::min(its, 1e9)) : 1000000000;  // (kappa ~ inf: r rounded to 1)
 }
 
 }  // namespace
@@ -69,13 +70,22 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
                                           double bjSetupSeconds, const Teuchos::RCP<const operator_type>& h2Operator,
                                           const H2Matrix<HostDevice>& h2Matrix,
                                           const Teuchos::ParameterList& inverseParams, int numberOfSolves,
-                                          double cgTolerance, int probe) {
+                                          double cgTolerance, double sourceSeconds, int probe) {
   const std::string who = "Preconditioner = Automatic: ";
   if (numberOfSolves < 1)
     throw std::invalid_argument(who + "\"Number of solves\" = " + std::to_string(numberOfSolves) +
                                 " must be >= 1 (the solves with one matrix the choice is made for)");
   if (!(cgTolerance > 0 && cgTolerance < 1))
-    throw std::invalid_argument(who + "the CG tolerance must lie in (0, 1)");
+    throw std::invalid_argument(who + "the CG solves' tolerance (\"Convergence tolerance\", frach2: Case 2 "
+                                "steady/Belos/Convergence Tolerance) = " + std::to_string(cgTolerance) +
+                                " must lie in (0, 1)");
+  if (inverseParams.get<std::string>("Start") != "Block Jacobi" ||
+      inverseParams.get<std::string>("Polynomial") != "Hyperpower")
+    throw std::invalid_argument(who + "cannot judge an approximate inverse with Start = \"" +
+                                inverseParams.get<std::string>("Start") + "\" and Polynomial = \"" +
+                                inverseParams.get<std::string>("Polynomial") +
+                                "\": its model describes Start = \"Block Jacobi\", Polynomial = \"Hyperpower\" "
+                                "(the defaults); name the Preconditioner instead");
   if (negA.is_null() || blockJacobi.is_null() || h2Operator.is_null())
     throw std::invalid_argument(who + "null operator");
   if (probe < 4) throw std::invalid_argument(who + "probe iterations must be >= 4");
@@ -83,6 +93,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   const double t_begin = now();
   PreconditionerChoice c;
   c.number_of_solves = numberOfSolves;
+  c.source_seconds = maxOverRanks(*comm, sourceSeconds);
   c.bj_setup_seconds = maxOverRanks(*comm, bjSetupSeconds);
   const int v = inverseParams.get<int>("Order");
   const double rtol = inverseParams.get<double>("Residual tolerance");
@@ -105,18 +116,23 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
     p.dot(q, d2());
     if (!(d2[0] > 0) || !(rz > 0))
       throw std::runtime_error(who + "cannot judge this problem: -A preconditioned by Block Jacobi is not positive "
-                               "definite (CG curvature " + std::to_string(d2[0]) + " at probe iteration " +
+                               "definite (CG curvature p.(-A)p = " + std::to_string(d2[0]) + ", r.z = " +
+                               std::to_string(rz) + " at probe iteration " +
                                std::to_string(k + 1) + "); neither preconditioned CG applies");
     const double a = rz / d2[0];
     r.update(-a, q, 1.0);
     blockJacobi->apply(r, z);
     r.dot(z, d1());
+    if (d1[0] < 0 || !std::isfinite(d1[0]))
+      throw std::runtime_error(who + "cannot judge this problem: Block Jacobi is not positive definite (r.z = " +
+                               std::to_string(d1[0]) + " at probe iteration " + std::to_string(k + 1) +
+                               "); neither preconditioned CG applies");
     const double b = d1[0] / rz;
     p.update(1.0, z, b);
     rz = d1[0];
     alphas.push_back(a);
     betas.push_back(b);
-    if (!(rz > 0)) break;  // converged to rounding: the Ritz values so far are all there is
+    if (rz == 0) break;  // converged to rounding: the Ritz values so far are all there is
   }
   c.bj_iteration_seconds = maxOverRanks(*comm, (now() - t_probe) / std::max<std::size_t>(1, alphas.size()));
   // Lanczos tridiagonal from the CG coefficients: T_kk = 1/a_k + b_{k-1}/a_{k-1},
@@ -185,7 +201,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
       if (p <= kExtraIterations && p < maxIt) continue;
       buildAt.push_back(p * perIteration);
       itsAt.push_back(its);
-      const double total = p * perIteration + numberOfSolves * its * c.inverse_iteration_seconds;
+      const double total = p * perIteration + static_cast<double>(numberOfSolves) * its * c.inverse_iteration_seconds;
       if (total < bestTotal) {
         bestTotal = total;
         c.hyperpower_iterations = p;
@@ -201,7 +217,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   for (std::size_t k = 0; k < buildAt.size(); ++k) {
     const double saving = c.bj_iterations * c.bj_iteration_seconds - itsAt[k] * c.inverse_iteration_seconds;
     if (saving > 0)
-      c.break_even_solves = std::min(c.break_even_solves, std::max(0.0, buildAt[k] - c.bj_setup_seconds) / saving);
+      c.break_even_solves = std::min(c.break_even_solves, buildAt[k] / saving);
   }
   c.choice = c.inverseTotal() < c.blockJacobiTotal() ? "Approximate inverse" : "Block Jacobi";
   c.probe_seconds = maxOverRanks(*comm, now() - t_begin);
@@ -212,7 +228,9 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
      << c.inverseTotal() << " s (construction " << c.inverse_construction_seconds << " s: "
      << c.hyperpower_iterations << " iterations to a residual ~" << c.inverse_residual << " x " << c.columns_per_iteration << " columns x " << (2 * v - 1)
      << " products x " << c.column_seconds * 1e3 << " ms; " << c.inverse_iterations << " CG iterations x "
-     << c.inverse_iteration_seconds * 1e3 << " ms); break-even after ";
+     << c.inverse_iteration_seconds * 1e3 << " ms";
+  if (c.source_seconds > 0) os << "; its H2 operator built for this in " << c.source_seconds << " s";
+  os << "); break-even after ";
   if (std::isfinite(c.break_even_solves))
     os << std::max(1.0, std::ceil(c.break_even_solves)) << " solves";
   else

@@ -8,7 +8,7 @@
 //
 // THE MODEL (every input measured on this problem, on this machine, before either is used;
 // its constants are measured ratios, benchmarks/inverse.md "Automatic"):
-//   Block Jacobi, n solves:   n x I_BJ x t_BJ
+//   Block Jacobi, n solves:   n x I_BJ x t_BJ   (its setup, already done, in neither total)
 //     t_BJ  seconds per CG iteration, measured: a probe of `probe` (30) CG iterations with Block
 //           Jacobi on a random right-hand side (the operator, the preconditioner and CG's
 //           vector work, as Belos does them).
@@ -33,19 +33,25 @@
 //              turns on, stops there), at most the p where r_p < "Residual tolerance",
 //       2v - 1 products per column (v - 1 with the operator's copy at "Operator tolerance", v with
 //              the iterate), kProductCost: their cost against 2v - 1 of the operator's own,
-//       kProductShare   the products' share of a construction (profiled: 0.75).
+//       kProductShare   the products' share of a construction (measured: 0.77).
 //     I_X  = I(r_P) = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r):
 //            measured at N = 25,921, alpha = 1.5 after 3 / 4 / 5 / 6 iterations: 129 / 71 / 41 / 28 CG
 //            iterations against the bound's 141 / 74 / 40 / 21),
 //     t_X  = t_BJ - (Block Jacobi's apply) + kInverseApplyRatio x (one apply of h2Operator).
-//   Break-even: the number of solves from which the inverse's total is the smaller.
+//   Break-even: the number of solves from which the inverse's total is the smaller.  Both totals
+//   count from the choice on: Block Jacobi is set up by then (the probe needs it) whichever is
+//   chosen, so its setup is in neither (the inverse's construction includes its own start).  The plan is a prediction: the library's
+//   TIME TO SOLUTION rule then decides from the measured iterations, so the iterate built can
+//   differ from the one predicted (FracH2_Hyperpower.hpp).
+// NOT JUDGED (std::invalid_argument naming the parameter): an inverse with Start = "Scaled
+// identity" or Polynomial = "Chebyshev", whose first iterates the model does not describe.
 // The choice is the smaller predicted total for numberOfSolves; on several ranks every input is
 // the maximum over the ranks, so every rank makes the same choice.
 //
 // ERRORS (std::invalid_argument naming the input): numberOfSolves < 1, a cgTolerance outside
 // (0, 1), null operators; std::runtime_error when the problem cannot be judged: the probe finds
-// M^{-1}(-A) not positive definite (a non-positive CG curvature or Ritz value: CG, hence both
-// predictions, would not apply).
+// M^{-1}(-A) not positive definite (a non-positive CG curvature, r.z or Ritz value: CG, hence
+// both predictions, would not apply).
 #pragma once
 
 #include "FracH2_H2Matrix.hpp"
@@ -81,9 +87,15 @@ struct PreconditionerChoice {
   double inverse_iteration_seconds = 0;
   int inverse_iterations = 0;
   double break_even_solves = 0;      ///< solves from which the inverse wins (inf: never)
-  double blockJacobiTotal() const { return bj_setup_seconds + number_of_solves * bj_iterations * bj_iteration_seconds; }
+  double source_seconds = 0;         ///< building the H2 operator the inverse would use (a dense A's; else 0)
+  /// The predicted seconds from the choice on (Block Jacobi is set up by then either way: its
+  /// setup is in neither total; the inverse's construction includes its own Block Jacobi start).
+  double blockJacobiTotal() const {
+    return static_cast<double>(number_of_solves) * bj_iterations * bj_iteration_seconds;
+  }
   double inverseTotal() const {
-    return inverse_construction_seconds + number_of_solves * inverse_iterations * inverse_iteration_seconds;
+    return inverse_construction_seconds +
+           static_cast<double>(number_of_solves) * inverse_iterations * inverse_iteration_seconds;
   }
 };
 
@@ -105,13 +117,14 @@ constexpr double kInverseApplyRatio = 1.5;
 /// h2Operator: the H2 operator whose products the inverse's construction would use (A itself,
 /// or for a dense A the H2 operator the inverse is built from) and h2Matrix its matrix (this
 /// rank's part: the block tree's near field); inverseParams: the approximate inverse's
-/// parameters (validated; Order and Residual tolerance are read); probe: CG iterations of the
-/// probe (>= 4).
+/// parameters (validated; Start, Polynomial, Order, Iterations and Residual tolerance are read);
+/// sourceSeconds: what building h2Operator cost when it exists only for this (a dense A's), reported;
+/// probe: CG iterations of the probe (>= 4).
 PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type>& negA,
                                           const Teuchos::RCP<const operator_type>& blockJacobi,
                                           double bjSetupSeconds, const Teuchos::RCP<const operator_type>& h2Operator,
                                           const H2Matrix<HostDevice>& h2Matrix,
                                           const Teuchos::ParameterList& inverseParams, int numberOfSolves,
-                                          double cgTolerance, int probe = 30);
+                                          double cgTolerance, double sourceSeconds = 0, int probe = 30);
 
 }  // namespace frach2

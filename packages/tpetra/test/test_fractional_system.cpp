@@ -27,7 +27,8 @@ using namespace frach2;
 constexpr double kAlpha = 1.5;
 
 struct Problem {
-  ParticleSet ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {21, 21, 1});
+  explicit Problem(int nx = 21) : ps(makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {nx, nx, 1})) {}
+  ParticleSet ps;
   double s = 2 * ps.spacing;
   Teuchos::RCP<const map_type> map = Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()));
   /// The dense -A (the exact kernel; global indices).
@@ -120,13 +121,16 @@ TEST(FractionalSystem, DefaultsSolveLikeTheDenseSystem) {
 // The default, Automatic: one solve gets Block Jacobi (the inverse's construction costs more
 // than its iterations save), and says so; many solves get the approximate inverse.
 TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
-  const Problem pb;
+  // (41 x 41: at 21 x 21 CG converges superlinearly in 48 iterations where the bound says ~200,
+  // and the choice for one solve is a toss-up; here Block Jacobi wins by ~15 solves' margin)
+  const Problem pb(41);
   const FractionalSystem one = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, Teuchos::ParameterList());
   EXPECT_EQ(one.choice.choice, "Block Jacobi") << one.choice.reason;
   EXPECT_TRUE(one.approximateInverse.is_null());
   ASSERT_FALSE(one.preconditioner.is_null());
   EXPECT_NE(one.choice.reason.find("break-even"), std::string::npos) << one.choice.reason;
   EXPECT_GT(one.choice.break_even_solves, 1.0);
+  EXPECT_TRUE(std::isfinite(one.choice.break_even_solves)) << "many solves must make the inverse pay";
   Teuchos::ParameterList many;
   many.set("Number of solves", 1000000);
   const FractionalSystem lots = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, many);
@@ -233,6 +237,9 @@ TEST(FractionalSystem, BadInputIsNamed) {
   order.sublist("Approximate inverse").set("Order", 1);
   expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, order); }, "Order");
   expectError([&] { createFractionalSystem(pb.map, pb.ps, 2.5, pb.s, systemParams("None")); }, "alpha");
+  Teuchos::ParameterList cheb = systemParams("Automatic");
+  cheb.sublist("Approximate inverse").set("Polynomial", std::string("Chebyshev"));
+  expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, cheb); }, "Polynomial");
   Teuchos::ParameterList solves = systemParams("Automatic");
   solves.set("Number of solves", 0);
   expectError([&] { createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, solves); }, "Number of solves");
