@@ -658,16 +658,19 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       // operator with the Operator/H2 parameters (on the host; only the inverse may go to the device).
       Teuchos::RCP<const DistOp> h2;
       OperatorBundle hb;
+      // Returns whether it built one (a dense A).
       auto inverseSource = [&] {
-        if (!h2.is_null()) return;
+        if (!h2.is_null()) return false;
         h2 = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
-        if (h2.is_null()) {
+        if (!h2.is_null()) return false;
+        {
           Teuchos::ParameterList q(p);
           q.sublist("Operator").set("Type", std::string("H2"));
           q.sublist("Operator").sublist("H2").set("Execution space", std::string("Host"));
           hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
           h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
         }
+        return true;
       };
       bool automaticInverse = false;  // Automatic chose the inverse: built as far as it pays (below)
       double automaticCgSeconds = 0;  // (its predicted CG iteration: the same on every rank)
@@ -684,8 +687,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         prec = blockJacobi();
         const double bjSetup = secondsSince(tBJ);
         const auto tSource = Clock::now();
-        const bool built = Teuchos::rcp_dynamic_cast<const DistOp>(op.A).is_null();
-        inverseSource();  // (a dense A: an H2 operator to time the inverse's products on)
+        const bool built = inverseSource();  // (a dense A: an H2 operator to time the inverse's products on)
         const double sourceSeconds = built ? secondsSince(tSource) : 0.0;
         Teuchos::ParameterList ip(c.sublist("Approximate inverse"));
         ip.validateParametersAndSetDefaults(

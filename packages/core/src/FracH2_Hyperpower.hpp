@@ -597,7 +597,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
         tcg = 2.0 * best_t;
       }
       // the next iteration's cost: this one's x its growth over the previous one, in [1, 2]
-      // (after the first: 1.5, the growth measured from iteration 1 to 2 at N = 25,921 was 1.9)
+      // (after the first, with no growth to go by: 1.5)
       const double growth =
           p > 0 ? std::clamp(it.seconds / std::max(1e-9, st.iterations[p - 1].seconds), 1.0, 2.0) : 1.5;
       double cost = it.seconds * growth;

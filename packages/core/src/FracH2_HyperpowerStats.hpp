@@ -57,8 +57,8 @@ struct HyperpowerParams {
                                  ///< saves over n solves (FracH2_Hyperpower.hpp, TIME TO SOLUTION)
   double cg_tolerance = 1e-10;   ///< "CG tolerance": the solves' relative residual (that prediction)
   double cg_iteration_seconds = 0;  ///< "CG iteration seconds": one CG iteration with the inverse;
-                                    ///< 0 = 2 x one apply of the iterate (measured: the operator and
-                                    ///< the inverse are of a size, N = 25,921: 14.4 ms against 2 x 6)
+                                    ///< 0 = 2 x one apply of the iterate (the operator and the
+                                    ///< inverse are of about one size)
   /// TIME TO SOLUTION on several processes running the same iterations (ApproximateInverse on
   /// MPI ranks): agrees a measured time over them (the largest), so that all stop at the same
   /// iterate; called the same number of times on each.  Null: the value itself.

@@ -98,6 +98,19 @@ HpRun run(const Problem& p, const HyperpowerParams& hp) {
   return r;
 }
 
+/// Order 4, sigma 1e-3, to a residual of 0.05 with iterates at 1e-7 (the block-Jacobi start
+/// and time-to-solution tests).
+HyperpowerParams order4Params() {
+  HyperpowerParams hp;
+  hp.order = 4;
+  hp.sigma = 1e-3;
+  hp.max_iterations = 12;
+  hp.tolerance = 0.05;
+  hp.iterate_eps = 1e-7;
+  hp.final_eps = 1e-7;
+  return hp;
+}
+
 }  // namespace
 
 // Order 8 (the paper's Table 2 order), sigma 1e-2: the residual estimate matches the dense
@@ -323,13 +336,7 @@ TEST(Hyperpower, DivergenceReturnsTheBestIterateOrStops) {
 TEST(Hyperpower, BlockJacobiStartIsTheIterationOnTheScaledOperator) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
-  HyperpowerParams hp;
-  hp.order = 4;
-  hp.sigma = 1e-3;
-  hp.max_iterations = 12;
-  hp.tolerance = 0.05;
-  hp.iterate_eps = 1e-7;
-  hp.final_eps = 1e-7;
+  HyperpowerParams hp = order4Params();
   hp.start = InverseStart::ScaledIdentity;
   const HpRun si = run(p, hp);
   hp.start = InverseStart::BlockJacobi;
@@ -375,13 +382,7 @@ TEST(Hyperpower, BlockJacobiStartIsTheIterationOnTheScaledOperator) {
 TEST(Hyperpower, TimeToSolutionStopsWhereTheNextIterationDoesNotPay) {
   const Problem p = problem();
   const std::int64_t n = p.P.n;
-  HyperpowerParams hp;
-  hp.order = 4;
-  hp.sigma = 1e-3;
-  hp.max_iterations = 12;
-  hp.tolerance = 0.05;
-  hp.iterate_eps = 1e-7;
-  hp.final_eps = 1e-7;
+  HyperpowerParams hp = order4Params();
   const HpRun off = run(p, hp);
   hp.solves = 1000000000;
   hp.cg_iteration_seconds = 1.0;  // (fixed: the outcome must not depend on the machine's speed)

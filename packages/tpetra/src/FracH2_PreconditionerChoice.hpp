@@ -34,9 +34,7 @@
 //       2v - 1 products per column (v - 1 with the operator's copy at "Operator tolerance", v with
 //              the iterate), kProductCost: their cost against 2v - 1 of the operator's own,
 //       kProductShare   the products' share of a construction (measured: 0.77).
-//     I_X  = I(r_P) = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r):
-//            measured at N = 25,921, alpha = 1.5 after 3 / 4 / 5 / 6 iterations: 129 / 71 / 41 / 28 CG
-//            iterations against the bound's 141 / 74 / 40 / 21),
+//     I_X  = I(r_P) = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r)),
 //     t_X  = t_BJ - (Block Jacobi's apply) + kInverseApplyRatio x (one apply of h2Operator).
 //   Break-even: the number of solves from which the inverse's total is the smaller.  Both totals
 //   count from the choice on: Block Jacobi is set up by then (the probe needs it) whichever is
@@ -99,14 +97,9 @@ struct PreconditionerChoice {
   }
 };
 
-/// Measured ratios of the model (benchmarks/inverse.md, "Automatic"; calibrated on Case 2 steady,
-/// Nx = 161, alpha = 1.5, the H2 operator at the steady defaults, the inverse's defaults: 402
-/// Block Jacobi iterations against the CG bound's 316 from a 30-iteration probe; 4,517 sampled
-/// columns per iteration on average against 1,098 of the dense pass; 6 iterations against the
-/// recursion's 4; 4.04 ms of products per column against 0.885 ms per column of the operator
-/// itself, i.e. 0.65 x 7; products 77 % of the 143 s).
+/// Measured ratios of the model: their calibration is in benchmarks/inverse.md, "Session 11".
 constexpr double kBlockJacobiIterationFactor = 1.25;
-constexpr double kColumnsPerDenseColumnPerLevel = 0.445;  // (4.11 = 1 + 0.445 x its 7 coupling levels)
+constexpr double kColumnsPerDenseColumnPerLevel = 0.445;
 constexpr int kExtraIterations = 2;
 constexpr double kProductCost = 0.65;
 constexpr double kProductShare = 0.77;
