@@ -10,6 +10,8 @@ PKGS=(
   # the configs of many sibling packages (Epetra, Thyra, Xpetra, ...) and HDF5, so the
   # whole -dev set is needed for find_package(Trilinos) to succeed (ARCHITECTURE.md §6).
   trilinos-all-dev libhdf5-openmpi-dev
+  # Ifpack2 and MueLu (the near-field preconditioners) link Zoltan2's TPLs: the Scotch .so links.
+  libscotch-dev libptscotch-dev
   libopenmpi-dev openmpi-bin
   libeigen3-dev libgsl-dev libgtest-dev zlib1g-dev
   # An optimised BLAS behind libblas.so.3 (the dense reference operator is one GEMV per apply).

@@ -3,6 +3,7 @@
 #include "FracH2_ApproximateInverse_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_BelosSolve.hpp"
+#include "FracH2_FractionalSystem.hpp"
 #include "FracH2_TpetraTypes.hpp"
 
 #include <Teuchos_StandardParameterEntryValidators.hpp>
@@ -197,8 +198,9 @@ std::vector<ParamSpec> makeSpecs() {
       "diagonal blocks of the k-d tree's leaf clusters of 'Block size' points) or Approximate "
       "inverse (the paper's hyperpower H2 inverse of -A + sigma I, sublist 'Approximate inverse'; "
       "with Operator/Type = Dense it is built from an H2 matrix of the same kernel with the "
-      "Operator/H2 parameters)")
-      .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse"};
+      "Operator/H2 parameters), Ifpack2 (Ifpack2's 'Ifpack2 type' on -A's near field as a Tpetra::CrsMatrix, "
+      "sublist 'Ifpack2') or MueLu (algebraic multigrid on the near field, sublist 'MueLu')")
+      .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse", "Ifpack2", "MueLu"};
   range(add("Case 2 steady/Number of solves", T::Int, "1",
             "Preconditioner = Automatic: the number of solves with this matrix the choice is made "
             "for (the approximate inverse's construction pays off over many right-hand sides)"),
@@ -209,6 +211,15 @@ std::vector<ParamSpec> makeSpecs() {
   range(add("Case 2 steady/Block size", T::Int, "256",
             "Block Jacobi: maximum points per block (leaf size of the k-d tree that defines the blocks)"),
         1, false, 100000, false);
+  // The near-field preconditioners: the library's parameters (one meaning, one place).
+  {
+    const auto lib = getValidFractionalSystemParameters();
+    for (const char* name : {"Near field drop tolerance", "Near field diagonal shift", "Ifpack2 type"}) {
+      Teuchos::ParameterList one;
+      one.setEntry(name, lib->getEntry(name));
+      addLibraryList("Case 2 steady/", one);
+    }
+  }
   // The Belos sublist: validated against the chosen solver's own valid parameters.
   range(add("Case 2 steady/Belos/Convergence Tolerance", T::Double, "1e-10",
             "Belos: relative residual tolerance"),
@@ -412,6 +423,7 @@ void validateList(const Teuchos::ParameterList& list, const std::string& prefix,
     const auto& entry = list.entry(it);
     const std::string path = prefix + name;
     if (entry.isList()) {
+      if (isPassThroughSublist(path)) continue;  // (Ifpack2 / MueLu validate it: checkPassThroughSublists)
       if (isBelosSublist(path)) {
         const auto& belos = Teuchos::getValue<Teuchos::ParameterList>(entry);
         validateBelosParameters(belosSolverName(root), belos);
@@ -485,6 +497,10 @@ const std::vector<ParamSpec>& parameterSpecs() {
 
 bool isBelosSublist(const std::string& path) { return path == "Case 2 steady/Belos"; }
 
+bool isPassThroughSublist(const std::string& path) {
+  return path == "Case 2 steady/Ifpack2" || path == "Case 2 steady/MueLu";
+}
+
 bool userGave(const Teuchos::ParameterList& user, const std::string& path) {
   const auto parts = splitPath(path);
   const Teuchos::ParameterList* l = &user;
@@ -555,6 +571,20 @@ void applySetOption(Teuchos::ParameterList& user, const std::string& assignment)
     setTyped(sublistAt(user, parts, parts.size() - 1), parts.back(), t, value, where);
     return;
   }
+  for (const char* pass : {"Case 2 steady/Ifpack2/", "Case 2 steady/MueLu/"}) {
+    const std::string prefix = pass;
+    if (path.compare(0, prefix.size(), prefix) != 0 || parts.size() != 3) continue;
+    // Ifpack2 / MueLu parameters: typed as the text reads (an int, a double, true/false, else a
+    // string); they validate the list themselves.
+    int iv;
+    double dv;
+    bool bv;
+    const ParamType t = parseInt(value, iv) ? ParamType::Int
+                        : parseDouble(value, dv) ? ParamType::Double
+                        : parseBool(value, bv) ? ParamType::Bool : ParamType::String;
+    setTyped(sublistAt(user, parts, parts.size() - 1), parts.back(), t, value, where);
+    return;
+  }
   const ParamSpec* spec = findSpec(path);
   if (!spec) {
     std::string prefix;
@@ -575,6 +605,25 @@ Teuchos::RCP<Teuchos::ParameterList> validateAndFill(const Teuchos::ParameterLis
   // which needs rho(A) and T; here only whether the user chose is known).
   if (userGave(user, "Operator/H2/Compression tolerance"))
     full->sublist("Operator").set("Transient accuracy", 0.0);
+  // Ifpack2's and MueLu's own lists: checked by them now, before anything is built.
+  if (full->get<std::string>("Problem") == "Case 2 steady") {
+    const auto& c = full->sublist("Case 2 steady");
+    const std::string pc = c.get<std::string>("Preconditioner");
+    const auto lib = getValidFractionalSystemParameters();
+    for (const char* sub : {"Ifpack2", "MueLu"}) {
+      if (pc != sub) continue;
+      const Teuchos::ParameterList& given =
+          c.isSublist(sub) ? c.sublist(sub) : Teuchos::getValue<Teuchos::ParameterList>(lib->getEntry(sub));
+      try {
+        if (pc == "Ifpack2")
+          validateIfpack2Parameters(c.get<std::string>("Ifpack2 type"), given);
+        else
+          validateMueLuParameters(given);
+      } catch (const std::exception& e) {
+        throw std::invalid_argument("Case 2 steady/" + pc + ": " + e.what());
+      }
+    }
+  }
   return full;
 }
 
@@ -614,6 +663,12 @@ std::string parameterHelp() {
     if (!p.choices.empty()) out << "\n      one of: " << join(p.choices);
     out << "\n";
   }
+  out << "\n[Case 2 steady/Ifpack2]\n  Parameters of the Ifpack2 preconditioner 'Ifpack2 type' (Preconditioner = "
+         "Ifpack2), given to it as they are and validated by Ifpack2 before the operator is built; absent: "
+         "Ifpack2's defaults (BLOCK_RELAXATION: blocks = the H2 operator's leaves).\n";
+  out << "\n[Case 2 steady/MueLu]\n  MueLu's parameter list (Preconditioner = MueLu), validated by MueLu before "
+         "the operator is built; absent: "
+      << getValidFractionalSystemParameters()->getEntry("MueLu").docString() << "\n";
   out << "\n[Case 2 steady/Belos]\n  Any parameter of the chosen Belos solver "
          "(validated against its getValidParameters()); the two above are FracH2's defaults.\n";
   return out.str();

@@ -33,6 +33,10 @@ const std::vector<ParamSpec>& parameterSpecs();
 /// Names of sublists whose content is validated elsewhere (the Belos solver list).
 bool isBelosSublist(const std::string& path);
 
+/// Sublists given to another package as they are (Case 2 steady/Ifpack2, /MueLu): not checked
+/// against FracH2's table; Ifpack2 / MueLu validate them (validateIfpack2Parameters, ...).
+bool isPassThroughSublist(const std::string& path);
+
 /// The valid list with every default set.
 Teuchos::RCP<Teuchos::ParameterList> defaultParameters();
 

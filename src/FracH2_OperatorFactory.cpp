@@ -47,7 +47,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
   if (type == "Dense") {
     using Dense = DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
     const std::int64_t n = particles.size();
-    auto dense = collectively(comm, [&] {
+    auto dense = collectively(comm, "build", [&] {
       return Teuchos::rcp(new Dense(rowMap, [&](GlobalOrdinal i, double* row) {
         const double* xi = particles.coords.data() + i * dim;
         for (std::int64_t j = 0; j < n; ++j)
@@ -66,7 +66,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     const auto& hp = params.sublist("Operator").sublist("H2");
     H2Params h2 = h2ParamsFromList(hp, s);
     // Execution space = Cuda that cannot work is refused before the build (one rank, the library)
-    collectively(comm, [&] { requireH2Placement(hp, comm); });
+    collectively(comm, "parameters", [&] { requireH2Placement(hp, comm); });
     const double eps = hp.isParameter("Compression tolerance") ? hp.get<double>("Compression tolerance") : 0.0;
     const bool compressed = eps > 0;
     // The operator is a DistributedH2Operator: each rank keeps the block rows of its subtrees
@@ -78,7 +78,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     const bool automaticM = compressed && eps >= kAutomaticMMinTolerance;  // the rule applies (warns)
     auto cstats = std::make_shared<CompressionStats>();
     auto build = [&] {
-      return collectively(comm, [&] {
+      return collectively(comm, "compression", [&] {
         if (!compressed && builtAsParts)
           return std::make_shared<const H2Matrix<HostDevice>>(buildH2MatrixPart<HostDevice>(
               particles.coords.data(), particles.size(), dim, kernel, h2, comm.getSize(), comm.getRank()));
@@ -158,7 +158,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     const std::string png = hp.get<std::string>("Block structure PNG");
     // Rank 0 writes, every rank learns the outcome (a failed write must not leave the
     // other ranks waiting in the next collective).
-    collectively(comm, [&] {
+    collectively(comm, "output", [&] {
       if (!png.empty() && comm.getRank() == 0) writeBlockStructurePNG(K->clusterTree(), K->blockTree(), png);
     });
     std::string partNote;
@@ -168,7 +168,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     auto D = Teuchos::rcp(new DistOp(rowMap, K, particles.volumes));
     // Operator/H2/Execution space = Cuda: the whole matrix to the GPU (one rank; every rank
     // learns a refusal)
-    collectively(comm, [&] {
+    collectively(comm, "device", [&] {
       const auto place = h2PlacementFromList(hp);
       D->setExecutionSpace(place.first, place.second);
     });

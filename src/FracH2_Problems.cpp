@@ -433,17 +433,20 @@ void writeFieldFiles(const Teuchos::ParameterList& p, const Discretization& disc
   // A heat map needs a plane: 1D runs write none (documented with the parameter).
   const std::string png = disc.dim >= 2 ? out.get<std::string>("PNG file") : std::string();
   if (profile.empty() && vtk.empty() && png.empty()) return;
-  const auto all = gatherToRoot(u);
-  if (!root) return;
-  if (!profile.empty())
-    writeFileAtomically(profile, profileCsv(disc.dim, disc.particles.coords, all, disc.h, exact));
-  if (!vtk.empty())
-    writeFileAtomically(vtk, fieldVtk(disc.dim, disc.particles.coords, {{"u", all}}, title));
-  if (!png.empty()) {
-    std::string note;
-    writeFileAtomically(png, fieldPng(disc.dim, disc.particles.coords, all, disc.h, "u", &note));
-    table.row("heat map", png + ": " + note);
-  }
+  // Rank 0 writes after the gather; a failed write stops every rank with its message.
+  collectively(*u.getMap()->getComm(), "output", [&] {
+    const auto all = gatherToRoot(u);
+    if (!root) return;
+    if (!profile.empty())
+      writeFileAtomically(profile, profileCsv(disc.dim, disc.particles.coords, all, disc.h, exact));
+    if (!vtk.empty())
+      writeFileAtomically(vtk, fieldVtk(disc.dim, disc.particles.coords, {{"u", all}}, title));
+    if (!png.empty()) {
+      std::string note;
+      writeFileAtomically(png, fieldPng(disc.dim, disc.particles.coords, all, disc.h, "u", &note));
+      table.row("heat map", png + ": " + note);
+    }
+  });
 }
 
 }  // namespace
@@ -461,7 +464,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   // --- particles ---------------------------------------------------------------
   auto t0 = Clock::now();
   // (every rank reads a particle file: the outcome is agreed on, see FracH2_Collective.hpp)
-  const Discretization disc = collectively(*comm, [&] { return makeDiscretization(p); });
+  const Discretization disc = collectively(*comm, "particles", [&] { return makeDiscretization(p); });
   const auto N = static_cast<GlobalOrdinal>(disc.particles.size());
   const double tParticles = secondsSince(t0);
   timings.set("particles", tParticles);
@@ -618,7 +621,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       const std::string historyFile = c.get<std::string>("History file");
       // Written by rank 0, agreed by all: a failed write stops every rank with the same
       // message (no rank waits in the gather below for one that threw).
-      collectively(*comm, [&] {
+      collectively(*comm, "output", [&] {
         if (root && !historyFile.empty()) writeFileAtomically(historyFile, history.str());
       });
       if (!historyFile.empty()) table.row("history", historyFile + " (" + std::to_string(recorded) + " rows)");
@@ -647,7 +650,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
       auto blockJacobi = [&] {
         std::int64_t nBlocks = 0;
         // The LU memory check may fail on some ranks only: all stop with its message.
-        auto bj = collectively(*comm, [&] {
+        auto bj = collectively(*comm, "block-jacobi", [&] {
           return createBlockJacobiPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, c.get<int>("Block size"),
                                                  &nBlocks);
         });
@@ -692,7 +695,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         Teuchos::ParameterList ip(c.sublist("Approximate inverse"));
         ip.validateParametersAndSetDefaults(
             *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
-        const auto choice = collectively(*comm, [&] {
+        const auto choice = collectively(*comm, "preconditioner-choice", [&] {
           return choosePreconditioner(negA, prec, bjSetup, h2, h2->part(), ip, nSolves, cgTol, sourceSeconds);
         });
         timings.set("preconditioner_choice", choice.probe_seconds + choice.source_seconds);
@@ -729,6 +732,43 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
       } else if (pcName == "Block Jacobi") {
         prec = blockJacobi();
+      } else if (pcName == "Ifpack2" || pcName == "MueLu") {
+        // Ifpack2 / MueLu on -A's near field as a Tpetra::CrsMatrix (the library's factory:
+        // FracH2_NearFieldPreconditioners.hpp); a dense A: the near field of an H2 operator.
+        inverseSource();
+        const auto tNear = Clock::now();
+        FractionalSystem sys;
+        sys.A = h2;
+        Teuchos::ParameterList lp;
+        lp.set("Preconditioner", pcName);
+        lp.set("Near field drop tolerance", c.get<double>("Near field drop tolerance"));
+        lp.set("Near field diagonal shift", c.get<double>("Near field diagonal shift"));
+        lp.set("Ifpack2 type", c.get<std::string>("Ifpack2 type"));
+        for (const char* sub : {"Ifpack2", "MueLu"})
+          if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
+        collectively(*comm, "near-field", [&] { createPreconditioner(sys, disc.particles, disc.alpha, disc.s, lp); });
+        prec = sys.preconditioner;
+        const auto& ns = sys.nearFieldStats;
+        double bytes = ns.local_bytes, maxBytes = 0;
+        Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 1, &bytes, &maxBytes);
+        const double tNearSetup = secondsSince(tNear);
+        timings.set("preconditioner_setup", tNearSetup);
+        const std::string what = pcName == "Ifpack2" ? "Ifpack2 " + c.get<std::string>("Ifpack2 type") : "MueLu";
+        js.object("near_field")
+            .set("entries", static_cast<long long>(ns.global_entries))
+            .set("dropped_entries", static_cast<long long>(ns.dropped_entries))
+            .set("drop_tolerance", c.get<double>("Near field drop tolerance"))
+            .set("max_bytes_per_rank", maxBytes)
+            .set("matrix_seconds", ns.seconds)
+            .set("preconditioner", what)
+            .set("setup_seconds", tNearSetup);
+        table.row("near field", fmt(static_cast<double>(ns.global_entries), 4) + " entries (" +
+                                    fmt(static_cast<double>(ns.global_entries) / static_cast<double>(N), 4) +
+                                    " per row, " + fmt(static_cast<double>(ns.dropped_entries), 4) + " dropped), " +
+                                    fmt(maxBytes / 1e6, 4) + " MB on the largest rank, " + fmt(ns.seconds, 3) + " s");
+        table.row("preconditioner setup", what + " on the near field, " + fmt(tNearSetup, 4) + " s");
+        h2 = Teuchos::null;  // (a dense A's throw-away H2 operator: its near field is copied)
+        hb = OperatorBundle();
       }
       if (pcName == "Approximate inverse") {
         // The inverse is built from the whole H2 matrix of the kernel on every rank
@@ -745,7 +785,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
           invList.set("CG tolerance", cgTol);
           invList.set("CG iteration seconds", automaticCgSeconds);
         }
-        auto inv = collectively(*comm, [&] {
+        auto inv = collectively(*comm, "inverse", [&] {
           return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, invList);
         });
         h2 = Teuchos::null;
@@ -753,7 +793,7 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         const double tInverse = secondsSince(tInv);
         // The preconditioner follows Operator/H2/Execution space: on the GPU, its applies too.
         const auto place = h2PlacementFromList(p.sublist("Operator").sublist("H2"));
-        collectively(*comm, [&] { inv->setExecutionSpace(place.first, place.second); });
+        collectively(*comm, "device", [&] { inv->setExecutionSpace(place.first, place.second); });
         const auto& hs = inv->stats();
         // (the parts' bytes added over the ranks)
         auto mem = inv->inverse().memoryStats();
@@ -807,7 +847,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         if (root) progressOut << w.str() << std::endl;
         js.set("warning", w.str().substr(16));
       }
-      const SolveResult sr = solveWithBelos(negA, prec, B, X, solver, c.sublist("Belos"));
+      const SolveResult sr =
+          collectively(*comm, "solve", [&] { return solveWithBelos(negA, prec, B, X, solver, c.sublist("Belos")); });
       const double tSolve = secondsSince(t0);
       // The true residual ||A U - q|| / ||q||, not Belos' estimate.
       MV r(rowMap, 1);

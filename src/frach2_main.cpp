@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
   {
     auto comm = Tpetra::getDefaultComm();
     const bool root = comm->getRank() == 0;
+    frach2::prepareStageAgreement(*comm);  // (every step below is a stage: FracH2_CollectiveStage.hpp)
     try {
       std::string xmlFile, summaryFile;
       std::vector<std::string> sets;
@@ -72,7 +73,7 @@ int main(int argc, char** argv) {
       }
       // Every rank reads the XML file: one that cannot (a file visible on some nodes only)
       // must not leave the others waiting in the problem's first collective.
-      auto params = frach2::app::collectively(*comm, [&] {
+      auto params = frach2::app::collectively(*comm, "parameters", [&] {
         auto user = xmlFile.empty() ? Teuchos::rcp(new Teuchos::ParameterList("FracH2"))
                                     : frach2::app::readParameterFile(xmlFile);
         for (const auto& s : sets) frach2::app::applySetOption(*user, s);
@@ -86,12 +87,14 @@ int main(int argc, char** argv) {
       auto out = frach2::app::runProblem(*params, comm, std::cerr);
       if (root) {
         std::cout << "FracH2 " << params->get<std::string>("Problem") << "\n" << out.table;
-        const std::string sf = params->sublist("Output").get<std::string>("Summary file");
-        if (!sf.empty()) {
-          frach2::app::writeFileAtomically(sf, out.summary.str() + "\n");
-          std::cout << "summary written to " << sf << "\n";
-        }
       }
+      // (rank 0 writes the summary; a failed write stops every rank with its message)
+      frach2::app::collectively(*comm, "output", [&] {
+        const std::string sf = params->sublist("Output").get<std::string>("Summary file");
+        if (!root || sf.empty()) return;
+        frach2::app::writeFileAtomically(sf, out.summary.str() + "\n");
+        std::cout << "summary written to " << sf << "\n";
+      });
     } catch (const std::exception& e) {
       if (root) {
         std::string msg = e.what();

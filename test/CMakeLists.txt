@@ -42,6 +42,29 @@ function(frach2_expect_failure name regex)
 endfunction()
 include(${CMAKE_CURRENT_SOURCE_DIR}/bad-input/cases.cmake)
 
+# --- a failure on one rank inside a collective step stops every rank (FRACH2_TEST_FAIL) ------
+if(FRACH2_ENABLE_MPI_TESTS)
+  set(_fault_common "--set;Discretization/Nx=21;--set;Operator/Type=H2;--set;Output/VTK file=;--set;Output/PNG file=")
+  foreach(np 2 3)
+    foreach(case "compression|Block Jacobi" "block-jacobi|Block Jacobi" "near-field|Ifpack2"
+                 "inverse|Approximate inverse" "solve|Block Jacobi" "output|Block Jacobi")
+      string(REPLACE "|" ";" parts "${case}")
+      list(GET parts 0 stage)
+      list(GET parts 1 pc)
+      math(EXPR rank "${np} - 1")
+      add_test(NAME cli_fault_${stage}_np${np}
+               COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:frach2>
+                       "-DARGS=${_fault_common};--set;Case 2 steady/Preconditioner=${pc}"
+                       -DSTAGE=${stage} -DRANK=${rank} -DLIMIT=60
+                       -DWORKDIR=${CMAKE_CURRENT_BINARY_DIR}/cli_fault_${stage}_np${np}
+                       "-DMPIEXEC=${MPIEXEC_EXECUTABLE};${MPIEXEC_NUMPROC_FLAG};${np};${FRACH2_MPIEXEC_EXTRA_FLAGS}"
+                       -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_fault.cmake)
+      set_tests_properties(cli_fault_${stage}_np${np} PROPERTIES PROCESSORS ${np} TIMEOUT 90
+                           ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;FRACH2_HOST_THREADS=1")
+    endforeach()
+  endforeach()
+endif()
+
 # --- the shipped XML files: each parses and validates, and runs at a small size with its
 # numbers checked against an independent reference (reference/*.csv, or a second operator)
 file(GLOB FRACH2_XML_FILES ${FRACH2_SOURCE_DIR}/xml-params/*.xml)

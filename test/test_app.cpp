@@ -103,6 +103,35 @@ TEST(Case2SteadyH2, ApproximateInversePreconditioner) {
   EXPECT_LT(1.5 * its[1], its[0]);
 }
 
+// Preconditioner = Ifpack2 / MueLu on the near field (FracH2_NearFieldPreconditioners.hpp), from
+// frach2's parameters: the dense solution's u(0) (reference/case2_dense_summary.csv, Nx = 41), the
+// summary's near-field numbers, and a pass-through Ifpack2 parameter (--set) that takes effect.
+TEST(Case2SteadyH2, Ifpack2AndMueLuOnTheNearField) {
+  double ref = 0;
+  for (const auto& row : frach2test::readCsv("case2_dense_summary.csv"))
+    if (row.at("grid") == "nodal" && row.at("Nx") == "41" && row.at("alpha") == "1.5") ref = refNumber(row, "u_origin");
+  ASSERT_NE(ref, 0.0);
+  std::vector<double> its;
+  for (const std::vector<std::string> extra :
+       {std::vector<std::string>{"Case 2 steady/Preconditioner=Ifpack2"},
+        {"Case 2 steady/Preconditioner=Ifpack2", "Case 2 steady/Ifpack2 type=RELAXATION",
+         "Case 2 steady/Ifpack2/relaxation: type=Symmetric Gauss-Seidel", "Case 2 steady/Ifpack2/relaxation: sweeps=2"},
+        {"Case 2 steady/Preconditioner=MueLu"}, {"Case 2 steady/Preconditioner=Diagonal"}}) {
+    std::vector<std::string> args = {"Discretization/Nx=41", "Operator/Type=H2"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto out = runFrach2(args);
+    const double u0 = out.summary.number("u_origin");
+    its.push_back(out.summary.number("iterations"));
+    std::printf("  %s: CG %.0f iterations, u(0) %.12f vs dense %.12f\n", extra.back().c_str(), its.back(), u0, ref);
+    EXPECT_NEAR(u0, ref, 1e-4 * std::abs(ref)) << extra.back();
+    if (extra.back() != "Case 2 steady/Preconditioner=Diagonal") {
+      EXPECT_GT(out.summary.number("near_field/entries"), 9 * 41 * 41);
+      EXPECT_GT(out.summary.number("near_field/setup_seconds"), 0.0);
+    }
+  }
+  for (int k = 0; k < 3; ++k) EXPECT_LT(its[k], its[3]) << "case " << k << " against point Jacobi";
+}
+
 // Preconditioner = Automatic (the default): Block Jacobi for one solve, the approximate inverse
 // when its construction is spread over enough solves; the model's iteration counts against the
 // iterations CG then takes (the times are measured, so only the counts are asserted), and both

@@ -3,6 +3,8 @@
 add_library(frach2_tpetra
   src/FracH2_TpetraOperators.cpp
   src/FracH2_PreconditionerChoice.cpp
+  src/FracH2_NearFieldPreconditioners.cpp
+  src/FracH2_CollectiveStage.cpp
   src/FracH2_BelosSolve.cpp)
 target_include_directories(frach2_tpetra PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

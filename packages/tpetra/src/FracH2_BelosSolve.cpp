@@ -1,5 +1,6 @@
 // The only translation unit that includes Belos (its templates are slow to compile).
 #include "FracH2_BelosSolve.hpp"
+#include "FracH2_CollectiveStage.hpp"
 
 #include <BelosLinearProblem.hpp>
 #include <BelosSolverFactory.hpp>
@@ -72,15 +73,20 @@ SolveResult solveWithBelos(const Teuchos::RCP<const operator_type>& A,
   if (!problem->setProblem())
     throw std::runtime_error("Belos: the linear problem could not be set up");
   solver->setProblem(problem);
-  SolveResult r;
-  r.converged = solver->solve() == Belos::Converged;
-  r.iterations = solver->getNumIters();
-  try {
-    r.achievedTolerance = solver->achievedTol();
-  } catch (...) {
-    r.achievedTolerance = -1;
-  }
-  return r;
+  // (a stage: an exception on one rank inside Belos' collectives stops every rank)
+  const auto& comm = *B->getMap()->getComm();
+  prepareStageAgreement(comm);
+  return collectiveStage(comm, "solve", [&] {
+    SolveResult r;
+    r.converged = solver->solve() == Belos::Converged;
+    r.iterations = solver->getNumIters();
+    try {
+      r.achievedTolerance = solver->achievedTol();
+    } catch (...) {
+      r.achievedTolerance = -1;
+    }
+    return r;
+  });
 }
 
 }  // namespace frach2

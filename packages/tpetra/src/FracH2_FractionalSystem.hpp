@@ -18,7 +18,10 @@
 //                   is predicted to reach the answers of "Number of solves" (1) CG solves to
 //                   "Convergence tolerance" (1e-10) sooner; sys.choice says which and why:
 //                   FracH2_PreconditionerChoice.hpp), "Approximate inverse" (the hyperpower H2
-//                   inverse of -A + sigma I), "Block Jacobi", "Diagonal" or "None";
+//                   inverse of -A + sigma I), "Block Jacobi", "Ifpack2" ("Ifpack2 type", sublist
+//                   "Ifpack2"), "MueLu" (sublist "MueLu"): both on -A's near field as a
+//                   Tpetra::CrsMatrix (nearFieldMatrix, "Near field drop tolerance"),
+//                   "Diagonal" or "None";
 //   "Approximate inverse" sublist: ApproximateInverse::getValidParameters();
 //   "Block size":   Block Jacobi's points per block (256).
 // Declarations only: defined and instantiated for FracH2's Tpetra types in
@@ -29,6 +32,7 @@
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Stats.hpp"
+#include "FracH2_NearFieldPreconditioners.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_TpetraTypes.hpp"
@@ -52,6 +56,8 @@ struct FractionalSystem {
   double operatorSampledError = 0;   ///< ||A - A_exact|| / ||A_exact|| measured on 64 sampled rows
   H2MemoryStats operatorMemory;      ///< of this rank's part of A's H2 matrix (one rank: all of it)
   PreconditionerChoice choice;       ///< "Automatic": what it chose and why (empty choice otherwise)
+  Teuchos::RCP<const crs_matrix_type> nearField;  ///< "Ifpack2" / "MueLu": -A's near field they precondition
+  NearFieldStats nearFieldStats;                  ///< of nearField (entries, bytes, seconds)
 };
 
 /// The valid parameters of createFractionalSystem, with their defaults and documentation.

@@ -8,16 +8,21 @@
 #include "FracH2_FractionalSystem.hpp"
 #include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_CommPartExchange.hpp"
+#include "FracH2_CollectiveStage.hpp"
+#include "FracH2_NearFieldPreconditioners.hpp"
 
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
 
+#include <Teuchos_CommHelpers.hpp>
 #include <Teuchos_StandardParameterEntryValidators.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <sstream>
 #include <string>
 
 namespace frach2 {
@@ -37,6 +42,28 @@ Teuchos::RCP<const operator_type> negatedOperator(const Teuchos::RCP<const opera
 }
 // ---- createFractionalSystem (FracH2_FractionalSystem.hpp) ----------------------------
 
+namespace {
+// "name = value, sublist: {...}" of a small parameter list, for documentation strings.
+std::string describeList(const Teuchos::ParameterList& list) {
+  std::string out;
+  for (auto it = list.begin(); it != list.end(); ++it) {
+    if (!out.empty()) out += ", ";
+    const auto& e = list.entry(it);
+    out += "\"" + list.name(it) + "\" = ";
+    if (e.isList())
+      out += "{" + describeList(Teuchos::getValue<Teuchos::ParameterList>(e)) + "}";
+    else if (e.isType<std::string>())
+      out += "\"" + Teuchos::getValue<std::string>(e) + "\"";
+    else {
+      std::ostringstream o;
+      e.leftshift(o, false);
+      out += o.str();
+    }
+  }
+  return out;
+}
+}  // namespace
+
 Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() {
   auto p = Teuchos::rcp(new Teuchos::ParameterList("Fractional system"));
   Teuchos::ParameterList h2(*H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
@@ -54,9 +81,11 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "to reach the answers of \"Number of solves\" CG solves to \"Convergence tolerance\" sooner: "
          "FracH2_PreconditionerChoice.hpp; FractionalSystem::choice says which and why), \"Approximate inverse\" "
          "(hyperpower H2 inverse of -A + sigma I, sublist \"Approximate inverse\"), \"Block Jacobi\" (exact "
-         "inverses of k-d tree blocks of \"Block size\" points), \"Diagonal\" or \"None\"",
-         Teuchos::rcp(new Teuchos::StringValidator(
-             Teuchos::tuple<std::string>("Automatic", "Approximate inverse", "Block Jacobi", "Diagonal", "None"))));
+         "inverses of k-d tree blocks of \"Block size\" points), \"Ifpack2\" (Ifpack2's \"Ifpack2 "
+         "type\" on -A's near field as a Tpetra::CrsMatrix, sublist \"Ifpack2\"), \"MueLu\" (MueLu on the near "
+         "field, sublist \"MueLu\"), \"Diagonal\" or \"None\"",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>(
+             "Automatic", "Approximate inverse", "Block Jacobi", "Ifpack2", "MueLu", "Diagonal", "None"))));
   p->set("Number of solves", 1,
          "Automatic: the CG solves with this matrix the choice is made for (>= 1; the approximate inverse's "
          "construction pays off over many right-hand sides)",
@@ -67,6 +96,29 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "Parameters of the approximate inverse (ApproximateInverse::getValidParameters)");
   p->set("Block size", 256, "Block Jacobi: maximum points per block (>= 1)",
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1 << 30)));
+  p->set("Near field drop tolerance", 0.0,
+         "Ifpack2, MueLu: off-diagonal entries of the near-field matrix with |a_ij| < tolerance sqrt(|a_ii a_jj|) "
+         "are left out, in [0, 1)",
+         Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(0.0, 1.0)));
+  p->set("Near field diagonal shift", 0.0,
+         "Ifpack2, MueLu: a_ii += shift |a_ii| on the near-field matrix (>= 0): the DD kernel's near field is "
+         "not positive definite, which factorizations (RILUK, ILUT) may need",
+         Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(0.0, 1e300)));
+  p->set("Ifpack2 type", std::string(kDefaultIfpack2Type),
+         "Ifpack2: the Ifpack2::Factory preconditioner (RELAXATION, CHEBYSHEV, RILUK, ILUT, SCHWARZ, "
+         "BLOCK_RELAXATION: blocks = the H2 operator's leaves unless \"partitioner: type\" is given, ...)");
+  p->set("Ifpack2", Teuchos::ParameterList(),
+         "Ifpack2: the preconditioner's parameters, given to it as they are (Ifpack2 validates them); "
+         "default: none (Ifpack2's own defaults; BLOCK_RELAXATION: blocks = the leaves, Dense container)");
+  p->sublist("Ifpack2").disableRecursiveValidation();
+  {
+    Teuchos::ParameterList muelu;
+    defaultMueLuParameters(muelu);
+    p->set("MueLu", muelu,
+           "MueLu: its parameter list (MueLu's simple format; MueLu validates it), the particles' coordinates "
+           "added as user data; default: " + describeList(muelu));
+    p->sublist("MueLu").disableRecursiveValidation();
+  }
   return p;
 }
 
@@ -146,20 +198,27 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   const Teuchos::ParameterList p = validatedSystemParameters(params);
   const auto map = sys.A->getRangeMap();
   checkParticles(map, particles);
+  const auto& comm = *map->getComm();
+  prepareStageAgreement(comm);  // (each step below is a stage: a failure on one rank stops all)
   std::string which = p.get<std::string>("Preconditioner");
   const auto t0 = std::chrono::steady_clock::now();
   sys.preconditioner = Teuchos::null;
   sys.approximateInverse = Teuchos::null;
+  sys.nearField = Teuchos::null;
+  sys.nearFieldStats = NearFieldStats();
   sys.choice = PreconditionerChoice();
   if (which == "Automatic") {
     if (sys.negA.is_null()) sys.negA = negatedOperator(sys.A);
-    Teuchos::RCP<const operator_type> bj =
-        createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
+    Teuchos::RCP<const operator_type> bj = collectiveStage(comm, "block-jacobi", [&] {
+      return createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
+    });
     const double bjSetup = secondsSince(t0);
     Teuchos::ParameterList ip(p.sublist("Approximate inverse"));
     ip.validateParametersAndSetDefaults(*Inverse::getValidParameters());
-    sys.choice = choosePreconditioner(sys.negA, bj, bjSetup, sys.A, sys.A->part(), ip,
-                                      p.get<int>("Number of solves"), p.get<double>("Convergence tolerance"));
+    sys.choice = collectiveStage(comm, "preconditioner-choice", [&] {
+      return choosePreconditioner(sys.negA, bj, bjSetup, sys.A, sys.A->part(), ip, p.get<int>("Number of solves"),
+                                  p.get<double>("Convergence tolerance"));
+    });
     which = sys.choice.choice;
     if (which == "Block Jacobi") sys.preconditioner = bj;
   }
@@ -171,18 +230,38 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
       invList.set("CG tolerance", p.get<double>("Convergence tolerance"));
       invList.set("CG iteration seconds", sys.choice.inverse_iteration_seconds);
     }
-    const Teuchos::RCP<Inverse> P = createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
-                                                             h2ParamsFromList(p.sublist("H2"), smoothingLength),
-                                                             invList);
+    const Teuchos::RCP<Inverse> P = collectiveStage(comm, "inverse", [&] {
+      return createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
+                                      h2ParamsFromList(p.sublist("H2"), smoothingLength), invList);
+    });
     const auto place = h2PlacementFromList(p.sublist("H2"));  // (as the operator: Execution space)
     P->setExecutionSpace(place.first, place.second);
     sys.approximateInverse = P;
     sys.preconditioner = P;
+  } else if (which == "Ifpack2" || which == "MueLu") {
+    NearFieldOptions nf;
+    nf.drop_tolerance = p.get<double>("Near field drop tolerance");
+    nf.diagonal_shift = p.get<double>("Near field diagonal shift");
+    collectiveStage(comm, "near-field", [&] {
+      sys.nearField = nearFieldMatrix(*sys.A, particles.volumes, nf, &sys.nearFieldStats);
+    });
+    collectiveStage(comm, "near-field-preconditioner", [&] {
+    if (which == "Ifpack2") {
+      const std::string type = p.get<std::string>("Ifpack2 type");
+      const std::vector<LocalOrdinal> leaves =
+          type == "BLOCK_RELAXATION" ? leafOfLocalRow(*sys.A, *sys.nearField) : std::vector<LocalOrdinal>();
+      sys.preconditioner =
+          createIfpack2Preconditioner(sys.nearField, type, p.sublist("Ifpack2"), leaves.empty() ? nullptr : &leaves);
+    } else {
+      sys.preconditioner = createMueLuPreconditioner(sys.nearField, p.sublist("MueLu"), &particles);
+    }
+    });
   } else if (which == "Diagonal") {
     sys.preconditioner = createDiagonalPreconditioner(map, particles, alpha, smoothingLength);
   } else if (which == "Block Jacobi" && sys.preconditioner.is_null()) {
-    sys.preconditioner =
-        createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
+    sys.preconditioner = collectiveStage(comm, "block-jacobi", [&] {
+      return createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
+    });
   }
   sys.preconditionerSeconds = secondsSince(t0);
 }
@@ -252,6 +331,14 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
   const Teuchos::ParameterList p = validatedSystemParameters(params);
   checkParticles(map, particles);
   const DDKernel<> kernel(particles.dim, alpha, smoothingLength);  // checks alpha, s
+  // Ifpack2's and MueLu's own lists, checked before the operator is built (a typo costs nothing)
+  try {
+    if (p.get<std::string>("Preconditioner") == "Ifpack2")
+      validateIfpack2Parameters(p.get<std::string>("Ifpack2 type"), p.sublist("Ifpack2"));
+    if (p.get<std::string>("Preconditioner") == "MueLu") validateMueLuParameters(p.sublist("MueLu"));
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(std::string("createFractionalSystem: ") + e.what());
+  }
   const auto& hp = p.sublist("H2");
   const H2Params h2 = h2ParamsFromList(hp, smoothingLength);
   const double eps = hp.get<double>("Compression tolerance");
@@ -260,7 +347,9 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
   const auto t0 = std::chrono::steady_clock::now();
   using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
   const bool oneRank = map->getComm()->getSize() == 1;
+  prepareStageAgreement(*map->getComm());  // (a failure on one rank in a stage stops all)
   std::shared_ptr<const H2Matrix<HostDevice>> K;
+  collectiveStage(*map->getComm(), "compression", [&] {
   if (eps > 0) {
     CompressionParams cp;
     cp.eps = eps;
@@ -290,6 +379,7 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
                                                         particles.coords.data(), particles.size(), particles.dim, 64)
                                    .first;
   }
+  });
   {
     auto A = Teuchos::rcp(new DistOp(map, K, particles.volumes));
     const auto place = h2PlacementFromList(hp);
