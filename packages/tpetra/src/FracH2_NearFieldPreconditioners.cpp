@@ -249,6 +249,15 @@ Teuchos::RCP<const operator_type> createIfpack2Preconditioner(const Teuchos::RCP
   }
   if (P.is_null()) throw std::invalid_argument(who + "Ifpack2::Factory does not know this type");
   Teuchos::ParameterList list(params);
+  if (type == "BLOCK_RELAXATION" && M->getComm()->getSize() > 1 && list.isType<std::string>("relaxation: type")) {
+    // Ifpack2 13.2's block Gauss-Seidel dereferences a null vector on more than one rank (a
+    // segfault in ContainerImpl::DoGSBlock, measured at Nx = 161 on 2 ranks): refused by name.
+    const std::string r = list.get<std::string>("relaxation: type");
+    if (r == "Gauss-Seidel" || r == "Symmetric Gauss-Seidel")
+      throw std::invalid_argument(who + "\"relaxation: type\" = \"" + r + "\" crashes Ifpack2 13.2 on more than one "
+                                  "MPI rank (this run has " + std::to_string(M->getComm()->getSize()) +
+                                  "); use \"Jacobi\" (the default) or one rank");
+  }
   if (type == "BLOCK_RELAXATION" && blockOfLocalRow && !list.isParameter("partitioner: type")) {
     if (blockOfLocalRow->size() != M->getNodeNumRows())
       throw std::invalid_argument(who + "the block of each local row: " + std::to_string(blockOfLocalRow->size()) +

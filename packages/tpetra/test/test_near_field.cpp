@@ -231,6 +231,18 @@ TEST(NearField, BadPreconditionerInputIsNamed) {
   p.set("Ifpack2 type", std::string("RELAXATION"));
   p.sublist("Ifpack2").set("relaxation: tipe", std::string("Jacobi"));
   expectMessage(p, "Ifpack2", "relaxation: tipe");
+  // Ifpack2 13.2's block Gauss-Seidel crashes on several ranks: refused there, by name.
+  if (g.map->getComm()->getSize() > 1) {
+    Teuchos::ParameterList b;
+    b.set("Preconditioner", std::string("Ifpack2"));
+    b.sublist("Ifpack2").set("relaxation: type", std::string("Symmetric Gauss-Seidel"));
+    try {
+      createFractionalSystem(g.map, g.ps, kAlpha, g.s, b);
+      ADD_FAILURE() << "block SGS on several ranks was accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("Symmetric Gauss-Seidel"), std::string::npos) << e.what();
+    }
+  }
   Teuchos::ParameterList q;
   q.set("Preconditioner", std::string("MueLu"));
   q.sublist("MueLu").set("smoother: tipe", std::string("RELAXATION"));
