@@ -13,6 +13,7 @@
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_OperatorFactory.hpp"
 #include "FracH2_PreconditionerChoice.hpp"
+#include "FracH2_TreeMap.hpp"
 
 #include "FracH2_FundamentalSolution.hpp"
 #include "FracH2_DDKernel.hpp"
@@ -481,7 +482,17 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   table.row("MPI ranks", std::to_string(comm->getSize()));
 
   // --- operator ----------------------------------------------------------------
-  auto rowMap = Teuchos::rcp(new map_type(N, 0, comm));
+  // The rows of each rank: on several ranks whole subtrees of the H2 operator's cluster tree
+  // (makeTreeMap: the distributed operator then needs no Import/Export per apply, and Block
+  // Jacobi's leaves lie within one rank, so its apply needs no communication); one rank: 0 .. N-1.
+  Teuchos::RCP<const map_type> rowMap = Teuchos::rcp(new map_type(N, 0, comm));
+  if (comm->getSize() > 1) {
+    ClusterTreeParams tp;
+    tp.leaf_size = p.sublist("Operator").sublist("H2").get<int>("Leaf size");
+    const ClusterTree tree(disc.particles.coords.data(), N, disc.dim, tp);
+    if (tree.numLeaves() >= comm->getSize())  // (else the contiguous map; an H2 operator refuses)
+      rowMap = makeTreeMap<LocalOrdinal, GlobalOrdinal, Node>(tree, comm);
+  }
   // The transient accuracy rule (Operator/Transient accuracy): eps = min(1e-6, c / (rho(A) T)).
   Teuchos::ParameterList pOperator = p;
   if ((problem == "Case 1 transient" || problem == "Case 2 transient") &&

@@ -2,12 +2,12 @@
 
 #include "FracH2_BlockJacobi_decl.hpp"
 #include "FracH2_Memory.hpp"
-
-#include <algorithm>
-#include "FracH2_ReplicatedApply_def.hpp"
+#include "FracH2_ReplicatedApply_def.hpp"  // requireApplyArguments
 
 #include <Teuchos_LAPACK.hpp>
+#include <Tpetra_MultiVector.hpp>
 
+#include <algorithm>
 #include <sstream>
 #include <stdexcept>
 
@@ -17,37 +17,38 @@ template <class SC, class LO, class GO, class NO>
 BlockJacobiOperator<SC, LO, GO, NO>::BlockJacobiOperator(const Teuchos::RCP<const map_type>& rowMap,
                                                          const std::vector<std::vector<GO>>& blocks,
                                                          const EntryFunction& entry)
-    : base_type(rowMap) {
-  const GO n = this->globalSize();
-  std::vector<char> seen(static_cast<std::size_t>(n), 0);
+    : rowMap_(rowMap) {
+  if (rowMap_.is_null()) throw std::invalid_argument("Block Jacobi preconditioner: the row map is null");
+  const std::size_t nLocal = rowMap_->getNodeNumElements();
   {
     // the LU factors of this rank's blocks (a "Block size" of 100,000 would be 80 GB)
     double need = 0;
     std::size_t largest = 0;
     for (const auto& rows : blocks) {
-      bool mine = false;
-      for (GO g : rows) mine = mine || (g >= 0 && g < n && rowMap->isNodeGlobalElement(g));
-      if (mine) need += double(rows.size()) * double(rows.size()) * sizeof(SC);
+      need += double(rows.size()) * double(rows.size()) * sizeof(SC);
       largest = std::max(largest, rows.size());
     }
     requireHostMemory(need, "Block Jacobi preconditioner: the LU factors of " + std::to_string(blocks.size()) +
                                 " blocks of up to " + std::to_string(largest) + " points",
                       "expected a smaller \"Block size\"", 0.8);
   }
+  std::vector<char> seen(nLocal, 0);
   Teuchos::LAPACK<int, SC> lapack;
   for (std::size_t b = 0; b < blocks.size(); ++b) {
     const auto& rows = blocks[b];
-    bool mine = false;
-    for (GO g : rows) {
-      if (g < 0 || g >= n || seen[g]++)
-        throw std::invalid_argument("Block Jacobi preconditioner: the blocks are not a partition of 0 .. N-1");
-      mine = mine || rowMap->isNodeGlobalElement(g);
-    }
-    if (!mine) continue;
     Block blk;
-    blk.rows = rows;
+    for (GO g : rows) {
+      const LO l = rowMap_->getLocalElement(g);
+      if (l == Teuchos::OrdinalTraits<LO>::invalid())
+        throw std::invalid_argument("Block Jacobi preconditioner: block " + std::to_string(b) + " holds row " +
+                                    std::to_string(g) + ", which this rank does not own (blocks are of own rows)");
+      if (seen[l]++)
+        throw std::invalid_argument("Block Jacobi preconditioner: row " + std::to_string(g) +
+                                    " is in two blocks (expected a partition of this rank's rows)");
+      blk.localRow.push_back(l);
+    }
     const int m = static_cast<int>(rows.size());
-    for (GO g : rows) blk.localRow.push_back(rowMap->getLocalElement(g));
+    if (m == 0) continue;
     blk.lu.resize(static_cast<std::size_t>(m) * m);
     for (int j = 0; j < m; ++j)
       for (int i = 0; i < m; ++i) blk.lu[i + static_cast<std::size_t>(j) * m] = entry(rows[i], rows[j]);
@@ -62,8 +63,11 @@ BlockJacobiOperator<SC, LO, GO, NO>::BlockJacobiOperator(const Teuchos::RCP<cons
     }
     blocks_.push_back(std::move(blk));
   }
-  for (GO g = 0; g < n; ++g)
-    if (!seen[g]) throw std::invalid_argument("Block Jacobi preconditioner: the blocks do not cover every point");
+  for (std::size_t l = 0; l < nLocal; ++l)
+    if (!seen[l])
+      throw std::invalid_argument("Block Jacobi preconditioner: row " +
+                                  std::to_string(rowMap_->getGlobalElement(static_cast<LO>(l))) +
+                                  " is in no block (expected a partition of this rank's rows)");
 }
 
 template <class SC, class LO, class GO, class NO>
@@ -74,20 +78,27 @@ std::size_t BlockJacobiOperator<SC, LO, GO, NO>::localMemoryBytes() const {
 }
 
 template <class SC, class LO, class GO, class NO>
-void BlockJacobiOperator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal,
-                                                         std::size_t ldy, std::size_t nv) const {
-  Teuchos::LAPACK<int, SC> lapack;
+void BlockJacobiOperator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
+                                                SC beta) const {
+  requireApplyArguments(*rowMap_, X, Y, mode, "Block Jacobi preconditioner");
+  const std::size_t nv = X.getNumVectors();
   std::vector<SC> rhs;
+  Teuchos::LAPACK<int, SC> lapack;
+  // (X may be Y: each block reads its rows into rhs before it writes them)
+  auto y = Y.getLocalViewHost(Tpetra::Access::ReadWrite);
+  auto x = X.getLocalViewHost(Tpetra::Access::ReadOnly);
   for (const auto& b : blocks_) {
-    const int m = static_cast<int>(b.rows.size());
+    const int m = static_cast<int>(b.localRow.size());
     rhs.resize(static_cast<std::size_t>(m) * nv);
     for (std::size_t c = 0; c < nv; ++c)
-      for (int i = 0; i < m; ++i) rhs[i + c * m] = xFull[b.rows[i] + c * ldx];
+      for (int i = 0; i < m; ++i) rhs[i + c * m] = x(b.localRow[i], c);
     int info = 0;
     lapack.GETRS('N', m, static_cast<int>(nv), b.lu.data(), m, b.pivots.data(), rhs.data(), m, &info);
     for (std::size_t c = 0; c < nv; ++c)
-      for (int i = 0; i < m; ++i)
-        if (b.localRow[i] >= 0) yLocal[b.localRow[i] + c * ldy] = rhs[i + c * m];
+      for (int i = 0; i < m; ++i) {
+        SC& out = y(b.localRow[i], c);
+        out = beta == SC(0) ? alpha * rhs[i + c * m] : beta * out + alpha * rhs[i + c * m];
+      }
   }
 }
 

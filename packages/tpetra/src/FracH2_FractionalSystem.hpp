@@ -99,8 +99,10 @@ Teuchos::RCP<const operator_type> createDiagonalPreconditioner(const Teuchos::RC
 
 /// Block Jacobi for -A: exact (LU) inverses of the diagonal blocks of -A on the leaves of a
 /// k-d tree of the particles with at most blockSize points each (spatially compact
-/// clusters).  Checks the LU memory before it factors (std::runtime_error naming
-/// "Block size").  numBlocks, if given, receives the number of blocks.
+/// clusters), each leaf cut to the rows of each rank (so an apply needs no communication; a
+/// map of whole subtrees, makeTreeMap, cuts none).  Checks the LU memory before it factors
+/// (std::invalid_argument naming "Block size").  numBlocks, if given, receives the number of
+/// blocks over all ranks (collective then).
 Teuchos::RCP<const operator_type> createBlockJacobiPreconditioner(const Teuchos::RCP<const map_type>& map,
                                                                   const ParticleSet& particles, double alpha,
                                                                   double smoothingLength, int blockSize,

@@ -181,12 +181,21 @@ Teuchos::RCP<const operator_type> createBlockJacobiPreconditioner(const Teuchos:
   ClusterTreeParams tp;
   tp.leaf_size = blockSize;
   const ClusterTree tree(x, particles.size(), d, tp);
+  // Each rank: its own rows of every leaf (a leaf whose points lie on several ranks is cut into
+  // one block per rank: the apply then needs no communication).
   std::vector<std::vector<GlobalOrdinal>> blocks;
   for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
-    blocks.emplace_back();
-    for (auto k = tree.begin(t); k < tree.end(t); ++k) blocks.back().push_back(tree.perm()[k]);
+    std::vector<GlobalOrdinal> mine;
+    for (auto k = tree.begin(t); k < tree.end(t); ++k)
+      if (map->isNodeGlobalElement(tree.perm()[k])) mine.push_back(tree.perm()[k]);
+    if (mine.empty()) continue;
+    blocks.push_back(std::move(mine));
   }
-  if (numBlocks) *numBlocks = static_cast<std::int64_t>(blocks.size());
+  if (numBlocks) {
+    long long local = static_cast<long long>(blocks.size()), all = 0;
+    Teuchos::reduceAll(*map->getComm(), Teuchos::REDUCE_SUM, 1, &local, &all);
+    *numBlocks = static_cast<std::int64_t>(all);
+  }
   return Teuchos::rcp(new BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(
       map, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) { return -kernel(x + i * d, x + j * d) * V[j]; }));
 }

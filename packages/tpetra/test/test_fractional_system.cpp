@@ -162,7 +162,7 @@ TEST(FractionalSystem, BlockJacobiAndDiagonalMatchTheirDenseDefinitions) {
     for (std::int64_t i = 0; i < n; ++i) EXPECT_NEAR(y(i), x(i) / M(i, i), 1e-13 * std::fabs(x(i) / M(i, i)));
   }
   // Block Jacobi with 64-point blocks: the blocks are the leaves of the k-d tree (input
-  // order); their union is every row once, and on each y_t = B_tt^{-1} x_t.
+  // order) cut to each rank's rows; their union is every row once, and on each y_t = B_tt^{-1} x_t.
   {
     Teuchos::ParameterList p = systemParams("Block Jacobi");
     p.set("Block size", 64);
@@ -173,23 +173,29 @@ TEST(FractionalSystem, BlockJacobiAndDiagonalMatchTheirDenseDefinitions) {
     ClusterTreeParams tp;
     tp.leaf_size = 64;
     const ClusterTree tree(pb.ps.coords.data(), n, 2, tp);
+    // (each rank: its own rows of each leaf -- a leaf cut by the ranks is one block per rank)
     std::int64_t covered = 0;
     for (auto t = ClusterTree::levelBegin(tree.leafLevel()); t < tree.numNodes(); ++t) {
-      const auto nt = tree.end(t) - tree.begin(t);
-      ASSERT_LE(nt, 64);
+      ASSERT_LE(tree.end(t) - tree.begin(t), 64);
+      std::vector<std::int64_t> rows;
+      for (auto k = tree.begin(t); k < tree.end(t); ++k)
+        if (pb.map->isNodeGlobalElement(tree.perm()[k])) rows.push_back(tree.perm()[k]);
+      const auto nt = static_cast<std::int64_t>(rows.size());
+      if (nt == 0) continue;
       Eigen::MatrixXd Btt(nt, nt);
       Eigen::VectorXd xt(nt), yt(nt);
       for (std::int64_t a = 0; a < nt; ++a) {
-        const auto ia = tree.perm()[tree.begin(t) + a];
-        xt(a) = x(ia);
-        yt(a) = y(ia);
-        for (std::int64_t b = 0; b < nt; ++b) Btt(a, b) = M(ia, tree.perm()[tree.begin(t) + b]);
+        xt(a) = x(rows[a]);
+        yt(a) = y(rows[a]);
+        for (std::int64_t b = 0; b < nt; ++b) Btt(a, b) = M(rows[a], rows[b]);
       }
       const Eigen::VectorXd ref = Btt.partialPivLu().solve(xt);
       EXPECT_LT((yt - ref).norm(), 1e-12 * ref.norm()) << "block " << t;
       covered += nt;
     }
-    EXPECT_EQ(covered, n);
+    long long mine = covered, all = 0;
+    Teuchos::reduceAll(*pb.map->getComm(), Teuchos::REDUCE_SUM, 1, &mine, &all);
+    EXPECT_EQ(all, n);
   }
 }
 
