@@ -16,6 +16,7 @@
 #include <Tpetra_Import.hpp>
 #include <Tpetra_Vector.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
@@ -66,7 +67,6 @@ void defaultMueLuParameters(Teuchos::ParameterList& list) {
   list.set("multigrid algorithm", std::string("sa"));
   list.set("smoother: type", std::string("RELAXATION"));
   list.sublist("smoother: params").set("relaxation: type", std::string("Symmetric Gauss-Seidel"));
-  list.set("coarse: max size", 1000);
 }
 
 Teuchos::RCP<const crs_matrix_type> nearFieldMatrix(const DistOp& A, const std::vector<double>& volumes,
@@ -309,6 +309,13 @@ Teuchos::RCP<const operator_type> createMueLuPreconditioner(const Teuchos::RCP<c
       }
     }
     list.sublist("user data").set("Coordinates", X);
+  }
+  // At least two levels: a one-level MueLu hierarchy (coarse: max size >= N) on several ranks
+  // leaves CG stalled at a residual of 0.25 (measured, 21 x 21 on 2 ranks; two levels: 775
+  // iterations); unless given, the coarse level is at most min(1000, N / 8) rows.
+  if (!list.isParameter("coarse: max size")) {
+    const auto n = static_cast<long long>(M->getGlobalNumRows());
+    list.set("coarse: max size", static_cast<int>(std::max(16LL, std::min(1000LL, n / 8))));
   }
   Teuchos::RCP<Tpetra::Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>> op =
       Teuchos::rcp_const_cast<crs_matrix_type>(M);

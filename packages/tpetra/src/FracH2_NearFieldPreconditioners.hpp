@@ -37,8 +37,8 @@ using crs_matrix_type = Tpetra::CrsMatrix<Scalar, LocalOrdinal, GlobalOrdinal, N
 /// (benchmarks/mpi/README.md "Near-field preconditioners" measures them against the others):
 /// Ifpack2's block relaxation (Jacobi) on the H2 operator's leaves with Ifpack2's own parameters
 /// (positive definite for any near field: its blocks are principal blocks of -A), and MueLu's
-/// smoothed aggregation with a symmetric Gauss-Seidel smoother.  Known defect: on 2 ranks MueLu's
-/// CG does not converge on the 21 x 21 test (NOT understood yet; 1 rank: 8 iterations).
+/// smoothed aggregation with a symmetric Gauss-Seidel smoother (and createMueLuPreconditioner's
+/// "coarse: max size" rule).
 inline constexpr const char* kDefaultIfpack2Type = "BLOCK_RELAXATION";
 void defaultMueLuParameters(Teuchos::ParameterList& list);
 
@@ -96,7 +96,9 @@ Teuchos::RCP<const operator_type> createIfpack2Preconditioner(const Teuchos::RCP
 /// A MueLu (algebraic multigrid) preconditioner of M from MueLu's parameter list (its "simple"
 /// format, e.g. "multigrid algorithm" = "sa", "smoother: type", "coarse: max size", ...: MueLu
 /// validates it).  particles (optional): their coordinates go to MueLu as "user data/Coordinates"
-/// (rows of M's map) for the methods that use them.  Collective over M's ranks.
+/// (rows of M's map) for the methods that use them.  Without a "coarse: max size" the coarse level
+/// is at most min(1000, N / 8) rows (at least two levels: a one-level hierarchy stalls CG on
+/// several ranks).  Collective over M's ranks.
 Teuchos::RCP<const operator_type> createMueLuPreconditioner(const Teuchos::RCP<const crs_matrix_type>& M,
                                                             const Teuchos::ParameterList& params,
                                                             const ParticleSet* particles = nullptr);

@@ -180,10 +180,9 @@ TEST(NearField, Ifpack2AndMueLuPreconditionCgToTheDenseSolution) {
     std::string pc, type;
     double drop, shift;
   };
-  // (MueLu's coarse levels of the indefinite near field break CG on 2 ranks unshifted: measured)
   const Case cases[] = {{"Ifpack2", "RELAXATION", 0.0, 0.0}, {"Ifpack2", "RILUK", 0.0, 0.0},
                         {"Ifpack2", "SCHWARZ", 0.0, 0.0},    {"Ifpack2", "BLOCK_RELAXATION", 0.0, 0.0},
-                        {"Ifpack2", "RELAXATION", 1e-3, 0.0}, {"MueLu", "", 0.0, 1e-2}};
+                        {"Ifpack2", "RELAXATION", 1e-3, 0.0}, {"MueLu", "", 0.0, 0.0}};
   for (const auto& c : cases) {
     Teuchos::ParameterList p;
     p.set("Preconditioner", c.pc);
@@ -200,8 +199,10 @@ TEST(NearField, Ifpack2AndMueLuPreconditionCgToTheDenseSolution) {
                   c.pc.c_str(), c.type.c_str(), c.drop, its, jacobi, err,
                   static_cast<long long>(sys.nearFieldStats.global_entries));
     if (c.pc == "MueLu" && g.map->getComm()->getSize() > 1) {
-      // Known defect (benchmarks/mpi/README.md): MueLu's CG on several ranks does not converge here.
-      if (g.map->getComm()->getRank() == 0) std::printf("  (MueLu on several ranks: known defect, not asserted)\n");
+      // MueLu on several ranks is not reliable on this indefinite near field (measured: 21 x 21
+      // converges on 2 ranks in 1,411 iterations, stalls near 1e-9 on 3; benchmarks/mpi/README.md):
+      // what must hold is that a solve it does not finish is reported as such, never a wrong u.
+      if (its > 0) EXPECT_LT(err, 1e-6) << "MueLu converged to a wrong answer";
       continue;
     }
     ASSERT_GT(its, 0) << c.pc << " " << c.type;
@@ -213,7 +214,7 @@ TEST(NearField, Ifpack2AndMueLuPreconditionCgToTheDenseSolution) {
 
 // Bad Ifpack2 / MueLu input is named before the operator is built.
 TEST(NearField, BadPreconditionerInputIsNamed) {
-  const Grid g(11);
+  const Grid g(21);  // (8 leaves: up to 8 ranks)
   auto expectMessage = [&](const Teuchos::ParameterList& p, const std::string& a, const std::string& b) {
     try {
       createFractionalSystem(g.map, g.ps, kAlpha, g.s, p);
