@@ -758,6 +758,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
         for (const char* sub : {"Ifpack2", "MueLu"})
           if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
         collectively(*comm, "near-field", [&] { createPreconditioner(sys, disc.particles, disc.alpha, disc.s, lp); });
+        for (const auto& w : sys.warnings)
+          if (root) progressOut << "frach2: warning: " << w << std::endl;
         prec = sys.preconditioner;
         const auto& ns = sys.nearFieldStats;
         double bytes = ns.local_bytes, maxBytes = 0;

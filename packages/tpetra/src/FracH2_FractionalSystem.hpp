@@ -41,6 +41,8 @@
 #include <Teuchos_RCP.hpp>
 
 #include <functional>
+#include <string>
+#include <vector>
 
 namespace frach2 {
 
@@ -58,6 +60,11 @@ struct FractionalSystem {
   PreconditionerChoice choice;       ///< "Automatic": what it chose and why (empty choice otherwise)
   Teuchos::RCP<const crs_matrix_type> nearField;  ///< "Ifpack2" / "MueLu": -A's near field they precondition
   NearFieldStats nearFieldStats;                  ///< of nearField (entries, bytes, seconds)
+  /// What the caller must know and nothing stopped: the operator's measured error above 2 x its
+  /// Compression tolerance, non-uniform volumes (-A not symmetric: GMRES, not CG), the approximate
+  /// inverse's diverged / best-earlier / rejected-final iterate or a residual estimate >= 1.  Empty:
+  /// none.  (frach2 prints them; a library caller should.)
+  std::vector<std::string> warnings;
 };
 
 /// The valid parameters of createFractionalSystem, with their defaults and documentation.
@@ -65,7 +72,11 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters();
 
 /// The H2 operator of the DD kernel (alpha in (0, 2), smoothing length s > 0) on the
 /// particles, -A and the preconditioner the parameters name.  map: the rows of this rank
-/// (global indices 0 .. N-1 over the particles).  Collective over map's communicator.
+/// (global indices 0 .. N-1 over the particles; makeTreeMap's Map is the fast one: Block Jacobi's
+/// leaves then lie within one rank).  Non-uniform volumes make -A non-symmetric: "Automatic" and
+/// "Approximate inverse" are refused (std::invalid_argument naming the volumes), the others come
+/// with a warning (GMRES, not CG).  What the caller should know is in sys.warnings.  Collective
+/// over map's communicator.
 FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map, const ParticleSet& particles,
                                         double alpha, double smoothingLength, const Teuchos::ParameterList& params);
 
@@ -91,6 +102,9 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
 Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(
     const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
     double alpha, double smoothingLength, const H2Params& h2, const Teuchos::ParameterList& inverseList);
+
+/// The warnings an approximate inverse's statistics call for (FractionalSystem::warnings' wording).
+std::vector<std::string> inverseWarnings(const HyperpowerStats& stats);
 
 /// Point Jacobi for -A: the inverse of -diag(A) = -K(x_i, x_i) V_i on map's rows.
 Teuchos::RCP<const operator_type> createDiagonalPreconditioner(const Teuchos::RCP<const map_type>& map,

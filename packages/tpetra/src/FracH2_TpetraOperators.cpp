@@ -200,6 +200,24 @@ Teuchos::RCP<const operator_type> createBlockJacobiPreconditioner(const Teuchos:
       map, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) { return -kernel(x + i * d, x + j * d) * V[j]; }));
 }
 
+std::vector<std::string> inverseWarnings(const HyperpowerStats& st) {
+  std::vector<std::string> w;
+  const auto its = st.iterations.size();
+  if (st.diverged)
+    w.push_back("the hyperpower iteration diverged; iterate " + std::to_string(st.returned_iteration) + " of " +
+                std::to_string(its) + " (the best) is returned");
+  else if (st.returned_iteration > 0 && static_cast<std::size_t>(st.returned_iteration) < its)
+    w.push_back("iterate " + std::to_string(st.returned_iteration) + " of " + std::to_string(its) +
+                " (the best residual) is returned, not the last");
+  if (st.final_tolerance_rejected)
+    w.push_back("the recompression to the Final tolerance pushed the residual past 1; the iterate at the Iterate "
+                "tolerance is kept");
+  if (!(st.final_residual < 1.0))
+    w.push_back("its residual estimate ||(-A + sigma I) X - I||_2 ~ " + std::to_string(st.final_residual) +
+                " is not below 1: it may not precondition at all");
+  return w;
+}
+
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
                           const Teuchos::ParameterList& params) {
   using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
@@ -209,7 +227,28 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   checkParticles(map, particles);
   const auto& comm = *map->getComm();
   prepareStageAgreement(comm);  // (each step below is a stage: a failure on one rank stops all)
+  {  // (the operator's warnings stay; the preconditioner's are made anew)
+    std::vector<std::string> keep;
+    for (const auto& w : sys.warnings)
+      if (w.rfind("the H2 operator", 0) == 0) keep.push_back(w);
+    sys.warnings = keep;
+  }
   std::string which = p.get<std::string>("Preconditioner");
+  // -A = -K diag(V) is symmetric only for uniform volumes: CG, Automatic's model and the
+  // approximate inverse need it; the others work for GMRES, and the caller is told.
+  std::size_t differs = 0;
+  for (std::size_t i = 1; i < particles.volumes.size() && !differs; ++i)
+    if (std::fabs(particles.volumes[i] - particles.volumes[0]) > 1e-12 * std::fabs(particles.volumes[0])) differs = i;
+  if (differs) {
+    std::ostringstream v;
+    v << "the particle volumes are not uniform (V_0 = " << particles.volumes[0] << ", V_" << differs << " = "
+      << particles.volumes[differs] << "): -A = -K diag(V) is not symmetric";
+    if (which == "Automatic" || which == "Approximate inverse")
+      throw std::invalid_argument("createPreconditioner: Preconditioner = \"" + which + "\" needs a symmetric -A, but " +
+                                  v.str() + "; name \"Block Jacobi\", \"Ifpack2\", \"Diagonal\" or \"None\" and "
+                                  "solve with GMRES");
+    sys.warnings.push_back(v.str() + ": solve with GMRES, not CG");
+  }
   const auto t0 = std::chrono::steady_clock::now();
   sys.preconditioner = Teuchos::null;
   sys.approximateInverse = Teuchos::null;
@@ -245,6 +284,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     });
     const auto place = h2PlacementFromList(p.sublist("H2"));  // (as the operator: Execution space)
     P->setExecutionSpace(place.first, place.second);
+    for (const auto& w : inverseWarnings(P->stats())) sys.warnings.push_back("Approximate inverse: " + w);
     sys.approximateInverse = P;
     sys.preconditioner = P;
   } else if (which == "Ifpack2" || which == "MueLu") {
@@ -374,6 +414,13 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
           particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, exchange, &cs));
     }
     sys.operatorSampledError = cs.measured_error;
+    if (!cs.tolerance_reached) {
+      std::ostringstream w;
+      w << "the H2 operator's measured relative error " << cs.measured_error << " (64 rows against direct kernel "
+        << "sums) exceeds 2 x its Compression tolerance " << eps << ": raise H2/Chebyshev points per dimension "
+        << "(now " << h2.cheb_points << ") or loosen the tolerance";
+      sys.warnings.push_back(w.str());
+    }
   } else if (oneRank) {
     K = std::make_shared<const H2Matrix<HostDevice>>(
         buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), particles.dim, kernel, h2));

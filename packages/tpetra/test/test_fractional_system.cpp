@@ -258,3 +258,39 @@ TEST(FractionalSystem, BadInputIsNamed) {
   nan.coords[5] = std::numeric_limits<double>::quiet_NaN();
   expectError([&] { createFractionalSystem(pb.map, nan, kAlpha, pb.s, systemParams("None")); }, "finite");
 }
+
+// What nothing stops but the caller must know comes back in FractionalSystem::warnings, and what
+// would be silently wrong is refused: an operator that misses its tolerance (m = 3 for 1e-12),
+// non-uniform volumes (-A not symmetric: the CG-only choices refused by name, the others warn).
+TEST(FractionalSystem, WarningsAndRefusalsReachTheCaller) {
+  const Problem pb;
+  auto has = [](const std::vector<std::string>& ws, const std::string& needle) {
+    for (const auto& w : ws)
+      if (w.find(needle) != std::string::npos) return true;
+    return false;
+  };
+  {
+    Teuchos::ParameterList p = systemParams("Diagonal");
+    p.sublist("H2").set("Chebyshev points per dimension", 3);
+    p.sublist("H2").set("Compression tolerance", 1e-12);
+    const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, p);
+    EXPECT_GT(sys.operatorSampledError, 2e-12);
+    EXPECT_TRUE(has(sys.warnings, "Compression tolerance")) << (sys.warnings.empty() ? "" : sys.warnings[0]);
+    const FractionalSystem good = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, systemParams("Diagonal"));
+    EXPECT_TRUE(good.warnings.empty()) << good.warnings[0];
+  }
+  ParticleSet uneven = pb.ps;
+  uneven.volumes[5] *= 1.5;
+  for (const std::string pc : {"Automatic", "Approximate inverse"}) {
+    try {
+      createFractionalSystem(pb.map, uneven, kAlpha, pb.s, systemParams(pc));
+      ADD_FAILURE() << pc << " accepted non-uniform volumes";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("not uniform"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(pc), std::string::npos) << e.what();
+    }
+  }
+  const FractionalSystem bj = createFractionalSystem(pb.map, uneven, kAlpha, pb.s, systemParams("Block Jacobi"));
+  EXPECT_TRUE(has(bj.warnings, "GMRES"));
+}
+
