@@ -40,6 +40,11 @@ function(frach2_expect_failure name regex)
     set_tests_properties(cli_${name}_np2 PROPERTIES PROCESSORS 2 TIMEOUT 120)  # a hang fails, not blocks
   endif()
 endfunction()
+# Stand-ins for a CUDA operator library of another API / without a version (bad-input cases).
+add_library(frach2_fake_device_other_api MODULE fake_device_library.cpp)
+add_library(frach2_fake_device_no_version MODULE fake_device_library.cpp)
+target_compile_definitions(frach2_fake_device_no_version PRIVATE FAKE_NO_VERSION)
+set_target_properties(frach2_fake_device_other_api frach2_fake_device_no_version PROPERTIES PREFIX "lib")
 include(${CMAKE_CURRENT_SOURCE_DIR}/bad-input/cases.cmake)
 
 # --- a failure on one rank inside a collective step stops every rank (FRACH2_TEST_FAIL) ------

@@ -32,13 +32,15 @@ for t in frach2_kokkos_cuda_smoke frach2_h2_gpu_check; do
     cuobjdump --list-elf "$f" | grep -q sm_90 || { echo "[ci-compile] ERROR: no sm_90 code in $f" >&2; exit 1; }
   fi
 done
-# The CUDA operator library (frach2's Execution space = Cuda): sm_90 code, one exported symbol.
+# The CUDA operator library (frach2's Execution space = Cuda): sm_90 code, two exported symbols
+# (the entry point and its version, FracH2_DeviceMatrix.hpp).
 so="$build/frach2/packages/core/gpu/libfrach2_cuda_operator.so"
 [[ -f "$so" ]] || { echo "[ci-compile] ERROR: $so was not built" >&2; exit 1; }
 if command -v cuobjdump >/dev/null 2>&1; then
   cuobjdump --list-elf "$so" | grep -q sm_90 || { echo "[ci-compile] ERROR: no sm_90 code in $so" >&2; exit 1; }
 fi
 exports="$(nm -D --defined-only "$so" | awk '{print $NF}' | sort -u)"
-[[ "$exports" == "frach2_create_device_matrix" ]] || {
-  echo "[ci-compile] ERROR: $so exports more than frach2_create_device_matrix: $(echo "$exports" | head -5)" >&2; exit 1; }
+[[ "$exports" == "$(printf 'frach2_create_device_matrix\nfrach2_device_matrix_version')" ]] || {
+  echo "[ci-compile] ERROR: $so exports other than frach2_create_device_matrix and frach2_device_matrix_version:" \
+       "$(echo "$exports" | head -5)" >&2; exit 1; }
 echo "[ci-compile] GPU targets compiled (not run: no GPU here) in $(( $(date +%s) - start )) s"

@@ -86,6 +86,16 @@ frach2_expect_failure(execution_space_cuda_not_our_library
   "Operator/H2/Execution space = \"Cuda\"(: libz.so.1 is not FracH2's CUDA operator library \\(no symbol frach2_create_device_matrix| ${_one_gpu})"
   --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda"
   --set "Operator/H2/Device library=libz.so.1")
+# A library of another device-matrix API, or one without the version entry point: refused by name
+# before any C++ object crosses (test/fake_device_library.cpp).
+frach2_expect_failure(device_library_other_api
+  "Operator/H2/Execution space = \"Cuda\"(: .*libfrach2_fake_device_other_api.so speaks device-matrix API 1000 .*this program API| ${_one_gpu})"
+  --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda"
+  "--set" "Operator/H2/Device library=$<TARGET_FILE:frach2_fake_device_other_api>")
+frach2_expect_failure(device_library_no_version
+  "Operator/H2/Execution space = \"Cuda\"(: .*libfrach2_fake_device_no_version.so has no frach2_device_matrix_version| ${_one_gpu})"
+  --set "Operator/Type=H2" --set "Discretization/Nx=21" --set "Operator/H2/Execution space=Cuda"
+  "--set" "Operator/H2/Device library=$<TARGET_FILE:frach2_fake_device_no_version>")
 # (the default search must not find a library the runner's environment names)
 foreach(_t execution_space_cuda execution_space_cuda_missing_library execution_space_cuda_not_our_library)
   set_tests_properties(cli_${_t} PROPERTIES ENVIRONMENT "FRACH2_DEVICE_LIBRARY=")

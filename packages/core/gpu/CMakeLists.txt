@@ -54,7 +54,7 @@ endif()
 # libfrach2_cuda_operator.so: the H2 matrix on the GPU for frach2 itself (Operator/H2/Execution
 # space = Cuda), loaded at run time by a frach2 built with Debian's host-only Trilinos
 # (FracH2_DeviceMatrix.hpp says why).  The CUDA Kokkos and the engine are linked in and hidden:
-# the library exports frach2_create_device_matrix alone (cuda_operator.map).  Needs
+# the library exports frach2_create_device_matrix and frach2_device_matrix_version alone (cuda_operator.map).  Needs
 # position-independent code in Kokkos and the engine (scripts/gpu/build-cuda.sh sets it).
 option(FRACH2_BUILD_CUDA_OPERATOR "Engine-only CUDA build: libfrach2_cuda_operator.so for frach2's Execution space = Cuda" ON)
 if(FRACH2_BUILD_CUDA_OPERATOR)

@@ -205,6 +205,15 @@ class CudaMatrix final : public DeviceMatrix {
 }  // namespace
 }  // namespace frach2
 
+// (FRACH2_DEVICE_LIBRARY_API_SHIFT: a test build reports another API, for the loader's refusal)
+#ifndef FRACH2_DEVICE_LIBRARY_API_SHIFT
+#define FRACH2_DEVICE_LIBRARY_API_SHIFT 0
+#endif
+extern "C" __attribute__((visibility("default"))) void frach2_device_matrix_version(int* api, std::uint64_t* layout) {
+  if (api) *api = frach2::kDeviceMatrixApi + FRACH2_DEVICE_LIBRARY_API_SHIFT;
+  if (layout) *layout = frach2::deviceMatrixLayout();
+}
+
 extern "C" __attribute__((visibility("default"))) frach2::DeviceMatrix* frach2_create_device_matrix(
     const frach2::H2MatrixArrays* arrays, std::string* error) {
   try {

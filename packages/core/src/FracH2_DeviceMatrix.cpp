@@ -71,6 +71,20 @@ LoadedLibrary openLibrary(const std::string& library, const std::string& what) {
       throw std::invalid_argument(what + ": " + path + " is not FracH2's CUDA operator library (no symbol " +
                                   kCreateDeviceMatrixSymbol + ": " + (e ? e : "?") + ")");
     }
+    // Its API and layout, asked in plain C types before any C++ object crosses.
+    void* ver = dlsym(h, kDeviceMatrixVersionSymbol);
+    if (!ver)
+      throw std::invalid_argument(what + ": " + path + " has no " + kDeviceMatrixVersionSymbol +
+                                  " (built from older FracH2 sources): rebuild it from this FracH2's sources");
+    int api = -1;
+    std::uint64_t layout = 0;
+    reinterpret_cast<DeviceMatrixVersionFn>(ver)(&api, &layout);
+    if (api != kDeviceMatrixApi || layout != deviceMatrixLayout())
+      throw std::invalid_argument(what + ": " + path + " speaks device-matrix API " + std::to_string(api) +
+                                  " (layout " + std::to_string(layout) + "), this program API " +
+                                  std::to_string(kDeviceMatrixApi) + " (layout " +
+                                  std::to_string(deviceMatrixLayout()) +
+                                  "): build both from the same sources with the same compiler");
     LoadedLibrary l{path, reinterpret_cast<CreateDeviceMatrixFn>(sym)};
     loaded.push_back(l);
     return l;
@@ -86,14 +100,20 @@ LoadedLibrary openLibrary(const std::string& library, const std::string& what) {
 
 }  // namespace
 
+std::uint64_t deviceMatrixLayout() {
+  std::uint64_t h = 1469598103934665603ull;  // FNV-1a over the sizes
+  for (std::uint64_t v : {sizeof(H2MatrixArrays), sizeof(std::string), sizeof(std::vector<double>),
+                          sizeof(std::vector<std::vector<std::int64_t>>), sizeof(std::shared_ptr<const ClusterTree>),
+                          sizeof(void*), sizeof(DeviceMatrix)})
+    h = (h ^ v) * 1099511628211ull;
+  return h;
+}
+
 std::shared_ptr<DeviceMatrix> loadDeviceMatrix(const H2MatrixArrays& arrays, const std::string& space,
                                                const std::string& library, const std::string& what) {
   if (space != "Cuda")
     throw std::invalid_argument(what + ": execution space \"" + space + "\" has no device library (expected \"Cuda\")");
-  const LoadedLibrary lib = openLibrary(library, what);
-  if (arrays.api != kDeviceMatrixApi)
-    throw std::invalid_argument(what + ": the arrays are of device-matrix API " + std::to_string(arrays.api) +
-                                ", this program's is " + std::to_string(kDeviceMatrixApi));
+  const LoadedLibrary lib = openLibrary(library, what);  // (checks the library's API and layout)
   std::string error;
   DeviceMatrix* d = lib.create(&arrays, &error);
   if (!d) throw std::runtime_error(what + ": " + lib.path + " refused the H2 matrix: " + error);

@@ -31,6 +31,10 @@ constexpr int kDeviceMatrixApi = 3;
 constexpr const char* kCudaOperatorLibrary = "libfrach2_cuda_operator.so";
 /// Its entry point: DeviceMatrix* frach2_create_device_matrix(const H2MatrixArrays*, std::string* error).
 constexpr const char* kCreateDeviceMatrixSymbol = "frach2_create_device_matrix";
+/// Its version: void frach2_device_matrix_version(int* api, std::uint64_t* layout) (plain C types,
+/// so that it can be asked before any C++ object crosses): the loader refuses a library whose API
+/// or layout is not the program's.
+constexpr const char* kDeviceMatrixVersionSymbol = "frach2_device_matrix_version";
 
 /// Everything a device library needs to rebuild a whole H2Matrix (H2Matrix's constructor inputs:
 /// trees, ranks, symmetry, Chebyshev points, dense layout) and its stored values (host memory,
@@ -52,6 +56,11 @@ struct H2MatrixArrays {
   const double* dense = nullptr;
   std::int64_t dense_size = 0;
 };
+
+/// A fingerprint of the C++ layout both sides must share (sizes of the structs and of the standard
+/// types that cross the boundary, as this compiler and standard library lay them out).
+std::uint64_t deviceMatrixLayout();
+using DeviceMatrixVersionFn = void (*)(int* api, std::uint64_t* layout);
 
 /// A whole H2 matrix in a device's memory.
 class DeviceMatrix {
