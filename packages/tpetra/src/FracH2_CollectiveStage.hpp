@@ -46,26 +46,16 @@ void prepareStageAgreement(const Teuchos::Comm<int>& comm);
 template <class F>
 auto collectiveStage(const Teuchos::Comm<int>& comm, const std::string& stage, F&& step) -> decltype(step()) {
   using R = decltype(step());
-  prepareStageAgreement(comm);  // (every rank enters the stage: collective the first time only)
-  if (comm.getSize() == 1) {
-    testFailPoint(stage, 0);
-    return step();
-  }
-  std::string message;
-  bool failed = false, invalid = false;
   if constexpr (std::is_void_v<R>) {
-    try {
-      testFailPoint(stage, comm.getRank());
-      step();
-    } catch (const std::invalid_argument& e) {
-      failed = invalid = true;
-      message = e.what();
-    } catch (const std::exception& e) {
-      failed = true;
-      message = e.what();
-    }
-    agreeOnStage(comm, stage, failed, message, invalid);
+    collectiveStage(comm, stage, [&] { step(); return 0; });
   } else {
+    prepareStageAgreement(comm);  // (every rank enters the stage: collective the first time only)
+    if (comm.getSize() == 1) {
+      testFailPoint(stage, 0);
+      return step();
+    }
+    std::string message;
+    bool failed = false, invalid = false;
     R value{};
     try {
       testFailPoint(stage, comm.getRank());

@@ -251,7 +251,7 @@ Teuchos::RCP<const operator_type> createIfpack2Preconditioner(const Teuchos::RCP
   Teuchos::ParameterList list(params);
   if (type == "BLOCK_RELAXATION" && M->getComm()->getSize() > 1 && list.isType<std::string>("relaxation: type")) {
     // Ifpack2 13.2's block Gauss-Seidel dereferences a null vector on more than one rank (a
-    // segfault in ContainerImpl::DoGSBlock, measured at Nx = 161 on 2 ranks): refused by name.
+    // segfault in ContainerImpl::DoGSBlock): refused by name.
     const std::string r = list.get<std::string>("relaxation: type");
     if (r == "Gauss-Seidel" || r == "Symmetric Gauss-Seidel")
       throw std::invalid_argument(who + "\"relaxation: type\" = \"" + r + "\" crashes Ifpack2 13.2 on more than one "
@@ -311,8 +311,8 @@ Teuchos::RCP<const operator_type> createMueLuPreconditioner(const Teuchos::RCP<c
     list.sublist("user data").set("Coordinates", X);
   }
   // At least two levels: a one-level MueLu hierarchy (coarse: max size >= N) on several ranks
-  // leaves CG stalled at a residual of 0.25 (measured, 21 x 21 on 2 ranks; two levels: 775
-  // iterations); unless given, the coarse level is at most min(1000, N / 8) rows.
+  // stalls CG (benchmarks/mpi/README.md); unless given, the coarse level is at most
+  // min(1000, N / 8) rows.
   if (!list.isParameter("coarse: max size")) {
     const auto n = static_cast<long long>(M->getGlobalNumRows());
     list.set("coarse: max size", static_cast<int>(std::max(16LL, std::min(1000LL, n / 8))));

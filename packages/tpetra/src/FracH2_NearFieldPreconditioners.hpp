@@ -34,7 +34,7 @@ namespace frach2 {
 using crs_matrix_type = Tpetra::CrsMatrix<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 
 /// The defaults createFractionalSystem uses for "Preconditioner" = "Ifpack2" / "MueLu"
-/// (benchmarks/mpi/README.md "Near-field preconditioners" measures them against the others):
+/// (benchmarks/mpi/README.md "Near-field preconditioners" compares them with the others):
 /// Ifpack2's block relaxation (Jacobi) on the H2 operator's leaves with Ifpack2's own parameters
 /// (positive definite for any near field: its blocks are principal blocks of -A), and MueLu's
 /// smoothed aggregation with a symmetric Gauss-Seidel smoother (and createMueLuPreconditioner's
@@ -58,9 +58,9 @@ struct NearFieldOptions {
   /// off-diagonal entries with |a_ij| < drop_tolerance sqrt(|a_ii| |a_jj|) are left out, in [0, 1)
   double drop_tolerance = 0.0;
   /// a_ii += diagonal_shift |a_ii| (>= 0).  The DD kernel's near field is NOT positive definite
-  /// (its smoothed kernel has positive neighbours: measured at 41 x 41, alpha 1.5, lambda_min =
-  /// -9.7e-6 against -A's +1.4e-6), so factorizations of it (RILUK, ILUT) can break CG; a shift
-  /// makes it definite at a price in iterations.  Block relaxation and SGS need none.
+  /// (its smoothed kernel has positive neighbours; benchmarks/mpi/README.md), so factorizations of
+  /// it (RILUK, ILUT) can break CG; a shift makes it definite at a price in iterations.  Block
+  /// relaxation and SGS need none.
   double diagonal_shift = 0.0;
 };
 
