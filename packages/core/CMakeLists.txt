@@ -11,6 +11,8 @@ set(FRACH2_CORE_SOURCES
   src/FracH2_DeviceMatrix.cpp
   src/FracH2_TreePartition.cpp)
 add_library(frach2_core STATIC ${FRACH2_CORE_SOURCES})
+# The FFT operator on uniform grids (host only, Eigen's FFT; not part of the device library).
+target_sources(frach2_core PRIVATE src/FracH2_ToeplitzGridOperator.cpp)
 target_include_directories(frach2_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(frach2_core PUBLIC frach2_kokkos Eigen3::Eigen ${CMAKE_DL_LIBS})  # (dl: loadDeviceMatrix)
@@ -80,6 +82,9 @@ if(FRACH2_ENABLE_TESTS)
     frach2_add_gtest(core_h2_kernels SOURCES test/core_h2_kernels.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
     target_include_directories(core_h2_kernels PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
     target_compile_definitions(core_h2_kernels PRIVATE FRACH2_CORE_HAVE_FRACDIFF=1)
+    # The FFT operator on uniform grids against the dense product and the H2 operator against it.
+    frach2_add_gtest(core_toeplitz_grid SOURCES test/core_toeplitz_grid.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
+    target_include_directories(core_toeplitz_grid PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
   endif()
   if(ZLIB_FOUND)
     target_link_libraries(core_tree PRIVATE ZLIB::ZLIB)
@@ -93,6 +98,9 @@ if(FRACH2_ENABLE_BENCHMARKS)
   target_include_directories(frach2_bench_h2 PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
   if(FRACH2_CORE_HAVE_FRACDIFF)
     target_compile_definitions(frach2_bench_h2 PRIVATE FRACH2_CORE_HAVE_FRACDIFF=1)
+    # The FFT operator beside the compressed H2 operator (benchmarks/fft.md).
+    add_executable(frach2_bench_fft bench/bench_fft.cpp)
+    target_link_libraries(frach2_bench_fft PRIVATE ${FRACH2_CORE_TEST_LIBS})
   endif()
 endif()
 
