@@ -113,4 +113,11 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
 Teuchos::RCP<const Tpetra::Operator<double, int, long long, Tpetra::Map<>::node_type>> negatedOperator(
     const Teuchos::RCP<const Tpetra::Operator<double, int, long long, Tpetra::Map<>::node_type>>& A);
 
+/// c A + shift I as a Tpetra operator (ShiftedOperator): e.g. I/tau - A, the SPD operator of an
+/// implicit step of u' = A u, is shiftedOperator(A, -1, 1/tau); its approximate inverse is
+/// ApproximateInverse with "Regularization" = 1/tau.
+Teuchos::RCP<const Tpetra::Operator<double, int, long long, Tpetra::Map<>::node_type>> shiftedOperator(
+    const Teuchos::RCP<const Tpetra::Operator<double, int, long long, Tpetra::Map<>::node_type>>& A, double c,
+    double shift);
+
 }  // namespace frach2

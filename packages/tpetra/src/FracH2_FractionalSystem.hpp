@@ -23,7 +23,10 @@
 //                   Tpetra::CrsMatrix (nearFieldMatrix, "Near field drop tolerance"),
 //                   "Diagonal" or "None";
 //   "Approximate inverse" sublist: ApproximateInverse::getValidParameters();
-//   "Block size":   Block Jacobi's points per block (256).
+//   "Block size":   Block Jacobi's points per block (256);
+//   "Automatic m":  true (default): an operator compressed to a tolerance >= 1e-9 that measures
+//                   above 0.8 x it is rebuilt with m + 2, at most twice (createKernelOperator,
+//                   FracH2_KernelOperator.hpp, builds A: the same factory takes any kernel).
 // Declarations only: defined and instantiated for FracH2's Tpetra types in
 // FracH2_TpetraOperators.cpp (Tpetra headers stay in few translation units).
 #pragma once
@@ -56,6 +59,8 @@ struct FractionalSystem {
   double operatorSeconds = 0;        ///< construction (and compression) of A
   double preconditionerSeconds = 0;  ///< initialize + compute of the preconditioner
   double operatorSampledError = 0;   ///< ||A - A_exact|| / ||A_exact|| measured on 64 sampled rows
+  int operatorChebyshevPoints = 0;   ///< the m A was built with ("Automatic m" may have raised it)
+  std::string automaticMNote;        ///< what "Automatic m" did ("" when nothing)
   H2MemoryStats operatorMemory;      ///< of this rank's part of A's H2 matrix (one rank: all of it)
   PreconditionerChoice choice;       ///< "Automatic": what it chose and why (empty choice otherwise)
   Teuchos::RCP<const crs_matrix_type> nearField;  ///< "Ifpack2" / "MueLu": -A's near field they precondition

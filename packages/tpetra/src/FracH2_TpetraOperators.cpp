@@ -10,6 +10,7 @@
 #include "FracH2_CommPartExchange.hpp"
 #include "FracH2_CollectiveStage.hpp"
 #include "FracH2_NearFieldPreconditioners.hpp"
+#include "FracH2_KernelOperator.hpp"
 
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_DDKernel.hpp"
@@ -39,6 +40,12 @@ template class ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 Teuchos::RCP<const operator_type> negatedOperator(const Teuchos::RCP<const operator_type>& A) {
   if (A.is_null()) throw std::invalid_argument("negatedOperator: the operator is null");
   return Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(A, -1.0));
+}
+Teuchos::RCP<const operator_type> shiftedOperator(const Teuchos::RCP<const operator_type>& A, double c, double shift) {
+  if (!std::isfinite(c) || !std::isfinite(shift))
+    throw std::invalid_argument("shiftedOperator: c = " + std::to_string(c) + ", shift = " + std::to_string(shift) +
+                                " (expected finite numbers)");
+  return Teuchos::rcp(new ShiftedOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(A, c, shift));
 }
 // ---- createFractionalSystem (FracH2_FractionalSystem.hpp) ----------------------------
 
@@ -96,6 +103,10 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "Parameters of the approximate inverse (ApproximateInverse::getValidParameters)");
   p->set("Block size", 256, "Block Jacobi: maximum points per block (>= 1)",
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1 << 30)));
+  p->set("Automatic m", true,
+         "An H2 operator compressed to a Compression tolerance >= 1e-9 whose error measured on 64 rows exceeds "
+         "0.8 x the tolerance is rebuilt with Chebyshev points per dimension + 2, at most twice "
+         "(FractionalSystem::automaticMNote says what happened)");
   p->set("Near field drop tolerance", 0.0,
          "Ifpack2, MueLu: off-diagonal entries of the near-field matrix with |a_ij| < tolerance sqrt(|a_ii a_jj|) "
          "are left out, in [0, 1)",
@@ -388,64 +399,19 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
   } catch (const std::exception& e) {
     throw std::invalid_argument(std::string("createFractionalSystem: ") + e.what());
   }
-  const auto& hp = p.sublist("H2");
-  const H2Params h2 = h2ParamsFromList(hp, smoothingLength);
-  const double eps = hp.get<double>("Compression tolerance");
-  requireH2Placement(hp, *map->getComm());  // (before the build: a refusal costs nothing)
+  // The one factory of H2 operators (FracH2_KernelOperator.hpp): each rank builds (and
+  // compresses) its part, measures it, rebuilds with a larger m where it misses its tolerance.
+  KernelOperator op = createKernelOperator(map, particles, kernel, smoothingLength, p.sublist("H2"),
+                                           p.get<bool>("Automatic m"));
   FractionalSystem sys;
-  const auto t0 = std::chrono::steady_clock::now();
-  using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-  const bool oneRank = map->getComm()->getSize() == 1;
-  prepareStageAgreement(*map->getComm());  // (a failure on one rank in a stage stops all)
-  std::shared_ptr<const H2Matrix<HostDevice>> K;
-  collectiveStage(*map->getComm(), "compression", [&] {
-  if (eps > 0) {
-    CompressionParams cp;
-    cp.eps = eps;
-    cp.weights = CompressionParams::weightsFromName(hp.get<std::string>("Compression weights"));
-    cp.print_warning = false;
-    CompressionStats cs;
-    if (oneRank) {
-      K = std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
-          particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, &cs));
-    } else {  // each rank builds and compresses its part alone
-      CommPartExchange exchange(map->getComm());
-      K = std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2MatrixPart<HostDevice>(
-          particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, exchange, &cs));
-    }
-    sys.operatorSampledError = cs.measured_error;
-    if (!cs.tolerance_reached) {
-      std::ostringstream w;
-      w << "the H2 operator's measured relative error " << cs.measured_error << " (64 rows against direct kernel "
-        << "sums) exceeds 2 x its Compression tolerance " << eps << ": raise H2/Chebyshev points per dimension "
-        << "(now " << h2.cheb_points << ") or loosen the tolerance";
-      sys.warnings.push_back(w.str());
-    }
-  } else if (oneRank) {
-    K = std::make_shared<const H2Matrix<HostDevice>>(
-        buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), particles.dim, kernel, h2));
-    sys.operatorSampledError =
-        measureRelativeError(*K, kernel, particles.coords.data(), particles.size(), particles.dim, 64).first;
-  } else {  // each rank builds its part alone
-    const int P = map->getComm()->getSize();
-    K = std::make_shared<const H2Matrix<HostDevice>>(buildH2MatrixPart<HostDevice>(
-        particles.coords.data(), particles.size(), particles.dim, kernel, h2, P, map->getComm()->getRank()));
-    CommPartExchange exchange(map->getComm());
-    sys.operatorSampledError = measureRelativeErrorPart(*K, partitionTree(K->clusterTree(), P), exchange, kernel,
-                                                        particles.coords.data(), particles.size(), particles.dim, 64)
-                                   .first;
-  }
-  });
-  {
-    auto A = Teuchos::rcp(new DistOp(map, K, particles.volumes));
-    const auto place = h2PlacementFromList(hp);
-    A->setExecutionSpace(place.first, place.second);
-    sys.A = A;
-  }
-  K.reset();
+  sys.A = op.A;
+  sys.operatorSampledError = op.sampledError;
+  sys.operatorSeconds = op.seconds;
+  sys.operatorChebyshevPoints = op.chebyshevPoints;
+  sys.automaticMNote = op.automaticMNote;
+  sys.warnings = op.warnings;
   sys.operatorMemory = sys.A->part().memoryStats();
   sys.negA = negatedOperator(sys.A);
-  sys.operatorSeconds = secondsSince(t0);
   createPreconditioner(sys, particles, alpha, smoothingLength, params);
   return sys;
 }

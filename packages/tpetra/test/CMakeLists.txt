@@ -1,7 +1,7 @@
 # packages/tpetra tests: the library's Tpetra API used directly, as a Trilinos application
 # would (no frach2 application code): the one-call system factory and the preconditioners
 # against dense references (Eigen), on 1 and 2 MPI ranks.
-add_executable(tpetra_tests test_fractional_system.cpp test_near_field.cpp ${FRACH2_SOURCE_DIR}/test/test_main.cpp)
+add_executable(tpetra_tests test_fractional_system.cpp test_near_field.cpp test_kernel_operator.cpp ${FRACH2_SOURCE_DIR}/test/test_main.cpp)
 target_link_libraries(tpetra_tests PRIVATE frach2_tpetra GTest::gtest)
 add_test(NAME tpetra_serial COMMAND tpetra_tests)
 if(FRACH2_ENABLE_MPI_TESTS)
