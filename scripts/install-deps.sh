@@ -16,6 +16,8 @@ PKGS=(
   libeigen3-dev libgsl-dev libgtest-dev zlib1g-dev
   # An optimised BLAS behind libblas.so.3 (the dense reference operator is one GEMV per apply).
   libopenblas0-pthread
+  # The API reference (cmake --build build --target docs; test docs_api_reference)
+  doxygen
 )
 missing=()
 for p in "${PKGS[@]}"; do

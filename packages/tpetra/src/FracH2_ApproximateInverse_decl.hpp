@@ -1,27 +1,28 @@
-// The hyperpower approximate inverse of an H^2 operator as a Tpetra::Operator, with
-// Ifpack2's preconditioner life cycle:
-//
-//   ApproximateInverse<...> P(rowMap, K, volumes);   // A = K diag(V), K the whole H2 matrix
-//   P.setParameters(list);                 // validated against getValidParameters()
-//   P.initialize();                        // checks what can be checked without work
-//   P.compute();                           // the hyperpower iterations (FracH2_Hyperpower.hpp)
-//   P.apply(X, Y);                         // Y = X_inv X, X_inv ~ (-A + sigma I)^{-1}
-//
-// It approximates the inverse of the SPD operator -A (what CG solves with: use
-// negatedOperator(A) as the Krylov operator), regularised by sigma.  Uniform volumes only
-// (then -A = -v K is symmetric); non-uniform volumes are refused at initialize() with a
-// message naming GMRES and the Block Jacobi preconditioner.  The inverse is built from the
-// H^2 matrix of A, recompressed to "Operator tolerance" first when that is coarser than A's
-// own accuracy: the preconditioner only sets the iteration count, the operator inside the
-// Krylov solver sets the answer, so a cheap operator behind the preconditioner costs
-// nothing in accuracy (docs/ARCHITECTURE.md, "Accuracy").
-//
-// Distribution: the iterations run on every rank alike from the whole K (the same seeds, the
-// same numbers); compute() then keeps only this rank's part of the inverse and applies it as
-// DistributedH2Operator applies A (the block rows of the rank's subtrees, halo exchanges only:
-// no gather of the whole input).  So after compute() the inverse is distributed; while it is
-// built, every rank holds the whole K and the iterates (a distributed construction, products
-// through the parts' applies, is still to come).
+/// \file
+/// The hyperpower approximate inverse of an H^2 operator as a Tpetra::Operator, with
+/// Ifpack2's preconditioner life cycle:
+///
+///   ApproximateInverse<...> P(rowMap, K, volumes);   // A = K diag(V), K the whole H2 matrix
+///   P.setParameters(list);                 // validated against getValidParameters()
+///   P.initialize();                        // checks what can be checked without work
+///   P.compute();                           // the hyperpower iterations (FracH2_Hyperpower.hpp)
+///   P.apply(X, Y);                         // Y = X_inv X, X_inv ~ (-A + sigma I)^{-1}
+///
+/// It approximates the inverse of the SPD operator -A (what CG solves with: use
+/// negatedOperator(A) as the Krylov operator), regularised by sigma.  Uniform volumes only
+/// (then -A = -v K is symmetric); non-uniform volumes are refused at initialize() with a
+/// message naming GMRES and the Block Jacobi preconditioner.  The inverse is built from the
+/// H^2 matrix of A, recompressed to "Operator tolerance" first when that is coarser than A's
+/// own accuracy: the preconditioner only sets the iteration count, the operator inside the
+/// Krylov solver sets the answer, so a cheap operator behind the preconditioner costs
+/// nothing in accuracy (docs/ARCHITECTURE.md, "Accuracy").
+///
+/// Distribution: the iterations run on every rank alike from the whole K (the same seeds, the
+/// same numbers); compute() then keeps only this rank's part of the inverse and applies it as
+/// DistributedH2Operator applies A (the block rows of the rank's subtrees, halo exchanges only:
+/// no gather of the whole input).  So after compute() the inverse is distributed; while it is
+/// built, every rank holds the whole K and the iterates (a distributed construction, products
+/// through the parts' applies, is still to come).
 #pragma once
 
 #include "FracH2_DistributedH2Operator_decl.hpp"

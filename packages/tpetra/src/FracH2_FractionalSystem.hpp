@@ -1,34 +1,35 @@
-// FracH2_FractionalSystem.hpp -- one call from particles, the fractional kernel and a
-// Teuchos::ParameterList to the operator a Krylov solver needs and its preconditioner, as
-// Ifpack2::Factory does for preconditioners:
-//
-//   auto sys = frach2::createFractionalSystem(map, particles, alpha, s, params);
-//   // sys.A: the H2 operator A = K diag(V) (the DD fractional Laplacian, ARCHITECTURE.md §4),
-//   //        distributed over map's ranks (DistributedH2Operator: each rank holds the block rows
-//   //        of its subtrees; compressed on more than one rank: built and compressed there)
-//   // sys.negA: -A, symmetric positive definite on uniform volumes: give it to Belos CG
-//   // sys.preconditioner: for Belos' setRightPrec / setLeftPrec (null for "None")
-//
-// The parameters (getValidFractionalSystemParameters(), validated: a misspelt name or a
-// value out of range is an std::invalid_argument naming it):
-//   "H2" sublist:   H2Operator::getValidParameters(), with the steady solve's accuracy as the
-//                   default here (Chebyshev points 14, Compression tolerance 1e-10: the steady
-//                   solve amplifies the operator's error ~1e5, README "Accuracy");
-//   "Preconditioner": "Automatic" (default: Block Jacobi or the approximate inverse, whichever
-//                   is predicted to reach the answers of "Number of solves" (1) CG solves to
-//                   "Convergence tolerance" (1e-10) sooner; sys.choice says which and why:
-//                   FracH2_PreconditionerChoice.hpp), "Approximate inverse" (the hyperpower H2
-//                   inverse of -A + sigma I), "Block Jacobi", "Ifpack2" ("Ifpack2 type", sublist
-//                   "Ifpack2"), "MueLu" (sublist "MueLu"): both on -A's near field as a
-//                   Tpetra::CrsMatrix (nearFieldMatrix, "Near field drop tolerance"),
-//                   "Diagonal" or "None";
-//   "Approximate inverse" sublist: ApproximateInverse::getValidParameters();
-//   "Block size":   Block Jacobi's points per block (256);
-//   "Automatic m":  true (default): an operator compressed to a tolerance >= 1e-9 that measures
-//                   above 0.8 x it is rebuilt with m + 2, at most twice (createKernelOperator,
-//                   FracH2_KernelOperator.hpp, builds A: the same factory takes any kernel).
-// Declarations only: defined and instantiated for FracH2's Tpetra types in
-// FracH2_TpetraOperators.cpp (Tpetra headers stay in few translation units).
+/// \file
+/// FracH2_FractionalSystem.hpp -- one call from particles, the fractional kernel and a
+/// Teuchos::ParameterList to the operator a Krylov solver needs and its preconditioner, as
+/// Ifpack2::Factory does for preconditioners:
+///
+///   auto sys = frach2::createFractionalSystem(map, particles, alpha, s, params);
+///   // sys.A: the H2 operator A = K diag(V) (the DD fractional Laplacian, ARCHITECTURE.md §4),
+///   //        distributed over map's ranks (DistributedH2Operator: each rank holds the block rows
+///   //        of its subtrees; compressed on more than one rank: built and compressed there)
+///   // sys.negA: -A, symmetric positive definite on uniform volumes: give it to Belos CG
+///   // sys.preconditioner: for Belos' setRightPrec / setLeftPrec (null for "None")
+///
+/// The parameters (getValidFractionalSystemParameters(), validated: a misspelt name or a
+/// value out of range is an std::invalid_argument naming it):
+///   "H2" sublist:   H2Operator::getValidParameters(), with the steady solve's accuracy as the
+///                   default here (Chebyshev points 14, Compression tolerance 1e-10: the steady
+///                   solve amplifies the operator's error ~1e5, README "Accuracy");
+///   "Preconditioner": "Automatic" (default: Block Jacobi or the approximate inverse, whichever
+///                   is predicted to reach the answers of "Number of solves" (1) CG solves to
+///                   "Convergence tolerance" (1e-10) sooner; sys.choice says which and why:
+///                   FracH2_PreconditionerChoice.hpp), "Approximate inverse" (the hyperpower H2
+///                   inverse of -A + sigma I), "Block Jacobi", "Ifpack2" ("Ifpack2 type", sublist
+///                   "Ifpack2"), "MueLu" (sublist "MueLu"): both on -A's near field as a
+///                   Tpetra::CrsMatrix (nearFieldMatrix, "Near field drop tolerance"),
+///                   "Diagonal" or "None";
+///   "Approximate inverse" sublist: ApproximateInverse::getValidParameters();
+///   "Block size":   Block Jacobi's points per block (256);
+///   "Automatic m":  true (default): an operator compressed to a tolerance >= 1e-9 that measures
+///                   above 0.8 x it is rebuilt with m + 2, at most twice (createKernelOperator,
+///                   FracH2_KernelOperator.hpp, builds A: the same factory takes any kernel).
+/// Declarations only: defined and instantiated for FracH2's Tpetra types in
+/// FracH2_TpetraOperators.cpp (Tpetra headers stay in few translation units).
 #pragma once
 
 #include "FracH2_ApproximateInverse_decl.hpp"

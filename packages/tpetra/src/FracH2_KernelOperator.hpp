@@ -1,24 +1,25 @@
-// FracH2_KernelOperator.hpp -- the H2 operator of any kernel on any point set, as a
-// distributed Tpetra::Operator, from a parameter list: the one factory behind
-// createFractionalSystem (the DD kernel) and a user's own kernel.
-//
-//   struct MyKernel {                                    // FracH2_Kernels.hpp: the kernel concept
-//     KOKKOS_INLINE_FUNCTION int dim() const { return 2; }
-//     KOKKOS_INLINE_FUNCTION double operator()(const double* x, const double* y) const;
-//     static constexpr bool is_symmetric = true;
-//     static constexpr bool is_translation_invariant = true;  // k(x - y): congruent blocks shared
-//   };
-//   frach2::KernelOperator op = frach2::createKernelOperator(map, points, MyKernel{...}, l, h2List);
-//   // op.A: A = K diag(V), K the H2 matrix of the kernel; give it to Belos (GMRES, or CG when SPD)
-//
-// h2List is H2Operator::getValidParameters() ("Leaf size", "Eta", "Minimum gap" in units of
-// lengthScale, "Chebyshev points per dimension", "Compression tolerance", ...), validated
-// here: a misspelt name is an std::invalid_argument naming it.  A compressed operator is
-// measured against direct kernel sums on 64 rows; where that misses the tolerance by more
-// than kAutomaticMMargin it is rebuilt with m + 2 (at most kAutomaticMTries times, for
-// tolerances >= kAutomaticMMinTolerance, unless automaticM is false), and what is still
-// missed is in op.warnings.  Collective over map's communicator: on several ranks each rank
-// builds (and compresses) only its part.
+/// \file
+/// FracH2_KernelOperator.hpp -- the H2 operator of any kernel on any point set, as a
+/// distributed Tpetra::Operator, from a parameter list: the one factory behind
+/// createFractionalSystem (the DD kernel) and a user's own kernel.
+///
+///   struct MyKernel {                                    // FracH2_Kernels.hpp: the kernel concept
+///     KOKKOS_INLINE_FUNCTION int dim() const { return 2; }
+///     KOKKOS_INLINE_FUNCTION double operator()(const double* x, const double* y) const;
+///     static constexpr bool is_symmetric = true;
+///     static constexpr bool is_translation_invariant = true;  // k(x - y): congruent blocks shared
+///   };
+///   frach2::KernelOperator op = frach2::createKernelOperator(map, points, MyKernel{...}, l, h2List);
+///   // op.A: A = K diag(V), K the H2 matrix of the kernel; give it to Belos (GMRES, or CG when SPD)
+///
+/// h2List is H2Operator::getValidParameters() ("Leaf size", "Eta", "Minimum gap" in units of
+/// lengthScale, "Chebyshev points per dimension", "Compression tolerance", ...), validated
+/// here: a misspelt name is an std::invalid_argument naming it.  A compressed operator is
+/// measured against direct kernel sums on 64 rows; where that misses the tolerance by more
+/// than kAutomaticMMargin it is rebuilt with m + 2 (at most kAutomaticMTries times, for
+/// tolerances >= kAutomaticMMinTolerance, unless automaticM is false), and what is still
+/// missed is in op.warnings.  Collective over map's communicator: on several ranks each rank
+/// builds (and compresses) only its part.
 #pragma once
 
 #include "FracH2_CollectiveStage.hpp"

@@ -1,13 +1,14 @@
-// FracH2_TreeMap.hpp -- the Tpetra Map that gives each rank whole subtrees of the cluster tree
-// (partitionTree, FracH2_TreePartition.hpp): the distribution a distributed H^2 operator wants.
-//
-//   auto map = frach2::makeTreeMap<LO, GO, NO>(K->clusterTree(), comm);
-//   auto A   = Teuchos::rcp(new frach2::H2Operator<SC, LO, GO, NO>(map, K, volumes));
-//
-// Rank r owns the input indices (global ids 0 .. N-1) of the points in its cluster-order range,
-// in cluster order, so its rows are points near each other in space.  The operator accepts any
-// Map with global ids 0 .. N-1; an application's own Map works through one Tpetra Import into
-// this one.  Errors (the same on every rank, no hang): more ranks than leaves of the tree.
+/// \file
+/// FracH2_TreeMap.hpp -- the Tpetra Map that gives each rank whole subtrees of the cluster tree
+/// (partitionTree, FracH2_TreePartition.hpp): the distribution a distributed H^2 operator wants.
+///
+///   auto map = frach2::makeTreeMap<LO, GO, NO>(K->clusterTree(), comm);
+///   auto A   = Teuchos::rcp(new frach2::H2Operator<SC, LO, GO, NO>(map, K, volumes));
+///
+/// Rank r owns the input indices (global ids 0 .. N-1) of the points in its cluster-order range,
+/// in cluster order, so its rows are points near each other in space.  The operator accepts any
+/// Map with global ids 0 .. N-1; an application's own Map works through one Tpetra Import into
+/// this one.  Errors (the same on every rank, no hang): more ranks than leaves of the tree.
 #pragma once
 
 #include "FracH2_ClusterTree.hpp"
