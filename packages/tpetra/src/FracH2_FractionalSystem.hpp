@@ -14,7 +14,7 @@
 /// value out of range is an std::invalid_argument naming it):
 ///   "H2" sublist:   H2Operator::getValidParameters(), with the steady solve's accuracy as the
 ///                   default here (Chebyshev points 14, Compression tolerance 1e-10: the steady
-///                   solve amplifies the operator's error ~1e5, README "Accuracy");
+///                   solve amplifies the operator's error ~1e5, ARCHITECTURE.md §9 "Accuracy");
 ///   "Preconditioner": "Automatic" (default: Block Jacobi or the approximate inverse, whichever
 ///                   is predicted to reach the answers of "Number of solves" (1) CG solves to
 ///                   "Convergence tolerance" (1e-10) sooner; sys.choice says which and why:

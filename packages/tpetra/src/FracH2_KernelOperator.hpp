@@ -147,7 +147,7 @@ KernelOperator createKernelOperator(const Teuchos::RCP<const map_type>& map, con
   };
   build();
   // The promise of a Compression tolerance is a measured error below it: on irregular clouds
-  // m = 10 can miss it (README "Accuracy"), so rebuild with m + 2 while it is missed.
+  // m = 10 can miss it (ARCHITECTURE.md §9 "Accuracy"), so rebuild with m + 2 while it is missed.
   const bool ruleApplies = op.compressed && eps >= kAutomaticMMinTolerance;
   if (ruleApplies && automaticM) {
     const int m0 = h2.cheb_points;

@@ -74,7 +74,7 @@ std::string describeList(const Teuchos::ParameterList& list) {
 Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() {
   auto p = Teuchos::rcp(new Teuchos::ParameterList("Fractional system"));
   Teuchos::ParameterList h2(*H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
-  // The steady solve's accuracy (README "Accuracy"): u moves by ~1e5 x the operator's error.
+  // The steady solve's accuracy (ARCHITECTURE.md §9 "Accuracy"): u moves by ~1e5 x the operator's error.
   h2.set("Chebyshev points per dimension", 14,
          "Interpolation points m per dimension, rank m^d (>= 1); 14 here: a steady solve amplifies the "
          "operator's error ~1e5, so it needs ~1e-10",
