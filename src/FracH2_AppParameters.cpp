@@ -123,8 +123,10 @@ std::vector<ParamSpec> makeSpecs() {
   }
 
   add("Operator/Type", T::String, "Dense",
-      "The operator A: Dense (exact N x N reference, small N) or H2 (hierarchical)")
-      .choices = {"Dense", "H2"};
+      "The operator A: Dense (exact N x N reference, small N), H2 (hierarchical) or FFT (exact, "
+      "Discretization/Particles = Grid only: on a uniform grid A is block Toeplitz, applied by FFT in "
+      "O(N log N) time and O(N) memory; every rank holds the whole spectrum)")
+      .choices = {"Dense", "H2", "FFT"};
   // Operator/H2: the library's list (H2Operator::getValidParameters), with the open range
   // ends its validators cannot express and the steady solve's accuracy rule.
   addLibraryList("Operator/H2/", *H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());

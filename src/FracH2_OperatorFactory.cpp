@@ -3,6 +3,7 @@
 #include "FracH2_Collective.hpp"
 #include "FracH2_CommPartExchange.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_FFTOperator_decl.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
@@ -60,6 +61,45 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     b.name = "Dense (exact N x N)";
     b.memoryBytes = global;
     b.describe = [global](JsonObject& j) { j.set("type", "Dense").set("dense_bytes", static_cast<long long>(global)); };
+    return b;
+  }
+  if (type == "FFT") {
+    // The whole spectrum on every rank (built alike on each; an error is every rank's).
+    auto engine = collectively(comm, "build", [&] {
+      try {
+        return std::make_shared<const ToeplitzGridOperator>(particles.coords.data(), particles.volumes.data(),
+                                                            particles.size(), dim, kernel, "Operator/Type = FFT");
+      } catch (const std::invalid_argument& e) {
+        throw std::invalid_argument(std::string(e.what()) + "; the particle set is " + particles.description +
+                                    ": Operator/Type = FFT needs a uniform grid of equal volumes (Discretization/"
+                                    "Particles = Grid, or a file of such points); use Dense or H2 for other particle sets");
+      }
+    });
+    using FFT = FFTOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+    auto op = Teuchos::rcp(new FFT(rowMap, engine));
+    const std::size_t local = op->localMemoryBytes();
+    std::size_t global = 0;
+    Teuchos::reduceAll(comm, Teuchos::REDUCE_SUM, local, Teuchos::outArg(global));
+    const auto& m = engine->fftSize();
+    std::string sizes;
+    for (int k = 0; k < dim; ++k) sizes += (k ? " x " : "") + std::to_string(m[k]);
+    b.A = op;
+    b.name = "FFT (exact, " + engine->grid().describe() + ", circulant " + sizes + ")";
+    b.memoryBytes = global;
+    auto mb = [](std::size_t bytes) {
+      std::ostringstream os;
+      os << std::setprecision(3) << bytes / 1e6 << " MB";
+      return os.str();
+    };
+    b.memoryDetail = " (spectrum and point positions " + mb(engine->memoryBytes()) +
+                     (comm.getSize() > 1 ? " on each of the " + std::to_string(comm.getSize()) + " ranks" : std::string()) +
+                     "; each apply allocates " + mb(engine->applyWorkBytes()) + ")";
+    const long long work = static_cast<long long>(engine->applyWorkBytes());
+    const bool realSpectrum = engine->realSpectrum();
+    b.describe = [local, sizes, work, realSpectrum](JsonObject& j) {
+      j.set("type", "FFT").set("fft_size", sizes).set("bytes_per_rank", static_cast<long long>(local))
+          .set("apply_work_bytes", work).set("real_spectrum", realSpectrum);
+    };
     return b;
   }
   if (type == "H2") {

@@ -3,7 +3,7 @@
 # outside project against the install tree.
 
 # --- in-process tests of the application and the adapters (GoogleTest + MPI) -------
-add_executable(test_app test_app.cpp test_heat_map.cpp test_parameters.cpp test_h2_operator.cpp test_distributed_h2.cpp test_approximate_inverse.cpp test_main.cpp)
+add_executable(test_app test_app.cpp test_heat_map.cpp test_parameters.cpp test_h2_operator.cpp test_distributed_h2.cpp test_approximate_inverse.cpp test_fft_operator.cpp test_main.cpp)
 target_link_libraries(test_app PRIVATE frach2_app GTest::gtest)
 target_compile_definitions(test_app PRIVATE FRACH2_REFERENCE_DIR="${FRACH2_REFERENCE_DIR}" FRACH2_SOURCE_DIR="${FRACH2_SOURCE_DIR}")
 add_test(NAME app_serial COMMAND test_app)

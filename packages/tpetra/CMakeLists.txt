@@ -27,3 +27,6 @@ if(FRACH2_ENABLE_BENCHMARKS)
   add_executable(frach2_bench_belos_kokkos bench/bench_belos_kokkos.cpp)
   target_link_libraries(frach2_bench_belos_kokkos PRIVATE frach2_tpetra)
 endif()
+
+# The FFT operator on uniform grids (Operator/Type = FFT): its Tpetra adapter's instantiation.
+target_sources(frach2_tpetra PRIVATE src/FracH2_FFTOperator.cpp)

@@ -117,3 +117,12 @@ frach2_expect_failure(automatic_gmres "Preconditioner = Automatic cannot judge S
   --set "Discretization/Nx=21" --set "Case 2 steady/Solver=GMRES")
 frach2_expect_failure(automatic_chebyshev "Automatic: cannot judge an approximate inverse with Start = \"Block Jacobi\" and Polynomial = \"Chebyshev\""
   --set "Discretization/Nx=21" --set "Case 2 steady/Approximate inverse/Polynomial=Chebyshev")
+# Operator/Type = FFT needs a uniform grid of equal volumes: a disk or a file of other points is
+# refused naming Operator/Type and the particle set.
+frach2_expect_failure(fft_disk
+  "Operator/Type = FFT: the [0-9]+ points are not a full uniform grid.*; the particle set is disk grid.*Operator/Type = FFT needs a uniform grid of equal volumes \\(Discretization/Particles = Grid"
+  --set "Discretization/Particles=Disk" --set "Discretization/Nx=21" --set "Operator/Type=FFT")
+frach2_expect_failure(fft_nonuniform_volumes
+  "Operator/Type = FFT: the volumes are not all equal.*; the particle set is particles from .*nonuniform-volumes.csv.*needs a uniform grid of equal volumes \\(Discretization/Particles = Grid"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonuniform-volumes.csv"
+  --set "Operator/Type=FFT")

@@ -303,3 +303,25 @@ TEST(ToeplitzGrid, ReferenceForTheH2OperatorAtNx321) {
     EXPECT_GT(err, 1e-12) << "the H2 operator is compressed: it cannot be exact";
   }
 }
+
+// Nx = 641 and 1,281 (N = 1,640,961): the FFT against direct sums on sampled rows, 2 vectors
+// (the reference at the sizes where no dense product fits: 21 TB at 1,281).
+TEST(ToeplitzGrid, ExactOnSampledRowsUpToNx1281) {
+  for (int nx : {641, 1281}) {
+    const ParticleSet P = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {nx, nx, 1});
+    const std::int64_t n = P.size();
+    const DDKernel<> k(2, 1.9, 2 * P.spacing);
+    const ToeplitzGridOperator F(P.coords.data(), P.volumes.data(), n, 2, k);
+    const int nv = 2;
+    const auto X = randomColumns(n, nv, 13);
+    std::vector<double> Y(X.size());
+    const auto t0 = std::chrono::steady_clock::now();
+    F.apply(X.data(), n, Y.data(), n, nv);
+    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::vector<std::int64_t> rows = {0, n - 1, n / 2, nx - 1};
+    for (std::int64_t i = 1; rows.size() < 16; ++i) rows.push_back((i * 1000003) % n);
+    const double err = maxRelativeError(Y, n, nv, directRows(k, P, X, nv, rows), rows);
+    std::printf("Nx = %d: apply (2 vectors) %.2f s, vs direct sums on %zu rows %.2e\n", nx, t, rows.size(), err);
+    EXPECT_LT(err, 1e-13) << "Nx = " << nx;
+  }
+}

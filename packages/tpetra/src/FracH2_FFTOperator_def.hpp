@@ -1,0 +1,40 @@
+#pragma once
+
+#include "FracH2_FFTOperator_decl.hpp"
+
+#include <Tpetra_Map.hpp>
+
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+namespace frach2 {
+
+template <class SC, class LO, class GO, class NO>
+FFTOperator<SC, LO, GO, NO>::FFTOperator(const Teuchos::RCP<const map_type>& rowMap,
+                                         std::shared_ptr<const ToeplitzGridOperator> engine)
+    : base_type(rowMap), engine_(std::move(engine)) {
+  if (!engine_) throw std::invalid_argument("FFT operator: null engine (ToeplitzGridOperator)");
+  if (static_cast<GO>(engine_->size()) != this->globalSize())
+    throw std::invalid_argument("FFT operator: the row map has " + std::to_string(this->globalSize()) +
+                                " global entries but the FFT operator's grid has " + std::to_string(engine_->size()) +
+                                " points");
+}
+
+template <class SC, class LO, class GO, class NO>
+void FFTOperator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,
+                                                 std::size_t nv) const {
+  static_assert(std::is_same<SC, double>::value, "FFTOperator: Scalar must be double");
+  const std::size_t n = static_cast<std::size_t>(this->globalSize());
+  const std::size_t nLocal = this->rowMap_->getNodeNumElements();
+  // The whole product on every rank, then this rank's rows.
+  std::vector<double> yFull(n * nv);
+  engine_->apply(xFull, ldx, yFull.data(), n, nv);
+  for (std::size_t i = 0; i < nLocal; ++i) {
+    const std::size_t g = static_cast<std::size_t>(this->rowMap_->getGlobalElement(static_cast<LO>(i)));
+    for (std::size_t c = 0; c < nv; ++c) yLocal[c * ldy + i] = yFull[c * n + g];
+  }
+}
+
+}  // namespace frach2
