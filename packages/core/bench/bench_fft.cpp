@@ -1,6 +1,7 @@
 // bench_fft.cpp -- the FFT operator on uniform grids (FracH2_ToeplitzGridOperator.hpp) beside the
-// compressed H^2 operator: construction, stored memory, apply time at 1 and 64 vectors, and the
-// H^2 operator's error measured against the FFT (exact) on every row.  benchmarks/fft.md.
+// compressed H^2 operator: construction, stored memory, the memory an apply adds and its time at 1
+// and 64 vectors, and the H^2 operator's error measured against the FFT (exact) on every row.
+// benchmarks/fft.md.  (Input and output vectors, N x 64 doubles each, are in neither's memory.)
 //
 //   frach2_bench_fft [Nx ...]   (default 161 321 641 1281)
 //   --alpha A (1.5)  --eps E (1e-6: H2 compression tolerance)  --m M (10)  --vectors V (64)
@@ -35,6 +36,30 @@ using Device = Kokkos::Device<Kokkos::DefaultHostExecutionSpace, Kokkos::HostSpa
 using MV = Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace>;
 
 double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+// The memory an apply adds while it runs: the peak resident size (VmHWM, reset through
+// /proc/self/clear_refs) during f() minus the resident size before it; -1 where Linux's reset
+// is not available.
+template <class F>
+double applyExtraMB(const F& f) {
+  std::FILE* c = std::fopen("/proc/self/clear_refs", "w");
+  if (c == nullptr) {
+    f();
+    return -1;
+  }
+  std::fputs("5", c);
+  std::fclose(c);
+  const double before = static_cast<double>(currentResidentBytes());
+  f();
+  double peak = -1;
+  if (std::FILE* st = std::fopen("/proc/self/status", "r")) {
+    char line[256];
+    while (std::fgets(line, sizeof line, st))
+      if (std::strncmp(line, "VmHWM:", 6) == 0) peak = 1024.0 * std::atof(line + 6);
+    std::fclose(st);
+  }
+  return peak < 0 || before < 0 ? -1 : (peak - before) / 1e6;
+}
 
 struct Grid {
   std::vector<double> x;
@@ -91,11 +116,11 @@ int main(int argc, char** argv) {
     std::printf("# FFT operator vs compressed H2 operator: Case 2 grid [-4,4]^2, DD kernel alpha = %g, s = 2h; "
                 "H2 m = %d, eta 0.8, leaf 64, min gap 4 s, eps = %g; %d host threads\n",
                 alpha, m, eps, detail::hostThreads());
-    std::printf("| Nx | N | FFT size | FFT build s | FFT stored MB | FFT work MB | FFT 1 vec s | FFT %d vec s | "
-                "FFT vs direct (32 rows) | H2 build s | H2 stored MB | H2 1 vec s | H2 %d vec s | H2 error vs FFT (all rows) "
-                "| H2 64-row estimate | peak RSS GB |\n",
-                nvMany, nvMany);
-    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    std::printf("| Nx | N | FFT size | FFT build s | FFT stored MB | FFT apply extra MB (1 / %d vec) | FFT 1 vec s | "
+                "FFT %d vec s | FFT vs direct (32 rows) | H2 build s | H2 stored MB | H2 apply extra MB (1 / %d vec) | "
+                "H2 1 vec s | H2 %d vec s | H2 error vs FFT (all rows) | H2 64-row estimate | peak RSS GB |\n",
+                nvMany, nvMany, nvMany, nvMany);
+    std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     std::fflush(stdout);
     for (int nx : sizes) {
       const Grid g = grid(nx);
@@ -113,6 +138,8 @@ int main(int argc, char** argv) {
         for (int c = 0; c < nvMany; ++c)
           for (std::int64_t i = 0; i < n; ++i) X(i, c) = u(gen);
       }
+      const double mF1 = applyExtraMB([&] { F.apply(X.data(), n, Yf1.data(), n, 1); });
+      const double mFmany = applyExtraMB([&] { F.apply(X.data(), n, Y.data(), n, nvMany); });
       double tF1 = 1e30, tFmany = 1e30;
       for (int r = 0; r < reps; ++r) {
         t0 = now();
@@ -135,7 +162,7 @@ int main(int argc, char** argv) {
       }
       const double fftErr = fnum / fden;
       std::string fsize = std::to_string(F.fftSize()[0]) + "^2";
-      char h2cols[512] = "| - | - | - | - | - | - ";
+      char h2cols[512] = "| - | - | - | - | - | - | - ";
       if (h2) {
         H2Params hp;
         hp.cheb_points = m;
@@ -152,6 +179,9 @@ int main(int argc, char** argv) {
           for (std::int64_t i = 0; i < n; ++i) X(i, c) *= V;
         MV Yh1("Yh1", n, 1);
         auto X1 = Kokkos::subview(X, Kokkos::ALL, std::make_pair(0, 1));
+        // (the first apply of a column count allocates the matrix's work arrays, which it keeps)
+        const double mH1 = applyExtraMB([&] { H.apply(X1, Yh1); });
+        const double mHmany = applyExtraMB([&] { H.apply(X, Y); });
         double tH1 = 1e30, tHmany = 1e30;
         for (int r = 0; r < reps; ++r) {
           t0 = now();
@@ -168,12 +198,13 @@ int main(int argc, char** argv) {
           num += (Yh1(i, 0) - Yf1(i, 0)) * (Yh1(i, 0) - Yf1(i, 0));
           den += Yf1(i, 0) * Yf1(i, 0);
         }
-        std::snprintf(h2cols, sizeof h2cols, "| %.2f | %.1f | %.4f | %.3f | %.2e | %.2e ", tHbuild,
-                      H.memoryStats().totalBytes() / 1e6, tH1, tHmany, std::sqrt(num / den), st.measured_error);
+        std::snprintf(h2cols, sizeof h2cols, "| %.2f | %.1f | %.0f / %.0f | %.4f | %.3f | %.2e | %.2e ", tHbuild,
+                      H.memoryStats().totalBytes() / 1e6, mH1, mHmany, tH1, tHmany, std::sqrt(num / den),
+                      st.measured_error);
       }
-      std::printf("| %d | %lld | %s | %.3f | %.1f | %.1f | %.4f | %.3f | %.1e %s| %.2f |\n", nx,
-                  static_cast<long long>(n), fsize.c_str(), tFbuild, F.memoryBytes() / 1e6, F.applyWorkBytes() / 1e6,
-                  tF1, tFmany, fftErr, h2cols, peakResidentBytes() / 1e9);
+      std::printf("| %d | %lld | %s | %.3f | %.1f | %.0f / %.0f | %.4f | %.3f | %.1e %s| %.2f |\n", nx,
+                  static_cast<long long>(n), fsize.c_str(), tFbuild, F.memoryBytes() / 1e6, mF1, mFmany, tF1, tFmany,
+                  fftErr, h2cols, peakResidentBytes() / 1e9);
       std::fflush(stdout);
     }
   }

@@ -28,6 +28,11 @@ void FFTOperator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ld
   static_assert(std::is_same<SC, double>::value, "FFTOperator: Scalar must be double");
   const std::size_t n = static_cast<std::size_t>(this->globalSize());
   const std::size_t nLocal = this->rowMap_->getNodeNumElements();
+  // One rank holding rows 0 .. N-1 in order: the product straight into Y.
+  if (nLocal == n && this->rowMap_->isContiguous() && this->rowMap_->getMinGlobalIndex() == 0) {
+    engine_->apply(xFull, ldx, yLocal, ldy, nv);
+    return;
+  }
   // The whole product on every rank, then this rank's rows.
   std::vector<double> yFull(n * nv);
   engine_->apply(xFull, ldx, yFull.data(), n, nv);
