@@ -38,10 +38,11 @@ using MV = Kokkos::View<double**, Kokkos::LayoutLeft, Kokkos::HostSpace>;
 double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 // The memory an apply adds while it runs: the peak resident size (VmHWM, reset through
-// /proc/self/clear_refs) during f() minus the resident size before it; -1 where Linux's reset
-// is not available.
+// /proc/self/clear_refs) during f() minus the resident size before it, freed heap handed back
+// first; -1 where Linux's reset is not available.
 template <class F>
 double applyExtraMB(const F& f) {
+  releaseFreedHeap();  // (else an apply's work array reuses pages still resident from before)
   std::FILE* c = std::fopen("/proc/self/clear_refs", "w");
   if (c == nullptr) {
     f();
