@@ -15,6 +15,7 @@
 #include <Tpetra_MultiVector.hpp>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 
@@ -147,6 +148,23 @@ TEST(FFTOperatorMpi, Case1TransientMatchesDenseReference) {
     ++checked;
   }
   EXPECT_EQ(checked, 1);
+}
+
+// A particle file holding a uniform grid (any order) is a grid to the FFT operator: the same
+// u(0) as the Grid particle set with the dense operator.
+TEST(FFTOperatorMpi, ParticleFileOfAGridWorks) {
+  ParticleSet ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {21, 21, 1});
+  std::reverse(ps.volumes.begin(), ps.volumes.end());  // (all equal)
+  for (std::int64_t i = 0, j = ps.size() - 1; i < j; ++i, --j)  // reversed order
+    for (int k = 0; k < 2; ++k) std::swap(ps.coords[2 * i + k], ps.coords[2 * j + k]);
+  const std::string path = ::testing::TempDir() + "frach2_fft_grid_rank" +
+                           std::to_string(Tpetra::getDefaultComm()->getRank()) + ".csv";
+  writeParticleCsv(path, ps);
+  const auto fromFile = runFrach2({"Discretization/Particles=File", "Discretization/Particle file=" + path,
+                                   "Operator/Type=FFT", "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
+  const auto dense = runFrach2({"Discretization/Nx=21", "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
+  EXPECT_NEAR(fromFile.summary.number("u_origin"), dense.summary.number("u_origin"),
+              1e-9 * std::abs(dense.summary.number("u_origin")));
 }
 
 // frach2's Operator check (exact kernel sums on sampled rows) with the FFT operator at Nx = 321
