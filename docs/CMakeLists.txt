@@ -24,6 +24,7 @@ set(FRACH2_API_HEADERS
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_TreeMap.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_CollectiveStage.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_TpetraTypes.hpp
+  ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_Timers.hpp
   ${FRACH2_SOURCE_DIR}/packages/fracdiff/src/FracH2_Kernels.hpp
   ${FRACH2_SOURCE_DIR}/packages/fracdiff/src/FracH2_DDKernel.hpp
   ${FRACH2_SOURCE_DIR}/packages/fracdiff/src/FracH2_ParticleSet.hpp

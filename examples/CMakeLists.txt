@@ -7,8 +7,7 @@ if(FRACH2_ENABLE_TESTS)
   # Nx = 41, alpha = 1.5 against the dense discrete solution's u(0)
   # (reference/case2_dense_summary.csv, nodal grid): exit 0 only if within 1e-4.
   add_test(NAME example_fractional_poisson COMMAND fractional_poisson 41 1.5 H2 -2.140828356970690e-01)
-  add_test(NAME example_fractional_poisson_dense COMMAND fractional_poisson 21 1.5 Dense)
-  set_tests_properties(example_fractional_poisson_dense PROPERTIES PASS_REGULAR_EXPRESSION "CG converged in")
+  add_test(NAME example_fractional_poisson_dense COMMAND fractional_poisson 41 1.5 Dense -2.140828356970690e-01)
   # Crank-Nicolson steps with one approximate inverse, checked against frach2's explicit RK4 run
   # of the same problem (its profile along y = 0; the dense operator): within 1e-4.
   add_test(NAME example_implicit_diffusion_reference

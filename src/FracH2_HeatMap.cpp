@@ -101,6 +101,44 @@ std::string encodePng(const RgbImage& img, const std::string& comment) {
   return png;
 }
 
+namespace {
+// A 3 x 5 pixel font for the colour bar's numbers: each glyph five rows of three bits (MSB left).
+struct Glyph { char c; std::uint8_t rows[5]; };
+constexpr Glyph kGlyphs[] = {
+    {'0', {7, 5, 5, 5, 7}}, {'1', {2, 6, 2, 2, 7}}, {'2', {7, 1, 7, 4, 7}}, {'3', {7, 1, 7, 1, 7}},
+    {'4', {5, 5, 7, 1, 1}}, {'5', {7, 4, 7, 1, 7}}, {'6', {7, 4, 7, 5, 7}}, {'7', {7, 1, 1, 1, 1}},
+    {'8', {7, 5, 7, 5, 7}}, {'9', {7, 5, 7, 1, 7}}, {'.', {0, 0, 0, 0, 2}}, {'-', {0, 0, 7, 0, 0}},
+    {'+', {0, 2, 7, 2, 0}}, {'e', {0, 3, 7, 4, 3}}};
+}  // namespace
+
+std::string colourBarLabel(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
+
+int textWidth(const std::string& text, int scale) { return static_cast<int>(text.size()) * 4 * scale; }
+
+void drawText(RgbImage& img, int x0, int y0, const std::string& text, int scale) {
+  for (std::size_t k = 0; k < text.size(); ++k) {
+    const Glyph* g = nullptr;
+    for (const auto& cand : kGlyphs)
+      if (cand.c == text[k]) g = &cand;
+    if (!g) throw std::invalid_argument(std::string("drawText: no glyph for '") + text[k] + "'");
+    for (int r = 0; r < 5; ++r)
+      for (int c = 0; c < 3; ++c) {
+        if (!((g->rows[r] >> (2 - c)) & 1)) continue;
+        for (int j = 0; j < scale; ++j)
+          for (int i = 0; i < scale; ++i) {
+            const int x = x0 + static_cast<int>(k) * 4 * scale + c * scale + i, y = y0 + r * scale + j;
+            if (x < 0 || y < 0 || x >= img.width || y >= img.height) continue;
+            std::uint8_t* p = &img.rgb[3 * (static_cast<std::size_t>(y) * img.width + x)];
+            p[0] = p[1] = p[2] = 0;
+          }
+      }
+  }
+}
+
 RgbImage fieldHeatMap(int dim, const std::vector<double>& coords, const std::vector<double>& values, double h,
                       const std::string& fieldName, std::string* note) {
   if (dim != 2 && dim != 3)
@@ -182,8 +220,13 @@ RgbImage fieldHeatMap(int dim, const std::vector<double>& coords, const std::vec
   auto colourOf = [&](double v) { return viridis(range > 0 ? (v - vmin) / range : 0.5); };
   const int mag = std::max(1, 512 / std::max(W, H));
   const int gap = 8 * mag > 24 ? 24 : 8 * mag, bar = 3 * gap;
+  // The bar's labels (maximum, middle, minimum) right of it, in black, kColourBarLabelScale x the font.
+  auto label = [](double v) { return std::isfinite(v) ? colourBarLabel(v) : std::string(); };  // (none: no label)
+  const std::string labels[3] = {label(vmax), label(0.5 * (vmin + vmax)), label(vmin)};
+  int labelWidth = 0;
+  for (const auto& l : labels) labelWidth = std::max(labelWidth, textWidth(l, kColourBarLabelScale));
   RgbImage img;
-  img.width = W * mag + 2 * gap + bar;
+  img.width = W * mag + 2 * gap + bar + gap / 2 + labelWidth + gap / 2;
   img.height = H * mag;
   img.rgb.assign(3 * static_cast<std::size_t>(img.width) * img.height, 255);
   auto put = [&](int x, int y, const std::array<std::uint8_t, 3>& c) {
@@ -204,11 +247,17 @@ RgbImage fieldHeatMap(int dim, const std::vector<double>& coords, const std::vec
     const double t = img.height > 1 ? 1.0 - static_cast<double>(y) / (img.height - 1) : 0.5;
     for (int x = W * mag + gap; x < W * mag + gap + bar; ++x) put(x, y, viridis(t));
   }
+  {
+    const int lx = W * mag + gap + bar + gap / 2, th = 5 * kColourBarLabelScale;
+    drawText(img, lx, 0, labels[0], kColourBarLabelScale);
+    if (img.height >= 4 * th) drawText(img, lx, (img.height - th) / 2, labels[1], kColourBarLabelScale);
+    if (img.height >= 2 * th) drawText(img, lx, img.height - th, labels[2], kColourBarLabelScale);
+  }
   if (note) {
     char buf[512];
     std::snprintf(buf, sizeof buf,
                   "%d x %d pixels (%d x %d cells of %.4g, x %d), %s from %.6g (dark blue) to %.6g (yellow), "
-                  "colour bar at the right%s%s",
+                  "colour bar at the right, labelled%s%s",
                   img.width, img.height, W, H, h / scale, mag, fieldName.c_str(), vmin, vmax,
                   dim == 3 ? (", the plane z = " + std::to_string(zPlane)).c_str() : "",
                   nonFinite ? (", " + std::to_string(nonFinite) + " non-finite values in magenta").c_str() : "");

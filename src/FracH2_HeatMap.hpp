@@ -1,6 +1,6 @@
 // The solution field as a PNG heat map (Output/PNG file): one pixel per particle spacing,
 // the viridis colour map from the field's minimum (dark blue) to its maximum (yellow), a colour
-// bar on the right, the value range in the PNG's text chunk and in the returned note.
+// bar on the right labelled with the maximum, middle and minimum values, the value range in the PNG's text chunk and in the returned note.
 // Self-contained (no libpng/zlib): the image data go into stored deflate blocks, so the file is
 // about 3 bytes per pixel; a 1,281 x 1,281 grid is a 4.9 MB file.
 #pragma once
@@ -21,6 +21,16 @@ struct RgbImage {
   int width = 0, height = 0;
   std::vector<std::uint8_t> rgb;  ///< 3 * width * height bytes
 };
+
+/// The colour bar's labels: the maximum at its top, the middle value, the minimum at its bottom,
+/// each colourBarLabel(v) ("%.3g") drawn in black at kColourBarLabelScale x a 3 x 5 pixel font.
+constexpr int kColourBarLabelScale = 3;
+std::string colourBarLabel(double v);
+/// Width in pixels of `text` drawn by drawText at `scale` (4 x scale per character).
+int textWidth(const std::string& text, int scale);
+/// Draws `text` (digits, '.', '-', '+', 'e'; anything else: std::invalid_argument) in black, its
+/// top-left corner at (x0, y0), clipped to the image.
+void drawText(RgbImage& img, int x0, int y0, const std::string& text, int scale);
 
 /// Encodes `img` as a PNG file (8-bit RGB, no interlace); `comment` goes into a tEXt chunk.
 std::string encodePng(const RgbImage& img, const std::string& comment);

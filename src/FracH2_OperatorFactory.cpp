@@ -8,6 +8,7 @@
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_KernelOperator.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_ParticleSet.hpp"
 
@@ -25,14 +26,8 @@
 namespace frach2 {
 namespace app {
 
-/// Operator/Automatic m: rebuild with m + 2 while the measured error > this x eps, at most
-/// this many times (m = 10 -> 14).
-constexpr double kAutomaticMMargin = 0.8;
-constexpr int kAutomaticMTries = 2;
-/// ... for eps >= this only: the steady rule's 1e-10 operator (m = 14) measures ~1.5e-10, within
-/// the library's 2 eps, and is not rebuilt (there the 64-row estimate and the kernel's rounding
-/// are at the level of eps).
-constexpr double kAutomaticMMinTolerance = 1e-9;
+// Operator/Automatic m: the library's rule (kAutomaticMMargin, kAutomaticMTries, kAutomaticMMinTolerance in
+// FracH2_KernelOperator.hpp).
 
 OperatorBundle makeOperator(const Teuchos::ParameterList& params, const ParticleSet& particles, int dim,
                             double alpha, double s, const Teuchos::RCP<const map_type>& rowMap) {
@@ -104,72 +99,31 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
   }
   if (type == "H2") {
     const auto& hp = params.sublist("Operator").sublist("H2");
-    H2Params h2 = h2ParamsFromList(hp, s);
-    // Execution space = Cuda that cannot work is refused before the build (one rank, the library)
-    collectively(comm, "parameters", [&] { requireH2Placement(hp, comm); });
-    const double eps = hp.isParameter("Compression tolerance") ? hp.get<double>("Compression tolerance") : 0.0;
-    const bool compressed = eps > 0;
-    // The operator is a DistributedH2Operator: each rank keeps the block rows of its subtrees
-    // (on one rank, the whole matrix).  On more than one rank each rank builds (and compresses)
-    // only its part (buildCompressedH2MatrixPart, buildH2MatrixPart): no rank holds the whole.
+    // The library's factory (createKernelOperator, FracH2_KernelOperator.hpp) builds it: validated
+    // H2 list, the Cuda placement refused before the build, each rank its part on several ranks,
+    // the measured error and Operator/Automatic m (rebuilt with m + 2 where the tolerance is missed).
+    Teuchos::ParameterList libraryList(hp);
+    libraryList.remove("Block structure PNG", false);  // (frach2's own output)
+    libraryList.validateParametersAndSetDefaults(*H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
+    const KernelOperator op = createKernelOperator(rowMap, particles, kernel, s, libraryList,
+                                                   params.sublist("Operator").get<bool>("Automatic m"));
+    const double eps = libraryList.get<double>("Compression tolerance");
+    const bool compressed = op.compressed;
     const bool distributed = comm.getSize() > 1;
-    const bool builtAsParts = distributed;
+    const bool builtAsParts = distributed;  // (on several ranks each rank builds only its part)
     CommPartExchange exchange(rowMap->getComm());
-    const bool automaticM = compressed && eps >= kAutomaticMMinTolerance;  // the rule applies (warns)
-    auto cstats = std::make_shared<CompressionStats>();
-    auto build = [&] {
-      return collectively(comm, "compression", [&] {
-        if (!compressed && builtAsParts)
-          return std::make_shared<const H2Matrix<HostDevice>>(buildH2MatrixPart<HostDevice>(
-              particles.coords.data(), particles.size(), dim, kernel, h2, comm.getSize(), comm.getRank()));
-        if (!compressed)
-          return std::make_shared<const H2Matrix<HostDevice>>(
-              buildH2Matrix<HostDevice>(particles.coords.data(), particles.size(), dim, kernel, h2));
-        CompressionParams cp;
-        cp.eps = eps;
-        if (hp.isParameter("Compression weights"))
-          cp.weights = CompressionParams::weightsFromName(hp.get<std::string>("Compression weights"));
-        cp.print_warning = false;  // reported once, below, by rank 0
-        if (builtAsParts)
-          return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2MatrixPart<HostDevice>(
-              particles.coords.data(), particles.size(), dim, kernel, h2, cp, exchange, cstats.get()));
-        return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
-            particles.coords.data(), particles.size(), dim, kernel, h2, cp, cstats.get()));
-      });
-    };
-    auto K = build();
-    // The promise of a Compression tolerance eps is a measured error <= eps (the library
-    // guarantees the compression's share, eps, and reports the sum with the interpolation's).
-    // On irregular clouds m = 10 can miss it (a 20,000-point cloud of clusters 1e-4 ... 1 wide:
-    // 1.11e-6 at eps = 1e-6; m = 12: 7.2e-7), so with Operator/Automatic m the build is
-    // repeated with m + 2 while the error measured on 64 rows exceeds kAutomaticMMargin eps
-    // (the 64-row estimate is within ~20 % of a 1,000-row one; measured).
-    if (automaticM && params.sublist("Operator").get<bool>("Automatic m")) {
-      const int m0 = h2.cheb_points;
-      for (int tries = 0; tries < kAutomaticMTries && cstats->measured_error > kAutomaticMMargin * eps; ++tries) {
-        std::ostringstream note;
-        note << "m = " << h2.cheb_points << " measured " << std::setprecision(3) << cstats->measured_error
-             << " > " << kAutomaticMMargin << " x eps; ";
-        b.mNote += note.str();
-        h2.cheb_points += 2;
-        K.reset();
-        K = build();
-      }
-      if (h2.cheb_points != m0) {
-        std::ostringstream note;
-        note << "rebuilt with m = " << h2.cheb_points << ": " << std::setprecision(3) << cstats->measured_error
-             << " (Operator/Automatic m)";
-        b.mNote += note.str();
-      }
-    }
-    if (automaticM && cstats->measured_error > eps && comm.getRank() == 0)
-      std::cerr << "frach2: warning: the H2 operator's measured relative error " << cstats->measured_error
-                << " exceeds Operator/H2/Compression tolerance = " << eps
-                << " (m = " << h2.cheb_points << "): raise Operator/H2/Chebyshev points per dimension"
-                << (params.sublist("Operator").get<bool>("Automatic m") ? "" : " or set Operator/Automatic m = true")
-                << std::endl;
-    else if (compressed && !cstats->tolerance_reached && comm.getRank() == 0)
-      std::cerr << "frach2: warning: " << cstats->warning << std::endl;
+    auto cstats = std::make_shared<CompressionStats>(op.compression);
+    H2Params h2 = h2ParamsFromList(libraryList, s);
+    h2.cheb_points = op.chebyshevPoints;
+    b.mNote = op.automaticMNote;
+    if (comm.getRank() == 0)
+      for (const auto& w : op.warnings)
+        std::cerr << "frach2: warning: " << w
+                  << (params.sublist("Operator").get<bool>("Automatic m") || eps < kAutomaticMMinTolerance
+                          ? ""
+                          : " (or set Operator/Automatic m = true)")
+                  << std::endl;
+    const std::shared_ptr<const H2Matrix<HostDevice>> K = op.A->partPtr();
     auto st = K->structure();
     if (builtAsParts) {  // no rank has the whole matrix: its parts' sizes, added
       std::vector<double> m = {double(st.memory.dense_bytes), double(st.memory.basis_bytes),
@@ -189,12 +143,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
       const char* trace = std::getenv("FRACH2_TRACE_COMPRESSION");
       if (trace != nullptr && std::string(trace) == "1") std::cerr << cstats->summary();
     }
-    // Measured on 64 sampled rows (the compressed build measures it itself).
-    b.sampledRelativeError =
-        compressed     ? cstats->measured_error
-        : builtAsParts ? measureRelativeErrorPart(*K, partitionTree(K->clusterTree(), comm.getSize()), exchange, kernel,
-                                                  particles.coords.data(), particles.size(), dim, 64).first
-                       : measureRelativeError(*K, kernel, particles.coords.data(), particles.size(), dim, 64).first;
+    b.sampledRelativeError = op.sampledError;  // (64 sampled rows against direct kernel sums)
     const std::string png = hp.get<std::string>("Block structure PNG");
     // Rank 0 writes, every rank learns the outcome (a failed write must not leave the
     // other ranks waiting in the next collective).
@@ -203,15 +152,7 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     });
     std::string partNote;
     double largestPart = 0;
-    // This rank keeps its part (built here; one rank: the whole K).
-    using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-    auto D = Teuchos::rcp(new DistOp(rowMap, K, particles.volumes));
-    // Operator/H2/Execution space = Cuda: the whole matrix to the GPU (one rank; every rank
-    // learns a refusal)
-    collectively(comm, "device", [&] {
-      const auto place = h2PlacementFromList(hp);
-      D->setExecutionSpace(place.first, place.second);
-    });
+    const auto D = op.A;  // (this rank's part; Operator/H2/Execution space already placed it)
     if (D->deviceMatrix() && comm.getRank() == 0) std::cout << "  operator on the device: " << D->deviceMatrix()->description() << "\n";
     b.A = D;
     if (distributed) {

@@ -450,6 +450,486 @@ void writeFieldFiles(const Teuchos::ParameterList& p, const Discretization& disc
   });
 }
 
+/// What every problem runs on: the parameters, the particles, the operator and its map, and
+/// where the results go (the summary table and JSON).  runProblem builds it; one function per
+/// problem below uses it.
+struct ProblemContext {
+  const Teuchos::ParameterList& p;
+  const Teuchos::RCP<const Teuchos::Comm<int>>& comm;
+  std::ostream& progressOut;
+  bool root;
+  const std::string& problem;
+  const Discretization& disc;
+  GlobalOrdinal N;
+  const Teuchos::RCP<const map_type>& rowMap;
+  const OperatorBundle& op;
+  const operator_type& A;
+  std::int64_t origin;
+  Table& table;
+  JsonObject& js;
+  JsonObject& timings;
+  Clock::time_point& t0;
+};
+
+/// Case 1 transient (paper §5.1): from the fundamental solution at t0 to tf, the L1 error (21).
+void runCase1Transient(const ProblemContext& ctx) {
+  const Teuchos::ParameterList& p = ctx.p;
+  const Teuchos::RCP<const Teuchos::Comm<int>>& comm = ctx.comm;
+  std::ostream& progressOut = ctx.progressOut;
+  const bool root = ctx.root;
+  const Discretization& disc = ctx.disc;
+  const Teuchos::RCP<const map_type>& rowMap = ctx.rowMap;
+  const operator_type& A = ctx.A;
+  const std::int64_t origin = ctx.origin;
+  Table& table = ctx.table;
+  JsonObject& js = ctx.js;
+  JsonObject& timings = ctx.timings;
+  Clock::time_point& t0 = ctx.t0;
+  const auto& c = p.sublist("Case 1");
+  const double tInit = c.get<double>("Initial time"), tFinal = c.get<double>("Final time");
+  if (!(tFinal > tInit))
+    throw std::invalid_argument("Case 1/Final time = " + fmt(tFinal) +
+                                " must be larger than Case 1/Initial time = " + fmt(tInit));
+  const std::string method = c.get<std::string>("Integrator");
+  const auto ts = chooseTimeStep("Case 1", method, tFinal - tInit, c.isParameter("Time step"),
+                                 c.isParameter("Time step") ? c.get<double>("Time step") : 0.0,
+                                 method == "RKC" ? kRkcTimeStepCap : 0.01, A, disc);
+  MV u(rowMap, 1);
+  fillLocal(u, [&](GlobalOrdinal g) {
+    return fundamentalSolution(disc.dim, disc.alpha, norm2(point(disc, g), disc.dim), tInit);
+  });
+  Integrator integ(A, nullptr, method, ts.stages);
+  Progress prog(progressOut, p.sublist("Output").get<bool>("Progress"), root, "Case 1");
+  for (long long s = 1; s <= ts.steps; ++s) {
+    integ.step(u, ts.dt);
+    prog.update(s, ts.steps, "t = " + fmt(tInit + s * ts.dt, 4));
+  }
+  // The L1 error (21) over the box [-a, a]^d.
+  const double a = c.get<double>("Error box half-width");
+  double local = 0;
+  {
+    auto v = u.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (std::size_t i = 0; i < rowMap->getNodeNumElements(); ++i) {
+      const auto g = rowMap->getGlobalElement(static_cast<LocalOrdinal>(i));
+      const double* x = point(disc, g);
+      bool inside = true;
+      for (int k = 0; k < disc.dim; ++k) inside = inside && std::abs(x[k]) <= a * (1 + 1e-12);
+      if (!inside) continue;
+      const double exact = fundamentalSolution(disc.dim, disc.alpha, norm2(x, disc.dim), tFinal);
+      local += disc.particles.volumes[g] * std::abs(v(i, 0) - exact);
+    }
+  }
+  double sum = 0;
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, local, Teuchos::outArg(sum));
+  const double l1 = sum / fundamentalSolutionBoxIntegral(disc.dim, disc.alpha, tFinal, a);
+  const double uCenter = valueAt(u, origin);
+  const double tSolve = secondsSince(t0);
+  timings.set("time_integration", tSolve);
+  js.set("integrator", method).set("time_step", ts.dt).set("steps", ts.steps).set("stages", ts.stages)
+      .set("spectral_radius", ts.rho).set("stability_limit", ts.limit)
+      .set("l1_error", l1).set("u_origin", uCenter);
+  table.row("integrator", method + ", dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) + " steps" +
+                              (method == "RKC" ? " of " + std::to_string(ts.stages) + " stages" : "") +
+                              " (limit " + fmt(ts.limit, 4) + ")");
+  table.row("time integration", fmt(tSolve, 4) + " s");
+  table.row("L1 error (21)", fmt(l1, 12));
+  table.row("u(0, tf)", fmt(uCenter, 12));
+  writeFieldFiles(p, disc, u, "FracH2 Case 1 u(tf)", root, table, [&](const double* x) {
+    return fundamentalSolution(disc.dim, disc.alpha, norm2(x, disc.dim), tFinal);
+  });
+}
+
+/// Case 2 transient (paper §5.2.1): explicit Euler pseudo-transient to tf, the history of (25).
+void runCase2Transient(const ProblemContext& ctx) {
+  const Teuchos::ParameterList& p = ctx.p;
+  const Teuchos::RCP<const Teuchos::Comm<int>>& comm = ctx.comm;
+  std::ostream& progressOut = ctx.progressOut;
+  const bool root = ctx.root;
+  const Discretization& disc = ctx.disc;
+  const Teuchos::RCP<const map_type>& rowMap = ctx.rowMap;
+  const operator_type& A = ctx.A;
+  const std::int64_t origin = ctx.origin;
+  Table& table = ctx.table;
+  JsonObject& js = ctx.js;
+  JsonObject& timings = ctx.timings;
+  Clock::time_point& t0 = ctx.t0;
+  MV q(rowMap, 1);
+  fillLocal(q, [&](GlobalOrdinal g) { return case2Source(disc.dim, norm2(point(disc, g), disc.dim)); });
+  MV u(rowMap, 1);
+  u.putScalar(0.0);
+  const auto& c = p.sublist("Case 2 transient");
+  const double tFinal = c.get<double>("Final time");
+  const auto ts = chooseTimeStep("Case 2 transient", "Explicit Euler", tFinal, true,
+                                 c.get<double>("Time step"), 0, A, disc);
+  const int every = c.get<int>("History interval");
+  Integrator integ(A, &q, "Explicit Euler");
+  Progress prog(progressOut, p.sublist("Output").get<bool>("Progress"), root, "Case 2 transient");
+  std::ostringstream history;
+  history << "step,t,u_origin,delta_u\n" << std::setprecision(17);
+  double uLast = 0, deltaLast = 0;
+  long long recorded = 0;
+  for (long long s = 1; s <= ts.steps; ++s) {
+    const bool record = s % every == 0 || s == ts.steps || s == 1;
+    const double uBefore = record ? valueAt(u, origin) : 0.0;
+    integ.step(u, ts.dt);
+    if (record) {
+      // (25): relative change of u at the origin over this step.
+      uLast = valueAt(u, origin);
+      deltaLast = uBefore != 0 ? uLast / uBefore - 1 : std::numeric_limits<double>::infinity();
+      history << s << "," << s * ts.dt << "," << uLast << "," << deltaLast << "\n";
+      ++recorded;
+    }
+    prog.update(s, ts.steps, "t = " + fmt(s * ts.dt, 5) + ", u(0) = " + fmt(uLast, 6));
+  }
+  const double tSolve = secondsSince(t0);
+  timings.set("time_integration", tSolve);
+  js.set("integrator", "Explicit Euler").set("time_step", ts.dt).set("steps", ts.steps)
+      .set("spectral_radius", ts.rho).set("stability_limit", ts.limit)
+      .set("u_origin", uLast).set("final_delta_u", deltaLast);
+  table.row("integrator", "Explicit Euler, dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) +
+                              " steps (limit " + fmt(ts.limit, 4) + ")");
+  table.row("time integration", fmt(tSolve, 4) + " s");
+  table.row("u(0, t_final)", fmt(uLast, 12));
+  table.row("delta u (25) at the end", fmt(deltaLast, 4));
+  const std::string historyFile = c.get<std::string>("History file");
+  // Written by rank 0, agreed by all: a failed write stops every rank with the same
+  // message (no rank waits in the gather below for one that threw).
+  collectively(*comm, "output", [&] {
+    if (root && !historyFile.empty()) writeFileAtomically(historyFile, history.str());
+  });
+  if (!historyFile.empty()) table.row("history", historyFile + " (" + std::to_string(recorded) + " rows)");
+  writeFieldFiles(p, disc, u, "FracH2 Case 2 transient u", root, table);
+}
+
+/// Case 2 steady (paper §5.2.2): a Belos solve of -A U = -q with the chosen preconditioner.
+void runCase2Steady(const ProblemContext& ctx) {
+  const Teuchos::ParameterList& p = ctx.p;
+  const Teuchos::RCP<const Teuchos::Comm<int>>& comm = ctx.comm;
+  std::ostream& progressOut = ctx.progressOut;
+  const bool root = ctx.root;
+  const Discretization& disc = ctx.disc;
+  const GlobalOrdinal N = ctx.N;
+  const Teuchos::RCP<const map_type>& rowMap = ctx.rowMap;
+  const OperatorBundle& op = ctx.op;
+  const operator_type& A = ctx.A;
+  const std::int64_t origin = ctx.origin;
+  Table& table = ctx.table;
+  JsonObject& js = ctx.js;
+  JsonObject& timings = ctx.timings;
+  Clock::time_point& t0 = ctx.t0;
+  MV q(rowMap, 1);
+  fillLocal(q, [&](GlobalOrdinal g) { return case2Source(disc.dim, norm2(point(disc, g), disc.dim)); });
+  MV u(rowMap, 1);
+  u.putScalar(0.0);
+  const auto& c = p.sublist("Case 2 steady");
+  const std::string solver = c.get<std::string>("Solver");
+  // A = K diag(V) is symmetric only for uniform volumes: CG on a non-symmetric -A
+  // returns a meaningless answer without a word, so it is refused by name.
+  if (solver == "CG") {
+    const auto& vol = disc.particles.volumes;
+    for (std::size_t i = 1; i < vol.size(); ++i)
+      if (std::fabs(vol[i] - vol[0]) > 1e-12 * std::fabs(vol[0]))
+        throw std::invalid_argument(
+            "Case 2 steady/Solver = CG needs a symmetric operator, but the particle volumes differ (V_0 = " +
+            fmt(vol[0], 6) + ", V_" + std::to_string(i) + " = " + fmt(vol[i], 6) +
+            "): -A = -K diag(V) is not symmetric; use Case 2 steady/Solver = GMRES (with a named Preconditioner: "
+            "Block Jacobi, Diagonal or None)");
+  }
+  auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
+  Teuchos::RCP<const operator_type> prec;
+  using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  std::string pcName = c.get<std::string>("Preconditioner");
+  const int nSolves = c.get<int>("Number of solves");
+  const double cgTol = c.sublist("Belos").get<double>("Convergence Tolerance");
+  auto blockJacobi = [&] {
+    std::int64_t nBlocks = 0;
+    // The LU memory check may fail on some ranks only: all stop with its message.
+    auto bj = collectively(*comm, "block-jacobi", [&] {
+      return createBlockJacobiPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, c.get<int>("Block size"),
+                                             &nBlocks);
+    });
+    js.set("preconditioner_blocks", static_cast<long long>(nBlocks));
+    return bj;
+  };
+  // The H2 operator the approximate inverse is built from: A itself, or for a dense A an H2
+  // operator with the Operator/H2 parameters (on the host; only the inverse may go to the device).
+  Teuchos::RCP<const DistOp> h2;
+  OperatorBundle hb;
+  // Returns whether it built one (a dense A).
+  auto inverseSource = [&] {
+    if (!h2.is_null()) return false;
+    h2 = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
+    if (!h2.is_null()) return false;
+    {
+      Teuchos::ParameterList q(p);
+      q.sublist("Operator").set("Type", std::string("H2"));
+      q.sublist("Operator").sublist("H2").set("Execution space", std::string("Host"));
+      hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
+      h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
+    }
+    return true;
+  };
+  bool automaticInverse = false;  // Automatic chose the inverse: built as far as it pays (below)
+  double automaticCgSeconds = 0;  // (its predicted CG iteration: the same on every rank)
+  if (pcName == "Automatic") {
+    // Block Jacobi or the approximate inverse, by the predicted time to the answers of
+    // Number of solves solves (FracH2_PreconditionerChoice.hpp); the model predicts CG.
+    if (solver != "CG") {
+      belosValidParameters(solver);  // (an unknown solver is named as such first)
+      throw std::invalid_argument("Case 2 steady/Preconditioner = Automatic cannot judge Solver = \"" + solver +
+                                  "\": its model predicts CG's iterations (and the approximate inverse needs CG's "
+                                  "symmetric operator); name the Preconditioner (e.g. \"Block Jacobi\") for this solver");
+    }
+    const auto tBJ = Clock::now();
+    prec = blockJacobi();
+    const double bjSetup = secondsSince(tBJ);
+    const auto tSource = Clock::now();
+    const bool built = inverseSource();  // (a dense A: an H2 operator to time the inverse's products on)
+    const double sourceSeconds = built ? secondsSince(tSource) : 0.0;
+    Teuchos::ParameterList ip(c.sublist("Approximate inverse"));
+    ip.validateParametersAndSetDefaults(
+        *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
+    const auto choice = collectively(*comm, "preconditioner-choice", [&] {
+      return choosePreconditioner(negA, prec, bjSetup, h2, h2->part(), ip, nSolves, cgTol, sourceSeconds);
+    });
+    timings.set("preconditioner_choice", choice.probe_seconds + choice.source_seconds);
+    auto& jc = js.object("preconditioner_choice");
+    jc.set("choice", choice.choice).set("number_of_solves", static_cast<long long>(nSolves))
+        .set("reason", choice.reason).set("probe_seconds", choice.probe_seconds)
+        .set("source_seconds", choice.source_seconds)
+        .set("block_jacobi_predicted_seconds", choice.blockJacobiTotal())
+        .set("block_jacobi_predicted_iterations", static_cast<long long>(choice.bj_iterations))
+        .set("block_jacobi_iteration_seconds", choice.bj_iteration_seconds)
+        .set("condition_estimate", choice.condition_estimate)
+        .set("inverse_predicted_seconds", choice.inverseTotal())
+        .set("inverse_predicted_construction_seconds", choice.inverse_construction_seconds)
+        .set("inverse_predicted_iterations", static_cast<long long>(choice.inverse_iterations))
+        .set("inverse_predicted_hyperpower_iterations", static_cast<long long>(choice.hyperpower_iterations))
+        .set("inverse_predicted_columns_per_iteration", static_cast<long long>(choice.columns_per_iteration))
+        .set("inverse_predicted_residual", choice.inverse_residual)
+        .set("dense_sampling_columns", static_cast<long long>(choice.dense_columns))
+        .set("coupling_levels", static_cast<long long>(choice.coupling_levels))
+        .set("column_seconds", choice.column_seconds)
+        .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0);
+    table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
+    if (choice.choice == "Approximate inverse") {
+      prec = Teuchos::null;
+      pcName = choice.choice;
+      automaticInverse = true;
+      automaticCgSeconds = choice.inverse_iteration_seconds;
+    } else {
+      pcName = "Block Jacobi";
+      h2 = Teuchos::null;  // (a dense A's throw-away H2 operator is not needed)
+      hb = OperatorBundle();
+    }
+  } else if (pcName == "Diagonal") {
+    prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
+  } else if (pcName == "Block Jacobi") {
+    prec = blockJacobi();
+  } else if (pcName == "Ifpack2" || pcName == "MueLu") {
+    // Ifpack2 / MueLu on -A's near field as a Tpetra::CrsMatrix (the library's factory:
+    // FracH2_NearFieldPreconditioners.hpp); a dense A: the near field of an H2 operator.
+    inverseSource();
+    const auto tNear = Clock::now();
+    FractionalSystem sys;
+    sys.A = h2;
+    Teuchos::ParameterList lp;
+    lp.set("Preconditioner", pcName);
+    lp.set("Near field drop tolerance", c.get<double>("Near field drop tolerance"));
+    lp.set("Near field diagonal shift", c.get<double>("Near field diagonal shift"));
+    lp.set("Ifpack2 type", c.get<std::string>("Ifpack2 type"));
+    for (const char* sub : {"Ifpack2", "MueLu"})
+      if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
+    collectively(*comm, "near-field", [&] { createPreconditioner(sys, disc.particles, disc.alpha, disc.s, lp); });
+    for (const auto& w : sys.warnings)
+      if (root) progressOut << "frach2: warning: " << w << std::endl;
+    prec = sys.preconditioner;
+    const auto& ns = sys.nearFieldStats;
+    double bytes = ns.local_bytes, maxBytes = 0;
+    Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 1, &bytes, &maxBytes);
+    const double tNearSetup = secondsSince(tNear);
+    timings.set("preconditioner_setup", tNearSetup);
+    const std::string what = pcName == "Ifpack2" ? "Ifpack2 " + c.get<std::string>("Ifpack2 type") : "MueLu";
+    js.object("near_field")
+        .set("entries", static_cast<long long>(ns.global_entries))
+        .set("dropped_entries", static_cast<long long>(ns.dropped_entries))
+        .set("drop_tolerance", c.get<double>("Near field drop tolerance"))
+        .set("max_bytes_per_rank", maxBytes)
+        .set("matrix_seconds", ns.seconds)
+        .set("preconditioner", what)
+        .set("setup_seconds", tNearSetup);
+    table.row("near field", fmt(static_cast<double>(ns.global_entries), 4) + " entries (" +
+                                fmt(static_cast<double>(ns.global_entries) / static_cast<double>(N), 4) +
+                                " per row, " + fmt(static_cast<double>(ns.dropped_entries), 4) + " dropped), " +
+                                fmt(maxBytes / 1e6, 4) + " MB on the largest rank, " + fmt(ns.seconds, 3) + " s");
+    table.row("preconditioner setup", what + " on the near field, " + fmt(tNearSetup, 4) + " s");
+    h2 = Teuchos::null;  // (a dense A's throw-away H2 operator: its near field is copied)
+    hb = OperatorBundle();
+  }
+  if (pcName == "Approximate inverse") {
+    // The inverse is built from the whole H2 matrix of the kernel on every rank
+    // (createApproximateInverse: the operator's own on one rank, else one built at the
+    // inverse's Operator tolerance) and applied distributed.
+    inverseSource();
+    const H2Params h2p = h2ParamsFromList(p.sublist("Operator").sublist("H2"), disc.s);
+    const auto tInv = Clock::now();
+    Teuchos::ParameterList invList(c.sublist("Approximate inverse"));
+    // Automatic: the iterations stop where one more costs more CG time than it saves over
+    // Number of solves solves (Time-to-solution solves, unless set).
+    if (automaticInverse && invList.get<int>("Time-to-solution solves") == 0) {
+      invList.set("Time-to-solution solves", nSolves);
+      invList.set("CG tolerance", cgTol);
+      invList.set("CG iteration seconds", automaticCgSeconds);
+    }
+    auto inv = collectively(*comm, "inverse", [&] {
+      return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, invList);
+    });
+    h2 = Teuchos::null;
+    hb = OperatorBundle();
+    const double tInverse = secondsSince(tInv);
+    // The preconditioner follows Operator/H2/Execution space: on the GPU, its applies too.
+    const auto place = h2PlacementFromList(p.sublist("Operator").sublist("H2"));
+    collectively(*comm, "device", [&] { inv->setExecutionSpace(place.first, place.second); });
+    const auto& hs = inv->stats();
+    // (the parts' bytes added over the ranks)
+    auto mem = inv->inverse().memoryStats();
+    {
+      std::int64_t* f[5] = {&mem.dense_bytes, &mem.basis_bytes, &mem.transfer_bytes, &mem.coupling_bytes,
+                            &mem.index_bytes};
+      long long m[5], all[5];
+      for (int k = 0; k < 5; ++k) m[k] = static_cast<long long>(*f[k]);
+      Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, 5, m, all);
+      for (int k = 0; k < 5; ++k) *f[k] = static_cast<std::int64_t>(all[k]);
+    }
+    timings.set("approximate_inverse", tInverse);
+    auto& ji = js.object("approximate_inverse");
+    ji.set("iterations", static_cast<long long>(hs.iterations.size()))
+        .set("residual_estimate", hs.final_residual)
+        .set("returned_iteration", static_cast<long long>(hs.returned_iteration))
+        .set("diverged", hs.diverged)
+        .set("stopped_for_time_to_solution", hs.stopped_for_time)
+        .set("final_tolerance_rejected", hs.final_tolerance_rejected)
+        .set("lambda_max", hs.lambda_max)
+        .set("seconds", tInverse)
+        .set("dense_bytes", static_cast<long long>(mem.dense_bytes))
+        .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()))
+        .set("execution_space", inv->deviceMatrix() ? "Cuda" : "Host");
+    if (inv->deviceMatrix()) ji.set("device", inv->deviceMatrix()->description());
+    std::string res;
+    for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
+    ji.set("residual_per_iteration", res);
+    table.row("approximate inverse", std::to_string(hs.iterations.size()) + " hyperpower iterations" +
+                                         (hs.stopped_for_time ? " (stopped for time to solution)" : "") +
+                                         ", ||(-A + sigma I) X - I||_2 ~ " +
+                                         fmt(hs.final_residual, 3) + ", " + fmt(tInverse, 4) + " s, " +
+                                         fmt(mem.totalBytes() / 1e6, 4) + " MB (dense " + fmt(mem.dense_bytes / 1e6, 4) +
+                                         ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +
+                                         (inv->deviceMatrix() ? ", applied on " + inv->deviceMatrix()->description()
+                                                              : std::string()));
+    prec = inv;
+  }
+  auto B = Teuchos::rcp(new MV(rowMap, 1));
+  B->update(-1.0, q, 0.0);
+  auto X = Teuchos::rcp(new MV(rowMap, 1));
+  X->putScalar(0.0);
+  // The steady solve amplifies operator errors by up to cond(A) (~1e6 here, set by the
+  // grid-scale modes): an H2 error of 1e-7 already moves u(0) by percents.
+  if (op.sampledRelativeError > 1e-9) {
+    std::ostringstream w;
+    w << "frach2: warning: the operator's relative error " << std::setprecision(2) << op.sampledRelativeError
+      << " is large for a steady solve (cond(A) ~ 1e6 amplifies it; expect u to be off by up to "
+         "percents); leave Operator/H2/Chebyshev points per dimension and Compression tolerance at their "
+         "steady defaults (14, 1e-10) or use the Dense operator";
+    if (root) progressOut << w.str() << std::endl;
+    js.set("warning", w.str().substr(16));
+  }
+  const SolveResult sr =
+      collectively(*comm, "solve", [&] { return solveWithBelos(negA, prec, B, X, solver, c.sublist("Belos")); });
+  const double tSolve = secondsSince(t0);
+  // The true residual ||A U - q|| / ||q||, not Belos' estimate.
+  MV r(rowMap, 1);
+  A.apply(*X, r);
+  r.update(-1.0, q, 1.0);
+  Teuchos::Array<double> nr(1), nq(1);
+  r.norm2(nr());
+  q.norm2(nq());
+  const double rel = nr[0] / nq[0];
+  const double u0 = valueAt(*X, origin);
+  timings.set("solve", tSolve);
+  js.set("solver", solver).set("preconditioner", pcName)
+      .set("converged", sr.converged).set("iterations", sr.iterations)
+      .set("final_relative_residual", rel).set("u_origin", u0);
+  table.row("solver", "Belos " + solver + ", preconditioner " + pcName);
+  table.row("iterations", std::to_string(sr.iterations) + (sr.converged ? " (converged)" : " (NOT converged)"));
+  table.row("||A U - q|| / ||q||", fmt(rel, 4));
+  table.row("solve", fmt(tSolve, 4) + " s");
+  table.row("u(0)", fmt(u0, 15));
+  writeFieldFiles(p, disc, *X, "FracH2 Case 2 steady u", root, table);
+  if (!sr.converged)
+    throw std::runtime_error("Belos " + solver + " did not converge in " + std::to_string(sr.iterations) +
+                             " iterations (relative residual " + fmt(rel, 3) +
+                             "); raise Case 2 steady/Belos/Maximum Iterations or use a preconditioner");
+}
+
+/// Operator check: A x against exact sums on sampled rows.
+void runOperatorCheck(const ProblemContext& ctx) {
+  const Teuchos::ParameterList& p = ctx.p;
+  const Teuchos::RCP<const Teuchos::Comm<int>>& comm = ctx.comm;
+  const Discretization& disc = ctx.disc;
+  const GlobalOrdinal N = ctx.N;
+  const Teuchos::RCP<const map_type>& rowMap = ctx.rowMap;
+  const operator_type& A = ctx.A;
+  Table& table = ctx.table;
+  JsonObject& js = ctx.js;
+  JsonObject& timings = ctx.timings;
+  Clock::time_point& t0 = ctx.t0;
+  const auto& c = p.sublist("Operator check");
+  const double fraction = c.get<double>("Sample fraction");
+  const int seed = c.get<int>("Random seed");
+  MV x(rowMap, 1), y(rowMap, 1);
+  fillLocal(x, [&](GlobalOrdinal g) {
+    std::mt19937_64 r(static_cast<std::uint64_t>(seed) * 1000003ULL + static_cast<std::uint64_t>(g));
+    return std::uniform_real_distribution<double>(-1, 1)(r);
+  });
+  A.apply(x, y);
+  const auto xAll = [&] {
+    // Every rank needs all of x for its exact rows.
+    std::vector<double> v(static_cast<std::size_t>(N));
+    for (GlobalOrdinal g = 0; g < N; ++g) {
+      std::mt19937_64 r(static_cast<std::uint64_t>(seed) * 1000003ULL + static_cast<std::uint64_t>(g));
+      v[g] = std::uniform_real_distribution<double>(-1, 1)(r);
+    }
+    return v;
+  }();
+  const DDKernel<> kernel(disc.dim, disc.alpha, disc.s);
+  const GlobalOrdinal stride = std::max<GlobalOrdinal>(1, static_cast<GlobalOrdinal>(std::llround(1.0 / fraction)));
+  double errLocal = 0, refLocal = 0;
+  long long sampledLocal = 0;
+  {
+    auto yv = y.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (std::size_t i = 0; i < rowMap->getNodeNumElements(); ++i) {
+      const auto g = rowMap->getGlobalElement(static_cast<LocalOrdinal>(i));
+      if (g % stride != 0) continue;
+      double exact = 0;
+      for (GlobalOrdinal j = 0; j < N; ++j)
+        exact += kernel(point(disc, g), point(disc, j)) * disc.particles.volumes[j] * xAll[j];
+      errLocal += (yv(i, 0) - exact) * (yv(i, 0) - exact);
+      refLocal += exact * exact;
+      ++sampledLocal;
+    }
+  }
+  double err = 0, ref = 0;
+  long long sampled = 0;
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, errLocal, Teuchos::outArg(err));
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, refLocal, Teuchos::outArg(ref));
+  Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, sampledLocal, Teuchos::outArg(sampled));
+  const double rel = std::sqrt(err / ref);
+  timings.set("check", secondsSince(t0));
+  js.set("sampled_rows", sampled).set("relative_error", rel);
+  table.row("sampled rows", std::to_string(sampled));
+  table.row("relative error", fmt(rel, 4));
+}
+
 }  // namespace
 
 RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const Teuchos::Comm<int>>& comm,
@@ -536,404 +1016,15 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   const std::int64_t origin = nearestToOrigin(disc);
 
   t0 = Clock::now();
-  if (problem == "Case 1 transient") {
-    const auto& c = p.sublist("Case 1");
-    const double tInit = c.get<double>("Initial time"), tFinal = c.get<double>("Final time");
-    if (!(tFinal > tInit))
-      throw std::invalid_argument("Case 1/Final time = " + fmt(tFinal) +
-                                  " must be larger than Case 1/Initial time = " + fmt(tInit));
-    const std::string method = c.get<std::string>("Integrator");
-    const auto ts = chooseTimeStep("Case 1", method, tFinal - tInit, c.isParameter("Time step"),
-                                   c.isParameter("Time step") ? c.get<double>("Time step") : 0.0,
-                                   method == "RKC" ? kRkcTimeStepCap : 0.01, A, disc);
-    MV u(rowMap, 1);
-    fillLocal(u, [&](GlobalOrdinal g) {
-      return fundamentalSolution(disc.dim, disc.alpha, norm2(point(disc, g), disc.dim), tInit);
-    });
-    Integrator integ(A, nullptr, method, ts.stages);
-    Progress prog(progressOut, p.sublist("Output").get<bool>("Progress"), root, "Case 1");
-    for (long long s = 1; s <= ts.steps; ++s) {
-      integ.step(u, ts.dt);
-      prog.update(s, ts.steps, "t = " + fmt(tInit + s * ts.dt, 4));
-    }
-    // The L1 error (21) over the box [-a, a]^d.
-    const double a = c.get<double>("Error box half-width");
-    double local = 0;
-    {
-      auto v = u.getLocalViewHost(Tpetra::Access::ReadOnly);
-      for (std::size_t i = 0; i < rowMap->getNodeNumElements(); ++i) {
-        const auto g = rowMap->getGlobalElement(static_cast<LocalOrdinal>(i));
-        const double* x = point(disc, g);
-        bool inside = true;
-        for (int k = 0; k < disc.dim; ++k) inside = inside && std::abs(x[k]) <= a * (1 + 1e-12);
-        if (!inside) continue;
-        const double exact = fundamentalSolution(disc.dim, disc.alpha, norm2(x, disc.dim), tFinal);
-        local += disc.particles.volumes[g] * std::abs(v(i, 0) - exact);
-      }
-    }
-    double sum = 0;
-    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, local, Teuchos::outArg(sum));
-    const double l1 = sum / fundamentalSolutionBoxIntegral(disc.dim, disc.alpha, tFinal, a);
-    const double uCenter = valueAt(u, origin);
-    const double tSolve = secondsSince(t0);
-    timings.set("time_integration", tSolve);
-    js.set("integrator", method).set("time_step", ts.dt).set("steps", ts.steps).set("stages", ts.stages)
-        .set("spectral_radius", ts.rho).set("stability_limit", ts.limit)
-        .set("l1_error", l1).set("u_origin", uCenter);
-    table.row("integrator", method + ", dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) + " steps" +
-                                (method == "RKC" ? " of " + std::to_string(ts.stages) + " stages" : "") +
-                                " (limit " + fmt(ts.limit, 4) + ")");
-    table.row("time integration", fmt(tSolve, 4) + " s");
-    table.row("L1 error (21)", fmt(l1, 12));
-    table.row("u(0, tf)", fmt(uCenter, 12));
-    writeFieldFiles(p, disc, u, "FracH2 Case 1 u(tf)", root, table, [&](const double* x) {
-      return fundamentalSolution(disc.dim, disc.alpha, norm2(x, disc.dim), tFinal);
-    });
-  } else if (problem == "Case 2 transient" || problem == "Case 2 steady") {
-    MV q(rowMap, 1);
-    fillLocal(q, [&](GlobalOrdinal g) { return case2Source(disc.dim, norm2(point(disc, g), disc.dim)); });
-    MV u(rowMap, 1);
-    u.putScalar(0.0);
-    if (problem == "Case 2 transient") {
-      const auto& c = p.sublist("Case 2 transient");
-      const double tFinal = c.get<double>("Final time");
-      const auto ts = chooseTimeStep("Case 2 transient", "Explicit Euler", tFinal, true,
-                                     c.get<double>("Time step"), 0, A, disc);
-      const int every = c.get<int>("History interval");
-      Integrator integ(A, &q, "Explicit Euler");
-      Progress prog(progressOut, p.sublist("Output").get<bool>("Progress"), root, "Case 2 transient");
-      std::ostringstream history;
-      history << "step,t,u_origin,delta_u\n" << std::setprecision(17);
-      double uLast = 0, deltaLast = 0;
-      long long recorded = 0;
-      for (long long s = 1; s <= ts.steps; ++s) {
-        const bool record = s % every == 0 || s == ts.steps || s == 1;
-        const double uBefore = record ? valueAt(u, origin) : 0.0;
-        integ.step(u, ts.dt);
-        if (record) {
-          // (25): relative change of u at the origin over this step.
-          uLast = valueAt(u, origin);
-          deltaLast = uBefore != 0 ? uLast / uBefore - 1 : std::numeric_limits<double>::infinity();
-          history << s << "," << s * ts.dt << "," << uLast << "," << deltaLast << "\n";
-          ++recorded;
-        }
-        prog.update(s, ts.steps, "t = " + fmt(s * ts.dt, 5) + ", u(0) = " + fmt(uLast, 6));
-      }
-      const double tSolve = secondsSince(t0);
-      timings.set("time_integration", tSolve);
-      js.set("integrator", "Explicit Euler").set("time_step", ts.dt).set("steps", ts.steps)
-          .set("spectral_radius", ts.rho).set("stability_limit", ts.limit)
-          .set("u_origin", uLast).set("final_delta_u", deltaLast);
-      table.row("integrator", "Explicit Euler, dt = " + fmt(ts.dt) + ", " + std::to_string(ts.steps) +
-                                  " steps (limit " + fmt(ts.limit, 4) + ")");
-      table.row("time integration", fmt(tSolve, 4) + " s");
-      table.row("u(0, t_final)", fmt(uLast, 12));
-      table.row("delta u (25) at the end", fmt(deltaLast, 4));
-      const std::string historyFile = c.get<std::string>("History file");
-      // Written by rank 0, agreed by all: a failed write stops every rank with the same
-      // message (no rank waits in the gather below for one that threw).
-      collectively(*comm, "output", [&] {
-        if (root && !historyFile.empty()) writeFileAtomically(historyFile, history.str());
-      });
-      if (!historyFile.empty()) table.row("history", historyFile + " (" + std::to_string(recorded) + " rows)");
-      writeFieldFiles(p, disc, u, "FracH2 Case 2 transient u", root, table);
-    } else {
-      const auto& c = p.sublist("Case 2 steady");
-      const std::string solver = c.get<std::string>("Solver");
-      // A = K diag(V) is symmetric only for uniform volumes: CG on a non-symmetric -A
-      // returns a meaningless answer without a word, so it is refused by name.
-      if (solver == "CG") {
-        const auto& vol = disc.particles.volumes;
-        for (std::size_t i = 1; i < vol.size(); ++i)
-          if (std::fabs(vol[i] - vol[0]) > 1e-12 * std::fabs(vol[0]))
-            throw std::invalid_argument(
-                "Case 2 steady/Solver = CG needs a symmetric operator, but the particle volumes differ (V_0 = " +
-                fmt(vol[0], 6) + ", V_" + std::to_string(i) + " = " + fmt(vol[i], 6) +
-                "): -A = -K diag(V) is not symmetric; use Case 2 steady/Solver = GMRES (with a named Preconditioner: "
-                "Block Jacobi, Diagonal or None)");
-      }
-      auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
-      Teuchos::RCP<const operator_type> prec;
-      using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-      std::string pcName = c.get<std::string>("Preconditioner");
-      const int nSolves = c.get<int>("Number of solves");
-      const double cgTol = c.sublist("Belos").get<double>("Convergence Tolerance");
-      auto blockJacobi = [&] {
-        std::int64_t nBlocks = 0;
-        // The LU memory check may fail on some ranks only: all stop with its message.
-        auto bj = collectively(*comm, "block-jacobi", [&] {
-          return createBlockJacobiPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, c.get<int>("Block size"),
-                                                 &nBlocks);
-        });
-        js.set("preconditioner_blocks", static_cast<long long>(nBlocks));
-        return bj;
-      };
-      // The H2 operator the approximate inverse is built from: A itself, or for a dense A an H2
-      // operator with the Operator/H2 parameters (on the host; only the inverse may go to the device).
-      Teuchos::RCP<const DistOp> h2;
-      OperatorBundle hb;
-      // Returns whether it built one (a dense A).
-      auto inverseSource = [&] {
-        if (!h2.is_null()) return false;
-        h2 = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
-        if (!h2.is_null()) return false;
-        {
-          Teuchos::ParameterList q(p);
-          q.sublist("Operator").set("Type", std::string("H2"));
-          q.sublist("Operator").sublist("H2").set("Execution space", std::string("Host"));
-          hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
-          h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
-        }
-        return true;
-      };
-      bool automaticInverse = false;  // Automatic chose the inverse: built as far as it pays (below)
-      double automaticCgSeconds = 0;  // (its predicted CG iteration: the same on every rank)
-      if (pcName == "Automatic") {
-        // Block Jacobi or the approximate inverse, by the predicted time to the answers of
-        // Number of solves solves (FracH2_PreconditionerChoice.hpp); the model predicts CG.
-        if (solver != "CG") {
-          belosValidParameters(solver);  // (an unknown solver is named as such first)
-          throw std::invalid_argument("Case 2 steady/Preconditioner = Automatic cannot judge Solver = \"" + solver +
-                                      "\": its model predicts CG's iterations (and the approximate inverse needs CG's "
-                                      "symmetric operator); name the Preconditioner (e.g. \"Block Jacobi\") for this solver");
-        }
-        const auto tBJ = Clock::now();
-        prec = blockJacobi();
-        const double bjSetup = secondsSince(tBJ);
-        const auto tSource = Clock::now();
-        const bool built = inverseSource();  // (a dense A: an H2 operator to time the inverse's products on)
-        const double sourceSeconds = built ? secondsSince(tSource) : 0.0;
-        Teuchos::ParameterList ip(c.sublist("Approximate inverse"));
-        ip.validateParametersAndSetDefaults(
-            *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
-        const auto choice = collectively(*comm, "preconditioner-choice", [&] {
-          return choosePreconditioner(negA, prec, bjSetup, h2, h2->part(), ip, nSolves, cgTol, sourceSeconds);
-        });
-        timings.set("preconditioner_choice", choice.probe_seconds + choice.source_seconds);
-        auto& jc = js.object("preconditioner_choice");
-        jc.set("choice", choice.choice).set("number_of_solves", static_cast<long long>(nSolves))
-            .set("reason", choice.reason).set("probe_seconds", choice.probe_seconds)
-            .set("source_seconds", choice.source_seconds)
-            .set("block_jacobi_predicted_seconds", choice.blockJacobiTotal())
-            .set("block_jacobi_predicted_iterations", static_cast<long long>(choice.bj_iterations))
-            .set("block_jacobi_iteration_seconds", choice.bj_iteration_seconds)
-            .set("condition_estimate", choice.condition_estimate)
-            .set("inverse_predicted_seconds", choice.inverseTotal())
-            .set("inverse_predicted_construction_seconds", choice.inverse_construction_seconds)
-            .set("inverse_predicted_iterations", static_cast<long long>(choice.inverse_iterations))
-            .set("inverse_predicted_hyperpower_iterations", static_cast<long long>(choice.hyperpower_iterations))
-            .set("inverse_predicted_columns_per_iteration", static_cast<long long>(choice.columns_per_iteration))
-            .set("inverse_predicted_residual", choice.inverse_residual)
-            .set("dense_sampling_columns", static_cast<long long>(choice.dense_columns))
-            .set("coupling_levels", static_cast<long long>(choice.coupling_levels))
-            .set("column_seconds", choice.column_seconds)
-            .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0);
-        table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
-        if (choice.choice == "Approximate inverse") {
-          prec = Teuchos::null;
-          pcName = choice.choice;
-          automaticInverse = true;
-          automaticCgSeconds = choice.inverse_iteration_seconds;
-        } else {
-          pcName = "Block Jacobi";
-          h2 = Teuchos::null;  // (a dense A's throw-away H2 operator is not needed)
-          hb = OperatorBundle();
-        }
-      } else if (pcName == "Diagonal") {
-        prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
-      } else if (pcName == "Block Jacobi") {
-        prec = blockJacobi();
-      } else if (pcName == "Ifpack2" || pcName == "MueLu") {
-        // Ifpack2 / MueLu on -A's near field as a Tpetra::CrsMatrix (the library's factory:
-        // FracH2_NearFieldPreconditioners.hpp); a dense A: the near field of an H2 operator.
-        inverseSource();
-        const auto tNear = Clock::now();
-        FractionalSystem sys;
-        sys.A = h2;
-        Teuchos::ParameterList lp;
-        lp.set("Preconditioner", pcName);
-        lp.set("Near field drop tolerance", c.get<double>("Near field drop tolerance"));
-        lp.set("Near field diagonal shift", c.get<double>("Near field diagonal shift"));
-        lp.set("Ifpack2 type", c.get<std::string>("Ifpack2 type"));
-        for (const char* sub : {"Ifpack2", "MueLu"})
-          if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
-        collectively(*comm, "near-field", [&] { createPreconditioner(sys, disc.particles, disc.alpha, disc.s, lp); });
-        for (const auto& w : sys.warnings)
-          if (root) progressOut << "frach2: warning: " << w << std::endl;
-        prec = sys.preconditioner;
-        const auto& ns = sys.nearFieldStats;
-        double bytes = ns.local_bytes, maxBytes = 0;
-        Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 1, &bytes, &maxBytes);
-        const double tNearSetup = secondsSince(tNear);
-        timings.set("preconditioner_setup", tNearSetup);
-        const std::string what = pcName == "Ifpack2" ? "Ifpack2 " + c.get<std::string>("Ifpack2 type") : "MueLu";
-        js.object("near_field")
-            .set("entries", static_cast<long long>(ns.global_entries))
-            .set("dropped_entries", static_cast<long long>(ns.dropped_entries))
-            .set("drop_tolerance", c.get<double>("Near field drop tolerance"))
-            .set("max_bytes_per_rank", maxBytes)
-            .set("matrix_seconds", ns.seconds)
-            .set("preconditioner", what)
-            .set("setup_seconds", tNearSetup);
-        table.row("near field", fmt(static_cast<double>(ns.global_entries), 4) + " entries (" +
-                                    fmt(static_cast<double>(ns.global_entries) / static_cast<double>(N), 4) +
-                                    " per row, " + fmt(static_cast<double>(ns.dropped_entries), 4) + " dropped), " +
-                                    fmt(maxBytes / 1e6, 4) + " MB on the largest rank, " + fmt(ns.seconds, 3) + " s");
-        table.row("preconditioner setup", what + " on the near field, " + fmt(tNearSetup, 4) + " s");
-        h2 = Teuchos::null;  // (a dense A's throw-away H2 operator: its near field is copied)
-        hb = OperatorBundle();
-      }
-      if (pcName == "Approximate inverse") {
-        // The inverse is built from the whole H2 matrix of the kernel on every rank
-        // (createApproximateInverse: the operator's own on one rank, else one built at the
-        // inverse's Operator tolerance) and applied distributed.
-        inverseSource();
-        const H2Params h2p = h2ParamsFromList(p.sublist("Operator").sublist("H2"), disc.s);
-        const auto tInv = Clock::now();
-        Teuchos::ParameterList invList(c.sublist("Approximate inverse"));
-        // Automatic: the iterations stop where one more costs more CG time than it saves over
-        // Number of solves solves (Time-to-solution solves, unless set).
-        if (automaticInverse && invList.get<int>("Time-to-solution solves") == 0) {
-          invList.set("Time-to-solution solves", nSolves);
-          invList.set("CG tolerance", cgTol);
-          invList.set("CG iteration seconds", automaticCgSeconds);
-        }
-        auto inv = collectively(*comm, "inverse", [&] {
-          return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, invList);
-        });
-        h2 = Teuchos::null;
-        hb = OperatorBundle();
-        const double tInverse = secondsSince(tInv);
-        // The preconditioner follows Operator/H2/Execution space: on the GPU, its applies too.
-        const auto place = h2PlacementFromList(p.sublist("Operator").sublist("H2"));
-        collectively(*comm, "device", [&] { inv->setExecutionSpace(place.first, place.second); });
-        const auto& hs = inv->stats();
-        // (the parts' bytes added over the ranks)
-        auto mem = inv->inverse().memoryStats();
-        {
-          std::int64_t* f[5] = {&mem.dense_bytes, &mem.basis_bytes, &mem.transfer_bytes, &mem.coupling_bytes,
-                                &mem.index_bytes};
-          long long m[5], all[5];
-          for (int k = 0; k < 5; ++k) m[k] = static_cast<long long>(*f[k]);
-          Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, 5, m, all);
-          for (int k = 0; k < 5; ++k) *f[k] = static_cast<std::int64_t>(all[k]);
-        }
-        timings.set("approximate_inverse", tInverse);
-        auto& ji = js.object("approximate_inverse");
-        ji.set("iterations", static_cast<long long>(hs.iterations.size()))
-            .set("residual_estimate", hs.final_residual)
-            .set("returned_iteration", static_cast<long long>(hs.returned_iteration))
-            .set("diverged", hs.diverged)
-            .set("stopped_for_time_to_solution", hs.stopped_for_time)
-            .set("final_tolerance_rejected", hs.final_tolerance_rejected)
-            .set("lambda_max", hs.lambda_max)
-            .set("seconds", tInverse)
-            .set("dense_bytes", static_cast<long long>(mem.dense_bytes))
-            .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()))
-            .set("execution_space", inv->deviceMatrix() ? "Cuda" : "Host");
-        if (inv->deviceMatrix()) ji.set("device", inv->deviceMatrix()->description());
-        std::string res;
-        for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
-        ji.set("residual_per_iteration", res);
-        table.row("approximate inverse", std::to_string(hs.iterations.size()) + " hyperpower iterations" +
-                                             (hs.stopped_for_time ? " (stopped for time to solution)" : "") +
-                                             ", ||(-A + sigma I) X - I||_2 ~ " +
-                                             fmt(hs.final_residual, 3) + ", " + fmt(tInverse, 4) + " s, " +
-                                             fmt(mem.totalBytes() / 1e6, 4) + " MB (dense " + fmt(mem.dense_bytes / 1e6, 4) +
-                                             ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +
-                                             (inv->deviceMatrix() ? ", applied on " + inv->deviceMatrix()->description()
-                                                                  : std::string()));
-        prec = inv;
-      }
-      auto B = Teuchos::rcp(new MV(rowMap, 1));
-      B->update(-1.0, q, 0.0);
-      auto X = Teuchos::rcp(new MV(rowMap, 1));
-      X->putScalar(0.0);
-      // The steady solve amplifies operator errors by up to cond(A) (~1e6 here, set by the
-      // grid-scale modes): an H2 error of 1e-7 already moves u(0) by percents.
-      if (op.sampledRelativeError > 1e-9) {
-        std::ostringstream w;
-        w << "frach2: warning: the operator's relative error " << std::setprecision(2) << op.sampledRelativeError
-          << " is large for a steady solve (cond(A) ~ 1e6 amplifies it; expect u to be off by up to "
-             "percents); leave Operator/H2/Chebyshev points per dimension and Compression tolerance at their "
-             "steady defaults (14, 1e-10) or use the Dense operator";
-        if (root) progressOut << w.str() << std::endl;
-        js.set("warning", w.str().substr(16));
-      }
-      const SolveResult sr =
-          collectively(*comm, "solve", [&] { return solveWithBelos(negA, prec, B, X, solver, c.sublist("Belos")); });
-      const double tSolve = secondsSince(t0);
-      // The true residual ||A U - q|| / ||q||, not Belos' estimate.
-      MV r(rowMap, 1);
-      A.apply(*X, r);
-      r.update(-1.0, q, 1.0);
-      Teuchos::Array<double> nr(1), nq(1);
-      r.norm2(nr());
-      q.norm2(nq());
-      const double rel = nr[0] / nq[0];
-      const double u0 = valueAt(*X, origin);
-      timings.set("solve", tSolve);
-      js.set("solver", solver).set("preconditioner", pcName)
-          .set("converged", sr.converged).set("iterations", sr.iterations)
-          .set("final_relative_residual", rel).set("u_origin", u0);
-      table.row("solver", "Belos " + solver + ", preconditioner " + pcName);
-      table.row("iterations", std::to_string(sr.iterations) + (sr.converged ? " (converged)" : " (NOT converged)"));
-      table.row("||A U - q|| / ||q||", fmt(rel, 4));
-      table.row("solve", fmt(tSolve, 4) + " s");
-      table.row("u(0)", fmt(u0, 15));
-      writeFieldFiles(p, disc, *X, "FracH2 Case 2 steady u", root, table);
-      if (!sr.converged)
-        throw std::runtime_error("Belos " + solver + " did not converge in " + std::to_string(sr.iterations) +
-                                 " iterations (relative residual " + fmt(rel, 3) +
-                                 "); raise Case 2 steady/Belos/Maximum Iterations or use a preconditioner");
-    }
-  } else if (problem == "Operator check") {
-    const auto& c = p.sublist("Operator check");
-    const double fraction = c.get<double>("Sample fraction");
-    const int seed = c.get<int>("Random seed");
-    MV x(rowMap, 1), y(rowMap, 1);
-    fillLocal(x, [&](GlobalOrdinal g) {
-      std::mt19937_64 r(static_cast<std::uint64_t>(seed) * 1000003ULL + static_cast<std::uint64_t>(g));
-      return std::uniform_real_distribution<double>(-1, 1)(r);
-    });
-    A.apply(x, y);
-    const auto xAll = [&] {
-      // Every rank needs all of x for its exact rows.
-      std::vector<double> v(static_cast<std::size_t>(N));
-      for (GlobalOrdinal g = 0; g < N; ++g) {
-        std::mt19937_64 r(static_cast<std::uint64_t>(seed) * 1000003ULL + static_cast<std::uint64_t>(g));
-        v[g] = std::uniform_real_distribution<double>(-1, 1)(r);
-      }
-      return v;
-    }();
-    const DDKernel<> kernel(disc.dim, disc.alpha, disc.s);
-    const GlobalOrdinal stride = std::max<GlobalOrdinal>(1, static_cast<GlobalOrdinal>(std::llround(1.0 / fraction)));
-    double errLocal = 0, refLocal = 0;
-    long long sampledLocal = 0;
-    {
-      auto yv = y.getLocalViewHost(Tpetra::Access::ReadOnly);
-      for (std::size_t i = 0; i < rowMap->getNodeNumElements(); ++i) {
-        const auto g = rowMap->getGlobalElement(static_cast<LocalOrdinal>(i));
-        if (g % stride != 0) continue;
-        double exact = 0;
-        for (GlobalOrdinal j = 0; j < N; ++j)
-          exact += kernel(point(disc, g), point(disc, j)) * disc.particles.volumes[j] * xAll[j];
-        errLocal += (yv(i, 0) - exact) * (yv(i, 0) - exact);
-        refLocal += exact * exact;
-        ++sampledLocal;
-      }
-    }
-    double err = 0, ref = 0;
-    long long sampled = 0;
-    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, errLocal, Teuchos::outArg(err));
-    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, refLocal, Teuchos::outArg(ref));
-    Teuchos::reduceAll(*comm, Teuchos::REDUCE_SUM, sampledLocal, Teuchos::outArg(sampled));
-    const double rel = std::sqrt(err / ref);
-    timings.set("check", secondsSince(t0));
-    js.set("sampled_rows", sampled).set("relative_error", rel);
-    table.row("sampled rows", std::to_string(sampled));
-    table.row("relative error", fmt(rel, 4));
-  }
+  const ProblemContext ctx{p, comm, progressOut, root, problem, disc, N, rowMap, op, A, origin, table, js, timings, t0};
+  if (problem == "Case 1 transient")
+    runCase1Transient(ctx);
+  else if (problem == "Case 2 transient")
+    runCase2Transient(ctx);
+  else if (problem == "Case 2 steady")
+    runCase2Steady(ctx);
+  else if (problem == "Operator check")
+    runOperatorCheck(ctx);
   const double total = secondsSince(tStart);
   timings.set("total", total);
   table.row("total time", fmt(total, 4) + " s");

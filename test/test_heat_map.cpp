@@ -16,6 +16,11 @@ namespace {
 using frach2::app::fieldHeatMap;
 using frach2::app::fieldPng;
 using frach2::app::viridis;
+using frach2::app::colourBarLabel;
+using frach2::app::drawText;
+using frach2::app::kColourBarLabelScale;
+using frach2::app::RgbImage;
+using frach2::app::textWidth;
 
 std::uint32_t be32(const std::string& s, std::size_t at) {
   std::uint32_t v = 0;
@@ -130,11 +135,52 @@ TEST(HeatMap, GridFieldDecodesToItsColours) {
     for (int j = 0; j < ny; ++j)
       ASSERT_EQ(pixel(d, i * mag + mag / 2, j * mag + mag / 2), colour(i / (nx - 1.0))) << i << " " << j;
   // the colour bar: maximum at the top, minimum at the bottom
-  std::uint32_t barX = d.width - 1;  // the colour bar: the right-most pixels that are not white
-  while (barX > 0 && pixel(d, barX, 0) == std::vector<unsigned char>{255, 255, 255}) --barX;
-  ASSERT_GT(barX, static_cast<std::uint32_t>(nx * mag));
+  std::uint32_t barX = nx * mag;  // the colour bar: the first pixels right of the field that are not white
+  while (barX < d.width && pixel(d, barX, d.height / 2) == std::vector<unsigned char>{255, 255, 255}) ++barX;
+  ASSERT_LT(barX, d.width);
   EXPECT_EQ(pixel(d, barX, 0), colour(1));
   EXPECT_EQ(pixel(d, barX, d.height - 1), colour(0));
+}
+
+// Whether `text`, drawn by drawText, appears in img right of column x0 (its black pixels black, the
+// glyph cells' other pixels white).
+bool showsText(const RgbImage& img, int x0, const std::string& text) {
+  const int s = kColourBarLabelScale, w = textWidth(text, s) - s, h = 5 * s;
+  RgbImage t;
+  t.width = w, t.height = h;
+  t.rgb.assign(3 * w * h, 255);
+  drawText(t, 0, 0, text, s);
+  for (int y = 0; y + h <= img.height; ++y)
+    for (int x = x0; x + w <= img.width; ++x) {
+      bool same = true;
+      for (int j = 0; j < h && same; ++j)
+        for (int i = 0; i < w && same; ++i)
+          same = img.rgb[3 * ((y + j) * img.width + x + i)] == t.rgb[3 * (j * w + i)] &&
+                 img.rgb[3 * ((y + j) * img.width + x + i) + 1] == t.rgb[3 * (j * w + i) + 1];
+      if (same) return true;
+    }
+  return false;
+}
+
+TEST(HeatMap, ColourBarCarriesValueLabels) {
+  // u = x on [0, 2.9] x [0, 1.1]: labels 2.9 (top), 1.45 (middle), 0 (bottom) right of the bar.
+  const int nx = 30, ny = 12;
+  std::vector<double> coords, u;
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) coords.push_back(0.1 * i), coords.push_back(0.1 * j), u.push_back(0.1 * i - 1e-3);
+  const RgbImage img = fieldHeatMap(2, coords, u, 0.1, "u");
+  const int right = nx * (512 / nx);
+  EXPECT_EQ(colourBarLabel(2.899), "2.9");
+  EXPECT_EQ(colourBarLabel(-1e-3), "-0.001");
+  for (const std::string label : {"2.9", "1.45", "-0.001"}) EXPECT_TRUE(showsText(img, right, label)) << label;
+  EXPECT_FALSE(showsText(img, right, "3.7"));  // (a value the field does not have)
+  // Exponents, signs: every character the format gives has a glyph.
+  RgbImage scratch;
+  scratch.width = 200, scratch.height = 20;
+  scratch.rgb.assign(3 * 200 * 20, 255);
+  EXPECT_NO_THROW(drawText(scratch, 0, 0, colourBarLabel(-1.234e-17), 2));
+  EXPECT_NO_THROW(drawText(scratch, 0, 0, colourBarLabel(6.02e+23), 2));
+  EXPECT_THROW(drawText(scratch, 0, 0, "nan", 2), std::invalid_argument);
 }
 
 TEST(HeatMap, RowsRunFromTopToBottomAndHolesAreFilled) {

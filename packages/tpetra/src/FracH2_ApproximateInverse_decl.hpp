@@ -78,6 +78,11 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
              SC alpha = Teuchos::ScalarTraits<SC>::one(),
              SC beta = Teuchos::ScalarTraits<SC>::zero()) const override;
 
+  /// One line: computed or not, the iterations, the residual estimate, this rank's bytes.
+  std::string description() const override;
+  void describe(Teuchos::FancyOStream& out,
+                const Teuchos::EVerbosityLevel verbLevel = Teuchos::Describable::verbLevel_default) const override;
+
   /// After compute(): what the iterations did (per iteration residual estimate, times).
   const HyperpowerStats& stats() const;
   /// After compute(): this rank's part of the inverse (cluster order of K's tree; on one

@@ -6,6 +6,7 @@
 
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_Hyperpower.hpp"
+#include "FracH2_Timers.hpp"
 
 #include <Teuchos_CommHelpers.hpp>
 #include <Teuchos_StandardParameterEntryValidators.hpp>
@@ -184,7 +185,34 @@ void ApproximateInverse<SC, LO, GO, NO>::initialize() {
 }
 
 template <class SC, class LO, class GO, class NO>
+std::string ApproximateInverse<SC, LO, GO, NO>::description() const {
+  std::ostringstream os;
+  os << "frach2::ApproximateInverse: N = " << rowMap_->getGlobalNumElements() << ", sigma = "
+     << (params_.isParameter("Regularization") ? params_.get<double>("Regularization") : 1e-4);
+  if (!computed_) {
+    os << (initialized_ ? ", initialized, not computed" : ", not initialized");
+    return os.str();
+  }
+  os << ", " << stats_->iterations.size() << " hyperpower iterations in " << compute_seconds_
+     << " s, residual estimate ||(-A + sigma I) X - I||_2 ~ " << stats_->final_residual << ", this rank's part "
+     << X_->part().memoryStats().totalBytes() / 1e6 << " MB";
+  return os.str();
+}
+
+template <class SC, class LO, class GO, class NO>
+void ApproximateInverse<SC, LO, GO, NO>::describe(Teuchos::FancyOStream& out,
+                                                  const Teuchos::EVerbosityLevel verbLevel) const {
+  if (verbLevel == Teuchos::VERB_NONE || rowMap_->getComm()->getRank() != 0) return;
+  out << description() << "\n";
+  if (verbLevel >= Teuchos::VERB_MEDIUM && computed_)
+    for (std::size_t k = 0; k < stats_->iterations.size(); ++k)
+      out << "  iteration " << k + 1 << ": residual estimate " << stats_->iterations[k].residual << "\n";
+}
+
+template <class SC, class LO, class GO, class NO>
 void ApproximateInverse<SC, LO, GO, NO>::compute() {
+  static const Teuchos::RCP<Teuchos::Time> timer = frach2Timer("approximate inverse compute");
+  Teuchos::TimeMonitor monitor(*timer);
   if (!initialized_) initialize();
   const auto t0 = std::chrono::steady_clock::now();
   HyperpowerParams hp = detail::toHyperpowerParams(params_);
@@ -268,6 +296,8 @@ std::shared_ptr<const DeviceMatrix> ApproximateInverse<SC, LO, GO, NO>::deviceMa
 template <class SC, class LO, class GO, class NO>
 void ApproximateInverse<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                SC beta) const {
+  static const Teuchos::RCP<Teuchos::Time> timer = frach2Timer("approximate inverse apply");
+  Teuchos::TimeMonitor monitor(*timer);
   requireComputed("apply()");
   // (the map and mode checks are the distributed operator's, naming it the inverse's apply)
   requireApplyArguments(*rowMap_, X, Y, mode, "Approximate inverse::apply");

@@ -1,6 +1,7 @@
 #pragma once
 
 #include "FracH2_BlockJacobi_decl.hpp"
+#include "FracH2_Timers.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_ReplicatedApply_def.hpp"  // requireApplyArguments
 
@@ -80,6 +81,8 @@ std::size_t BlockJacobiOperator<SC, LO, GO, NO>::localMemoryBytes() const {
 template <class SC, class LO, class GO, class NO>
 void BlockJacobiOperator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                 SC beta) const {
+  static const Teuchos::RCP<Teuchos::Time> timer = frach2Timer("Block Jacobi apply");
+  Teuchos::TimeMonitor monitor(*timer);
   requireApplyArguments(*rowMap_, X, Y, mode, "Block Jacobi preconditioner");
   const std::size_t nv = X.getNumVectors();
   std::vector<SC> rhs;

@@ -71,6 +71,13 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
              SC alpha = Teuchos::ScalarTraits<SC>::one(),
              SC beta = Teuchos::ScalarTraits<SC>::zero()) const override;
 
+  /// One line: N, ranks, this rank's part (levels, leaves, bytes), where it applies.
+  std::string description() const override;
+  /// description(); from Teuchos::VERB_MEDIUM also this rank's rows, halo and exchange sizes
+  /// (every rank prints its own line: not collective).
+  void describe(Teuchos::FancyOStream& out,
+                const Teuchos::EVerbosityLevel verbLevel = Teuchos::Describable::verbLevel_default) const override;
+
   /// The rows this rank computes (its subtrees' points; makeTreeMap's Map).
   Teuchos::RCP<const map_type> treeMap() const { return treeMap_; }
   /// This rank's part of K.

@@ -3,6 +3,7 @@
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_ReplicatedApply_def.hpp"  // requireApplyArguments, updateApplyResult
 #include "FracH2_TreeMap.hpp"
+#include "FracH2_Timers.hpp"
 
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_H2Slice.hpp"
@@ -204,9 +205,38 @@ void DistributedH2Operator<SC, LO, GO, NO>::directApply(const mv_type& X, mv_typ
 }
 
 template <class SC, class LO, class GO, class NO>
+std::string DistributedH2Operator<SC, LO, GO, NO>::description() const {
+  const auto st = part_->structure();
+  std::ostringstream os;
+  os << "frach2::DistributedH2Operator: N = " << rowMap_->getGlobalNumElements() << " on "
+     << rowMap_->getComm()->getSize() << " rank(s); this rank's part " << st.memory.totalBytes() / 1e6 << " MB ("
+     << st.num_levels << " levels, " << st.num_leaves << " leaves, Chebyshev m = " << st.cheb_points
+     << ", max rank "
+     << (st.max_rank_per_level.empty() ? 0 : *std::max_element(st.max_rank_per_level.begin(), st.max_rank_per_level.end()))
+     << ", " << st.num_coupling_blocks << " coupling and " << st.num_dense_blocks
+     << " dense blocks); applies on " << (device_ ? device_->description() : std::string("the host"));
+  return os.str();
+}
+
+template <class SC, class LO, class GO, class NO>
+void DistributedH2Operator<SC, LO, GO, NO>::describe(Teuchos::FancyOStream& out,
+                                                     const Teuchos::EVerbosityLevel verbLevel) const {
+  if (verbLevel == Teuchos::VERB_NONE) return;
+  const int rank = rowMap_->getComm()->getRank();
+  if (rank == 0 || verbLevel >= Teuchos::VERB_MEDIUM) out << (rank == 0 ? "" : "rank " + std::to_string(rank) + ": ") << description() << "\n";
+  if (verbLevel >= Teuchos::VERB_MEDIUM)
+    out << "  rank " << rank << ": " << rowMap_->getNodeNumElements() << " rows, halo " << stats_.halo_points
+        << " points from " << stats_.point_neighbours << " rank(s) and " << stats_.halo_coefficients
+        << " coefficients from " << stats_.coefficient_neighbours << " rank(s) per vector, " << stats_.stored_bytes
+        << " bytes stored\n";
+}
+
+template <class SC, class LO, class GO, class NO>
 void DistributedH2Operator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                   SC beta) const {
   requireApplyArguments(*rowMap_, X, Y, mode, "Distributed H2 operator::apply");
+  static const Teuchos::RCP<Teuchos::Time> timer = frach2Timer("H2 apply");
+  Teuchos::TimeMonitor monitor(*timer);
   const int nv = static_cast<int>(X.getNumVectors());
   if (direct_) {
     directApply(X, Y, alpha, beta);

@@ -29,6 +29,7 @@
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_ParticleSet.hpp"
+#include "FracH2_Timers.hpp"
 #include "FracH2_TpetraTypes.hpp"
 
 #include <Teuchos_ParameterList.hpp>
@@ -97,6 +98,7 @@ KernelOperator createKernelOperator(const Teuchos::RCP<const map_type>& map, con
                                     const Kernel& kernel, double lengthScale, const Teuchos::ParameterList& h2List,
                                     bool automaticM = true) {
   detail::checkKernelOperatorInput(map, particles, kernel.dim(), lengthScale);
+  Teuchos::TimeMonitor monitor(*frach2Timer("H2 build"));
   Teuchos::ParameterList hp(h2List);
   try {
     hp.validateParametersAndSetDefaults(*H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());

@@ -2,6 +2,7 @@
 // (FracH2_NearFieldPreconditioners.hpp).  The only translation unit with Ifpack2 and MueLu
 // headers: they are heavy, and Debian's Trilinos instantiates both for FracH2's types.
 #include "FracH2_NearFieldPreconditioners.hpp"
+#include "FracH2_Timers.hpp"
 
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_H2Matrix.hpp"
@@ -71,6 +72,7 @@ void defaultMueLuParameters(Teuchos::ParameterList& list) {
 
 Teuchos::RCP<const crs_matrix_type> nearFieldMatrix(const DistOp& A, const std::vector<double>& volumes,
                                                     const NearFieldOptions& options, NearFieldStats* stats) {
+  Teuchos::TimeMonitor monitor(*frach2Timer("near field matrix"));
   const double scale = options.scale, dropTolerance = options.drop_tolerance, shift = options.diagonal_shift;
   using Teuchos::RCP;
   using Teuchos::rcp;

@@ -11,6 +11,7 @@
 #include "FracH2_CollectiveStage.hpp"
 #include "FracH2_NearFieldPreconditioners.hpp"
 #include "FracH2_KernelOperator.hpp"
+#include "FracH2_Timers.hpp"
 
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_DDKernel.hpp"
@@ -182,6 +183,8 @@ Teuchos::RCP<const operator_type> createBlockJacobiPreconditioner(const Teuchos:
                                                                   const ParticleSet& particles, double alpha,
                                                                   double smoothingLength, int blockSize,
                                                                   std::int64_t* numBlocks) {
+  static const Teuchos::RCP<Teuchos::Time> timer = frach2Timer("Block Jacobi setup");
+  Teuchos::TimeMonitor monitor(*timer);
   checkParticles(map, particles);
   if (blockSize < 1)
     throw std::invalid_argument("Block Jacobi: \"Block size\" must be at least 1, got " + std::to_string(blockSize));

@@ -3,11 +3,14 @@
 // input named; shiftedOperator against its definition.  Runs on 1 and 2 ranks.
 #include "FracH2_ApproximateInverse_decl.hpp"
 #include "FracH2_DDKernel.hpp"
+#include "FracH2_FractionalSystem.hpp"
 #include "FracH2_KernelOperator.hpp"
 #include "FracH2_ParticleSet.hpp"
 
 #include <Eigen/Dense>
 #include <Teuchos_CommHelpers.hpp>
+#include <Teuchos_FancyOStream.hpp>
+#include <Teuchos_TimeMonitor.hpp>
 #include <Tpetra_Core.hpp>
 #include <Tpetra_Map.hpp>
 #include <Tpetra_MultiVector.hpp>
@@ -153,6 +156,48 @@ TEST(KernelOperator, BadInputIsNamed) {
   expectError([&] { createKernelOperator(map, nan, kernel, 1.0, h2); }, "finite");
   auto small = Teuchos::rcp(new map_type(ps.size() - 1, 0, Tpetra::getDefaultComm()));
   expectError([&] { createKernelOperator(small, ps, kernel, 1.0, h2); }, "expected the 200 particles");
+}
+
+// An application's Teuchos::TimeMonitor summary lists FracH2's phases; describe() says what the
+// operator is.
+TEST(KernelOperator, TimersAndDescribeReachTheApplication) {
+  const ParticleSet ps = randomCloud(400, 11);
+  const WeightedCauchyKernel kernel{0.1};
+  auto map = Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()));
+  auto calls = [](const char* name) {
+    const auto t = Teuchos::TimeMonitor::lookupCounter(name);
+    return t.is_null() ? 0 : t->numCalls();
+  };
+  const int builds = calls("FracH2: H2 build"), applies = calls("FracH2: H2 apply");
+  const KernelOperator op = createKernelOperator(map, ps, kernel, kernel.l, Teuchos::ParameterList());
+  multivector_type X(map, 1), Y(map, 1);
+  X.randomize();
+  op.A->apply(X, Y);
+  op.A->apply(X, Y);
+  EXPECT_EQ(calls("FracH2: H2 build"), builds + 1);
+  EXPECT_EQ(calls("FracH2: H2 apply"), applies + 2);
+  std::ostringstream summary;
+  Teuchos::TimeMonitor::summarize(summary, false, true, false);
+  EXPECT_NE(summary.str().find("FracH2: H2 apply"), std::string::npos) << summary.str();
+  const std::string d = op.A->description();
+  EXPECT_NE(d.find("N = 400"), std::string::npos) << d;
+  EXPECT_NE(d.find("Chebyshev m = 10"), std::string::npos) << d;
+  std::ostringstream os;
+  auto out = Teuchos::getFancyOStream(Teuchos::rcpFromRef(os));
+  op.A->describe(*out, Teuchos::VERB_MEDIUM);
+  EXPECT_NE(os.str().find(" rows, halo "), std::string::npos) << os.str();
+  // The approximate inverse (a small grid: uniform volumes)
+  const ParticleSet grid = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {17, 17, 1});
+  auto gmap = Teuchos::rcp(new map_type(grid.size(), 0, Tpetra::getDefaultComm()));
+  Teuchos::ParameterList p;
+  p.set("Preconditioner", std::string("Approximate inverse"));
+  p.sublist("Approximate inverse").set("Iterations", 2);
+  const int computes = calls("FracH2: approximate inverse compute");
+  const FractionalSystem sys = createFractionalSystem(gmap, grid, 1.5, 2 * grid.spacing, p);
+  EXPECT_EQ(calls("FracH2: approximate inverse compute"), computes + 1);
+  const std::string di = sys.approximateInverse->description();
+  EXPECT_NE(di.find("hyperpower iterations"), std::string::npos) << di;
+  EXPECT_NE(di.find("N = 289"), std::string::npos) << di;
 }
 
 TEST(ShiftedOperator, IsCTimesTheOperatorPlusTheShift) {
