@@ -110,7 +110,7 @@ TEST(FFTOperatorMpi, SizeMismatchAndTransposeAreClearErrors) {
   EXPECT_THROW(fft.apply(X, Y, Teuchos::TRANS), std::invalid_argument);
 }
 
-// Case 2 steady, Nx = 41: u(0) with the FFT operator equals a Dense run's to 1e-10 and the
+// Case 2 steady, Nx = 41: u(0) with the FFT operator equals a Dense run's to 1e-9 and the
 // independent dense reference (test/reference/case2_dense_summary.csv) to 1e-8.
 TEST(FFTOperatorMpi, Case2SteadyMatchesDense) {
   int checked = 0;
@@ -127,7 +127,9 @@ TEST(FFTOperatorMpi, Case2SteadyMatchesDense) {
     EXPECT_LT(fft.summary.number("final_relative_residual"), 1e-12);
     if (alpha == "1.5") {
       const auto dense = runFrach2(sets);
-      EXPECT_NEAR(u0, dense.summary.number("u_origin"), 1e-10 * std::abs(ref));
+      // (both solves stop at a 1e-13 residual; cond(-A) ~ 3e6 lets u(0) move by ~1e-10 between
+      // two preconditioners, and Automatic's choice of one is timed, so it may differ per run)
+      EXPECT_NEAR(u0, dense.summary.number("u_origin"), 1e-9 * std::abs(ref));
     }
     ++checked;
   }
