@@ -13,6 +13,11 @@
 // (X ~ (-A + sigma I)^{-1}), so we build it once and reuse it for every step.  That is where the
 // inverse pays for itself: its construction is shared by all the steps' solves.
 //
+// Whether it pays depends on the step: sigma I - A has condition number ~ 1 + tau rho(A) / 2, so
+// for steps that keep Crank-Nicolson accurate plain CG needs only a few iterations, and the
+// inverse (which costs more per application than A) pays only when tau rho(A) is large.  The
+// program measures it instead of assuming it (benchmarks/examples.md has the numbers).
+//
 // The program does the steps twice, with the inverse and with plain CG, and prints the iterations
 // and times of both, the inverse's construction time and the number of steps after which it has
 // paid for itself.  With a reference (frach2's RK4 profile along y = 0, a CSV "x,u,exact") it
