@@ -13,6 +13,8 @@ set(FRACH2_CORE_SOURCES
 add_library(frach2_core STATIC ${FRACH2_CORE_SOURCES})
 # The FFT operator on uniform grids (host only, Eigen's FFT; not part of the device library).
 target_sources(frach2_core PRIVATE src/FracH2_ToeplitzGridOperator.cpp)
+# Its circulant preconditioner (Preconditioner = Circulant): the same grids, the same FFT passes.
+target_sources(frach2_core PRIVATE src/FracH2_CirculantPreconditioner.cpp)
 target_include_directories(frach2_core PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(frach2_core PUBLIC frach2_kokkos Eigen3::Eigen ${CMAKE_DL_LIBS})  # (dl: loadDeviceMatrix)
@@ -85,6 +87,9 @@ if(FRACH2_ENABLE_TESTS)
     # The FFT operator on uniform grids against the dense product and the H2 operator against it.
     frach2_add_gtest(core_toeplitz_grid SOURCES test/core_toeplitz_grid.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
     target_include_directories(core_toeplitz_grid PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
+    # The circulant preconditioner against the dense circulant (Eigen), and its refusals.
+    frach2_add_gtest(core_circulant SOURCES test/core_circulant.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
+    target_include_directories(core_circulant PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
   endif()
   if(ZLIB_FOUND)
     target_link_libraries(core_tree PRIVATE ZLIB::ZLIB)
@@ -101,6 +106,9 @@ if(FRACH2_ENABLE_BENCHMARKS)
     # The FFT operator beside the compressed H2 operator (benchmarks/fft.md).
     add_executable(frach2_bench_fft bench/bench_fft.cpp)
     target_link_libraries(frach2_bench_fft PRIVATE ${FRACH2_CORE_TEST_LIBS})
+    # Circulant preconditioners of Case 2 steady with the exact FFT operator (benchmarks/circulant.md).
+    add_executable(frach2_bench_circulant_preconditioner bench/bench_circulant_preconditioner.cpp)
+    target_link_libraries(frach2_bench_circulant_preconditioner PRIVATE ${FRACH2_CORE_TEST_LIBS})
   endif()
 endif()
 

@@ -43,9 +43,10 @@ ThreadFFT& threadFFT() {
 // adjacent in memory: a batch reads whole cache lines).
 constexpr std::int64_t kBatch = 8;
 
-// 1D transforms along `axis` of the array a (layout i_0 + M_0 (i_1 + M_1 i_2)): every line whose
-// coordinates below `axis` are < M and above it < limit.
-void fftPass(std::complex<double>* a, const std::array<std::int64_t, 3>& M, const std::array<std::int64_t, 3>& limit,
+}  // namespace
+
+namespace detail {
+void gridFFTPass(std::complex<double>* a, const std::array<std::int64_t, 3>& M, const std::array<std::int64_t, 3>& limit,
              int axis, bool inverse) {
   const std::int64_t len = M[axis];
   if (len == 1) return;
@@ -93,8 +94,7 @@ void fftPass(std::complex<double>* a, const std::array<std::int64_t, 3>& M, cons
       for (std::int64_t b = 0; b < nb; ++b) base[e * stride + b] = t.in[b * len + e];
   });
 }
-
-}  // namespace
+}  // namespace detail
 
 std::string UniformGridShape::describe() const {
   std::ostringstream os;
@@ -133,7 +133,7 @@ UniformGridShape findUniformGrid(const double* coords, const double* volumes, st
     if (!(std::isfinite(volumes[i]) && volumes[i] > 0 && std::abs(volumes[i] - V) <= 1e-12 * V))
       throw std::invalid_argument(what + ": the volumes are not all equal (V_0 = " + num(V) + ", V_" +
                                   std::to_string(i) + " = " + num(volumes[i]) +
-                                  "): the FFT operator needs a uniform grid of equal volumes");
+                                  "): " + what + " needs a uniform grid of equal volumes");
   g.volume = V;
   // Per dimension: the distinct coordinates (merged within 1e-9 of the extent), their count
   // and the spacing between the extremes.
@@ -192,7 +192,7 @@ UniformGridShape findUniformGrid(const double* coords, const double* volumes, st
 
 void ToeplitzGridOperator::finishSpectrum(std::vector<std::complex<double>>& c, double kernelMax) {
   const std::array<std::int64_t, 3> full = m_;
-  for (int axis = 0; axis < 3; ++axis) fftPass(c.data(), m_, full, axis, false);
+  for (int axis = 0; axis < 3; ++axis) detail::gridFFTPass(c.data(), m_, full, axis, false);
   // A and K differ by the volume (all equal); the inverse transforms are unscaled.
   const double scale = grid_.volume / static_cast<double>(fftPoints());
   double maxRe = 0, maxIm = 0;
@@ -233,7 +233,7 @@ void ToeplitzGridOperator::apply(const double* X, std::size_t ldx, double* Y, st
     const double* x1 = two ? X + (c + 1) * ldx : nullptr;
     std::fill(a.begin(), a.end(), std::complex<double>(0, 0));
     for (std::int64_t p = 0; p < n; ++p) a[pos_[p]] = std::complex<double>(x0[p], two ? x1[p] : 0.0);
-    for (int axis = 0; axis < 3; ++axis) fftPass(a.data(), m_, limit, axis, false);
+    for (int axis = 0; axis < 3; ++axis) detail::gridFFTPass(a.data(), m_, limit, axis, false);
     detail::hostParallelFor(0, chunks, [&](std::int64_t q) {
       const std::size_t b = static_cast<std::size_t>(q * chunk), e = std::min(total, b + chunk);
       if (!spectrumRe_.empty())
@@ -241,7 +241,7 @@ void ToeplitzGridOperator::apply(const double* X, std::size_t ldx, double* Y, st
       else
         for (std::size_t i = b; i < e; ++i) a[i] *= spectrum_[i];
     });
-    for (int axis = 2; axis >= 0; --axis) fftPass(a.data(), m_, limit, axis, true);
+    for (int axis = 2; axis >= 0; --axis) detail::gridFFTPass(a.data(), m_, limit, axis, true);
     double* y0 = Y + c * ldy;
     double* y1 = two ? Y + (c + 1) * ldy : nullptr;
     for (std::int64_t p = 0; p < n; ++p) {

@@ -56,6 +56,13 @@ UniformGridShape findUniformGrid(const double* coords, const double* volumes, st
                                  const std::string& what);
 
 namespace detail {
+/// Unscaled 1D FFTs (Eigen's, on the host threads) along `axis` of the complex array a of
+/// M[0] x M[1] x M[2] points (layout i_0 + M_0 (i_1 + M_1 i_2)): every line whose coordinates
+/// below `axis` are < M and above it < limit (the lines that hold data or whose results are
+/// read).  Shared by ToeplitzGridOperator and CirculantPreconditioner.
+void gridFFTPass(std::complex<double>* a, const std::array<std::int64_t, 3>& M, const std::array<std::int64_t, 3>& limit,
+                 int axis, bool inverse);
+
 template <class K, class = void>
 struct kernel_declares_translation_invariance : std::false_type {};
 template <class K>
