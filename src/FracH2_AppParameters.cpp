@@ -201,8 +201,11 @@ std::vector<ParamSpec> makeSpecs() {
       "inverse (the paper's hyperpower H2 inverse of -A + sigma I, sublist 'Approximate inverse'; "
       "with Operator/Type = Dense it is built from an H2 matrix of the same kernel with the "
       "Operator/H2 parameters), Ifpack2 (Ifpack2's 'Ifpack2 type' on -A's near field as a Tpetra::CrsMatrix, "
-      "sublist 'Ifpack2') or MueLu (algebraic multigrid on the near field, sublist 'MueLu')")
-      .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse", "Ifpack2", "MueLu"};
+      "sublist 'Ifpack2'), MueLu (algebraic multigrid on the near field, sublist 'MueLu') or Circulant "
+      "(Strang's or T. Chan's circulant of -A applied by FFT, 'Circulant type' and 'Circulant size': "
+      "Discretization/Particles = Grid only, a uniform grid of equal volumes; with any Operator/Type; "
+      "3-5x fewer CG iterations than Block Jacobi, benchmarks/circulant.md)")
+      .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse", "Ifpack2", "MueLu", "Circulant"};
   range(add("Case 2 steady/Number of solves", T::Int, "1",
             "Preconditioner = Automatic: the number of solves with this matrix the choice is made "
             "for (the approximate inverse's construction pays off over many right-hand sides)"),
@@ -216,7 +219,8 @@ std::vector<ParamSpec> makeSpecs() {
   // The near-field preconditioners: the library's parameters (one meaning, one place).
   {
     const auto lib = getValidFractionalSystemParameters();
-    for (const char* name : {"Near field drop tolerance", "Near field diagonal shift", "Ifpack2 type"}) {
+    for (const char* name : {"Near field drop tolerance", "Near field diagonal shift", "Ifpack2 type",
+                             "Circulant type", "Circulant size"}) {
       Teuchos::ParameterList one;
       one.setEntry(name, lib->getEntry(name));
       addLibraryList("Case 2 steady/", one);

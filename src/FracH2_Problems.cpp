@@ -625,7 +625,8 @@ void runCase2Steady(const ProblemContext& ctx) {
   const std::string solver = c.get<std::string>("Solver");
   // A = K diag(V) is symmetric only for uniform volumes: CG on a non-symmetric -A
   // returns a meaningless answer without a word, so it is refused by name.
-  if (solver == "CG") {
+  // (the circulant refuses unequal volumes itself, by its own name)
+  if (solver == "CG" && c.get<std::string>("Preconditioner") != "Circulant") {
     const auto& vol = disc.particles.volumes;
     for (std::size_t i = 1; i < vol.size(); ++i)
       if (std::fabs(vol[i] - vol[0]) > 1e-12 * std::fabs(vol[0]))
@@ -725,7 +726,41 @@ void runCase2Steady(const ProblemContext& ctx) {
   } else if (pcName == "Diagonal") {
     prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
   } else if (pcName == "Block Jacobi") {
+    const auto tBJ = Clock::now();
     prec = blockJacobi();
+    const double tSetup = secondsSince(tBJ);
+    timings.set("preconditioner_setup", tSetup);
+    table.row("preconditioner setup", "Block Jacobi, " + fmt(tSetup, 4) + " s");
+  } else if (pcName == "Circulant") {
+    // Strang's / T. Chan's circulant of -A by FFT (FracH2_CirculantPreconditioner.hpp): every
+    // rank builds the same one (uniform grids of equal volumes; refused by name otherwise).
+    const auto tCirc = Clock::now();
+    const std::string type = c.get<std::string>("Circulant type"), size = c.get<std::string>("Circulant size");
+    auto circ = collectively(*comm, "circulant", [&] {
+      try {
+        return createCirculantPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, circulantTypeFromName(type),
+                                             circulantSizeFromName(size));
+      } catch (const std::invalid_argument& e) {
+        const std::string msg = e.what();
+        if (msg.find("uniform grid") == std::string::npos) throw;
+        throw std::invalid_argument(msg + " (Discretization/Particles = Grid; this particle set: " +
+                                    disc.particles.description + ")");
+      }
+    });
+    const double tSetup = secondsSince(tCirc);
+    const auto& e = circ->engine();
+    timings.set("preconditioner_setup", tSetup);
+    js.object("circulant")
+        .set("type", type)
+        .set("size_rule", size)
+        .set("size", static_cast<long long>(e.circulantSize()[0]))
+        .set("lambda_min", e.minEigenvalue())
+        .set("lambda_max", e.maxEigenvalue())
+        .set("bytes_per_rank", static_cast<long long>(e.memoryBytes()))
+        .set("setup_seconds", tSetup);
+    table.row("preconditioner setup", e.description() + ", " + fmt(e.memoryBytes() / 1e6, 4) + " MB per rank, " +
+                                          fmt(tSetup, 4) + " s");
+    prec = circ;
   } else if (pcName == "Ifpack2" || pcName == "MueLu") {
     // Ifpack2 / MueLu on -A's near field as a Tpetra::CrsMatrix (the library's factory:
     // FracH2_NearFieldPreconditioners.hpp); a dense A: the near field of an H2 operator.
@@ -843,9 +878,11 @@ void runCase2Steady(const ProblemContext& ctx) {
     if (root) progressOut << w.str() << std::endl;
     js.set("warning", w.str().substr(16));
   }
+  const auto tBelos = Clock::now();
   const SolveResult sr =
       collectively(*comm, "solve", [&] { return solveWithBelos(negA, prec, B, X, solver, c.sublist("Belos")); });
   const double tSolve = secondsSince(t0);
+  timings.set("krylov_solve", secondsSince(tBelos));
   // The true residual ||A U - q|| / ||q||, not Belos' estimate.
   MV r(rowMap, 1);
   A.apply(*X, r);

@@ -30,3 +30,6 @@ endif()
 
 # The FFT operator on uniform grids (Operator/Type = FFT): its Tpetra adapter's instantiation.
 target_sources(frach2_tpetra PRIVATE src/FracH2_FFTOperator.cpp)
+
+# The circulant preconditioner on uniform grids (Preconditioner = Circulant): its Tpetra adapter.
+target_sources(frach2_tpetra PRIVATE src/FracH2_CirculantOperator.cpp)

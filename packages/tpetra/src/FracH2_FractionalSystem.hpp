@@ -22,7 +22,11 @@
 ///                   inverse of -A + sigma I), "Block Jacobi", "Ifpack2" ("Ifpack2 type", sublist
 ///                   "Ifpack2"), "MueLu" (sublist "MueLu"): both on -A's near field as a
 ///                   Tpetra::CrsMatrix (nearFieldMatrix, "Near field drop tolerance"),
-///                   "Diagonal" or "None";
+///                   "Circulant" (Strang's or T. Chan's circulant of -A by FFT, uniform grids
+///                   of equal volumes only: CirculantPreconditioner, "Circulant type",
+///                   "Circulant size"), "Diagonal" or "None";
+///   "Circulant type": "Strang" (default) or "T. Chan"; "Circulant size": "2,3,5-smooth"
+///                   (default: the next 2,3,5-smooth size >= Nx per dimension) or "Grid" (Nx);
 ///   "Approximate inverse" sublist: ApproximateInverse::getValidParameters();
 ///   "Block size":   Block Jacobi's points per block (256);
 ///   "Automatic m":  true (default): an operator compressed to a tolerance >= 1e-9 that measures
@@ -33,6 +37,7 @@
 #pragma once
 
 #include "FracH2_ApproximateInverse_decl.hpp"
+#include "FracH2_CirculantOperator_decl.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Stats.hpp"
@@ -116,6 +121,15 @@ std::vector<std::string> inverseWarnings(const HyperpowerStats& stats);
 Teuchos::RCP<const operator_type> createDiagonalPreconditioner(const Teuchos::RCP<const map_type>& map,
                                                                const ParticleSet& particles, double alpha,
                                                                double smoothingLength);
+
+/// The circulant preconditioner of -A (Strang's or T. Chan's, CirculantPreconditioner) on map's
+/// rows: the particles must be all the nodes of one uniform grid (any order) with equal volumes,
+/// else std::invalid_argument ("Preconditioner = Circulant needs a uniform grid of equal
+/// volumes"); a non-positive circulant eigenvalue is refused by name.  Built alike on every rank
+/// (no communication in the build; the apply gathers x).
+Teuchos::RCP<const CirculantOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createCirculantPreconditioner(
+    const Teuchos::RCP<const map_type>& map, const ParticleSet& particles, double alpha, double smoothingLength,
+    CirculantType type = CirculantType::Strang, CirculantSize size = CirculantSize::Smooth);
 
 /// Block Jacobi for -A: exact (LU) inverses of the diagonal blocks of -A on the leaves of a
 /// k-d tree of the particles with at most blockSize points each (spatially compact

@@ -91,9 +91,19 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "(hyperpower H2 inverse of -A + sigma I, sublist \"Approximate inverse\"), \"Block Jacobi\" (exact "
          "inverses of k-d tree blocks of \"Block size\" points), \"Ifpack2\" (Ifpack2's \"Ifpack2 "
          "type\" on -A's near field as a Tpetra::CrsMatrix, sublist \"Ifpack2\"), \"MueLu\" (MueLu on the near "
-         "field, sublist \"MueLu\"), \"Diagonal\" or \"None\"",
+         "field, sublist \"MueLu\"), \"Circulant\" (Strang's or T. Chan's circulant of -A applied by FFT: "
+         "uniform grids of equal volumes only; \"Circulant type\", \"Circulant size\"), \"Diagonal\" or \"None\"",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>(
-             "Automatic", "Approximate inverse", "Block Jacobi", "Ifpack2", "MueLu", "Diagonal", "None"))));
+             "Automatic", "Approximate inverse", "Block Jacobi", "Ifpack2", "MueLu", "Circulant", "Diagonal", "None"))));
+  p->set("Circulant type", std::string("Strang"),
+         "Circulant: \"Strang\" (the central diagonals of -A wrapped; fewer CG iterations on the DD kernel) or "
+         "\"T. Chan\" (the Frobenius-optimal circulant: positive definite whenever -A is; use it where Strang's "
+         "is refused as indefinite, on coarse grids)",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Strang", "T. Chan"))));
+  p->set("Circulant size", std::string("2,3,5-smooth"),
+         "Circulant: its points per dimension, \"2,3,5-smooth\" (the next 2,3,5-smooth size >= Nx: fast FFTs, "
+         "the same or fewer CG iterations; benchmarks/circulant.md) or \"Grid\" (Nx itself)",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("2,3,5-smooth", "Grid"))));
   p->set("Number of solves", 1,
          "Automatic: the CG solves with this matrix the choice is made for (>= 1; the approximate inverse's "
          "construction pays off over many right-hand sides)",
@@ -214,6 +224,18 @@ Teuchos::RCP<const operator_type> createBlockJacobiPreconditioner(const Teuchos:
       map, blocks, [&](GlobalOrdinal i, GlobalOrdinal j) { return -kernel(x + i * d, x + j * d) * V[j]; }));
 }
 
+Teuchos::RCP<const CirculantOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createCirculantPreconditioner(
+    const Teuchos::RCP<const map_type>& map, const ParticleSet& particles, double alpha, double smoothingLength,
+    CirculantType type, CirculantSize size) {
+  static const Teuchos::RCP<Teuchos::Time> timer = frach2Timer("Circulant setup");
+  Teuchos::TimeMonitor monitor(*timer);
+  checkParticles(map, particles);
+  const DDKernel<> kernel(particles.dim, alpha, smoothingLength);
+  auto engine = std::make_shared<const CirculantPreconditioner>(particles.coords.data(), particles.volumes.data(),
+                                                                particles.size(), particles.dim, kernel, type, size);
+  return Teuchos::rcp(new CirculantOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, engine));
+}
+
 std::vector<std::string> inverseWarnings(const HyperpowerStats& st) {
   std::vector<std::string> w;
   const auto its = st.iterations.size();
@@ -257,6 +279,9 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     std::ostringstream v;
     v << "the particle volumes are not uniform (V_0 = " << particles.volumes[0] << ", V_" << differs << " = "
       << particles.volumes[differs] << "): -A = -K diag(V) is not symmetric";
+    if (which == "Circulant")
+      throw std::invalid_argument("createPreconditioner: Preconditioner = Circulant needs a uniform grid of equal "
+                                  "volumes, but " + v.str());
     if (which == "Automatic" || which == "Approximate inverse")
       throw std::invalid_argument("createPreconditioner: Preconditioner = \"" + which + "\" needs a symmetric -A, but " +
                                   v.str() + "; name \"Block Jacobi\", \"Ifpack2\", \"Diagonal\" or \"None\" and "
@@ -318,6 +343,12 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     } else {
       sys.preconditioner = createMueLuPreconditioner(sys.nearField, p.sublist("MueLu"), &particles);
     }
+    });
+  } else if (which == "Circulant") {
+    sys.preconditioner = collectiveStage(comm, "circulant", [&] {
+      return createCirculantPreconditioner(map, particles, alpha, smoothingLength,
+                                           circulantTypeFromName(p.get<std::string>("Circulant type")),
+                                           circulantSizeFromName(p.get<std::string>("Circulant size")));
     });
   } else if (which == "Diagonal") {
     sys.preconditioner = createDiagonalPreconditioner(map, particles, alpha, smoothingLength);
