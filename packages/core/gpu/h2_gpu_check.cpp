@@ -285,6 +285,34 @@ double readBandwidth() {
   return 8.0 * n / median(ts);
 }
 
+// STREAM triad bandwidth of Device's memory: a(i) = b(i) + 3 c(i) over three arrays of 4.5 GiB
+// together (24 bytes per i, median of 10 after a warm-up): the rate a streaming kernel can reach,
+// the floor of a bandwidth-bound apply.  (readBandwidth's reduction stays far below it on Kokkos
+// 3.4's CUDA reduction: that is why this one exists.)
+template <class Device>
+double triadBandwidth() {
+  using exec = typename Device::execution_space;
+  const std::int64_t n = 3 * (std::int64_t(1) << 30) / 16;  // 1.5 GiB per array
+  Kokkos::View<double*, typename Device::memory_space> a("triad a", n), b("triad b", n), c("triad c", n);
+  Kokkos::deep_copy(b, 1.0);
+  Kokkos::deep_copy(c, 2.0);
+  std::vector<double> ts;
+  for (int rep = 0; rep < 11; ++rep) {
+    Kokkos::fence();
+    const double t0 = now();
+    Kokkos::parallel_for(
+        "frach2::triad", Kokkos::RangePolicy<exec>(0, n), KOKKOS_LAMBDA(const std::int64_t i) { a(i) = b(i) + 3.0 * c(i); });
+    Kokkos::fence();
+    if (rep > 0) ts.push_back(now() - t0);
+  }
+  double wrong = 0;
+  Kokkos::parallel_reduce(
+      "frach2::triad check", Kokkos::RangePolicy<exec>(0, n),
+      KOKKOS_LAMBDA(const std::int64_t i, double& acc) { acc += a(i) != 7.0; }, wrong);
+  if (wrong != 0) std::printf("triad probe: %.0f wrong entries\n", wrong);
+  return 24.0 * n / median(ts);
+}
+
 // Build + apply on Device; Y copied back to the host.
 template <class Device>
 Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int64_t n,
@@ -803,6 +831,12 @@ int leanCheck(const Options& o) {
     std::printf("SUMMARY lean N %lld | device %.3f s (measured error %.2e) | apply nv=1 %.6f s, nv=16 %.6f s\n",
                 static_cast<long long>(n), g.build_s, g.measured_error, g.capply_s[0], g.capply_s[1]);
   }
+  {
+    const double bw = triadBandwidth<GpuDevice>();
+    std::printf("[device] STREAM triad over 4.5 GiB: %.1f GB/s; compressed apply nv=1 %.6f s = %.2f x its floor "
+                "(%.1f MiB stored / triad bandwidth: %.6f s)\n",
+                bw / 1e9, g.capply_s[0], g.capply_s[0] / (g.bytes / bw), g.bytes / 1048576.0, g.bytes / bw);
+  }
   std::printf("h2_gpu_check --lean: %s\n", failures == 0 ? "OK" : "FAILED");
   return failures;
 }
@@ -854,8 +888,9 @@ int main(int argc, char** argv) {
     // The device builds twice: the first includes loading the kernels' modules.
     auto g = runOn<GpuDevice>("device", coords, n, s, o, xs, o.reps, 2, true);
     failures += g.failures;
-    const double bw = readBandwidth<GpuDevice>();
-    std::printf("[device] read bandwidth (sum over 1 GiB): %.1f GB/s", bw / 1e9);
+    const double bwSum = readBandwidth<GpuDevice>(), bw = triadBandwidth<GpuDevice>();
+    std::printf("[device] bandwidth: STREAM triad over 4.5 GiB %.1f GB/s (sum over 1 GiB: %.1f GB/s)", bw / 1e9,
+                bwSum / 1e9);
     if (o.compress_eps > 0)
       std::printf("; compressed apply floor (%.1f MiB / bandwidth): %.6f s", g.cmem.totalBytes() / 1048576.0,
                   g.cmem.totalBytes() / bw);
