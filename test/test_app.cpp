@@ -179,6 +179,34 @@ TEST(Case2SteadyFile, NonUniformVolumesSolveWithGmres) {
   EXPECT_THROW(runFrach2({"Discretization/Particles=File", "Discretization/Particle file=" + csv}), std::invalid_argument);
 }
 
+// Preconditioner = Circulant (Strang's, T. Chan's) with every operator type, on 1 and 2 ranks
+// (app_mpi_np*: *Mpi*): the dense reference's u(0) at Nx = 41 to 1e-8 with the exact operators
+// (Dense, FFT; H2: its own error, 4.6e-8 measured, to 1e-6), Strang's in under half Block Jacobi's
+// CG iterations (59 against 252 to 1e-13), T. Chan's in fewer (218: it is weak on coarse grids,
+// benchmarks/circulant.md).
+TEST(CirculantMpi, FewerIterationsThanBlockJacobiAndTheDenseAnswer) {
+  double ref = 0;
+  for (const auto& row : frach2test::readCsv("case2_dense_summary.csv"))
+    if (row.at("grid") == "nodal" && row.at("Nx") == "41" && row.at("alpha") == "1.5") ref = refNumber(row, "u_origin");
+  ASSERT_NE(ref, 0.0);
+  auto run = [](const std::string& type, const std::string& prec, const std::string& circType) {
+    return runFrach2({"Discretization/Alpha=1.5", "Discretization/Nx=41", "Operator/Type=" + type,
+                      "Case 2 steady/Preconditioner=" + prec, "Case 2 steady/Circulant type=" + circType,
+                      "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
+  };
+  const double bj = run("Dense", "Block Jacobi", "Strang").summary.number("iterations");
+  for (const std::string type : {"Dense", "FFT", "H2"})
+    for (const std::string circType : {"Strang", "T. Chan"}) {
+      if (type == "H2" && circType == "T. Chan") continue;  // (the H2 build is the slow part)
+      const auto out = run(type, "Circulant", circType);
+      const double u0 = out.summary.number("u_origin"), it = out.summary.number("iterations");
+      EXPECT_NEAR(u0, ref, (type == "H2" ? 1e-6 : 1e-8) * std::abs(ref)) << type << " " << circType;
+      EXPECT_LT(it, (circType == "Strang" ? 0.5 : 1.0) * bj)
+          << type << " " << circType << ": " << it << " vs Block Jacobi's " << bj;
+      EXPECT_LT(out.summary.number("final_relative_residual"), 1e-12) << type << " " << circType;
+    }
+}
+
 TEST(Case2Steady41, PreconditionersGiveTheSameSolution) {
   std::vector<double> u;
   std::vector<double> iterations;

@@ -126,3 +126,14 @@ frach2_expect_failure(fft_nonuniform_volumes
   "Operator/Type = FFT: the volumes are not all equal.*; the particle set is particles from .*nonuniform-volumes.csv.*needs a uniform grid of equal volumes \\(Discretization/Particles = Grid"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonuniform-volumes.csv"
   --set "Operator/Type=FFT")
+# Preconditioner = Circulant needs a uniform grid of equal volumes: a disk, a file of unequal volumes.
+frach2_expect_failure(circulant_disk
+  "Preconditioner = Circulant: the [0-9]+ points are not a full uniform grid.*Preconditioner = Circulant needs a uniform grid of equal volumes.*Discretization/Particles = Grid"
+  --set "Discretization/Particles=Disk" --set "Discretization/Nx=21" --set "Case 2 steady/Preconditioner=Circulant")
+frach2_expect_failure(circulant_nonuniform_volumes
+  "Preconditioner = Circulant: the volumes are not all equal.*Preconditioner = Circulant needs a uniform grid of equal volumes"
+  --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonuniform-volumes.csv"
+  --set "Case 2 steady/Preconditioner=Circulant" --set "Case 2 steady/Solver=GMRES")
+frach2_expect_failure(circulant_indefinite
+  "non-positive eigenvalue lambda\\([0-9, ]+\\).*try Circulant type = \"T. Chan\""
+  --set "Discretization/Nx=11" --set "Case 2 steady/Preconditioner=Circulant")
