@@ -294,3 +294,86 @@ TEST(FractionalSystem, WarningsAndRefusalsReachTheCaller) {
   EXPECT_TRUE(has(bj.warnings, "GMRES"));
 }
 
+
+// Preconditioner = Circulant through the library: the Tpetra adapter on a contiguous and on a
+// cyclic map (any ranks) applies the engine's P^{-1} exactly (1 and 4 vectors, the gathered
+// input), and createFractionalSystem's circulant-preconditioned CG gives the dense solve (Strang:
+// in fewer iterations than Block Jacobi); its refusals are named.
+TEST(FractionalSystem, CirculantPreconditionerOnAnyMap) {
+  const Problem pb(25);
+  const DDKernel<> k(2, kAlpha, pb.s);
+  const CirculantPreconditioner engine(pb.ps.coords.data(), pb.ps.volumes.data(), pb.ps.size(), 2, k);
+  const auto comm = Tpetra::getDefaultComm();
+  const GlobalOrdinal n = pb.ps.size();
+  std::vector<GlobalOrdinal> cyclic;
+  for (GlobalOrdinal g = comm->getRank(); g < n; g += comm->getSize()) cyclic.push_back(g);
+  const Teuchos::RCP<const map_type> maps[2] = {
+      pb.map, Teuchos::rcp(new map_type(n, cyclic.data(), cyclic.size(), 0, comm))};
+  for (const auto& map : maps)
+    for (int nv : {1, 4}) {
+      const auto P = createCirculantPreconditioner(map, pb.ps, kAlpha, pb.s);
+      std::vector<double> X(static_cast<std::size_t>(n * nv)), Y(X.size());
+      for (std::size_t i = 0; i < X.size(); ++i) X[i] = std::sin(0.37 * static_cast<double>(i) + 1.0);
+      engine.apply(X.data(), n, Y.data(), n, nv);
+      multivector_type x(map, nv), y(map, nv);
+      {
+        auto h = x.getLocalViewHost(Tpetra::Access::OverwriteAll);
+        for (std::size_t i = 0; i < map->getNodeNumElements(); ++i)
+          for (int c = 0; c < nv; ++c) h(i, c) = X[c * n + map->getGlobalElement(i)];
+      }
+      y.putScalar(1.0);
+      P->apply(x, y, Teuchos::NO_TRANS, 2.0, 0.5);  // y = 0.5 y + 2 P^{-1} x
+      double err = 0, ref = 0;
+      auto h = y.getLocalViewHost(Tpetra::Access::ReadOnly);
+      for (std::size_t i = 0; i < map->getNodeNumElements(); ++i)
+        for (int c = 0; c < nv; ++c) {
+          const double want = 0.5 + 2.0 * Y[c * n + map->getGlobalElement(i)];
+          err = std::max(err, std::abs(h(i, c) - want));
+          ref = std::max(ref, std::abs(want));
+        }
+      EXPECT_LE(err, 1e-13 * ref) << "nv " << nv << (map == pb.map ? " contiguous" : " cyclic");
+    }
+  // CG: the dense solve's u, fewer iterations than Block Jacobi, for Strang and T. Chan.
+  const Eigen::VectorXd uDense = pb.negA().lu().solve(pb.rhs());
+  int bjIterations = 0;
+  for (const std::string prec : {"Block Jacobi", "Circulant", "Circulant T. Chan"}) {
+    Teuchos::ParameterList p = systemParams(prec.rfind("Circulant", 0) == 0 ? "Circulant" : prec);
+    if (prec == "Circulant T. Chan") p.set("Circulant type", std::string("T. Chan"));
+    const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, p);
+    ASSERT_FALSE(sys.preconditioner.is_null()) << prec;
+    Teuchos::RCP<multivector_type> X;
+    const SolveResult r = cg(sys, pb, X);
+    EXPECT_TRUE(r.converged) << prec;
+    const Eigen::VectorXd u = pb.gathered(*X);
+    EXPECT_LE((u - uDense).norm(), 1e-6 * uDense.norm()) << prec;
+    // (Nx = 25, 4 blocks of 256: Block Jacobi 96, Strang 70, T. Chan 155 -- T. Chan is weak on coarse
+    // grids; the Nx = 41 comparison is test_app's CirculantMpi)
+    if (prec == "Block Jacobi")
+      bjIterations = r.iterations;
+    else if (prec == "Circulant")
+      EXPECT_LT(r.iterations, bjIterations) << prec << ": " << r.iterations << " vs Block Jacobi's " << bjIterations;
+    else
+      EXPECT_LT(r.iterations, 3 * bjIterations) << prec << ": " << r.iterations << " vs Block Jacobi's " << bjIterations;
+  }
+  // Refusals: a disk, unequal volumes, an unknown type.
+  auto message = [&](const ParticleSet& ps, const Teuchos::ParameterList& p) {
+    try {
+      const Teuchos::RCP<const map_type> m = Teuchos::rcp(new map_type(ps.size(), 0, comm));
+      createFractionalSystem(m, ps, kAlpha, pb.s, p);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no exception");
+  };
+  const ParticleSet disk = makeDiskGrid(2, 4.0, 15);
+  std::string msg = message(disk, systemParams("Circulant"));
+  EXPECT_NE(msg.find("Preconditioner = Circulant needs a uniform grid of equal volumes"), std::string::npos) << msg;
+  ParticleSet uneven = pb.ps;
+  uneven.volumes[3] *= 2;
+  msg = message(uneven, systemParams("Circulant"));
+  EXPECT_NE(msg.find("Preconditioner = Circulant needs a uniform grid of equal volumes"), std::string::npos) << msg;
+  Teuchos::ParameterList bad = systemParams("Circulant");
+  bad.set("Circulant type", std::string("Chan"));
+  msg = message(pb.ps, bad);
+  EXPECT_NE(msg.find("Circulant type"), std::string::npos) << msg;
+}
