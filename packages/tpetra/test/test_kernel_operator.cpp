@@ -177,8 +177,9 @@ TEST(KernelOperator, TimersAndDescribeReachTheApplication) {
   EXPECT_EQ(calls("FracH2: H2 build"), builds + 1);
   EXPECT_EQ(calls("FracH2: H2 apply"), applies + 2);
   std::ostringstream summary;
-  Teuchos::TimeMonitor::summarize(summary, false, true, false);
-  EXPECT_NE(summary.str().find("FracH2: H2 apply"), std::string::npos) << summary.str();
+  Teuchos::TimeMonitor::summarize(summary, false, true, false);  // (collective; rank 0 writes)
+  if (Tpetra::getDefaultComm()->getRank() == 0)
+    EXPECT_NE(summary.str().find("FracH2: H2 apply"), std::string::npos) << summary.str();
   const std::string d = op.A->description();
   EXPECT_NE(d.find("N = 400"), std::string::npos) << d;
   EXPECT_NE(d.find("Chebyshev m = 10"), std::string::npos) << d;
