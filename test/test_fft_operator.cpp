@@ -162,9 +162,12 @@ TEST(FFTOperatorMpi, ParticleFileOfAGridWorks) {
   const std::string path = ::testing::TempDir() + "frach2_fft_grid_rank" +
                            std::to_string(Tpetra::getDefaultComm()->getRank()) + ".csv";
   writeParticleCsv(path, ps);
+  // (the preconditioner named: Automatic's choice is timed and could differ between the two runs)
   const auto fromFile = runFrach2({"Discretization/Particles=File", "Discretization/Particle file=" + path,
-                                   "Operator/Type=FFT", "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
-  const auto dense = runFrach2({"Discretization/Nx=21", "Case 2 steady/Belos/Convergence Tolerance=1e-12"});
+                                   "Operator/Type=FFT", "Case 2 steady/Preconditioner=Block Jacobi",
+                                   "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
+  const auto dense = runFrach2({"Discretization/Nx=21", "Case 2 steady/Preconditioner=Block Jacobi",
+                                "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
   EXPECT_NEAR(fromFile.summary.number("u_origin"), dense.summary.number("u_origin"),
               1e-9 * std::abs(dense.summary.number("u_origin")));
 }
