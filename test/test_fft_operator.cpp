@@ -117,7 +117,9 @@ TEST(FFTOperatorMpi, Case2SteadyMatchesDense) {
   for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
     if (row.at("grid") != "nodal" || row.at("Nx") != "41") continue;
     const std::string alpha = row.at("alpha");
+    // (the preconditioner named: Automatic's choice is timed and could differ between the runs)
     const std::vector<std::string> sets = {"Discretization/Alpha=" + alpha, "Discretization/Nx=41",
+                                           "Case 2 steady/Preconditioner=Block Jacobi",
                                            "Case 2 steady/Belos/Convergence Tolerance=1e-13"};
     auto withFFT = sets;
     withFFT.push_back("Operator/Type=FFT");
@@ -127,8 +129,7 @@ TEST(FFTOperatorMpi, Case2SteadyMatchesDense) {
     EXPECT_LT(fft.summary.number("final_relative_residual"), 1e-12);
     if (alpha == "1.5") {
       const auto dense = runFrach2(sets);
-      // (both solves stop at a 1e-13 residual; cond(-A) ~ 3e6 lets u(0) move by ~1e-10 between
-      // two preconditioners, and Automatic's choice of one is timed, so it may differ per run)
+      // (both solves stop at a 1e-13 residual of a cond(-A) ~ 3e6 system)
       EXPECT_NEAR(u0, dense.summary.number("u_origin"), 1e-9 * std::abs(ref));
     }
     ++checked;
