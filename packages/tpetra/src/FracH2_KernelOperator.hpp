@@ -46,12 +46,12 @@
 namespace frach2 {
 
 /// Automatic m: rebuild with m + 2 while the measured error exceeds this x the Compression
-/// tolerance (the 64-row estimate is within ~20 % of a 1,000-row one; measured) ...
+/// tolerance (the margin covers the 64-row estimate's own error: benchmarks/compression.md) ...
 constexpr double kAutomaticMMargin = 0.8;
 /// ... at most this many times (m = 10 -> 14) ...
 constexpr int kAutomaticMTries = 2;
 /// ... for tolerances >= this only (below it the 64-row estimate and the kernel's rounding are at
-/// the level of the tolerance: the steady solve's m = 14, 1e-10 operator measures ~1.5e-10).
+/// the level of the tolerance itself).
 constexpr double kAutomaticMMinTolerance = 1e-9;
 
 /// What createKernelOperator built.
