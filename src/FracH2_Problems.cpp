@@ -637,62 +637,59 @@ void runCase2Steady(const ProblemContext& ctx) {
             "Block Jacobi, Diagonal or None)");
   }
   auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
-  Teuchos::RCP<const operator_type> prec;
   using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-  std::string pcName = c.get<std::string>("Preconditioner");
+  const std::string requested = c.get<std::string>("Preconditioner");
   const int nSolves = c.get<int>("Number of solves");
   const double cgTol = c.sublist("Belos").get<double>("Convergence Tolerance");
-  auto blockJacobi = [&] {
-    std::int64_t nBlocks = 0;
-    // The LU memory check may fail on some ranks only: all stop with its message.
-    auto bj = collectively(*comm, "block-jacobi", [&] {
-      return createBlockJacobiPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, c.get<int>("Block size"),
-                                             &nBlocks);
-    });
-    js.set("preconditioner_blocks", static_cast<long long>(nBlocks));
-    return bj;
-  };
-  // The H2 operator the approximate inverse is built from: A itself, or for a dense A an H2
-  // operator with the Operator/H2 parameters (on the host; only the inverse may go to the device).
-  Teuchos::RCP<const DistOp> h2;
-  OperatorBundle hb;
-  // Returns whether it built one (a dense A).
-  auto inverseSource = [&] {
-    if (!h2.is_null()) return false;
-    h2 = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
-    if (!h2.is_null()) return false;
-    {
-      Teuchos::ParameterList q(p);
-      q.sublist("Operator").set("Type", std::string("H2"));
-      q.sublist("Operator").sublist("H2").set("Execution space", std::string("Host"));
-      hb = makeOperator(q, disc.particles, disc.dim, disc.alpha, disc.s, rowMap);
-      h2 = Teuchos::rcp_dynamic_cast<const DistOp>(hb.A, true);
-    }
-    return true;
-  };
-  bool automaticInverse = false;  // Automatic chose the inverse: built as far as it pays (below)
-  double automaticCgSeconds = 0;  // (its predicted CG iteration: the same on every rank)
-  if (pcName == "Automatic") {
-    // Block Jacobi or the approximate inverse, by the predicted time to the answers of
-    // Number of solves solves (FracH2_PreconditionerChoice.hpp); the model predicts CG.
-    if (solver != "CG") {
-      belosValidParameters(solver);  // (an unknown solver is named as such first)
-      throw std::invalid_argument("Case 2 steady/Preconditioner = Automatic cannot judge Solver = \"" + solver +
-                                  "\": its model predicts CG's iterations (and the approximate inverse needs CG's "
-                                  "symmetric operator); name the Preconditioner (e.g. \"Block Jacobi\") for this solver");
-    }
-    const auto tBJ = Clock::now();
-    prec = blockJacobi();
-    const double bjSetup = secondsSince(tBJ);
-    const auto tSource = Clock::now();
-    const bool built = inverseSource();  // (a dense A: an H2 operator to time the inverse's products on)
-    const double sourceSeconds = built ? secondsSince(tSource) : 0.0;
-    Teuchos::ParameterList ip(c.sublist("Approximate inverse"));
-    ip.validateParametersAndSetDefaults(
-        *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
-    const auto choice = collectively(*comm, "preconditioner-choice", [&] {
-      return choosePreconditioner(negA, prec, bjSetup, h2, h2->part(), ip, nSolves, cgTol, sourceSeconds);
-    });
+  if (requested == "Automatic" && solver != "CG") {
+    belosValidParameters(solver);  // (an unknown solver is named as such first)
+    throw std::invalid_argument("Case 2 steady/Preconditioner = Automatic cannot judge Solver = \"" + solver +
+                                "\": its model predicts CG's iterations (and the approximate inverse needs CG's "
+                                "symmetric operator); name the Preconditioner (e.g. \"Block Jacobi\") for this solver");
+  }
+  // The library's factory builds the preconditioner (createPreconditioner, FracH2_FractionalSystem.hpp):
+  // from the H2 operator when A is one, else (Dense, FFT) from an H2 operator it builds with
+  // Operator/H2 for the preconditioners that need one.  frach2's names map one to one onto its list.
+  FractionalSystem sys;
+  sys.A = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
+  sys.negA = negA;
+  Teuchos::ParameterList lp;
+  {
+    Teuchos::ParameterList h2List(p.sublist("Operator").sublist("H2"));
+    h2List.remove("Block structure PNG", false);  // (frach2's own output)
+    lp.set("H2", h2List);
+    lp.set("Automatic m", p.sublist("Operator").get<bool>("Automatic m"));
+    lp.set("Preconditioner", requested);
+    lp.set("Number of solves", nSolves);
+    lp.set("Convergence tolerance", cgTol);
+    lp.set("Block size", c.get<int>("Block size"));
+    lp.set("Circulant type", c.get<std::string>("Circulant type"));
+    lp.set("Circulant size", c.get<std::string>("Circulant size"));
+    lp.set("Near field drop tolerance", c.get<double>("Near field drop tolerance"));
+    lp.set("Near field diagonal shift", c.get<double>("Near field diagonal shift"));
+    lp.set("Ifpack2 type", c.get<std::string>("Ifpack2 type"));
+    lp.set("Approximate inverse", c.sublist("Approximate inverse"));
+    for (const char* sub : {"Ifpack2", "MueLu"})
+      if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
+  }
+  try {
+    createPreconditioner(sys, disc.particles, disc.alpha, disc.s, lp);
+  } catch (const std::invalid_argument& e) {
+    const std::string msg = e.what();
+    if (requested != "Circulant" || msg.find("uniform grid") == std::string::npos) throw;
+    throw std::invalid_argument(msg + " (Discretization/Particles = Grid; this particle set: " +
+                                disc.particles.description + ")");
+  }
+  for (const auto& w : sys.warnings) {
+    if (solver != "CG" && w.find("solve with GMRES, not CG") != std::string::npos) continue;  // (it does)
+    if (root) progressOut << "frach2: warning: " << w << std::endl;
+  }
+  const Teuchos::RCP<const operator_type> prec = sys.preconditioner;
+  const std::string pcName = requested == "Automatic" ? sys.choice.choice : requested;
+  timings.set("preconditioner_setup", sys.preconditionerSeconds);
+  if (sys.preconditionerBlocks > 0) js.set("preconditioner_blocks", static_cast<long long>(sys.preconditionerBlocks));
+  if (requested == "Automatic") {
+    const auto& choice = sys.choice;
     timings.set("preconditioner_choice", choice.probe_seconds + choice.source_seconds);
     auto& jc = js.object("preconditioner_choice");
     jc.set("choice", choice.choice).set("number_of_solves", static_cast<long long>(nSolves))
@@ -713,77 +710,26 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("column_seconds", choice.column_seconds)
         .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0);
     table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
-    if (choice.choice == "Approximate inverse") {
-      prec = Teuchos::null;
-      pcName = choice.choice;
-      automaticInverse = true;
-      automaticCgSeconds = choice.inverse_iteration_seconds;
-    } else {
-      pcName = "Block Jacobi";
-      h2 = Teuchos::null;  // (a dense A's throw-away H2 operator is not needed)
-      hb = OperatorBundle();
-    }
-  } else if (pcName == "Diagonal") {
-    prec = createDiagonalPreconditioner(rowMap, disc.particles, disc.alpha, disc.s);
-  } else if (pcName == "Block Jacobi") {
-    const auto tBJ = Clock::now();
-    prec = blockJacobi();
-    const double tSetup = secondsSince(tBJ);
-    timings.set("preconditioner_setup", tSetup);
-    table.row("preconditioner setup", "Block Jacobi, " + fmt(tSetup, 4) + " s");
+  }
+  if (pcName == "Block Jacobi" || pcName == "Diagonal") {
+    table.row("preconditioner setup", pcName + ", " + fmt(sys.preconditionerSeconds, 4) + " s");
   } else if (pcName == "Circulant") {
-    // Strang's / T. Chan's circulant of -A by FFT (FracH2_CirculantPreconditioner.hpp): every
-    // rank builds the same one (uniform grids of equal volumes; refused by name otherwise).
-    const auto tCirc = Clock::now();
-    const std::string type = c.get<std::string>("Circulant type"), size = c.get<std::string>("Circulant size");
-    auto circ = collectively(*comm, "circulant", [&] {
-      try {
-        return createCirculantPreconditioner(rowMap, disc.particles, disc.alpha, disc.s, circulantTypeFromName(type),
-                                             circulantSizeFromName(size));
-      } catch (const std::invalid_argument& e) {
-        const std::string msg = e.what();
-        if (msg.find("uniform grid") == std::string::npos) throw;
-        throw std::invalid_argument(msg + " (Discretization/Particles = Grid; this particle set: " +
-                                    disc.particles.description + ")");
-      }
-    });
-    const double tSetup = secondsSince(tCirc);
-    const auto& e = circ->engine();
-    timings.set("preconditioner_setup", tSetup);
+    const auto& e = Teuchos::rcp_dynamic_cast<const CirculantOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>>(
+                        prec, true)->engine();
     js.object("circulant")
-        .set("type", type)
-        .set("size_rule", size)
+        .set("type", c.get<std::string>("Circulant type"))
+        .set("size_rule", c.get<std::string>("Circulant size"))
         .set("size", static_cast<long long>(e.circulantSize()[0]))
         .set("lambda_min", e.minEigenvalue())
         .set("lambda_max", e.maxEigenvalue())
         .set("bytes_per_rank", static_cast<long long>(e.memoryBytes()))
-        .set("setup_seconds", tSetup);
+        .set("setup_seconds", sys.preconditionerSeconds);
     table.row("preconditioner setup", e.description() + ", " + fmt(e.memoryBytes() / 1e6, 4) + " MB per rank, " +
-                                          fmt(tSetup, 4) + " s");
-    prec = circ;
+                                          fmt(sys.preconditionerSeconds, 4) + " s");
   } else if (pcName == "Ifpack2" || pcName == "MueLu") {
-    // Ifpack2 / MueLu on -A's near field as a Tpetra::CrsMatrix (the library's factory:
-    // FracH2_NearFieldPreconditioners.hpp); a dense A: the near field of an H2 operator.
-    inverseSource();
-    const auto tNear = Clock::now();
-    FractionalSystem sys;
-    sys.A = h2;
-    Teuchos::ParameterList lp;
-    lp.set("Preconditioner", pcName);
-    lp.set("Near field drop tolerance", c.get<double>("Near field drop tolerance"));
-    lp.set("Near field diagonal shift", c.get<double>("Near field diagonal shift"));
-    lp.set("Ifpack2 type", c.get<std::string>("Ifpack2 type"));
-    for (const char* sub : {"Ifpack2", "MueLu"})
-      if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
-    collectively(*comm, "near-field", [&] { createPreconditioner(sys, disc.particles, disc.alpha, disc.s, lp); });
-    for (const auto& w : sys.warnings)
-      if (root) progressOut << "frach2: warning: " << w << std::endl;
-    prec = sys.preconditioner;
     const auto& ns = sys.nearFieldStats;
     double bytes = ns.local_bytes, maxBytes = 0;
     Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, 1, &bytes, &maxBytes);
-    const double tNearSetup = secondsSince(tNear);
-    timings.set("preconditioner_setup", tNearSetup);
     const std::string what = pcName == "Ifpack2" ? "Ifpack2 " + c.get<std::string>("Ifpack2 type") : "MueLu";
     js.object("near_field")
         .set("entries", static_cast<long long>(ns.global_entries))
@@ -792,40 +738,16 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("max_bytes_per_rank", maxBytes)
         .set("matrix_seconds", ns.seconds)
         .set("preconditioner", what)
-        .set("setup_seconds", tNearSetup);
+        .set("setup_seconds", sys.preconditionerSeconds);
     table.row("near field", fmt(static_cast<double>(ns.global_entries), 4) + " entries (" +
                                 fmt(static_cast<double>(ns.global_entries) / static_cast<double>(N), 4) +
                                 " per row, " + fmt(static_cast<double>(ns.dropped_entries), 4) + " dropped), " +
                                 fmt(maxBytes / 1e6, 4) + " MB on the largest rank, " + fmt(ns.seconds, 3) + " s");
-    table.row("preconditioner setup", what + " on the near field, " + fmt(tNearSetup, 4) + " s");
-    h2 = Teuchos::null;  // (a dense A's throw-away H2 operator: its near field is copied)
-    hb = OperatorBundle();
-  }
-  if (pcName == "Approximate inverse") {
-    // The inverse is built from the whole H2 matrix of the kernel on every rank
-    // (createApproximateInverse: the operator's own on one rank, else one built at the
-    // inverse's Operator tolerance) and applied distributed.
-    inverseSource();
-    const H2Params h2p = h2ParamsFromList(p.sublist("Operator").sublist("H2"), disc.s);
-    const auto tInv = Clock::now();
-    Teuchos::ParameterList invList(c.sublist("Approximate inverse"));
-    // Automatic: the iterations stop where one more costs more CG time than it saves over
-    // Number of solves solves (Time-to-solution solves, unless set).
-    if (automaticInverse && invList.get<int>("Time-to-solution solves") == 0) {
-      invList.set("Time-to-solution solves", nSolves);
-      invList.set("CG tolerance", cgTol);
-      invList.set("CG iteration seconds", automaticCgSeconds);
-    }
-    auto inv = collectively(*comm, "inverse", [&] {
-      return createApproximateInverse(*h2, disc.particles, disc.alpha, disc.s, h2p, invList);
-    });
-    h2 = Teuchos::null;
-    hb = OperatorBundle();
-    const double tInverse = secondsSince(tInv);
-    // The preconditioner follows Operator/H2/Execution space: on the GPU, its applies too.
-    const auto place = h2PlacementFromList(p.sublist("Operator").sublist("H2"));
-    collectively(*comm, "device", [&] { inv->setExecutionSpace(place.first, place.second); });
+    table.row("preconditioner setup", what + " on the near field, " + fmt(sys.preconditionerSeconds, 4) + " s");
+  } else if (pcName == "Approximate inverse") {
+    const auto& inv = sys.approximateInverse;
     const auto& hs = inv->stats();
+    const double tInverse = sys.approximateInverseSeconds;
     // (the parts' bytes added over the ranks)
     auto mem = inv->inverse().memoryStats();
     {
@@ -861,8 +783,10 @@ void runCase2Steady(const ProblemContext& ctx) {
                                          ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +
                                          (inv->deviceMatrix() ? ", applied on " + inv->deviceMatrix()->description()
                                                               : std::string()));
-    prec = inv;
   }
+  if (sys.preconditionerSourceSeconds > 0)
+    table.row("preconditioner's H2 operator", "built for the preconditioner (Operator/H2), " +
+                                                  fmt(sys.preconditionerSourceSeconds, 4) + " s");
   auto B = Teuchos::rcp(new MV(rowMap, 1));
   B->update(-1.0, q, 0.0);
   auto X = Teuchos::rcp(new MV(rowMap, 1));

@@ -70,15 +70,6 @@ if(FRACH2_ENABLE_MPI_TESTS)
   endforeach()
 endif()
 
-# --- the shipped XML files: each parses and validates, and runs at a small size with its
-# numbers checked against an independent reference (reference/*.csv, or a second operator)
-file(GLOB FRACH2_XML_FILES ${FRACH2_SOURCE_DIR}/xml-params/*.xml)
-foreach(xml ${FRACH2_XML_FILES})
-  get_filename_component(stem ${xml} NAME_WE)
-  add_test(NAME xml_${stem} COMMAND frach2 ${xml} --print-parameters)
-  # the printed list is the validated one: the file's own Problem entry must be in it
-  set_tests_properties(xml_${stem} PROPERTIES PASS_REGULAR_EXPRESSION "name=\"Problem\"")
-endforeach()
 # The paper driver's small configuration (scripts/paper/paper.py --quick, issue 10): Case 1 at
 # Nx = 41, 81, dense and H2, three alpha; the dense L1 errors against
 # case1_dense_reference.csv (1e-6) and H2 within 1 % of them; Case 2 at Nx = 41 (25,600
@@ -119,11 +110,14 @@ endfunction()
 frach2_xml_run(case1-transient SETS "Discretization/Nx=41" EXPECT "l1_error=0.1399029380|u_origin=0.105889573")
 # Case 2 steady, alpha 1.5, Nx 41, dense: u(0) of case2_dense_summary.csv (-0.214082835697)
 frach2_xml_run(case2-steady SETS "Discretization/Nx=41" EXPECT "u_origin=-0.21408283")
-# Case 2 transient to t = 1 (400 steps): the dense and the H2 operator agree to 6 digits
-frach2_xml_run(case2-transient SETS "Discretization/Nx=21|Case 2 transient/Final time=1" EXPECT "steps=400"
+# Case 2 transient to t = 1 (400 steps): u(0, 1) of the exact solution (-0.1053260, from A's
+# eigendecomposition in test Case2Transient.ExplicitEulerConvergesToTheExactSolution) to Explicit
+# Euler's first-order error at dt = 2.5e-3 (6e-4 relative); the dense and the H2 operator agree to 6 digits
+frach2_xml_run(case2-transient SETS "Discretization/Nx=21|Case 2 transient/Final time=1" EXPECT "steps=400|u_origin=-0.1053"
                SECOND_SETS "Operator/Type=H2" SECOND_KEY u_origin SECOND_DIGITS 9)
-# Disk, steady: the dense and the H2 operator (steady accuracy rule) agree in u(0)
-frach2_xml_run(disk-steady SETS "Discretization/Nx=31" EXPECT "converged=ON"
+# Disk, steady: u(0) of a dense LU solve (-0.0836572177, test DiskSteady.MatchesADenseDirectSolve
+# computes it from the kernel alone); the H2 operator (steady accuracy rule) agrees to 1e-4
+frach2_xml_run(disk-steady SETS "Discretization/Nx=31" EXPECT "converged=ON|u_origin=-0.08365721"
                SECOND_SETS "Operator/Type=H2" SECOND_KEY u_origin SECOND_DIGITS 7)
 # Execution space = Cuda through the device-library path (dlopen, the arrays, the rebuilt matrix,
 # the copies), with the library's source built against this host Kokkos (no GPU here; the CUDA
@@ -148,6 +142,16 @@ frach2_xml_run(case1-transient NAME case1-transient-weights
                SECOND_EXPECT "operator_details.compression.weights=Gram")
 # Operator check: the dense operator against the direct sum (rounding only)
 frach2_xml_run(operator-check SETS "Discretization/Nx=32" EXPECT "relative_error~e-1[3-9]$")
+# Every shipped XML file has its run with checked numbers above (a new file without one is a
+# configure error: parsing alone checks no number).
+file(GLOB FRACH2_XML_FILES ${FRACH2_SOURCE_DIR}/xml-params/*.xml)
+foreach(xml ${FRACH2_XML_FILES})
+  get_filename_component(stem ${xml} NAME_WE)
+  if(NOT TEST xml_run_${stem})
+    message(FATAL_ERROR "xml-params/${stem}.xml has no frach2_xml_run test in test/CMakeLists.txt: add one that "
+                        "runs it at a small size and checks its numbers against an independent reference")
+  endif()
+endforeach()
 
 # --- frach2 --help prints frach2's usage first (not Kokkos' help) ------------------------
 add_test(NAME cli_help COMMAND frach2 --help)

@@ -1,9 +1,24 @@
-# Installs the build tree into PREFIX, then configures and builds an outside project
-# that does find_package(FracH2) and links FracH2::tpetra / FracH2::fracdiff, and runs it.
+# Installs the build tree into PREFIX, checks the installed headers' layout, then configures and
+# builds an outside project that does find_package(FracH2) and links FracH2::tpetra, and runs it
+# (the factory's H2 operator and approximate inverse in Belos CG).
 file(REMOVE_RECURSE ${PREFIX} ${CONSUMER_BUILD})
 execute_process(COMMAND ${CMAKE_COMMAND} --install ${BUILD_DIR} --prefix ${PREFIX} RESULT_VARIABLE rc OUTPUT_QUIET)
 if(NOT rc EQUAL 0)
   message(FATAL_ERROR "cmake --install failed")
+endif()
+# The installed layout: headers under include/frach2/, the implementation ones left out (the
+# Tpetra adapters' definitions, compiled into the library; the engine's sampling and iteration).
+foreach(h FracH2_FractionalSystem.hpp FracH2_KernelOperator.hpp FracH2_DistributedH2Operator_decl.hpp FracH2_DDKernel.hpp)
+  if(NOT EXISTS ${PREFIX}/include/frach2/${h})
+    message(FATAL_ERROR "public header ${h} is not installed under include/frach2/")
+  endif()
+endforeach()
+file(GLOB_RECURSE stray_defs ${PREFIX}/include/*_def.hpp)
+file(GLOB stray ${PREFIX}/include/FracH2_*.hpp ${PREFIX}/include/frach2/FracH2_Hyperpower.hpp
+     ${PREFIX}/include/frach2/FracH2_H2Sampling.hpp ${PREFIX}/include/frach2/FracH2_BelosKokkos.hpp)
+list(APPEND stray ${stray_defs})
+if(stray)
+  message(FATAL_ERROR "internal headers installed: ${stray}")
 endif()
 execute_process(COMMAND ${CMAKE_COMMAND} -S ${CONSUMER_SRC} -B ${CONSUMER_BUILD} -G ${GENERATOR}
                         -DCMAKE_PREFIX_PATH=${PREFIX} -DCMAKE_BUILD_TYPE=Release

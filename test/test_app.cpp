@@ -4,6 +4,7 @@
 #include "FracH2_AppParameters.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
 #include "FracH2_DDKernel.hpp"
+#include "FracH2_FundamentalSolution.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "FracH2_Problems.hpp"
 #include "test_run_frach2.hpp"
@@ -222,19 +223,24 @@ TEST(Case2Steady41, PreconditionersGiveTheSameSolution) {
 }
 
 TEST(Case2Steady41, CellGridReproducesDenseReference) {
+  int checked = 0;
   for (const auto& row : frach2test::readCsv("case2_dense_summary.csv")) {
     if (row.at("grid") != "cell" || row.at("Nx") != "41" || row.at("alpha") != "1.5") continue;
+    ++checked;
     const auto out = runFrach2({"Discretization/Alpha=1.5", "Discretization/Nx=41", "Discretization/Grid=Cell",
                                 "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
     const double u0 = out.summary.number("u_origin"), ref = refNumber(row, "u_origin");
     // Nx = 41 cells: the central cell's centre is the origin.
     EXPECT_NEAR(u0, ref, 1e-8 * std::abs(ref));
   }
+  EXPECT_EQ(checked, 1) << "the reference row: cell grid, Nx = 41, alpha = 1.5";
 }
 
 void checkCase1(const std::string& nx) {
+  int checked = 0;
   for (const auto& row : frach2test::readCsv("case1_dense_reference.csv")) {
     if (row.at("Nx") != nx || row.at("method") != "expm_eigh") continue;
+    ++checked;
     const std::string alpha = row.at("alpha");
     const auto out = runFrach2({"Problem=Case 1 transient", "Discretization/Alpha=" + alpha,
                                 "Discretization/Nx=" + nx, "Case 1/Time step=0.01"});
@@ -244,9 +250,79 @@ void checkCase1(const std::string& nx) {
     EXPECT_NEAR(out.summary.number("u_origin"), refNumber(row, "u_center_tf"),
                 1e-8 * std::abs(refNumber(row, "u_center_tf")));
   }
+  EXPECT_EQ(checked, 3) << "reference rows (expm_eigh) for alpha 1.1, 1.5, 1.9 at Nx = " << nx;
 }
 TEST(Case1, ReproducesDenseReferenceNx41) { checkCase1("41"); }
 TEST(Case1, ReproducesDenseReferenceNx81) { checkCase1("81"); }
+
+/// The dense matrix A = K diag(V) of the DD kernel on the particles, from the kernel alone
+/// (no FracH2 operator), and the source q of Case 2: an independent reference's inputs.
+void denseCase2System(const ParticleSet& ps, double alpha, double s, Eigen::MatrixXd& A, Eigen::VectorXd& q,
+                      std::int64_t& origin) {
+  const std::int64_t n = ps.size();
+  const DDKernel<> k(ps.dim, alpha, s);
+  A.resize(n, n);
+  q.resize(n);
+  double best = std::numeric_limits<double>::infinity();
+  for (std::int64_t i = 0; i < n; ++i) {
+    for (std::int64_t j = 0; j < n; ++j) A(i, j) = k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
+    const double r = std::hypot(ps.coords[2 * i], ps.coords[2 * i + 1]);
+    q(i) = case2Source(2, r);
+    if (r < best) { best = r; origin = i; }
+  }
+}
+
+// xml-params/disk-steady.xml's problem (Nx = 31) against a dense direct solve of A U = q by LU:
+// no Krylov solver, no preconditioner, no compression.  frach2's CG with the dense operator
+// gives u(0) to the solve's tolerance, the H2 operator to the 1e-4 its steady accuracy rule
+// promises (xml_run_disk-steady checks the same digits).
+TEST(DiskSteady, MatchesADenseDirectSolve) {
+  const ParticleSet ps = makeDiskGrid(2, 4.0, 31);
+  Eigen::MatrixXd A;
+  Eigen::VectorXd q;
+  std::int64_t origin = 0;
+  denseCase2System(ps, 1.5, 2 * ps.spacing, A, q, origin);
+  const Eigen::VectorXd U = A.partialPivLu().solve(q);
+  std::printf("  disk Nx = 31, N = %lld: u(0) by LU %.12f\n", static_cast<long long>(ps.size()), U(origin));
+  for (const std::string type : {"Dense", "H2"}) {
+    const auto out = runFrach2({"Discretization/Particles=Disk", "Discretization/Nx=31", "Discretization/Alpha=1.5",
+                                "Operator/Type=" + type, "Case 2 steady/Belos/Convergence Tolerance=1e-13"});
+    EXPECT_EQ(out.summary.number("N"), ps.size());
+    const double u0 = out.summary.number("u_origin");
+    std::printf("  %s: u(0) %.12f (%.2e)\n", type.c_str(), u0, std::abs(u0 / U(origin) - 1));
+    EXPECT_NEAR(u0, U(origin), (type == "Dense" ? 1e-9 : 1e-4) * std::abs(U(origin))) << type;
+  }
+}
+
+// Case 2's pseudo-transient (du/dt = A u - q, u(0) = 0; xml-params/case2-transient.xml) at
+// Nx = 21 to t = 1 against the exact solution u(t) = A^-1 (e^(A t) - I)(-q) from A's
+// eigendecomposition: frach2's Explicit Euler converges to it at first order.
+TEST(Case2Transient, ExplicitEulerConvergesToTheExactSolution) {
+  const ParticleSet ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {21, 21, 1});
+  Eigen::MatrixXd A;
+  Eigen::VectorXd q;
+  std::int64_t origin = 0;
+  denseCase2System(ps, 1.5, 2 * ps.spacing, A, q, origin);
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 * (A + A.transpose()));  // (uniform volumes: symmetric)
+  const double T = 1;
+  Eigen::VectorXd phi(eig.eigenvalues().size());
+  for (Eigen::Index i = 0; i < phi.size(); ++i) {
+    const double l = eig.eigenvalues()(i);
+    phi(i) = std::abs(l * T) < 1e-8 ? T : std::expm1(l * T) / l;
+  }
+  const Eigen::VectorXd exact = eig.eigenvectors() * (phi.asDiagonal() * (eig.eigenvectors().transpose() * (-q)));
+  std::vector<double> err;
+  for (const char* dt : {"0.0025", "0.00125"}) {
+    const auto out = runFrach2({"Problem=Case 2 transient", "Discretization/Nx=21", "Discretization/Alpha=1.5",
+                                "Case 2 transient/Final time=1", std::string("Case 2 transient/Time step=") + dt});
+    err.push_back(std::abs(out.summary.number("u_origin") - exact(origin)));
+    std::printf("  dt %s: u(0, 1) %.12f, exact %.12f, error %.3e\n", dt, out.summary.number("u_origin"),
+                exact(origin), err.back());
+  }
+  EXPECT_LT(err[0], 1e-3 * std::abs(exact(origin)));
+  EXPECT_GT(err[0] / err[1], 1.8);  // first order: the error halves with the step
+  EXPECT_LT(err[0] / err[1], 2.2);
+}
 
 TEST(Case1, AutomaticTimeStepIsStableAndAccurate) {
   const auto out = runFrach2({"Problem=Case 1 transient", "Discretization/Alpha=1.9", "Discretization/Nx=41"});

@@ -16,14 +16,18 @@ target_sources(frach2_core PRIVATE src/FracH2_ToeplitzGridOperator.cpp)
 # Its circulant preconditioner (Preconditioner = Circulant): the same grids, the same FFT passes.
 target_sources(frach2_core PRIVATE src/FracH2_CirculantPreconditioner.cpp)
 target_include_directories(frach2_core PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/frach2>)
 target_link_libraries(frach2_core PUBLIC frach2_kokkos Eigen3::Eigen ${CMAKE_DL_LIBS})  # (dl: loadDeviceMatrix)
 add_library(FracH2::core ALIAS frach2_core)
 set_target_properties(frach2_core PROPERTIES EXPORT_NAME core)
 install(TARGETS frach2_core EXPORT FracH2Targets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 file(GLOB FRACH2_CORE_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
-install(FILES ${FRACH2_CORE_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+# Installed under include/frach2/ (#include <frach2/FracH2_...hpp>; include/frach2 is on the
+# targets' path too): the headers the public API needs; not the implementation-only ones
+# (test install_and_find_package checks the layout and builds an application against it).
+list(FILTER FRACH2_CORE_HEADERS EXCLUDE REGEX "FracH2_(BatchedQR|H2Sampling|Hyperpower|LeafBlockScaling)\\.hpp$")
+install(FILES ${FRACH2_CORE_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/frach2)
 
 # Core tests may use the fracdiff kernels once that package provides them.
 set(FRACH2_CORE_TEST_LIBS frach2_core)
@@ -112,17 +116,20 @@ if(FRACH2_ENABLE_BENCHMARKS)
   endif()
 endif()
 
-# ---- Algebraic compression (issue 4): test core_h2_compress, benchmark frach2_bench_compress.
-# The compression's small dense QR/SVD run on the host through Eigen; Eigen vectorises with
-# the ISA it is compiled for, so these two targets may use -march=native (off for portable
-# binaries).
-option(FRACH2_COMPRESS_NATIVE "Compile the compression test/benchmark with -march=native" ON)
+# ---- The algebraic compression and the approximate inverse: tests and benchmarks.
+# The tests are compiled as the library ships (no -march=native: the header-only compression
+# and the inverse's Eigen code are instantiated in the user's translation units with the user's
+# flags, so the tests check that build).  The benchmarks may use -march=native to show what a
+# build for the machine gains (FRACH2_BENCH_NATIVE).
+option(FRACH2_BENCH_NATIVE "Compile the compression/inverse benchmarks with -march=native" ON)
 function(frach2_compress_target_options tgt)
   target_include_directories(${tgt} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
   if(FRACH2_CORE_HAVE_FRACDIFF)
     target_compile_definitions(${tgt} PRIVATE FRACH2_CORE_HAVE_FRACDIFF=1)
   endif()
-  if(FRACH2_COMPRESS_NATIVE AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+endfunction()
+function(frach2_bench_native tgt)
+  if(FRACH2_BENCH_NATIVE AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(${tgt} PRIVATE -march=native)
   endif()
 endfunction()
@@ -138,7 +145,9 @@ if(FRACH2_ENABLE_BENCHMARKS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_c
   add_executable(frach2_bench_compress bench/bench_compress.cpp)
   target_link_libraries(frach2_bench_compress PRIVATE ${FRACH2_CORE_TEST_LIBS})
   frach2_compress_target_options(frach2_bench_compress)
+  frach2_bench_native(frach2_bench_compress)
   add_executable(frach2_bench_inverse bench/bench_inverse.cpp)
   target_link_libraries(frach2_bench_inverse PRIVATE ${FRACH2_CORE_TEST_LIBS} ${CMAKE_DL_LIBS})
   frach2_compress_target_options(frach2_bench_inverse)
+  frach2_bench_native(frach2_bench_inverse)
 endif()

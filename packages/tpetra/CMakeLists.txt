@@ -7,14 +7,18 @@ add_library(frach2_tpetra
   src/FracH2_CollectiveStage.cpp
   src/FracH2_BelosSolve.cpp)
 target_include_directories(frach2_tpetra PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/frach2>)
 target_link_libraries(frach2_tpetra PUBLIC frach2_core frach2_fracdiff frach2_trilinos)
 add_library(FracH2::tpetra ALIAS frach2_tpetra)
 set_target_properties(frach2_tpetra PROPERTIES EXPORT_NAME tpetra)
 install(TARGETS frach2_tpetra EXPORT FracH2Targets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 file(GLOB FRACH2_TPETRA_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
-install(FILES ${FRACH2_TPETRA_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+# Installed under include/frach2/ (#include <frach2/FracH2_...hpp>; include/frach2 is on the
+# targets' path too): the headers the public API needs; not the implementation-only ones
+# (test install_and_find_package checks the layout and builds an application against it).
+list(FILTER FRACH2_TPETRA_HEADERS EXCLUDE REGEX "(_def|FracH2_BelosKokkos)\\.hpp$")
+install(FILES ${FRACH2_TPETRA_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/frach2)
 
 if(FRACH2_ENABLE_TESTS)
   add_subdirectory(test)

@@ -338,7 +338,8 @@ def check_case1(runner, cases, reference):
         if (a, nx) not in ref:
             continue
         e = runner.load(c)["l1_error"]
-        tol = 1e-6 if "_dense_" in c.name else 1e-2
+        # H2 (Nx <= 81, compressed to 1e-6): within 1e-5 of the dense L1 error (2e-6 measured, alpha = 1.9)
+        tol = 1e-6 if "_dense_" in c.name else 1e-5
         rel = abs(e - ref[(a, nx)]) / abs(ref[(a, nx)])
         checked += 1
         if not rel <= tol:
@@ -429,7 +430,11 @@ def case2_figures(runner, cases, items):
 
 
 def check_case2(runner, cases, reference):
-    """Steady u(0) against case2_dense_summary.csv (1e-4, the steady accuracy rule)."""
+    """Steady u(0) against case2_dense_summary.csv (1e-4, the steady accuracy rule); the
+    pseudo-transient runs (Explicit Euler to t = 64) settled (delta u (25) <= 1e-7 at the end)
+    and within 1e-2 of that steady u(0), approaching it from zero (|u(0, 64)| < |u(0)|): the
+    slowest modes of -A (eigenvalues ~ 1e-6 on this domain) are still far from decayed at t = 64,
+    which is the paper's Fig. 14 gap (0.4 % .. 0.7 % at Nx = 41)."""
     ref = {}
     with open(reference) as f:
         for r in csv.DictReader(f):
@@ -437,17 +442,27 @@ def check_case2(runner, cases, reference):
                 ref[(float(r["alpha"]), int(r["Nx"]))] = float(r["u_origin"])
     checked, bad = 0, []
     for c in cases:
-        if c.sets["Problem"] != "Case 2 steady":
+        if c.sets["Problem"] not in ("Case 2 steady", "Case 2 transient"):
             continue
         key = (float(c.sets["Discretization/Alpha"]), int(c.sets["Discretization/Nx"]))
         if key not in ref:
             continue
-        u = runner.load(c)["u_origin"]
+        js = runner.load(c)
+        u = js["u_origin"]
         rel = abs(u - ref[key]) / abs(ref[key])
         checked += 1
-        if not rel <= 1e-4:
-            bad.append("%s: u(0) %.10g, reference %.10g (rel. %.2e > 1e-4)" % (c.name, u, ref[key], rel))
-    print("paper: check: %d Case 2 steady runs against %s, %d off" % (checked, os.path.basename(reference), len(bad)))
+        if c.sets["Problem"] == "Case 2 steady":
+            if not rel <= 1e-4:
+                bad.append("%s: u(0) %.10g, reference %.10g (rel. %.2e > 1e-4)" % (c.name, u, ref[key], rel))
+            continue
+        if not rel <= 1e-2:
+            bad.append("%s: u(0, t_f) %.10g, steady reference %.10g (rel. %.2e > 1e-2)" % (c.name, u, ref[key], rel))
+        if not abs(u) < abs(ref[key]):
+            bad.append("%s: |u(0, t_f)| = %.10g is past the steady |u(0)| = %.10g" % (c.name, abs(u), abs(ref[key])))
+        if not abs(js["final_delta_u"]) <= 1e-7:
+            bad.append("%s: delta u (25) at t_f = %.3e, not settled (> 1e-7)" % (c.name, js["final_delta_u"]))
+    print("paper: check: %d Case 2 runs (steady and pseudo-transient) against %s, %d off" %
+          (checked, os.path.basename(reference), len(bad)))
     for b in bad:
         print("paper: check FAILED: " + b)
     return checked > 0 and not bad

@@ -131,7 +131,7 @@ frach2_expect_failure(circulant_disk
   "Preconditioner = Circulant: the [0-9]+ points are not a full uniform grid.*Preconditioner = Circulant needs a uniform grid of equal volumes.*Discretization/Particles = Grid"
   --set "Discretization/Particles=Disk" --set "Discretization/Nx=21" --set "Case 2 steady/Preconditioner=Circulant")
 frach2_expect_failure(circulant_nonuniform_volumes
-  "Preconditioner = Circulant: the volumes are not all equal.*Preconditioner = Circulant needs a uniform grid of equal volumes"
+  "Preconditioner = Circulant needs a uniform grid of equal volumes, but the particle volumes are not uniform \\(V_0 = .*Discretization/Particles = Grid"
   --set "Discretization/Particles=File" --set "Discretization/Particle file=${B}/nonuniform-volumes.csv"
   --set "Case 2 steady/Preconditioner=Circulant" --set "Case 2 steady/Solver=GMRES")
 frach2_expect_failure(circulant_indefinite

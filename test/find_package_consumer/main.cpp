@@ -1,10 +1,19 @@
-// Builds the dense DD operator for a small grid through an installed FracH2 and
-// checks one entry against the kernel evaluated directly.
-#include <FracH2_DenseOperator_decl.hpp>
-#include <FracH2_Kernels.hpp>
-#include <FracH2_ParticleSet.hpp>
+// A Trilinos application using an installed FracH2 (headers under include/frach2/): the H2
+// operator and the approximate inverse through the library's factory (createFractionalSystem),
+// solved with Belos CG from the application's own code; the solution is checked against the
+// dense operator's residual, and one dense entry against the kernel evaluated directly.
+#include <frach2/FracH2_DDKernel.hpp>
+#include <frach2/FracH2_DenseOperator_decl.hpp>
+#include <frach2/FracH2_FractionalSystem.hpp>
+#include <frach2/FracH2_ParticleSet.hpp>
+
+#include <BelosLinearProblem.hpp>
+#include <BelosSolverFactory.hpp>
+#include <BelosSolverFactory_Tpetra.hpp>
+#include <BelosTpetraAdapter.hpp>
 #include <Tpetra_Core.hpp>
 #include <Tpetra_Map.hpp>
+#include <Tpetra_MultiVector.hpp>
 
 #include <cmath>
 #include <iostream>
@@ -13,19 +22,56 @@ int main(int argc, char** argv) {
   Tpetra::ScopeGuard guard(&argc, &argv);
   int rc = 0;
   {
+    using namespace frach2;
+    using MV = multivector_type;
     auto comm = Tpetra::getDefaultComm();
-    const auto ps = frach2::makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {11, 11, 1});
-    const frach2::DDKernel<> k(2, 1.5, 2 * ps.spacing);
-    auto map = Teuchos::rcp(new frach2::map_type(ps.size(), 0, comm));
-    frach2::DenseOperator<double, int, long long, frach2::Node> A(map, [&](long long i, double* row) {
-      for (long long j = 0; j < ps.size(); ++j)
-        row[j] = k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
-    });
+    const auto ps = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {17, 17, 1});
+    const double alpha = 1.5, s = 2 * ps.spacing;
+    const DDKernel<> k(2, alpha, s);
+    auto map = Teuchos::rcp(new map_type(ps.size(), 0, comm));
+    // The dense operator (exact): one entry against the kernel, and the reference residual below.
+    auto dense = Teuchos::rcp(new DenseOperator<double, int, long long, Node>(map, [&](long long i, double* row) {
+      for (long long j = 0; j < ps.size(); ++j) row[j] = k(&ps.coords[2 * i], &ps.coords[2 * j]) * ps.volumes[j];
+    }));
     const long long g = map->getGlobalElement(0);
     const double expect = k(&ps.coords[2 * g], &ps.coords[2 * 5]) * ps.volumes[5];
-    const double got = A.localEntry(0, 5);
-    std::cout << "A(" << g << ",5) = " << got << " (expected " << expect << ")\n";
-    rc = std::abs(got - expect) <= 1e-14 * std::abs(expect) ? 0 : 1;
+    if (!(std::abs(dense->localEntry(0, 5) - expect) <= 1e-14 * std::abs(expect))) rc = 1;
+    // The factory: the H2 operator at the steady defaults and the approximate inverse.
+    Teuchos::ParameterList p;
+    p.set("Preconditioner", std::string("Approximate inverse"));
+    p.sublist("Approximate inverse").set("Iterations", 4);
+    const FractionalSystem sys = createFractionalSystem(map, ps, alpha, s, p);
+    std::cout << sys.A->description() << "\n" << sys.approximateInverse->description() << "\n";
+    // Belos CG on -A U = -q, preconditioned by the inverse.
+    auto B = Teuchos::rcp(new MV(map, 1)), X = Teuchos::rcp(new MV(map, 1));
+    {
+      auto b = B->getLocalViewHost(Tpetra::Access::OverwriteAll);
+      for (std::size_t i = 0; i < map->getNodeNumElements(); ++i) {
+        const double* x = &ps.coords[2 * map->getGlobalElement(i)];
+        b(i, 0) = -std::exp(-0.5 * (x[0] * x[0] + x[1] * x[1])) / (2 * M_PI);
+      }
+    }
+    X->putScalar(0.0);
+    auto problem = Teuchos::rcp(new Belos::LinearProblem<double, MV, operator_type>(sys.negA, X, B));
+    problem->setRightPrec(sys.preconditioner);
+    problem->setProblem();
+    auto params = Teuchos::rcp(new Teuchos::ParameterList);
+    params->set("Convergence Tolerance", 1e-10);
+    params->set("Maximum Iterations", 1000);
+    Belos::SolverFactory<double, MV, operator_type> factory;
+    auto solver = factory.create("CG", params);
+    solver->setProblem(problem);
+    const bool converged = solver->solve() == Belos::Converged;
+    // The residual of the exact operator: || A U - q || / || q || (the H2 error ~1e-10 amplified).
+    MV r(map, 1);
+    dense->apply(*X, r);
+    r.update(1.0, *B, 1.0);  // A U + (-q)
+    Teuchos::Array<double> nr(1), nb(1);
+    r.norm2(nr());
+    B->norm2(nb());
+    std::cout << "CG " << (converged ? "converged" : "did NOT converge") << " in " << solver->getNumIters()
+              << " iterations; ||A U - q|| / ||q|| = " << nr[0] / nb[0] << " (dense A)\n";
+    if (!converged || !(nr[0] / nb[0] < 1e-7) || solver->getNumIters() > 60) rc = 1;
   }
   return rc;
 }

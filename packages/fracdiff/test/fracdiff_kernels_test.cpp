@@ -291,7 +291,7 @@ std::vector<double> evaluateInDefaultSpace(int d, double alpha, const std::vecto
   return std::vector<double>(gh.data(), gh.data() + n);
 }
 
-TEST(DDKernel, UsableByValueInKokkosKernels) {
+TEST(DDKernel, UsableByValueInKokkosParallelKernels) {
   const DDKernel<> kernel(2, 1.5, 0.5);
   const int n = 1000;
   double expect = 0;

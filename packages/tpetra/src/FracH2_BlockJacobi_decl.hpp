@@ -42,6 +42,8 @@ class BlockJacobiOperator : public Tpetra::Operator<SC, LO, GO, NO> {
 
   std::size_t numLocalBlocks() const { return blocks_.size(); }
   std::size_t localMemoryBytes() const;
+  /// "frach2::BlockJacobiOperator: N = ..., this rank's blocks, their largest size, LU bytes" (Teuchos::Describable)
+  std::string description() const override;
 
  private:
   struct Block {

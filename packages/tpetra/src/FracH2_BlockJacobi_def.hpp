@@ -79,6 +79,17 @@ std::size_t BlockJacobiOperator<SC, LO, GO, NO>::localMemoryBytes() const {
 }
 
 template <class SC, class LO, class GO, class NO>
+std::string BlockJacobiOperator<SC, LO, GO, NO>::description() const {
+  std::size_t largest = 0;
+  for (const auto& b : blocks_) largest = std::max(largest, b.localRow.size());
+  std::ostringstream os;
+  os << "frach2::BlockJacobiOperator: N = " << rowMap_->getGlobalNumElements() << " on "
+     << rowMap_->getComm()->getSize() << " rank(s); this rank " << blocks_.size() << " blocks of at most " << largest
+     << " rows, LU factors " << localMemoryBytes() / 1e6 << " MB; applies without communication";
+  return os.str();
+}
+
+template <class SC, class LO, class GO, class NO>
 void BlockJacobiOperator<SC, LO, GO, NO>::apply(const mv_type& X, mv_type& Y, Teuchos::ETransp mode, SC alpha,
                                                 SC beta) const {
   static const Teuchos::RCP<Teuchos::Time> timer = frach2Timer("Block Jacobi apply");

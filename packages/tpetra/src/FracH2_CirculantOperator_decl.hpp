@@ -9,6 +9,7 @@
 #include "FracH2_CirculantPreconditioner.hpp"
 
 #include <memory>
+#include <string>
 
 namespace frach2 {
 
@@ -26,6 +27,8 @@ class CirculantOperator : public ReplicatedInputOperator<SC, LO, GO, NO> {
   const CirculantPreconditioner& engine() const { return *engine_; }
   /// Bytes this rank keeps (the whole 1/lambda and positions: every rank holds them).
   std::size_t localMemoryBytes() const { return engine_->memoryBytes(); }
+  /// "frach2::CirculantOperator: N = ..., the grid, the FFT sizes, bytes per rank" (Teuchos::Describable)
+  std::string description() const override;
 
  protected:
   void applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,

@@ -4,6 +4,8 @@
 
 #include <Tpetra_Map.hpp>
 
+#include <sstream>
+
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -40,6 +42,15 @@ void CirculantOperator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::siz
     const std::size_t g = static_cast<std::size_t>(this->rowMap_->getGlobalElement(static_cast<LO>(i)));
     for (std::size_t c = 0; c < nv; ++c) yLocal[c * ldy + i] = yFull[c * n + g];
   }
+}
+
+template <class SC, class LO, class GO, class NO>
+std::string CirculantOperator<SC, LO, GO, NO>::description() const {
+  std::ostringstream os;
+  os << "frach2::CirculantOperator: N = " << this->getRangeMap()->getGlobalNumElements() << " on "
+     << this->getRangeMap()->getComm()->getSize() << " rank(s); " << engine_->description() << ", "
+     << engine_->memoryBytes() / 1e6 << " MB on every rank; x gathered on every rank per apply";
+  return os.str();
 }
 
 }  // namespace frach2

@@ -9,6 +9,7 @@
 #include "FracH2_ToeplitzGridOperator.hpp"
 
 #include <memory>
+#include <string>
 
 namespace frach2 {
 
@@ -26,6 +27,8 @@ class FFTOperator : public ReplicatedInputOperator<SC, LO, GO, NO> {
   const ToeplitzGridOperator& engine() const { return *engine_; }
   /// Bytes this rank keeps (the whole spectrum and positions: every rank holds them).
   std::size_t localMemoryBytes() const { return engine_->memoryBytes(); }
+  /// "frach2::FFTOperator: N = ..., the grid, the FFT sizes, bytes per rank" (Teuchos::Describable)
+  std::string description() const override;
 
  protected:
   void applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,

@@ -4,6 +4,8 @@
 
 #include <Tpetra_Map.hpp>
 
+#include <sstream>
+
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -40,6 +42,18 @@ void FFTOperator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ld
     const std::size_t g = static_cast<std::size_t>(this->rowMap_->getGlobalElement(static_cast<LO>(i)));
     for (std::size_t c = 0; c < nv; ++c) yLocal[c * ldy + i] = yFull[c * n + g];
   }
+}
+
+template <class SC, class LO, class GO, class NO>
+std::string FFTOperator<SC, LO, GO, NO>::description() const {
+  const auto& m = engine_->fftSize();
+  std::ostringstream os;
+  os << "frach2::FFTOperator: N = " << this->getRangeMap()->getGlobalNumElements() << " on "
+     << this->getRangeMap()->getComm()->getSize() << " rank(s); " << engine_->grid().describe() << ", circulant ";
+  for (int k = 0; k < engine_->grid().dim; ++k) os << (k ? " x " : "") << m[k];
+  os << ", " << engine_->memoryBytes() / 1e6 << " MB on every rank; exact (block Toeplitz by FFT), x gathered on "
+     << "every rank per apply";
+  return os.str();
 }
 
 }  // namespace frach2

@@ -71,6 +71,11 @@ struct FractionalSystem {
   PreconditionerChoice choice;       ///< "Automatic": what it chose and why (empty choice otherwise)
   Teuchos::RCP<const crs_matrix_type> nearField;  ///< "Ifpack2" / "MueLu": -A's near field they precondition
   NearFieldStats nearFieldStats;                  ///< of nearField (entries, bytes, seconds)
+  std::int64_t preconditionerBlocks = 0;  ///< "Block Jacobi" (Automatic's too): its blocks over all ranks
+  /// createPreconditioner with sys.A null (the solve's operator sys.negA is Dense or FFT): the
+  /// seconds it spent building the H2 operator of the kernel the preconditioner needed (0: none)
+  double preconditionerSourceSeconds = 0;
+  double approximateInverseSeconds = 0;  ///< of the approximate inverse alone (whole K, initialize, compute)
   /// What the caller must know and nothing stopped: the operator's measured error above 2 x its
   /// Compression tolerance, non-uniform volumes (-A not symmetric: GMRES, not CG), the approximate
   /// inverse's diverged / best-earlier / rejected-final iterate or a residual estimate >= 1.  Empty:
@@ -91,10 +96,15 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters();
 FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map, const ParticleSet& particles,
                                         double alpha, double smoothingLength, const Teuchos::ParameterList& params);
 
-/// The preconditioner of -A alone, for an H2 operator A of the same kernel built otherwise
-/// ("Preconditioner", "Approximate inverse", "Block size" as above; params is validated
-/// against getValidFractionalSystemParameters()).  Fills sys.preconditioner,
-/// sys.approximateInverse and sys.preconditionerSeconds.  The approximate inverse is built
+/// The preconditioner of -A alone, for an operator of the same kernel built otherwise (every
+/// parameter as above; params is validated against getValidFractionalSystemParameters()).
+/// sys.A: the H2 operator, or null when the solve's operator is another one (a dense or FFT
+/// operator: then set sys.negA to its negative; the preconditioners that need an H2 matrix,
+/// "Automatic", "Approximate inverse", "Ifpack2" and "MueLu", build one from the "H2" sublist on
+/// the host and keep only what they need: sys.preconditionerSourceSeconds).  sys.negA, when null,
+/// is made from sys.A; Automatic times CG with it.  Fills sys.preconditioner,
+/// sys.approximateInverse, sys.choice, sys.nearField, sys.preconditionerBlocks, the
+/// preconditioner's sys.warnings and sys.preconditionerSeconds.  The approximate inverse is built
 /// from the whole K (wholeMatrixForInverse: on more than one rank built anew with the "H2"
 /// sublist's structure at the inverse's "Operator tolerance") and then applied distributed.
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,

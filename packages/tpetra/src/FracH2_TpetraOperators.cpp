@@ -257,12 +257,22 @@ std::vector<std::string> inverseWarnings(const HyperpowerStats& st) {
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
                           const Teuchos::ParameterList& params) {
   using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-  if (sys.A.is_null()) throw std::invalid_argument("createPreconditioner: the operator is null");
+  if (sys.A.is_null() && sys.negA.is_null())
+    throw std::invalid_argument("createPreconditioner: the operator is null (set sys.A, the H2 operator, or sys.negA)");
   const Teuchos::ParameterList p = validatedSystemParameters(params);
-  const auto map = sys.A->getRangeMap();
+  const auto map = !sys.A.is_null() ? sys.A->getRangeMap() : sys.negA->getRangeMap();
   checkParticles(map, particles);
   const auto& comm = *map->getComm();
   prepareStageAgreement(comm);  // (each step below is a stage: a failure on one rank stops all)
+  {  // Ifpack2's and MueLu's own lists, checked before anything is built (a typo costs nothing)
+    const std::string name = p.get<std::string>("Preconditioner");
+    try {
+      if (name == "Ifpack2") validateIfpack2Parameters(p.get<std::string>("Ifpack2 type"), p.sublist("Ifpack2"));
+      if (name == "MueLu") validateMueLuParameters(p.sublist("MueLu"));
+    } catch (const std::exception& e) {
+      throw std::invalid_argument(std::string("createPreconditioner: ") + e.what());
+    }
+  }
   {  // (the operator's warnings stay; the preconditioner's are made anew)
     std::vector<std::string> keep;
     for (const auto& w : sys.warnings)
@@ -294,17 +304,37 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   sys.nearField = Teuchos::null;
   sys.nearFieldStats = NearFieldStats();
   sys.choice = PreconditionerChoice();
-  if (which == "Automatic") {
-    if (sys.negA.is_null()) sys.negA = negatedOperator(sys.A);
-    Teuchos::RCP<const operator_type> bj = collectiveStage(comm, "block-jacobi", [&] {
-      return createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
+  sys.preconditionerBlocks = 0;
+  sys.preconditionerSourceSeconds = 0;
+  sys.approximateInverseSeconds = 0;
+  if (sys.negA.is_null()) sys.negA = negatedOperator(sys.A);
+  // The H2 matrix of the kernel that Automatic, the approximate inverse and the near field
+  // (Ifpack2, MueLu) are built from: sys.A, or for another operator (Dense, FFT) one built here
+  // with the "H2" sublist on the host and dropped when the preconditioner is made.
+  Teuchos::RCP<const FractionalSystem::h2_operator_type> h2 = sys.A;
+  if (h2.is_null() && (which == "Automatic" || which == "Approximate inverse" || which == "Ifpack2" || which == "MueLu")) {
+    const auto tSource = std::chrono::steady_clock::now();
+    Teuchos::ParameterList hp(p.sublist("H2"));
+    hp.set("Execution space", std::string("Host"));  // (only the inverse may go to the device, below)
+    h2 = createKernelOperator(map, particles, DDKernel<>(particles.dim, alpha, smoothingLength), smoothingLength, hp,
+                              p.get<bool>("Automatic m")).A;
+    sys.preconditionerSourceSeconds = secondsSince(tSource);
+  }
+  auto blockJacobi = [&] {
+    return collectiveStage(comm, "block-jacobi", [&] {
+      return createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"),
+                                             &sys.preconditionerBlocks);
     });
-    const double bjSetup = secondsSince(t0);
+  };
+  if (which == "Automatic") {
+    const auto tBJ = std::chrono::steady_clock::now();
+    Teuchos::RCP<const operator_type> bj = blockJacobi();
+    const double bjSetup = secondsSince(tBJ);
     Teuchos::ParameterList ip(p.sublist("Approximate inverse"));
     ip.validateParametersAndSetDefaults(*Inverse::getValidParameters());
     sys.choice = collectiveStage(comm, "preconditioner-choice", [&] {
-      return choosePreconditioner(sys.negA, bj, bjSetup, sys.A, sys.A->part(), ip, p.get<int>("Number of solves"),
-                                  p.get<double>("Convergence tolerance"));
+      return choosePreconditioner(sys.negA, bj, bjSetup, h2, h2->part(), ip, p.get<int>("Number of solves"),
+                                  p.get<double>("Convergence tolerance"), sys.preconditionerSourceSeconds);
     });
     which = sys.choice.choice;
     if (which == "Block Jacobi") sys.preconditioner = bj;
@@ -317,12 +347,14 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
       invList.set("CG tolerance", p.get<double>("Convergence tolerance"));
       invList.set("CG iteration seconds", sys.choice.inverse_iteration_seconds);
     }
+    const auto tInverse = std::chrono::steady_clock::now();
     const Teuchos::RCP<Inverse> P = collectiveStage(comm, "inverse", [&] {
-      return createApproximateInverse(*sys.A, particles, alpha, smoothingLength,
+      return createApproximateInverse(*h2, particles, alpha, smoothingLength,
                                       h2ParamsFromList(p.sublist("H2"), smoothingLength), invList);
     });
     const auto place = h2PlacementFromList(p.sublist("H2"));  // (as the operator: Execution space)
-    P->setExecutionSpace(place.first, place.second);
+    collectiveStage(comm, "device", [&] { P->setExecutionSpace(place.first, place.second); });
+    sys.approximateInverseSeconds = secondsSince(tInverse);
     for (const auto& w : inverseWarnings(P->stats())) sys.warnings.push_back("Approximate inverse: " + w);
     sys.approximateInverse = P;
     sys.preconditioner = P;
@@ -331,13 +363,13 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     nf.drop_tolerance = p.get<double>("Near field drop tolerance");
     nf.diagonal_shift = p.get<double>("Near field diagonal shift");
     collectiveStage(comm, "near-field", [&] {
-      sys.nearField = nearFieldMatrix(*sys.A, particles.volumes, nf, &sys.nearFieldStats);
+      sys.nearField = nearFieldMatrix(*h2, particles.volumes, nf, &sys.nearFieldStats);
     });
     collectiveStage(comm, "near-field-preconditioner", [&] {
     if (which == "Ifpack2") {
       const std::string type = p.get<std::string>("Ifpack2 type");
       const std::vector<LocalOrdinal> leaves =
-          type == "BLOCK_RELAXATION" ? leafOfLocalRow(*sys.A, *sys.nearField) : std::vector<LocalOrdinal>();
+          type == "BLOCK_RELAXATION" ? leafOfLocalRow(*h2, *sys.nearField) : std::vector<LocalOrdinal>();
       sys.preconditioner =
           createIfpack2Preconditioner(sys.nearField, type, p.sublist("Ifpack2"), leaves.empty() ? nullptr : &leaves);
     } else {
@@ -353,9 +385,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   } else if (which == "Diagonal") {
     sys.preconditioner = createDiagonalPreconditioner(map, particles, alpha, smoothingLength);
   } else if (which == "Block Jacobi" && sys.preconditioner.is_null()) {
-    sys.preconditioner = collectiveStage(comm, "block-jacobi", [&] {
-      return createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"));
-    });
+    sys.preconditioner = blockJacobi();
   }
   sys.preconditionerSeconds = secondsSince(t0);
 }

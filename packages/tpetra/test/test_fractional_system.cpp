@@ -6,6 +6,8 @@
 #include "FracH2_BlockJacobi_decl.hpp"
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_DDKernel.hpp"
+#include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_FFTOperator_decl.hpp"
 #include "FracH2_FractionalSystem.hpp"
 #include "FracH2_ParticleSet.hpp"
 
@@ -377,3 +379,58 @@ TEST(FractionalSystem, CirculantPreconditionerOnAnyMap) {
   msg = message(pb.ps, bad);
   EXPECT_NE(msg.find("Circulant type"), std::string::npos) << msg;
 }
+
+// createPreconditioner for an operator that is not an H2 operator (a dense -A, as frach2's
+// Operator/Type = Dense gives): Block Jacobi needs nothing more; the approximate inverse and the
+// near field build an H2 operator of the kernel from the "H2" sublist themselves (and say how
+// long it took); the preconditioned CG gives the dense solve.  Each preconditioner describes itself.
+TEST(FractionalSystem, PreconditionersOfADenseOperator) {
+  const Problem pb(17);
+  const Eigen::MatrixXd M = pb.negA();
+  const Eigen::VectorXd uref = M.partialPivLu().solve(pb.rhs());
+  using Dense = DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  const Teuchos::RCP<const operator_type> negA = Teuchos::rcp(new Dense(pb.map, [&](GlobalOrdinal i, double* row) {
+    for (std::int64_t j = 0; j < pb.ps.size(); ++j) row[j] = M(i, j);
+  }));
+  for (const std::string prec : {"Block Jacobi", "Approximate inverse", "Ifpack2", "Circulant"}) {
+    FractionalSystem sys;
+    sys.negA = negA;  // (sys.A stays null: no H2 operator given)
+    Teuchos::ParameterList p = systemParams(prec);
+    p.set("Block size", 64);
+    p.set("Circulant type", std::string("T. Chan"));  // (Strang's is indefinite on so coarse a grid)
+    createPreconditioner(sys, pb.ps, kAlpha, pb.s, p);
+    ASSERT_FALSE(sys.preconditioner.is_null()) << prec;
+    EXPECT_TRUE(sys.A.is_null()) << prec;
+    const bool needsH2 = prec == "Approximate inverse" || prec == "Ifpack2";
+    EXPECT_EQ(sys.preconditionerSourceSeconds > 0, needsH2) << prec;
+    EXPECT_EQ(sys.preconditionerBlocks > 0, prec == "Block Jacobi") << prec;
+    Teuchos::RCP<multivector_type> X;
+    const SolveResult r = cg(sys, pb, X);
+    ASSERT_TRUE(r.converged) << prec;
+    const Eigen::VectorXd u = pb.gathered(*X);
+    EXPECT_LT((u - uref).norm(), 1e-6 * uref.norm()) << prec;  // (CG to 1e-10 times cond(-A))
+    const std::string d = sys.preconditioner->description();
+    const std::string want = prec == "Block Jacobi"          ? "frach2::BlockJacobiOperator: N = 289"
+                             : prec == "Approximate inverse" ? "N = 289"
+                             : prec == "Circulant"           ? "frach2::CirculantOperator: N = 289"
+                                                             : "Ifpack2";
+    EXPECT_NE(d.find(want), std::string::npos) << prec << ": " << d;
+  }
+  // The FFT operator describes itself too.
+  const DDKernel<> k(2, kAlpha, pb.s);
+  const auto engine = std::make_shared<const ToeplitzGridOperator>(pb.ps.coords.data(), pb.ps.volumes.data(),
+                                                                   pb.ps.size(), 2, k, "test");
+  const FFTOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node> fft(pb.map, engine);
+  const std::string d = fft.description();
+  EXPECT_NE(d.find("frach2::FFTOperator: N = 289"), std::string::npos) << d;
+  EXPECT_NE(d.find("17 x 17"), std::string::npos) << d;
+  // Neither operator given: named.
+  FractionalSystem empty;
+  try {
+    createPreconditioner(empty, pb.ps, kAlpha, pb.s, systemParams("Block Jacobi"));
+    ADD_FAILURE() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("the operator is null"), std::string::npos) << e.what();
+  }
+}
+
