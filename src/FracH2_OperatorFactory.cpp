@@ -41,15 +41,8 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
     return kernel(x, x) * ps->volumes[i];
   };
   if (type == "Dense") {
-    using Dense = DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-    const std::int64_t n = particles.size();
-    auto dense = collectively(comm, "build", [&] {
-      return Teuchos::rcp(new Dense(rowMap, [&](GlobalOrdinal i, double* row) {
-        const double* xi = particles.coords.data() + i * dim;
-        for (std::int64_t j = 0; j < n; ++j)
-          row[j] = kernel(xi, particles.coords.data() + j * dim) * particles.volumes[j];
-      }));
-    });
+    // The library's factories (FracH2_KernelOperator.hpp) build all three operator types.
+    auto dense = collectively(comm, "build", [&] { return createDenseKernelOperator(rowMap, particles, kernel); });
     std::size_t local = dense->localMemoryBytes(), global = 0;
     Teuchos::reduceAll(comm, Teuchos::REDUCE_SUM, local, Teuchos::outArg(global));
     b.A = dense;
@@ -60,18 +53,16 @@ OperatorBundle makeOperator(const Teuchos::ParameterList& params, const Particle
   }
   if (type == "FFT") {
     // The whole spectrum on every rank (built alike on each; an error is every rank's).
-    auto engine = collectively(comm, "build", [&] {
+    auto op = collectively(comm, "build", [&] {
       try {
-        return std::make_shared<const ToeplitzGridOperator>(particles.coords.data(), particles.volumes.data(),
-                                                            particles.size(), dim, kernel, "Operator/Type = FFT");
+        return createFFTKernelOperator(rowMap, particles, kernel, "Operator/Type = FFT");
       } catch (const std::invalid_argument& e) {
         throw std::invalid_argument(std::string(e.what()) + "; the particle set is " + particles.description +
                                     ": Operator/Type = FFT needs a uniform grid of equal volumes (Discretization/"
                                     "Particles = Grid, or a file of such points); use Dense or H2 for other particle sets");
       }
     });
-    using FFT = FFTOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-    auto op = Teuchos::rcp(new FFT(rowMap, engine));
+    const ToeplitzGridOperator* engine = &op->engine();
     const std::size_t local = op->localMemoryBytes();
     std::size_t global = 0;
     Teuchos::reduceAll(comm, Teuchos::REDUCE_SUM, local, Teuchos::outArg(global));

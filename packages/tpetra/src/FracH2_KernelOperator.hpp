@@ -10,6 +10,8 @@
 ///     static constexpr bool is_translation_invariant = true;  // k(x - y): congruent blocks shared
 ///   };
 ///   frach2::KernelOperator op = frach2::createKernelOperator(map, points, MyKernel{...}, l, h2List);
+///   // or the exact operators of the same kernel: createDenseKernelOperator(map, points, kernel),
+///   // createFFTKernelOperator(map, points, kernel) (uniform grids, translation-invariant kernels)
 ///   // op.A: A = K diag(V), K the H2 matrix of the kernel; give it to Belos (GMRES, or CG when SPD)
 ///
 /// h2List is H2Operator::getValidParameters() ("Leaf size", "Eta", "Minimum gap" in units of
@@ -24,6 +26,8 @@
 
 #include "FracH2_CollectiveStage.hpp"
 #include "FracH2_CommPartExchange.hpp"
+#include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_FFTOperator_decl.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
@@ -182,6 +186,36 @@ KernelOperator createKernelOperator(const Teuchos::RCP<const map_type>& map, con
   });
   op.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return op;
+}
+
+/// The exact operator A = K diag(V) of `kernel` on `particles` as a dense matrix: each rank holds
+/// its rows of `map` (N doubles per row), evaluated once.  For checks and small problems (the
+/// H2 operator, createKernelOperator, is the one for large N).  Collective only in its checks.
+template <class Kernel>
+Teuchos::RCP<const DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createDenseKernelOperator(
+    const Teuchos::RCP<const map_type>& map, const ParticleSet& particles, const Kernel& kernel) {
+  detail::checkKernelOperatorInput(map, particles, kernel.dim(), 0.0);
+  const std::int64_t n = particles.size();
+  const int d = particles.dim;
+  return Teuchos::rcp(new DenseOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, [&](GlobalOrdinal i, double* row) {
+    const double* xi = particles.coords.data() + i * d;
+    for (std::int64_t j = 0; j < n; ++j) row[j] = kernel(xi, particles.coords.data() + j * d) * particles.volumes[j];
+  }));
+}
+
+/// The exact operator A = K diag(V) by FFT (ToeplitzGridOperator: the block-Toeplitz product in
+/// O(N log N)) when the particles are all the nodes of one uniform grid (any order) with equal
+/// volumes and the kernel declares `is_translation_invariant = true`; otherwise an
+/// std::invalid_argument opening with `what`.  Every rank holds the whole spectrum; an apply
+/// gathers x on every rank.
+template <class Kernel>
+Teuchos::RCP<const FFTOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createFFTKernelOperator(
+    const Teuchos::RCP<const map_type>& map, const ParticleSet& particles, const Kernel& kernel,
+    const std::string& what = "FFT operator") {
+  detail::checkKernelOperatorInput(map, particles, kernel.dim(), 0.0);
+  auto engine = std::make_shared<const ToeplitzGridOperator>(particles.coords.data(), particles.volumes.data(),
+                                                              particles.size(), particles.dim, kernel, what);
+  return Teuchos::rcp(new FFTOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(map, engine));
 }
 
 }  // namespace frach2

@@ -201,6 +201,47 @@ TEST(KernelOperator, TimersAndDescribeReachTheApplication) {
   EXPECT_NE(di.find("N = 289"), std::string::npos) << di;
 }
 
+// A translation-invariant user kernel (exp(-|x - y|^2 / l^2)): the library's dense and FFT
+// factories give its exact operator; both against a dense Eigen product of the kernel; the FFT
+// refuses a kernel that does not declare translation invariance and points that are no grid.
+struct GaussianKernel {
+  double l;
+  static constexpr bool is_translation_invariant = true;
+  KOKKOS_INLINE_FUNCTION int dim() const { return 2; }
+  KOKKOS_INLINE_FUNCTION double operator()(const double* x, const double* y) const {
+    const double dx = x[0] - y[0], dy = x[1] - y[1];
+    return std::exp(-(dx * dx + dy * dy) / (l * l));
+  }
+};
+TEST(KernelOperator, DenseAndFFTFactoriesGiveTheExactOperator) {
+  const ParticleSet grid = makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {13, 13, 1});
+  const GaussianKernel kernel{0.4};
+  auto map = Teuchos::rcp(new map_type(grid.size(), 0, Tpetra::getDefaultComm()));
+  Eigen::MatrixXd A(grid.size(), grid.size());
+  for (std::int64_t i = 0; i < grid.size(); ++i)
+    for (std::int64_t j = 0; j < grid.size(); ++j)
+      A(i, j) = kernel(&grid.coords[2 * i], &grid.coords[2 * j]) * grid.volumes[j];
+  multivector_type X(map, 3), Y(map, 3), Yd(map, 3), Yf(map, 3);
+  X.randomize();
+  denseApply(A, X, Y);
+  createDenseKernelOperator(map, grid, kernel)->apply(X, Yd);
+  createFFTKernelOperator(map, grid, kernel)->apply(X, Yf);
+  EXPECT_LT(relativeDifference(Yd, Y), 1e-14);
+  EXPECT_LT(relativeDifference(Yf, Y), 1e-13);
+  auto expectError = [](auto&& f, const std::string& text) {
+    try {
+      f();
+      ADD_FAILURE() << "no exception (expected one naming: " << text << ")";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+    }
+  };
+  expectError([&] { createFFTKernelOperator(map, grid, WeightedCauchyKernel{0.4}); }, "not translation invariant");
+  const ParticleSet cloud = randomCloud(169, 5);
+  expectError([&] { createFFTKernelOperator(map, cloud, kernel); }, "uniform grid");
+  expectError([&] { createDenseKernelOperator(map, cloud, WrongDimensionKernel{}); }, "the kernel is 3D");
+}
+
 TEST(ShiftedOperator, IsCTimesTheOperatorPlusTheShift) {
   const ParticleSet ps = randomCloud(300, 9);
   const WeightedCauchyKernel kernel{0.1};
