@@ -67,9 +67,6 @@ if(FRACH2_ENABLE_TESTS)
   set_tests_properties(core_host_parallel PROPERTIES ENVIRONMENT FRACH2_HOST_THREADS=3 TIMEOUT 120)
   # The same apply tests with the host's runtime ISA dispatch off (the baseline SSE2
   # kernels), so that both host paths are checked on a machine with AVX2/FMA.
-  # The many-vector host apply split by rows instead of column ranges (FracH2_H2ApplyHost.hpp).
-  add_test(NAME core_h2_apply_rows COMMAND core_h2_apply)
-  set_tests_properties(core_h2_apply_rows PROPERTIES LABELS core ENVIRONMENT "FRACH2_HOST_APPLY=rows;FRACH2_HOST_THREADS=2")
   add_test(NAME core_h2_apply_generic_isa COMMAND core_h2_apply)
   set_tests_properties(core_h2_apply_generic_isa PROPERTIES LABELS core ENVIRONMENT FRACH2_HOST_ISA=generic)
   # ... and with AVX2 but not AVX-512 (the 256-bit panel kernels on a CPU that has both).

@@ -64,12 +64,12 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
         multiplyClusterOrderHost(Xc, Z, 0, nv, true, &exchange);
         return;
       }
-      if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1 && !detail::hostApplyByRows()) {
+      if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1) {
         detail::hostColumnThreads(nv, detail::hostThreads(),
                                   [&](int v0, int v1) { multiplyClusterOrderHost(Xc, Z, v0, v1, false); });
         return;
       }
-      if (nv > 0 && (nv < 2 * detail::kVecBlock || detail::hostApplyByRows())) {
+      if (nv > 0 && nv < 2 * detail::kVecBlock) {
         multiplyClusterOrderHost(Xc, Z, 0, nv, true);
         return;
       }
@@ -113,7 +113,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
   const bool sweep_blocks = false;
 #endif
 
-  // FRACH2_APPLY_PROFILE=1 (benchmarks): a fence and a clock after each phase (detail::applyProfile)
+  // While detail::applyProfileEnabled() (benchmarks): a fence and a clock after each phase
   detail::ApplyPhaseClock profile;
   // (this path reads the halo points only in its last phase but fetches them first: no overlap)
   if (distributed && exchange.halo_points) exchange.halo_points();

@@ -80,21 +80,11 @@ inline void panelAddRows(const Panels& O, std::int64_t r0, const Panels& Wp, std
   for (std::int64_t a = 0; a < n * O.ld; ++a) o[a] += w[a];
 }
 
-/// The threads' split of a many-vector apply: by column ranges (each thread reads every
-/// stored block for its vectors; the default) or, FRACH2_HOST_APPLY=rows, by rows (the loops
-/// over clusters on the threads, every block read once per apply for all vectors).  Measured
-/// equal (20-23 GFLOP/s on 2 threads, benchmarks/inverse.md): the block kernel is not waiting
-/// on the blocks' memory traffic.  Both are tested (core_h2_apply, core_h2_apply_rows).
-inline bool hostApplyByRows() {
-  static const bool rows = [] {
-    const char* e = std::getenv("FRACH2_HOST_APPLY");
-    return e && std::string(e) == "rows";
-  }();
-  return rows;
-}
-
 /// Run f(v0, v1) on column ranges [v0, v1) of whole kVecBlock blocks, one per host thread
 /// (the calling thread takes the first).  Exceptions are rethrown after all have joined.
+/// The many-vector apply splits its vectors this way (each thread reads every stored block
+/// for its vectors): a split by rows, every block read once per apply for all vectors, was
+/// no faster (benchmarks/inverse.md), so the kernel is not waiting on the blocks' traffic.
 template <class F>
 void hostColumnThreads(int nv, int nthreads, const F& f) {
   const int blocks = (nv + kVecBlock - 1) / kVecBlock;

@@ -41,12 +41,9 @@ struct ApplyProfile {
     return n[p];
   }
 };
-/// On from the start with FRACH2_APPLY_PROFILE=1; a benchmark may switch it for one pass.
+/// Off; a benchmark switches it on for one pass (h2_gpu_check --profile) and off again.
 inline bool& applyProfileEnabled() {
-  static bool on = [] {
-    const char* e = std::getenv("FRACH2_APPLY_PROFILE");
-    return e && *e && *e != '0';
-  }();
+  static bool on = false;
   return on;
 }
 inline ApplyProfile& applyProfile() {
