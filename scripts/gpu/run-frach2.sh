@@ -13,8 +13,6 @@
 #   case1-641   xml-params/case1-transient.xml, H2, Nx = 641 (N = 410,881; Table 3's row), GPU and host
 #   case2-inverse  Table 4's problem: case2-steady.xml, H2, Nx = 161 (N = 25,921), the approximate
 #               inverse (built on the host) as preconditioner, operator and inverse applied on the GPU; and host
-#   case1-641-pin  Case 1 at Nx = 641 on the GPU twice: x and A x copied from page-locked host buffers
-#               (the default) and from pageable ones (FRACH2_CUDA_NO_PIN=1)
 #   case1-1281  the same at Nx = 1,281 (N = 1,640,961), GPU only (the 2-core VM's host run:
 #               benchmarks/paper/README.md)
 #
@@ -93,11 +91,6 @@ while [[ $i -lt ${#parts[@]} ]]; do
     case1-641)
       a=("$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=641")
       run case1-641-gpu 240 "${a[@]}" "${CUDA[@]}"; run case1-641-host 240 "${a[@]}"; compare case1-641-gpu case1-641-host ;;
-    case1-641-pin)  # the library's page-locked copies against pageable ones (FRACH2_CUDA_NO_PIN=1)
-      a=("$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=641")
-      run case1-641-gpu-pinned 240 "${a[@]}" "${CUDA[@]}"
-      export FRACH2_CUDA_NO_PIN=1; run case1-641-gpu-pageable 240 "${a[@]}" "${CUDA[@]}"; unset FRACH2_CUDA_NO_PIN
-      compare case1-641-gpu-pinned case1-641-gpu-pageable pinned pageable ;;
     case2-inverse)
       a=("$repo/xml-params/case2-steady.xml" --set "Operator/Type=H2" --set "Discretization/Nx=161"
          --set "Case 2 steady/Preconditioner=Approximate inverse")

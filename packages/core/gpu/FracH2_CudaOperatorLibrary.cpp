@@ -189,10 +189,8 @@ class CudaMatrix final : public DeviceMatrix {
     p.ptr = ptr;
     p.bytes = bytes;
 #ifdef KOKKOS_ENABLE_CUDA
-    if (!std::getenv("FRACH2_CUDA_NO_PIN")) {
-      p.registered = cudaHostRegister(const_cast<void*>(ptr), bytes, cudaHostRegisterDefault) == cudaSuccess;
-      if (!p.registered) (void)cudaGetLastError();
-    }
+    p.registered = cudaHostRegister(const_cast<void*>(ptr), bytes, cudaHostRegisterDefault) == cudaSuccess;
+    if (!p.registered) (void)cudaGetLastError();
 #endif
   }
   Pinned pinned_x_, pinned_z_;
