@@ -415,7 +415,7 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
 #endif
 
 /// Software prefetch distance of the host block kernel: 8 KB ahead of the stream (the
-/// best of 0-32 KB in a micro-benchmark on the 2-core EPYC VM, packages/core/bench/RESULTS.md).
+/// best of 0-32 KB in a micro-benchmark on the 2-core EPYC VM, benchmarks/h2.md).
 constexpr int kPrefetchDoubles = 1024;
 
 /// Host, one vector, one pass over a stored block (M: nr x nc, row-major, at Mp):
