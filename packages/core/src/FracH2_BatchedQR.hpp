@@ -1,6 +1,6 @@
 // FracH2_BatchedQR.hpp -- Householder QR of many small dense matrices at once, one Kokkos team
-// per matrix, in any execution space (issue 12 item 2: the compression's per-node QRs on the
-// device instead of Eigen on the host; not yet called by the compression).
+// per matrix, in any execution space (the compression's per-node QRs on the device instead of
+// Eigen on the host; not yet called by the compression).
 //
 //   batchedHouseholderQR<Exec>(batch, tau, tau_offset);   // in place, LAPACK dgeqrf's layout
 //   batchedFormThinQ<Exec>(batch, tau, tau_offset, q, q_offset);

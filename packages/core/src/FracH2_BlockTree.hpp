@@ -13,10 +13,10 @@
 //       paper's accuracy: DD kernel alpha 1.5 on a 2D grid, m = 10 -> ~1e-8 relative error.
 //       Smaller eta = stricter (fewer, farther coupling blocks).
 //   DistanceGreaterEtaDiam:      ||c_t - c_s|| > eta (D_t + D_s) / 2
-//       The formula as printed in the paper's §4 (and in issue 3).  With
+//       The formula as printed in the paper's §4.  With
 //       eta = 0.8 it admits clusters separated only by one grid spacing (touching
 //       8x8-point leaves), where a degree-9 interpolant of the DD kernel (length scale
-//       s = 2h, leaf width 3.5 s) is poor: 3e-2 relative error at m = 10 (measured).
+//       s = 2h, leaf width 3.5 s) is poor (benchmarks/NOTES.md).
 //       Kept for comparison; larger eta = stricter.
 // Pairs involving an empty cluster (possible only for leaf size 1) are dropped.
 //
@@ -52,8 +52,8 @@ struct BlockTreeParams {
   /// absolute, >= 0; 0 = none).  The scale-free condition above cannot know a length
   /// scale of the kernel: the smoothed DD kernel has its core and sign change within
   /// ~1.2 smoothing lengths s, and pairs of small (half-full) leaves only a few s apart
-  /// interpolate 1000x worse than the same eta promises elsewhere; a gap of ~4 s
-  /// restores ~1e-8 at m = 10 at equal or lower memory (benchmarks/NOTES.md).
+  /// interpolate far worse than the same eta promises elsewhere; a gap of a few s restores
+  /// the accuracy of full leaves at equal or lower memory (benchmarks/NOTES.md).
   double min_gap = 0.0;
 };
 

@@ -18,9 +18,8 @@
 //
 // The circulant size (CirculantSize): Grid (m = n) or Smooth (m = the next 2,3,5-smooth size
 // >= n, ToeplitzGridOperator::fastSize: kissfft has no Bluestein, a large prime factor of n
-// costs O(n p) per line; Nx = 321 = 3 * 107 made the n = Nx apply 10x slower than n = 324).
-// The default, Smooth, was chosen by measurement (benchmarks/circulant.md: the same CG
-// iterations to +-3, 1.3-15x faster applies at Nx = 41, 161, 321, 513).
+// costs O(n p) per line, e.g. Nx = 321 = 3 * 107).  The default, Smooth, was chosen by
+// measurement (benchmarks/circulant.md: about the same CG iterations, faster applies).
 //
 // What it refuses (std::invalid_argument starting with `what`, naming the input and what was
 // expected): points that are not all the nodes of one uniform tensor grid or volumes that are

@@ -1,5 +1,5 @@
 // FracH2_CompressDevice.hpp -- the compression's batched small products as Kokkos team kernels
-// (issue 12 item 2: the compression's linear algebra on the device).
+// (the compression's linear algebra on the device).
 //
 // buildCompressedH2Matrix (FracH2_H2Compress.hpp) spends most of its linear algebra in two
 // batches of small dense products, one matrix per node or per block:

@@ -56,8 +56,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
   // Host with AVX2/FMA: >= 2 kVecBlock vectors and more than one host thread, column ranges
   // on the host threads; fewer vectors (one: CG, time steps, power iterations), the loops
   // over clusters on the host threads (FracH2_H2ApplyHost.hpp says why).  Debian's Serial
-  // Kokkos would run the kernels below on one core (measured: Case 1 at N = 410,881, 0.23 s
-  // per one-vector apply, 123 % CPU).
+  // Kokkos would run the kernels below on one core (benchmarks/paper/README.md, Case 1).
   if constexpr (kHost) {
     if (detail::hostHasAvx2Fma()) {
       if (distributed) {  // one set of panels (the exchange is one call per apply)

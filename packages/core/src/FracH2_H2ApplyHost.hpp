@@ -132,7 +132,7 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   // The loops over clusters / rows: on the host threads (parallel_rows: every iteration
   // writes its own rows and pair slots) or on this thread alone (one column range per thread).
   auto loop = [&](index_type b, index_type e, const auto& f) {
-    if (parallel_rows && e - b >= 32)  // (a dispatch costs ~10 us: small levels on this thread)
+    if (parallel_rows && e - b >= 32)  // (a dispatch costs more than a small level: on this thread)
       detail::hostParallelFor(b, e, [&](std::int64_t i) { f(static_cast<index_type>(i)); });
     else
       for (index_type i = b; i < e; ++i) f(i);

@@ -206,9 +206,8 @@ inline bool hostHasAvx512() {
   return yes;
 }
 /// blockTimesPanelsAvx2's product with 512-bit registers: four rows of M times 32 vectors
-/// (four panels, 16 accumulators) at a time, then 16 and 8.  Measured on this project's
-/// VM (Xeon with AVX-512, one core, 64 vectors): 42 -> 69 GFLOP/s on a 44 x 44 block in
-/// cache, 26 -> 37 streaming blocks and panels from memory (benchmarks/inverse.md).
+/// (four panels, 16 accumulators) at a time, then 16 and 8: faster than the 256-bit kernel
+/// both in cache and streaming from memory (benchmarks/inverse.md).
 /// Call only if hostHasAvx512().
 void blockTimesPanelsAvx512(const double* B, std::ptrdiff_t rs, std::ptrdiff_t cs, int nr, int nc,
                             const double* XP, std::ptrdiff_t xld, double* OP, std::ptrdiff_t old, int np);
@@ -415,17 +414,17 @@ KOKKOS_INLINE_FUNCTION void addBlockProduct(const Member& team, const double* Mp
 #endif
 
 /// Software prefetch distance of the host block kernel: 8 KB ahead of the stream (the
-/// best of 0-32 KB in a micro-benchmark on the 2-core EPYC VM, benchmarks/h2.md).
+/// best distance of a micro-benchmark sweep, benchmarks/h2.md).
 constexpr int kPrefetchDoubles = 1024;
 
 /// Host, one vector, one pass over a stored block (M: nr x nc, row-major, at Mp):
 ///   y[a] += sum_j M(a, j) xc[j]        (a < nr: the direct product)
 /// and, if WithTranspose (the stored block of a symmetric pair (t, s): row s needs M^T),
 ///   w[j]  = sum_a M(a, j) xr[a]        (j < nc: the transposed product, overwritten).
-/// Why: the two-pass form (direct dots, then column sums of the same block from cache)
-/// ran at ~40 % of the memory stream, latency-bound; here every loaded element of M feeds
-/// both products, four rows at a time (w loaded and stored once per four rows, four vector
-/// accumulators for the direct product), and the stream is prefetched ahead.
+/// Why: the two-pass form (direct dots, then column sums of the same block from cache) was
+/// latency-bound, well below the memory stream (benchmarks/h2.md); here every loaded element
+/// of M feeds both products, four rows at a time (w loaded and stored once per four rows, four
+/// vector accumulators for the direct product), and the stream is prefetched ahead.
 template <bool WithTranspose>
 KOKKOS_INLINE_FUNCTION void blockProduct1(const double* Mp, int nr, int nc, const double* xc, double* y,
                                           const double* xr = nullptr, double* w = nullptr) {

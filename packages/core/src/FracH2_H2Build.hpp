@@ -59,7 +59,7 @@ struct H2Params {
   /// "Share congruent dense blocks": for a kernel k(x - y) (Kernel::is_translation_invariant),
   /// near-field blocks whose point sets are one translation of another's are stored once
   /// (congruentDenseBlockOffsets).  On a uniform grid this is nearly the whole near field
-  /// (Case 1 at N = 410,881: 1,376 MB -> a few MB).  Ignored for other kernels.
+  /// (benchmarks/paper/README.md).  Ignored for other kernels.
   bool share_congruent_dense = true;
 };
 
@@ -481,8 +481,8 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   what << "\"Chebyshev points per dimension\" m = " << cheb_points << " (rank " << r << ")";
   checkH2MemoryFits(estimateH2Memory(*tree, *blocks, rd, detail::kernel_is_symmetric<Kernel>::value), what.str(),
                     isDeviceOnlyMemory<typename Device::memory_space>());
-  // Every entry is written by fillByInterpolation: skip the zero fill (it was half the
-  // build time at N = 16384).
+  // Every entry is written by fillByInterpolation: skip the zero fill (a pass over all of
+  // the matrix's memory for nothing).
   const double t0 = detail::wallSeconds();
   H2Matrix<Device> A(tree, blocks, ranks, detail::kernel_is_symmetric<Kernel>::value, cheb_points,
                      /*zero_fill=*/false, detail::denseLayoutFor<Kernel>(*tree, *blocks, share_congruent_dense));

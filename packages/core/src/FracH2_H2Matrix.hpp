@@ -5,7 +5,7 @@
 //   K = sum_dense-blocks D_ts  +  sum_levels sum_coupling-blocks U_t S_ts V_s^T.
 // Row and column bases are the same (V = U, stored once): with interpolation the bases
 // only depend on the cluster, whatever the kernel; a symmetric kernel additionally has
-// S_st = S_ts^T and D_st = D_ts^T, and both are stored ONCE per pair (issue 4 item 4): block
+// S_st = S_ts^T and D_st = D_ts^T, and both are stored ONCE per pair: block
 // (t, s) with s < t is the storage of (s, t) read transposed.  The apply reads every stored
 // block ONCE and needs no atomics: the row team of s, with the block (s, t) in cache, adds
 // S x^_t to its own rows and writes S^T x^_s into a small per-pair slot of the buffer w_
@@ -121,7 +121,7 @@ std::vector<std::int64_t> denseBlockOffsets(const ClusterTree& tree, const Block
 /// coordinate), found by hashing the points relative to the first of t.  For a kernel
 /// k(x - y) (Kernel::is_translation_invariant) such blocks hold the same values: on a uniform
 /// grid, the paper's particle sets, nearly all of the near field is a few hundred distinct
-/// blocks (N = 410,881: 128,604 blocks).  Same format as denseBlockOffsets (pairs_once
+/// blocks (benchmarks/paper/README.md).  Same format as denseBlockOffsets (pairs_once
 /// mirrors included); `shared_blocks` (optional) receives the number of stored blocks that
 /// share another's storage.
 std::vector<std::int64_t> congruentDenseBlockOffsets(const ClusterTree& tree, const BlockTree& blocks,
@@ -255,9 +255,8 @@ class H2Matrix {
   /// best of the sweep in benchmarks/gpu/README.md.  Host execution spaces always use 1.
   void setTeamVectorLength(int lanes);
   int teamVectorLength() const { return vector_length_; }
-  /// 4: the sweep of 2026-12-23 on an H100 (benchmarks/gpu/README.md): the compressed apply at
-  /// N = 1,048,576 / 2,096,704 in 2.57 / 6.09 ms against 4.87 / 11.30 ms with 1 lane (8: 2.84 /
-  /// 5.87 ms; 16 and 32 slower; at N = 65,536 all of 1, 2, 4 within 12 %).
+  /// 4: the best of the lanes sweep on an H100 at a million points and more (8 about equal,
+  /// 16 and 32 slower, 1 about half as fast; benchmarks/gpu/README.md).
   static constexpr int kDefaultTeamVectorLength = 4;
   /// The lanes of the leaf kernel alone (z_t = U_t y^_t + the dense near field: rows of |t| = 64
   /// columns, longer than the coupling blocks' ranks, so it may want more lanes); 0 (the default):

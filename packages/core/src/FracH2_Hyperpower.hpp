@@ -36,17 +36,15 @@
 // iterations of the paper's method only rescale, these shrink the condition number by ~v^2
 // each.  Same cost per iteration (v - 1 products with At and v with X_p per sampled column,
 // by the Chebyshev semi-iteration's three-term recurrence instead of Horner).  Every iterate
-// is a polynomial in At, hence symmetric.  Measured (core_hyperpower, N = 1,024, sigma 1e-3):
-// the dense residual equals the predicted bound (0.9945, 0.8485 after 1, 2 iterations of
-// order 8, against 0.9996, 0.9972 for Hyperpower).  But why it is not the default: on the
-// ill-conditioned Case 2 operator (kappa ~ 4e4, Nx = 41) its second iterate needs rank 172
-// at the top coupling level (Hyperpower: 38) -- the oscillation of r_p over the spectrum is
-// long-range structure in space -- the sampling hits its batch limit and the iteration
-// diverges.  Hyperpower's iterates are smooth (monotone) functions of At, hence data-sparse.
+// is a polynomial in At, hence symmetric.  Its dense residual equals the predicted bound
+// (core_hyperpower checks it).  But why it is not the default: on the ill-conditioned Case 2
+// operator its second iterate needs several times Hyperpower's rank at the top coupling level
+// (benchmarks/inverse.md) -- the oscillation of r_p over the spectrum is long-range structure
+// in space -- the sampling hits its batch limit and the iteration diverges.  Hyperpower's iterates are smooth (monotone) functions of At, hence data-sparse.
 // X_{p+1} is built from products by sampleH2 (adaptive bases found from Gaussian sketches,
 // FracH2_H2Sampling.hpp) to iterate_eps and recompressed to iterate_eps (the last one to
-// final_eps).  Fixed bases (those of K) do not carry the inverse: measured, they leave the
-// dense inverse of a 1,600-point operator at 1e-3 whatever their rank, and the iteration
+// final_eps).  Fixed bases (those of K) do not carry the inverse: they leave the dense
+// inverse's error at a floor whatever their rank (benchmarks/inverse.md), and the iteration
 // then stalls.
 // STOP when the power-iteration estimate of ||At X_p - I||_2 is below `tolerance`, after
 // max_iterations, or when it stalls (the previous estimate below 0.9, the new one neither 10%
@@ -68,8 +66,7 @@
 // min(loosest_iterate_eps, max(iterate_eps, 0.1 / kappa_p)): fewer sampled columns, smaller
 // products for the next iteration.  Once the residual falls (prev^v <= 1/2), and for the last
 // allowed iteration, every iterate is built to iterate_eps, which sets the final residual.
-// Measured (Case 2 steady, N = 6,561, order 4, 10 iterations): 134 s -> 91 s, the same
-// residuals (0.996 ... 0.577), 44 -> 46 CG iterations.
+// The same residuals and CG iterations in less time (benchmarks/inverse.md).
 // TIME TO SOLUTION (HyperpowerParams::solves = n >= 1): after an iterate with residual r < 1
 // (not the last allowed), the next one is predicted to give r^v (exact products: optimistic, so
 // the rule errs on the side of going on; v = Order) and to cost this one's seconds x its growth
@@ -81,11 +78,9 @@
 // FINAL RECOMPRESSION: every iterate is compressed to its tolerance; the returned one is then
 // recompressed to final_eps and its residual estimated again.  If that pushes the estimate
 // past max(0.1, 1.5 x the iterate's) (or to 1), the iterate is kept (a warning): the error a
-// recompression adds to At X is ~ kappa(At) x final_eps, which at N = 25,921 with sigma = 1e-4
-// (kappa ~ 3e5) and final_eps = 1e-5 is ~ 2 at alpha = 1.5, and at alpha = 1.1 took the
-// estimate from 0.161 to 0.911 (CG 63 iterations instead of ~30, for 58 MB less; measured,
-// benchmarks/inverse.md): the recompression saves memory only where it keeps the
-// preconditioner's quality.
+// recompression adds to At X is ~ kappa(At) x final_eps, of order 1 for Table 4's operators
+// at final_eps = 1e-5 (benchmarks/inverse.md): the recompression saves memory only where it
+// keeps the preconditioner's quality.
 #ifndef FRACH2_HYPERPOWER_HPP
 #define FRACH2_HYPERPOWER_HPP
 
@@ -419,8 +414,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     return x > 700 ? 0.0 : 1.0 / std::cosh(x);
   };
   // ||At X - I||_2 estimate: power iteration on E^T E, E = I - At X, E^T = I - X At (X and At
-  // symmetric).  (On E itself it underestimates 10x once the residual is at the level of
-  // the iterate's compression error: E is then not symmetric; measured.)
+  // symmetric).  (On E itself it underestimates once the residual is at the level of the
+  // iterate's compression error: E is then not symmetric.)
   auto residualEstimate = [&]() {
     MV t("frach2::hyperpower::t", N, 1), u("frach2::hyperpower::u", N, 1);
     auto EtE = [&](const CMV& Z, const MV& Y) {
@@ -463,9 +458,9 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     v_cur = (p == 0 && params.first_order > 0) ? params.first_order : params.order;
     // LAST ORDER: with a Residual tolerance, an iteration whose exact-product residual prev^v
     // would land far below it gets the lowest order v that still lands below half of it (an
-    // iteration of order v costs v - 1 products with At and v with X_p per sampled column;
-    // measured at N = 25,921: the last iteration took 0.32 to 0.04 or 0.18 to 0.015 where
-    // 0.1 was asked).  If the estimate then misses the tolerance, the next iteration runs.
+    // iteration of order v costs v - 1 products with At and v with X_p per sampled column, and
+    // a full-order last iteration overshoots the tolerance by far: benchmarks/NOTES.md).  If the
+    // estimate then misses the tolerance, the next iteration runs.
     if (!chebyshev && params.tolerance > 0 && p > 0 && prev < 1)
       for (int v = 2; v < v_cur; ++v)
         if (std::pow(prev, v) <= 0.5 * params.tolerance) {
@@ -476,7 +471,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     degree *= v_cur;
     it.eps = params.iterate_eps;
     // (Hyperpower only: the bound of ||X_p|| is the hyperpower sum's; Chebyshev iterates
-    // oscillate and measured worse with loose early iterates.)
+    // oscillate and did worse with loose early iterates.)
     if (!chebyshev && p + 1 < params.max_iterations && std::pow(prev, v_cur) > kGradedResidual) {
       const double kappa = sigma > 0 ? std::min(degree, op_lam / op_low) : degree;
       it.eps = std::max(params.iterate_eps, std::min(params.loosest_iterate_eps, kGradedTolerance / kappa));
@@ -522,8 +517,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
         if (chebyshev) os << "; Polynomial = Chebyshev makes oscillating, high-rank iterates: try Hyperpower";
         os << ")\n";
       }
-      // FRACH2_DEBUG_SAMPLING=1 in the environment (diagnosis): per-level batches and ranks of
-      // the sampled iterate (how the Chebyshev negative result was found, benchmarks/inverse.md)
+      // FRACH2_DEBUG_SAMPLING set in the environment (diagnosis, README "Environment
+      // variables"): per-level batches and ranks of the sampled iterate
       if (std::getenv("FRACH2_DEBUG_SAMPLING")) {
         os << "   batches/level:";
         for (int b : ss.batches_per_level) os << " " << b;
@@ -555,7 +550,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     if (it.residual <= prev) grew = 0;
     // Stalled at the iterates' accuracy floor (the residual is in the regime where exact
     // products would take it to prev^v, yet it barely moves): further iterations cost time and
-    // change nothing.  (Measured with order 4 at N = 6,561: 0.593, 0.576, 0.674 at 1e-5.)  The
+    // change nothing (benchmarks/inverse.md, order 4 x 10 at N = 6,561).  The
     // second bound keeps a low order (Newton-Schulz near 0.9: 0.89 -> 0.79) from stopping early.
     if (prev < 0.9 && it.residual > std::max(0.9 * prev, 2.0 * std::pow(prev, v_cur))) {
       st.stalled = true;

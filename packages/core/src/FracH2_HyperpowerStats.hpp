@@ -19,7 +19,7 @@ enum class InversePolynomial {
   Chebyshev    ///< "Chebyshev": the residual polynomial 1 - mu q(mu) of degree v smallest on the
                ///< interval known to hold the spectrum of At X_p (same cost; far smaller residuals
                ///< for well-conditioned At, but its iterates oscillate and are not compressible
-               ///< when At is ill-conditioned: measured, FracH2_Hyperpower.hpp)
+               ///< when At is ill-conditioned: FracH2_Hyperpower.hpp)
 };
 
 /// The first iterate X_0 (FracH2_Hyperpower.hpp, START).

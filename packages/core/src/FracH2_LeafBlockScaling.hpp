@@ -106,7 +106,7 @@ class LeafBlockScaling {
   double lambdaMax() const { return lambda_max_; }  ///< largest eigenvalue of the D_t
 
   /// Y = D^{-1/2} Z (cluster order).  Host: one GEMM per leaf on the host threads (a Serial
-  /// Kokkos loop here cost as much as the H^2 products it wraps: measured, N = 6,561).
+  /// Kokkos loop here cost as much as the H^2 products it wraps).
   void apply(const CMV& Z, const MV& Y) const {
     const int nv = static_cast<int>(Z.extent(1));
     auto M = isqrt_;
