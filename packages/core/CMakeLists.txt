@@ -109,7 +109,7 @@ if(FRACH2_ENABLE_BENCHMARKS)
   endif()
 endif()
 
-# ---- Algebraic compression (issue 4): test core_h2_compress, benchmark frach2_bench_compress.
+# ---- Algebraic compression: test core_h2_compress, benchmark frach2_bench_compress.
 # The compression's small dense QR/SVD run on the host through Eigen; Eigen vectorises with
 # the ISA it is compiled for, so these two targets may use -march=native (off for portable
 # binaries).

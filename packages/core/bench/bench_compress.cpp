@@ -1,4 +1,4 @@
-// bench_compress.cpp -- compression benchmark (issue 4; paper §4 Table 1, Figs. 5 and 6).
+// bench_compress.cpp -- compression benchmark (paper §4 Table 1, Figs. 5 and 6; benchmarks/compression.md).
 //
 //   frach2_bench_compress [N ...]   (default 16384 65536 262144 1048576; N rounded to n^2)
 //   --eps E (1e-5)  --m M (10)  --eta E (0.8)  --leaf L (64)  --alpha A (1.5)  --reps R (3)

@@ -1,4 +1,4 @@
-// bench_h2.cpp -- H^2 construction and apply on a 2D uniform grid (issue 3, ARCHITECTURE.md §8).
+// bench_h2.cpp -- H^2 construction and apply on a 2D uniform grid (ARCHITECTURE.md §8; benchmarks/h2.md).
 //
 //   frach2_bench_h2 [N ...]        (default: 4096 16384 65536 262144; N rounded to n^2)
 //   options: --m M (10) --eta E (0.8) --leaf L (64) --alpha A (1.5) --reps R (5)

@@ -54,7 +54,7 @@ double now() {
 /// bases up and down, the transfers up and down, every coupling block of the block tree (both
 /// orientations of a symmetric pair are applied) and every dense block (congruent blocks share
 /// storage but are each applied).  Counting stored doubles instead undercounts a near field of
-/// shared blocks (the operator at N = 25,921: 1 MB stored for 7,084 applied blocks).
+/// shared blocks (benchmarks/inverse.md).
 double applyFlopsPerVector(const H2Matrix<Kokkos::DefaultHostExecutionSpace::device_type>& A) {
   const ClusterTree& T = A.clusterTree();
   const BlockTree& B = A.blockTree();

@@ -19,7 +19,7 @@ add_executable(frach2_h2_gpu_check h2_gpu_check.cpp)
 target_link_libraries(frach2_h2_gpu_check PRIVATE frach2_core frach2_fracdiff)
 
 # The compression's small dense algebra runs on the host through Eigen, which vectorises for the
-# ISA it is compiled for: nvcc's host pass targets plain x86-64 (SSE2) unless told, 2-4x slower
+# ISA it is compiled for: nvcc's host pass targets plain x86-64 (SSE2) unless told, much slower
 # per core than AVX2/AVX-512 (benchmarks/gpu/README.md).  FRACH2_GPU_HOST_MARCH = e.g. x86-64-v3
 # (AVX2 + FMA) or x86-64-v4 (AVX-512) for the GPU machine's CPU; scripts/gpu/run-prepared.sh
 # picks the binary the CPU can run.  Empty (default): portable.

@@ -3,9 +3,8 @@
 //
 // Parameters: the paper's (eta 0.8, leaf 64, m 10) on uniform grids.  Irregular point
 // sets (disk, random, clustered, N not a multiple of the leaf size) need a stricter eta
-// (0.5 - 0.6) to reach 1e-6 at m = 10: with eta 0.8 their relative errors were measured
-// at 4e-6 (disk, N = 12644), 2e-6 (random, 8192), 4e-5 (clustered, 8192), 4e-6 (grid
-// 101x100).  3D uses eta 0.5, m = 6 (rank 216): rank 1000 (m = 10) uncompressed would
+// (0.5 - 0.6) to reach 1e-6 at m = 10: with eta 0.8 they miss it (benchmarks/NOTES.md;
+// or a minimum gap, below).  3D uses eta 0.5, m = 6 (rank 216): rank 1000 (m = 10) uncompressed would
 // need ~14 GB for N = 4096 (and eta 0.8 needs m > 7 in 3D).
 #include <gtest/gtest.h>
 
@@ -78,7 +77,7 @@ TEST(CoreH2Accuracy, Grid2D_N16384_Alpha15_ChebSweep) {
     err.push_back(r.err);
   }
   EXPECT_LE(err[3], 1e-6) << "m = 10";
-  // Geometric decrease: every step of 2 in m gains at least a factor 4 (measured >= 7).
+  // Geometric decrease: every step of 2 in m gains at least a factor 4 (the test prints the factors).
   for (std::size_t i = 0; i + 1 < err.size(); ++i) EXPECT_LT(err[i + 1], 0.25 * err[i]) << "m = " << ms[i + 1];
   // And the overall rate: m 4 -> 12 at least 4 digits.
   EXPECT_LT(err.back(), 1e-4 * err.front());

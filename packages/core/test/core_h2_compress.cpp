@@ -1,4 +1,4 @@
-// core_h2_compress.cpp -- algebraic compression (issue 4): the compressed operator against
+// core_h2_compress.cpp -- algebraic compression: the compressed operator against
 // the exact dense product (computed here from the kernel) on sampled rows, memory
 // monotone in eps, idempotence, the memory-lean construction, bad input.
 //
@@ -488,8 +488,8 @@ TEST(CoreH2Compress, DeviceLinearAlgebraMatchesHost) {
   };
   // tol: of the products (relative) and of the bound.  A non-symmetric Gram build is less
   // reproducible: the summation order's rounding in G (here the order of the products) moves
-  // nearly equal eigenvalues' vectors (measured 2e-11 on the products, 1.5e-6 on the bound: as
-  // between the parts of a distributed build, core_h2_compress's distributed test).
+  // nearly equal eigenvalues' vectors (as between the parts of a distributed build,
+  // core_h2_compress's distributed test).
   auto compare = [&](const char* name, const H2Matrix<Device>& Ld, const CompressionStats& sd,
                      const H2Matrix<Device>& Lh, const CompressionStats& sh, std::int64_t n, double eps,
                      double tol_products = 1e-12, double tol_bound = 1e-9) {
@@ -518,7 +518,7 @@ TEST(CoreH2Compress, DeviceLinearAlgebraMatchesHost) {
     double eps = 1e-6;
     int m = 10;  // (12: r0 = 144, the projection's H_s^T and S H_s^T past 40 kB of team scratch)
     // the bounds' agreement: Gram's dropped eigenvalues carry ~u lambda_max of rounding, relative
-    // u / eps^2 of the bound in the worst case (measured at 1e-7: 1.5e-8)
+    // u / eps^2 of the bound in the worst case
     double tol_bound = 1e-9;
   };
   const std::vector<Case> cases = {

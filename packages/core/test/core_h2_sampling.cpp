@@ -139,13 +139,13 @@ TEST(H2Sampling, ProductOfTwoOperators) {
   const Eigen::MatrixXd K2 = p.Kc * p.Kc;
   const double e = relErrorVs(X, K2);
   std::printf("  A*A from products: error vs dense %.2e\n", e);
-  // A*A's far field is not exactly in A's bases (near x near paths): measured 1.9e-5.
+  // A*A's far field is not exactly in A's bases (near x near paths): a looser bound.
   EXPECT_LT(e, 1e-4);
 }
 
 // The dense inverse of the SPD operator -A h^2 + sigma I (N = 1,600): not a kernel
 // matrix at all.  In the operator's own bases (orthogonalised, compressed to 1e-13) it is
-// carried to ~1e-3 (measured 1.2e-3 at sigma 1e-2, 3.7e-3 at 1e-4, independent of m = 8..12):
+// carried only to ~1e-3, whatever m (benchmarks/inverse.md):
 // the fixed-basis limit, enough for a preconditioner, and what the probes must report.
 TEST(H2Sampling, InverseOfSmallOperator) {
   const Problem p = gridProblem(40);

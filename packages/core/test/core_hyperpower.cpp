@@ -341,7 +341,7 @@ TEST(Hyperpower, BlockJacobiStartIsTheIterationOnTheScaledOperator) {
   const HpRun si = run(p, hp);
   hp.start = InverseStart::BlockJacobi;
   const HpRun bj = run(p, hp);
-  // The H^2 K the inverse was built from (its residual here, ~1e-4, is below what K's own
+  // The H^2 K the inverse was built from (its residual here is below what K's own
   // interpolation error times cond(At) would add against the exact kernel matrix).
   const Eigen::MatrixXd A0 = -p.h * p.h * dense(p.K);
   const Eigen::MatrixXd At = A0 + hp.sigma * Eigen::MatrixXd::Identity(n, n);
