@@ -53,8 +53,8 @@ namespace detail {
 
 /// Table geometry shared by the builder (.cpp) and the device evaluator.
 struct DDTableLayout {
-  // Measured max error 1e-15 relative (away from the sign change) and 1.1e-16 |G(0)| absolute
-  // (near it) for d = 1..3, 0.2 <= alpha <= 1.99 (test fracdiff_kernels_test); 22 KB in all.
+  // Accurate to rounding, relative away from the sign change and absolute (in |G(0)|) near it,
+  // for d = 1..3, 0.2 <= alpha <= 1.99 (test fracdiff_kernels_test; benchmarks/NOTES.md); 22 KB in all.
   static constexpr int degree = 13;                ///< polynomial degree per piece
   static constexpr int pieces = 64;                ///< uniform pieces of [0, xmax) in x = r^2
   static constexpr double xmax = 64.0;             ///< = 2^firstOctave: end of the uniform part
@@ -95,7 +95,7 @@ class DDKernel {
 
   DDKernel() = default;
 
-  /// Builds the table (host, ~10 ms).  Throws std::invalid_argument for dim outside {1,2,3},
+  /// Builds the table (on the host, once per kernel).  Throws std::invalid_argument for dim outside {1,2,3},
   /// alpha outside (0, 2), or a non-positive / non-finite smoothing length.
   DDKernel(int dim, double alpha, double smoothing_length)
       : dim_(dim), alpha_(alpha), s_(smoothing_length) {
