@@ -23,7 +23,7 @@ if(FRACH2_ENABLE_BENCHMARKS)
   # The distributed operator on P ranks (benchmarks/mpi/README.md).
   add_executable(frach2_bench_mpi bench/bench_mpi.cpp)
   target_link_libraries(frach2_bench_mpi PRIVATE frach2_tpetra)
-  # Belos CG on the engine's Kokkos Views, the host side of frach2_belos_gpu_check (issue 12).
+  # Belos CG on the engine's Kokkos Views, the host side of frach2_belos_gpu_check.
   add_executable(frach2_bench_belos_kokkos bench/bench_belos_kokkos.cpp)
   target_link_libraries(frach2_bench_belos_kokkos PRIVATE frach2_tpetra)
 endif()

@@ -1,5 +1,4 @@
-// bench_belos_kokkos: Belos CG on FracH2's own Kokkos Views (FracH2_BelosKokkos.hpp; issue 12
-// item 5), the same source on the host (the Trilinos build: frach2_bench_belos_kokkos) and on the
+// bench_belos_kokkos: Belos CG on FracH2's own Kokkos Views (FracH2_BelosKokkos.hpp), the same source on the host (the Trilinos build: frach2_bench_belos_kokkos) and on the
 // GPU (the CUDA engine build with a Teuchos + Belos built from the Trilinos source:
 // frach2_belos_gpu_check, scripts/gpu/build-belos.sh).  The vectors, the H2 operator and the
 // approximate inverse all live in the default execution space's memory; Belos sees them only

@@ -7,7 +7,7 @@
 //
 // Belos reaches a multivector only through Belos::MultiVecTraits and an operator through
 // Belos::OperatorTraits (both specialised below), so with these every Belos solver runs on
-// vectors that live where the H2 matrix lives: device memory in a CUDA build (issue 12, item 5)
+// vectors that live where the H2 matrix lives: device memory in a CUDA build
 // without a CUDA Tpetra.  Every operation is a Kokkos kernel on MemorySpace's execution space;
 // only the small dense matrices of Belos' interface (Teuchos::SerialDenseMatrix: the k x k
 // coefficients of MvTimesMatAddMv / MvTransMv) cross to and from the host.

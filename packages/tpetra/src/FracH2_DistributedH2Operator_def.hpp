@@ -173,7 +173,7 @@ void DistributedH2Operator<SC, LO, GO, NO>::ensureClusterBuffers(int nv) const {
 template <class SC, class LO, class GO, class NO>
 void DistributedH2Operator<SC, LO, GO, NO>::directApply(const mv_type& X, mv_type& Y, SC alpha, SC beta) const {
   // Without the Import to the tree map, the Export back and the temporary multivectors of the
-  // general path: at N = 1.6M on an H100 they were most of a GPU apply (benchmarks/gpu/README.md).
+  // general path: on a GPU they were most of an apply (benchmarks/gpu/README.md).
   const int nv = static_cast<int>(X.getNumVectors());
   using mv = typename matrix_type::multivector_type;
   ensureClusterBuffers(nv);

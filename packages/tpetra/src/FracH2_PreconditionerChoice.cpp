@@ -193,7 +193,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
     const int maxIt = inverseParams.get<int>("Iterations");
     double mu = 1.0 / std::max(1.0, c.condition_estimate), bestTotal = std::numeric_limits<double>::infinity();
     for (int p = 1; p <= maxIt; ++p) {
-      // the first kExtraIterations only rescale (measured: 0.988 0.992 at N = 25,921), then mu <- 1 - (1 - mu)^v
+      // the first kExtraIterations only rescale (benchmarks/inverse.md), then mu <- 1 - (1 - mu)^v
       if (p > kExtraIterations) mu = 1.0 - std::pow(1.0 - mu, v);
       const double r = 1.0 - mu;
       const int its = cgIterationBound((1.0 + r) / (1.0 - r), cgTolerance);

@@ -33,7 +33,7 @@
 //              turns on, stops there), at most the p where r_p < "Residual tolerance",
 //       2v - 1 products per column (v - 1 with the operator's copy at "Operator tolerance", v with
 //              the iterate), kProductCost: their cost against 2v - 1 of the operator's own,
-//       kProductShare   the products' share of a construction (measured: 0.77).
+//       kProductShare   the products' share of a construction (a measured ratio).
 //     I_X  = I(r_P) = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r)),
 //     t_X  = t_BJ - (Block Jacobi's apply) + kInverseApplyRatio x (one apply of h2Operator).
 //   Break-even: the number of solves from which the inverse's total is the smaller.  Both totals
@@ -97,7 +97,8 @@ struct PreconditionerChoice {
   }
 };
 
-/// Measured ratios of the model: their calibration is in benchmarks/inverse.md, "Session 11".
+/// Measured ratios of the model: their calibration is in benchmarks/inverse.md, "Automatic: the
+/// model against the measurements".
 constexpr double kBlockJacobiIterationFactor = 1.25;
 constexpr double kColumnsPerDenseColumnPerLevel = 0.445;
 constexpr int kExtraIterations = 2;

@@ -10,7 +10,7 @@ if(FRACH2_ENABLE_MPI_TESTS)
                    $<TARGET_FILE:tpetra_tests>)
   set_tests_properties(tpetra_mpi_np2 PROPERTIES PROCESSORS 2 TIMEOUT 900
                        ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1")
-  # The near field and the Ifpack2 / MueLu paths on 3 and 4 ranks too (issue 32: 1-4 ranks).
+  # The near field and the Ifpack2 / MueLu paths on 3 and 4 ranks too (1-4 ranks in all).
   foreach(np 3 4)
     add_test(NAME tpetra_near_field_np${np}
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${FRACH2_MPIEXEC_EXTRA_FLAGS}

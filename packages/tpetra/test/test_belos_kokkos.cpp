@@ -169,7 +169,8 @@ TEST(BelosKokkos, CgAndGmresMatchTheDenseSolve) {
     return relativeDifference(*x, ref);
   };
   // -A is SPD but ill conditioned (the fractional operator without a shift): at a residual of
-  // 1e-12 the solves differ from the dense one by 1e-8 ... 1e-7 (measured); a wrong trait gives O(1).
+  // 1e-12 the solves differ from the dense one far more than that (the test prints it); a wrong
+  // trait gives O(1).
   const double kAgreement = 1e-6;
   int plain = 0, preconditioned = 0, gmres = 0;
   EXPECT_LT(run(Teuchos::null, false, plain), kAgreement);

@@ -121,8 +121,8 @@ TEST(FractionalSystem, DefaultsSolveLikeTheDenseSystem) {
 // The default, Automatic: one solve gets Block Jacobi (the inverse's construction costs more
 // than its iterations save), and says so; many solves get the approximate inverse.
 TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
-  // (41 x 41: at 21 x 21 CG converges superlinearly in 48 iterations where the bound says ~200,
-  // and the choice for one solve is a toss-up; here Block Jacobi wins by ~15 solves' margin)
+  // (41 x 41: at 21 x 21 CG converges superlinearly, far below the CG bound the model uses, and
+  // the choice for one solve is a toss-up; here Block Jacobi wins by a clear margin)
   const Problem pb(41);
   const FractionalSystem one = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, Teuchos::ParameterList());
   EXPECT_EQ(one.choice.choice, "Block Jacobi") << one.choice.reason;

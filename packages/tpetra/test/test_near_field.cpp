@@ -199,8 +199,8 @@ TEST(NearField, Ifpack2AndMueLuPreconditionCgToTheDenseSolution) {
                   c.pc.c_str(), c.type.c_str(), c.drop, its, jacobi, err,
                   static_cast<long long>(sys.nearFieldStats.global_entries));
     if (c.pc == "MueLu" && g.map->getComm()->getSize() > 1) {
-      // MueLu on several ranks is not reliable on this indefinite near field (measured: 21 x 21
-      // converges on 2 ranks in 1,411 iterations, stalls near 1e-9 on 3; benchmarks/mpi/README.md):
+      // MueLu on several ranks is not reliable on this indefinite near field (it converges on 2
+      // ranks and stalls on 3: benchmarks/mpi/README.md):
       // what must hold is that a solve it does not finish is reported as such, never a wrong u.
       if (its > 0) EXPECT_LT(err, 1e-6) << "MueLu converged to a wrong answer";
       continue;
