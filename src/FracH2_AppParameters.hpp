@@ -54,8 +54,8 @@ Teuchos::RCP<Teuchos::ParameterList> validateAndFill(const Teuchos::ParameterLis
 /// The accuracy rule of the steady solve (README "Accuracy"): Case 2 steady with the H2
 /// operator amplifies the operator's relative error by ~1e5 (cond(-A) ~ 1e6, near-null
 /// checkerboard modes), so unless the user set them, m = 14 and a compression to 1e-10
-/// (operator error ~1.5e-10: u(0) within 1e-4 of the dense solution at alpha 1.1..1.9,
-/// Nx = 41, 81; measured).  Transient problems keep the defaults.  Returns whether it
+/// (u(0) within 1e-4 of the dense solution at alpha 1.1..1.9: benchmarks/inverse.md, "Case 2
+/// steady (2D), the H² operator with the steady accuracy rule").  Transient problems keep the defaults.  Returns whether it
 /// changed `full`.  (Called by validateAndFill.)
 inline constexpr int kSteadyChebyshevPoints = 14;
 inline constexpr double kSteadyCompressionTolerance = 1e-10;

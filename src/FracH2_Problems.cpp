@@ -197,10 +197,9 @@ struct TimeStepChoice {
   int stages = 0;  ///< RKC: stages per step (chosen for stability); RK4: 4, Euler: 1
 };
 
-/// RKC's default step (Case 1/Time step not given): second order in time, measured at
-/// Nx = 161 against RK4 at dt = 0.01 (alpha = 1.5 / 1.9): |L1(RKC) - L1(RK4)| = 1.4e-5 / 9.7e-6
-/// at dt = 0.01, 3.5e-6 / 2.5e-6 at 0.005, 8.8e-7 / 6.8e-7 at 0.0025 -- at 0.005 below 0.5 % of
-/// the L1 error down to Nx = 1,281 at alpha = 1.9 (benchmarks/paper/README.md).
+/// RKC's default step (Case 1/Time step not given): RKC is second order in time, and at this step
+/// its difference from RK4 is far below the L1 error down to Nx = 1,281 at alpha = 1.9
+/// (benchmarks/paper/README.md).
 constexpr double kRkcTimeStepCap = 0.005;
 /// The most RKC stages per step: rho(A) dt up to ~6.5e5.  (More would be a step far too long
 /// for accuracy, and the stage recurrence's rounding grows with s.)
@@ -209,8 +208,8 @@ constexpr int kRkcMaxStages = 1000;
 /// The second-order Runge-Kutta-Chebyshev method with damping eps = 2/13 (Sommeijer,
 /// Shampine & Verwer, J. Comput. Appl. Math. 88 (1998) 315-326, eqs. (2.1)-(2.6)): s stages,
 /// one product with A each, stable on [-beta(s), 0] with beta(s) ~ 0.65 s^2.  Why: Case 1's
-/// explicit step is bound by rho(A) ~ h^-alpha (at alpha = 1.9 and Nx = 1,281, RK4 needs
-/// 1,087 steps of 4 products for t in [0.5, 1.5]); the solution is smooth in time, so an
+/// explicit step is bound by rho(A) ~ h^-alpha (RK4's step count at alpha = 1.9 and
+/// Nx = 1,281: benchmarks/paper/README.md); the solution is smooth in time, so an
 /// accuracy-bound step with s ~ sqrt(dt rho / 0.65) stages costs far fewer products.
 struct RkcCoefficients {
   static constexpr double kDamping = 2.0 / 13.0;
@@ -275,7 +274,7 @@ TimeStepChoice chooseTimeStep(const std::string& where, const std::string& integ
   TimeStepChoice c;
   // Power iteration approaches rho(A) from below; a time step just above the true limit
   // must not pass.  Grids: the Fourier-symbol value is an upper bound.  Other sets (Disk,
-  // File): a 10 % margin over 40 iterations (on a disk they are within 2 % of rho).
+  // File): a 10 % margin over 40 iterations (on a disk they come well within it).
   c.rho = spectralRadius(A, 40);
   if (disc.particleKind == "Grid")
     c.rho = std::max(c.rho, uniformGridRadius(disc.alpha, disc.s));
@@ -1033,7 +1032,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   timings.set("operator_construction", tOperator);
   if (problem == "Case 2 steady" && p.sublist("Operator").get<std::string>("Type") == "H2") {
     // The accuracy of u that this operator supports (README "Accuracy"): the steady solve
-    // amplifies the operator's relative error by ~1e5 (measured 4e4 .. 5e5: the upper end).
+    // amplifies the operator's relative error by ~1e5 (5e5: the upper end of the range measured,
+    // ARCHITECTURE.md §9).
     const double supported = std::max(5e5 * op.sampledRelativeError, 1e-6);
     table.row("accuracy of u", "~" + fmt(supported, 2) + " relative (operator error " + fmt(op.sampledRelativeError, 2) +
                                    " x 5e5, the steady solve's amplification)");
