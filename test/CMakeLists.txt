@@ -79,7 +79,7 @@ foreach(xml ${FRACH2_XML_FILES})
   # the printed list is the validated one: the file's own Problem entry must be in it
   set_tests_properties(xml_${stem} PROPERTIES PASS_REGULAR_EXPRESSION "name=\"Problem\"")
 endforeach()
-# The paper driver's small configuration (scripts/paper/paper.py --quick, issue 10): Case 1 at
+# The paper driver's small configuration (scripts/paper/paper.py --quick): Case 1 at
 # Nx = 41, 81, dense and H2, three alpha; the dense L1 errors against
 # case1_dense_reference.csv (1e-6) and H2 within 1 % of them; Case 2 at Nx = 41 (25,600
 # pseudo-transient steps and the steady solve, three alpha), the steady u(0) against

@@ -96,10 +96,10 @@ TEST(Case2SteadyH2, ApproximateInversePreconditioner) {
   }
   std::printf("  CG iterations: block Jacobi %.0f, approximate inverse %.0f\n", its[0], its[1]);
   EXPECT_NEAR(u[1], u[0], 1e-9 * std::abs(u[0]));
-  // Measured: 148 against 271 (460 before grid leaves became whole rectangles of grid points,
-  // which block Jacobi's leaf blocks profit from; sigma = 1e-3 limits the inverse here).  The
-  // Residual tolerance is pinned to 0.1 (the default 0.7 stops one iteration earlier, at 0.355:
-  // 178 CG iterations, fewer than block Jacobi's, not 1.5x fewer).
+  // (Block Jacobi's leaf blocks profit from grid leaves that are whole rectangles of grid
+  // points; sigma = 1e-3 limits the inverse here; the test prints both counts.)  The Residual
+  // tolerance is pinned to 0.1: the default 0.7 stops one iteration earlier, with fewer CG
+  // iterations than block Jacobi's but not 1.5x fewer.
   EXPECT_LT(1.5 * its[1], its[0]);
 }
 
@@ -157,11 +157,10 @@ TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
   EXPECT_EQ(chosen[0], "\"Block Jacobi\"");
   EXPECT_EQ(chosen[1], "\"Approximate inverse\"");
   EXPECT_LT(its[1], 0.5 * its[0]) << "the inverse must save CG iterations to be worth choosing";
-  // The model's CG iterations: Block Jacobi's from the probe's condition estimate within 3x
-  // (measured here 408 predicted for 210; at Nx = 161 / 513: 370 / 378 for 402 / 525); the
-  // inverse's from its residual, a bound that leaves out the eigenvalues of -A below sigma, so
-  // never far above what CG takes (here 16 predicted for 56, sigma-limited at this size; at
-  // Nx = 161: 27 for 21-51, benchmarks/inverse.md).
+  // The model's CG iterations: Block Jacobi's from the probe's condition estimate within 3x;
+  // the inverse's from its residual, a bound that leaves out the eigenvalues of -A below sigma,
+  // so never far above what CG takes (sigma-limited at this size; the model against the
+  // measurements at larger sizes: benchmarks/inverse.md).
   EXPECT_GT(predicted[0], its[0] / 3.0);
   EXPECT_LT(predicted[0], 3.0 * its[0]);
   EXPECT_GT(predicted[1], its[1] / 4.0);
@@ -181,9 +180,8 @@ TEST(Case2SteadyFile, NonUniformVolumesSolveWithGmres) {
 
 // Preconditioner = Circulant (Strang's, T. Chan's) with every operator type, on 1 and 2 ranks
 // (app_mpi_np*: *Mpi*): the dense reference's u(0) at Nx = 41 to 1e-8 with the exact operators
-// (Dense, FFT; H2: its own error, 4.6e-8 measured, to 1e-6), Strang's in under half Block Jacobi's
-// CG iterations (59 against 252 to 1e-13), T. Chan's in fewer (218: it is weak on coarse grids,
-// benchmarks/circulant.md).
+// (Dense, FFT; H2: to 1e-6, its own error), Strang's in under half Block Jacobi's CG iterations,
+// T. Chan's in fewer (it is weak on coarse grids, benchmarks/circulant.md).
 TEST(CirculantMpi, FewerIterationsThanBlockJacobiAndTheDenseAnswer) {
   double ref = 0;
   for (const auto& row : frach2test::readCsv("case2_dense_summary.csv"))
@@ -299,7 +297,8 @@ TEST(Case1, RkcLargeStepsStayStableWithMoreStages) {
   // Nx = 161, alpha = 1.9 (rho(A) ~ 52, RK4's limit 0.053): RKC with dt = 0.1 (10 steps)
   // against RK4 at dt = 0.01 on the same H2 operator.  An unstable step would grow the
   // grid-scale modes by |R|^10 >> 1 (RK4 at this dt: |R(-5.2)| = 16.4, so by ~1e12).
-  // Stable is not accurate: 10 steps leave a time error of ~17 % of the L1 error (measured).
+  // Stable is not accurate: 10 steps leave a time error that is a sizeable part of the L1
+  // error, so only u(0) within 1 % is asserted.
   const std::vector<std::string> common = {"Problem=Case 1 transient", "Discretization/Alpha=1.9",
                                            "Discretization/Nx=161", "Operator/Type=H2",
                                            "Operator/H2/Compression tolerance=1e-8"};

@@ -117,8 +117,7 @@ TEST(DistributedH2OperatorMpi, PartsBuiltOnTheirRanksEqualTheWholeBuild) {
     EXPECT_NEAR(sp.threshold, sw.threshold, 1e-10 * sw.threshold);
     // QR weights: the same numbers to rounding.  Gram weights (the default from 1e-9 up): the
     // squaring amplifies the summation order's rounding in the singular values near tau, so the
-    // bound agrees to 1e-3 and the products to 1e-2 eps (measured on 2-4 ranks: the grid 7e-14,
-    // the non-symmetric cloud's bound 1e-5 relative and products 1.3-1.9e-3 eps).
+    // bound agrees to 1e-3 and the products to 1e-2 eps (with a margin on 2-4 ranks).
     const bool exact = !cp.gramWeights();
     EXPECT_EQ(sp.gram_weights, cp.gramWeights());
     EXPECT_NEAR(sp.error_bound, sw.error_bound, (exact ? 1e-8 : 1e-3) * sw.error_bound + 1e-15);
@@ -248,7 +247,7 @@ TEST(DistributedH2OperatorMpi, MatchesTheReplicatedOperator) {
         // this rank's share of the matrix: well under the whole
         const double whole = static_cast<double>(S.K->memoryStats().totalBytes());
         // (3 ranks: split at level 5 of 7 here (the shallowest balanced split), so the replicated
-        // levels above it are a large share at this N: 0.79 of the whole measured)
+        // levels above it are a large share at this N)
         EXPECT_LT(st.stored_bytes, (comm->getSize() == 3 ? 0.85 : 1.0 / comm->getSize() + 0.3) * whole);
       } else {
         EXPECT_EQ(A.exchangeStats().halo_points, 0);
@@ -259,8 +258,7 @@ TEST(DistributedH2OperatorMpi, MatchesTheReplicatedOperator) {
 
 // -A + c I (c > 0: a well-conditioned SPD operator, so that CG's iteration count is a property
 // of the operator and not of the rounding in its ~1,000 iterations on -A alone, which already
-// varies with the rank count for the replicated operator: 1,075 / 1,195 / 1,071 on 1 / 2 / 3
-// ranks, measured).
+// varies with the rank count for the replicated operator).
 class ShiftedNegated : public operator_type {
  public:
   ShiftedNegated(Teuchos::RCP<const operator_type> A, double c) : A_(std::move(A)), c_(c) {}

@@ -224,8 +224,8 @@ TEST(H2OperatorMpi, CompressedOperatorMeetsItsToleranceWithLessMemory) {
 }
 
 // The steady solve amplifies operator errors by cond(A) ~ 3.6e6: at Nx = 81 the paper's
-// admissibility (eta = 0.8, no minimum gap) with m = 8 gives an operator error ~1.5e-7 (frach2
-// warns; with m = 14, the steady default, 1e-10 since the leaves are point nodes); eta = 0.5
+// admissibility (eta = 0.8, no minimum gap) with m = 8 gives an operator error far too large
+// (frach2 warns; with m = 14, the steady default, 1e-10 since the leaves are point nodes); eta = 0.5
 // reproduces the dense reference, and so does eta = 0.8 with a minimum gap of 12 s.
 TEST(H2SteadySolve, AccurateOperatorReproducesDenseReferenceAndLooseOneWarns) {
   const double ref = -2.039187830651470e-01;  // case2_dense_summary.csv, nodal, alpha 1.5, Nx 81

@@ -108,7 +108,7 @@ frach2_expect_failure(execution_space_unknown "\"Operator/H2/Execution space\" =
 # The compression's weights: a name it does not know is refused with the valid ones.
 frach2_expect_failure(compression_weights_unknown "\"Operator/H2/Compression weights\" = \"Gramm\" is not one of"
   --set "Operator/Type=H2" --set "Operator/H2/Compression weights=Gramm")
-# Preconditioner = Automatic (issue 31): its inputs, and a problem it cannot judge.
+# Preconditioner = Automatic: its inputs, and a problem it cannot judge.
 frach2_expect_failure(number_of_solves_zero "\"Case 2 steady/Number of solves\" = 0 is out of range"
   --set "Case 2 steady/Number of solves=0")
 frach2_expect_failure(preconditioner_unknown "\"Case 2 steady/Preconditioner\" = \"Multigrid\" is not one of.*Automatic"
