@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""Plots of the compression benchmark (frach2_bench_compress --csv PREFIX), issue 4.
+"""Plots of the compression benchmark (frach2_bench_compress --csv PREFIX; benchmarks/compression.md).
 
     /usr/bin/python3 scripts/plot_compression.py PREFIX [OUTDIR]
     (Debian's python3 has matplotlib; a pyenv python3 first on PATH may not)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Build Teuchos + Belos from Debian bookworm's Trilinos 13.2.0 source, WITHOUT Kokkos, MPI or
 # Fortran, as static libraries, for the GPU program frach2_belos_gpu_check (Belos CG on the
-# engine's Kokkos Views in device memory, issue 12 item 5).  Debian's Teuchos links Debian's
+# engine's Kokkos Views in device memory).  Debian's Teuchos links Debian's
 # own host-only Kokkos and must not share a process with the CUDA Kokkos (ARCHITECTURE.md §7);
 # Teuchos' core does not need Kokkos at all, and Belos reaches FracH2's vectors only through
 # its traits (packages/tpetra/src/FracH2_BelosKokkos.hpp), so this stack is Kokkos-free.
@@ -12,7 +12,7 @@
 #
 # BLAS / LAPACK: Debian's reference libblas.a / liblapack.a (static: the binary carries them;
 # it then needs only libgfortran.so.5 and libquadmath.so.0, copied to PREFIX/lib-runtime for
-# the GPU machine).  118 compile units, about 3 minutes on 2 cores (167 s measured), no GPU needed.
+# the GPU machine).  118 compile units, a few minutes on 2 cores, no GPU needed.
 #
 # Environment: JOBS (default nproc), FRACH2_GPU_DIR (default <repo>/.gpu).
 set -euo pipefail

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One device call (2026-12-23, fifth session): issue 12 item 2's build with the Gram rows and the
+# One device call (prepared 2026-12-23; benchmarks/gpu/README.md): the build with the Gram rows and the
 # projection on the device (new/), against the last commit's engine (base/: the same binary
 # compiled for the host ISA, and portable), all from .gpu/prebuilt-call12 (git-ignored):
 #   new/x86-64-v4, new/x86-64-v3    frach2_h2_gpu_check of this tree, for each ISA:

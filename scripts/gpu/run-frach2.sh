@@ -17,8 +17,8 @@
 #               benchmarks/paper/README.md)
 #
 #   run(command="bash scripts/gpu/run-frach2.sh case2 case1-641 case1-1281", carry=[".gpu/frach2-gpu.tar.xz"], timeout_s=600)
-# (each part's limit is its own; keep a call's parts inside the tool's 600 s: these three took 110-140 s
-#  on an H100, case2-inverse alone more than 280 s)
+# (each part's limit is its own; keep a call's parts inside the tool's 600 s: the parts' times are in
+#  benchmarks/gpu/README.md, and case2-inverse needs a call of its own)
 set -u
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"

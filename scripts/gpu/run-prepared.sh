@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# On the GPU machine (device tool): the prepared GPU work of issue 12, from the binary compiled
+# On the GPU machine (device tool): the prepared GPU work (benchmarks/gpu/README.md), from the binary compiled
 # here with CI's nvcc (sm_90) and carried as .gpu/prebuilt/frach2_h2_gpu_check.  Each part runs
 # under its own timeout and writes $OUT/<part>.log; a summary line per part goes to stdout and
 # $OUT/summary.txt.  Parts (in the order given; default: all, which needs two calls' time):
@@ -13,7 +13,7 @@
 #   sweep256   the check at N = 65,536 against the host, team vector lengths 1 ... 32   (~1 min)
 #   sweep1024  N = 1,048,576 against the host (1 / 16 vectors), lanes 1, 4, 8, 16, 32   (~4 min)
 #   sweep1448  N = 2,096,704, device only, lanes 1, 4, 8, 16, 32                      (~3 min)
-#   batchedqr  --batched-qr: the batched Householder QR (item 2's kernel) on 8,192 matrices of
+#   batchedqr  --batched-qr: the batched Householder QR (FracH2_BatchedQR.hpp) on 8,192 matrices of
 #              200 x 40 (batchedqr600: 2,048 of 600 x 100), device against host, GFLOP/s  (~1 min)
 #   apply1m    N = 1,048,576 device only: compression, compressed apply 1 / 16 vectors, 20 reps (~1 min)
 #   apply1m-profile, apply2m-profile   the same (2m: N = 2,096,704) with --profile: ms per phase
@@ -28,7 +28,7 @@
 # The binary: $FRACH2_PREBUILT/frach2_h2_gpu_check, or one compiled for the host ISA
 # (FRACH2_GPU_HOST_MARCH) in $FRACH2_PREBUILT/x86-64-v4 or x86-64-v3 when this CPU runs it
 # (FRACH2_ISA=portable: the first always).
-#   belos25k   Belos PseudoBlockCG on device Views (frach2_belos_gpu_check, item 5): Case 2
+#   belos25k   Belos PseudoBlockCG on device Views (frach2_belos_gpu_check): Case 2
 #              steady at N = 25,921 with the approximate inverse, u(0) against the host's (~2-4 min)
 #   belos1m    the same Belos CG at N = 1,048,576 (operator at 1e-6, m 10), 50 iterations,
 #              unpreconditioned: the time per iteration                           (~2 min)

@@ -31,8 +31,8 @@ SIGMAS = (1e-3, 1e-4)
 # Paper, section 4 (P100, order 16, five iterations at 1e-5): first iteration 56 s, last 763 s,
 # 1,771 s in all (the text gives these for the runs of Fig. 8a).
 PAPER = {"first_s": 56.0, "last_s": 763.0, "total_s": 1771.0}
-# CG with the diagonal is only drawn (Fig. 9): at N = 4,096 it needs 7,477 iterations to 1e-9, at
-# 65,536 ~3x more (~15 min of single-vector applies here), so it stops after this many.
+# CG with the diagonal is only drawn (Fig. 9): it needs thousands of iterations to 1e-9 already at
+# N = 4,096 and several times more at 65,536 (benchmarks/inverse.md), so it stops after this many.
 DIAG_MAXIT = 3000
 
 ITER = re.compile(r"approximate inverse: iteration (\d+) \(order (\d+)\): \|\|At X - I\|\|_2 ~ ([0-9.e+-]+).*?, "

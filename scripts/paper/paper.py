@@ -84,10 +84,10 @@ def case1(op, alpha, nx, dim=2):
         sets["Operator/H2/Compression tolerance"] = "1e-6"
     est = RATE_DENSE_CASE1 * n * n if op == "dense" else RATE_H2_CASE1 * n
     if dim == 3:
-        # m = 6 (216 interpolation points per box) keeps the 3D operator error near 1e-6 (3.6e-7
-        # at Nx = 13, 9.97e-7 at Nx = 41, where Automatic m rebuilt with m = 8).  Above Nx = 41
-        # m stays 6 (Automatic m off; the measured error is in the summary): with m = 8 the
-        # compression's weights (a QR of ~10^5 x 512 per upper node) ran > 25 minutes at 64^3.
+        # m = 6 (216 interpolation points per box) keeps the 3D operator error near 1e-6 (up to
+        # Nx = 41, where Automatic m rebuilt with m = 8).  Above Nx = 41 m stays 6 (Automatic m
+        # off; the measured error is in the summary): with m = 8 the compression's weights (a QR
+        # of ~10^5 x 512 per upper node) take far too long at 64^3 (benchmarks/paper/README.md).
         # m = 10 would mean ranks of 1,000 before compression.
         sets["Discretization/Dimension"] = "3"
         sets["Operator/H2/Chebyshev points per dimension"] = "6"
