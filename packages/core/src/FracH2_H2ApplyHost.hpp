@@ -13,7 +13,7 @@
 // once per thread and applied to all of the thread's panels while it is in cache.  The
 // thread's x, z, x^, y^ and pair slots W are row-major (detail::Panels; x is transposed in
 // and z out once per apply), so the block products need no per-block transposition
-// (measured in benchmarks/inverse.md, "Row-major many-vector apply").
+// (benchmarks/inverse.md, "Row-major layout per thread").
 // Tested against one-vector applies and the dense product (core_h2_apply).
 #ifndef FRACH2_H2APPLY_HOST_HPP
 #define FRACH2_H2APPLY_HOST_HPP
