@@ -70,10 +70,11 @@ if(FRACH2_ENABLE_MPI_TESTS)
   endforeach()
 endif()
 
-# The paper driver's small configuration (scripts/paper/paper.py --quick, issue 10): Case 1 at
+# The paper driver's small configuration (scripts/paper/paper.py --quick): Case 1 at
 # Nx = 41, 81, dense and H2, three alpha; the dense L1 errors against
-# case1_dense_reference.csv (1e-6) and H2 within 1 % of them; Case 2 at Nx = 41 (25,600
-# pseudo-transient steps and the steady solve, three alpha), the steady u(0) against
+# case1_dense_reference.csv (1e-6) and H2 within 1e-5 of them; Case 2 at Nx = 41 (25,600
+# pseudo-transient steps, settled and within 1e-2 of the steady reference, and the steady
+# solve, three alpha), the steady u(0) against
 # case2_dense_summary.csv (1e-4); Case 1 in 3D at Nx = 9, 13 (H2 within 1e-6 of dense, the L1
 # error against the analytic solution falling with Nx).  Exit code 1 if any check fails.
 find_package(Python3 COMPONENTS Interpreter QUIET)

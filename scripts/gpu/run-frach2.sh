@@ -13,14 +13,12 @@
 #   case1-641   xml-params/case1-transient.xml, H2, Nx = 641 (N = 410,881; Table 3's row), GPU and host
 #   case2-inverse  Table 4's problem: case2-steady.xml, H2, Nx = 161 (N = 25,921), the approximate
 #               inverse (built on the host) as preconditioner, operator and inverse applied on the GPU; and host
-#   case1-641-pin  Case 1 at Nx = 641 on the GPU twice: x and A x copied from page-locked host buffers
-#               (the default) and from pageable ones (FRACH2_CUDA_NO_PIN=1)
 #   case1-1281  the same at Nx = 1,281 (N = 1,640,961), GPU only (the 2-core VM's host run:
 #               benchmarks/paper/README.md)
 #
 #   run(command="bash scripts/gpu/run-frach2.sh case2 case1-641 case1-1281", carry=[".gpu/frach2-gpu.tar.xz"], timeout_s=600)
-# (each part's limit is its own; keep a call's parts inside the tool's 600 s: these three took 110-140 s
-#  on an H100, case2-inverse alone more than 280 s)
+# (each part's limit is its own; keep a call's parts inside the tool's 600 s: the parts' times are in
+#  benchmarks/gpu/README.md, and case2-inverse needs a call of its own)
 set -u
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
@@ -93,11 +91,6 @@ while [[ $i -lt ${#parts[@]} ]]; do
     case1-641)
       a=("$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=641")
       run case1-641-gpu 240 "${a[@]}" "${CUDA[@]}"; run case1-641-host 240 "${a[@]}"; compare case1-641-gpu case1-641-host ;;
-    case1-641-pin)  # the library's page-locked copies against pageable ones (FRACH2_CUDA_NO_PIN=1)
-      a=("$repo/xml-params/case1-transient.xml" --set "Operator/Type=H2" --set "Discretization/Nx=641")
-      run case1-641-gpu-pinned 240 "${a[@]}" "${CUDA[@]}"
-      export FRACH2_CUDA_NO_PIN=1; run case1-641-gpu-pageable 240 "${a[@]}" "${CUDA[@]}"; unset FRACH2_CUDA_NO_PIN
-      compare case1-641-gpu-pinned case1-641-gpu-pageable pinned pageable ;;
     case2-inverse)
       a=("$repo/xml-params/case2-steady.xml" --set "Operator/Type=H2" --set "Discretization/Nx=161"
          --set "Case 2 steady/Preconditioner=Approximate inverse")

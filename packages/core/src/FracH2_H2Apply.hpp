@@ -56,20 +56,19 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
   // Host with AVX2/FMA: >= 2 kVecBlock vectors and more than one host thread, column ranges
   // on the host threads; fewer vectors (one: CG, time steps, power iterations), the loops
   // over clusters on the host threads (FracH2_H2ApplyHost.hpp says why).  Debian's Serial
-  // Kokkos would run the kernels below on one core (measured: Case 1 at N = 410,881, 0.23 s
-  // per one-vector apply, 123 % CPU).
+  // Kokkos would run the kernels below on one core (benchmarks/paper/README.md, Case 1).
   if constexpr (kHost) {
     if (detail::hostHasAvx2Fma()) {
       if (distributed) {  // one set of panels (the exchange is one call per apply)
         multiplyClusterOrderHost(Xc, Z, 0, nv, true, &exchange);
         return;
       }
-      if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1 && !detail::hostApplyByRows()) {
+      if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1) {
         detail::hostColumnThreads(nv, detail::hostThreads(),
                                   [&](int v0, int v1) { multiplyClusterOrderHost(Xc, Z, v0, v1, false); });
         return;
       }
-      if (nv > 0 && (nv < 2 * detail::kVecBlock || detail::hostApplyByRows())) {
+      if (nv > 0 && nv < 2 * detail::kVecBlock) {
         multiplyClusterOrderHost(Xc, Z, 0, nv, true);
         return;
       }
@@ -113,7 +112,7 @@ void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, co
   const bool sweep_blocks = false;
 #endif
 
-  // FRACH2_APPLY_PROFILE=1 (benchmarks): a fence and a clock after each phase (detail::applyProfile)
+  // While detail::applyProfileEnabled() (benchmarks): a fence and a clock after each phase
   detail::ApplyPhaseClock profile;
   // (this path reads the halo points only in its last phase but fetches them first: no overlap)
   if (distributed && exchange.halo_points) exchange.halo_points();

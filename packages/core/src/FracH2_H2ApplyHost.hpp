@@ -13,7 +13,7 @@
 // once per thread and applied to all of the thread's panels while it is in cache.  The
 // thread's x, z, x^, y^ and pair slots W are row-major (detail::Panels; x is transposed in
 // and z out once per apply), so the block products need no per-block transposition
-// (measured in benchmarks/inverse.md, "Row-major many-vector apply").
+// (benchmarks/inverse.md, "Row-major layout per thread").
 // Tested against one-vector applies and the dense product (core_h2_apply).
 #ifndef FRACH2_H2APPLY_HOST_HPP
 #define FRACH2_H2APPLY_HOST_HPP
@@ -80,21 +80,11 @@ inline void panelAddRows(const Panels& O, std::int64_t r0, const Panels& Wp, std
   for (std::int64_t a = 0; a < n * O.ld; ++a) o[a] += w[a];
 }
 
-/// The threads' split of a many-vector apply: by column ranges (each thread reads every
-/// stored block for its vectors; the default) or, FRACH2_HOST_APPLY=rows, by rows (the loops
-/// over clusters on the threads, every block read once per apply for all vectors).  Measured
-/// equal (20-23 GFLOP/s on 2 threads, benchmarks/inverse.md): the block kernel is not waiting
-/// on the blocks' memory traffic.  Both are tested (core_h2_apply, core_h2_apply_rows).
-inline bool hostApplyByRows() {
-  static const bool rows = [] {
-    const char* e = std::getenv("FRACH2_HOST_APPLY");
-    return e && std::string(e) == "rows";
-  }();
-  return rows;
-}
-
 /// Run f(v0, v1) on column ranges [v0, v1) of whole kVecBlock blocks, one per host thread
 /// (the calling thread takes the first).  Exceptions are rethrown after all have joined.
+/// The many-vector apply splits its vectors this way (each thread reads every stored block
+/// for its vectors): a split by rows, every block read once per apply for all vectors, was
+/// no faster (benchmarks/inverse.md), so the kernel is not waiting on the blocks' traffic.
 template <class F>
 void hostColumnThreads(int nv, int nthreads, const F& f) {
   const int blocks = (nv + kVecBlock - 1) / kVecBlock;
@@ -142,7 +132,7 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   // The loops over clusters / rows: on the host threads (parallel_rows: every iteration
   // writes its own rows and pair slots) or on this thread alone (one column range per thread).
   auto loop = [&](index_type b, index_type e, const auto& f) {
-    if (parallel_rows && e - b >= 32)  // (a dispatch costs ~10 us: small levels on this thread)
+    if (parallel_rows && e - b >= 32)  // (a dispatch costs more than a small level: on this thread)
       detail::hostParallelFor(b, e, [&](std::int64_t i) { f(static_cast<index_type>(i)); });
     else
       for (index_type i = b; i < e; ++i) f(i);
