@@ -204,7 +204,7 @@ std::vector<ParamSpec> makeSpecs() {
       "sublist 'Ifpack2'), MueLu (algebraic multigrid on the near field, sublist 'MueLu') or Circulant "
       "(Strang's or T. Chan's circulant of -A applied by FFT, 'Circulant type' and 'Circulant size': "
       "Discretization/Particles = Grid only, a uniform grid of equal volumes; with any Operator/Type; "
-      "3-5x fewer CG iterations than Block Jacobi, benchmarks/circulant.md)")
+      "fewer CG iterations than Block Jacobi: benchmarks/circulant.md)")
       .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse", "Ifpack2", "MueLu", "Circulant"};
   range(add("Case 2 steady/Number of solves", T::Int, "1",
             "Preconditioner = Automatic: the number of solves with this matrix the choice is made "

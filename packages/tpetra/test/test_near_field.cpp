@@ -59,7 +59,7 @@ double bilinear(const crs_matrix_type& M, const multivector_type& x, const multi
 // Every entry is -K(x_i, x_j) V_j of the kernel itself; every row holds its diagonal and its
 // eight grid neighbours; the matrix is symmetric (uniform volumes) and sparse.
 TEST(NearField, EntriesAreTheKernelOnNeighbouringPoints) {
-  const Grid g(std::getenv("NF_NX") ? std::atoi(std::getenv("NF_NX")) : 21);
+  const Grid g(21);
   const FractionalSystem sys = operatorOnly(g);
   NearFieldStats st;
   const auto M = nearFieldMatrix(*sys.A, g.ps.volumes, NearFieldOptions(), &st);
