@@ -152,7 +152,7 @@ struct CongruenceScale {
 /// shifted by one vector (to 64 roundings of the largest coordinate), children in the same
 /// order.  Everything an interpolation basis depends on (the points relative to their box, the
 /// child boxes relative to the parent's) is then the same, whatever the kernel: compression
-/// orthogonalises such bases once per class (FracH2_H2Compress.hpp).  On a uniform grid nearly
+/// orthogonalises such bases once per class (FracH2_CompressOrthogonalize.hpp).  On a uniform grid nearly
 /// all nodes of a level are congruent; for scattered points rep[t] == t.  Empty nodes
 /// (leaf_size 1) are their own class.
 std::vector<ClusterTree::index_type> congruentNodes(const ClusterTree& tree);

@@ -1,7 +1,7 @@
 // FracH2_CompressDevice.hpp -- the compression's batched small products as Kokkos team kernels
 // (issue 12 item 2: the compression's linear algebra on the device).
 //
-// buildCompressedH2Matrix (FracH2_H2Compress.hpp) spends most of its linear algebra in two
+// buildCompressedH2Matrix (FracH2_BuildCompressedH2.hpp) spends most of its linear algebra in two
 // batches of small dense products, one matrix per node or per block:
 //   gramRowsOnDevice      the Gram weights of a level's rows,
 //                           G_t = E'_t G_parent E'_t^T + sum of the class products S~ S~^T,

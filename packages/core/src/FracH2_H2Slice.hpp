@@ -17,7 +17,7 @@
 // with Tpetra Imports (packages/tpetra), the core tests by copying between parts in one process.
 //
 // Building and compressing each part directly, so that no rank ever holds the whole matrix:
-// buildCompressedH2MatrixPart (FracH2_H2Compress.hpp); this slice is its reference in tests.
+// buildCompressedH2MatrixPart (FracH2_BuildCompressedH2.hpp); this slice is its reference in tests.
 #ifndef FRACH2_H2SLICE_HPP
 #define FRACH2_H2SLICE_HPP
 

@@ -45,7 +45,7 @@ inline int hostThreads() {
 
 /// The host worker threads, started once on first use and kept for the process's life:
 /// starting threads per loop cost their start-up on every call and threw away each
-/// worker's thread_local scratch (the compression's per-node stacks, FracH2_H2Compress.hpp)
+/// worker's thread_local scratch (the compression's per-node stacks, FracH2_CompressWorkspace.hpp)
 /// every time.  One job at a time: run(job, n) makes up to n - 1 workers and the calling
 /// thread call job() once each and returns when all have returned.  A call made while the
 /// pool is busy (from inside a job, or from a second user thread) is told so (returns

@@ -2,7 +2,7 @@
 // between the parts of a TreePartition (one object per part, i.e. per MPI rank).
 //
 // The engine knows nothing of MPI: the distributed construction and compression
-// (buildCompressedH2MatrixPart, FracH2_H2Compress.hpp) call only allToAll below, in the same
+// (buildCompressedH2MatrixPart, FracH2_BuildCompressedH2.hpp) call only allToAll below, in the same
 // sequence on every part; the Tpetra adapter implements it over the application's
 // Teuchos::Comm (FracH2_MpiPartExchange, packages/tpetra), SinglePartExchange is the one-part
 // case.  What travels is small per-cluster factors (R of the orthogonalisation, ranks, the
