@@ -5,6 +5,7 @@
 set(FRACH2_CORE_SOURCES
   src/FracH2_ClusterTree.cpp
   src/FracH2_BlockTree.cpp
+  src/FracH2_Png.cpp
   src/FracH2_H2Stats.cpp
   src/FracH2_H2Matrix.cpp
   src/FracH2_Memory.cpp

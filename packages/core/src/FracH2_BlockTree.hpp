@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "FracH2_ClusterTree.hpp"
+#include "FracH2_Png.hpp"  // writePNG, for the includers of this header too
 
 namespace frach2 {
 
@@ -109,11 +110,6 @@ class BlockTree {
 /// Throws std::runtime_error if the file cannot be written.
 void writeBlockStructurePNG(const ClusterTree& tree, const BlockTree& blocks,
                             const std::string& filename, int pixels = 0);
-
-/// Minimal PNG encoder (8-bit RGB, uncompressed deflate blocks, own CRC-32/Adler-32).
-/// rgb: width*height*3 bytes, row-major from the top.
-void writePNG(const std::string& filename, int width, int height,
-              const std::vector<unsigned char>& rgb);
 
 }  // namespace frach2
 
