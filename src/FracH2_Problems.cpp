@@ -10,7 +10,7 @@
 #include "FracH2_FractionalSystem.hpp"
 #include "FracH2_HeatMap.hpp"
 #include "FracH2_Collective.hpp"
-#include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_ScaledOperator_decl.hpp"
 #include "FracH2_OperatorFactory.hpp"
 #include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_TreeMap.hpp"
