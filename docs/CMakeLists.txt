@@ -17,6 +17,7 @@ set(FRACH2_API_HEADERS
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_H2Operator_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_ApproximateInverse_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_DenseOperator_decl.hpp
+  ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_ScaledOperator_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_BlockJacobi_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_NearFieldPreconditioners.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_PreconditionerChoice.hpp
@@ -31,6 +32,7 @@ set(FRACH2_API_HEADERS
   ${FRACH2_SOURCE_DIR}/packages/fracdiff/src/FracH2_FundamentalSolution.hpp
   ${FRACH2_SOURCE_DIR}/packages/core/src/FracH2_ClusterTree.hpp
   ${FRACH2_SOURCE_DIR}/packages/core/src/FracH2_BlockTree.hpp
+  ${FRACH2_SOURCE_DIR}/packages/core/src/FracH2_Png.hpp
   ${FRACH2_SOURCE_DIR}/packages/core/src/FracH2_H2Stats.hpp
   ${FRACH2_SOURCE_DIR}/packages/core/src/FracH2_HyperpowerStats.hpp)
 set(DOXYGEN_PROJECT_NAME "FracH2")
