@@ -145,12 +145,13 @@ std::vector<ParamSpec> makeSpecs() {
       "direct kernel sums exceeds 0.8 eps, rebuild it with Chebyshev points per dimension m + 2, "
       "at most twice (irregular clouds can need more than m = 10 for 1e-6); for eps >= 1e-9 (the steady "
       "rule's 1e-10 keeps m = 14); false: keep m and warn");
-  range(add("Operator/Transient accuracy", T::Double, "0.00025",
+  range(add("Operator/Transient accuracy", T::Double, "3e-05",
             "Transient problems (Case 1, Case 2 transient) with the H2 operator and no Operator/H2/"
             "Compression tolerance given: compress to eps = min(1e-6, this / (rho(A) T)), rho(A) the "
             "Fourier-symbol bound of the spectral radius, T the integrated time. Why: the operator's "
-            "error moves u by ~eps rho(A) T (measured, Case 1 alpha = 1.9: eps rho T = 2e-4 / 7e-4 / "
-            "2.7e-3 moved the L1 error by 1 % / 17 % / 76 %); 0: off (the interpolation uncompressed)"),
+            "error moves u, and with it Case 1's L1 error, in proportion to eps rho(A) T; the default "
+            "holds that L1 error within 1 % of the exact discrete solution's at alpha 1.1 .. 1.9, Nx <= "
+            "1,281 (benchmarks/paper/case1-default-accuracy.md); 0: off (the interpolation uncompressed)"),
         0, false, 1, true);
   add("Operator/H2/Block structure PNG", T::String, "",
       "Write the block structure (dense and low-rank blocks per level, like the paper's Fig. 4) "

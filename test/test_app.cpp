@@ -322,6 +322,22 @@ TEST(Case2Transient, ExplicitEulerConvergesToTheExactSolution) {
   EXPECT_LT(err[0] / err[1], 2.2);
 }
 
+// Case 1's default operator accuracy (Operator/Transient accuracy) holds the L1 error (21) to the
+// exact discrete solution's, the FFT operator's: alpha = 1.9, Nx = 321 is where the former
+// default (2.5e-4) missed by 1 % (benchmarks/paper/case1-default-accuracy.md; 0.08 % now).
+TEST(Case1, DefaultAccuracyHoldsTheExactL1Error) {
+  const std::vector<std::string> sets = {"Problem=Case 1 transient", "Discretization/Alpha=1.9",
+                                         "Discretization/Nx=321", "Output/VTK file=", "Output/PNG file="};
+  auto with = [&](const std::string& type) {
+    auto s = sets;
+    s.push_back("Operator/Type=" + type);
+    return runFrach2(s);
+  };
+  const double exact = with("FFT").summary.number("l1_error"), h2 = with("H2").summary.number("l1_error");
+  std::printf("  L1 error: H2 %.10g, FFT (exact operator) %.10g: %.3e relative\n", h2, exact, std::abs(h2 / exact - 1));
+  EXPECT_NEAR(h2, exact, 3e-3 * exact);
+}
+
 TEST(Case1, AutomaticTimeStepIsStableAndAccurate) {
   const auto out = runFrach2({"Problem=Case 1 transient", "Discretization/Alpha=1.9", "Discretization/Nx=41"});
   EXPECT_LE(out.summary.number("time_step"), 0.9 * out.summary.number("stability_limit") * (1 + 1e-12));
@@ -404,7 +420,7 @@ TEST(TransientAccuracyRule, PicksTheToleranceFromRhoAndTime) {
   const double rhoBound = longRun.summary.number("operator_tolerance_rho_bound");
   const double eps = longRun.summary.number("operator_tolerance");
   std::printf("  T = 64: rho bound %.6g, eps %.3e\n", rhoBound, eps);
-  EXPECT_NEAR(eps, 2.5e-4 / (rhoBound * 64), 1e-12 * eps);
+  EXPECT_NEAR(eps, 3e-5 / (rhoBound * 64), 1e-12 * eps);  // (the default c)
   EXPECT_LT(eps, 1e-6);  // the rule is active here
   // the bound bounds rho(A), and not by much (the dense matrix's eigenvalues)
   {

@@ -115,8 +115,8 @@ def case1_3d_grid(quick):
 
 def case1_1281_grid():
     """Past the paper: Nx = 1,281. The operator accuracy from frach2's transient rule
-    (Operator/Transient accuracy: eps = min(1e-6, 2.5e-4 / (rho(A) T)); 1e-6 for alpha = 1.1 and
-    1.5, 9.2e-8 for 1.9, where 1e-6 left an L1 error of 5.0e-3 instead of the domain's ~1.2e-3),
+    (Operator/Transient accuracy: eps = min(1e-6, c / (rho(A) T)), c = 3e-5 by default: 1e-6 for
+    alpha = 1.1, 1.3e-7 for 1.5 and 1.1e-8 for 1.9; benchmarks/paper/case1-default-accuracy.md),
     and for alpha = 1.9 the RKC integrator (RK4's stable step shrinks as h^1.9: 1,087 steps)."""
     cases = []
     for a in ALPHAS:
