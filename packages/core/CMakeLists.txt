@@ -27,7 +27,7 @@ file(GLOB FRACH2_CORE_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
 # Installed under include/frach2/ (#include <frach2/FracH2_...hpp>; include/frach2 is on the
 # targets' path too): the headers the public API needs; not the implementation-only ones
 # (test install_and_find_package checks the layout and builds an application against it).
-list(FILTER FRACH2_CORE_HEADERS EXCLUDE REGEX "FracH2_(BatchedQR|H2Sampling|Hyperpower|LeafBlockScaling)\\.hpp$")
+list(FILTER FRACH2_CORE_HEADERS EXCLUDE REGEX "FracH2_(H2Sampling[A-Za-z]*|Sampling[A-Za-z]*|Hyperpower|LeafBlockScaling)\\.hpp$")
 install(FILES ${FRACH2_CORE_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/frach2)
 
 # Core tests may use the fracdiff kernels once that package provides them.
@@ -61,7 +61,7 @@ if(FRACH2_ENABLE_TESTS AND FRACH2_ENABLE_TRILINOS)
 endif()
 
 if(FRACH2_ENABLE_TESTS)
-  foreach(t core_tree core_host_parallel core_h2_apply core_h2_accuracy core_bad_input core_batched_qr)
+  foreach(t core_tree core_host_parallel core_h2_apply core_h2_accuracy core_bad_input)
     frach2_add_gtest(${t} SOURCES test/${t}.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
     target_include_directories(${t} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
     if(FRACH2_CORE_HAVE_FRACDIFF)

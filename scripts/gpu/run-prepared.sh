@@ -13,8 +13,6 @@
 #   sweep256   the check at N = 65,536 against the host, team vector lengths 1 ... 32   (~1 min)
 #   sweep1024  N = 1,048,576 against the host (1 / 16 vectors), lanes 1, 4, 8, 16, 32   (~4 min)
 #   sweep1448  N = 2,096,704, device only, lanes 1, 4, 8, 16, 32                      (~3 min)
-#   batchedqr  --batched-qr: the batched Householder QR (FracH2_BatchedQR.hpp) on 8,192 matrices of
-#              200 x 40 (batchedqr600: 2,048 of 600 x 100), device against host, GFLOP/s  (~1 min)
 #   apply1m    N = 1,048,576 device only: compression, compressed apply 1 / 16 vectors, 20 reps (~1 min)
 #   apply1m-profile, apply2m-profile   the same (2m: N = 2,096,704) with --profile: ms per phase
 #              of the apply, fenced, in a pass of its own (needs a binary with --profile)   (~1-2 min)
@@ -81,8 +79,6 @@ for part in "${parts[@]}"; do
     sweep256) limit=100; args=(--n-side 256 --host-reps 1 --reps 10 --lanes 1,2,4,8,16,32) ;;
     sweep1024) limit=240; args=(--n-side 1024 --host-reps 1 --reps 10 --max-interp-vectors 1 --max-vectors 16 --lanes 1,4,8,16,32) ;;
     sweep1448) limit=200; args=(--n-side 1448 --no-host --reps 10 --max-interp-vectors 1 --max-vectors 16 --lanes 1,4,8,16,32) ;;
-    batchedqr) limit=120; args=(--batched-qr --qr-shape 200x40 --qr-count 8192 --reps 5 --host-reps 1) ;;
-    batchedqr600) limit=120; args=(--batched-qr --qr-shape 600x100 --qr-count 2048 --reps 5 --host-reps 1) ;;
     apply1m) limit=150; args=(--n-side 1024 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16) ;;
     apply1m-profile) limit=150; args=(--n-side 1024 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --profile) ;;
     apply2m-profile) limit=200; args=(--n-side 1448 --no-host --reps 20 --max-interp-vectors 0 --max-vectors 16 --profile) ;;
@@ -94,7 +90,7 @@ for part in "${parts[@]}"; do
     lean1m-p0) limit=150; args=(--lean --n-side 1024 --no-host --reps 10 --passes 0) ;;
     belos25k) limit=330; args=(--n-side 161 --m 14 --eps 1e-10 --inverse --expect-u0 -0.2007066474) ;;
     belos1m) limit=240; args=(--n-side 1024 --m 10 --eps 1e-6 --iterations 50) ;;
-    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, batchedqr, batchedqr600, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, lean1m, lean2m, lean1m-hostla, lean1m-p0, belos25k or belos1m)"; status=2; continue ;;
+    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, lean1m, lean2m, lean1m-hostla, lean1m-p0, belos25k or belos1m)"; status=2; continue ;;
   esac
   prog="$P"
   if [[ $part == belos* ]]; then
@@ -108,6 +104,6 @@ for part in "${parts[@]}"; do
   rc=$?
   [[ $rc -ne 0 ]] && status=1
   say "-- $part: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
-  grep -E 'SUMMARY|h2_gpu_check|phases|stages|compressed apply nv|leaf lanes|lean build|\[batched-qr\]|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
+  grep -E 'SUMMARY|h2_gpu_check|phases|stages|compressed apply nv|leaf lanes|lean build|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
 done
 exit $status

@@ -18,7 +18,7 @@ endif()
 # One binary, its programs in sources of their own (h2_gpu_check.cpp lists them): the GPU scripts
 # carry and run the one prebuilt executable.
 add_executable(frach2_h2_gpu_check h2_gpu_check.cpp h2_gpu_check_interpolation.cpp h2_gpu_check_lean.cpp
-               h2_gpu_check_inverse.cpp h2_gpu_check_batched_qr.cpp h2_gpu_check_bad_input.cpp)
+               h2_gpu_check_inverse.cpp h2_gpu_check_bad_input.cpp)
 target_link_libraries(frach2_h2_gpu_check PRIVATE frach2_core frach2_fracdiff)
 
 # The compression's small dense algebra runs on the host through Eigen, which vectorises for the

@@ -5,10 +5,9 @@
 //                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]
 //                       [--seed 1] [--compress-eps 1e-5 (0: none)] [--no-host]
 //                       [--lanes 1,4,8,16,32] [--max-vectors 64] [--max-interp-vectors 64]
-//                       [--bad-input] [--inverse [--expect-u0 V]]
-//                       [--batched-qr [--qr-shape 200x40] [--qr-count 8192]] [Kokkos options]
+//                       [--bad-input] [--inverse [--expect-u0 V]] [Kokkos options]
 //
-// One binary, five programs chosen by the command line (the GPU scripts carry and run the one
+// One binary, four programs chosen by the command line (the GPU scripts carry and run the one
 // prebuilt binary), each in a source of its own; what they share (the options, the clock, the
 // timed apply, the bandwidth probes) is h2_gpu_check.hpp:
 //   (default)       h2_gpu_check_interpolation.cpp  interpolation build, compression, applies:
@@ -16,7 +15,6 @@
 //   --lean          h2_gpu_check_lean.cpp           buildCompressedH2Matrix (frach2's build):
 //                                                   device vs host
 //   --inverse       h2_gpu_check_inverse.cpp        Case 2 steady with the approximate inverse
-//   --batched-qr    h2_gpu_check_batched_qr.cpp     the batched Householder QR: device vs host
 //   --bad-input     h2_gpu_check_bad_input.cpp      the device's refusals and error reports
 // Each describes its program and the options that only it reads.
 //
@@ -52,18 +50,10 @@ Options parse(int argc, char** argv) {
     else if (std::strcmp(argv[i], "--no-host") == 0) o.host = false;
     else if (std::strcmp(argv[i], "--bad-input") == 0) o.bad_input = true;
     else if (std::strcmp(argv[i], "--inverse") == 0) o.inverse = true;
-    else if (std::strcmp(argv[i], "--batched-qr") == 0) o.batched_qr = true;
     else if (std::strcmp(argv[i], "--profile") == 0) o.profile = true;
     else if (std::strcmp(argv[i], "--lean") == 0) o.lean = true;
     else if (std::strcmp(argv[i], "--host-la") == 0) o.host_la = true;
     else if (is("--passes")) o.passes = std::atoi(argv[++i]);
-    else if (is("--qr-count")) o.qr_count = std::atoi(argv[++i]);
-    else if (is("--qr-shape")) {
-      if (std::sscanf(argv[++i], "%dx%d", &o.qr_m, &o.qr_n) != 2 || o.qr_m < 0 || o.qr_n < 0) {
-        std::fprintf(stderr, "h2_gpu_check: --qr-shape %s: expected MxN, e.g. 200x40\n", argv[i]);
-        std::exit(2);
-      }
-    }
     else if (is("--expect-u0")) o.expect_u0 = std::atof(argv[++i]);
     else if (is("--max-vectors")) o.max_nv = std::atoi(argv[++i]);
     else if (is("--max-interp-vectors")) o.max_interp_nv = std::atoi(argv[++i]);
@@ -89,11 +79,8 @@ int main(int argc, char** argv) {
   Kokkos::initialize(argc, argv);
   {
     const Options o = parse(argc, argv);
-    if (o.bad_input || o.inverse || o.batched_qr || o.lean) {
-      failures = o.bad_input ? badInputChecks(o)
-                 : o.inverse ? inverseCheck(o)
-                 : o.lean    ? leanCheck(o)
-                             : batchedQrRun(o);
+    if (o.bad_input || o.inverse || o.lean) {
+      failures = o.bad_input ? badInputChecks(o) : o.inverse ? inverseCheck(o) : leanCheck(o);
       Kokkos::finalize();
       return failures == 0 ? 0 : 1;
     }

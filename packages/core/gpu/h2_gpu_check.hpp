@@ -42,8 +42,6 @@ struct Options {
   bool host = true;            // --no-host: device timings only
   bool bad_input = false;      // --bad-input: only the device's error checks
   bool inverse = false;        // --inverse: Case 2 steady with the approximate inverse
-  bool batched_qr = false;     // --batched-qr: the batched Householder QR, device vs host
-  int qr_m = 200, qr_n = 40, qr_count = 8192;  // --qr-shape MxN, --qr-count
   double expect_u0 = std::numeric_limits<double>::quiet_NaN();
   std::vector<int> lanes;      // --lanes: team vector lengths to sweep (device, compressed)
   std::vector<int> leaf_lanes; // --leaf-lanes: the leaf kernel's own lanes to sweep (device, compressed)
@@ -61,7 +59,6 @@ Options parse(int argc, char** argv);
 int interpolationCheck(const Options& o);  // the default
 int leanCheck(const Options& o);           // --lean
 int inverseCheck(const Options& o);        // --inverse
-int batchedQrRun(const Options& o);        // --batched-qr
 int badInputChecks(const Options& o);      // --bad-input
 
 inline double now() {

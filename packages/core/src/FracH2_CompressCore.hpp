@@ -19,8 +19,7 @@
 // run on the HOST through Eigen in this first version, batched per level (or per chunk of
 // a level) as hostParallelFor over all host cores (std::thread: Debian's Kokkos has only the
 // Serial backend); their data live in host Views (Device data are mirrored).  A GPU version
-// would call batched QR/SVD instead: the QR exists as one Kokkos kernel over a level's matrices
-// (FracH2_BatchedQR.hpp, tested against Eigen; not called here yet), the SVD does not.
+// would call the vendor's batched QR/SVD instead (cuSOLVER / cuBLAS batched, on the Views' memory).
 // The two largest batches of products, the Gram weights' rows and the projection of the coupling
 // blocks, run as Kokkos team kernels in Device's execution space where
 // CompressionParams::linear_algebra says so (by default on a GPU; FracH2_CompressDevice.hpp):
