@@ -1,5 +1,5 @@
 // h2_gpu_check: the H^2 engine on the GPU against the same engine on the host
-// (issue 3 item 7, ARCHITECTURE.md §7).
+// (ARCHITECTURE.md §7).
 //
 //   frach2_h2_gpu_check [--n-side 256] [--alpha 1.5] [--m 10] [--eta 0.8] [--leaf 64]
 //                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]

@@ -1,7 +1,7 @@
 // h2_gpu_check_bad_input.cpp -- frach2_h2_gpu_check --bad-input (h2_gpu_check.cpp): that the
 // device refuses what it cannot hold and reports what failed on it.
 //
-// --bad-input: instead of the check, the device's refusals (issue 12 item 7): the H2 matrix of
+// --bad-input: instead of the check, the device's refusals: the H2 matrix of
 // the --n-side grid at --m (e.g. 4096 and 16: ~TB) must be refused before any allocation with
 // the bytes it needs and the card's free and total memory, the free memory unchanged; a
 // kernel launched with an invalid configuration must be reported by checkDeviceErrors and by

@@ -104,7 +104,7 @@ Run<Device> runOn(const char* name, const std::vector<double>& coords, std::int6
     Kokkos::fence();
     r.compress_s = now() - t0;
     r.cmem = C.memoryStats();
-    // (where the compression's time goes: its stages, for issue 12 item 2)
+    // (where the compression's time goes: its stages)
     std::printf("[%s] compression stages (s): orthogonalise %.3f, weights %.3f (blocks %.3f, linear algebra %.3f), "
                 "truncate %.3f, project %.3f (blocks %.3f, linear algebra %.3f); the rest %.3f (copies, setup)\n",
                 name, cs.t_ortho, cs.t_weights_kernel + cs.t_weights_la, cs.t_weights_kernel, cs.t_weights_la,

@@ -2,7 +2,7 @@
 // with the approximate inverse as preconditioner, every vector on the device.
 //
 // --inverse: instead of the check, Case 2 steady with the approximate inverse on the device
-// (issue 12 items 4-5), the paper's Table 4 at --n-side 161 (N = 25,921): particles on the grid
+// (the GPU Krylov path), the paper's Table 4 at --n-side 161 (N = 25,921): particles on the grid
 // of [-4, 4]^2 (frach2's Case 2 domain), s = 2h, A = h^2 K compressed to 1e-10 (give --m 14, the
 // steady solve's m) and its copy at 1e-6 for the products (frach2's "Operator tolerance"), the
 // hyperpower inverse of -A + 1e-4 I with the library's defaults (HyperpowerParams: frach2's Case 2

@@ -238,11 +238,11 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
     st.before.coupling_bytes = static_cast<i64>(est.coupling);
     st.before.index_bytes = static_cast<i64>(est.index);
     st.before_estimated = true;
-    // Peak: during the truncation dense + Z (cut by z_drop: measured ~0.55 x the transfers on
+    // Peak: during the truncation dense + Z (cut by z_drop: a fraction of the transfers on
     // grids, <= 1 x) + G + R, E' (each <= the transfers, times the fraction of nodes that own
     // theirs) + bases + block buffers; at the end dense twice (temporary and output) + the
-    // compressed low-rank part (<= the bases).  Case 1, Nx = 1,281, 1e-6: 6.3 GB estimated;
-    // peak RSS of the whole run 5.0-5.9 GB (benchmarks/paper/README.md).
+    // compressed low-rank part (<= the bases).  The estimate against measured peaks:
+    // benchmarks/NOTES.md and benchmarks/paper/README.md.
     // (Gram weights: G_t's triangle, r1_t (r1_t + 1) / 2 per node, <= 0.5 x the transfers, uncut)
     const double lowrank = ((cp.gramWeights() ? 0.9 : 0.8) + 2.0 * owned) * est.transfer + (1.0 + owned) * est.basis;
     const double peak = std::max(est.dense + lowrank + 3.0 * cp.chunk_bytes, 2.0 * est.dense + est.basis) +

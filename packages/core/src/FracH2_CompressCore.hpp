@@ -74,7 +74,7 @@ struct CompressCore {
   /// every block is its own class: the copy and its fresh pages were most of its projection).
   std::function<const double*(int, const BlockReq&, bool&)> stored_block;
   /// gram: the G_t of this part's rows (levels top..L) in one huge-page pool (per-node vectors
-  /// made every first touch a 4 KB page fault: a third of the weights' time on the VM), each its
+  /// made every first touch a 4 KB page fault: benchmarks/compression.md), each its
   /// lower triangle by rows, r1_t (r1_t + 1) / 2 values (half the memory; unpacked into thread
   /// scratch where used, O(r^2) next to the O(r^3) products).
   HostVals Zg;

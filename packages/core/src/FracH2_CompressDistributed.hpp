@@ -2,7 +2,7 @@
 // factors a part needs from the others, the exchanges that bring them (per cluster, never a
 // block), and the congruence classes a part may share.
 //
-// DISTRIBUTED (buildCompressedH2MatrixPart, issue 11): each part of a TreePartition runs the four
+// DISTRIBUTED (buildCompressedH2MatrixPart): each part of a TreePartition runs the four
 // stages on its rows only (CompressCore::setPartition): leaf QRs and the upsweep of its subtrees;
 // then one exchange of the R factors of the clusters it needs from the others (the split level's
 // nodes, for the shared levels above the split, which every part computes alike, and the

@@ -38,7 +38,7 @@ struct CompressionParams {
   ///  Qr: Z_t from the Householder QR of the stacked blocks (FracH2_CompressWeights.hpp), accurate to rounding.
   ///  Gram: the r1_t x r1_t Gram matrix G_t = W_t W_t^T, sums of per-class products S~ S~^T (one
   ///    per class of congruent blocks, GEMMs only) and E'_t G_parent E'_t^T; the truncation takes
-  ///    the eigenvalues of Ehat G Ehat^T.  2-3.5x faster (benchmarks/compression.md).  Squaring
+  ///    the eigenvalues of Ehat G Ehat^T.  Faster (benchmarks/compression.md).  Squaring
   ///    resolves singular values down to ~1e-8 of a node's ||Z_t|| only: measured on the 2D
   ///    grids of bench_compress, the same ranks, bound and error as Qr at 1e-5 ... 1e-8, the
   ///    bound 16 % larger at 1e-10, and at 1e-12 the error 3x Qr's and the bound near eps; Auto

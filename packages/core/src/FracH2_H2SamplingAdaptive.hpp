@@ -50,7 +50,7 @@
 namespace frach2 {
 namespace detail {
 /// Singular values of a (tall) sketch: Householder QR, then the divide-and-conquer SVD of
-/// the small R (measured: Eigen's JacobiSVD on the sketches was 11 % of an inversion's time).
+/// the small R (a noticeable share of an inversion's time: benchmarks/inverse.md).
 inline Eigen::VectorXd singularValuesOf(const Eigen::MatrixXd& Y) {
   if (Y.rows() == 0 || Y.cols() == 0) return Eigen::VectorXd();
   if (Y.rows() > Y.cols()) {
@@ -311,8 +311,8 @@ H2Matrix<Device> sampleH2(std::shared_ptr<const ClusterTree> tree, std::shared_p
           const auto& sg = sv.singularValues();
           int q = 0;
           // q <= k - oversampling: G_t^T Q is then a tall Gaussian-like matrix (well
-          // conditioned); a square one is occasionally near singular (measured: one block in
-          // ~1,000 spoilt the whole matrix at k = 16).  The adaptivity guarantees the block's
+          // conditioned); a square one is occasionally near singular (rare, but it spoils the
+          // whole matrix: benchmarks/NOTES.md).  The adaptivity guarantees the block's
           // numerical rank at the threshold is <= k - oversampling.
           const int qmax = std::max(1, static_cast<int>(Yts.cols()) - params.oversampling);
           while (q < sg.size() && q < qmax && sg(q) > 1e-13 * sg(0)) ++q;
