@@ -324,7 +324,7 @@ TEST(Case2Transient, ExplicitEulerConvergesToTheExactSolution) {
 
 // Case 1's default operator accuracy (Operator/Transient accuracy) holds the L1 error (21) to the
 // exact discrete solution's, the FFT operator's: alpha = 1.9, Nx = 321 is where the former
-// default (2.5e-4) missed by 1 % (benchmarks/paper/case1-default-accuracy.md; 0.08 % now).
+// default (2.5e-4) missed (benchmarks/paper/case1-default-accuracy.md).
 TEST(Case1, DefaultAccuracyHoldsTheExactL1Error) {
   const std::vector<std::string> sets = {"Problem=Case 1 transient", "Discretization/Alpha=1.9",
                                          "Discretization/Nx=321", "Output/VTK file=", "Output/PNG file="};

@@ -338,7 +338,7 @@ def check_case1(runner, cases, reference):
         if (a, nx) not in ref:
             continue
         e = runner.load(c)["l1_error"]
-        # H2 (Nx <= 81, compressed to 1e-6): within 1e-5 of the dense L1 error (2e-6 measured, alpha = 1.9)
+        # H2 (Nx <= 81, compressed to 1e-6): within 1e-5 of the dense L1 error
         tol = 1e-6 if "_dense_" in c.name else 1e-5
         rel = abs(e - ref[(a, nx)]) / abs(ref[(a, nx)])
         checked += 1
@@ -434,7 +434,7 @@ def check_case2(runner, cases, reference):
     pseudo-transient runs (Explicit Euler to t = 64) settled (delta u (25) <= 1e-7 at the end)
     and within 1e-2 of that steady u(0), approaching it from zero (|u(0, 64)| < |u(0)|): the
     slowest modes of -A (eigenvalues ~ 1e-6 on this domain) are still far from decayed at t = 64,
-    which is the paper's Fig. 14 gap (0.4 % .. 0.7 % at Nx = 41)."""
+    which is the paper's Fig. 14 gap."""
     ref = {}
     with open(reference) as f:
         for r in csv.DictReader(f):
