@@ -17,7 +17,7 @@ set(FRACH2_API_HEADERS
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_H2Operator_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_ApproximateInverse_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_DenseOperator_decl.hpp
-  ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_ScaledOperator_decl.hpp
+  ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_ShiftedOperator_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_BlockJacobi_decl.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_NearFieldPreconditioners.hpp
   ${FRACH2_SOURCE_DIR}/packages/tpetra/src/FracH2_PreconditionerChoice.hpp

@@ -36,7 +36,7 @@ if(FRACH2_ENABLE_TESTS)
   endif()
   # The library's own stages: a failure on one rank (FRACH2_TEST_FAIL) stops both ranks, naming it.
   if(FRACH2_ENABLE_MPI_TESTS)
-    foreach(stage compression block-jacobi preconditioner-choice)
+    foreach(stage compression block-jacobi circulant preconditioner-choice)
       add_test(NAME example_fractional_poisson_fault_${stage}_np2
                COMMAND ${CMAKE_COMMAND} -DEXE=$<TARGET_FILE:fractional_poisson> "-DARGS=21;1.5;H2"
                        -DSTAGE=${stage} -DRANK=1 -DLIMIT=60

@@ -7,7 +7,7 @@
 // -A is symmetric positive definite on a uniform grid, so we solve (-A) U = -q with
 // Belos' CG.  H2: one call (frach2::createFractionalSystem) builds the H2 operator at the
 // steady solve's accuracy, -A and the preconditioner it predicts to be fastest (Automatic:
-// Block Jacobi or the approximate inverse) from a ParameterList; Dense: the exact operator, -A by frach2::negatedOperator, no preconditioner.
+// Block Jacobi, the circulant on this grid, or the approximate inverse) from a ParameterList; Dense: the exact operator, -A by frach2::negatedOperator, no preconditioner.
 //
 //   fractional_poisson [Nx] [alpha] [Dense|H2] [u0_reference]   (defaults 41 1.5 H2)
 //
@@ -56,9 +56,10 @@ int main(int argc, char** argv) {
       }));
       negA = negatedOperator(A);
     } else {
-      // Defaults: H2 at 1e-10 and Preconditioner = "Automatic": Block Jacobi or the approximate
-      // inverse, whichever is predicted to reach the answer of "Number of solves" (1) solves
-      // sooner.  One solve gets Block Jacobi; a program that reuses the preconditioner for many
+      // Defaults: H2 at 1e-10 and Preconditioner = "Automatic": Block Jacobi, the circulant (a
+      // uniform grid, as here) or the approximate inverse, whichever is predicted to reach the
+      // answer of "Number of solves" (1) solves soonest.  One solve on this grid gets the
+      // circulant (elsewhere Block Jacobi); a program that reuses the preconditioner for many
       // right-hand sides sets "Number of solves" (or "Preconditioner" = "Approximate inverse").
       Teuchos::ParameterList params;
       params.sublist("Approximate inverse").set("Verbose", true);

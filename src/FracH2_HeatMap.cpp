@@ -1,6 +1,8 @@
 // The PNG heat map of a particle field (FracH2_HeatMap.hpp).
 #include "FracH2_HeatMap.hpp"
 
+#include "FracH2_Png.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -26,79 +28,8 @@ std::array<std::uint8_t, 3> viridis(double t) {
   return c;
 }
 
-namespace {
-
-std::uint32_t crc32(const std::uint8_t* p, std::size_t n, std::uint32_t crc = 0) {
-  static std::uint32_t table[256];
-  static const bool init = [] {
-    for (std::uint32_t i = 0; i < 256; ++i) {
-      std::uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      table[i] = c;
-    }
-    return true;
-  }();
-  (void)init;
-  crc = ~crc;
-  for (std::size_t i = 0; i < n; ++i) crc = table[(crc ^ p[i]) & 0xFFu] ^ (crc >> 8);
-  return ~crc;
-}
-
-void putU32(std::string& s, std::uint32_t v) {
-  for (int k = 3; k >= 0; --k) s.push_back(static_cast<char>((v >> (8 * k)) & 0xFFu));
-}
-
-void putChunk(std::string& png, const char* type, const std::string& data) {
-  putU32(png, static_cast<std::uint32_t>(data.size()));
-  std::string body(type, 4);
-  body += data;
-  png += body;
-  putU32(png, crc32(reinterpret_cast<const std::uint8_t*>(body.data()), body.size()));
-}
-
-}  // namespace
-
 std::string encodePng(const RgbImage& img, const std::string& comment) {
-  if (img.width <= 0 || img.height <= 0 ||
-      img.rgb.size() != 3 * static_cast<std::size_t>(img.width) * static_cast<std::size_t>(img.height))
-    throw std::invalid_argument("encodePng: the image is empty or its pixel buffer has the wrong size");
-  std::string png("\x89PNG\r\n\x1a\n", 8);
-  std::string ihdr;
-  putU32(ihdr, static_cast<std::uint32_t>(img.width));
-  putU32(ihdr, static_cast<std::uint32_t>(img.height));
-  ihdr += std::string("\x08\x02\x00\x00\x00", 5);  // 8 bits, RGB, deflate, filter 0, no interlace
-  putChunk(png, "IHDR", ihdr);
-  if (!comment.empty()) putChunk(png, "tEXt", std::string("Comment") + '\0' + comment);
-
-  // The raw scanlines (filter byte 0, then RGB), in a zlib stream of stored deflate blocks.
-  const std::size_t row = 3 * static_cast<std::size_t>(img.width);
-  std::string raw;
-  raw.reserve((row + 1) * img.height);
-  for (int y = 0; y < img.height; ++y) {
-    raw.push_back('\0');
-    raw.append(reinterpret_cast<const char*>(img.rgb.data()) + y * row, row);
-  }
-  std::string z("\x78\x01", 2);  // deflate, 32K window, no dictionary; (0x78 * 256 + 1) % 31 == 0
-  std::uint32_t a = 1, b = 0;  // Adler-32 of the raw data
-  for (unsigned char c : raw) {
-    a = (a + c) % 65521u;
-    b = (b + a) % 65521u;
-  }
-  for (std::size_t off = 0; off < raw.size() || off == 0; off += 65535) {
-    const std::size_t len = std::min<std::size_t>(65535, raw.size() - off);
-    const bool last = off + len >= raw.size();
-    z.push_back(last ? '\x01' : '\x00');
-    z.push_back(static_cast<char>(len & 0xFF));
-    z.push_back(static_cast<char>(len >> 8));
-    z.push_back(static_cast<char>(~len & 0xFF));
-    z.push_back(static_cast<char>((~len >> 8) & 0xFF));
-    z.append(raw, off, len);
-    if (last) break;
-  }
-  putU32(z, (b << 16) | a);
-  putChunk(png, "IDAT", z);
-  putChunk(png, "IEND", "");
-  return png;
+  return encodePNG(img.width, img.height, img.rgb, comment);  // (the engine's encoder, FracH2_Png.hpp)
 }
 
 namespace {

@@ -3,7 +3,7 @@
 #include "FracH2_Collective.hpp"
 #include "FracH2_CommPartExchange.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
-#include "FracH2_FFTOperator_decl.hpp"
+#include "FracH2_GridFFTOperator_decl.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"

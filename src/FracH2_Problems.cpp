@@ -13,7 +13,7 @@
 #include "FracH2_FractionalSystem.hpp"
 #include "FracH2_HeatMap.hpp"
 #include "FracH2_Collective.hpp"
-#include "FracH2_ScaledOperator_decl.hpp"
+#include "FracH2_ShiftedOperator_decl.hpp"
 #include "FracH2_OperatorFactory.hpp"
 #include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_TreeMap.hpp"
@@ -333,7 +333,7 @@ void runCase2Steady(const ProblemContext& ctx) {
             "): -A = -K diag(V) is not symmetric; use Case 2 steady/Solver = GMRES (with a named Preconditioner: "
             "Block Jacobi, Diagonal or None)");
   }
-  auto negA = Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
+  auto negA = Teuchos::rcp(new ShiftedOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(op.A, -1.0));
   using DistOp = DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
   const std::string requested = c.get<std::string>("Preconditioner");
   const int nSolves = c.get<int>("Number of solves");
@@ -405,7 +405,15 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("dense_sampling_columns", static_cast<long long>(choice.dense_columns))
         .set("coupling_levels", static_cast<long long>(choice.coupling_levels))
         .set("column_seconds", choice.column_seconds)
-        .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0);
+        .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0)
+        .set("circulant_considered", choice.circulant_considered);
+    if (choice.circulant_considered)
+      jc.set("circulant_predicted_seconds", choice.circulantTotal())
+          .set("circulant_predicted_iterations", static_cast<long long>(choice.circulant_iterations))
+          .set("circulant_iteration_seconds", choice.circulant_iteration_seconds)
+          .set("circulant_condition_estimate", choice.circulant_condition_estimate);
+    else
+      jc.set("circulant_note", choice.circulant_note);
     table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
   }
   if (pcName == "Block Jacobi" || pcName == "Diagonal") {

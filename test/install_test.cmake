@@ -16,10 +16,30 @@ endforeach()
 file(GLOB_RECURSE stray_defs ${PREFIX}/include/*_def.hpp)
 file(GLOB stray ${PREFIX}/include/FracH2_*.hpp ${PREFIX}/include/frach2/FracH2_Hyperpower.hpp
      ${PREFIX}/include/frach2/FracH2_H2Sampling.hpp ${PREFIX}/include/frach2/FracH2_BelosKokkos.hpp)
+# ... and the engine's internals: the apply's kernels and the thread pool (compiled into the
+# libraries), the builders and the compression (compiled for the DD kernel and AnyKernel).
+foreach(h FracH2_H2Matrix_def.hpp FracH2_H2Apply.hpp FracH2_H2ApplyHost.hpp FracH2_H2BlockKernels.hpp
+          FracH2_CompressDevice.hpp FracH2_H2Build.hpp FracH2_H2Compress.hpp FracH2_CompressCore.hpp)
+  if(EXISTS ${PREFIX}/include/frach2/${h})
+    list(APPEND stray ${PREFIX}/include/frach2/${h})
+  endif()
+endforeach()
 list(APPEND stray ${stray_defs})
 if(stray)
   message(FATAL_ERROR "internal headers installed: ${stray}")
 endif()
+# Every installed header finds what it includes: each #include "FracH2_..." names an installed header.
+file(GLOB installed ${PREFIX}/include/frach2/*.hpp)
+foreach(h ${installed})
+  file(STRINGS ${h} includes REGEX "^[ \t]*#[ \t]*include[ \t]+\"FracH2_[A-Za-z0-9_]+\\.hpp\"")
+  foreach(line ${includes})
+    string(REGEX REPLACE ".*\"(FracH2_[A-Za-z0-9_]+\\.hpp)\".*" "\\1" inc "${line}")
+    if(NOT EXISTS ${PREFIX}/include/frach2/${inc})
+      get_filename_component(name ${h} NAME)
+      message(FATAL_ERROR "installed header ${name} includes ${inc}, which is not installed")
+    endif()
+  endforeach()
+endforeach()
 execute_process(COMMAND ${CMAKE_COMMAND} -S ${CONSUMER_SRC} -B ${CONSUMER_BUILD} -G ${GENERATOR}
                         -DCMAKE_PREFIX_PATH=${PREFIX} -DCMAKE_BUILD_TYPE=Release
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)

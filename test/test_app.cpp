@@ -133,40 +133,51 @@ TEST(Case2SteadyH2, Ifpack2AndMueLuOnTheNearField) {
   for (int k = 0; k < 3; ++k) EXPECT_LT(its[k], its[3]) << "case " << k << " against point Jacobi";
 }
 
-// Preconditioner = Automatic (the default): Block Jacobi for one solve, the approximate inverse
-// when its construction is spread over enough solves; the model's iteration counts against the
-// iterations CG then takes (the times are measured, so only the counts are asserted), and both
-// choices give the same u(0) (the same operator).
+// Preconditioner = Automatic (the default): for one solve the circulant on a grid and Block Jacobi
+// on a disk (no grid), the approximate inverse when its construction is spread over enough solves;
+// the model's iteration counts against the iterations CG then takes (the times are measured, so
+// only the counts are asserted), and the grid's choices give the same u(0) (the same operator).
 TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
   std::vector<double> u, its, predicted;
   std::vector<std::string> chosen;
-  for (const std::string n : {"1", "1000000"}) {
-    const auto out = runFrach2({"Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=" + n});
+  // one solve on the grid, one on a disk (no grid: no circulant), 10^6 solves on the grid
+  const std::vector<std::vector<std::string>> runs = {
+      {"Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=1"},
+      {"Discretization/Particles=Disk", "Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=1"},
+      {"Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=1000000"}};
+  for (const auto& args : runs) {
+    const auto out = runFrach2(args);
     chosen.push_back(out.summary.encoded("preconditioner"));
     EXPECT_EQ(chosen.back(), out.summary.encoded("preconditioner_choice/choice"));
     u.push_back(out.summary.number("u_origin"));
     its.push_back(out.summary.number("iterations"));
-    const bool inv = chosen.back() == "\"Approximate inverse\"";
-    predicted.push_back(out.summary.number(inv ? "preconditioner_choice/inverse_predicted_iterations"
-                                               : "preconditioner_choice/block_jacobi_predicted_iterations"));
+    const std::string c = chosen.back();
+    predicted.push_back(out.summary.number(c == "\"Approximate inverse\"" ? "preconditioner_choice/inverse_predicted_iterations"
+                                           : c == "\"Circulant\""         ? "preconditioner_choice/circulant_predicted_iterations"
+                                                                          : "preconditioner_choice/block_jacobi_predicted_iterations"));
     const double be = out.summary.number("preconditioner_choice/break_even_solves");
-    std::printf("  Number of solves %s: %s, CG %.0f iterations (predicted %.0f), break-even %.1f solves\n",
-                n.c_str(), chosen.back().c_str(), its.back(), predicted.back(), be);
-    EXPECT_GT(be, 1.0) << "one solve: the construction must cost more than Block Jacobi saves";
+    std::printf("  %s %s: %s, CG %.0f iterations (predicted %.0f), break-even %.1f solves\n", args[0].c_str(),
+                args.back().c_str(), c.c_str(), its.back(), predicted.back(), be);
+    EXPECT_GT(be, 1.0) << "one solve: the construction must cost more than the others save";
     EXPECT_LT(be, 1e6);
   }
-  EXPECT_EQ(chosen[0], "\"Block Jacobi\"");
-  EXPECT_EQ(chosen[1], "\"Approximate inverse\"");
-  EXPECT_LT(its[1], 0.5 * its[0]) << "the inverse must save CG iterations to be worth choosing";
-  // The model's CG iterations: Block Jacobi's from the probe's condition estimate within 3x;
-  // the inverse's from its residual, a bound that leaves out the eigenvalues of -A below sigma,
-  // so never far above what CG takes (sigma-limited at this size; the model against the
-  // measurements at larger sizes: benchmarks/inverse.md).
-  EXPECT_GT(predicted[0], its[0] / 3.0);
-  EXPECT_LT(predicted[0], 3.0 * its[0]);
-  EXPECT_GT(predicted[1], its[1] / 4.0);
-  EXPECT_LT(predicted[1], 1.5 * its[1]);
-  EXPECT_NEAR(u[1], u[0], 1e-6 * std::abs(u[0]));  // (CG to 1e-10; cond(-A) ~ 1e5)
+  EXPECT_EQ(chosen[0], "\"Circulant\"");
+  EXPECT_EQ(chosen[1], "\"Block Jacobi\"");
+  EXPECT_EQ(chosen[2], "\"Approximate inverse\"");
+  // (the inverse must save CG iterations to be worth choosing; at this size its iterations are
+  // sigma-limited, 56 against the circulant's 66, and the model's 16 is far below them: below)
+  EXPECT_LT(its[2], its[0]) << "the inverse must save CG iterations to be worth choosing";
+  // The model's CG iterations: the circulant's and Block Jacobi's from their probes' condition
+  // estimates within 3x; the inverse's from its residual, a bound that leaves out the eigenvalues
+  // of -A below sigma, so never far above what CG takes (sigma-limited at this size; the model
+  // against the measurements at larger sizes: benchmarks/inverse.md).
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_GT(predicted[k], its[k] / 3.0) << k;
+    EXPECT_LT(predicted[k], 3.0 * its[k]) << k;
+  }
+  EXPECT_GT(predicted[2], its[2] / 4.0);
+  EXPECT_LT(predicted[2], 1.5 * its[2]);
+  EXPECT_NEAR(u[2], u[0], 1e-6 * std::abs(u[0]));  // (CG to 1e-10; cond(-A) ~ 1e5)
 }
 
 // Non-uniform volumes: -A is not symmetric; CG is refused (cli_cg_nonuniform_volumes),

@@ -3,7 +3,7 @@
 // against Dense runs and the independent dense references of test/reference.
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
-#include "FracH2_FFTOperator_decl.hpp"
+#include "FracH2_GridFFTOperator_decl.hpp"
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "FracH2_TreeMap.hpp"

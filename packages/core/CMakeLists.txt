@@ -8,9 +8,11 @@ set(FRACH2_CORE_SOURCES
   src/FracH2_Png.cpp
   src/FracH2_H2Stats.cpp
   src/FracH2_H2Matrix.cpp
+  src/FracH2_H2MatrixHost.cpp
   src/FracH2_Memory.cpp
   src/FracH2_DeviceMatrix.cpp
-  src/FracH2_TreePartition.cpp)
+  src/FracH2_TreePartition.cpp
+  src/FracH2_HostParallel.cpp)
 add_library(frach2_core STATIC ${FRACH2_CORE_SOURCES})
 # The FFT operator on uniform grids (host only, Eigen's FFT; not part of the device library).
 target_sources(frach2_core PRIVATE src/FracH2_ToeplitzGridOperator.cpp)
@@ -27,7 +29,11 @@ file(GLOB FRACH2_CORE_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
 # Installed under include/frach2/ (#include <frach2/FracH2_...hpp>; include/frach2 is on the
 # targets' path too): the headers the public API needs; not the implementation-only ones
 # (test install_and_find_package checks the layout and builds an application against it).
-list(FILTER FRACH2_CORE_HEADERS EXCLUDE REGEX "FracH2_(H2Sampling[A-Za-z]*|Sampling[A-Za-z]*|Hyperpower|LeafBlockScaling)\\.hpp$")
+# Not installed: the member definitions and kernels of the apply (compiled into this library for
+# the host), the interpolation and compression builders (compiled into libfrach2_tpetra for the DD
+# kernel and AnyKernel), the sampling and the iteration of the approximate inverse.
+list(FILTER FRACH2_CORE_HEADERS EXCLUDE REGEX
+     "FracH2_(H2Matrix_def|H2Apply|H2ApplyHost|H2BlockKernels|H2Build|H2Compress|Compress(Core|Device|Distributed|Orthogonalize|Projection|Refinement|Truncation|Weights|Workspace)|BuildCompressedH2|CongruentBlocks|H2ErrorMeasurement|H2Slice|Chebyshev|H2Sampling[A-Za-z]*|Sampling[A-Za-z]*|Hyperpower|LeafBlockScaling)\\.hpp$")
 install(FILES ${FRACH2_CORE_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/frach2)
 
 # Core tests may use the fracdiff kernels once that package provides them.

@@ -5,7 +5,9 @@ add_library(frach2_tpetra
   src/FracH2_PreconditionerChoice.cpp
   src/FracH2_NearFieldPreconditioners.cpp
   src/FracH2_CollectiveStage.cpp
-  src/FracH2_BelosSolve.cpp)
+  src/FracH2_BelosSolve.cpp
+  src/FracH2_KernelOperatorDD.cpp
+  src/FracH2_KernelOperatorAny.cpp)
 target_include_directories(frach2_tpetra PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/frach2>)
 target_link_libraries(frach2_tpetra PUBLIC frach2_core frach2_fracdiff frach2_trilinos)
@@ -32,8 +34,6 @@ if(FRACH2_ENABLE_BENCHMARKS)
   target_link_libraries(frach2_bench_belos_kokkos PRIVATE frach2_tpetra)
 endif()
 
-# The FFT operator on uniform grids (Operator/Type = FFT): its Tpetra adapter's instantiation.
-target_sources(frach2_tpetra PRIVATE src/FracH2_FFTOperator.cpp)
-
-# The circulant preconditioner on uniform grids (Preconditioner = Circulant): its Tpetra adapter.
-target_sources(frach2_tpetra PRIVATE src/FracH2_CirculantOperator.cpp)
+# The FFT operator (Operator/Type = FFT) and the circulant preconditioner (Preconditioner =
+# Circulant) on uniform grids: their one Tpetra adapter's instantiations.
+target_sources(frach2_tpetra PRIVATE src/FracH2_GridFFTOperator.cpp)

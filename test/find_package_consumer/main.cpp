@@ -1,10 +1,13 @@
 // A Trilinos application using an installed FracH2 (headers under include/frach2/): the H2
 // operator and the approximate inverse through the library's factory (createFractionalSystem),
 // solved with Belos CG from the application's own code; the solution is checked against the
-// dense operator's residual, and one dense entry against the kernel evaluated directly.
+// dense operator's residual, and one dense entry against the kernel evaluated directly.  Then an
+// H2 operator of the application's own kernel (createKernelOperator: the library's compiled build
+// behind AnyKernel, no engine header installed) against the dense product of that kernel.
 #include <frach2/FracH2_DDKernel.hpp>
 #include <frach2/FracH2_DenseOperator_decl.hpp>
 #include <frach2/FracH2_FractionalSystem.hpp>
+#include <frach2/FracH2_KernelOperator.hpp>
 #include <frach2/FracH2_ParticleSet.hpp>
 
 #include <BelosLinearProblem.hpp>
@@ -15,8 +18,20 @@
 #include <Tpetra_Map.hpp>
 #include <Tpetra_MultiVector.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
+
+// The application's own kernel: k(x, y) = (2 + x.y / 16) exp(-|x - y|^2), symmetric, not a
+// function of x - y alone (FracH2_Kernels.hpp: the kernel concept).
+struct ScaledGaussian {
+  static constexpr bool is_symmetric = true;
+  int dim() const { return 2; }
+  double operator()(const double* x, const double* y) const {
+    const double dx = x[0] - y[0], dy = x[1] - y[1];
+    return (2.0 + (x[0] * y[0] + x[1] * y[1]) / 16.0) * std::exp(-(dx * dx + dy * dy));
+  }
+};
 
 int main(int argc, char** argv) {
   Tpetra::ScopeGuard guard(&argc, &argv);
@@ -72,6 +87,27 @@ int main(int argc, char** argv) {
     std::cout << "CG " << (converged ? "converged" : "did NOT converge") << " in " << solver->getNumIters()
               << " iterations; ||A U - q|| / ||q|| = " << nr[0] / nb[0] << " (dense A)\n";
     if (!converged || !(nr[0] / nb[0] < 1e-7) || solver->getNumIters() > 60) rc = 1;
+
+    // The application's own kernel (symmetric, not translation invariant): its H2 operator at 1e-8
+    // against the dense product of the same kernel.
+    const ScaledGaussian mine{};
+    Teuchos::ParameterList h2;
+    h2.set("Leaf size", 32);
+    h2.set("Compression tolerance", 1e-8);
+    const KernelOperator K = createKernelOperator(map, ps, mine, 0.0, h2);
+    auto denseMine = createDenseKernelOperator(map, ps, mine);
+    MV x(map, 2), y(map, 2), yd(map, 2);
+    x.randomize();
+    K.A->apply(x, y);
+    denseMine->apply(x, yd);
+    y.update(-1.0, yd, 1.0);
+    Teuchos::Array<double> ne(2), nd(2);
+    y.normInf(ne());
+    yd.normInf(nd());
+    const double err = std::max(ne[0] / nd[0], ne[1] / nd[1]);
+    std::cout << "own kernel: H2 operator in " << K.seconds << " s, ||K x - K_dense x|| / ||K_dense x|| = " << err
+              << " (64 sampled rows: " << K.sampledError << ")\n";
+    if (!(err < 1e-6) || !K.warnings.empty()) rc = 1;
   }
   return rc;
 }

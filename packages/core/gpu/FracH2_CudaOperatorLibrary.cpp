@@ -7,7 +7,7 @@
 // arrays.  Kokkos is initialised on first use (the process's device 0, or $FRACH2_CUDA_DEVICE)
 // and finalised at exit.
 #include "FracH2_DeviceMatrix.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_Memory.hpp"
 
 #include <Kokkos_Core.hpp>

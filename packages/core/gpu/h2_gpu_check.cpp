@@ -4,7 +4,8 @@
 //   frach2_h2_gpu_check [--n-side 256] [--alpha 1.5] [--m 10] [--eta 0.8] [--leaf 64]
 //                       [--reps 20] [--host-reps 3] [--tol 1e-12] [--accuracy-tol 1e-5]
 //                       [--seed 1] [--compress-eps 1e-5 (0: none)] [--no-host]
-//                       [--lanes 1,4,8,16,32] [--max-vectors 64] [--max-interp-vectors 64]
+//                       [--lanes 1,4,8,16,32] [--leaf-lanes L,...] [--max-vectors 64] [--max-interp-vectors 64]
+//                       [--profile] [--lean [--host-la] [--passes P]]
 //                       [--bad-input] [--inverse [--expect-u0 V]] [Kokkos options]
 //
 // One binary, four programs chosen by the command line (the GPU scripts carry and run the one

@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "FracH2_H2BlockKernels.hpp"  // detail::applyProfile
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 
 namespace h2_gpu_check {
 using HostDevice = Kokkos::Device<Kokkos::Serial, Kokkos::HostSpace>;

@@ -17,7 +17,7 @@
 #include <string>
 
 #include "FracH2_H2Build.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_Kernels.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_ParticleSet.hpp"

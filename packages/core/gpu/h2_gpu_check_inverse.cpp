@@ -20,7 +20,7 @@
 
 #include "FracH2_FundamentalSolution.hpp"
 #include "FracH2_H2Compress.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_Hyperpower.hpp"
 #include "FracH2_Kernels.hpp"
 #include "FracH2_ParticleSet.hpp"

@@ -21,7 +21,7 @@
 #include <vector>
 
 #include "FracH2_H2Compress.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_Kernels.hpp"
 #include "FracH2_ParticleSet.hpp"
 #include "h2_gpu_check.hpp"

@@ -44,7 +44,7 @@
 #include "FracH2_CompressionParams.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2ErrorMeasurement.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_PartExchange.hpp"
 #include "FracH2_TreePartition.hpp"
@@ -217,7 +217,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   // FracH2_H2Build.hpp, POINT NODES).
   const std::vector<int> ranks0 = interpolationRanks(T, m);
   // The dense layout (congruent blocks shared where the kernel allows it); a part's: its rows'.
-  const std::vector<i64> whole_dense_layout = denseLayoutFor<Kernel>(T, B, hp.share_congruent_dense);
+  const std::vector<i64> whole_dense_layout = denseLayoutFor(kernel, T, B, hp.share_congruent_dense);
   PartDenseLayout part_dense;
   if (part) part_dense = partDenseLayout(T, B, share, whole_dense_layout, symmetric);
   const std::vector<i64>& dense_layout = part ? part_dense.offsets : whole_dense_layout;
@@ -473,7 +473,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   st.congruent_nodes_shared = core.shared_nodes;
   // Congruent coupling blocks (translates of one another for a kernel of x - y) are evaluated,
   // and transformed in the weights, once per class (CongruentBlocks); the whole matrix only.
-  if (kernel_is_translation_invariant<Kernel>::value && cp.share_congruent_bases && !part)
+  if (kernelIsTranslationInvariant(kernel) && cp.share_congruent_bases && !part)
     core.block_congruence = &congruent;
   Elev = Kokkos::View<double*, mem>();
   Elev_h = decltype(Elev_h)();

@@ -110,7 +110,7 @@ CirculantPreconditioner::CirculantPreconditioner(const double* coords, const dou
                                                  const Kernel& kernel, CirculantType type, CirculantSize size,
                                                  const std::string& what)
     : type_(type), sizeRule_(size), what_(what) {
-  if (!detail::kernel_declares_translation_invariance<Kernel>::value)
+  if (!detail::kernelIsTranslationInvariant(kernel))
     throw std::invalid_argument(what +
                                 ": the kernel is not translation invariant (its type does not declare "
                                 "is_translation_invariant = true): a circulant needs k(x, y) = k(x - y)");

@@ -42,7 +42,7 @@
 #include "FracH2_CompressionParams.hpp"
 #include "FracH2_CompressWorkspace.hpp"
 #include "FracH2_H2Build.hpp"  // PrimaryBlocks
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_PartExchange.hpp"
 #include "FracH2_TreePartition.hpp"

@@ -33,7 +33,7 @@
 #include <vector>
 
 #include "FracH2_H2BlockKernels.hpp"  // toDevice
-#include "FracH2_H2Matrix.hpp"        // isDeviceOnlyMemory
+#include "FracH2_H2Matrix_def.hpp"        // isDeviceOnlyMemory
 #include "FracH2_Memory.hpp"          // checkDeviceErrors, isDeviceOnlyMemory
 
 namespace frach2 {

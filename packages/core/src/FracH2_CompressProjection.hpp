@@ -21,7 +21,7 @@
 #include "FracH2_CompressDevice.hpp"  // projectBlocksOnDevice
 #include "FracH2_CompressDistributed.hpp"  // exchangeNeeded
 #include "FracH2_CongruentBlocks.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_HostParallel.hpp"
 #include "FracH2_Memory.hpp"
 

@@ -31,7 +31,7 @@
 #include "FracH2_CompressionParams.hpp"
 #include "FracH2_CompressWorkspace.hpp"
 #include "FracH2_H2Build.hpp"  // denseNormSquared
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_HostParallel.hpp"
 #include "FracH2_Memory.hpp"
 #include "FracH2_PartExchange.hpp"

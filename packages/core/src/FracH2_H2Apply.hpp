@@ -1,6 +1,6 @@
 // FracH2_H2Apply.hpp -- the apply phases of H2Matrix (layout and phases: FracH2_H2Matrix.hpp):
 // multiplyClusterOrder (upsweeps, coupling, downsweep, leaves + dense near field), combine,
-// apply (input order) and applyClusterOrder.  Included at the end of FracH2_H2Matrix.hpp.
+// apply (input order) and applyClusterOrder.  Included at the end of FracH2_H2Matrix_def.hpp.
 #ifndef FRACH2_H2APPLY_HPP
 #define FRACH2_H2APPLY_HPP
 

@@ -43,25 +43,13 @@
 #include "FracH2_BlockTree.hpp"
 #include "FracH2_Chebyshev.hpp"
 #include "FracH2_ClusterTree.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
+#include "FracH2_H2Params.hpp"
 #include "FracH2_HostParallel.hpp"
+#include "FracH2_KernelTraits.hpp"
 #include "FracH2_TreePartition.hpp"
 
 namespace frach2 {
-
-/// Parameters of the interpolatory construction (names as in the XML parameter lists).
-struct H2Params {
-  std::int64_t leaf_size = 64;  ///< "Leaf size" (>= 1)
-  double eta = 0.8;             ///< "Eta" (> 0)
-  int cheb_points = 10;         ///< "Chebyshev points per dimension" m (>= 1), rank m^d
-  Admissibility admissibility = Admissibility::EtaTimesDistance;  ///< see FracH2_BlockTree.hpp
-  double min_gap = 0.0;  ///< "Minimum gap" between admissible boxes (absolute; see FracH2_BlockTree.hpp)
-  /// "Share congruent dense blocks": for a kernel k(x - y) (Kernel::is_translation_invariant),
-  /// near-field blocks whose point sets are one translation of another's are stored once
-  /// (congruentDenseBlockOffsets).  On a uniform grid this is nearly the whole near field
-  /// (benchmarks/paper/README.md).  Ignored for other kernels.
-  bool share_congruent_dense = true;
-};
 
 /// Seconds spent in each phase of fillByInterpolation (fenced).
 struct H2BuildTimings {
@@ -73,25 +61,14 @@ namespace detail {
 inline double wallSeconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
-template <class K, class = void>
-struct kernel_is_symmetric : std::false_type {};
-template <class K>
-struct kernel_is_symmetric<K, std::void_t<decltype(K::is_symmetric)>>
-    : std::integral_constant<bool, static_cast<bool>(K::is_symmetric)> {};
-/// Kernel::is_translation_invariant == true: k(x, y) depends on x - y alone (then congruent
-/// dense blocks may share storage, H2Params::share_congruent_dense).
-template <class K, class = void>
-struct kernel_is_translation_invariant : std::false_type {};
-template <class K>
-struct kernel_is_translation_invariant<K, std::void_t<decltype(K::is_translation_invariant)>>
-    : std::integral_constant<bool, static_cast<bool>(K::is_translation_invariant)> {};
 
 /// The dense layout of a new matrix built from `Kernel` on (T, B): congruent blocks shared
 /// when allowed and the kernel is translation-invariant (else the plain layout).
 template <class Kernel>
-std::vector<std::int64_t> denseLayoutFor(const ClusterTree& T, const BlockTree& B, bool share_congruent) {
+std::vector<std::int64_t> denseLayoutFor(const Kernel& kernel, const ClusterTree& T, const BlockTree& B,
+                                         bool share_congruent) {
   constexpr bool sym = kernel_is_symmetric<Kernel>::value;
-  if (share_congruent && kernel_is_translation_invariant<Kernel>::value)
+  if (share_congruent && kernelIsTranslationInvariant(kernel))
     return congruentDenseBlockOffsets(T, B, sym);
   return denseBlockOffsets(T, B, sym);
 }
@@ -485,7 +462,7 @@ H2Matrix<Device> buildH2Matrix(std::shared_ptr<const ClusterTree> tree,
   // the matrix's memory for nothing).
   const double t0 = detail::wallSeconds();
   H2Matrix<Device> A(tree, blocks, ranks, detail::kernel_is_symmetric<Kernel>::value, cheb_points,
-                     /*zero_fill=*/false, detail::denseLayoutFor<Kernel>(*tree, *blocks, share_congruent_dense));
+                     /*zero_fill=*/false, detail::denseLayoutFor(kernel, *tree, *blocks, share_congruent_dense));
   const double t_alloc = detail::wallSeconds() - t0;
   fillByInterpolation(A, kernel, cheb_points, timings);
   if (timings) timings->setup += t_alloc;  // offsets + (lazy) allocation
@@ -557,7 +534,7 @@ H2Matrix<Device> buildH2MatrixPart(const double* coords, std::int64_t n, int dim
   }
   constexpr bool symmetric = detail::kernel_is_symmetric<Kernel>::value;
   const PartDenseLayout layout = partDenseLayout(
-      *tree, *blocks, sh, detail::denseLayoutFor<Kernel>(*tree, *blocks, params.share_congruent_dense), symmetric);
+      *tree, *blocks, sh, detail::denseLayoutFor(kernel, *tree, *blocks, params.share_congruent_dense), symmetric);
   H2Matrix<Device> A(tree, blocks, ranks, symmetric, params.cheb_points, /*zero_fill=*/false, layout.offsets, sh);
   fillByInterpolation(A, kernel, params.cheb_points, nullptr, &layout);
   requireFiniteValues(A, "the kernel");

@@ -13,7 +13,7 @@
 
 #include <Kokkos_Core.hpp>
 
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_H2Slice.hpp"  // partHatExchange
 #include "FracH2_PartExchange.hpp"
 #include "FracH2_TreePartition.hpp"

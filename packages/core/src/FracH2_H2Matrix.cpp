@@ -1,5 +1,6 @@
 // FracH2_H2Matrix.cpp -- host-side helpers of the H2 matrix (memory estimate).
 #include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2BlockKernels.hpp"
 
 #include <cmath>
 #include <cstdio>

@@ -42,7 +42,7 @@
 
 #include "FracH2_BlockTree.hpp"
 #include "FracH2_ClusterTree.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_HostParallel.hpp"
 #include "FracH2_SamplingParams.hpp"
 #include "FracH2_SamplingPeeling.hpp"

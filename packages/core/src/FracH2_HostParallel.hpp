@@ -1,22 +1,15 @@
 // FracH2_HostParallel.hpp -- host threads for host-only loops (Debian's Kokkos is Serial-only).
+// The interface only: the persistent thread pool behind it is compiled into libfrach2_core
+// (FracH2_HostParallel.cpp), so that an application sees a parallel for, not the pool.
 #ifndef FRACH2_HOST_PARALLEL_HPP
 #define FRACH2_HOST_PARALLEL_HPP
 
 #include <algorithm>
 #include <atomic>
-#include <condition_variable>
 #include <cstdint>
-#include <cstdlib>
 #include <exception>
 #include <functional>
 #include <mutex>
-#include <system_error>
-#include <thread>
-#include <vector>
-
-#if defined(__linux__)
-#include <sched.h>
-#endif
 
 namespace frach2 {
 namespace detail {
@@ -25,135 +18,21 @@ namespace detail {
 /// CPUs this process may run on (its affinity mask: mpirun binding each rank to a core gives
 /// one thread per rank, not a rank's threads sharing its one core), else the hardware
 /// threads; at most 16.
-inline int hostThreads() {
-  static const int n = [] {
-    if (const char* e = std::getenv("FRACH2_HOST_THREADS")) {
-      const int v = std::atoi(e);
-      if (v >= 1) return v;
-    }
-    unsigned h = std::thread::hardware_concurrency();
-#if defined(__linux__)
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    if (sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0)
-      h = static_cast<unsigned>(CPU_COUNT(&set));
-#endif
-    return static_cast<int>(std::min(16u, std::max(1u, h)));
-  }();
-  return n;
-}
+int hostThreads();
 
-/// The host worker threads, started once on first use and kept for the process's life:
-/// starting threads per loop cost their start-up on every call and threw away each
-/// worker's thread_local scratch (the compression's per-node stacks, FracH2_CompressWorkspace.hpp)
-/// every time.  One job at a time: run(job, n) makes up to n - 1 workers and the calling
-/// thread call job() once each and returns when all have returned.  A call made while the
-/// pool is busy (from inside a job, or from a second user thread) is told so (returns
-/// false) and the caller runs its loop itself: no deadlock, no oversubscription.
-class HostThreadPool {
- public:
-  static HostThreadPool& instance() {
-    static HostThreadPool pool(hostThreads() - 1);
-    return pool;
-  }
+/// job() once on each of up to n threads (the pool's workers and the calling thread), returning
+/// when all have returned; false (nothing run) when the pool is busy (a call from inside a job,
+/// or while a second user thread's job runs) or has no workers: the caller then runs its loop
+/// itself (no deadlock, no oversubscription).  job catches its own exceptions.
+bool runOnHostThreads(const std::function<void()>& job, int n);
 
-  /// Workers started (may be fewer than asked if the process may not create threads).
-  int workers() const { return static_cast<int>(threads_.size()); }
+/// The pool's workers (hostThreads() - 1 unless the process may not create threads), starting
+/// it if need be; and the threads it has ever started (for tests: that stays at the workers
+/// however many loops run).
+int hostThreadPoolWorkers();
+int hostThreadsStarted();
 
-  /// Threads ever started by the pool (for tests: it stays at workers() however many loops run).
-  static std::atomic<int>& threadsStarted() {
-    static std::atomic<int> n(0);
-    return n;
-  }
-
-  template <class Job>
-  bool run(const Job& job, int n) {
-    // inside_job() first: try_lock on a mutex this thread already holds is undefined.
-    if (inside_job() || threads_.empty()) return false;
-    std::unique_lock<std::mutex> busy(busy_, std::try_to_lock);
-    if (!busy.owns_lock()) return false;
-    const int helpers = std::min(n - 1, workers());
-    {
-      std::lock_guard<std::mutex> lock(m_);
-      job_ = [&job] { job(); };
-      wanted_ = helpers;
-      taken_ = 0;
-      running_ = helpers;
-      ++generation_;
-    }
-    cv_start_.notify_all();
-    inside_job() = true;
-    job();
-    inside_job() = false;
-    std::unique_lock<std::mutex> lock(m_);
-    cv_done_.wait(lock, [&] { return running_ == 0; });
-    job_ = nullptr;
-    return true;
-  }
-
-  HostThreadPool(const HostThreadPool&) = delete;
-  HostThreadPool& operator=(const HostThreadPool&) = delete;
-
-  ~HostThreadPool() {
-    {
-      std::lock_guard<std::mutex> lock(m_);
-      stop_ = true;
-    }
-    cv_start_.notify_all();
-    for (auto& t : threads_) t.join();
-  }
-
- private:
-  explicit HostThreadPool(int n) {
-    threads_.reserve(std::max(0, n));
-    for (int k = 0; k < n; ++k) {
-      try {
-        threads_.emplace_back([this] { loop(); });
-        ++threadsStarted();
-      } catch (const std::system_error&) {
-        break;  // fewer workers; the caller takes their share
-      }
-    }
-  }
-
-  static bool& inside_job() {
-    thread_local bool inside = false;
-    return inside;
-  }
-
-  void loop() {
-    inside_job() = true;  // a loop inside a job runs on the thread that reached it
-    std::uint64_t seen = 0;
-    for (;;) {
-      std::function<void()> job;
-      {
-        std::unique_lock<std::mutex> lock(m_);
-        cv_start_.wait(lock, [&] { return stop_ || (generation_ != seen && taken_ < wanted_); });
-        if (stop_) return;
-        seen = generation_;
-        ++taken_;
-        job = job_;
-      }
-      job();  // the job catches its own exceptions (hostParallelFor's work does)
-      {
-        std::lock_guard<std::mutex> lock(m_);
-        --running_;
-      }
-      cv_done_.notify_one();
-    }
-  }
-
-  std::vector<std::thread> threads_;
-  std::mutex busy_;  // held by the one caller whose job runs
-  std::mutex m_;
-  std::condition_variable cv_start_, cv_done_;
-  std::function<void()> job_;
-  std::uint64_t generation_ = 0;
-  int wanted_ = 0, taken_ = 0, running_ = 0;
-  bool stop_ = false;
-};
-
-/// f(i) for i in [b, e) on hostThreads() threads (the persistent HostThreadPool plus the
+/// f(i) for i in [b, e) on hostThreads() threads (the persistent pool of FracH2_HostParallel.cpp plus the
 /// caller), dynamically scheduled (per-node work varies with the ranks).  Only for
 /// host-only loops whose iterations write disjoint outputs (the compression's Eigen work
 /// per node / block, the kernel evaluations of the construction on a Serial host):
@@ -187,7 +66,7 @@ void hostParallelFor(std::int64_t b, std::int64_t e, const F& f) {
     }
   };
   const int n = static_cast<int>(std::min<std::int64_t>(nt, e - b));
-  if (!HostThreadPool::instance().run(work, n)) work();
+  if (!runOnHostThreads(work, n)) work();
   if (err) std::rethrow_exception(err);
 }
 

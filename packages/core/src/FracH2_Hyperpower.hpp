@@ -104,7 +104,7 @@
 #include <Kokkos_Core.hpp>
 
 #include "FracH2_H2Compress.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_H2Sampling.hpp"
 #include "FracH2_HyperpowerStats.hpp"
 #include "FracH2_LeafBlockScaling.hpp"

@@ -26,7 +26,7 @@
 #include <Kokkos_Core.hpp>
 
 #include "FracH2_ClusterTree.hpp"
-#include "FracH2_H2Matrix.hpp"
+#include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_HostParallel.hpp"
 
 namespace frach2 {

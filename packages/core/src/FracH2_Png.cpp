@@ -56,11 +56,12 @@ void chunk(std::vector<unsigned char>& out, const char* type,
 
 }  // namespace
 
-void writePNG(const std::string& filename, int width, int height,
-              const std::vector<unsigned char>& rgb) {
+std::string encodePNG(int width, int height, const std::vector<unsigned char>& rgb, const std::string& comment) {
   if (width <= 0 || height <= 0 ||
       rgb.size() != static_cast<std::size_t>(width) * height * 3)
-    throw std::invalid_argument("frach2::writePNG: rgb must hold width*height*3 bytes");
+    throw std::invalid_argument("frach2::encodePNG: rgb must hold width*height*3 bytes (the image is " +
+                                std::to_string(width) + " x " + std::to_string(height) + ", rgb " +
+                                std::to_string(rgb.size()) + " bytes)");
   // Raw scanlines with filter byte 0.
   std::vector<unsigned char> raw;
   raw.reserve(static_cast<std::size_t>(height) * (3 * width + 1));
@@ -97,8 +98,19 @@ void writePNG(const std::string& filename, int width, int height,
   put32(ihdr, static_cast<std::uint32_t>(height));
   ihdr.insert(ihdr.end(), {8, 2, 0, 0, 0});  // 8-bit, RGB, deflate, filter 0, no interlace
   chunk(out, "IHDR", ihdr);
+  if (!comment.empty()) {
+    std::vector<unsigned char> text = {'C', 'o', 'm', 'm', 'e', 'n', 't', 0};
+    text.insert(text.end(), comment.begin(), comment.end());
+    chunk(out, "tEXt", text);
+  }
   chunk(out, "IDAT", z);
   chunk(out, "IEND", {});
+  return std::string(out.begin(), out.end());
+}
+
+void writePNG(const std::string& filename, int width, int height, const std::vector<unsigned char>& rgb,
+              const std::string& comment) {
+  const std::string out = encodePNG(width, height, rgb, comment);
   std::FILE* f = std::fopen(filename.c_str(), "wb");
   if (!f) throw std::runtime_error("frach2::writePNG: cannot open '" + filename + "' for writing");
   const std::size_t w = std::fwrite(out.data(), 1, out.size(), f);

@@ -9,10 +9,13 @@
 
 namespace frach2 {
 
-/// Minimal PNG encoder (8-bit RGB, uncompressed deflate blocks, own CRC-32/Adler-32).
-/// rgb: width*height*3 bytes, row-major from the top.
-void writePNG(const std::string& filename, int width, int height,
-              const std::vector<unsigned char>& rgb);
+/// The PNG file of an image (8-bit RGB, uncompressed deflate blocks, own CRC-32/Adler-32): rgb
+/// holds width*height*3 bytes, row-major from the top (std::invalid_argument otherwise); a
+/// non-empty `comment` goes into a tEXt chunk ("Comment").
+std::string encodePNG(int width, int height, const std::vector<unsigned char>& rgb, const std::string& comment = "");
+/// encodePNG written to `filename` (std::runtime_error naming it when it cannot be written).
+void writePNG(const std::string& filename, int width, int height, const std::vector<unsigned char>& rgb,
+              const std::string& comment = "");
 
 }  // namespace frach2
 

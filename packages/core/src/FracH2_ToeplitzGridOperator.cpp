@@ -1,6 +1,8 @@
 // FracH2_ToeplitzGridOperator.cpp -- grid detection, the spectrum and the FFT apply (see the header).
 #include "FracH2_ToeplitzGridOperator.hpp"
 
+#include <sstream>
+
 #include <unsupported/Eigen/FFT>
 
 #include <algorithm>
@@ -250,6 +252,14 @@ void ToeplitzGridOperator::apply(const double* X, std::size_t ldx, double* Y, st
       if (two) y1[p] = z.imag();
     }
   }
+}
+
+std::string ToeplitzGridOperator::description() const {
+  std::ostringstream os;
+  os << grid_.describe() << ", circulant ";
+  for (int k = 0; k < grid_.dim; ++k) os << (k ? " x " : "") << m_[k];
+  os << "; exact (block Toeplitz by FFT)";
+  return os.str();
 }
 
 }  // namespace frach2

@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "FracH2_HostParallel.hpp"
+#include "FracH2_KernelTraits.hpp"
 
 namespace frach2 {
 
@@ -63,11 +64,6 @@ namespace detail {
 void gridFFTPass(std::complex<double>* a, const std::array<std::int64_t, 3>& M, const std::array<std::int64_t, 3>& limit,
                  int axis, bool inverse);
 
-template <class K, class = void>
-struct kernel_declares_translation_invariance : std::false_type {};
-template <class K>
-struct kernel_declares_translation_invariance<K, std::void_t<decltype(K::is_translation_invariant)>>
-    : std::integral_constant<bool, static_cast<bool>(K::is_translation_invariant)> {};
 }  // namespace detail
 
 class ToeplitzGridOperator {
@@ -90,6 +86,8 @@ class ToeplitzGridOperator {
   const UniformGridShape& grid() const { return grid_; }
   /// Circulant (FFT) size per dimension (1 for k >= dim).
   const std::array<std::int64_t, 3>& fftSize() const { return m_; }
+  /// "the 81 x 81 grid, h = ..., circulant 162 x 162; exact (block Toeplitz by FFT)"
+  std::string description() const;
   /// Whether the spectrum is real (a symmetric kernel) and stored as such.
   bool realSpectrum() const { return !spectrumRe_.empty(); }
   /// Bytes kept between applies: the spectrum and the point -> grid positions.
@@ -126,7 +124,7 @@ template <class Kernel>
 ToeplitzGridOperator::ToeplitzGridOperator(const double* coords, const double* volumes, std::int64_t n, int dim,
                                            const Kernel& kernel, const std::string& what)
     : what_(what) {
-  if (!detail::kernel_declares_translation_invariance<Kernel>::value)
+  if (!detail::kernelIsTranslationInvariant(kernel))
     throw std::invalid_argument(what +
                                 ": the kernel is not translation invariant (its type does not declare "
                                 "is_translation_invariant = true): the FFT needs k(x, y) = k(x - y)");

@@ -11,7 +11,6 @@
 
 #include "FracH2_HostParallel.hpp"
 
-using frach2::detail::HostThreadPool;
 using frach2::detail::hostParallelFor;
 using frach2::detail::hostThreads;
 
@@ -45,8 +44,8 @@ TEST(HostParallel, EveryIndexOnce) {
 TEST(HostParallel, WorkersPersistAcrossLoops) {
   // 200 loops: with threads started per call every loop's helpers make their scratch anew
   // (>= 200 constructions); with the pool each thread makes it once.
-  HostThreadPool::instance();  // started (if this test runs alone)
-  const int before = HostThreadPool::threadsStarted();
+  frach2::detail::hostThreadPoolWorkers();  // started (if this test runs alone)
+  const int before = frach2::detail::hostThreadsStarted();
   std::atomic<long> sum(0);
   for (int rep = 0; rep < 200; ++rep) {
     hostParallelFor(0, 64, [&](std::int64_t i) {
@@ -60,8 +59,8 @@ TEST(HostParallel, WorkersPersistAcrossLoops) {
   }
   EXPECT_EQ(sum.load(), 200L * 63 * 64 / 2);
   EXPECT_LE(g_scratch_made.load(), hostThreads()) << "per-thread scratch was rebuilt across loops";
-  EXPECT_EQ(HostThreadPool::threadsStarted(), before) << "threads were started after the first loop";
-  EXPECT_EQ(HostThreadPool::instance().workers(), hostThreads() - 1);
+  EXPECT_EQ(frach2::detail::hostThreadsStarted(), before) << "threads were started after the first loop";
+  EXPECT_EQ(frach2::detail::hostThreadPoolWorkers(), hostThreads() - 1);
 }
 
 TEST(HostParallel, ExceptionReachesCallerAndPoolStaysUsable) {

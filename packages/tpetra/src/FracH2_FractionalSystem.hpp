@@ -37,7 +37,7 @@
 #pragma once
 
 #include "FracH2_ApproximateInverse_decl.hpp"
-#include "FracH2_CirculantOperator_decl.hpp"
+#include "FracH2_GridFFTOperator_decl.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Stats.hpp"

@@ -63,6 +63,31 @@ int cgIterationBound(double kappa, double tol) {
   return std::isfinite(its) ? static_cast<int>(std::min(its, 1e9)) : 1000000000;  // (kappa ~ inf: r rounded to 1)
 }
 
+/// CG's iterations to `tol` for a spectrum with a few large outliers: the Ritz values (ascending)
+/// of a short Lanczos run resolve the extreme eigenvalues first (a converged one recurs as a
+/// "ghost" copy: merged here), and CG removes an isolated eigenvalue in about one iteration, so the
+/// count is the outliers (from the top, groups of values within kOutlierGroup of the group's
+/// largest whose smallest is more than kOutlierGap x the next lower value: one iteration per
+/// distinct value) plus the CG bound on the rest, [ritz(0), the largest value left].  A circulant
+/// preconditioner leaves such a spectrum (a bulk up to 40-120 and 1-4 outliers of 10^2-10^3 on
+/// the DD kernel's grids): there the bound on the whole interval counts 3-8x too many
+/// (benchmarks/circulant.md, "Automatic").
+int cgIterationsAboveOutliers(const Eigen::VectorXd& ritz, double tol) {
+  constexpr double kOutlierGroup = 1.3, kOutlierGap = 1.5;
+  std::vector<double> d;
+  for (int k = 0; k < ritz.size(); ++k)
+    if (d.empty() || std::fabs(ritz(k) - d.back()) > 1e-6 * std::fabs(ritz(k))) d.push_back(ritz(k));
+  int top = static_cast<int>(d.size()) - 1, outliers = 0;
+  for (;;) {
+    int low = top;  // the group: d[low .. top]
+    while (low > 0 && d[low - 1] * kOutlierGroup >= d[top]) --low;
+    if (low < 2 || !(d[low] > kOutlierGap * d[low - 1])) break;
+    outliers += top - low + 1;
+    top = low - 1;
+  }
+  return outliers + cgIterationBound(d[top] / d[0], tol);
+}
+
 }  // namespace
 
 PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type>& negA,
@@ -70,7 +95,8 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
                                           double bjSetupSeconds, const Teuchos::RCP<const operator_type>& h2Operator,
                                           const H2Matrix<HostDevice>& h2Matrix,
                                           const Teuchos::ParameterList& inverseParams, int numberOfSolves,
-                                          double cgTolerance, double sourceSeconds, int probe) {
+                                          double cgTolerance, double sourceSeconds, int probe,
+                                          const Teuchos::RCP<const operator_type>& circulant) {
   const std::string who = "Preconditioner = Automatic: ";
   if (numberOfSolves < 1)
     throw std::invalid_argument(who + "\"Number of solves\" = " + std::to_string(numberOfSolves) +
@@ -98,59 +124,82 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   const int v = inverseParams.get<int>("Order");
   const double rtol = inverseParams.get<double>("Residual tolerance");
 
-  // 1. The probe: `probe` iterations of Block-Jacobi CG on a random right-hand side (the
-  //    Lanczos process of M^{-1}(-A)), timed.
+  // 1. The probe: `probe` iterations of CG preconditioned by M on a random right-hand side (the
+  //    Lanczos process of M^{-1}(-A)), timed: seconds per iteration and kappa from the Ritz values.
   const auto map = negA->getRangeMap();
-  multivector_type r(map, 1), z(map, 1), p(map, 1), q(map, 1);
-  fillRandom(r, 12345);
-  std::vector<double> alphas, betas;
-  Teuchos::Array<double> d1(1), d2(1);
-  comm->barrier();
-  const double t_probe = now();
-  blockJacobi->apply(r, z);
-  p.assign(z);
-  r.dot(z, d1());
-  double rz = d1[0];
-  for (int k = 0; k < probe; ++k) {
-    negA->apply(p, q);
-    p.dot(q, d2());
-    if (!(d2[0] > 0) || !(rz > 0))
-      throw std::runtime_error(who + "cannot judge this problem: -A preconditioned by Block Jacobi is not positive "
-                               "definite (CG curvature p.(-A)p = " + std::to_string(d2[0]) + ", r.z = " +
-                               std::to_string(rz) + " at probe iteration " +
-                               std::to_string(k + 1) + "); neither preconditioned CG applies");
-    const double a = rz / d2[0];
-    r.update(-a, q, 1.0);
-    blockJacobi->apply(r, z);
+  struct Probe {
+    double iteration_seconds = 0, kappa = 0, iterations_above_outliers = 0;
+  };
+  auto probeWith = [&](const operator_type& M, const std::string& name) {
+    multivector_type r(map, 1), z(map, 1), p(map, 1), q(map, 1);
+    fillRandom(r, 12345);
+    std::vector<double> alphas, betas;
+    Teuchos::Array<double> d1(1), d2(1);
+    comm->barrier();
+    const double t_probe = now();
+    M.apply(r, z);
+    p.assign(z);
     r.dot(z, d1());
-    if (d1[0] < 0 || !std::isfinite(d1[0]))
-      throw std::runtime_error(who + "cannot judge this problem: Block Jacobi is not positive definite (r.z = " +
-                               std::to_string(d1[0]) + " at probe iteration " + std::to_string(k + 1) +
-                               "); neither preconditioned CG applies");
-    const double b = d1[0] / rz;
-    p.update(1.0, z, b);
-    rz = d1[0];
-    alphas.push_back(a);
-    betas.push_back(b);
-    if (rz == 0) break;  // converged to rounding: the Ritz values so far are all there is
+    double rz = d1[0];
+    for (int k = 0; k < probe; ++k) {
+      negA->apply(p, q);
+      p.dot(q, d2());
+      if (!(d2[0] > 0) || !(rz > 0))
+        throw std::runtime_error(who + "cannot judge this problem: -A preconditioned by " + name +
+                                 " is not positive definite (CG curvature p.(-A)p = " + std::to_string(d2[0]) +
+                                 ", r.z = " + std::to_string(rz) + " at probe iteration " + std::to_string(k + 1) +
+                                 "); preconditioned CG does not apply");
+      const double a = rz / d2[0];
+      r.update(-a, q, 1.0);
+      M.apply(r, z);
+      r.dot(z, d1());
+      if (d1[0] < 0 || !std::isfinite(d1[0]))
+        throw std::runtime_error(who + "cannot judge this problem: " + name + " is not positive definite (r.z = " +
+                                 std::to_string(d1[0]) + " at probe iteration " + std::to_string(k + 1) +
+                                 "); preconditioned CG does not apply");
+      const double b = d1[0] / rz;
+      p.update(1.0, z, b);
+      rz = d1[0];
+      alphas.push_back(a);
+      betas.push_back(b);
+      if (rz == 0) break;  // converged to rounding: the Ritz values so far are all there is
+    }
+    Probe pr;
+    pr.iteration_seconds = maxOverRanks(*comm, (now() - t_probe) / std::max<std::size_t>(1, alphas.size()));
+    // Lanczos tridiagonal from the CG coefficients: T_kk = 1/a_k + b_{k-1}/a_{k-1},
+    // T_{k,k+1} = sqrt(b_k)/a_k.
+    const int m = static_cast<int>(alphas.size());
+    Eigen::MatrixXd T = Eigen::MatrixXd::Zero(m, m);
+    for (int k = 0; k < m; ++k) {
+      T(k, k) = 1.0 / alphas[k] + (k > 0 ? betas[k - 1] / alphas[k - 1] : 0.0);
+      if (k + 1 < m) T(k, k + 1) = T(k + 1, k) = std::sqrt(betas[k]) / alphas[k];
+    }
+    const Eigen::VectorXd ritz = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(T, Eigen::EigenvaluesOnly).eigenvalues();
+    if (!(ritz(0) > 0))
+      throw std::runtime_error(who + "cannot judge this problem: a Ritz value " + std::to_string(ritz(0)) +
+                               " <= 0 of -A preconditioned by " + name + " (not positive definite)");
+    // (the same estimate on every rank: the coefficients are global dot products)
+    pr.kappa = maxOverRanks(*comm, ritz(m - 1) / ritz(0));
+    pr.iterations_above_outliers = maxOverRanks(*comm, static_cast<double>(cgIterationsAboveOutliers(ritz, cgTolerance)));
+    return pr;
+  };
+  {
+    const Probe bj = probeWith(*blockJacobi, "Block Jacobi");
+    c.bj_iteration_seconds = bj.iteration_seconds;
+    c.condition_estimate = bj.kappa;
   }
-  c.bj_iteration_seconds = maxOverRanks(*comm, (now() - t_probe) / std::max<std::size_t>(1, alphas.size()));
-  // Lanczos tridiagonal from the CG coefficients: T_kk = 1/a_k + b_{k-1}/a_{k-1},
-  // T_{k,k+1} = sqrt(b_k)/a_k.
-  const int m = static_cast<int>(alphas.size());
-  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(m, m);
-  for (int k = 0; k < m; ++k) {
-    T(k, k) = 1.0 / alphas[k] + (k > 0 ? betas[k - 1] / alphas[k - 1] : 0.0);
-    if (k + 1 < m) T(k, k + 1) = T(k + 1, k) = std::sqrt(betas[k]) / alphas[k];
-  }
-  const Eigen::VectorXd ritz = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(T, Eigen::EigenvaluesOnly).eigenvalues();
-  if (!(ritz(0) > 0))
-    throw std::runtime_error(who + "cannot judge this problem: a Ritz value " + std::to_string(ritz(0)) +
-                             " <= 0 of -A preconditioned by Block Jacobi (not positive definite)");
-  c.condition_estimate = ritz(m - 1) / ritz(0);
-  {  // (the same estimate on every rank: the coefficients are global dot products)
-    double k0 = c.condition_estimate;
-    c.condition_estimate = maxOverRanks(*comm, k0);
+  if (!circulant.is_null()) {
+    // (the circulant is built from the grid alone, deterministically: every rank has one or none;
+    // a probe that finds it indefinite leaves it out, named in the reason)
+    try {
+      const Probe cp = probeWith(*circulant, "the circulant");
+      c.circulant_considered = true;
+      c.circulant_iteration_seconds = cp.iteration_seconds;
+      c.circulant_condition_estimate = cp.kappa;
+      c.circulant_iterations = static_cast<int>(std::ceil(kCirculantIterationFactor * cp.iterations_above_outliers));
+    } catch (const std::runtime_error& e) {
+      c.circulant_note = e.what();
+    }
   }
   c.bj_iterations =
       static_cast<int>(std::ceil(kBlockJacobiIterationFactor * cgIterationBound(c.condition_estimate, cgTolerance)));
@@ -212,14 +261,20 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
     }
   }
   c.inverse_construction_seconds = c.hyperpower_iterations * perIteration;
-  // Break-even: the fewest solves for which some iterate's total is below Block Jacobi's.
+  // The cheaper of Block Jacobi and the circulant per solve (neither has a construction to pay
+  // back: both are set up by now), then the inverse against it.
+  const bool circulantFirst = c.circulant_considered && c.circulantTotal() < c.blockJacobiTotal();
+  const double perSolve = circulantFirst ? c.circulant_iterations * c.circulant_iteration_seconds
+                                         : c.bj_iterations * c.bj_iteration_seconds;
+  // Break-even: the fewest solves for which some iterate's total is below that one's.
   c.break_even_solves = std::numeric_limits<double>::infinity();
   for (std::size_t k = 0; k < buildAt.size(); ++k) {
-    const double saving = c.bj_iterations * c.bj_iteration_seconds - itsAt[k] * c.inverse_iteration_seconds;
+    const double saving = perSolve - itsAt[k] * c.inverse_iteration_seconds;
     if (saving > 0)
       c.break_even_solves = std::min(c.break_even_solves, buildAt[k] / saving);
   }
-  c.choice = c.inverseTotal() < c.blockJacobiTotal() ? "Approximate inverse" : "Block Jacobi";
+  const double bestOther = circulantFirst ? c.circulantTotal() : c.blockJacobiTotal();
+  c.choice = c.inverseTotal() < bestOther ? "Approximate inverse" : circulantFirst ? "Circulant" : "Block Jacobi";
   c.probe_seconds = maxOverRanks(*comm, now() - t_begin);
   std::ostringstream os;
   os << std::setprecision(3) << c.choice << " for " << numberOfSolves << (numberOfSolves == 1 ? " solve" : " solves")
@@ -230,7 +285,13 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
      << " products x " << c.column_seconds * 1e3 << " ms; " << c.inverse_iterations << " CG iterations x "
      << c.inverse_iteration_seconds * 1e3 << " ms";
   if (c.source_seconds > 0) os << "; its H2 operator built for this in " << c.source_seconds << " s";
-  os << "); break-even after ";
+  os << ")";
+  if (c.circulant_considered)
+    os << ", circulant " << c.circulantTotal() << " s (" << c.circulant_iterations << " CG iterations x "
+       << c.circulant_iteration_seconds * 1e3 << " ms, kappa ~ " << c.circulant_condition_estimate << ")";
+  else if (!c.circulant_note.empty())
+    os << ", circulant left out (" << c.circulant_note << ")";
+  os << "; the inverse's break-even against " << (circulantFirst ? "the circulant" : "Block Jacobi") << " after ";
   if (std::isfinite(c.break_even_solves))
     os << std::max(1.0, std::ceil(c.break_even_solves)) << " solves";
   else

@@ -1,10 +1,11 @@
-// FracH2_PreconditionerChoice.hpp -- "Preconditioner = Automatic": Block Jacobi or the
-// approximate inverse, whichever is predicted to reach the answers of "Number of solves" CG
-// solves with one matrix sooner.
+// FracH2_PreconditionerChoice.hpp -- "Preconditioner = Automatic": Block Jacobi, the circulant (on
+// a uniform grid of equal volumes) or the approximate inverse, whichever is predicted to reach the
+// answers of "Number of solves" CG solves with one matrix soonest.
 //
 //   PreconditionerChoice c = choosePreconditioner(negA, blockJacobi, bjSetupSeconds, h2Operator,
-//                                                 h2Matrix, inverseParams, numberOfSolves, cgTolerance);
-//   c.choice   // "Block Jacobi" or "Approximate inverse"; c.reason says why, with the numbers
+//                                                 h2Matrix, inverseParams, numberOfSolves, cgTolerance,
+//                                                 sourceSeconds, probe, circulant);
+//   c.choice   // "Block Jacobi", "Circulant" or "Approximate inverse"; c.reason says why, with the numbers
 //
 // THE MODEL (every input measured on this problem, on this machine, before either is used;
 // its constants are measured ratios, benchmarks/inverse.md "Automatic"):
@@ -17,6 +18,12 @@
 //           I_BJ = ceil(sqrt(kappa)/2 ln(2/tol)) (the CG bound) x kBlockJacobiIterationFactor
 //           (after a short probe the smallest Ritz value is too large, so kappa is
 //           underestimated; the factor is the measured ratio).
+//   Circulant, n solves (when one is given, i.e. the points are a uniform grid): n x I_C x t_C,
+//     measured as Block Jacobi's, by the same probe with the circulant; I_C = kCirculantIterationFactor
+//     x (its probe's outliers at the top of its Ritz values + the CG bound on the rest of its Ritz
+//     interval): the circulant leaves a bulk of eigenvalues up to 40-120 and a few outliers of
+//     10^2-10^3, which CG removes in about one iteration each, where the bound on the whole
+//     interval counts 3-8x too many.  Its setup (milliseconds, an FFT) is in neither total.
 //   Approximate inverse, n solves:   T_build + n x I_X x t_X
 //     T_build = P x T_iter,  T_iter = S x (2v - 1) x kProductCost x t_col / kProductShare
 //       t_col  seconds per column of a many-vector product with the H2 matrix the inverse's
@@ -36,7 +43,8 @@
 //       kProductShare   the products' share of a construction (a measured ratio).
 //     I_X  = I(r_P) = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r)),
 //     t_X  = t_BJ - (Block Jacobi's apply) + kInverseApplyRatio x (one apply of h2Operator).
-//   Break-even: the number of solves from which the inverse's total is the smaller.  Both totals
+//   Break-even: the number of solves from which the inverse's total is smaller than the cheaper
+//   of the other two.  Both totals
 //   count from the choice on: Block Jacobi is set up by then (the probe needs it) whichever is
 //   chosen, so its setup is in neither (the inverse's construction includes its own start).  The plan is a prediction: the library's
 //   TIME TO SOLUTION rule then decides from the measured iterations, so the iterate built can
@@ -65,7 +73,7 @@
 namespace frach2 {
 
 struct PreconditionerChoice {
-  std::string choice;          ///< "Block Jacobi" or "Approximate inverse"
+  std::string choice;          ///< "Block Jacobi", "Circulant" or "Approximate inverse"
   std::string reason;          ///< one line: the prediction that decided, with its numbers
   int number_of_solves = 1;
   double probe_seconds = 0;    ///< the measurements behind the prediction (probe CG, applies)
@@ -91,6 +99,15 @@ struct PreconditionerChoice {
   double blockJacobiTotal() const {
     return static_cast<double>(number_of_solves) * bj_iterations * bj_iteration_seconds;
   }
+  // Circulant (on a uniform grid of equal volumes: measured like Block Jacobi, by its own probe)
+  bool circulant_considered = false;       ///< a circulant was given and its probe found it positive definite
+  std::string circulant_note;              ///< why a given circulant was left out ("" otherwise)
+  double circulant_iteration_seconds = 0;  ///< measured: one CG iteration with the circulant
+  double circulant_condition_estimate = 0; ///< kappa(C^{-1}(-A)) from its probe
+  int circulant_iterations = 0;            ///< predicted CG iterations per solve
+  double circulantTotal() const {
+    return static_cast<double>(number_of_solves) * circulant_iterations * circulant_iteration_seconds;
+  }
   double inverseTotal() const {
     return inverse_construction_seconds +
            static_cast<double>(number_of_solves) * inverse_iterations * inverse_iteration_seconds;
@@ -100,6 +117,7 @@ struct PreconditionerChoice {
 /// Measured ratios of the model: their calibration is in benchmarks/inverse.md, "Automatic: the
 /// model against the measurements".
 constexpr double kBlockJacobiIterationFactor = 1.25;
+constexpr double kCirculantIterationFactor = 0.8;
 constexpr double kColumnsPerDenseColumnPerLevel = 0.445;
 constexpr int kExtraIterations = 2;
 constexpr double kProductCost = 0.65;
@@ -119,6 +137,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
                                           double bjSetupSeconds, const Teuchos::RCP<const operator_type>& h2Operator,
                                           const H2Matrix<HostDevice>& h2Matrix,
                                           const Teuchos::ParameterList& inverseParams, int numberOfSolves,
-                                          double cgTolerance, double sourceSeconds = 0, int probe = 30);
+                                          double cgTolerance, double sourceSeconds = 0, int probe = 30,
+                                          const Teuchos::RCP<const operator_type>& circulant = Teuchos::null);
 
 }  // namespace frach2

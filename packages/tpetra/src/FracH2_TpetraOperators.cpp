@@ -1,7 +1,7 @@
 // Explicit instantiation of FracH2's Tpetra operators for the types Debian's
 // Trilinos instantiates (FracH2_TpetraTypes.hpp).  Users include only _decl headers.
 #include "FracH2_DenseOperator_def.hpp"
-#include "FracH2_ScaledOperator_decl.hpp"
+#include "FracH2_ShiftedOperator_decl.hpp"
 #include "FracH2_H2Operator_def.hpp"
 #include "FracH2_DistributedH2Operator_def.hpp"
 #include "FracH2_BlockJacobi_def.hpp"
@@ -41,7 +41,7 @@ template class ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 
 Teuchos::RCP<const operator_type> negatedOperator(const Teuchos::RCP<const operator_type>& A) {
   if (A.is_null()) throw std::invalid_argument("negatedOperator: the operator is null");
-  return Teuchos::rcp(new ScaledOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(A, -1.0));
+  return Teuchos::rcp(new ShiftedOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(A, -1.0));
 }
 Teuchos::RCP<const operator_type> shiftedOperator(const Teuchos::RCP<const operator_type>& A, double c, double shift) {
   if (!std::isfinite(c) || !std::isfinite(shift))
@@ -86,8 +86,9 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "points)", Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(0.0, 1.0)));
   p->set("H2", h2, "The H2 operator A (H2Operator::getValidParameters, steady-solve defaults)");
   p->set("Preconditioner", std::string("Automatic"),
-         "Preconditioner of -A: \"Automatic\" (Block Jacobi or the approximate inverse, whichever is predicted "
-         "to reach the answers of \"Number of solves\" CG solves to \"Convergence tolerance\" sooner: "
+         "Preconditioner of -A: \"Automatic\" (Block Jacobi, the circulant on a uniform grid of equal volumes, "
+         "or the approximate inverse, whichever is predicted to reach the answers of \"Number of solves\" CG "
+         "solves to \"Convergence tolerance\" soonest: "
          "FracH2_PreconditionerChoice.hpp; FractionalSystem::choice says which and why), \"Approximate inverse\" "
          "(hyperpower H2 inverse of -A + sigma I, sublist \"Approximate inverse\"), \"Block Jacobi\" (exact "
          "inverses of k-d tree blocks of \"Block size\" points), \"Ifpack2\" (Ifpack2's \"Ifpack2 "
@@ -321,6 +322,13 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
                               p.get<bool>("Automatic m")).A;
     sys.preconditionerSourceSeconds = secondsSince(tSource);
   }
+  auto circulant = [&] {
+    return collectiveStage(comm, "circulant", [&] {
+      return createCirculantPreconditioner(map, particles, alpha, smoothingLength,
+                                           circulantTypeFromName(p.get<std::string>("Circulant type")),
+                                           circulantSizeFromName(p.get<std::string>("Circulant size")));
+    });
+  };
   auto blockJacobi = [&] {
     return collectiveStage(comm, "block-jacobi", [&] {
       return createBlockJacobiPreconditioner(map, particles, alpha, smoothingLength, p.get<int>("Block size"),
@@ -331,14 +339,28 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     const auto tBJ = std::chrono::steady_clock::now();
     Teuchos::RCP<const operator_type> bj = blockJacobi();
     const double bjSetup = secondsSince(tBJ);
+    // The circulant where the points are a uniform grid (its refusal elsewhere, or of an indefinite
+    // circulant on a coarse grid, is the same on every rank: the particles are): ms to build.
+    Teuchos::RCP<const operator_type> circ;
+    std::string circulantRefusal;
+    try {
+      circ = circulant();
+    } catch (const std::invalid_argument& e) {
+      circulantRefusal = e.what();
+    }
     Teuchos::ParameterList ip(p.sublist("Approximate inverse"));
     ip.validateParametersAndSetDefaults(*Inverse::getValidParameters());
     sys.choice = collectiveStage(comm, "preconditioner-choice", [&] {
       return choosePreconditioner(sys.negA, bj, bjSetup, h2, h2->part(), ip, p.get<int>("Number of solves"),
-                                  p.get<double>("Convergence tolerance"), sys.preconditionerSourceSeconds);
+                                  p.get<double>("Convergence tolerance"), sys.preconditionerSourceSeconds, 30, circ);
     });
+    if (circ.is_null()) {  // (the refusal, e.g. "not a full uniform grid", in the choice's reason too)
+      sys.choice.circulant_note = circulantRefusal;
+      sys.choice.reason += "; circulant left out (" + circulantRefusal + ")";
+    }
     which = sys.choice.choice;
     if (which == "Block Jacobi") sys.preconditioner = bj;
+    if (which == "Circulant") sys.preconditioner = circ;
   }
   if (which == "Approximate inverse") {
     Teuchos::ParameterList invList(p.sublist("Approximate inverse"));
@@ -377,12 +399,8 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
       sys.preconditioner = createMueLuPreconditioner(sys.nearField, p.sublist("MueLu"), &particles);
     }
     });
-  } else if (which == "Circulant") {
-    sys.preconditioner = collectiveStage(comm, "circulant", [&] {
-      return createCirculantPreconditioner(map, particles, alpha, smoothingLength,
-                                           circulantTypeFromName(p.get<std::string>("Circulant type")),
-                                           circulantSizeFromName(p.get<std::string>("Circulant size")));
-    });
+  } else if (which == "Circulant" && sys.preconditioner.is_null()) {
+    sys.preconditioner = circulant();
   } else if (which == "Diagonal") {
     sys.preconditioner = createDiagonalPreconditioner(map, particles, alpha, smoothingLength);
   } else if (which == "Block Jacobi" && sys.preconditioner.is_null()) {

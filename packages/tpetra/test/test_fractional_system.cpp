@@ -7,7 +7,7 @@
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
-#include "FracH2_FFTOperator_decl.hpp"
+#include "FracH2_GridFFTOperator_decl.hpp"
 #include "FracH2_FractionalSystem.hpp"
 #include "FracH2_ParticleSet.hpp"
 
@@ -22,6 +22,7 @@
 #include <functional>
 #include <limits>
 #include <string>
+#include <utility>
 
 namespace {
 using namespace frach2;
@@ -30,6 +31,7 @@ constexpr double kAlpha = 1.5;
 
 struct Problem {
   explicit Problem(int nx = 21) : ps(makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {nx, nx, 1})) {}
+  explicit Problem(ParticleSet points) : ps(std::move(points)) {}
   ParticleSet ps;
   double s = 2 * ps.spacing;
   Teuchos::RCP<const map_type> map = Teuchos::rcp(new map_type(ps.size(), 0, Tpetra::getDefaultComm()));
@@ -120,27 +122,46 @@ TEST(FractionalSystem, DefaultsSolveLikeTheDenseSystem) {
   EXPECT_TRUE(none.preconditioner.is_null());
 }
 
-// The default, Automatic: one solve gets Block Jacobi (the inverse's construction costs more
-// than its iterations save), and says so; many solves get the approximate inverse.
+// The default, Automatic: one solve on a uniform grid gets the circulant (4-7x fewer CG
+// iterations than Block Jacobi at the same cost per iteration, benchmarks/circulant.md), on a
+// disk (no grid: no circulant) Block Jacobi; each says why; many solves get the approximate inverse.
 TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   // (41 x 41: at 21 x 21 CG converges superlinearly, far below the CG bound the model uses, and
-  // the choice for one solve is a toss-up; here Block Jacobi wins by a clear margin)
+  // the choice for one solve is a toss-up; here the cheaper per-solve side wins by a clear margin)
   const Problem pb(41);
   const FractionalSystem one = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, Teuchos::ParameterList());
-  EXPECT_EQ(one.choice.choice, "Block Jacobi") << one.choice.reason;
+  EXPECT_EQ(one.choice.choice, "Circulant") << one.choice.reason;
+  EXPECT_TRUE(one.choice.circulant_considered);
   EXPECT_TRUE(one.approximateInverse.is_null());
   ASSERT_FALSE(one.preconditioner.is_null());
-  EXPECT_NE(one.choice.reason.find("break-even"), std::string::npos) << one.choice.reason;
+  EXPECT_NE(one.preconditioner->description().find("ircul"), std::string::npos) << one.preconditioner->description();
+  EXPECT_LT(one.choice.circulantTotal(), one.choice.blockJacobiTotal()) << one.choice.reason;
+  EXPECT_NE(one.choice.reason.find("break-even against the circulant"), std::string::npos) << one.choice.reason;
   EXPECT_GT(one.choice.break_even_solves, 1.0);
   EXPECT_TRUE(std::isfinite(one.choice.break_even_solves)) << "many solves must make the inverse pay";
+  Teuchos::RCP<multivector_type> X1, X2, X3;
+  const SolveResult r1 = cg(one, pb, X1);
+  ASSERT_TRUE(r1.converged);
+  // the circulant's predicted iterations (its probe's condition estimate) against CG's
+  EXPECT_GT(one.choice.circulant_iterations, r1.iterations / 2.0) << one.choice.reason;
+  EXPECT_LT(one.choice.circulant_iterations, 2.0 * r1.iterations) << one.choice.reason;
+  EXPECT_LT(one.choice.circulant_iterations, one.choice.bj_iterations);
+
+  const Problem disk(makeDiskGrid(2, 4.0, 41));
+  const FractionalSystem onDisk = createFractionalSystem(disk.map, disk.ps, kAlpha, disk.s, Teuchos::ParameterList());
+  EXPECT_EQ(onDisk.choice.choice, "Block Jacobi") << onDisk.choice.reason;
+  EXPECT_FALSE(onDisk.choice.circulant_considered);
+  EXPECT_NE(onDisk.choice.circulant_note.find("uniform grid"), std::string::npos) << onDisk.choice.circulant_note;
+  EXPECT_NE(onDisk.choice.reason.find("circulant left out"), std::string::npos) << onDisk.choice.reason;
+  EXPECT_NE(onDisk.choice.reason.find("break-even against Block Jacobi"), std::string::npos) << onDisk.choice.reason;
+
   Teuchos::ParameterList many;
   many.set("Number of solves", 1000000);
   const FractionalSystem lots = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, many);
   EXPECT_EQ(lots.choice.choice, "Approximate inverse") << lots.choice.reason;
   EXPECT_FALSE(lots.approximateInverse.is_null());
-  Teuchos::RCP<multivector_type> X1, X2;
-  const SolveResult r1 = cg(one, pb, X1), r2 = cg(lots, pb, X2);
-  ASSERT_TRUE(r1.converged && r2.converged);
+  const SolveResult r2 = cg(lots, pb, X2);
+  ASSERT_TRUE(r2.converged);
   EXPECT_LT(r2.iterations, r1.iterations);
   const Eigen::VectorXd u1 = pb.gathered(*X1), u2 = pb.gathered(*X2);
   EXPECT_LT((u1 - u2).norm() / u1.norm(), 1e-6);  // (two CG solves to 1e-10; cond(-A) ~ 1e4 here)

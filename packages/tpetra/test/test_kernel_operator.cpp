@@ -19,6 +19,7 @@
 #include <cmath>
 #include <random>
 #include <string>
+#include <type_traits>
 
 namespace {
 using namespace frach2;
@@ -240,6 +241,60 @@ TEST(KernelOperator, DenseAndFFTFactoriesGiveTheExactOperator) {
   const ParticleSet cloud = randomCloud(169, 5);
   expectError([&] { createFFTKernelOperator(map, cloud, kernel); }, "uniform grid");
   expectError([&] { createDenseKernelOperator(map, cloud, WrongDimensionKernel{}); }, "the kernel is 3D");
+}
+
+// An application's kernel reaches the library's compiled build behind AnyKernel
+// (FracH2_KernelTraits.hpp): symmetric or not, its traits kept.  The same Gaussian declared
+// symmetric and translation invariant, symmetric only, and neither: each applies like the dense
+// product; the symmetric ones store half the coupling pairs, the translation-invariant one shares
+// its congruent dense blocks (on a grid nearly the whole near field).
+struct SymmetricGaussianKernel : GaussianKernel {
+  static constexpr bool is_symmetric = true;
+};
+struct SymmetricOnlyGaussianKernel {
+  GaussianKernel g;
+  static constexpr bool is_symmetric = true;
+  KOKKOS_INLINE_FUNCTION int dim() const { return 2; }
+  KOKKOS_INLINE_FUNCTION double operator()(const double* x, const double* y) const { return g(x, y); }
+};
+struct PlainGaussianKernel {
+  GaussianKernel g;
+  KOKKOS_INLINE_FUNCTION int dim() const { return 2; }
+  KOKKOS_INLINE_FUNCTION double operator()(const double* x, const double* y) const { return g(x, y); }
+};
+TEST(KernelOperator, AnApplicationsKernelKeepsItsTraitsThroughTheCompiledBuild) {
+  static_assert(std::is_same<AnyKernelFor<SymmetricGaussianKernel>, AnyKernel<true>>::value, "");
+  static_assert(std::is_same<AnyKernelFor<PlainGaussianKernel>, AnyKernel<false>>::value, "");
+  EXPECT_TRUE(AnyKernel<true>(SymmetricGaussianKernel{{0.3}}).translationInvariant());
+  EXPECT_FALSE(AnyKernel<true>(SymmetricOnlyGaussianKernel{{0.3}}).translationInvariant());
+  const ParticleSet grid = makeUniformGrid(2, {-1, -1, 0}, {1, 1, 0}, {33, 33, 1});
+  auto map = Teuchos::rcp(new map_type(grid.size(), 0, Tpetra::getDefaultComm()));
+  const GaussianKernel g{0.3};
+  Eigen::MatrixXd A(grid.size(), grid.size());
+  for (std::int64_t i = 0; i < grid.size(); ++i)
+    for (std::int64_t j = 0; j < grid.size(); ++j) A(i, j) = g(&grid.coords[2 * i], &grid.coords[2 * j]) * grid.volumes[j];
+  multivector_type X(map, 2), Yd(map, 2);
+  X.randomize();
+  denseApply(A, X, Yd);
+  Teuchos::ParameterList h2;
+  h2.set("Leaf size", 32);
+  h2.set("Compression tolerance", 1e-8);
+  auto run = [&](const auto& kernel) {
+    const KernelOperator op = createKernelOperator(map, grid, kernel, 0.0, h2);
+    multivector_type Y(map, 2);
+    op.A->apply(X, Y);
+    EXPECT_LT(relativeDifference(Y, Yd), 1e-7);
+    EXPECT_TRUE(op.warnings.empty());
+    return op.A->part().memoryStats();
+  };
+  const H2MemoryStats both = run(SymmetricGaussianKernel{{0.3}});
+  const H2MemoryStats symmetricOnly = run(SymmetricOnlyGaussianKernel{g});
+  const H2MemoryStats plain = run(PlainGaussianKernel{g});
+  // (the storage of a whole matrix: on several ranks a part shares its blocks only within itself)
+  if (map->getComm()->getSize() > 1) return;
+  EXPECT_LT(both.dense_bytes * 10, symmetricOnly.dense_bytes) << "congruent dense blocks not shared";
+  EXPECT_LT(symmetricOnly.coupling_bytes, plain.coupling_bytes * 0.7) << "symmetric pairs not stored once";
+  EXPECT_LT(symmetricOnly.dense_bytes, plain.dense_bytes * 0.7);
 }
 
 TEST(ShiftedOperator, IsCTimesTheOperatorPlusTheShift) {

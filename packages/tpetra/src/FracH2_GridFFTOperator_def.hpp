@@ -1,11 +1,10 @@
 #pragma once
 
-#include "FracH2_CirculantOperator_decl.hpp"
+#include "FracH2_GridFFTOperator_decl.hpp"
 
 #include <Tpetra_Map.hpp>
 
 #include <sstream>
-
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -13,21 +12,22 @@
 
 namespace frach2 {
 
-template <class SC, class LO, class GO, class NO>
-CirculantOperator<SC, LO, GO, NO>::CirculantOperator(const Teuchos::RCP<const map_type>& rowMap,
-                                         std::shared_ptr<const CirculantPreconditioner> engine)
+template <class Engine, class SC, class LO, class GO, class NO>
+GridFFTOperator<Engine, SC, LO, GO, NO>::GridFFTOperator(const Teuchos::RCP<const map_type>& rowMap,
+                                                         std::shared_ptr<const Engine> engine)
     : base_type(rowMap), engine_(std::move(engine)) {
-  if (!engine_) throw std::invalid_argument("Circulant preconditioner: null engine (CirculantPreconditioner)");
+  const std::string name = GridFFTEngineNames<Engine>::name;
+  if (!engine_) throw std::invalid_argument(name + ": null engine");
   if (static_cast<GO>(engine_->size()) != this->globalSize())
-    throw std::invalid_argument("Circulant preconditioner: the row map has " + std::to_string(this->globalSize()) +
-                                " global entries but the Circulant preconditioner's grid has " + std::to_string(engine_->size()) +
+    throw std::invalid_argument(name + ": the row map has " + std::to_string(this->globalSize()) +
+                                " global entries but the " + name + "'s grid has " + std::to_string(engine_->size()) +
                                 " points");
 }
 
-template <class SC, class LO, class GO, class NO>
-void CirculantOperator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,
-                                                 std::size_t nv) const {
-  static_assert(std::is_same<SC, double>::value, "CirculantOperator: Scalar must be double");
+template <class Engine, class SC, class LO, class GO, class NO>
+void GridFFTOperator<Engine, SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal,
+                                                             std::size_t ldy, std::size_t nv) const {
+  static_assert(std::is_same<SC, double>::value, "GridFFTOperator: Scalar must be double");
   const std::size_t n = static_cast<std::size_t>(this->globalSize());
   const std::size_t nLocal = this->rowMap_->getNodeNumElements();
   // One rank holding rows 0 .. N-1 in order: the product straight into Y.
@@ -44,10 +44,10 @@ void CirculantOperator<SC, LO, GO, NO>::applyLocalRows(const SC* xFull, std::siz
   }
 }
 
-template <class SC, class LO, class GO, class NO>
-std::string CirculantOperator<SC, LO, GO, NO>::description() const {
+template <class Engine, class SC, class LO, class GO, class NO>
+std::string GridFFTOperator<Engine, SC, LO, GO, NO>::description() const {
   std::ostringstream os;
-  os << "frach2::CirculantOperator: N = " << this->getRangeMap()->getGlobalNumElements() << " on "
+  os << GridFFTEngineNames<Engine>::className << ": N = " << this->getRangeMap()->getGlobalNumElements() << " on "
      << this->getRangeMap()->getComm()->getSize() << " rank(s); " << engine_->description() << ", "
      << engine_->memoryBytes() / 1e6 << " MB on every rank; x gathered on every rank per apply";
   return os.str();
