@@ -165,7 +165,7 @@ TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
   EXPECT_EQ(chosen[1], "\"Block Jacobi\"");
   EXPECT_EQ(chosen[2], "\"Approximate inverse\"");
   // (the inverse must save CG iterations to be worth choosing; at this size its iterations are
-  // sigma-limited, 56 against the circulant's 66, and the model's 16 is far below them: below)
+  // sigma-limited, close to the circulant's, and the model predicts fewer: the bounds below)
   EXPECT_LT(its[2], its[0]) << "the inverse must save CG iterations to be worth choosing";
   // The model's CG iterations: the circulant's and Block Jacobi's from their probes' condition
   // estimates within 3x; the inverse's from its residual, a bound that leaves out the eigenvalues

@@ -69,9 +69,9 @@ int cgIterationBound(double kappa, double tol) {
 /// count is the outliers (from the top, groups of values within kOutlierGroup of the group's
 /// largest whose smallest is more than kOutlierGap x the next lower value: one iteration per
 /// distinct value) plus the CG bound on the rest, [ritz(0), the largest value left].  A circulant
-/// preconditioner leaves such a spectrum (a bulk up to 40-120 and 1-4 outliers of 10^2-10^3 on
-/// the DD kernel's grids): there the bound on the whole interval counts 3-8x too many
-/// (benchmarks/circulant.md, "Automatic").
+/// preconditioner leaves such a spectrum (a bulk of eigenvalues and a few large outliers from
+/// the grid's boundary), where the bound on the whole interval counts far too many
+/// (benchmarks/circulant.md, "Automatic with the circulant").
 int cgIterationsAboveOutliers(const Eigen::VectorXd& ritz, double tol) {
   constexpr double kOutlierGroup = 1.3, kOutlierGap = 1.5;
   std::vector<double> d;

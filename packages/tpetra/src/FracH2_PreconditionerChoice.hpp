@@ -21,9 +21,9 @@
 //   Circulant, n solves (when one is given, i.e. the points are a uniform grid): n x I_C x t_C,
 //     measured as Block Jacobi's, by the same probe with the circulant; I_C = kCirculantIterationFactor
 //     x (its probe's outliers at the top of its Ritz values + the CG bound on the rest of its Ritz
-//     interval): the circulant leaves a bulk of eigenvalues up to 40-120 and a few outliers of
-//     10^2-10^3, which CG removes in about one iteration each, where the bound on the whole
-//     interval counts 3-8x too many.  Its setup (milliseconds, an FFT) is in neither total.
+//     interval): the circulant leaves a bulk of eigenvalues and a few large outliers, which CG
+//     removes in about one iteration each, where the bound on the whole interval counts far too
+//     many (benchmarks/circulant.md).  Its setup (an FFT) is in neither total.
 //   Approximate inverse, n solves:   T_build + n x I_X x t_X
 //     T_build = P x T_iter,  T_iter = S x (2v - 1) x kProductCost x t_col / kProductShare
 //       t_col  seconds per column of a many-vector product with the H2 matrix the inverse's

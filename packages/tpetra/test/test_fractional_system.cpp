@@ -122,8 +122,8 @@ TEST(FractionalSystem, DefaultsSolveLikeTheDenseSystem) {
   EXPECT_TRUE(none.preconditioner.is_null());
 }
 
-// The default, Automatic: one solve on a uniform grid gets the circulant (4-7x fewer CG
-// iterations than Block Jacobi at the same cost per iteration, benchmarks/circulant.md), on a
+// The default, Automatic: one solve on a uniform grid gets the circulant (far fewer CG
+// iterations than Block Jacobi at about the same cost per iteration, benchmarks/circulant.md), on a
 // disk (no grid: no circulant) Block Jacobi; each says why; many solves get the approximate inverse.
 TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   // (41 x 41: at 21 x 21 CG converges superlinearly, far below the CG bound the model uses, and
