@@ -396,6 +396,8 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("block_jacobi_predicted_iterations", static_cast<long long>(choice.bj_iterations))
         .set("block_jacobi_iteration_seconds", choice.bj_iteration_seconds)
         .set("condition_estimate", choice.condition_estimate)
+        .set("block_jacobi_probe_iterations", static_cast<long long>(choice.bj_probe_iterations))
+        .set("block_jacobi_probe_stopped", choice.bj_probe_stopped)
         .set("inverse_predicted_seconds", choice.inverseTotal())
         .set("inverse_predicted_construction_seconds", choice.inverse_construction_seconds)
         .set("inverse_predicted_iterations", static_cast<long long>(choice.inverse_iterations))
@@ -405,6 +407,7 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("dense_sampling_columns", static_cast<long long>(choice.dense_columns))
         .set("coupling_levels", static_cast<long long>(choice.coupling_levels))
         .set("column_seconds", choice.column_seconds)
+        .set("column_seconds_measured", choice.column_seconds_measured)
         .set("break_even_solves", std::isfinite(choice.break_even_solves) ? choice.break_even_solves : -1.0)
         .set("circulant_considered", choice.circulant_considered);
     if (choice.circulant_considered)

@@ -124,102 +124,92 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   const int v = inverseParams.get<int>("Order");
   const double rtol = inverseParams.get<double>("Residual tolerance");
 
-  // 1. The probe: `probe` iterations of CG preconditioned by M on a random right-hand side (the
-  //    Lanczos process of M^{-1}(-A)), timed: seconds per iteration and kappa from the Ritz values.
+  // 1. The probes: CG preconditioned by M on a random right-hand side (the Lanczos process of
+  //    M^{-1}(-A)), timed: seconds per iteration and kappa from the Ritz values.  Block Jacobi's
+  //    and the circulant's run side by side, one iteration each in turn, so that Block Jacobi's can
+  //    stop as soon as it cannot win (below).
   const auto map = negA->getRangeMap();
-  struct Probe {
-    double iteration_seconds = 0, kappa = 0, iterations_above_outliers = 0;
-  };
-  auto probeWith = [&](const operator_type& M, const std::string& name) {
-    multivector_type r(map, 1), z(map, 1), p(map, 1), q(map, 1);
-    fillRandom(r, 12345);
+  struct ProbeLane {
+    const operator_type* M = nullptr;
+    std::string name;
+    Teuchos::RCP<multivector_type> r, z, p, q;
     std::vector<double> alphas, betas;
-    Teuchos::Array<double> d1(1), d2(1);
+    double rz = 0, seconds = 0;
+    bool running = false;
+  };
+  auto startLane = [&](ProbeLane& L, const operator_type& M, const std::string& name) {
+    L.M = &M;
+    L.name = name;
+    L.r = Teuchos::rcp(new multivector_type(map, 1));
+    L.z = Teuchos::rcp(new multivector_type(map, 1));
+    L.p = Teuchos::rcp(new multivector_type(map, 1));
+    L.q = Teuchos::rcp(new multivector_type(map, 1));
+    fillRandom(*L.r, 12345);
     comm->barrier();
-    const double t_probe = now();
-    M.apply(r, z);
-    p.assign(z);
-    r.dot(z, d1());
-    double rz = d1[0];
-    for (int k = 0; k < probe; ++k) {
-      negA->apply(p, q);
-      p.dot(q, d2());
-      if (!(d2[0] > 0) || !(rz > 0))
-        throw std::runtime_error(who + "cannot judge this problem: -A preconditioned by " + name +
-                                 " is not positive definite (CG curvature p.(-A)p = " + std::to_string(d2[0]) +
-                                 ", r.z = " + std::to_string(rz) + " at probe iteration " + std::to_string(k + 1) +
-                                 "); preconditioned CG does not apply");
-      const double a = rz / d2[0];
-      r.update(-a, q, 1.0);
-      M.apply(r, z);
-      r.dot(z, d1());
-      if (d1[0] < 0 || !std::isfinite(d1[0]))
-        throw std::runtime_error(who + "cannot judge this problem: " + name + " is not positive definite (r.z = " +
-                                 std::to_string(d1[0]) + " at probe iteration " + std::to_string(k + 1) +
-                                 "); preconditioned CG does not apply");
-      const double b = d1[0] / rz;
-      p.update(1.0, z, b);
-      rz = d1[0];
-      alphas.push_back(a);
-      betas.push_back(b);
-      if (rz == 0) break;  // converged to rounding: the Ritz values so far are all there is
-    }
-    Probe pr;
-    pr.iteration_seconds = maxOverRanks(*comm, (now() - t_probe) / std::max<std::size_t>(1, alphas.size()));
-    // Lanczos tridiagonal from the CG coefficients: T_kk = 1/a_k + b_{k-1}/a_{k-1},
-    // T_{k,k+1} = sqrt(b_k)/a_k.
-    const int m = static_cast<int>(alphas.size());
+    const double t0 = now();
+    M.apply(*L.r, *L.z);
+    L.p->assign(*L.z);
+    Teuchos::Array<double> d(1);
+    L.r->dot(*L.z, d());
+    L.rz = d[0];
+    L.seconds += now() - t0;
+    L.running = true;
+  };
+  // One CG iteration of the lane; false once it has converged to rounding (its Ritz values so far
+  // are all there is).  std::runtime_error where M^{-1}(-A) is found not positive definite.
+  auto stepLane = [&](ProbeLane& L) {
+    const double t0 = now();
+    Teuchos::Array<double> d1(1), d2(1);
+    negA->apply(*L.p, *L.q);
+    L.p->dot(*L.q, d2());
+    if (!(d2[0] > 0) || !(L.rz > 0))
+      throw std::runtime_error(who + "cannot judge this problem: -A preconditioned by " + L.name +
+                               " is not positive definite (CG curvature p.(-A)p = " + std::to_string(d2[0]) +
+                               ", r.z = " + std::to_string(L.rz) + " at probe iteration " +
+                               std::to_string(L.alphas.size() + 1) + "); preconditioned CG does not apply");
+    const double a = L.rz / d2[0];
+    L.r->update(-a, *L.q, 1.0);
+    L.M->apply(*L.r, *L.z);
+    L.r->dot(*L.z, d1());
+    if (d1[0] < 0 || !std::isfinite(d1[0]))
+      throw std::runtime_error(who + "cannot judge this problem: " + L.name + " is not positive definite (r.z = " +
+                               std::to_string(d1[0]) + " at probe iteration " + std::to_string(L.alphas.size() + 1) +
+                               "); preconditioned CG does not apply");
+    const double b = d1[0] / L.rz;
+    L.p->update(1.0, *L.z, b);
+    L.rz = d1[0];
+    L.alphas.push_back(a);
+    L.betas.push_back(b);
+    L.seconds += now() - t0;
+    if (L.rz == 0 || static_cast<int>(L.alphas.size()) >= probe) L.running = false;
+  };
+  // The lane's Ritz values (ascending), from the CG coefficients' Lanczos tridiagonal:
+  // T_kk = 1/a_k + b_{k-1}/a_{k-1}, T_{k,k+1} = sqrt(b_k)/a_k.  (The same on every rank: the
+  // coefficients are global dot products.)
+  auto ritzOf = [&](const ProbeLane& L) {
+    const int m = static_cast<int>(L.alphas.size());
     Eigen::MatrixXd T = Eigen::MatrixXd::Zero(m, m);
     for (int k = 0; k < m; ++k) {
-      T(k, k) = 1.0 / alphas[k] + (k > 0 ? betas[k - 1] / alphas[k - 1] : 0.0);
-      if (k + 1 < m) T(k, k + 1) = T(k + 1, k) = std::sqrt(betas[k]) / alphas[k];
+      T(k, k) = 1.0 / L.alphas[k] + (k > 0 ? L.betas[k - 1] / L.alphas[k - 1] : 0.0);
+      if (k + 1 < m) T(k, k + 1) = T(k + 1, k) = std::sqrt(L.betas[k]) / L.alphas[k];
     }
     const Eigen::VectorXd ritz = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(T, Eigen::EigenvaluesOnly).eigenvalues();
     if (!(ritz(0) > 0))
       throw std::runtime_error(who + "cannot judge this problem: a Ritz value " + std::to_string(ritz(0)) +
-                               " <= 0 of -A preconditioned by " + name + " (not positive definite)");
-    // (the same estimate on every rank: the coefficients are global dot products)
-    pr.kappa = maxOverRanks(*comm, ritz(m - 1) / ritz(0));
-    pr.iterations_above_outliers = maxOverRanks(*comm, static_cast<double>(cgIterationsAboveOutliers(ritz, cgTolerance)));
-    return pr;
+                               " <= 0 of -A preconditioned by " + L.name + " (not positive definite)");
+    return ritz;
   };
-  {
-    const Probe bj = probeWith(*blockJacobi, "Block Jacobi");
-    c.bj_iteration_seconds = bj.iteration_seconds;
-    c.condition_estimate = bj.kappa;
-  }
-  if (!circulant.is_null()) {
-    // (the circulant is built from the grid alone, deterministically: every rank has one or none;
-    // a probe that finds it indefinite leaves it out, named in the reason)
-    try {
-      const Probe cp = probeWith(*circulant, "the circulant");
-      c.circulant_considered = true;
-      c.circulant_iteration_seconds = cp.iteration_seconds;
-      c.circulant_condition_estimate = cp.kappa;
-      c.circulant_iterations = static_cast<int>(std::ceil(kCirculantIterationFactor * cp.iterations_above_outliers));
-    } catch (const std::runtime_error& e) {
-      c.circulant_note = e.what();
-    }
-  }
-  c.bj_iterations =
-      static_cast<int>(std::ceil(kBlockJacobiIterationFactor * cgIterationBound(c.condition_estimate, cgTolerance)));
+  auto perIterationSeconds = [&](const ProbeLane& L) {
+    return maxOverRanks(*comm, L.seconds / std::max<std::size_t>(1, L.alphas.size()));
+  };
+  auto bjIterationsAt = [&](double kappa) {
+    return static_cast<int>(std::ceil(kBlockJacobiIterationFactor * cgIterationBound(kappa, cgTolerance)));
+  };
+  auto circulantIterationsAt = [&](const Eigen::VectorXd& ritz) {
+    return static_cast<int>(std::ceil(kCirculantIterationFactor * cgIterationsAboveOutliers(ritz, cgTolerance)));
+  };
 
-  // 2. Applies: Block Jacobi's and the H2 operator's (one vector), and the H2 operator's
-  //    64-column product (the inverse's sampling runs 64 columns per product).
-  multivector_type x1(map, 1), y1(map, 1);
-  fillRandom(x1, 7);
-  const double t_bj1 = maxOverRanks(*comm, bestTime(3, [&] { blockJacobi->apply(x1, y1); }));
-  const auto hmap = h2Operator->getDomainMap();
-  multivector_type h1(hmap, 1), g1(h2Operator->getRangeMap(), 1);
-  fillRandom(h1, 8);
-  const double t_h2 = maxOverRanks(*comm, bestTime(3, [&] { h2Operator->apply(h1, g1); }));
-  multivector_type h64(hmap, 64), g64(h2Operator->getRangeMap(), 64);
-  fillRandom(h64, 9);
-  const int P = comm->getSize();
-  // (the inverse is built whole on every rank: the whole product's work falls on each)
-  c.column_seconds = maxOverRanks(*comm, bestTime(2, [&] { h2Operator->apply(h64, g64); })) / 64.0 * P;
-
-  // 3. The inverse's construction.
+  // The inverse's sampled columns per iteration (from the block tree alone).
   // (the part's block tree may be a rank's rows only: the largest over the ranks)
   c.dense_columns =
       static_cast<std::int64_t>(maxOverRanks(*comm, static_cast<double>(denseSamplingColumns(h2Matrix))));
@@ -231,16 +221,25 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
     c.columns_per_iteration = static_cast<std::int64_t>(
         std::llround(c.dense_columns * (1.0 + kColumnsPerDenseColumnPerLevel * c.coupling_levels)));
   }
-  // Per iterate p: its residual from the recursion, its construction so far, CG's iterations with
-  // it; the inverse is built to the p with the smallest total for numberOfSolves solves, as the
+  // The inverse's model for given kappa, seconds per product column and per CG iteration: per
+  // iterate p its residual from the recursion, its construction so far, CG's iterations with it;
+  // the inverse is built to the p with the smallest total for numberOfSolves solves, as the
   // library's TIME TO SOLUTION rule (which Automatic turns on) stops it, or to Residual tolerance.
-  c.inverse_iteration_seconds = std::max(0.0, c.bj_iteration_seconds - t_bj1) + kInverseApplyRatio * t_h2;
-  const double perIteration =
-      static_cast<double>(c.columns_per_iteration) * (2 * v - 1) * kProductCost * c.column_seconds / kProductShare;
-  std::vector<double> buildAt, itsAt;  // per iterate p (1-based: index p - 1)
-  {
-    const int maxIt = inverseParams.get<int>("Iterations");
-    double mu = 1.0 / std::max(1.0, c.condition_estimate), bestTotal = std::numeric_limits<double>::infinity();
+  // Its total only grows with each input (a larger kappa: a worse residual at every p).
+  struct InverseModelInputs {
+    double kappa = 0, columnSeconds = 0, iterationSeconds = 0;
+  };
+  struct InverseModel {
+    double total = std::numeric_limits<double>::infinity(), residual = 0, perIteration = 0;
+    int iterations = 0, cgIterations = 0;
+    std::vector<double> buildAt, itsAt;  // per candidate iterate
+  };
+  const int maxIt = inverseParams.get<int>("Iterations");
+  auto inverseModel = [&](const InverseModelInputs& in) {
+    InverseModel m;
+    m.perIteration =
+        static_cast<double>(c.columns_per_iteration) * (2 * v - 1) * kProductCost * in.columnSeconds / kProductShare;
+    double mu = 1.0 / std::max(1.0, in.kappa);
     for (int p = 1; p <= maxIt; ++p) {
       // the first kExtraIterations only rescale (benchmarks/inverse.md), then mu <- 1 - (1 - mu)^v
       if (p > kExtraIterations) mu = 1.0 - std::pow(1.0 - mu, v);
@@ -248,18 +247,129 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
       const int its = cgIterationBound((1.0 + r) / (1.0 - r), cgTolerance);
       // (the rescaling iterates are no better than Block Jacobi: not candidates)
       if (p <= kExtraIterations && p < maxIt) continue;
-      buildAt.push_back(p * perIteration);
-      itsAt.push_back(its);
-      const double total = p * perIteration + static_cast<double>(numberOfSolves) * its * c.inverse_iteration_seconds;
-      if (total < bestTotal) {
-        bestTotal = total;
-        c.hyperpower_iterations = p;
-        c.inverse_iterations = its;
-        c.inverse_residual = r;
+      m.buildAt.push_back(p * m.perIteration);
+      m.itsAt.push_back(its);
+      const double total = p * m.perIteration + static_cast<double>(numberOfSolves) * its * in.iterationSeconds;
+      if (total < m.total) {
+        m.total = total;
+        m.iterations = p;
+        m.cgIterations = its;
+        m.residual = r;
       }
       if (rtol > 0 && r < rtol) break;
     }
+    return m;
+  };
+
+  // The H2 operator's one-vector apply: the inverse's lower bound during the probes needs it.
+  const auto hmap = h2Operator->getDomainMap();
+  multivector_type h1(hmap, 1), g1(h2Operator->getRangeMap(), 1);
+  fillRandom(h1, 8);
+  const double t_h2 = maxOverRanks(*comm, bestTime(3, [&] { h2Operator->apply(h1, g1); }));
+  const int P = comm->getSize();
+  // (the inverse is built whole on every rank: the whole product's work falls on each)
+  const double columnSecondsLowerBound = t_h2 / kManyVectorSpeedupBound * P;
+
+  ProbeLane bjLane, cLane;
+  startLane(bjLane, *blockJacobi, "Block Jacobi");
+  if (!circulant.is_null()) {
+    // (the circulant is built from the grid alone, deterministically: every rank has one or none;
+    // a probe that finds it indefinite leaves it out, named in the reason)
+    try {
+      startLane(cLane, *circulant, "the circulant");
+    } catch (const std::runtime_error& e) {
+      c.circulant_note = e.what();
+    }
   }
+  while (bjLane.running || cLane.running) {
+    if (bjLane.running) stepLane(bjLane);
+    if (cLane.running) {
+      try {
+        stepLane(cLane);
+      } catch (const std::runtime_error& e) {
+        c.circulant_note = e.what();
+        cLane = ProbeLane();
+      }
+    }
+    // Block Jacobi's probe stops once it cannot win: its kappa estimate only grows with the
+    // iterations (the extreme Ritz values move outwards), so its predicted total so far is a lower
+    // bound of the full probe's; where that bound, and the inverse's (at this kappa, with the
+    // many-vector products at their fastest, kManyVectorSpeedupBound), are kDecisiveMargin x the
+    // circulant's predicted total, the rest of its probe would change nothing.
+    const int k = static_cast<int>(bjLane.alphas.size());
+    if (bjLane.running && !cLane.alphas.empty() && k >= kMinimumProbe) {
+      const double kappa = [&] {
+        const Eigen::VectorXd ritz = ritzOf(bjLane);
+        return ritz(ritz.size() - 1) / ritz(0);
+      }();
+      double circulantSoFar = std::numeric_limits<double>::infinity();
+      try {  // (an indefinite circulant is left out after the probes, with the reason)
+        circulantSoFar = static_cast<double>(numberOfSolves) * circulantIterationsAt(ritzOf(cLane));
+      } catch (const std::runtime_error&) {
+      }
+      circulantSoFar *= perIterationSeconds(cLane);
+      const double bjSoFar = static_cast<double>(numberOfSolves) * bjIterationsAt(kappa) * perIterationSeconds(bjLane);
+      InverseModelInputs in;
+      in.kappa = kappa;
+      in.columnSeconds = columnSecondsLowerBound;
+      in.iterationSeconds = kInverseApplyRatio * t_h2;  // (t_X without Block Jacobi's CG work: lower)
+      if (bjSoFar > kDecisiveMargin * circulantSoFar &&
+          inverseModel(in).total > kDecisiveMargin * circulantSoFar) {
+        bjLane.running = false;
+        c.bj_probe_stopped = true;
+      }
+    }
+  }
+  c.bj_probe_iterations = static_cast<int>(bjLane.alphas.size());
+  {
+    const Eigen::VectorXd ritz = ritzOf(bjLane);
+    c.bj_iteration_seconds = perIterationSeconds(bjLane);
+    c.condition_estimate = maxOverRanks(*comm, ritz(ritz.size() - 1) / ritz(0));
+  }
+  if (!cLane.alphas.empty()) {
+    try {
+      const Eigen::VectorXd ritz = ritzOf(cLane);
+      c.circulant_considered = true;
+      c.circulant_iteration_seconds = perIterationSeconds(cLane);
+      c.circulant_condition_estimate = maxOverRanks(*comm, ritz(ritz.size() - 1) / ritz(0));
+      c.circulant_iterations =
+          static_cast<int>(maxOverRanks(*comm, static_cast<double>(circulantIterationsAt(ritz))));
+    } catch (const std::runtime_error& e) {
+      c.circulant_note = e.what();
+    }
+  }
+  c.bj_iterations = bjIterationsAt(c.condition_estimate);
+
+  // 2. Applies: Block Jacobi's (one vector), and the H2 operator's 64-column product (the
+  //    inverse's sampling runs 64 columns per product), measured only where the inverse could
+  //    win: with the products at their fastest its total must be below the cheaper of the others.
+  multivector_type x1(map, 1), y1(map, 1);
+  fillRandom(x1, 7);
+  const double t_bj1 = maxOverRanks(*comm, bestTime(3, [&] { blockJacobi->apply(x1, y1); }));
+  const bool inverseMayWin =
+      inverseModel({c.condition_estimate, columnSecondsLowerBound,
+                    std::max(0.0, c.bj_iteration_seconds - t_bj1) + kInverseApplyRatio * t_h2})
+          .total < std::min(c.blockJacobiTotal(),
+                            c.circulant_considered ? c.circulantTotal() : std::numeric_limits<double>::infinity());
+  if (inverseMayWin) {
+    multivector_type h64(hmap, 64), g64(h2Operator->getRangeMap(), 64);
+    fillRandom(h64, 9);
+    // (the inverse is built whole on every rank: the whole product's work falls on each)
+    c.column_seconds = maxOverRanks(*comm, bestTime(2, [&] { h2Operator->apply(h64, g64); })) / 64.0 * P;
+  } else {
+    c.column_seconds = columnSecondsLowerBound;
+    c.column_seconds_measured = false;
+  }
+
+  // 3. The inverse's construction and its CG, at the final kappa.
+  c.inverse_iteration_seconds = std::max(0.0, c.bj_iteration_seconds - t_bj1) + kInverseApplyRatio * t_h2;
+  const InverseModel im = inverseModel({c.condition_estimate, c.column_seconds, c.inverse_iteration_seconds});
+  c.hyperpower_iterations = im.iterations;
+  c.inverse_iterations = im.cgIterations;
+  c.inverse_residual = im.residual;
+  const std::vector<double>& buildAt = im.buildAt;
+  const std::vector<double>& itsAt = im.itsAt;
+  const double perIteration = im.perIteration;
   c.inverse_construction_seconds = c.hyperpower_iterations * perIteration;
   // The cheaper of Block Jacobi and the circulant per solve (neither has a construction to pay
   // back: both are set up by now), then the inverse against it.
@@ -278,12 +388,20 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   c.probe_seconds = maxOverRanks(*comm, now() - t_begin);
   std::ostringstream os;
   os << std::setprecision(3) << c.choice << " for " << numberOfSolves << (numberOfSolves == 1 ? " solve" : " solves")
-     << ": predicted Block Jacobi " << c.blockJacobiTotal() << " s (" << c.bj_iterations << " CG iterations x "
-     << c.bj_iteration_seconds * 1e3 << " ms, kappa ~ " << c.condition_estimate << "), approximate inverse "
-     << c.inverseTotal() << " s (construction " << c.inverse_construction_seconds << " s: "
-     << c.hyperpower_iterations << " iterations to a residual ~" << c.inverse_residual << " x " << c.columns_per_iteration << " columns x " << (2 * v - 1)
-     << " products x " << c.column_seconds * 1e3 << " ms; " << c.inverse_iterations << " CG iterations x "
-     << c.inverse_iteration_seconds * 1e3 << " ms";
+     << ": predicted Block Jacobi " << (c.bj_probe_stopped ? ">= " : "") << c.blockJacobiTotal() << " s ("
+     << c.bj_iterations << " CG iterations x " << c.bj_iteration_seconds * 1e3 << " ms, kappa ~ "
+     << c.condition_estimate;
+  if (c.bj_probe_stopped)
+    os << "; its probe stopped after " << c.bj_probe_iterations << " iterations, where this lower bound was "
+       << kDecisiveMargin << "x the circulant's";
+  os << "), approximate inverse " << (c.column_seconds_measured ? "" : ">= ") << c.inverseTotal()
+     << " s (construction " << c.inverse_construction_seconds << " s: " << c.hyperpower_iterations
+     << " iterations to a residual ~" << c.inverse_residual << " x " << c.columns_per_iteration << " columns x "
+     << (2 * v - 1) << " products x " << c.column_seconds * 1e3 << " ms"
+     << (c.column_seconds_measured ? "" : " (not measured: the one-vector apply / " +
+                                              std::to_string(static_cast<int>(kManyVectorSpeedupBound)) +
+                                              ", faster than any many-vector product, loses already)")
+     << "; " << c.inverse_iterations << " CG iterations x " << c.inverse_iteration_seconds * 1e3 << " ms";
   if (c.source_seconds > 0) os << "; its H2 operator built for this in " << c.source_seconds << " s";
   os << ")";
   if (c.circulant_considered)

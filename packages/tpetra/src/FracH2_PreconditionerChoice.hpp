@@ -43,6 +43,14 @@
 //       kProductShare   the products' share of a construction (a measured ratio).
 //     I_X  = I(r_P) = ceil(sqrt((1 + r) / (1 - r))/2 ln(2/tol)) (CG's bound for cond(B X') <= (1+r)/(1-r)),
 //     t_X  = t_BJ - (Block Jacobi's apply) + kInverseApplyRatio x (one apply of h2Operator).
+//   EARLY STOPS (what the choice costs: two probes and a 64-column product, about one circulant solve
+//   at Nx = 513 before these): the probes run side by side, one iteration each in turn; Block
+//   Jacobi's kappa estimate only grows with its iterations (the extreme Ritz values move
+//   outwards), so its prediction so far, and the inverse's at that kappa with its products at
+//   their fastest (one-vector apply / kManyVectorSpeedupBound), are lower bounds; once both exceed
+//   kDecisiveMargin x the circulant's prediction, Block Jacobi's probe stops (it cannot win) and
+//   its numbers are reported as lower bounds.  The 64-column product is measured only where the
+//   inverse, with that fastest product, would beat the cheaper of the other two.
 //   Break-even: the number of solves from which the inverse's total is smaller than the cheaper
 //   of the other two.  Both totals
 //   count from the choice on: Block Jacobi is set up by then (the probe needs it) whichever is
@@ -82,8 +90,12 @@ struct PreconditionerChoice {
   double bj_iteration_seconds = 0;   ///< measured: one CG iteration with Block Jacobi
   double condition_estimate = 0;     ///< kappa(M^{-1}(-A)) from the probe's Ritz values
   int bj_iterations = 0;             ///< predicted CG iterations per solve
+  int bj_probe_iterations = 0;       ///< CG iterations its probe ran
+  bool bj_probe_stopped = false;     ///< its probe stopped early: its predictions are lower bounds
   // Approximate inverse (predicted)
   double column_seconds = 0;         ///< measured: per column of a 64-column product
+  bool column_seconds_measured = true;  ///< false: the lower bound (one-vector apply / kManyVectorSpeedupBound),
+                                        ///< the inverse losing already with it; its predictions are then lower bounds
   std::int64_t dense_columns = 0;    ///< the dense sampling pass's columns (colours x leaf)
   int coupling_levels = 0;           ///< levels of the block tree with coupling blocks
   std::int64_t columns_per_iteration = 0;
@@ -123,6 +135,14 @@ constexpr int kExtraIterations = 2;
 constexpr double kProductCost = 0.65;
 constexpr double kProductShare = 0.77;
 constexpr double kInverseApplyRatio = 1.5;
+/// The probes' early stop (not measured ratios: margins): no many-vector product runs more than
+/// this many times as fast per vector as the one-vector apply (measured: at most 6.4x at 64
+/// vectors, benchmarks/inverse.md); Block Jacobi's probe stops once its lower bound (and the
+/// inverse's) exceeds kDecisiveMargin x the circulant's predicted total, after at least
+/// kMinimumProbe iterations.
+constexpr double kManyVectorSpeedupBound = 16.0;
+constexpr double kDecisiveMargin = 2.0;
+constexpr int kMinimumProbe = 8;
 
 /// Predicts both and chooses (collective over negA's ranks).  negA: what CG solves with;
 /// blockJacobi: its Block Jacobi preconditioner (already set up, in bjSetupSeconds);
