@@ -414,7 +414,9 @@ void runCase2Steady(const ProblemContext& ctx) {
       jc.set("circulant_predicted_seconds", choice.circulantTotal())
           .set("circulant_predicted_iterations", static_cast<long long>(choice.circulant_iterations))
           .set("circulant_iteration_seconds", choice.circulant_iteration_seconds)
-          .set("circulant_condition_estimate", choice.circulant_condition_estimate);
+          .set("circulant_condition_estimate", choice.circulant_condition_estimate)
+          .set("circulant_probe_iterations", static_cast<long long>(choice.circulant_probe_iterations))
+          .set("circulant_probe_stopped", choice.circulant_probe_stopped);
     else
       jc.set("circulant_note", choice.circulant_note);
     table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");

@@ -281,6 +281,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
       c.circulant_note = e.what();
     }
   }
+  std::vector<int> circulantPredictions;  // per iteration of its probe
   while (bjLane.running || cLane.running) {
     if (bjLane.running) stepLane(bjLane);
     if (cLane.running) {
@@ -296,6 +297,28 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
     // bound of the full probe's; where that bound, and the inverse's (at this kappa, with the
     // many-vector products at their fastest, kManyVectorSpeedupBound), are kDecisiveMargin x the
     // circulant's predicted total, the rest of its probe would change nothing.
+    // The circulant's probe stops once the comparison is decided (Block Jacobi's stopped) and its
+    // own prediction has settled: the last kSettledWindow predictions within kSettledSpread of each
+    // other, after at least kMinimumCirculantProbe iterations (its outlier count flips now and then
+    // while a Ritz value moves between groups: benchmarks/circulant.md, "early stop").
+    if (cLane.running) {
+      try {
+        circulantPredictions.push_back(circulantIterationsAt(ritzOf(cLane)));
+      } catch (const std::runtime_error&) {
+        circulantPredictions.push_back(-1);
+      }
+      const int n = static_cast<int>(circulantPredictions.size());
+      if (!bjLane.running && c.bj_probe_stopped && static_cast<int>(cLane.alphas.size()) >= kMinimumCirculantProbe &&
+          n >= kSettledWindow) {
+        const auto first = circulantPredictions.end() - kSettledWindow;
+        const int lo = *std::min_element(first, circulantPredictions.end());
+        const int hi = *std::max_element(first, circulantPredictions.end());
+        if (lo > 0 && hi <= kSettledSpread * lo) {
+          cLane.running = false;
+          c.circulant_probe_stopped = true;
+        }
+      }
+    }
     const int k = static_cast<int>(bjLane.alphas.size());
     if (bjLane.running && !cLane.alphas.empty() && k >= kMinimumProbe) {
       const double kappa = [&] {
@@ -321,6 +344,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
     }
   }
   c.bj_probe_iterations = static_cast<int>(bjLane.alphas.size());
+  c.circulant_probe_iterations = static_cast<int>(cLane.alphas.size());
   {
     const Eigen::VectorXd ritz = ritzOf(bjLane);
     c.bj_iteration_seconds = perIterationSeconds(bjLane);
@@ -406,7 +430,11 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   os << ")";
   if (c.circulant_considered)
     os << ", circulant " << c.circulantTotal() << " s (" << c.circulant_iterations << " CG iterations x "
-       << c.circulant_iteration_seconds * 1e3 << " ms, kappa ~ " << c.circulant_condition_estimate << ")";
+       << c.circulant_iteration_seconds * 1e3 << " ms, kappa ~ " << c.circulant_condition_estimate
+       << (c.circulant_probe_stopped ? "; its probe stopped after " + std::to_string(c.circulant_probe_iterations) +
+                                           " iterations, the prediction settled"
+                                     : std::string())
+       << ")";
   else if (!c.circulant_note.empty())
     os << ", circulant left out (" << c.circulant_note << ")";
   os << "; the inverse's break-even against " << (circulantFirst ? "the circulant" : "Block Jacobi") << " after ";

@@ -49,7 +49,8 @@
 //   outwards), so its prediction so far, and the inverse's at that kappa with its products at
 //   their fastest (one-vector apply / kManyVectorSpeedupBound), are lower bounds; once both exceed
 //   kDecisiveMargin x the circulant's prediction, Block Jacobi's probe stops (it cannot win) and
-//   its numbers are reported as lower bounds.  The 64-column product is measured only where the
+//   its numbers are reported as lower bounds; the circulant's then stops once its own prediction has
+//   settled (kSettledWindow iterations within kSettledSpread).  The 64-column product is measured only where the
 //   inverse, with that fastest product, would beat the cheaper of the other two.
 //   Break-even: the number of solves from which the inverse's total is smaller than the cheaper
 //   of the other two.  Both totals
@@ -117,6 +118,8 @@ struct PreconditionerChoice {
   double circulant_iteration_seconds = 0;  ///< measured: one CG iteration with the circulant
   double circulant_condition_estimate = 0; ///< kappa(C^{-1}(-A)) from its probe
   int circulant_iterations = 0;            ///< predicted CG iterations per solve
+  int circulant_probe_iterations = 0;      ///< CG iterations its probe ran
+  bool circulant_probe_stopped = false;    ///< its probe stopped early (decided, its prediction settled)
   double circulantTotal() const {
     return static_cast<double>(number_of_solves) * circulant_iterations * circulant_iteration_seconds;
   }
@@ -143,6 +146,12 @@ constexpr double kInverseApplyRatio = 1.5;
 constexpr double kManyVectorSpeedupBound = 16.0;
 constexpr double kDecisiveMargin = 2.0;
 constexpr int kMinimumProbe = 8;
+/// The circulant's probe stops early only once Block Jacobi's has, and when its last
+/// kSettledWindow predictions lie within kSettledSpread of each other, after at least
+/// kMinimumCirculantProbe iterations (measured: settled from 12-14 iterations at Nx = 41-513).
+constexpr int kMinimumCirculantProbe = 12;
+constexpr int kSettledWindow = 5;
+constexpr double kSettledSpread = 1.1;
 
 /// Predicts both and chooses (collective over negA's ranks).  negA: what CG solves with;
 /// blockJacobi: its Block Jacobi preconditioner (already set up, in bjSetupSeconds);
