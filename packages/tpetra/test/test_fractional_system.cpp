@@ -146,6 +146,18 @@ TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   EXPECT_GT(one.choice.circulant_iterations, r1.iterations / 2.0) << one.choice.reason;
   EXPECT_LT(one.choice.circulant_iterations, 2.0 * r1.iterations) << one.choice.reason;
   EXPECT_LT(one.choice.circulant_iterations, one.choice.bj_iterations);
+  // The early stops: Block Jacobi's probe stops once it cannot win (its numbers then lower bounds,
+  // said so), the 64-column product is not measured for an inverse that loses already at the
+  // fastest product, the circulant's probe stops once its prediction settles.
+  EXPECT_TRUE(one.choice.bj_probe_stopped) << one.choice.reason;
+  EXPECT_GE(one.choice.bj_probe_iterations, kMinimumProbe);
+  EXPECT_LT(one.choice.bj_probe_iterations, 30);
+  EXPECT_NE(one.choice.reason.find("Block Jacobi >= "), std::string::npos) << one.choice.reason;
+  EXPECT_FALSE(one.choice.column_seconds_measured);
+  EXPECT_NE(one.choice.reason.find("not measured"), std::string::npos) << one.choice.reason;
+  EXPECT_GE(one.choice.circulant_probe_iterations, kMinimumCirculantProbe);
+  EXPECT_LE(one.choice.circulant_probe_iterations, 30);
+  EXPECT_LT(one.choice.bj_iterations, r1.iterations * 10) << "a lower bound, yet not absurd";
 
   const Problem disk(makeDiskGrid(2, 4.0, 41));
   const FractionalSystem onDisk = createFractionalSystem(disk.map, disk.ps, kAlpha, disk.s, Teuchos::ParameterList());
@@ -154,12 +166,18 @@ TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   EXPECT_NE(onDisk.choice.circulant_note.find("uniform grid"), std::string::npos) << onDisk.choice.circulant_note;
   EXPECT_NE(onDisk.choice.reason.find("circulant left out"), std::string::npos) << onDisk.choice.reason;
   EXPECT_NE(onDisk.choice.reason.find("break-even against Block Jacobi"), std::string::npos) << onDisk.choice.reason;
+  // (no circulant to lose against: Block Jacobi's probe runs in full)
+  EXPECT_FALSE(onDisk.choice.bj_probe_stopped);
+  EXPECT_EQ(onDisk.choice.bj_probe_iterations, 30);
 
   Teuchos::ParameterList many;
   many.set("Number of solves", 1000000);
   const FractionalSystem lots = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, many);
   EXPECT_EQ(lots.choice.choice, "Approximate inverse") << lots.choice.reason;
   EXPECT_FALSE(lots.approximateInverse.is_null());
+  // (the inverse may win: its products measured, Block Jacobi's kappa, which its model starts from, in full)
+  EXPECT_TRUE(lots.choice.column_seconds_measured);
+  EXPECT_FALSE(lots.choice.bj_probe_stopped);
   const SolveResult r2 = cg(lots, pb, X2);
   ASSERT_TRUE(r2.converged);
   EXPECT_LT(r2.iterations, r1.iterations);
