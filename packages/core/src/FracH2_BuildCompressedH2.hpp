@@ -301,28 +301,10 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
 
   // ---- Chebyshev grids, leaf bases, transfers (generated on Device).
   t0 = compressClock();
-  Kokkos::View<double*, mem> nodes("frach2::cheb_nodes", m), weights("frach2::cheb_weights", m);
-  {
-    auto nh = Kokkos::create_mirror_view(nodes);
-    auto wh = Kokkos::create_mirror_view(weights);
-    for (int q = 0; q < m; ++q) { nh(q) = cheb::node(q, m); wh(q) = cheb::weight(q, m); }
-    Kokkos::deep_copy(nodes, nh);
-    Kokkos::deep_copy(weights, wh);
-  }
-  Kokkos::View<double*, mem> lo("frach2::box_lo", nn * 3), hi("frach2::box_hi", nn * 3);
-  {
-    auto loh = Kokkos::create_mirror_view(lo);
-    auto hih = Kokkos::create_mirror_view(hi);
-    for (i64 i = 0; i < nn * 3; ++i) { loh(i) = T.boxLoArray()[i]; hih(i) = T.boxHiArray()[i]; }
-    Kokkos::deep_copy(lo, loh);
-    Kokkos::deep_copy(hi, hih);
-  }
-  Kokkos::View<double*, mem> X("frach2::points", T.numPoints() * dim);
-  {
-    Kokkos::View<const double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> xh(
-        T.clusterCoords().data(), T.clusterCoords().size());
-    Kokkos::deep_copy(X, xh);
-  }
+  const auto geometry = uploadInterpolationGeometry<mem>(T, m);
+  // (plain Views for the kernels' captures)
+  const auto nodes = geometry.nodes, weights = geometry.weights, lo = geometry.lo, hi = geometry.hi;
+  const auto X = geometry.points;
   auto nbeg = toDevice<mem>(T.beginArray(), "frach2::node_begin");
   auto nend = toDevice<mem>(T.endArray(), "frach2::node_end");
   std::vector<i64> goff_h(nn + 1, 0);  // (a part: the grids of the nodes it stores factors of)

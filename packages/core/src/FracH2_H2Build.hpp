@@ -58,6 +58,52 @@ struct H2BuildTimings {
 };
 
 namespace detail {
+/// What every interpolation of the kernel reads on Device: the Chebyshev reference nodes and
+/// barycentric weights of m points, the boxes of every node (3 doubles per corner, as the tree
+/// stores them) and the points in cluster order.  One upload, for the interpolation builder
+/// (fillByInterpolation) and the compressed builder alike.
+template <class Mem>
+struct InterpolationGeometry {
+  Kokkos::View<double*, Mem> nodes, weights, lo, hi, points;
+};
+
+template <class Mem>
+InterpolationGeometry<Mem> uploadInterpolationGeometry(const ClusterTree& T, int m) {
+  InterpolationGeometry<Mem> g;
+  g.nodes = Kokkos::View<double*, Mem>("frach2::cheb_nodes", m);
+  g.weights = Kokkos::View<double*, Mem>("frach2::cheb_weights", m);
+  {
+    auto nh = Kokkos::create_mirror_view(g.nodes);
+    auto wh = Kokkos::create_mirror_view(g.weights);
+    for (int k = 0; k < m; ++k) {
+      nh(k) = cheb::node(k, m);
+      wh(k) = cheb::weight(k, m);
+    }
+    Kokkos::deep_copy(g.nodes, nh);
+    Kokkos::deep_copy(g.weights, wh);
+  }
+  const std::int64_t nn = T.numNodes();
+  g.lo = Kokkos::View<double*, Mem>("frach2::box_lo", nn * 3);
+  g.hi = Kokkos::View<double*, Mem>("frach2::box_hi", nn * 3);
+  {
+    auto loh = Kokkos::create_mirror_view(g.lo);
+    auto hih = Kokkos::create_mirror_view(g.hi);
+    for (std::int64_t i = 0; i < nn * 3; ++i) {
+      loh(i) = T.boxLoArray()[i];
+      hih(i) = T.boxHiArray()[i];
+    }
+    Kokkos::deep_copy(g.lo, loh);
+    Kokkos::deep_copy(g.hi, hih);
+  }
+  g.points = Kokkos::View<double*, Mem>("frach2::points", T.numPoints() * T.dim());
+  {
+    Kokkos::View<const double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> xh(
+        T.clusterCoords().data(), T.clusterCoords().size());
+    Kokkos::deep_copy(g.points, xh);
+  }
+  return g;
+}
+
 inline double wallSeconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
@@ -269,30 +315,10 @@ void fillByInterpolation(H2Matrix<Device>& A, const Kernel& kernel, int m,
   const int L = T.leafLevel();
   const index_type nn = T.numNodes();
 
-  // Reference nodes and weights.
-  Kokkos::View<double*, mem> nodes("frach2::cheb_nodes", m), weights("frach2::cheb_weights", m);
-  {
-    auto nh = Kokkos::create_mirror_view(nodes);
-    auto wh = Kokkos::create_mirror_view(weights);
-    for (int k = 0; k < m; ++k) { nh(k) = cheb::node(k, m); wh(k) = cheb::weight(k, m); }
-    Kokkos::deep_copy(nodes, nh);
-    Kokkos::deep_copy(weights, wh);
-  }
-  // Boxes and points.
-  Kokkos::View<double*, mem> lo("frach2::box_lo", nn * 3), hi("frach2::box_hi", nn * 3);
-  {
-    auto loh = Kokkos::create_mirror_view(lo);
-    auto hih = Kokkos::create_mirror_view(hi);
-    for (index_type i = 0; i < nn * 3; ++i) { loh(i) = T.boxLoArray()[i]; hih(i) = T.boxHiArray()[i]; }
-    Kokkos::deep_copy(lo, loh);
-    Kokkos::deep_copy(hi, hih);
-  }
-  Kokkos::View<double*, mem> X("frach2::points", T.numPoints() * d);
-  {
-    Kokkos::View<const double*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> xh(
-        T.clusterCoords().data(), T.clusterCoords().size());
-    Kokkos::deep_copy(X, xh);
-  }
+  const auto geometry = detail::uploadInterpolationGeometry<mem>(T, m);
+  // (plain Views for the kernels' captures)
+  const auto nodes = geometry.nodes, weights = geometry.weights, lo = geometry.lo, hi = geometry.hi;
+  const auto X = geometry.points;
   auto rank = A.rank();
   auto hoff = A.hatOffset();
   auto nbeg = A.nodeBegin();
