@@ -59,7 +59,7 @@ class HostThreadPool {
   /// Workers started (may be fewer than asked if the process may not create threads).
   int workers() const { return static_cast<int>(threads_.size()); }
 
-  bool run(const std::function<void()>& job, int n) {
+  bool run(HostJob job, int n) {
     // inside_job() first: try_lock on a mutex this thread already holds is undefined.
     if (inside_job() || threads_.empty()) return false;
     std::unique_lock<std::mutex> busy(busy_, std::try_to_lock);
@@ -75,11 +75,11 @@ class HostThreadPool {
     }
     cv_start_.notify_all();
     inside_job() = true;
-    job();
+    job.run(job.context);
     inside_job() = false;
     std::unique_lock<std::mutex> lock(m_);
     cv_done_.wait(lock, [&] { return running_ == 0; });
-    job_ = nullptr;
+    job_ = HostJob();
     return true;
   }
 
@@ -117,7 +117,7 @@ class HostThreadPool {
     inside_job() = true;  // a loop inside a job runs on the thread that reached it
     std::uint64_t seen = 0;
     for (;;) {
-      std::function<void()> job;
+      HostJob job;
       {
         std::unique_lock<std::mutex> lock(m_);
         cv_start_.wait(lock, [&] { return stop_ || (generation_ != seen && taken_ < wanted_); });
@@ -126,7 +126,7 @@ class HostThreadPool {
         ++taken_;
         job = job_;
       }
-      job();  // the job catches its own exceptions (hostParallelFor's work does)
+      job.run(job.context);  // the job catches its own exceptions (hostParallelFor's work does)
       {
         std::lock_guard<std::mutex> lock(m_);
         --running_;
@@ -139,7 +139,7 @@ class HostThreadPool {
   std::mutex busy_;  // held by the one caller whose job runs
   std::mutex m_;
   std::condition_variable cv_start_, cv_done_;
-  std::function<void()> job_;
+  HostJob job_;
   std::uint64_t generation_ = 0;
   int wanted_ = 0, taken_ = 0, running_ = 0;
   bool stop_ = false;
@@ -147,7 +147,7 @@ class HostThreadPool {
 
 }  // namespace
 
-bool runOnHostThreads(const std::function<void()>& job, int n) { return HostThreadPool::instance().run(job, n); }
+bool runOnHostThreads(HostJob job, int n) { return HostThreadPool::instance().run(job, n); }
 int hostThreadPoolWorkers() { return HostThreadPool::instance().workers(); }
 int hostThreadsStarted() { return threadsStartedCounter().load(); }
 

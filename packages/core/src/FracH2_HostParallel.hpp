@@ -20,11 +20,30 @@ namespace detail {
 /// threads; at most 16.
 int hostThreads();
 
-/// job() once on each of up to n threads (the pool's workers and the calling thread), returning
-/// when all have returned; false (nothing run) when the pool is busy (a call from inside a job,
-/// or while a second user thread's job runs) or has no workers: the caller then runs its loop
-/// itself (no deadlock, no oversubscription).  job catches its own exceptions.
-bool runOnHostThreads(const std::function<void()>& job, int n);
+/// A job for the pool, not owning what it calls: run(context).  (Not a std::function: that
+/// allocates for a callable larger than its small buffer, and the pool would copy it once per
+/// worker; the apply runs many short parallel loops.)
+struct HostJob {
+  void (*run)(void* context) = nullptr;
+  void* context = nullptr;
+};
+
+/// job.run(job.context) once on each of up to n threads (the pool's workers and the calling
+/// thread), returning when all have returned; false (nothing run) when the pool is busy (a call
+/// from inside a job, or while a second user thread's job runs) or has no workers: the caller
+/// then runs its loop itself (no deadlock, no oversubscription).  The job catches its own
+/// exceptions.
+bool runOnHostThreads(HostJob job, int n);
+/// The same for any callable f() (called, not copied: it must outlive the call, as it does).
+template <class F>
+bool runOnHostThreads(F& f, int n) {
+  return runOnHostThreads(HostJob{[](void* c) { (*static_cast<F*>(c))(); }, &f}, n);
+}
+inline bool runOnHostThreads(const std::function<void()>& job, int n) {
+  return runOnHostThreads(HostJob{[](void* c) { (*static_cast<const std::function<void()>*>(c))(); },
+                                  const_cast<std::function<void()>*>(&job)},
+                          n);
+}
 
 /// The pool's workers (hostThreads() - 1 unless the process may not create threads), starting
 /// it if need be; and the threads it has ever started (for tests: that stays at the workers
