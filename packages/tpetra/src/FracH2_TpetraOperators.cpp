@@ -1,6 +1,7 @@
 // Explicit instantiation of FracH2's Tpetra operators for the types Debian's
 // Trilinos instantiates (FracH2_TpetraTypes.hpp).  Users include only _decl headers.
 #include "FracH2_DenseOperator_def.hpp"
+#include "FracH2_DiagonalInverseOperator_def.hpp"
 #include "FracH2_ShiftedOperator_decl.hpp"
 #include "FracH2_H2Operator_def.hpp"
 #include "FracH2_DistributedH2Operator_def.hpp"
