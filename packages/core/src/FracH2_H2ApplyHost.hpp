@@ -22,8 +22,10 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <memory>
 #include <string>
 #include <thread>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -98,11 +100,172 @@ void hostColumnThreads(int nv, int nthreads, const F& f) {
   hostParallelFor(0, static_cast<std::int64_t>(ranges.size()),
                   [&](std::int64_t k) { f(ranges[k].first, ranges[k].second); });
 }
+
+/// The one-vector dense near field by classes.  On a grid most dense blocks share storage with
+/// congruent ones (a translation-invariant kernel: the block depends only on the two leaves'
+/// offset), so one stored block D_o serves hundreds of (t, s) pairs.  Applied pair by pair that is
+/// a matrix-vector product per pair, bound by reading D_o from cache for 2 flops per entry; the
+/// pairs of one class taken together are D_o times a panel of their x_s, a matrix-matrix product
+/// that reuses each loaded entry of D_o for kVecBlock vectors at a time (the many-vector
+/// kernel's rate instead of the one-vector kernel's).  Products are the stored block (in = s,
+/// out = t) or, for the mirror of a symmetric pair stored once, its transpose (in = t, out = s).
+/// The outputs are split by leaf into one part per host thread, so each thread adds to its own
+/// rows of z (no atomics, no reduction); within a part a class's products go in chunks of at
+/// most kChunk (the panels stay in cache).
+struct HostNearFieldPlan {
+  static constexpr int kChunk = 64;
+  struct Product {
+    std::int64_t in, out;  // first point (cluster order) of the input and the output rows
+  };
+  struct Chunk {
+    std::int64_t off;   // the stored block (dense_ offset)
+    std::ptrdiff_t rs, cs;  // M(a, j) = D[off + a*rs + j*cs]
+    int nr, nc;             // output rows, input rows
+    std::int64_t first;     // products [first, first + count)
+    int count;
+  };
+  std::vector<Product> products;
+  std::vector<Chunk> chunks;
+  std::vector<std::int64_t> part_begin;  // chunks of part k: [part_begin[k], part_begin[k + 1])
+  std::int64_t classes = 0;              // distinct (block, orientation)
+  bool worthwhile = false;               // classes of kMinimumClassSize products on average
+  static constexpr int kMinimumClassSize = 4;
+};
+
+/// The plan from the dense block-row CSR of the leaves [lb, lb + nleaves) (whole matrix):
+/// ptr/col/off as H2Matrix stores them, begin/end the leaves' point ranges, pairs_once for a
+/// symmetric matrix's pairs stored once; parts: the host threads.
+template <class Ptr, class Col, class Beg, class End>
+std::shared_ptr<const HostNearFieldPlan> buildHostNearFieldPlan(std::int64_t lb, std::int64_t nleaves, const Ptr& ptr,
+                                                                const Col& col, const std::vector<std::int64_t>& off,
+                                                                const Beg& beg, const End& end, bool pairs_once,
+                                                                int parts) {
+  using i64 = std::int64_t;
+  auto plan = std::make_shared<HostNearFieldPlan>();
+  struct Item {
+    i64 part, off;
+    int transposed;
+    i64 in, out;
+    int nr, nc;
+  };
+  std::vector<Item> items;
+  // output leaves split into parts of about equal numbers of products
+  i64 total = 0;
+  for (i64 i = 0; i < nleaves; ++i) total += ptr(i + 1) - ptr(i);
+  auto partOfLeaf = [&](i64 leaf) {  // (leaf - lb): by the CSR position of its row, products ~ entries
+    return std::min<i64>(parts - 1, static_cast<i64>(ptr(leaf) * parts / std::max<i64>(1, total)));
+  };
+  for (i64 i = 0; i < nleaves; ++i) {
+    const i64 t = lb + i;
+    const int nt = static_cast<int>(end(t) - beg(t));
+    for (i64 bb = ptr(i); bb < ptr(i + 1); ++bb) {
+      const i64 s = col(bb);
+      const int ns = static_cast<int>(end(s) - beg(s));
+      if (pairs_once && s < t) continue;  // (the mirror: the transposed product of (s, t) below)
+      items.push_back({partOfLeaf(i), off[bb], 0, beg(s), beg(t), nt, ns});
+      if (pairs_once && s > t) items.push_back({partOfLeaf(s - lb), off[bb], 1, beg(t), beg(s), ns, nt});
+    }
+  }
+  std::sort(items.begin(), items.end(), [](const Item& a, const Item& b) {
+    if (a.part != b.part) return a.part < b.part;
+    if (a.off != b.off) return a.off < b.off;
+    if (a.transposed != b.transposed) return a.transposed < b.transposed;
+    return a.out < b.out;
+  });
+  plan->products.reserve(items.size());
+  plan->part_begin.assign(parts + 1, 0);
+  i64 prevOff = -1;
+  int prevT = -1;
+  std::vector<std::pair<i64, int>> distinct;
+  for (std::size_t k = 0; k < items.size(); ++k) {
+    const Item& it = items[k];
+    distinct.emplace_back(it.off, it.transposed);
+    const bool same = !plan->chunks.empty() && k > 0 && items[k - 1].part == it.part && it.off == prevOff &&
+                      it.transposed == prevT && plan->chunks.back().count < HostNearFieldPlan::kChunk;
+    if (!same) {
+      HostNearFieldPlan::Chunk c;
+      c.off = it.off;
+      // the stored block is (out rows of the non-transposed product) x (its in rows), row-major
+      c.rs = it.transposed ? 1 : it.nc;
+      c.cs = it.transposed ? it.nr : 1;
+      c.nr = it.nr;
+      c.nc = it.nc;
+      c.first = static_cast<i64>(plan->products.size());
+      c.count = 0;
+      plan->chunks.push_back(c);
+      ++plan->part_begin[it.part + 1];
+    }
+    plan->products.push_back({it.in, it.out});
+    ++plan->chunks.back().count;
+    prevOff = it.off;
+    prevT = it.transposed;
+  }
+  for (int k = 0; k < parts; ++k) plan->part_begin[k + 1] += plan->part_begin[k];
+  std::sort(distinct.begin(), distinct.end());
+  plan->classes = static_cast<i64>(std::unique(distinct.begin(), distinct.end()) - distinct.begin());
+  plan->worthwhile = plan->classes > 0 && static_cast<i64>(plan->products.size()) >=
+                                              HostNearFieldPlan::kMinimumClassSize * plan->classes;
+  return plan;
+}
+
+/// z[out + a] += sum_j M(a, j) x[in + j] for every product of part k of the plan (D: the stored
+/// dense blocks; x, z: one vector in cluster order).
+inline void applyHostNearFieldPart(const HostNearFieldPlan& plan, int k, const double* D, const double* x,
+                                   double* z) {
+  thread_local std::vector<double> xbuf, obuf;
+  for (std::int64_t c = plan.part_begin[k]; c < plan.part_begin[k + 1]; ++c) {
+    const HostNearFieldPlan::Chunk& ch = plan.chunks[c];
+    const int np = (ch.count + kVecBlock - 1) / kVecBlock;
+    const std::ptrdiff_t ld = static_cast<std::ptrdiff_t>(np) * kVecBlock;
+    if (xbuf.size() < static_cast<std::size_t>(ch.nc * ld)) xbuf.resize(ch.nc * ld);
+    if (obuf.size() < static_cast<std::size_t>(ch.nr * ld)) obuf.resize(ch.nr * ld);
+    const HostNearFieldPlan::Product* pr = plan.products.data() + ch.first;
+    // the class's inputs as a row-major panel (row j: x[in_p + j] of every product p), zeros past count
+    for (int j = 0; j < ch.nc; ++j) {
+      double* row = xbuf.data() + j * ld;
+      for (int p = 0; p < ch.count; ++p) row[p] = x[pr[p].in + j];
+      for (std::ptrdiff_t p = ch.count; p < ld; ++p) row[p] = 0.0;
+    }
+    std::fill_n(obuf.data(), ch.nr * ld, 0.0);
+    const Panels X{xbuf.data(), ld, np}, O{obuf.data(), ld, np};
+    if (hostHasAvx512())
+      blockTimesPanelsAvx512(D + ch.off, ch.rs, ch.cs, ch.nr, ch.nc, X.p, X.ld, O.p, O.ld, np);
+    else
+      blockTimesPanelsAvx2(D + ch.off, ch.rs, ch.cs, ch.nr, ch.nc, X.p, X.ld, O.p, O.ld, np);
+    for (int a = 0; a < ch.nr; ++a) {
+      const double* row = obuf.data() + a * ld;
+      for (int p = 0; p < ch.count; ++p) z[pr[p].out + a] += row[p];
+    }
+  }
+}
 #endif
 
 }  // namespace detail
 
 #if defined(FRACH2_HOST_AVX2_DISPATCH)
+template <class Device>
+const detail::HostNearFieldPlan* H2Matrix<Device>::hostNearFieldPlan() const {
+  if (!near_plan_) {
+    const ClusterTree& T = *tree_;
+    const int L = T.leafLevel();
+    near_plan_ = detail::buildHostNearFieldPlan(ClusterTree::levelBegin(L), T.numLeaves(), dense_ptr_, dense_col_,
+                                                dense_off_h_, node_begin_, node_end_, symmetric_,
+                                                std::max(1, detail::hostThreads()));
+  }
+  return near_plan_->worthwhile ? near_plan_.get() : nullptr;
+}
+
+template <class Device>
+std::int64_t H2Matrix<Device>::hostNearFieldClasses() const {
+  if constexpr (std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value) {
+    if (!share_.whole() || !detail::hostHasAvx2Fma()) return 0;
+    const detail::HostNearFieldPlan* p = hostNearFieldPlan();
+    return p ? p->classes : 0;
+  } else {
+    return 0;
+  }
+}
+
 template <class Device>
 void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0,
                                                 int v1, bool parallel_rows, const HatExchange* exchange) const {
@@ -148,6 +311,8 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   // the own rows now, the halo rows when they have arrived (before its dense near field, which
   // runs while its x^ travel; the whole matrix: in the last phase with U y^, as always).
   const bool part = !sh.whole() && exchange != nullptr;
+  // One vector, the whole matrix: the dense near field by classes where blocks share storage.
+  const detail::HostNearFieldPlan* classes = (np == 0 && sh.whole()) ? hostNearFieldPlan() : nullptr;
   const index_type p0 = part ? sh.point_begin : 0, p1 = part ? sh.point_end : n_all;
   // x -> row-major (the vectors past nv are zeros).
   const int w = static_cast<int>(XP.ld);
@@ -305,14 +470,27 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
       const int r = rank(t);
       panelBlockProduct(U + basis_off_(i), r, 1, n, r, HY, hoff(t), ZP, b);
     }
-    if (!part) addDense(t, b, n);
+    if (!part && !classes) addDense(t, b, n);
   });
-  if (!part) gatherDensePairs();
+  if (!part && !classes) gatherDensePairs();
+  if (classes) {
+    const int parts = static_cast<int>(classes->part_begin.size()) - 1;
+    auto run = [&](std::int64_t k) { detail::applyHostNearFieldPart(*classes, static_cast<int>(k), D, XP.p, ZP.p); };
+    if (parallel_rows)
+      detail::hostParallelFor(0, parts, run);
+    else
+      for (int k = 0; k < parts; ++k) run(k);
+  }
   // row-major -> z
   loop(p0, p1, [&](index_type i) {
     const double* r = ZP.row(i);
     for (int q = 0; q < nv; ++q) Zp[i + q * ldz] = r[q];
   });
+}
+#else
+template <class Device>
+std::int64_t H2Matrix<Device>::hostNearFieldClasses() const {
+  return 0;
 }
 #endif
 

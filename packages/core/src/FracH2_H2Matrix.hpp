@@ -79,6 +79,10 @@
 
 namespace frach2 {
 
+namespace detail {
+struct HostNearFieldPlan;  // FracH2_H2ApplyHost.hpp
+}  // namespace detail
+
 /// Estimated bytes of an H2 matrix on given trees and ranks (computed in floating point
 /// so absurd ranks do not overflow).  Includes the apply work arrays for one vector.
 struct H2MemoryEstimate {
@@ -299,6 +303,10 @@ class H2Matrix {
                             const HatExchange& exchange) const;
   void combine(const multivector_type& Z, const multivector_type& Y, double alpha, double beta,
                bool permute) const;
+  /// The classes (stored dense block, orientation) the one-vector host apply multiplies the dense
+  /// near field by, each class's pairs as one panel product; 0 where it goes pair by pair (too few
+  /// pairs share a block, a part of a distributed matrix, a device, a CPU without AVX2/FMA).
+  std::int64_t hostNearFieldClasses() const;
 
  private:
   /// Host, many vectors: columns [v0, v1) of multiplyClusterOrder with plain loops
@@ -307,6 +315,10 @@ class H2Matrix {
   void multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0, int v1,
                                 bool parallel_rows, const HatExchange* exchange = nullptr) const;
   void ensureWorkspace(int nv) const;
+  /// Host, one vector: the dense near field by classes of blocks sharing storage (congruent
+  /// blocks of a grid), built on first use; null where the classes are too small to pay
+  /// (FracH2_H2ApplyHost.hpp).
+  const detail::HostNearFieldPlan* hostNearFieldPlan() const;
   void checkShapes(const const_multivector_type& X, const multivector_type& Y) const;
 
   std::shared_ptr<const ClusterTree> tree_;
@@ -339,6 +351,7 @@ class H2Matrix {
   index_type dense_wsize_ = 0, max_wsize_ = 0;
   // apply work arrays (capacity grows with the number of vectors)
   mutable multivector_type xhat_, yhat_, xc_, z_, w_;
+  mutable std::shared_ptr<const detail::HostNearFieldPlan> near_plan_;  // hostNearFieldPlan()
   int vector_length_ = kDefaultTeamVectorLength;  // setTeamVectorLength
   int leaf_vector_length_ = 0;                     // setLeafTeamVectorLength (0: vector_length_)
 };

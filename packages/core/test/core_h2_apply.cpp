@@ -540,6 +540,17 @@ TEST(CoreH2Apply, CongruentDenseBlocksShareStorage) {
     }
     EXPECT_GT(rect * 10, 9 * T.numLeaves()) << rect << " of " << T.numLeaves() << " leaves are rectangles";
   }
+  // The one-vector host apply multiplies the shared blocks by classes (each class's pairs as one
+  // panel product), the unshared matrix pair by pair: the products below compare the two paths.
+#if defined(FRACH2_HOST_AVX2_DISPATCH)
+  if (detail::hostHasAvx2Fma()) {
+    EXPECT_GT(A.hostNearFieldClasses(), 0);
+    EXPECT_LE(A.hostNearFieldClasses() * 4, sa.num_dense_blocks);
+    EXPECT_EQ(B.hostNearFieldClasses(), 0) << "no block shared: pair by pair";
+    std::printf("one-vector near field: %lld classes for %lld dense blocks\n", (long long)A.hostNearFieldClasses(),
+                (long long)sa.num_dense_blocks);
+  }
+#endif
   std::vector<std::int64_t> rows;
   for (std::int64_t i = 0; i < P.n; i += 37) rows.push_back(i);
   for (int nv : {1, 3, 20}) {
@@ -558,6 +569,7 @@ TEST(CoreH2Apply, CongruentDenseBlocksShareStorage) {
   auto C = buildH2Matrix<Device>(R.x.data(), R.n, 2, k, shared);
   auto D = buildH2Matrix<Device>(R.x.data(), R.n, 2, k, plain);
   EXPECT_EQ(C.structure().num_dense_stored_blocks, D.structure().num_dense_stored_blocks);
+  EXPECT_EQ(C.hostNearFieldClasses(), 0);
 }
 
 // A distributed matrix's parts (sliceH2Matrix), applied in one process: each part's apply
