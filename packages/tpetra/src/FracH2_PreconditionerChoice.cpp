@@ -439,7 +439,8 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
     os << ", circulant left out (" << c.circulant_note << ")";
   os << "; the inverse's break-even against " << (circulantFirst ? "the circulant" : "Block Jacobi") << " after ";
   if (std::isfinite(c.break_even_solves))
-    os << std::max(1.0, std::ceil(c.break_even_solves)) << " solves";
+    os << (c.column_seconds_measured ? "" : ">= ") << std::max(1.0, std::ceil(c.break_even_solves))
+       << " solves";  // (with the fastest product the construction is a lower bound, so is this)
   else
     os << "no number of solves";
   c.reason = os.str();

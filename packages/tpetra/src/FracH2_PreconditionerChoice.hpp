@@ -105,7 +105,8 @@ struct PreconditionerChoice {
   double inverse_construction_seconds = 0;
   double inverse_iteration_seconds = 0;
   int inverse_iterations = 0;
-  double break_even_solves = 0;      ///< solves from which the inverse wins (inf: never)
+  double break_even_solves = 0;      ///< solves from which the inverse wins (inf: never; a lower bound
+                                     ///< where !column_seconds_measured)
   double source_seconds = 0;         ///< building the H2 operator the inverse would use (a dense A's; else 0)
   /// The predicted seconds from the choice on (Block Jacobi is set up by then either way: its
   /// setup is in neither total; the inverse's construction includes its own Block Jacobi start).
