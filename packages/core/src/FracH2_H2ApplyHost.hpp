@@ -228,10 +228,7 @@ inline void applyHostNearFieldPart(const HostNearFieldPlan& plan, int k, const d
     }
     std::fill_n(obuf.data(), ch.nr * ld, 0.0);
     const Panels X{xbuf.data(), ld, np}, O{obuf.data(), ld, np};
-    if (hostHasAvx512())
-      blockTimesPanelsAvx512(D + ch.off, ch.rs, ch.cs, ch.nr, ch.nc, X.p, X.ld, O.p, O.ld, np);
-    else
-      blockTimesPanelsAvx2(D + ch.off, ch.rs, ch.cs, ch.nr, ch.nc, X.p, X.ld, O.p, O.ld, np);
+    panelBlockProduct(D + ch.off, ch.rs, ch.cs, ch.nr, ch.nc, X, 0, O, 0);
     for (int a = 0; a < ch.nr; ++a) {
       const double* row = obuf.data() + a * ld;
       for (int p = 0; p < ch.count; ++p) z[pr[p].out + a] += row[p];

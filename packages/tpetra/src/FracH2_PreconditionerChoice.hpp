@@ -140,8 +140,8 @@ constexpr double kProductCost = 0.65;
 constexpr double kProductShare = 0.77;
 constexpr double kInverseApplyRatio = 1.5;
 /// The probes' early stop (not measured ratios: margins): no many-vector product runs more than
-/// this many times as fast per vector as the one-vector apply (measured: at most 6.4x at 64
-/// vectors, benchmarks/inverse.md); Block Jacobi's probe stops once its lower bound (and the
+/// this many times as fast per vector as the one-vector apply (a safe multiple of the fastest
+/// measured, benchmarks/inverse.md); Block Jacobi's probe stops once its lower bound (and the
 /// inverse's) exceeds kDecisiveMargin x the circulant's predicted total, after at least
 /// kMinimumProbe iterations.
 constexpr double kManyVectorSpeedupBound = 16.0;
@@ -149,7 +149,8 @@ constexpr double kDecisiveMargin = 2.0;
 constexpr int kMinimumProbe = 8;
 /// The circulant's probe stops early only once Block Jacobi's has, and when its last
 /// kSettledWindow predictions lie within kSettledSpread of each other, after at least
-/// kMinimumCirculantProbe iterations (measured: settled from 12-14 iterations at Nx = 41-513).
+/// kMinimumCirculantProbe iterations (where it settled at the sizes measured: benchmarks/circulant.md,
+/// "The probes' early stop").
 constexpr int kMinimumCirculantProbe = 12;
 constexpr int kSettledWindow = 5;
 constexpr double kSettledSpread = 1.1;
