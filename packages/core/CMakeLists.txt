@@ -33,7 +33,7 @@ file(GLOB FRACH2_CORE_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
 # the host), the interpolation and compression builders (compiled into libfrach2_tpetra for the DD
 # kernel and AnyKernel), the sampling and the iteration of the approximate inverse.
 list(FILTER FRACH2_CORE_HEADERS EXCLUDE REGEX
-     "FracH2_(H2Matrix_def|H2Apply|H2ApplyHost|H2BlockKernels|H2Build|H2Compress|Compress(Core|Device|Distributed|Orthogonalize|Projection|Refinement|Truncation|Weights|Workspace)|BuildCompressedH2|CongruentBlocks|H2ErrorMeasurement|H2Slice|Chebyshev|H2Sampling[A-Za-z]*|Sampling[A-Za-z]*|Hyperpower|LeafBlockScaling)\\.hpp$")
+     "FracH2_(H2Matrix_def|H2Apply|H2ApplyHost|H2BatchedApply|H2BlockKernels|H2Build|H2Compress|Compress(Core|Device|Distributed|Orthogonalize|Projection|Refinement|Truncation|Weights|Workspace)|BuildCompressedH2|CongruentBlocks|H2ErrorMeasurement|H2Slice|Chebyshev|H2Sampling[A-Za-z]*|Sampling[A-Za-z]*|Hyperpower|LeafBlockScaling)\\.hpp$")
 install(FILES ${FRACH2_CORE_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/frach2)
 
 # Core tests may use the fracdiff kernels once that package provides them.
@@ -67,7 +67,7 @@ if(FRACH2_ENABLE_TESTS AND FRACH2_ENABLE_TRILINOS)
 endif()
 
 if(FRACH2_ENABLE_TESTS)
-  foreach(t core_tree core_host_parallel core_h2_apply core_h2_accuracy core_bad_input)
+  foreach(t core_tree core_host_parallel core_h2_apply core_h2_batched_apply core_h2_accuracy core_bad_input)
     frach2_add_gtest(${t} SOURCES test/${t}.cpp LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
     target_include_directories(${t} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/test)
     if(FRACH2_CORE_HAVE_FRACDIFF)

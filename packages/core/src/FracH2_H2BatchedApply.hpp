@@ -1,0 +1,407 @@
+// FracH2_H2BatchedApply.hpp -- the many-vector H^2 apply as batched GEMMs (issue 34; design:
+// docs/design/batched-gemm-apply.md).
+//
+//   H2BatchedApply<Device> batched(A);          // the plan, built once from A's layout
+//   batched.multiplyClusterOrder(Xc, Z);        // Z = A Xc, cluster order, as A.multiplyClusterOrder
+//
+// WHY: the Kokkos apply multiplies every stored block by a team of threads, one block at a time;
+// on a GPU with many vectors that runs at 0.2 % of the card's FP64 peak (benchmarks/gpu/README.md).
+// Here every phase of the apply is a few calls of ONE batched GEMM each, so the vendor's batched
+// BLAS does the arithmetic (cuBLAS' grouped batched dgemm on Kokkos::Cuda; plain loops on the host,
+// the reference that CI checks against the Kokkos apply: everything but the vendor call runs there).
+//
+// THE PLAN (built on the host from A's stored layout; FracH2_H2Matrix.hpp describes it). A problem
+// is C (m x nv) += op(A) (m x k) B (k x nv), column-major as cuBLAS reads it: a row-major p x q
+// block at `a` is the column-major q x p matrix with lda = q, so M B is op T and M^T B is op N; B
+// and C are rows of the LayoutLeft multivectors (Xc, x^, y^, Z: ld = their column stride).
+//   1 leaf upsweep   x^_t += U_t^T x_t                     op N, m = r_t, k = |t|    (one call)
+//   2 upsweep        x^_t += E_c^T x^_c, c = child 0 / 1    op N, m = r_t, k = r_c   (two calls a level)
+//   3 coupling       y^_t += S_ts x^_s (stored (t, s))      op T, m = r_t, k = r_s
+//                    y^_t += S_st^T x^_s (pair stored once as (s, t), s < t: the same storage,
+//                    read the other way: no pair buffer)   op N, m = r_t, k = r_s
+//                    rounds: call q holds entry q of every block row, of ALL levels at once (the
+//                    rows of different levels write disjoint y^; all x^ are ready)
+//   4 downsweep      y^_c += E_c y^_p                        op T, m = r_c, k = r_p   (a call a level)
+//   5 leaves         z_t += U_t y^_t (round 0), z_t += D_ts x_s (round 1 + q: dense entry q of
+//                    every leaf row; mirrors as in 3; congruent blocks simply share their `a`)
+// Within a call no two problems write the same rows of C (one output node per problem), so a call
+// is one parallel batch.  x^, y^ and Z are zeroed first and every product accumulates (beta = 1):
+// nodes of rank 0 and empty rows then need no special case.  Problems with m = 0 or k = 0 are
+// dropped.  Within a call the problems are sorted into GROUPS of one shape (op, m, k, lda and the
+// operands), what cublasDgemmGroupedBatched takes.
+// SCOPE: the whole matrix (a part of a distributed matrix needs the x^ exchange: the Kokkos apply
+// keeps it; std::invalid_argument here).  The plan holds A's Views' data pointers: A's storage
+// must outlive it and not be reallocated (nothing writes A's Views after its build).
+#ifndef FRACH2_H2_BATCHED_APPLY_HPP
+#define FRACH2_H2_BATCHED_APPLY_HPP
+
+#include <algorithm>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <tuple>
+#include <type_traits>
+#include <vector>
+
+#include <Kokkos_Core.hpp>
+
+#include "FracH2_H2Matrix.hpp"
+#include "FracH2_HostParallel.hpp"
+
+namespace frach2 {
+namespace detail {
+
+/// The multivectors a batched problem reads (B) or writes (C).
+enum class GemmOperand : int { X = 0, XHat = 1, YHat = 2, Z = 3 };
+
+/// One problem of a call: A at `a` (m x k after op, from its group), B rows from b_row, C rows from c_row.
+struct GemmProblem {
+  const double* a = nullptr;
+  std::int64_t b_row = 0, c_row = 0;
+};
+/// Problems [first, first + count) of a call with one shape.
+struct GemmGroup {
+  bool trans_a = false;
+  int m = 0, k = 0, lda = 0;
+  GemmOperand b = GemmOperand::X, c = GemmOperand::Z;
+  std::int64_t first = 0, count = 0;
+};
+/// One batched call: its groups, in the order of the plan's problem list.
+struct GemmCall {
+  std::string phase;  ///< "leaf upsweep", "upsweep level 5 child 1", "coupling round 3", ...
+  std::vector<GemmGroup> groups;
+  std::int64_t first = 0, count = 0;  ///< its problems in H2BatchedPlan::problems
+};
+struct H2BatchedPlan {
+  std::vector<GemmProblem> problems;
+  std::vector<GemmCall> calls;
+  std::int64_t n = 0, hat_size = 0;
+  double flops_per_vector = 0;  ///< 2 m k summed over the problems: the apply's arithmetic
+};
+
+/// The plan of A (see the top of the file).
+template <class Device>
+H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
+  using i64 = std::int64_t;
+  if (!A.share().whole())
+    throw std::invalid_argument("frach2::H2BatchedApply: a part of a distributed matrix (its apply needs the x^ "
+                                "exchange of the Kokkos apply)");
+  H2BatchedPlan plan;
+  plan.n = A.numRows();
+  plan.hat_size = A.hatSize();
+  if (plan.n == 0) return plan;
+  const ClusterTree& T = A.clusterTree();
+  const BlockTree& B = A.blockTree();
+  const int L = T.leafLevel();
+  const i64 lb = ClusterTree::levelBegin(L), nleaves = ClusterTree::levelSize(L);
+  const int top = A.topCouplingLevel();
+  const bool pairs_once = A.isSymmetric();
+  const std::vector<int>& rank = A.rankHost();
+  auto host = [](const auto& v) { return Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), v); };
+  const auto hoff = host(A.hatOffset());
+  const auto nbeg = host(A.nodeBegin());
+  const auto nend = host(A.nodeEnd());
+  const auto uoff = host(A.basisOffset());
+  const double* basis = A.basis().data();
+  auto size = [&](i64 t) { return static_cast<int>(nend(t) - nbeg(t)); };
+
+  // A call's problems, collected with their shapes, then sorted into groups.
+  struct Entry {
+    GemmGroup shape;
+    GemmProblem p;
+  };
+  std::vector<Entry> pending;
+  auto add = [&](bool trans_a, int m, int k, int lda, const double* a, GemmOperand b, i64 b_row, GemmOperand c,
+                 i64 c_row) {
+    if (m <= 0 || k <= 0) return;
+    Entry e;
+    e.shape.trans_a = trans_a;
+    e.shape.m = m;
+    e.shape.k = k;
+    e.shape.lda = lda;
+    e.shape.b = b;
+    e.shape.c = c;
+    e.p.a = a;
+    e.p.b_row = b_row;
+    e.p.c_row = c_row;
+    pending.push_back(e);
+    plan.flops_per_vector += 2.0 * m * k;
+  };
+  auto key = [](const GemmGroup& g) {
+    return std::make_tuple(g.trans_a, g.m, g.k, g.lda, static_cast<int>(g.b), static_cast<int>(g.c));
+  };
+  auto flush = [&](const std::string& phase) {
+    if (pending.empty()) return;
+    std::stable_sort(pending.begin(), pending.end(),
+                     [&](const Entry& x, const Entry& y) { return key(x.shape) < key(y.shape); });
+    GemmCall call;
+    call.phase = phase;
+    call.first = static_cast<i64>(plan.problems.size());
+    for (const Entry& e : pending) {
+      if (call.groups.empty() || key(call.groups.back()) != key(e.shape)) {
+        GemmGroup g = e.shape;
+        g.first = static_cast<i64>(plan.problems.size());
+        g.count = 0;
+        call.groups.push_back(g);
+      }
+      ++call.groups.back().count;
+      plan.problems.push_back(e.p);
+    }
+    call.count = static_cast<i64>(plan.problems.size()) - call.first;
+    plan.calls.push_back(std::move(call));
+    pending.clear();
+  };
+  using O = GemmOperand;
+  if (top >= 0) {
+    // 1. leaf upsweep: U_t (|t| x r_t row-major) read as r_t x |t| column-major = U_t^T: op N.
+    for (i64 i = 0; i < nleaves; ++i) {
+      const i64 t = lb + i;
+      add(false, rank[t], size(t), rank[t], basis + uoff(i), O::X, nbeg(t), O::XHat, hoff(t));
+    }
+    flush("leaf upsweep");
+    // 2. upsweep: E_c (r_c x r_t row-major) read as r_t x r_c = E_c^T: op N; one call per child index.
+    for (int l = L - 1; l >= top; --l) {
+      const auto eoff = host(A.transferOffset(l + 1));
+      const double* E = A.transfer(l + 1).data();
+      const i64 c0 = ClusterTree::levelBegin(l + 1);
+      for (int c = 0; c < 2; ++c) {
+        for (i64 t = ClusterTree::levelBegin(l); t < ClusterTree::levelBegin(l + 1); ++t) {
+          const i64 ch = 2 * t + 1 + c;
+          add(false, rank[t], rank[ch], rank[t], E + eoff(ch - c0), O::XHat, hoff(ch), O::XHat, hoff(t));
+        }
+        flush("upsweep level " + std::to_string(l) + " child " + std::to_string(c));
+      }
+    }
+    // 3. coupling, rounds by CSR position over all levels.
+    std::vector<std::vector<std::int64_t>> cptr(L + 1), ccol(L + 1);
+    std::size_t rounds = 0;
+    for (int l = top; l <= L; ++l) {
+      const auto p = host(A.couplingRowPtr(l));
+      const auto c = host(A.couplingCol(l));
+      cptr[l].assign(p.data(), p.data() + p.extent(0));
+      ccol[l].assign(c.data(), c.data() + c.extent(0));
+      for (i64 i = 0; i + 1 < static_cast<i64>(cptr[l].size()); ++i)
+        rounds = std::max<std::size_t>(rounds, static_cast<std::size_t>(cptr[l][i + 1] - cptr[l][i]));
+    }
+    for (std::size_t q = 0; q < rounds; ++q) {
+      for (int l = top; l <= L; ++l) {
+        const double* S = A.coupling(l).data();
+        const auto& off = A.couplingOffsetHost(l);
+        const i64 b0 = ClusterTree::levelBegin(l);
+        for (i64 i = 0; i + 1 < static_cast<i64>(cptr[l].size()); ++i) {
+          const i64 bb = cptr[l][i] + static_cast<i64>(q);
+          if (bb >= cptr[l][i + 1]) continue;
+          const i64 t = b0 + i, s = ccol[l][bb];
+          const int rt = rank[t], rs = rank[s];
+          if (pairs_once && s < t)  // the storage of (s, t), r_s x r_t row-major: S_st^T x^_s, op N
+            add(false, rt, rs, rt, S + off[bb], O::XHat, hoff(s), O::YHat, hoff(t));
+          else  // S_ts, r_t x r_s row-major: op T
+            add(true, rt, rs, rs, S + off[bb], O::XHat, hoff(s), O::YHat, hoff(t));
+        }
+      }
+      flush("coupling round " + std::to_string(q));
+    }
+    // 4. downsweep: E_c (r_c x r_p row-major) read as r_p x r_c = E_c^T: op T gives E_c.
+    for (int l = top + 1; l <= L; ++l) {
+      const auto eoff = host(A.transferOffset(l));
+      const double* E = A.transfer(l).data();
+      const i64 c0 = ClusterTree::levelBegin(l);
+      for (i64 c = c0; c < ClusterTree::levelBegin(l + 1); ++c) {
+        const i64 p = ClusterTree::parent(c);
+        add(true, rank[c], rank[p], rank[p], E + eoff(c - c0), O::YHat, hoff(p), O::YHat, hoff(c));
+      }
+      flush("downsweep level " + std::to_string(l));
+    }
+    // 5, round 0: z_t += U_t y^_t (U_t read as U_t^T: op T).
+    for (i64 i = 0; i < nleaves; ++i) {
+      const i64 t = lb + i;
+      add(true, size(t), rank[t], rank[t], basis + uoff(i), O::YHat, hoff(t), O::Z, nbeg(t));
+    }
+    flush("leaves");
+  }
+  // 5, rounds 1 + q: the dense near field.
+  {
+    const auto dptr = host(A.denseRowPtr());
+    const auto dcol = host(A.denseCol());
+    const auto& doff = A.denseOffsetHost();
+    const double* D = A.dense().data();
+    i64 rounds = 0;
+    for (i64 i = 0; i < nleaves; ++i) rounds = std::max<i64>(rounds, dptr(i + 1) - dptr(i));
+    for (i64 q = 0; q < rounds; ++q) {
+      for (i64 i = 0; i < nleaves; ++i) {
+        const i64 bb = dptr(i) + q;
+        if (bb >= dptr(i + 1)) continue;
+        const i64 t = lb + i, s = dcol(bb);
+        const int nt = size(t), ns = size(s);
+        if (pairs_once && s < t)  // the storage of (s, t), |s| x |t| row-major: D_st^T x_s, op N
+          add(false, nt, ns, nt, D + doff[bb], O::X, nbeg(s), O::Z, nbeg(t));
+        else
+          add(true, nt, ns, ns, D + doff[bb], O::X, nbeg(s), O::Z, nbeg(t));
+      }
+      flush("dense round " + std::to_string(q));
+    }
+  }
+  return plan;
+}
+
+/// The multivectors of one apply, as the problems' B and C see them (ld: column strides).
+struct GemmOperands {
+  const double* x = nullptr;
+  double *xhat = nullptr, *yhat = nullptr, *z = nullptr;
+  std::int64_t ldx = 0, ldh = 0, ldz = 0;
+  int nv = 0;
+  const double* read(GemmOperand o) const {
+    return o == GemmOperand::X ? x : o == GemmOperand::XHat ? xhat : o == GemmOperand::YHat ? yhat : z;
+  }
+  double* write(GemmOperand o) const { return o == GemmOperand::XHat ? xhat : o == GemmOperand::YHat ? yhat : z; }
+  std::int64_t ld(GemmOperand o) const {
+    return o == GemmOperand::X ? ldx : (o == GemmOperand::XHat || o == GemmOperand::YHat) ? ldh : ldz;
+  }
+};
+
+/// The host reference of a call: each problem C += op(A) B with cuBLAS' column-major semantics,
+/// the problems on the host threads (no two write the same C).
+inline void hostGemmCall(const H2BatchedPlan& plan, const GemmCall& call, const GemmOperands& ops) {
+  for (const GemmGroup& g : call.groups) {
+    const double* Bb = ops.read(g.b);
+    double* Cb = ops.write(g.c);
+    const std::int64_t ldb = ops.ld(g.b), ldc = ops.ld(g.c);
+    hostParallelFor(g.first, g.first + g.count, [&](std::int64_t j) {
+      const GemmProblem& p = plan.problems[j];
+      for (int v = 0; v < ops.nv; ++v) {
+        const double* b = Bb + p.b_row + v * ldb;
+        double* c = Cb + p.c_row + v * ldc;
+        for (int i = 0; i < g.m; ++i) {
+          double acc = 0.0;
+          if (g.trans_a)
+            for (int q = 0; q < g.k; ++q) acc += p.a[q + static_cast<std::int64_t>(i) * g.lda] * b[q];
+          else
+            for (int q = 0; q < g.k; ++q) acc += p.a[i + static_cast<std::int64_t>(q) * g.lda] * b[q];
+          c[i] += acc;
+        }
+      }
+    });
+  }
+}
+
+#if defined(KOKKOS_ENABLE_CUDA)
+/// One call through cublasDgemmGroupedBatched (FracH2_BatchedGemmCublas.cpp, linked only into the
+/// CUDA programs): `a`, `b`, `c` are device arrays of the call's problems' pointers in group order;
+/// `stream` the cudaStream_t to run on.  Throws std::runtime_error naming `phase` and cuBLAS' status.
+void cublasGemmCall(const std::vector<GemmGroup>& groups, const std::vector<std::int64_t>& ldb,
+                    const std::vector<std::int64_t>& ldc, int nv, const double* const* a, const double* const* b,
+                    double* const* c, void* stream, const std::string& phase);
+#endif
+
+}  // namespace detail
+
+/// The batched apply of one H2 matrix (see the top of the file).
+template <class Device>
+class H2BatchedApply {
+ public:
+  using memory_space = typename Device::memory_space;
+  using execution_space = typename Device::execution_space;
+  using multivector_type = Kokkos::View<double**, Kokkos::LayoutLeft, memory_space>;
+  using const_multivector_type = Kokkos::View<const double**, Kokkos::LayoutLeft, memory_space>;
+
+  explicit H2BatchedApply(const H2Matrix<Device>& A) : plan_(detail::buildH2BatchedPlan(A)) {}
+
+  const detail::H2BatchedPlan& plan() const { return plan_; }
+  std::int64_t numProblems() const { return static_cast<std::int64_t>(plan_.problems.size()); }
+  std::int64_t numCalls() const { return static_cast<std::int64_t>(plan_.calls.size()); }
+
+  /// Z = A Xc (cluster order, N x nv LayoutLeft; Z overwritten), as H2Matrix::multiplyClusterOrder.
+  void multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z) {
+    const int nv = static_cast<int>(Xc.extent(1));
+    if (static_cast<std::int64_t>(Xc.extent(0)) != plan_.n || static_cast<std::int64_t>(Z.extent(0)) != plan_.n ||
+        static_cast<int>(Z.extent(1)) != nv)
+      throw std::invalid_argument("frach2::H2BatchedApply: X is " + std::to_string(Xc.extent(0)) + " x " +
+                                  std::to_string(nv) + " and Z " + std::to_string(Z.extent(0)) + " x " +
+                                  std::to_string(Z.extent(1)) + ", expected " + std::to_string(plan_.n) +
+                                  " rows both and equal columns");
+    if (nv == 0) return;
+    if (static_cast<int>(xhat_.extent(1)) < nv) {
+      xhat_ = multivector_type(Kokkos::view_alloc("frach2::batched::xhat", Kokkos::WithoutInitializing),
+                               std::max<std::int64_t>(plan_.hat_size, 1), nv);
+      yhat_ = multivector_type(Kokkos::view_alloc("frach2::batched::yhat", Kokkos::WithoutInitializing),
+                               std::max<std::int64_t>(plan_.hat_size, 1), nv);
+    }
+    auto xh = Kokkos::subview(xhat_, Kokkos::ALL(), std::make_pair(0, nv));
+    auto yh = Kokkos::subview(yhat_, Kokkos::ALL(), std::make_pair(0, nv));
+    Kokkos::deep_copy(xh, 0.0);
+    Kokkos::deep_copy(yh, 0.0);
+    Kokkos::deep_copy(Z, 0.0);
+    detail::GemmOperands ops;
+    ops.x = Xc.data();
+    ops.xhat = xh.data();
+    ops.yhat = yh.data();
+    ops.z = Z.data();
+    ops.ldx = nv > 1 ? static_cast<std::int64_t>(Xc.stride(1)) : plan_.n;
+    ops.ldh = nv > 1 ? static_cast<std::int64_t>(xh.stride(1)) : std::max<std::int64_t>(plan_.hat_size, 1);
+    ops.ldz = nv > 1 ? static_cast<std::int64_t>(Z.stride(1)) : plan_.n;
+    ops.nv = nv;
+#if defined(KOKKOS_ENABLE_CUDA)
+    if constexpr (std::is_same<execution_space, Kokkos::Cuda>::value) {
+      runCuda(ops);
+      return;
+    }
+#endif
+    Kokkos::fence();
+    for (const auto& call : plan_.calls) detail::hostGemmCall(plan_, call, ops);
+  }
+
+ private:
+#if defined(KOKKOS_ENABLE_CUDA)
+  // The device arrays of every problem's A, B and C pointers, re-marshalled when the operands move.
+  void runCuda(const detail::GemmOperands& ops) {
+    const bool same = marshalled_.x == ops.x && marshalled_.xhat == ops.xhat && marshalled_.yhat == ops.yhat &&
+                      marshalled_.z == ops.z && marshalled_.ldx == ops.ldx && marshalled_.ldh == ops.ldh &&
+                      marshalled_.ldz == ops.ldz && marshalled_.nv == ops.nv;
+    const std::int64_t np = numProblems();
+    if (!same) {
+      using PtrView = Kokkos::View<std::uintptr_t*, memory_space>;
+      if (static_cast<std::int64_t>(a_.extent(0)) != np) {
+        a_ = PtrView("frach2::batched::a", np);
+        b_ = PtrView("frach2::batched::b", np);
+        c_ = PtrView("frach2::batched::c", np);
+      }
+      auto ah = Kokkos::create_mirror_view(a_), bh = Kokkos::create_mirror_view(b_), ch = Kokkos::create_mirror_view(c_);
+      ldb_.assign(plan_.calls.size(), {});
+      ldc_.assign(plan_.calls.size(), {});
+      for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci)
+        for (const auto& g : plan_.calls[ci].groups) {
+          ldb_[ci].push_back(ops.ld(g.b));
+          ldc_[ci].push_back(ops.ld(g.c));
+          for (std::int64_t j = g.first; j < g.first + g.count; ++j) {
+            const auto& p = plan_.problems[j];
+            ah(j) = reinterpret_cast<std::uintptr_t>(p.a);
+            bh(j) = reinterpret_cast<std::uintptr_t>(ops.read(g.b) + p.b_row);
+            ch(j) = reinterpret_cast<std::uintptr_t>(ops.write(g.c) + p.c_row);
+          }
+        }
+      Kokkos::deep_copy(a_, ah);
+      Kokkos::deep_copy(b_, bh);
+      Kokkos::deep_copy(c_, ch);
+      marshalled_ = ops;
+    }
+    Kokkos::fence();  // (the zeroing above ran on Kokkos' stream)
+    void* stream = static_cast<void*>(execution_space().cuda_stream());
+    for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
+      const auto& call = plan_.calls[ci];
+      detail::cublasGemmCall(call.groups, ldb_[ci], ldc_[ci], ops.nv,
+                             reinterpret_cast<const double* const*>(a_.data() + call.first),
+                             reinterpret_cast<const double* const*>(b_.data() + call.first),
+                             reinterpret_cast<double* const*>(c_.data() + call.first), stream, call.phase);
+    }
+  }
+  Kokkos::View<std::uintptr_t*, memory_space> a_, b_, c_;
+  std::vector<std::vector<std::int64_t>> ldb_, ldc_;
+  detail::GemmOperands marshalled_;
+#endif
+  detail::H2BatchedPlan plan_;
+  multivector_type xhat_, yhat_;
+};
+
+}  // namespace frach2
+
+#endif

@@ -1,0 +1,218 @@
+// The batched-GEMM apply (FracH2_H2BatchedApply.hpp) through its host reference: the plan's ops,
+// leading dimensions, mirrors of pairs stored once, shared congruent blocks and rounds against
+// the Kokkos apply (itself checked against direct sums in core_h2_apply), and against direct sums
+// once.  Everything of the GPU path but the cuBLAS call itself runs here.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <map>
+#include <utility>
+#include <vector>
+
+#include "FracH2_H2BatchedApply.hpp"
+#include "FracH2_H2Build.hpp"
+#include "FracH2_H2Compress.hpp"
+#include "FracH2_H2Slice.hpp"
+#include "core_test_env.hpp"
+#include "core_test_utils.hpp"
+
+using namespace frach2;
+using namespace frach2test;
+
+namespace {
+
+H2Params params(int m, std::int64_t leaf = 32, double eta = 0.8) {
+  H2Params p;
+  p.cheb_points = m;
+  p.leaf_size = leaf;
+  p.eta = eta;
+  return p;
+}
+
+double relDiff(const MV& a, const MV& b) {
+  double num = 0, den = 0;
+  for (std::size_t v = 0; v < a.extent(1); ++v)
+    for (std::size_t i = 0; i < a.extent(0); ++i) {
+      num += (a(i, v) - b(i, v)) * (a(i, v) - b(i, v));
+      den += b(i, v) * b(i, v);
+    }
+  return std::sqrt(num / std::max(den, 1e-300));
+}
+
+// Z = A Xc by the batched plan and by the Kokkos apply, for several vector counts; Z starts as
+// NaN (the batched apply must overwrite it).  Returns the largest relative difference.
+double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<int> nvs = {1, 3, 16}) {
+  H2BatchedApply<Device> batched(A);
+  double worst = 0;
+  for (int nv : nvs) {
+    MV Xc = randomMV(A.numRows(), nv, 17 + nv), Zb("Zb", A.numRows(), nv), Zk("Zk", A.numRows(), nv);
+    Kokkos::deep_copy(Zb, std::numeric_limits<double>::quiet_NaN());
+    batched.multiplyClusterOrder(Xc, Zb);
+    A.applyClusterOrder(Xc, Zk);
+    const double d = relDiff(Zb, Zk);
+    std::printf("%s, nv = %d: batched vs Kokkos apply %.3e (%lld problems in %lld calls)\n", what, nv, d,
+                (long long)batched.numProblems(), (long long)batched.numCalls());
+    worst = std::max(worst, std::isfinite(d) ? d : std::numeric_limits<double>::infinity());
+  }
+  return worst;
+}
+
+// Invariants of the plan: every coupling and dense CSR entry, leaf and child appears once, and in
+// a call no two problems write overlapping rows of the same output.
+void checkPlanInvariants(const H2Matrix<Device>& A) {
+  const auto plan = detail::buildH2BatchedPlan(A);
+  const ClusterTree& T = A.clusterTree();
+  const int L = T.leafLevel(), top = A.topCouplingLevel();
+  const auto& rank = A.rankHost();
+  std::int64_t expected = 0;
+  const std::int64_t lb = ClusterTree::levelBegin(L);
+  auto size = [&](std::int64_t t) { return T.size(t); };
+  if (top >= 0) {
+    for (std::int64_t t = lb; t < T.numNodes(); ++t) expected += 2 * (rank[t] > 0 && size(t) > 0);  // up + leaves
+    for (int l = top; l < L; ++l)
+      for (std::int64_t t = ClusterTree::levelBegin(l); t < ClusterTree::levelBegin(l + 1); ++t)
+        for (int c = 0; c < 2; ++c) expected += rank[t] > 0 && rank[2 * t + 1 + c] > 0;
+    for (int l = top + 1; l <= L; ++l)
+      for (std::int64_t c = ClusterTree::levelBegin(l); c < ClusterTree::levelBegin(l + 1); ++c)
+        expected += rank[c] > 0 && rank[ClusterTree::parent(c)] > 0;
+    const auto& B = A.blockTree();
+    for (int l = top; l <= L; ++l) {
+      const auto& ptr = B.couplingRowPtr(l);
+      const auto& col = B.couplingCol(l);
+      for (std::int64_t i = 0; i + 1 < static_cast<std::int64_t>(ptr.size()); ++i)
+        for (auto bb = ptr[i]; bb < ptr[i + 1]; ++bb)
+          expected += rank[ClusterTree::levelBegin(l) + i] > 0 && rank[col[bb]] > 0;
+    }
+  }
+  expected += A.blockTree().numDense();
+  EXPECT_EQ(static_cast<std::int64_t>(plan.problems.size()), expected);
+  for (const auto& call : plan.calls) {
+    std::map<std::pair<int, std::int64_t>, std::int64_t> rows;  // (operand, first row) -> end
+    std::int64_t counted = 0;
+    for (const auto& g : call.groups) {
+      counted += g.count;
+      EXPECT_GE(g.lda, g.trans_a ? g.k : g.m) << call.phase;
+      for (auto j = g.first; j < g.first + g.count; ++j) {
+        const auto key = std::make_pair(static_cast<int>(g.c), plan.problems[j].c_row);
+        auto it = rows.lower_bound(key);
+        if (it != rows.end() && it->first.first == key.first) EXPECT_GE(it->first.second, key.second + g.m) << call.phase;
+        if (it != rows.begin()) {
+          auto pr = std::prev(it);
+          if (pr->first.first == key.first) EXPECT_LE(pr->second, key.second) << call.phase;
+        }
+        rows[key] = key.second + g.m;
+      }
+    }
+    EXPECT_EQ(counted, call.count) << call.phase;
+  }
+}
+
+}  // namespace
+
+TEST(CoreH2BatchedApply, SymmetricEqualsKokkosApplyAndDirectSums) {
+  Points P = randomCloud(2, 3000, -1, 1, 5);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6));
+  ASSERT_TRUE(A.isSymmetric());
+  ASSERT_GE(A.topCouplingLevel(), 0);
+  EXPECT_LT(compareEngines(A, "Gaussian N = 3000, m = 6"), 1e-14);
+  checkPlanInvariants(A);
+  // and against direct sums (input order: Xc = X permuted)
+  H2BatchedApply<Device> batched(A);
+  MV X = randomMV(P.n, 2, 9), Xc("Xc", P.n, 2), Zc("Zc", P.n, 2), Y("Y", P.n, 2);
+  const auto perm = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), A.perm());
+  for (std::int64_t c = 0; c < P.n; ++c)
+    for (int v = 0; v < 2; ++v) Xc(c, v) = X(perm(c), v);
+  batched.multiplyClusterOrder(Xc, Zc);
+  for (std::int64_t c = 0; c < P.n; ++c)
+    for (int v = 0; v < 2; ++v) Y(perm(c), v) = Zc(c, v);
+  std::vector<std::int64_t> rows;
+  for (std::int64_t i = 0; i < P.n; i += 7) rows.push_back(i);
+  // (m = 6 interpolates to ~1e-4: the batched product carries exactly the matrix's error)
+  const double err = relError(Y, exactRows(k, P, X, rows), rows);
+  std::printf("batched product vs direct sums: %.3e\n", err);
+  EXPECT_LT(err, 1e-3);
+}
+
+TEST(CoreH2BatchedApply, CompressedRanksVaryWithinALevel) {
+  Points P = randomCloud(2, 4000, -1, 1, 8);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(8));
+  CompressionParams cp;
+  cp.eps = 1e-6;
+  auto C = compress(A, cp);
+  const auto& r = C.rankHost();
+  const int L = C.clusterTree().leafLevel();
+  const auto lb = ClusterTree::levelBegin(L);
+  EXPECT_NE(*std::min_element(r.begin() + lb, r.end()), *std::max_element(r.begin() + lb, r.end()))
+      << "the compressed leaf ranks should vary (many groups per call)";
+  EXPECT_LT(compareEngines(C, "compressed to 1e-6", {1, 5, 20}), 1e-13);
+  checkPlanInvariants(C);
+}
+
+TEST(CoreH2BatchedApply, CongruentDenseBlocksAndMirrors) {
+  Points P = uniformGrid(2, -1, 1, 81);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(10, 64));
+  const auto st = A.structure();
+  ASSERT_LT(st.num_dense_stored_blocks * 5, st.num_dense_blocks) << "the grid's dense blocks share storage";
+  EXPECT_LT(compareEngines(A, "81 x 81 grid, shared dense blocks"), 1e-14);
+  checkPlanInvariants(A);
+}
+
+TEST(CoreH2BatchedApply, NonSymmetricKernelStoresEveryBlock) {
+  Points P = randomCloud(2, 2500, -1, 1, 21);
+  TestNonsymKernel k(2);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(8));
+  ASSERT_FALSE(A.isSymmetric());
+  EXPECT_LT(compareEngines(A, "non-symmetric kernel"), 1e-14);
+  const auto plan = detail::buildH2BatchedPlan(A);
+  for (const auto& call : plan.calls)
+    if (call.phase.rfind("coupling", 0) == 0 || call.phase.rfind("dense", 0) == 0)
+      for (const auto& g : call.groups) EXPECT_TRUE(g.trans_a) << call.phase << ": no mirrors without symmetry";
+  checkPlanInvariants(A);
+}
+
+TEST(CoreH2BatchedApply, SmallerThanOneLeafIsDenseOnly) {
+  Points P = randomCloud(2, 50, -1, 1, 12);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(10, 64));
+  ASSERT_EQ(A.topCouplingLevel(), -1);
+  EXPECT_LT(compareEngines(A, "one leaf"), 1e-14);
+  const auto plan = detail::buildH2BatchedPlan(A);
+  ASSERT_EQ(plan.calls.size(), 1u);
+  EXPECT_EQ(plan.calls[0].phase, "dense round 0");
+}
+
+TEST(CoreH2BatchedApply, ColumnSubviewsAndBadInput) {
+  Points P = randomCloud(2, 2000, -1, 1, 4);
+  TestGaussianKernel k(2, 0.5);
+  auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6));
+  H2BatchedApply<Device> batched(A);
+  // X and Z as column ranges of wider Views (ld = N, first column not 0), then a second X.
+  MV Xw = randomMV(P.n, 7, 3), Zw("Zw", P.n, 7);
+  auto X = Kokkos::subview(Xw, Kokkos::ALL(), std::make_pair(2, 6));
+  auto Z = Kokkos::subview(Zw, Kokkos::ALL(), std::make_pair(1, 5));
+  MV Xcopy("Xcopy", P.n, 4), Zk("Zk", P.n, 4), Zb("Zb", P.n, 4);
+  Kokkos::deep_copy(Xcopy, X);
+  batched.multiplyClusterOrder(X, Z);
+  A.applyClusterOrder(Xcopy, Zk);
+  Kokkos::deep_copy(Zb, Z);
+  EXPECT_LT(relDiff(Zb, Zk), 1e-14);
+  // Bad shapes: named, nothing written.
+  MV Xbad("Xbad", P.n - 1, 2), Zbad("Zbad", P.n, 3);
+  EXPECT_THROW(batched.multiplyClusterOrder(Xbad, Zb), std::invalid_argument);
+  EXPECT_THROW(batched.multiplyClusterOrder(Xcopy, Zbad), std::invalid_argument);
+  // A part of a distributed matrix: refused, naming the reason.
+  const TreePartition part = partitionTree(A.clusterTree(), 2);
+  auto S = sliceH2Matrix(A, part, 0);
+  try {
+    H2BatchedApply<Device> b2(S);
+    ADD_FAILURE() << "a part was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("part of a distributed matrix"), std::string::npos) << e.what();
+  }
+}
