@@ -18,8 +18,16 @@ endif()
 # One binary, its programs in sources of their own (h2_gpu_check.cpp lists them): the GPU scripts
 # carry and run the one prebuilt executable.
 add_executable(frach2_h2_gpu_check h2_gpu_check.cpp h2_gpu_check_interpolation.cpp h2_gpu_check_lean.cpp
-               h2_gpu_check_inverse.cpp h2_gpu_check_bad_input.cpp)
+               h2_gpu_check_inverse.cpp h2_gpu_check_bad_input.cpp h2_gpu_check_batched.cpp)
 target_link_libraries(frach2_h2_gpu_check PRIVATE frach2_core frach2_fracdiff)
+# The batched-GEMM apply's vendor call (FracH2_H2BatchedApply.hpp): cuBLAS, with a CUDA Kokkos only.
+# Linked dynamically (the toolkit has no static cuBLAS here): libcublas.so.13 comes from the GPU
+# machine's toolkit at run time (scripts/gpu/run-prepared.sh finds it).
+if(FRACH2_ENABLE_CUDA)
+  find_package(CUDAToolkit REQUIRED)
+  target_sources(frach2_h2_gpu_check PRIVATE FracH2_BatchedGemmCublas.cpp)
+  target_link_libraries(frach2_h2_gpu_check PRIVATE CUDA::cublas)
+endif()
 
 # The compression's small dense algebra runs on the host through Eigen, which vectorises for the
 # ISA it is compiled for: nvcc's host pass targets plain x86-64 (SSE2) unless told, much slower

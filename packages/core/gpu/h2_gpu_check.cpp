@@ -6,7 +6,7 @@
 //                       [--seed 1] [--compress-eps 1e-5 (0: none)] [--no-host]
 //                       [--lanes 1,4,8,16,32] [--leaf-lanes L,...] [--max-vectors 64] [--max-interp-vectors 64]
 //                       [--profile] [--lean [--host-la] [--passes P]]
-//                       [--bad-input] [--inverse [--expect-u0 V]] [Kokkos options]
+//                       [--bad-input] [--inverse [--expect-u0 V]] [--batched] [Kokkos options]
 //
 // One binary, four programs chosen by the command line (the GPU scripts carry and run the one
 // prebuilt binary), each in a source of its own; what they share (the options, the clock, the
@@ -17,6 +17,8 @@
 //                                                   device vs host
 //   --inverse       h2_gpu_check_inverse.cpp        Case 2 steady with the approximate inverse
 //   --bad-input     h2_gpu_check_bad_input.cpp      the device's refusals and error reports
+//   --batched       h2_gpu_check_batched.cpp        the batched-GEMM apply (cuBLAS) against the
+//                                                   Kokkos apply: equality, times, GFLOP/s
 // Each describes its program and the options that only it reads.
 //
 // Defaults: N = 256^2 = 65,536 points on [-1, 1]^2, h = 2/(n_side-1), smoothing length
@@ -53,6 +55,7 @@ Options parse(int argc, char** argv) {
     else if (std::strcmp(argv[i], "--inverse") == 0) o.inverse = true;
     else if (std::strcmp(argv[i], "--profile") == 0) o.profile = true;
     else if (std::strcmp(argv[i], "--lean") == 0) o.lean = true;
+    else if (std::strcmp(argv[i], "--batched") == 0) o.batched = true;
     else if (std::strcmp(argv[i], "--host-la") == 0) o.host_la = true;
     else if (is("--passes")) o.passes = std::atoi(argv[++i]);
     else if (is("--expect-u0")) o.expect_u0 = std::atof(argv[++i]);
@@ -80,8 +83,8 @@ int main(int argc, char** argv) {
   Kokkos::initialize(argc, argv);
   {
     const Options o = parse(argc, argv);
-    if (o.bad_input || o.inverse || o.lean) {
-      failures = o.bad_input ? badInputChecks(o) : o.inverse ? inverseCheck(o) : leanCheck(o);
+    if (o.bad_input || o.inverse || o.lean || o.batched) {
+      failures = o.bad_input ? badInputChecks(o) : o.inverse ? inverseCheck(o) : o.lean ? leanCheck(o) : batchedCheck(o);
       Kokkos::finalize();
       return failures == 0 ? 0 : 1;
     }

@@ -50,6 +50,7 @@ struct Options {
   bool lean = false;           // --lean: buildCompressedH2Matrix (frach2's build: never the uncompressed matrix)
   int passes = -1;             // --passes P: CompressionParams::max_refinement_passes (-1: the default)
   bool host_la = false;        // --host-la: CompressionParams::linear_algebra = Host on the device too
+  bool batched = false;        // --batched: the batched-GEMM apply against the Kokkos apply
 };
 
 /// The options of argv (h2_gpu_check.cpp); what Kokkos reads is left to it.
@@ -60,6 +61,7 @@ int interpolationCheck(const Options& o);  // the default
 int leanCheck(const Options& o);           // --lean
 int inverseCheck(const Options& o);        // --inverse
 int badInputChecks(const Options& o);      // --bad-input
+int batchedCheck(const Options& o);        // --batched
 
 inline double now() {
   static Kokkos::Timer t;

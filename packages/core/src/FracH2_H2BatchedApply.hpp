@@ -309,6 +309,13 @@ class H2BatchedApply {
   const detail::H2BatchedPlan& plan() const { return plan_; }
   std::int64_t numProblems() const { return static_cast<std::int64_t>(plan_.problems.size()); }
   std::int64_t numCalls() const { return static_cast<std::int64_t>(plan_.calls.size()); }
+  /// Benchmarks: fence after every call and add its seconds to callSeconds()[call] (off by default:
+  /// the fences serialise what the vendor library may overlap).
+  void setCallTiming(bool on) {
+    timing_ = on;
+    call_seconds_.assign(plan_.calls.size(), 0.0);
+  }
+  const std::vector<double>& callSeconds() const { return call_seconds_; }
 
   /// Z = A Xc (cluster order, N x nv LayoutLeft; Z overwritten), as H2Matrix::multiplyClusterOrder.
   void multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z) {
@@ -347,7 +354,11 @@ class H2BatchedApply {
     }
 #endif
     Kokkos::fence();
-    for (const auto& call : plan_.calls) detail::hostGemmCall(plan_, call, ops);
+    for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
+      const double t0 = timing_ ? clock() : 0.0;
+      detail::hostGemmCall(plan_, plan_.calls[ci], ops);
+      if (timing_) call_seconds_[ci] += clock() - t0;
+    }
   }
 
  private:
@@ -388,18 +399,29 @@ class H2BatchedApply {
     void* stream = static_cast<void*>(execution_space().cuda_stream());
     for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
       const auto& call = plan_.calls[ci];
+      const double t0 = timing_ ? clock() : 0.0;
       detail::cublasGemmCall(call.groups, ldb_[ci], ldc_[ci], ops.nv,
                              reinterpret_cast<const double* const*>(a_.data() + call.first),
                              reinterpret_cast<const double* const*>(b_.data() + call.first),
                              reinterpret_cast<double* const*>(c_.data() + call.first), stream, call.phase);
+      if (timing_) {
+        Kokkos::fence();
+        call_seconds_[ci] += clock() - t0;
+      }
     }
   }
   Kokkos::View<std::uintptr_t*, memory_space> a_, b_, c_;
   std::vector<std::vector<std::int64_t>> ldb_, ldc_;
   detail::GemmOperands marshalled_;
 #endif
+  static double clock() {
+    static Kokkos::Timer t;
+    return t.seconds();
+  }
   detail::H2BatchedPlan plan_;
   multivector_type xhat_, yhat_;
+  bool timing_ = false;
+  std::vector<double> call_seconds_;
 };
 
 }  // namespace frach2
