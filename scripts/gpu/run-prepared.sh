@@ -22,6 +22,10 @@
 #   lean2m     the same at N = 2,096,704, device only                              (~1-2 min)
 #   lean1m-hostla, lean1m-p0   lean1m device only, with the weights' and the projection's products
 #              on the host threads (--host-la) / without the refinement pass (--passes 0)   (~30 s)
+#   batched256, batched1m, batched2m   --batched: the batched-GEMM apply (cuBLAS grouped batched
+#              dgemm) against the Kokkos apply at N = 65,536 / 1,048,576 / 2,096,704, nv = 1, 4, 16,
+#              64, equality, times, GFLOP/s, per-phase profile (needs a binary of 1e3fb95 or later and
+#              the device image's libcublas.so.13, found below)                (~1 / 2 / 3 min)
 #
 # The binary: $FRACH2_PREBUILT/frach2_h2_gpu_check, or one compiled for the host ISA
 # (FRACH2_GPU_HOST_MARCH) in $FRACH2_PREBUILT/x86-64-v4 or x86-64-v3 when this CPU runs it
@@ -65,8 +69,16 @@ if [[ ! -x "$P" ]]; then
   exit 2
 fi
 summary="$out/summary.txt"
+# cuBLAS (the batched apply) is linked dynamically: the toolkit's or the pip wheel's libcublas.so.13
+if ldd "$P" 2>/dev/null | grep -q 'not found'; then
+  for d in /usr/local/cuda/lib64 /usr/local/cuda-*/lib64 /usr/local/cuda*/targets/x86_64-linux/lib \
+           "$(python3 -c 'import nvidia.cublas, os; print(os.path.join(list(nvidia.cublas.__path__)[0], "lib"))' 2>/dev/null)"; do
+    if [[ -n "$d" && -f "$d/libcublas.so.13" ]]; then export LD_LIBRARY_PATH="$d${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"; break; fi
+  done
+fi
 say() { echo "$*" | tee -a "$summary"; }
 say "== run-prepared $(date -u +%FT%TZ): $(cat "$(dirname "$P")/BUILT.txt" 2>/dev/null | head -1) [host ISA: $isa]"
+ldd "$P" 2>/dev/null | grep -E 'cublas|not found' | sed 's/^/ldd: /' | tee -a "$summary"
 say "CPU: $(grep -m1 'model name' /proc/cpuinfo | sed 's/.*: //'); nproc $(nproc); cgroup cpu.max $(cat /sys/fs/cgroup/cpu.max 2>/dev/null || echo n/a)"
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader 2>&1 | sed 's/^/GPU: /' | tee -a "$summary"
 parts=("$@")
@@ -88,9 +100,12 @@ for part in "${parts[@]}"; do
     lean2m) limit=200; args=(--lean --n-side 1448 --no-host --reps 10) ;;
     lean1m-hostla) limit=150; args=(--lean --n-side 1024 --no-host --reps 10 --host-la) ;;
     lean1m-p0) limit=150; args=(--lean --n-side 1024 --no-host --reps 10 --passes 0) ;;
+    batched256) limit=90; args=(--batched --n-side 256 --reps 20 --profile) ;;
+    batched1m) limit=180; args=(--batched --n-side 1024 --reps 20 --profile) ;;
+    batched2m) limit=200; args=(--batched --n-side 1448 --reps 10) ;;
     belos25k) limit=330; args=(--n-side 161 --m 14 --eps 1e-10 --inverse --expect-u0 -0.2007066474) ;;
     belos1m) limit=240; args=(--n-side 1024 --m 10 --eps 1e-6 --iterations 50) ;;
-    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, lean1m, lean2m, lean1m-hostla, lean1m-p0, belos25k or belos1m)"; status=2; continue ;;
+    *) say "run-prepared: unknown part '$part' (expected badinput, inverse, sweep256, sweep1024, sweep1448, apply1m, apply1m-profile, apply2m-profile, leaflanes1m, leaflanes2m, lean1m, lean2m, lean1m-hostla, lean1m-p0, batched256, batched1m, batched2m, belos25k or belos1m)"; status=2; continue ;;
   esac
   prog="$P"
   if [[ $part == belos* ]]; then
@@ -104,6 +119,6 @@ for part in "${parts[@]}"; do
   rc=$?
   [[ $rc -ne 0 ]] && status=1
   say "-- $part: rc $rc ($(( $(date +%s) - t0 )) s; limit $limit s)"
-  grep -E 'SUMMARY|h2_gpu_check|phases|stages|compressed apply nv|leaf lanes|lean build|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
+  grep -E 'SUMMARY|\[batched\]|h2_gpu_check|phases|stages|compressed apply nv|leaf lanes|lean build|bench_belos_kokkos|\[belos\]|\[bad input\].*(OK|FAIL)|\[inverse\]|lanes|floor' "$out/$part.log" | tail -25 | tee -a "$summary"
 done
 exit $status
