@@ -71,7 +71,7 @@ fi
 summary="$out/summary.txt"
 # cuBLAS (the batched apply) is linked dynamically: the toolkit's or the pip wheel's libcublas.so.13
 if ldd "$P" 2>/dev/null | grep -q 'not found'; then
-  for d in /usr/local/cuda/lib64 /usr/local/cuda-*/lib64 /usr/local/cuda*/targets/x86_64-linux/lib \
+  for d in /usr/local/cuda/lib64 /usr/local/cuda-*/lib64 /usr/local/cuda*/lib /usr/local/cuda*/targets/x86_64-linux/lib \
            "$(python3 -c 'import nvidia.cublas, os; print(os.path.join(list(nvidia.cublas.__path__)[0], "lib"))' 2>/dev/null)"; do
     if [[ -n "$d" && -f "$d/libcublas.so.13" ]]; then export LD_LIBRARY_PATH="$d${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"; break; fi
   done
