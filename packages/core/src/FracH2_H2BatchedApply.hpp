@@ -19,13 +19,16 @@
 //   3 coupling       y^_t += S_ts x^_s (stored (t, s))      op T, m = r_t, k = r_s
 //                    y^_t += S_st^T x^_s (pair stored once as (s, t), s < t: the same storage,
 //                    read the other way: no pair buffer)   op N, m = r_t, k = r_s
-//                    rounds: call q holds entry q of every block row, of ALL levels at once (the
-//                    rows of different levels write disjoint y^; all x^ are ready)
+//                    the rows of ALL levels in the same rounds (they write disjoint y^; all x^
+//                    are ready)
 //   4 downsweep      y^_c += E_c y^_p                        op T, m = r_c, k = r_p   (a call a level)
-//   5 leaves         z_t += U_t y^_t (round 0), z_t += D_ts x_s (round 1 + q: dense entry q of
-//                    every leaf row; mirrors as in 3; congruent blocks simply share their `a`)
-// Within a call no two problems write the same rows of C (one output node per problem), so a call
-// is one parallel batch.  x^, y^ and Z are zeroed first and every product accumulates (beta = 1):
+//   5 leaves         z_t += U_t y^_t and z_t += D_ts x_s (mirrors as in 3; congruent blocks simply
+//                    share their `a`), in rounds as the coupling
+// ROUNDS (3 and 5, whose problems share outputs): the problems writing one output, sorted by shape,
+// go to rounds 0, 1, ... in that order; so no two problems of a call write the same rows of C, and
+// outputs with alike shapes put alike shapes into the same round (fewer groups per call than
+// rounds by CSR position: the grouped call's cost grows with its groups).  Each call is one
+// parallel batch.  x^, y^ and Z are zeroed first and every product accumulates (beta = 1):
 // nodes of rank 0 and empty rows then need no special case.  Problems with m = 0 or k = 0 are
 // dropped.  Within a call the problems are sorted into GROUPS of one shape (op, m, k, lda and the
 // operands), what cublasDgemmGroupedBatched takes.
@@ -151,6 +154,35 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
     plan.calls.push_back(std::move(call));
     pending.clear();
   };
+  // The problems of a phase whose problems share outputs (coupling; leaves + near field), split
+  // into calls without conflicts: the problems writing one output, sorted by shape, go to rounds
+  // 0, 1, ... in that order (ROUNDS at the top).
+  auto flushRounds = [&](const std::string& phase) {
+    std::vector<Entry> all;
+    all.swap(pending);
+    std::vector<std::size_t> order(all.size());
+    for (std::size_t j = 0; j < order.size(); ++j) order[j] = j;
+    auto outKey = [&](const Entry& e) { return std::make_tuple(static_cast<int>(e.shape.c), e.p.c_row); };
+    std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
+      const auto kx = std::tuple_cat(outKey(all[x]), key(all[x].shape));
+      const auto ky = std::tuple_cat(outKey(all[y]), key(all[y].shape));
+      return kx < ky;
+    });
+    std::vector<int> round(all.size(), 0);
+    int rounds = all.empty() ? 0 : 1;
+    for (std::size_t j = 1; j < order.size(); ++j) {
+      const Entry& a = all[order[j - 1]];
+      const Entry& b = all[order[j]];
+      if (outKey(a) == outKey(b)) round[order[j]] = round[order[j - 1]] + 1;
+      rounds = std::max(rounds, round[order[j]] + 1);
+    }
+    std::vector<std::vector<Entry>> by(rounds);
+    for (std::size_t j = 0; j < all.size(); ++j) by[round[j]].push_back(all[j]);
+    for (int q = 0; q < rounds; ++q) {
+      pending.swap(by[q]);
+      flush(phase + " round " + std::to_string(q));
+    }
+  };
   using O = GemmOperand;
   if (top >= 0) {
     // 1. leaf upsweep: U_t (|t| x r_t row-major) read as r_t x |t| column-major = U_t^T: op N.
@@ -172,7 +204,7 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
         flush("upsweep level " + std::to_string(l) + " child " + std::to_string(c));
       }
     }
-    // 3. coupling, rounds by CSR position over all levels.
+    // 3. coupling, all levels in one set of rounds (ROUNDS at the top).
     std::vector<std::vector<std::int64_t>> cptr(L + 1), ccol(L + 1);
     std::size_t rounds = 0;
     for (int l = top; l <= L; ++l) {
@@ -199,8 +231,8 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
             add(true, rt, rs, rs, S + off[bb], O::XHat, hoff(s), O::YHat, hoff(t));
         }
       }
-      flush("coupling round " + std::to_string(q));
     }
+    flushRounds("coupling");
     // 4. downsweep: E_c (r_c x r_p row-major) read as r_p x r_c = E_c^T: op T gives E_c.
     for (int l = top + 1; l <= L; ++l) {
       const auto eoff = host(A.transferOffset(l));
@@ -217,7 +249,6 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
       const i64 t = lb + i;
       add(true, size(t), rank[t], rank[t], basis + uoff(i), O::YHat, hoff(t), O::Z, nbeg(t));
     }
-    flush("leaves");
   }
   // 5, rounds 1 + q: the dense near field.
   {
@@ -238,8 +269,8 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
         else
           add(true, nt, ns, ns, D + doff[bb], O::X, nbeg(s), O::Z, nbeg(t));
       }
-      flush("dense round " + std::to_string(q));
     }
+    flushRounds("leaves and dense");
   }
   return plan;
 }

@@ -53,8 +53,10 @@ double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<i
     batched.multiplyClusterOrder(Xc, Zb);
     A.applyClusterOrder(Xc, Zk);
     const double d = relDiff(Zb, Zk);
-    std::printf("%s, nv = %d: batched vs Kokkos apply %.3e (%lld problems in %lld calls)\n", what, nv, d,
-                (long long)batched.numProblems(), (long long)batched.numCalls());
+    long long groups = 0;
+    for (const auto& c : batched.plan().calls) groups += static_cast<long long>(c.groups.size());
+    std::printf("%s, nv = %d: batched vs Kokkos apply %.3e (%lld problems in %lld calls, %lld groups)\n", what, nv, d,
+                (long long)batched.numProblems(), (long long)batched.numCalls(), groups);
     worst = std::max(worst, std::isfinite(d) ? d : std::numeric_limits<double>::infinity());
   }
   return worst;
@@ -184,7 +186,7 @@ TEST(CoreH2BatchedApply, SmallerThanOneLeafIsDenseOnly) {
   EXPECT_LT(compareEngines(A, "one leaf"), 1e-14);
   const auto plan = detail::buildH2BatchedPlan(A);
   ASSERT_EQ(plan.calls.size(), 1u);
-  EXPECT_EQ(plan.calls[0].phase, "dense round 0");
+  EXPECT_EQ(plan.calls[0].phase, "leaves and dense round 0");
 }
 
 TEST(CoreH2BatchedApply, ColumnSubviewsAndBadInput) {
