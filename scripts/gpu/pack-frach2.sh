@@ -33,8 +33,9 @@ dst="$stage/frach2-gpu"
 mkdir -p "$dst/bin" "$dst/lib/openmpi3"
 cp "$exe" "$dst/bin/"
 cp "$lib" "$dst/lib/"
-# glibc, libstdc++ and libgcc_s are the GPU machine's own (newer, backward compatible).
-system_lib() { [[ "$1" =~ /(libc|libm|libdl|libpthread|librt|ld-linux-x86-64|libstdc\+\+|libgcc_s)\.so ]]; }
+# glibc, libstdc++ and libgcc_s are the GPU machine's own (newer, backward compatible); so is cuBLAS
+# (the batched apply's: 54 + 542 MB, over the carry's 64 MiB; run-frach2.sh finds the toolkit's).
+system_lib() { [[ "$1" =~ /(libc|libm|libdl|libpthread|librt|ld-linux-x86-64|libstdc\+\+|libgcc_s|libcublas|libcublasLt)\.so ]]; }
 copy_deps() {  # the resolved dependencies of $1 (ldd), except the system's; an unresolved one stops
   local deps; deps="$(ldd "$1")"
   if grep 'not found' <<<"$deps" >/dev/null; then die "$1 has unresolved libraries: $(grep 'not found' <<<"$deps" | tr -s ' \t\n' ' ')"; fi

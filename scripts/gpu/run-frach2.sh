@@ -36,6 +36,13 @@ say "== run-frach2 $(date -u +%FT%TZ): $(head -1 "$pk/PACKED.txt")"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>&1 | sed 's/^/GPU: /' | tee -a "$summary"
 export LD_LIBRARY_PATH="$pk/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 export FRACH2_DEVICE_LIBRARY="$pk/lib/libfrach2_cuda_operator.so"
+# cuBLAS (the batched apply in the CUDA operator library) is the device image's: its toolkit's or pip wheel's
+if ldd "$FRACH2_DEVICE_LIBRARY" 2>/dev/null | grep -q 'libcublas.*not found'; then
+  for d in /usr/local/cuda/lib64 /usr/local/cuda-*/lib64 /usr/local/cuda*/lib /usr/local/cuda*/targets/x86_64-linux/lib \
+           "$(python3 -c 'import nvidia.cublas, os; print(os.path.join(list(nvidia.cublas.__path__)[0], "lib"))' 2>/dev/null)"; do
+    if [[ -n "$d" && -f "$d/libcublas.so.13" ]]; then export LD_LIBRARY_PATH="$LD_LIBRARY_PATH:$d"; break; fi
+  done
+fi
 # Debian's Open MPI as a singleton: its own components, no orted, shared memory and self only.
 export OMPI_MCA_mca_base_component_path="$pk/lib/openmpi3"
 export OMPI_MCA_ess_singleton_isolated=1 OMPI_MCA_btl=self,vader OMPI_MCA_pml=ob1 OMPI_MCA_mtl=^ofi,psm,psm2

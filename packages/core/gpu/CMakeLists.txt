@@ -20,13 +20,16 @@ endif()
 add_executable(frach2_h2_gpu_check h2_gpu_check.cpp h2_gpu_check_interpolation.cpp h2_gpu_check_lean.cpp
                h2_gpu_check_inverse.cpp h2_gpu_check_bad_input.cpp h2_gpu_check_batched.cpp)
 target_link_libraries(frach2_h2_gpu_check PRIVATE frach2_core frach2_fracdiff)
-# The batched-GEMM apply's vendor call (FracH2_H2BatchedApply.hpp): cuBLAS, with a CUDA Kokkos only.
-# Linked dynamically (the toolkit has no static cuBLAS here): libcublas.so.13 comes from the GPU
-# machine's toolkit at run time (scripts/gpu/run-prepared.sh finds it).
+# The batched-GEMM apply's vendor call (FracH2_H2BatchedApply.hpp: H2Matrix<Cuda>'s apply of >= 16
+# vectors): cuBLAS, with a CUDA Kokkos only, in frach2_cublas, which every CUDA program of the
+# engine links.  Dynamically (the toolkit has no static cuBLAS here): libcublas.so.13 comes from
+# the GPU machine's toolkit at run time (scripts/gpu/run-prepared.sh and run-frach2.sh find it).
 if(FRACH2_ENABLE_CUDA)
   find_package(CUDAToolkit REQUIRED)
-  target_sources(frach2_h2_gpu_check PRIVATE FracH2_BatchedGemmCublas.cpp)
-  target_link_libraries(frach2_h2_gpu_check PRIVATE CUDA::cublas)
+  add_library(frach2_cublas STATIC FracH2_BatchedGemmCublas.cpp)
+  target_link_libraries(frach2_cublas PUBLIC frach2_core CUDA::cublas)
+  set_target_properties(frach2_cublas PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_link_libraries(frach2_h2_gpu_check PRIVATE frach2_cublas)
 endif()
 
 # The compression's small dense algebra runs on the host through Eigen, which vectorises for the
@@ -58,6 +61,9 @@ if(FRACH2_BELOS_DIR)
       list(APPEND _frach2_fortran_rt "${_path}")
     endif()
   endforeach()
+  if(TARGET frach2_cublas)
+    target_link_libraries(frach2_belos_gpu_check PRIVATE frach2_cublas)
+  endif()
   target_link_libraries(frach2_belos_gpu_check PRIVATE frach2_core frach2_fracdiff ${Belos_LIBRARIES}
                         ${Belos_TPL_LIBRARIES} ${_frach2_fortran_rt})
 endif()
@@ -71,6 +77,9 @@ option(FRACH2_BUILD_CUDA_OPERATOR "Engine-only CUDA build: libfrach2_cuda_operat
 if(FRACH2_BUILD_CUDA_OPERATOR)
   add_library(frach2_cuda_operator SHARED FracH2_CudaOperatorLibrary.cpp)
   target_link_libraries(frach2_cuda_operator PRIVATE frach2_core)
+  if(TARGET frach2_cublas)
+    target_link_libraries(frach2_cuda_operator PRIVATE frach2_cublas)
+  endif()
   frach2_gpu_host_arch(frach2_cuda_operator)
   set_target_properties(frach2_core PROPERTIES POSITION_INDEPENDENT_CODE ON)  # (linked into a shared library;
   # the Kokkos it links must be PIC too: build-cuda.sh builds it so)

@@ -7,8 +7,27 @@
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_H2BlockKernels.hpp"
 #include "FracH2_H2ApplyHost.hpp"
+#include "FracH2_H2BatchedApply.hpp"
+
+#include <cstdlib>
+#include <cstring>
 
 namespace frach2 {
+
+template <class Device>
+bool H2Matrix<Device>::usesBatchedApply(int nv) const {
+#if defined(KOKKOS_ENABLE_CUDA)
+  if constexpr (std::is_same<execution_space, Kokkos::Cuda>::value) {
+    if (!share_.whole() || nv <= 0 || !tree_) return false;
+    const char* e = std::getenv("FRACH2_APPLY_ENGINE");
+    if (e != nullptr && std::strcmp(e, "kernels") == 0) return false;
+    if (e != nullptr && std::strcmp(e, "batched") == 0) return true;
+    return nv >= kBatchedMinVectors;
+  }
+#endif
+  (void)nv;
+  return false;
+}
 
 template <class Device>
 void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc,
@@ -26,6 +45,12 @@ template <class Device>
 void H2Matrix<Device>::multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z,
                                             const HatExchange& exchange) const {
   const int nv = static_cast<int>(Xc.extent(1));
+  if (usesBatchedApply(nv)) {  // the whole matrix as batched vendor GEMMs (FracH2_H2BatchedApply.hpp)
+    ensureWorkspace(nv, false);
+    if (!batched_) batched_ = std::make_shared<H2BatchedApply<Device>>(*this);
+    batched_->multiplyClusterOrder(Xc, Z, xhat_, yhat_);
+    return;
+  }
   ensureWorkspace(nv);
   const ClusterTree& T = *tree_;
   const int L = T.leafLevel();
@@ -405,7 +430,7 @@ void H2Matrix<Device>::apply(const const_multivector_type& X, const multivector_
   checkShapes(X, Y);
   const int nv = static_cast<int>(X.extent(1));
   if (nv == 0) return;
-  ensureWorkspace(nv);
+  ensureWorkspace(nv, !usesBatchedApply(nv));
   auto xc = Kokkos::subview(xc_, Kokkos::ALL(), std::make_pair(0, nv));
   auto z = Kokkos::subview(z_, Kokkos::ALL(), std::make_pair(0, nv));
   if (alpha != 0.0) {
@@ -430,7 +455,7 @@ void H2Matrix<Device>::applyClusterOrder(const const_multivector_type& X,
   checkShapes(X, Y);
   const int nv = static_cast<int>(X.extent(1));
   if (nv == 0) return;
-  ensureWorkspace(nv);
+  ensureWorkspace(nv, !usesBatchedApply(nv));
   auto z = Kokkos::subview(z_, Kokkos::ALL(), std::make_pair(0, nv));
   if (alpha != 0.0) multiplyClusterOrder(X, z);
   combine(z, Y, alpha, beta, false);

@@ -351,6 +351,18 @@ class H2BatchedApply {
   /// Z = A Xc (cluster order, N x nv LayoutLeft; Z overwritten), as H2Matrix::multiplyClusterOrder.
   void multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z) {
     const int nv = static_cast<int>(Xc.extent(1));
+    if (static_cast<int>(xhat_.extent(1)) < nv) {
+      xhat_ = multivector_type(Kokkos::view_alloc("frach2::batched::xhat", Kokkos::WithoutInitializing),
+                               std::max<std::int64_t>(plan_.hat_size, 1), nv);
+      yhat_ = multivector_type(Kokkos::view_alloc("frach2::batched::yhat", Kokkos::WithoutInitializing),
+                               std::max<std::int64_t>(plan_.hat_size, 1), nv);
+    }
+    multiplyClusterOrder(Xc, Z, xhat_, yhat_);
+  }
+  /// The same with the coefficient work arrays given (hatSize() x >= nv each: H2Matrix's own).
+  void multiplyClusterOrder(const const_multivector_type& Xc, const multivector_type& Z,
+                            const multivector_type& xhat, const multivector_type& yhat) {
+    const int nv = static_cast<int>(Xc.extent(1));
     if (static_cast<std::int64_t>(Xc.extent(0)) != plan_.n || static_cast<std::int64_t>(Z.extent(0)) != plan_.n ||
         static_cast<int>(Z.extent(1)) != nv)
       throw std::invalid_argument("frach2::H2BatchedApply: X is " + std::to_string(Xc.extent(0)) + " x " +
@@ -358,14 +370,11 @@ class H2BatchedApply {
                                   std::to_string(Z.extent(1)) + ", expected " + std::to_string(plan_.n) +
                                   " rows both and equal columns");
     if (nv == 0) return;
-    if (static_cast<int>(xhat_.extent(1)) < nv) {
-      xhat_ = multivector_type(Kokkos::view_alloc("frach2::batched::xhat", Kokkos::WithoutInitializing),
-                               std::max<std::int64_t>(plan_.hat_size, 1), nv);
-      yhat_ = multivector_type(Kokkos::view_alloc("frach2::batched::yhat", Kokkos::WithoutInitializing),
-                               std::max<std::int64_t>(plan_.hat_size, 1), nv);
-    }
-    auto xh = Kokkos::subview(xhat_, Kokkos::ALL(), std::make_pair(0, nv));
-    auto yh = Kokkos::subview(yhat_, Kokkos::ALL(), std::make_pair(0, nv));
+    if (static_cast<int>(xhat.extent(1)) < nv || static_cast<int>(yhat.extent(1)) < nv ||
+        static_cast<std::int64_t>(xhat.extent(0)) < plan_.hat_size || static_cast<std::int64_t>(yhat.extent(0)) < plan_.hat_size)
+      throw std::invalid_argument("frach2::H2BatchedApply: the coefficient work arrays are smaller than hatSize() x nv");
+    auto xh = Kokkos::subview(xhat, Kokkos::ALL(), std::make_pair(0, nv));
+    auto yh = Kokkos::subview(yhat, Kokkos::ALL(), std::make_pair(0, nv));
     Kokkos::deep_copy(xh, 0.0);
     Kokkos::deep_copy(yh, 0.0);
     Kokkos::deep_copy(Z, 0.0);
@@ -392,41 +401,70 @@ class H2BatchedApply {
     }
   }
 
- private:
+ public:  // (runCuda: public only because CUDA extended lambdas may not live in private member functions)
 #if defined(KOKKOS_ENABLE_CUDA)
-  // The device arrays of every problem's A, B and C pointers, re-marshalled when the operands move.
+  // The device arrays of every problem's A, B and C pointers.  A's are fixed (A's storage); B's and C's
+  // are rewritten by one kernel ("frach2::batched_marshal") from each problem's operand and row when
+  // the operands move (another X or Z, other vector counts): an apply with new operands costs that
+  // kernel, not a host loop and a copy.
   void runCuda(const detail::GemmOperands& ops) {
+    const std::int64_t np = numProblems();
+    using PtrView = Kokkos::View<std::uintptr_t*, memory_space>;
+    if (static_cast<std::int64_t>(a_.extent(0)) != np) {  // first apply: the fixed arrays
+      a_ = PtrView("frach2::batched::a", np);
+      b_ = PtrView("frach2::batched::b", np);
+      c_ = PtrView("frach2::batched::c", np);
+      brow_ = Kokkos::View<std::int64_t*, memory_space>("frach2::batched::b_row", np);
+      crow_ = Kokkos::View<std::int64_t*, memory_space>("frach2::batched::c_row", np);
+      bop_ = Kokkos::View<std::uint8_t*, memory_space>("frach2::batched::b_op", np);
+      cop_ = Kokkos::View<std::uint8_t*, memory_space>("frach2::batched::c_op", np);
+      auto ah = Kokkos::create_mirror_view(a_);
+      auto brh = Kokkos::create_mirror_view(brow_), crh = Kokkos::create_mirror_view(crow_);
+      auto boh = Kokkos::create_mirror_view(bop_), coh = Kokkos::create_mirror_view(cop_);
+      for (const auto& call : plan_.calls)
+        for (const auto& g : call.groups)
+          for (std::int64_t j = g.first; j < g.first + g.count; ++j) {
+            const auto& p = plan_.problems[j];
+            ah(j) = reinterpret_cast<std::uintptr_t>(p.a);
+            brh(j) = p.b_row;
+            crh(j) = p.c_row;
+            boh(j) = static_cast<std::uint8_t>(g.b);
+            coh(j) = static_cast<std::uint8_t>(g.c);
+          }
+      Kokkos::deep_copy(a_, ah);
+      Kokkos::deep_copy(brow_, brh);
+      Kokkos::deep_copy(crow_, crh);
+      Kokkos::deep_copy(bop_, boh);
+      Kokkos::deep_copy(cop_, coh);
+      marshalled_ = detail::GemmOperands();
+    }
     const bool same = marshalled_.x == ops.x && marshalled_.xhat == ops.xhat && marshalled_.yhat == ops.yhat &&
                       marshalled_.z == ops.z && marshalled_.ldx == ops.ldx && marshalled_.ldh == ops.ldh &&
                       marshalled_.ldz == ops.ldz && marshalled_.nv == ops.nv;
-    const std::int64_t np = numProblems();
     if (!same) {
-      using PtrView = Kokkos::View<std::uintptr_t*, memory_space>;
-      if (static_cast<std::int64_t>(a_.extent(0)) != np) {
-        a_ = PtrView("frach2::batched::a", np);
-        b_ = PtrView("frach2::batched::b", np);
-        c_ = PtrView("frach2::batched::c", np);
-      }
-      auto ah = Kokkos::create_mirror_view(a_), bh = Kokkos::create_mirror_view(b_), ch = Kokkos::create_mirror_view(c_);
+      const std::uintptr_t base[4] = {reinterpret_cast<std::uintptr_t>(ops.x), reinterpret_cast<std::uintptr_t>(ops.xhat),
+                                      reinterpret_cast<std::uintptr_t>(ops.yhat), reinterpret_cast<std::uintptr_t>(ops.z)};
+      const std::uintptr_t b0 = base[0], b1 = base[1], b2 = base[2], b3 = base[3];
+      auto b = b_, c = c_;
+      auto brow = brow_, crow = crow_;
+      auto bop = bop_, cop = cop_;
+      Kokkos::parallel_for(
+          "frach2::batched_marshal", Kokkos::RangePolicy<execution_space>(0, np), KOKKOS_LAMBDA(const std::int64_t j) {
+            const std::uintptr_t bb = bop(j) == 0 ? b0 : bop(j) == 1 ? b1 : bop(j) == 2 ? b2 : b3;
+            const std::uintptr_t cb = cop(j) == 0 ? b0 : cop(j) == 1 ? b1 : cop(j) == 2 ? b2 : b3;
+            b(j) = bb + static_cast<std::uintptr_t>(brow(j)) * sizeof(double);
+            c(j) = cb + static_cast<std::uintptr_t>(crow(j)) * sizeof(double);
+          });
       ldb_.assign(plan_.calls.size(), {});
       ldc_.assign(plan_.calls.size(), {});
       for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci)
         for (const auto& g : plan_.calls[ci].groups) {
           ldb_[ci].push_back(ops.ld(g.b));
           ldc_[ci].push_back(ops.ld(g.c));
-          for (std::int64_t j = g.first; j < g.first + g.count; ++j) {
-            const auto& p = plan_.problems[j];
-            ah(j) = reinterpret_cast<std::uintptr_t>(p.a);
-            bh(j) = reinterpret_cast<std::uintptr_t>(ops.read(g.b) + p.b_row);
-            ch(j) = reinterpret_cast<std::uintptr_t>(ops.write(g.c) + p.c_row);
-          }
         }
-      Kokkos::deep_copy(a_, ah);
-      Kokkos::deep_copy(b_, bh);
-      Kokkos::deep_copy(c_, ch);
       marshalled_ = ops;
     }
-    Kokkos::fence();  // (the zeroing above ran on Kokkos' stream)
+    Kokkos::fence();  // (the zeroing and the marshal kernel ran on Kokkos' stream)
     void* stream = static_cast<void*>(execution_space().cuda_stream());
     for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
       const auto& call = plan_.calls[ci];
@@ -441,10 +479,15 @@ class H2BatchedApply {
       }
     }
   }
+
+ private:
   Kokkos::View<std::uintptr_t*, memory_space> a_, b_, c_;
+  Kokkos::View<std::int64_t*, memory_space> brow_, crow_;
+  Kokkos::View<std::uint8_t*, memory_space> bop_, cop_;
   std::vector<std::vector<std::int64_t>> ldb_, ldc_;
   detail::GemmOperands marshalled_;
 #endif
+ private:
   static double clock() {
     static Kokkos::Timer t;
     return t.seconds();

@@ -82,6 +82,8 @@ namespace frach2 {
 namespace detail {
 struct HostNearFieldPlan;  // FracH2_H2ApplyHost.hpp
 }  // namespace detail
+template <class Device>
+class H2BatchedApply;  // FracH2_H2BatchedApply.hpp
 
 /// Estimated bytes of an H2 matrix on given trees and ranks (computed in floating point
 /// so absurd ranks do not overflow).  Includes the apply work arrays for one vector.
@@ -307,6 +309,13 @@ class H2Matrix {
   /// near field by, each class's pairs as one panel product; 0 where it goes pair by pair (too few
   /// pairs share a block, a part of a distributed matrix, a device, a CPU without AVX2/FMA).
   std::int64_t hostNearFieldClasses() const;
+  /// Whether the apply of nv vectors runs as batched vendor GEMMs (FracH2_H2BatchedApply.hpp):
+  /// on Kokkos::Cuda, the whole matrix, nv >= kBatchedMinVectors; FRACH2_APPLY_ENGINE=kernels or
+  /// =batched in the environment forces either (comparisons, tests).  False on the host.
+  bool usesBatchedApply(int nv) const;
+  /// 16: the batched apply measured 2.2-4.9x faster than the Kokkos kernels at 16 vectors and
+  /// slower at 1-4 on an H100 at N = 2^16 ... 2^21 (benchmarks/gpu/README.md).
+  static constexpr int kBatchedMinVectors = 16;
 
  private:
   /// Host, many vectors: columns [v0, v1) of multiplyClusterOrder with plain loops
@@ -314,7 +323,8 @@ class H2Matrix {
   /// parallel_rows, all columns with the loops over clusters on the host threads.
   void multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0, int v1,
                                 bool parallel_rows, const HatExchange* exchange = nullptr) const;
-  void ensureWorkspace(int nv) const;
+  /// pair_buffer = false: not the pair buffer w_ (the batched apply reads mirrors in place).
+  void ensureWorkspace(int nv, bool pair_buffer = true) const;
   /// Host, one vector: the dense near field by classes of blocks sharing storage (congruent
   /// blocks of a grid), built on first use; null where the classes are too small to pay
   /// (FracH2_H2ApplyHost.hpp).
@@ -352,6 +362,7 @@ class H2Matrix {
   // apply work arrays (capacity grows with the number of vectors)
   mutable multivector_type xhat_, yhat_, xc_, z_, w_;
   mutable std::shared_ptr<const detail::HostNearFieldPlan> near_plan_;  // hostNearFieldPlan()
+  mutable std::shared_ptr<H2BatchedApply<Device>> batched_;              // usesBatchedApply(): built on first use
   int vector_length_ = kDefaultTeamVectorLength;  // setTeamVectorLength
   int leaf_vector_length_ = 0;                     // setLeafTeamVectorLength (0: vector_length_)
 };

@@ -196,7 +196,7 @@ H2Matrix<Device>::H2Matrix(std::shared_ptr<const ClusterTree> tree,
 }
 
 template <class Device>
-void H2Matrix<Device>::ensureWorkspace(int nv) const {
+void H2Matrix<Device>::ensureWorkspace(int nv, bool pair_buffer) const {
   if (static_cast<int>(xhat_.extent(1)) < nv || xhat_.extent(0) != static_cast<size_t>(hat_size_)) {
     xhat_ = multivector_type(Kokkos::view_alloc("frach2::xhat", Kokkos::WithoutInitializing),
                              hat_size_, nv);
@@ -208,7 +208,7 @@ void H2Matrix<Device>::ensureWorkspace(int nv) const {
     xc_ = multivector_type(Kokkos::view_alloc("frach2::xc", Kokkos::WithoutInitializing), n, nv);
     z_ = multivector_type(Kokkos::view_alloc("frach2::z", Kokkos::WithoutInitializing), n, nv);
   }
-  if (static_cast<int>(w_.extent(1)) < nv || w_.extent(0) != static_cast<size_t>(max_wsize_))
+  if (pair_buffer && (static_cast<int>(w_.extent(1)) < nv || w_.extent(0) != static_cast<size_t>(max_wsize_)))
     w_ = multivector_type(Kokkos::view_alloc("frach2::pair_buffer", Kokkos::WithoutInitializing), max_wsize_, nv);
 }
 

@@ -122,6 +122,9 @@ TEST(CoreH2BatchedApply, SymmetricEqualsKokkosApplyAndDirectSums) {
   ASSERT_GE(A.topCouplingLevel(), 0);
   EXPECT_LT(compareEngines(A, "Gaussian N = 3000, m = 6"), 1e-14);
   checkPlanInvariants(A);
+  // The H2Matrix apply takes the batched engine on Kokkos::Cuda only (the host keeps its kernels,
+  // at OpenBLAS' dgemm rate already: benchmarks/inverse.md).
+  EXPECT_FALSE(A.usesBatchedApply(64));
   // and against direct sums (input order: Xc = X permuted)
   H2BatchedApply<Device> batched(A);
   MV X = randomMV(P.n, 2, 9), Xc("Xc", P.n, 2), Zc("Zc", P.n, 2), Y("Y", P.n, 2);
