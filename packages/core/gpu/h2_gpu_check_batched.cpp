@@ -6,11 +6,14 @@
 // the median seconds of --reps applies after a warm-up (the batched one's first apply marshals its
 // pointer arrays: timed on its own line), GFLOP/s on the stored entries (the metric: 2 x
 // stored doubles x nv / time) and on the products the apply does (the plan's 2 m k per problem);
-// with --profile, a pass with a fence after every batched call: ms per phase.
+// with --profile, a pass with a fence after every batched call: ms per phase.  (The kernels are
+// H2Matrix's own apply with FRACH2_APPLY_ENGINE=kernels: from 16 vectors it takes the batched
+// engine by itself.)
 #include <Kokkos_Core.hpp>
 
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <random>
 #include <string>
@@ -80,7 +83,12 @@ int batchedCheck(const Options& o) {
       }
       return median(ts);
     };
+    // (H2Matrix<Cuda>'s own apply takes the batched engine from 16 vectors: forced to its kernels here)
+    const char* was = std::getenv("FRACH2_APPLY_ENGINE");
+    const std::string saved = was ? was : "";
+    setenv("FRACH2_APPLY_ENGINE", "kernels", 1);
     const double tk = timed([&] { A.multiplyClusterOrder(X, Zk); });
+    if (was) setenv("FRACH2_APPLY_ENGINE", saved.c_str(), 1); else unsetenv("FRACH2_APPLY_ENGINE");
     Kokkos::deep_copy(Zb, std::numeric_limits<double>::quiet_NaN());
     Kokkos::fence();
     const double a = now();
