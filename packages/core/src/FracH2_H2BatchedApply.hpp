@@ -6,9 +6,11 @@
 //
 // WHY: the Kokkos apply multiplies every stored block by a team of threads, one block at a time;
 // on a GPU with many vectors that runs at 0.2 % of the card's FP64 peak (benchmarks/gpu/README.md).
-// Here every phase of the apply is a few calls of ONE batched GEMM each, so the vendor's batched
-// BLAS does the arithmetic (cuBLAS' grouped batched dgemm on Kokkos::Cuda; plain loops on the host,
-// the reference that CI checks against the Kokkos apply: everything but the vendor call runs there).
+// Here every phase of the apply is a few calls of ONE batched GEMM each: on Kokkos::Cuda cuBLAS'
+// grouped batched dgemm for calls with blocks larger than kSmallGemm (leaf bases, near field) and a
+// Kokkos team kernel (every shape of a call in one launch) for the others, where cuBLAS pays per group
+// (runCalls, FRACH2_BATCHED_BACKEND); on the host plain loops, the reference that CI checks against
+// the Kokkos apply together with the team kernel: everything but the vendor call runs there.
 //
 // THE PLAN (built on the host from A's stored layout; FracH2_H2Matrix.hpp describes it). A problem
 // is C (m x nv) += op(A) (m x k) B (k x nv), column-major as cuBLAS reads it: a row-major p x q
@@ -40,6 +42,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdlib>
 #include <stdexcept>
 #include <string>
 #include <tuple>
@@ -387,27 +390,22 @@ class H2BatchedApply {
     ops.ldh = nv > 1 ? static_cast<std::int64_t>(xh.stride(1)) : std::max<std::int64_t>(plan_.hat_size, 1);
     ops.ldz = nv > 1 ? static_cast<std::int64_t>(Z.stride(1)) : plan_.n;
     ops.nv = nv;
-#if defined(KOKKOS_ENABLE_CUDA)
-    if constexpr (std::is_same<execution_space, Kokkos::Cuda>::value) {
-      runCuda(ops);
-      return;
-    }
-#endif
-    Kokkos::fence();
-    for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
-      const double t0 = timing_ ? clock() : 0.0;
-      detail::hostGemmCall(plan_, plan_.calls[ci], ops);
-      if (timing_) call_seconds_[ci] += clock() - t0;
-    }
+    runCalls(ops);
   }
 
- public:  // (runCuda: public only because CUDA extended lambdas may not live in private member functions)
-#if defined(KOKKOS_ENABLE_CUDA)
-  // The device arrays of every problem's A, B and C pointers.  A's are fixed (A's storage); B's and C's
-  // are rewritten by one kernel ("frach2::batched_marshal") from each problem's operand and row when
-  // the operands move (another X or Z, other vector counts): an apply with new operands costs that
-  // kernel, not a host loop and a copy.
-  void runCuda(const detail::GemmOperands& ops) {
+  /// Which implementation runs a call (FRACH2_BATCHED_BACKEND): "cublas" (Kokkos::Cuda), "kokkos" (the
+  /// team kernel below, any execution space), "reference" (the host loops; host spaces only) or
+  /// "auto" (the default: on Kokkos::Cuda the team kernel for calls whose blocks are all at most
+  /// kSmallGemm x kSmallGemm -- couplings and transfers, where cuBLAS' grouped call pays per group --
+  /// and cuBLAS for the rest; on the host the reference loops).
+  static constexpr int kSmallGemm = 32;
+
+ public:  // (the kernels: public only because CUDA extended lambdas may not live in private member functions)
+  // The device arrays of every problem's A, B and C pointers and shape.  A's and the shapes are fixed;
+  // B's and C's are rewritten by one kernel ("frach2::batched_marshal") from each problem's operand and
+  // row when the operands move (another X or Z, other vector counts): an apply with new operands costs
+  // that kernel, not a host loop and a copy.
+  void marshal(const detail::GemmOperands& ops) {
     const std::int64_t np = numProblems();
     using PtrView = Kokkos::View<std::uintptr_t*, memory_space>;
     if (static_cast<std::int64_t>(a_.extent(0)) != np) {  // first apply: the fixed arrays
@@ -418,11 +416,17 @@ class H2BatchedApply {
       crow_ = Kokkos::View<std::int64_t*, memory_space>("frach2::batched::c_row", np);
       bop_ = Kokkos::View<std::uint8_t*, memory_space>("frach2::batched::b_op", np);
       cop_ = Kokkos::View<std::uint8_t*, memory_space>("frach2::batched::c_op", np);
+      shape_ = Kokkos::View<int* [4], memory_space>("frach2::batched::shape", np);
       auto ah = Kokkos::create_mirror_view(a_);
       auto brh = Kokkos::create_mirror_view(brow_), crh = Kokkos::create_mirror_view(crow_);
       auto boh = Kokkos::create_mirror_view(bop_), coh = Kokkos::create_mirror_view(cop_);
-      for (const auto& call : plan_.calls)
-        for (const auto& g : call.groups)
+      auto shh = Kokkos::create_mirror_view(shape_);
+      call_mk_.assign(plan_.calls.size(), 0);
+      call_max_.assign(plan_.calls.size(), 0);
+      for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci)
+        for (const auto& g : plan_.calls[ci].groups) {
+          call_mk_[ci] = std::max(call_mk_[ci], g.m * g.k);
+          call_max_[ci] = std::max(call_max_[ci], std::max(g.m, g.k));
           for (std::int64_t j = g.first; j < g.first + g.count; ++j) {
             const auto& p = plan_.problems[j];
             ah(j) = reinterpret_cast<std::uintptr_t>(p.a);
@@ -430,63 +434,158 @@ class H2BatchedApply {
             crh(j) = p.c_row;
             boh(j) = static_cast<std::uint8_t>(g.b);
             coh(j) = static_cast<std::uint8_t>(g.c);
+            shh(j, 0) = g.m;
+            shh(j, 1) = g.k;
+            shh(j, 2) = g.lda;
+            shh(j, 3) = g.trans_a ? 1 : 0;
           }
+        }
       Kokkos::deep_copy(a_, ah);
       Kokkos::deep_copy(brow_, brh);
       Kokkos::deep_copy(crow_, crh);
       Kokkos::deep_copy(bop_, boh);
       Kokkos::deep_copy(cop_, coh);
+      Kokkos::deep_copy(shape_, shh);
       marshalled_ = detail::GemmOperands();
     }
     const bool same = marshalled_.x == ops.x && marshalled_.xhat == ops.xhat && marshalled_.yhat == ops.yhat &&
                       marshalled_.z == ops.z && marshalled_.ldx == ops.ldx && marshalled_.ldh == ops.ldh &&
                       marshalled_.ldz == ops.ldz && marshalled_.nv == ops.nv;
-    if (!same) {
-      const std::uintptr_t base[4] = {reinterpret_cast<std::uintptr_t>(ops.x), reinterpret_cast<std::uintptr_t>(ops.xhat),
-                                      reinterpret_cast<std::uintptr_t>(ops.yhat), reinterpret_cast<std::uintptr_t>(ops.z)};
-      const std::uintptr_t b0 = base[0], b1 = base[1], b2 = base[2], b3 = base[3];
-      auto b = b_, c = c_;
-      auto brow = brow_, crow = crow_;
-      auto bop = bop_, cop = cop_;
-      Kokkos::parallel_for(
-          "frach2::batched_marshal", Kokkos::RangePolicy<execution_space>(0, np), KOKKOS_LAMBDA(const std::int64_t j) {
-            const std::uintptr_t bb = bop(j) == 0 ? b0 : bop(j) == 1 ? b1 : bop(j) == 2 ? b2 : b3;
-            const std::uintptr_t cb = cop(j) == 0 ? b0 : cop(j) == 1 ? b1 : cop(j) == 2 ? b2 : b3;
-            b(j) = bb + static_cast<std::uintptr_t>(brow(j)) * sizeof(double);
-            c(j) = cb + static_cast<std::uintptr_t>(crow(j)) * sizeof(double);
+    if (same) return;
+    const std::uintptr_t b0 = reinterpret_cast<std::uintptr_t>(ops.x), b1 = reinterpret_cast<std::uintptr_t>(ops.xhat),
+                         b2 = reinterpret_cast<std::uintptr_t>(ops.yhat), b3 = reinterpret_cast<std::uintptr_t>(ops.z);
+    auto b = b_, c = c_;
+    auto brow = brow_, crow = crow_;
+    auto bop = bop_, cop = cop_;
+    Kokkos::parallel_for(
+        "frach2::batched_marshal", Kokkos::RangePolicy<execution_space>(0, np), KOKKOS_LAMBDA(const std::int64_t j) {
+          const std::uintptr_t bb = bop(j) == 0 ? b0 : bop(j) == 1 ? b1 : bop(j) == 2 ? b2 : b3;
+          const std::uintptr_t cb = cop(j) == 0 ? b0 : cop(j) == 1 ? b1 : cop(j) == 2 ? b2 : b3;
+          b(j) = bb + static_cast<std::uintptr_t>(brow(j)) * sizeof(double);
+          c(j) = cb + static_cast<std::uintptr_t>(crow(j)) * sizeof(double);
+        });
+    ldb_.assign(plan_.calls.size(), {});
+    ldc_.assign(plan_.calls.size(), {});
+    for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci)
+      for (const auto& g : plan_.calls[ci].groups) {
+        ldb_[ci].push_back(ops.ld(g.b));
+        ldc_[ci].push_back(ops.ld(g.c));
+      }
+    marshalled_ = ops;
+  }
+
+  // One call by the team kernel ("frach2::batched_small_gemm"): a team per problem stages op(A) in
+  // scratch (column-major m x k, read in its storage order: coalesced), then each thread sums whole
+  // outputs C(i, v) += sum_q op(A)(i, q) B(q, v); consecutive threads take consecutive i (coalesced C,
+  // one B value for the warp).  Any number of shapes in one launch.
+  void kokkosCall(std::size_t ci, const detail::GemmOperands& ops) {
+    const auto& call = plan_.calls[ci];
+    if (call.count == 0) return;
+    using team_policy = Kokkos::TeamPolicy<execution_space>;
+    using member = typename team_policy::member_type;
+    const std::int64_t first = call.first;
+    const int nv = ops.nv;
+    const std::int64_t ld0 = ops.ldx, ld1 = ops.ldh, ld3 = ops.ldz;
+    auto a = a_, b = b_, c = c_;
+    auto bop = bop_, cop = cop_;
+    auto shape = shape_;
+    const std::size_t scratch = sizeof(double) * static_cast<std::size_t>(std::max(1, call_mk_[ci]));
+    const bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
+    team_policy pol = host ? team_policy(call.count, 1) : team_policy(call.count, 128);
+    pol.set_scratch_size(0, Kokkos::PerTeam(scratch));
+    Kokkos::parallel_for(
+        "frach2::batched_small_gemm", pol, KOKKOS_LAMBDA(const member& team) {
+          const std::int64_t j = first + team.league_rank();
+          const int m = shape(j, 0), k = shape(j, 1), lda = shape(j, 2);
+          const bool tr = shape(j, 3) != 0;
+          const double* A = reinterpret_cast<const double*>(a(j));
+          const double* B = reinterpret_cast<const double*>(b(j));
+          double* C = reinterpret_cast<double*>(c(j));
+          const std::int64_t ldb = bop(j) == 0 ? ld0 : bop(j) == 3 ? ld3 : ld1;
+          const std::int64_t ldc = cop(j) == 0 ? ld0 : cop(j) == 3 ? ld3 : ld1;
+          double* As = static_cast<double*>(team.team_scratch(0).get_shmem(scratch));
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, m * k), [&](const int f) {
+            if (tr) {  // stored k x m column-major (lda): element (q, i) at q + i lda
+              const int q = f % k, i = f / k;
+              As[i + q * m] = A[q + static_cast<std::int64_t>(i) * lda];
+            } else {  // stored m x k column-major: element (i, q) at i + q lda
+              const int i = f % m, q = f / m;
+              As[f] = A[i + static_cast<std::int64_t>(q) * lda];
+            }
           });
-      ldb_.assign(plan_.calls.size(), {});
-      ldc_.assign(plan_.calls.size(), {});
-      for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci)
-        for (const auto& g : plan_.calls[ci].groups) {
-          ldb_[ci].push_back(ops.ld(g.b));
-          ldc_[ci].push_back(ops.ld(g.c));
-        }
-      marshalled_ = ops;
+          team.team_barrier();
+          Kokkos::parallel_for(Kokkos::TeamThreadRange(team, m * nv), [&](const int e) {
+            const int i = e % m, v = e / m;
+            const double* Bv = B + v * ldb;
+            double acc = 0.0;
+            for (int q = 0; q < k; ++q) acc += As[i + q * m] * Bv[q];
+            C[i + v * ldc] += acc;
+          });
+        });
+  }
+
+  void runCalls(const detail::GemmOperands& ops) {
+    const char* env = std::getenv("FRACH2_BATCHED_BACKEND");
+    const std::string backend = env ? env : "auto";
+    if (backend != "auto" && backend != "cublas" && backend != "kokkos" && backend != "reference")
+      throw std::invalid_argument("FRACH2_BATCHED_BACKEND = \"" + backend +
+                                  "\": expected auto, cublas, kokkos or reference");
+    constexpr bool cuda =
+#if defined(KOKKOS_ENABLE_CUDA)
+        std::is_same<execution_space, Kokkos::Cuda>::value;
+#else
+        false;
+#endif
+    constexpr bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
+    if (backend == "cublas" && !cuda)
+      throw std::invalid_argument("FRACH2_BATCHED_BACKEND = cublas needs Kokkos::Cuda (this apply runs on the host)");
+    if (backend == "reference" && !host)
+      throw std::invalid_argument("FRACH2_BATCHED_BACKEND = reference runs on the host only");
+    if (host && (backend == "auto" || backend == "reference")) {
+      Kokkos::fence();
+      for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
+        const double t0 = timing_ ? clock() : 0.0;
+        detail::hostGemmCall(plan_, plan_.calls[ci], ops);
+        if (timing_) call_seconds_[ci] += clock() - t0;
+      }
+      return;
     }
+    marshal(ops);
     Kokkos::fence();  // (the zeroing and the marshal kernel ran on Kokkos' stream)
-    void* stream = static_cast<void*>(execution_space().cuda_stream());
     for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
       const auto& call = plan_.calls[ci];
       const double t0 = timing_ ? clock() : 0.0;
-      detail::cublasGemmCall(call.groups, ldb_[ci], ldc_[ci], ops.nv,
-                             reinterpret_cast<const double* const*>(a_.data() + call.first),
-                             reinterpret_cast<const double* const*>(b_.data() + call.first),
-                             reinterpret_cast<double* const*>(c_.data() + call.first), stream, call.phase);
+      const bool small = backend == "kokkos" || (backend == "auto" && call_max_[ci] <= kSmallGemm);
+      if (small || !cuda) {
+        kokkosCall(ci, ops);
+      } else {
+#if defined(KOKKOS_ENABLE_CUDA)
+        if constexpr (cuda) {
+          // (Kokkos' stream: its kernels and cuBLAS' stay in order)
+          void* stream = static_cast<void*>(execution_space().cuda_stream());
+          detail::cublasGemmCall(call.groups, ldb_[ci], ldc_[ci], ops.nv,
+                                 reinterpret_cast<const double* const*>(a_.data() + call.first),
+                                 reinterpret_cast<const double* const*>(b_.data() + call.first),
+                                 reinterpret_cast<double* const*>(c_.data() + call.first), stream, call.phase);
+        }
+#endif
+      }
       if (timing_) {
         Kokkos::fence();
         call_seconds_[ci] += clock() - t0;
       }
     }
+    Kokkos::fence();
   }
 
  private:
   Kokkos::View<std::uintptr_t*, memory_space> a_, b_, c_;
   Kokkos::View<std::int64_t*, memory_space> brow_, crow_;
   Kokkos::View<std::uint8_t*, memory_space> bop_, cop_;
+  Kokkos::View<int* [4], memory_space> shape_;  // m, k, lda, op T
+  std::vector<int> call_mk_, call_max_;          // per call: the largest m k and max(m, k)
   std::vector<std::vector<std::int64_t>> ldb_, ldc_;
   detail::GemmOperands marshalled_;
-#endif
  private:
   static double clock() {
     static Kokkos::Timer t;

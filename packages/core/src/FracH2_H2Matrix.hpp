@@ -313,9 +313,9 @@ class H2Matrix {
   /// on Kokkos::Cuda, the whole matrix, nv >= kBatchedMinVectors; FRACH2_APPLY_ENGINE=kernels or
   /// =batched in the environment forces either (comparisons, tests).  False on the host.
   bool usesBatchedApply(int nv) const;
-  /// 16: the batched apply measured 2.2-4.9x faster than the Kokkos kernels at 16 vectors and
-  /// slower at 1-4 on an H100 at N = 2^16 ... 2^21 (benchmarks/gpu/README.md).
-  static constexpr int kBatchedMinVectors = 16;
+  /// 4: the batched apply (its default backend) measured faster than the Kokkos kernels from 4
+  /// vectors (1.2-2.4x) and slower at 1 on an H200 at N = 2^16 ... 2^21 (benchmarks/gpu/README.md).
+  static constexpr int kBatchedMinVectors = 4;
 
  private:
   /// Host, many vectors: columns [v0, v1) of multiplyClusterOrder with plain loops

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <map>
 #include <utility>
@@ -47,7 +48,11 @@ double relDiff(const MV& a, const MV& b) {
 double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<int> nvs = {1, 3, 16}) {
   H2BatchedApply<Device> batched(A);
   double worst = 0;
+  // both host implementations of the calls: the reference loops and the Kokkos team kernel (the one
+  // the GPU runs for small blocks)
+  for (const char* backend : {"reference", "kokkos"})
   for (int nv : nvs) {
+    setenv("FRACH2_BATCHED_BACKEND", backend, 1);
     MV Xc = randomMV(A.numRows(), nv, 17 + nv), Zb("Zb", A.numRows(), nv), Zk("Zk", A.numRows(), nv);
     Kokkos::deep_copy(Zb, std::numeric_limits<double>::quiet_NaN());
     batched.multiplyClusterOrder(Xc, Zb);
@@ -55,8 +60,9 @@ double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<i
     const double d = relDiff(Zb, Zk);
     long long groups = 0;
     for (const auto& c : batched.plan().calls) groups += static_cast<long long>(c.groups.size());
-    std::printf("%s, nv = %d: batched vs Kokkos apply %.3e (%lld problems in %lld calls, %lld groups)\n", what, nv, d,
-                (long long)batched.numProblems(), (long long)batched.numCalls(), groups);
+    std::printf("%s, %s, nv = %d: batched vs Kokkos apply %.3e (%lld problems in %lld calls, %lld groups)\n", what,
+                backend, nv, d, (long long)batched.numProblems(), (long long)batched.numCalls(), groups);
+    unsetenv("FRACH2_BATCHED_BACKEND");
     worst = std::max(worst, std::isfinite(d) ? d : std::numeric_limits<double>::infinity());
   }
   return worst;
@@ -211,6 +217,17 @@ TEST(CoreH2BatchedApply, ColumnSubviewsAndBadInput) {
   MV Xbad("Xbad", P.n - 1, 2), Zbad("Zbad", P.n, 3);
   EXPECT_THROW(batched.multiplyClusterOrder(Xbad, Zb), std::invalid_argument);
   EXPECT_THROW(batched.multiplyClusterOrder(Xcopy, Zbad), std::invalid_argument);
+  // A backend that does not exist, or one this space cannot run: named.
+  for (const char* b : {"cuBLAS", "cublas"}) {
+    setenv("FRACH2_BATCHED_BACKEND", b, 1);
+    try {
+      batched.multiplyClusterOrder(Xcopy, Zb);
+      ADD_FAILURE() << b << " accepted on the host";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("FRACH2_BATCHED_BACKEND"), std::string::npos) << e.what();
+    }
+  }
+  unsetenv("FRACH2_BATCHED_BACKEND");
   // A part of a distributed matrix: refused, naming the reason.
   const TreePartition part = partitionTree(A.clusterTree(), 2);
   auto S = sliceH2Matrix(A, part, 0);
