@@ -5,7 +5,7 @@
 //   batched.multiplyClusterOrder(Xc, Z);        // Z = A Xc, cluster order, as A.multiplyClusterOrder
 //
 // WHY: the Kokkos apply multiplies every stored block by a team of threads, one block at a time;
-// on a GPU with many vectors that runs at 0.2 % of the card's FP64 peak (benchmarks/gpu/README.md).
+// on a GPU with many vectors that runs far below the card's FP64 rate (benchmarks/gpu/README.md).
 // Here every phase of the apply is a few calls of ONE batched GEMM each: on Kokkos::Cuda cuBLAS'
 // grouped batched dgemm for calls with blocks larger than kSmallGemm (leaf bases, near field) and a
 // Kokkos team kernel (every shape of a call in one launch) for the others, where cuBLAS pays per group
@@ -207,33 +207,22 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
         flush("upsweep level " + std::to_string(l) + " child " + std::to_string(c));
       }
     }
-    // 3. coupling, all levels in one set of rounds (ROUNDS at the top).
-    std::vector<std::vector<std::int64_t>> cptr(L + 1), ccol(L + 1);
-    std::size_t rounds = 0;
+    // 3. coupling, all levels in one set of rounds (ROUNDS at the top); the block tree's CSR.
     for (int l = top; l <= L; ++l) {
-      const auto p = host(A.couplingRowPtr(l));
-      const auto c = host(A.couplingCol(l));
-      cptr[l].assign(p.data(), p.data() + p.extent(0));
-      ccol[l].assign(c.data(), c.data() + c.extent(0));
-      for (i64 i = 0; i + 1 < static_cast<i64>(cptr[l].size()); ++i)
-        rounds = std::max<std::size_t>(rounds, static_cast<std::size_t>(cptr[l][i + 1] - cptr[l][i]));
-    }
-    for (std::size_t q = 0; q < rounds; ++q) {
-      for (int l = top; l <= L; ++l) {
-        const double* S = A.coupling(l).data();
-        const auto& off = A.couplingOffsetHost(l);
-        const i64 b0 = ClusterTree::levelBegin(l);
-        for (i64 i = 0; i + 1 < static_cast<i64>(cptr[l].size()); ++i) {
-          const i64 bb = cptr[l][i] + static_cast<i64>(q);
-          if (bb >= cptr[l][i + 1]) continue;
-          const i64 t = b0 + i, s = ccol[l][bb];
+      const auto& cptr = B.couplingRowPtr(l);
+      const auto& ccol = B.couplingCol(l);
+      const double* S = A.coupling(l).data();
+      const auto& off = A.couplingOffsetHost(l);
+      const i64 b0 = ClusterTree::levelBegin(l);
+      for (i64 i = 0; i + 1 < static_cast<i64>(cptr.size()); ++i)
+        for (i64 bb = cptr[i]; bb < cptr[i + 1]; ++bb) {
+          const i64 t = b0 + i, s = ccol[bb];
           const int rt = rank[t], rs = rank[s];
           if (pairs_once && s < t)  // the storage of (s, t), r_s x r_t row-major: S_st^T x^_s, op N
             add(false, rt, rs, rt, S + off[bb], O::XHat, hoff(s), O::YHat, hoff(t));
           else  // S_ts, r_t x r_s row-major: op T
             add(true, rt, rs, rs, S + off[bb], O::XHat, hoff(s), O::YHat, hoff(t));
         }
-      }
     }
     flushRounds("coupling");
     // 4. downsweep: E_c (r_c x r_p row-major) read as r_p x r_c = E_c^T: op T gives E_c.
@@ -247,32 +236,27 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
       }
       flush("downsweep level " + std::to_string(l));
     }
-    // 5, round 0: z_t += U_t y^_t (U_t read as U_t^T: op T).
+    // 5: z_t += U_t y^_t (U_t read as U_t^T: op T), in rounds with the near field below.
     for (i64 i = 0; i < nleaves; ++i) {
       const i64 t = lb + i;
       add(true, size(t), rank[t], rank[t], basis + uoff(i), O::YHat, hoff(t), O::Z, nbeg(t));
     }
   }
-  // 5, rounds 1 + q: the dense near field.
+  // 5: the dense near field (the block tree's CSR), in the rounds of the leaves' products.
   {
-    const auto dptr = host(A.denseRowPtr());
-    const auto dcol = host(A.denseCol());
+    const auto& dptr = B.denseRowPtr();
+    const auto& dcol = B.denseCol();
     const auto& doff = A.denseOffsetHost();
     const double* D = A.dense().data();
-    i64 rounds = 0;
-    for (i64 i = 0; i < nleaves; ++i) rounds = std::max<i64>(rounds, dptr(i + 1) - dptr(i));
-    for (i64 q = 0; q < rounds; ++q) {
-      for (i64 i = 0; i < nleaves; ++i) {
-        const i64 bb = dptr(i) + q;
-        if (bb >= dptr(i + 1)) continue;
-        const i64 t = lb + i, s = dcol(bb);
+    for (i64 i = 0; i < nleaves; ++i)
+      for (i64 bb = dptr[i]; bb < dptr[i + 1]; ++bb) {
+        const i64 t = lb + i, s = dcol[bb];
         const int nt = size(t), ns = size(s);
         if (pairs_once && s < t)  // the storage of (s, t), |s| x |t| row-major: D_st^T x_s, op N
           add(false, nt, ns, nt, D + doff[bb], O::X, nbeg(s), O::Z, nbeg(t));
         else
           add(true, nt, ns, ns, D + doff[bb], O::X, nbeg(s), O::Z, nbeg(t));
       }
-    }
     flushRounds("leaves and dense");
   }
   return plan;
@@ -586,7 +570,6 @@ class H2BatchedApply {
   std::vector<int> call_mk_, call_max_;          // per call: the largest m k and max(m, k)
   std::vector<std::vector<std::int64_t>> ldb_, ldc_;
   detail::GemmOperands marshalled_;
- private:
   static double clock() {
     static Kokkos::Timer t;
     return t.seconds();

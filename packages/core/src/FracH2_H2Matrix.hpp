@@ -313,8 +313,8 @@ class H2Matrix {
   /// on Kokkos::Cuda, the whole matrix, nv >= kBatchedMinVectors; FRACH2_APPLY_ENGINE=kernels or
   /// =batched in the environment forces either (comparisons, tests).  False on the host.
   bool usesBatchedApply(int nv) const;
-  /// 4: the batched apply (its default backend) measured faster than the Kokkos kernels from 4
-  /// vectors (1.2-2.4x) and slower at 1 on an H200 at N = 2^16 ... 2^21 (benchmarks/gpu/README.md).
+  /// The smallest vector count where the batched apply beat the Kokkos kernels at every size
+  /// measured (benchmarks/gpu/README.md); one vector stays with the kernels.
   static constexpr int kBatchedMinVectors = 4;
 
  private:
