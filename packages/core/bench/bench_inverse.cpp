@@ -15,6 +15,10 @@
 //            operator, of its 1e-6 copy (the products' operator) and of preconditioner 2, for 1 ... 256
 //            vectors, beside OpenBLAS dgemm on the same threads (OPENBLAS_NUM_THREADS)
 //   --rates-only: only the rates of the operator and its 1e-6 copy (no inverse, no CG)
+//   --hierarchical T1,T2,..: instead of the hyperpower inverses, CG with block Jacobi (the leaves)
+//            and with the hierarchical factorization (FracH2_HierarchicalFactorization.hpp) at each
+//            tolerance, with and without its compensation, built from K recompressed to --factor-eps
+//            (1e-6); construction and CG seconds, iterations, memory
 //   (FRACH2_HOST_THREADS=1 in the environment: the one-thread apply, for the comparison)
 //
 // Uniform grid of N points (1D: N points; 2D: sqrt(N)^2) on [-L, L]^d, the DD kernel with
@@ -38,6 +42,7 @@
 
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Compress.hpp"
+#include "FracH2_HierarchicalFactorization.hpp"
 #include "FracH2_Hyperpower.hpp"
 #include "core_test_utils.hpp"
 
@@ -184,6 +189,8 @@ int main(int argc, char** argv) {
   double alpha = 1.5, half = 10, sigma = 1e-4, eps = 1e-8, ieps = 1e-5, tol = 1e-2, cgtol = 1e-9;
   std::string csv;
   bool rates = false, rates_only = false, only_fixed = false;
+  std::vector<double> hier_tols;
+  double factor_eps = 1e-6;
   int diag_maxit = 100000;
   std::string history_file;
   for (int i = 1; i < argc; ++i) {
@@ -215,6 +222,15 @@ int main(int argc, char** argv) {
     else if (a == "--diag-maxit") diag_maxit = std::stoi(next());
     else if (a == "--history") history_file = next();
     else if (a == "--rates-only") rates = rates_only = true;
+    else if (a == "--factor-eps") factor_eps = std::stod(next());
+    else if (a == "--hierarchical") {
+      std::string v = next();
+      for (std::size_t b = 0; b < v.size();) {
+        const std::size_t e = std::min(v.find(',', b), v.size());
+        hier_tols.push_back(std::stod(v.substr(b, e - b)));
+        b = e + 1;
+      }
+    }
     else if (a[0] != '-') sizes.push_back(std::stoll(a));
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
@@ -259,6 +275,47 @@ int main(int argc, char** argv) {
     auto diagPrec = [&](const MV& x, const MV& y) {
       for (std::int64_t i = 0; i < n; ++i) y(i, 0) = x(i, 0) / diag;
     };
+    if (!hier_tols.empty()) {
+      const detail::LeafBlockScaling<Kokkos::DefaultHostExecutionSpace::device_type> D(K, -vol, 0.0, "block Jacobi");
+      MV t1("t1", n, 1);
+      auto bj = [&](const MV& x, const MV& y) {
+        D.apply(x, t1);
+        D.apply(t1, y);
+      };
+      double tc = now();
+      const int itBJ = cg(n, op, bj, cgtol, 100000, nullptr);
+      const double sBJ = now() - tc;
+      std::printf("N %lld (alpha %g): operator %.1f s, block Jacobi: CG %d iterations, %.2f s\n", (long long)n, alpha,
+                  tb, itBJ, sBJ);
+      CompressionParams cf;
+      cf.eps = factor_eps;
+      cf.print_warning = false;
+      tc = now();
+      const auto Kf = factor_eps > eps ? compress(K, cf) : K;
+      const double tcomp = now() - tc;
+      for (int comp = 1; comp >= 0; --comp)
+        for (double tol : hier_tols) {
+          HierarchicalFactorizationParams fp;
+          fp.tolerance = tol;
+          fp.compensate = comp == 1;
+          tc = now();
+          const HierarchicalFactorization<Kokkos::DefaultHostExecutionSpace::device_type> F(Kf, -vol, 0.0, fp);
+          const double tf = now() - tc;
+          tc = now();
+          const int itF = cg(n, op, [&](const MV& x, const MV& y) { F.applyClusterOrder(x, y); }, cgtol, 100000, nullptr);
+          const double sF = now() - tc;
+          const auto& fs = F.stats();
+          std::printf("  hierarchical factorization, tolerance %g%s: construction %.2f s (products %.2f s, %lld columns; "
+                      "solves %.2f s; recompression to %g: %.2f s), CG %d iterations, %.2f s, %.1f MB, max rank per level",
+                      tol, comp ? "" : " (no compensation)", tf, fs.seconds_products,
+                      static_cast<long long>(fs.product_columns), fs.seconds_solves, factor_eps, tcomp, itF, sF,
+                      fs.bytes / 1e6);
+          for (int r : fs.max_rank_per_level) std::printf(" %d", r);
+          std::printf("; capped %d, clamped %d\n", fs.capped_nodes, fs.clamped_values);
+          std::fflush(stdout);
+        }
+      continue;
+    }
     std::vector<double> hDiag, h1, h2;
     const int itDiag = cg(n, op, diagPrec, cgtol, diag_maxit, &hDiag);
     HyperpowerParams hpp;

@@ -265,7 +265,8 @@ std::int64_t H2Matrix<Device>::hostNearFieldClasses() const {
 
 template <class Device>
 void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0,
-                                                int v1, bool parallel_rows, const HatExchange* exchange) const {
+                                                int v1, bool parallel_rows, const HatExchange* exchange,
+                                                int sibling_level) const {
   using detail::kVecBlock;
   using detail::panelAddRows;
   using detail::panelBlockProduct;
@@ -308,8 +309,19 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
   // the own rows now, the halo rows when they have arrived (before its dense near field, which
   // runs while its x^ travel; the whole matrix: in the last phase with U y^, as always).
   const bool part = !sh.whole() && exchange != nullptr;
+  // sibling_level >= 0 (applySiblingBlocks): a block (t, s) of level l counts only if t and s
+  // have one ancestor on sibling_level and different ones on the level below it (heap numbering:
+  // the ancestor of t on level l - d is ((t + 1) >> d) - 1).
+  const bool masked = sibling_level >= 0;
+  auto keep = [&](int l, index_type t, index_type s) {
+    if (!masked) return true;
+    if (l <= sibling_level) return false;
+    const int d = l - sibling_level;
+    return ((t + 1) >> d) == ((s + 1) >> d) && ((t + 1) >> (d - 1)) != ((s + 1) >> (d - 1));
+  };
   // One vector, the whole matrix: the dense near field by classes where blocks share storage.
-  const detail::HostNearFieldPlan* classes = (np == 0 && sh.whole()) ? hostNearFieldPlan() : nullptr;
+  const detail::HostNearFieldPlan* classes =
+      (np == 0 && sh.whole() && !masked) ? hostNearFieldPlan() : nullptr;
   const index_type p0 = part ? sh.point_begin : 0, p1 = part ? sh.point_end : n_all;
   // x -> row-major (the vectors past nv are zeros).
   const int w = static_cast<int>(XP.ld);
@@ -339,8 +351,12 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
       const index_type s = dense_col_(bb);
       const bool paired = pairs_once && s >= lb && s < le;
       if (paired && s < t) continue;
-      const double* Db = D + dense_off_(bb);
       const int ns = static_cast<int>(nend(s) - nbeg(s));
+      if (!keep(L, t, s)) {
+        if (paired && s > t) WP.zero(dense_wslot_(bb), ns);  // (row s gathers the slot)
+        continue;
+      }
+      const double* Db = D + dense_off_(bb);
       panelBlockProduct(Db, ns, 1, n, ns, XP, nbeg(s), ZP, b);
       if (paired && s > t) {
         WP.zero(dense_wslot_(bb), ns);
@@ -431,8 +447,12 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
           const index_type s = col(bb);
           const bool paired = pairs_once && s >= b0 && s < e0;
           if (paired && s < t) continue;
-          const double* Sb = S + off(bb);
           const int rs = rank(s);
+          if (!keep(l, t, s)) {
+            if (paired && s > t) WP.zero(wslot(bb), rs);
+            continue;
+          }
+          const double* Sb = S + off(bb);
           panelBlockProduct(Sb, rs, 1, r, rs, HX, hoff(s), HY, o);
           if (paired && s > t) {
             WP.zero(wslot(bb), rs);
@@ -484,10 +504,40 @@ void H2Matrix<Device>::multiplyClusterOrderHost(const const_multivector_type& Xc
     for (int q = 0; q < nv; ++q) Zp[i + q * ldz] = r[q];
   });
 }
+
+template <class Device>
+void H2Matrix<Device>::applySiblingBlocks(const const_multivector_type& Xc, const multivector_type& Z,
+                                          int level) const {
+  if constexpr (std::is_same<execution_space, Kokkos::DefaultHostExecutionSpace>::value) {
+    if (!share_.whole())
+      throw std::logic_error("frach2::H2Matrix::applySiblingBlocks: a part of a distributed matrix is not supported");
+    if (!detail::hostHasAvx2Fma())
+      throw std::logic_error("frach2::H2Matrix::applySiblingBlocks: needs a CPU with AVX2/FMA (the host apply)");
+    const int nv = static_cast<int>(Xc.extent(1));
+    if (Xc.extent(0) != static_cast<std::size_t>(numRows()) || Z.extent(0) != Xc.extent(0) ||
+        Z.extent(1) != Xc.extent(1))
+      throw std::invalid_argument("frach2::H2Matrix::applySiblingBlocks: expected N x nv input and output");
+    if (level < 0) throw std::invalid_argument("frach2::H2Matrix::applySiblingBlocks: level must be >= 0");
+    if (nv == 0) return;
+    if (nv >= 2 * detail::kVecBlock && detail::hostThreads() > 1)
+      detail::hostColumnThreads(nv, detail::hostThreads(), [&](int v0, int v1) {
+        multiplyClusterOrderHost(Xc, Z, v0, v1, false, nullptr, level);
+      });
+    else
+      multiplyClusterOrderHost(Xc, Z, 0, nv, true, nullptr, level);
+  } else {
+    (void)Xc, (void)Z, (void)level;
+    throw std::logic_error("frach2::H2Matrix::applySiblingBlocks: host execution spaces only");
+  }
+}
 #else
 template <class Device>
 std::int64_t H2Matrix<Device>::hostNearFieldClasses() const {
   return 0;
+}
+template <class Device>
+void H2Matrix<Device>::applySiblingBlocks(const const_multivector_type&, const multivector_type&, int) const {
+  throw std::logic_error("frach2::H2Matrix::applySiblingBlocks: this build has no AVX2/FMA host apply");
 }
 #endif
 

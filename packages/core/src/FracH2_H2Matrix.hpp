@@ -305,6 +305,12 @@ class H2Matrix {
                             const HatExchange& exchange) const;
   void combine(const multivector_type& Z, const multivector_type& Y, double alpha, double beta,
                bool permute) const;
+  /// Z = K_sib(level) X in cluster order: only the blocks between the two children of each
+  /// cluster of `level` (coupling and dense blocks (t, s) whose ancestors one level below
+  /// `level` are the two siblings), everything else as if zero.  The off-diagonal blocks of
+  /// the hierarchical factorization (FracH2_HierarchicalFactorization.hpp) are these.  The
+  /// whole matrix, on the host (the AVX2/FMA host apply); elsewhere std::logic_error.
+  void applySiblingBlocks(const const_multivector_type& Xc, const multivector_type& Z, int level) const;
   /// The classes (stored dense block, orientation) the one-vector host apply multiplies the dense
   /// near field by, each class's pairs as one panel product; 0 where it goes pair by pair (too few
   /// pairs share a block, a part of a distributed matrix, a device, a CPU without AVX2/FMA).
@@ -321,8 +327,10 @@ class H2Matrix {
   /// Host, many vectors: columns [v0, v1) of multiplyClusterOrder with plain loops
   /// (FracH2_H2ApplyHost.hpp), on the calling thread (one column range per host thread) or,
   /// parallel_rows, all columns with the loops over clusters on the host threads.
+  /// sibling_level >= 0: only the blocks of applySiblingBlocks(level).
   void multiplyClusterOrderHost(const const_multivector_type& Xc, const multivector_type& Z, int v0, int v1,
-                                bool parallel_rows, const HatExchange* exchange = nullptr) const;
+                                bool parallel_rows, const HatExchange* exchange = nullptr,
+                                int sibling_level = -1) const;
   /// pair_buffer = false: not the pair buffer w_ (the batched apply reads mirrors in place).
   void ensureWorkspace(int nv, bool pair_buffer = true) const;
   /// Host, one vector: the dense near field by classes of blocks sharing storage (congruent

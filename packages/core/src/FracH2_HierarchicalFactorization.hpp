@@ -1,0 +1,392 @@
+// FracH2_HierarchicalFactorization.hpp -- a symmetric factorization At ~ L L^T of the SPD matrix
+// At = scale K + sigma I on K's cluster tree, positive definite by construction, whose inverse
+// (L^{-T} L^{-1}, applied in O(N r levels)) preconditions CG: a hierarchical approximate inverse
+// built from O(r) products per level instead of the hyperpower's sampled iterates.
+//
+//   HierarchicalFactorization<Device> F(K, scale, sigma, params);   // host execution spaces
+//   F.applyClusterOrder(X, Y);   // Y = (L L^T)^{-1} X, cluster order (apply(): input order)
+//
+// FACTORS (weak admissibility, the scaled off-diagonal compression of Xing & Chow, SIMAX 2018,
+// and Agullo, Darve, Giraud, Harness, SISC 2018): on a leaf t, L_t = D_t^{1/2}, D_t = scale K_tt
+// + sigma I (symmetric square root, FracH2_LeafBlockScaling.hpp).  On a cluster t with children
+// c1, c2 whose factors L1, L2 are built,
+//     C_t = L1^{-1} At(c1, c2) L2^{-T}   ~   U S V^T    (singular values > tolerance, <= max rank),
+//     L_t = diag(L1, L2) (I + W G W^T),   W = diag(U, V),   G = (I + [0 S; S 0])^{1/2} - I,
+// so that L_t L_t^T = [[L1 L1^T, L1 U S V^T L2^T], [.., L2 L2^T]]: the children's blocks and
+// the off-diagonal block At(c1, c2) to the tolerance in the scaled norm.  It is positive definite
+// whenever every kept singular value is < 1 (||C_t|| < 1 for the exact children; the children's
+// approximation can push it over: such values are capped, MaxScaledSingularValue, and counted).
+// A scaled singular value s dropped moves the eigenvalues of L_t^{-1} At_tt L_t^{-T} into
+// [1 - s, 1 + s]: a tolerance of a few per cent gives a preconditioner with a small condition
+// number, without the products' error ever making it indefinite (an unscaled truncation of
+// At(c1, c2) would need the tolerance below lambda_min(At), ~1e-6 relative for Case 2).
+// L_t^{-1} = (I + W G' W^T) diag(L1, L2)^{-1}, G' = (I + [0 S; S 0])^{-1/2} - I: in the
+// (u_i, v_i) plane G' has eigenvalues 1/sqrt(1 +- s_i) - 1, so (I + W G' W^T) x adds
+// U (a a_x + b b_x) to x_c1 and V (b a_x + a b_x) to x_c2 (a_x = U^T x_c1, b_x = V^T x_c2).
+// BUILD (bottom-up, one level at a time; the levels below are the block-diagonal L_{>l}):
+//   pass 1: Z = L_{>l}^{-T} Omega (Omega Gaussian on the rows of every c2, k columns),
+//           Y = L_{>l}^{-1} scale K_sib(l) Z   -> rows of c1: C_t Omega,   Q1 = orth(C_t Omega);
+//   pass 2: the same with Q1 on the rows of c1  -> rows of c2: C_t^T Q1;  C_t ~ Q1 (Q1^T C_t),
+//           the SVD of Q1^T C_t gives U = Q1 U_b, S, V.
+// K_sib(l) is the matrix's own apply restricted to the blocks between siblings of level l
+// (H2Matrix::applySiblingBlocks), so both passes over all levels cost 2 (k + p) products with
+// K in all.  A node whose kept rank reaches k - oversampling gets twice the samples (rounds).
+// COMPENSATION (default): dropping s_j moves the middle's eigenvalues 1 +- s_j to 1 on both sides,
+// so the children's approximations can be smaller than At in places, the parent's scaled block
+// then exceeds 1 and would have to be capped (the factor nearly singular there).  Instead the
+// dropped part is bounded from above, E <= delta (I - W W^T) (delta >= every dropped value):
+//     middle = (1 + delta) I + W (D - delta I) W^T,   D = [0 S; S 0],
+// exact on the kept vectors, 1 + delta >= 1 +- s_dropped on the rest.  Every level's
+// approximation is then >= what it approximates (Loewner order), so every parent's C_t has
+// norm < 1 and nothing is capped; L_t^{-1} = (1 + delta)^{-1/2} (I + W G' W^T) diag(L1, L2)^{-1}
+// with G' in the (u_i, v_i) plane sqrt((1 + delta) / (1 +- s_i)) - 1.
+// COST: the solves with L_{>l} dominate, ~4 N (sum of the ranks below) per sample column.
+#ifndef FRACH2_HIERARCHICAL_FACTORIZATION_HPP
+#define FRACH2_HIERARCHICAL_FACTORIZATION_HPP
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <ostream>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <Kokkos_Core.hpp>
+
+#include "FracH2_ClusterTree.hpp"
+#include "FracH2_H2Matrix_def.hpp"
+#include "FracH2_HostParallel.hpp"
+#include "FracH2_LeafBlockScaling.hpp"
+
+namespace frach2 {
+
+/// Parameters ("Hierarchical factorization" sublist of the preconditioner; defaults measured,
+/// benchmarks/inverse.md).
+struct HierarchicalFactorizationParams {
+  /// Scaled singular values of C_t at or below this are dropped (in (0, 1)).
+  double tolerance = 0.05;
+  /// Largest rank of an off-diagonal block (>= 1).
+  int max_rank = 128;
+  /// Sample columns beyond the rank (>= 2).
+  int oversampling = 10;
+  /// First sample count of the lowest level (later levels start from twice the rank below).
+  int min_samples = 16;
+  /// Replace the dropped singular values by their bound on the kept vectors' complement, so that
+  /// every level's approximation is >= the matrix it approximates (see the top of the file).
+  bool compensate = true;
+  unsigned seed = 1;
+};
+
+struct HierarchicalFactorizationStats {
+  std::vector<int> max_rank_per_level, samples_per_level, rounds_per_level;
+  std::vector<double> seconds_per_level;
+  int capped_nodes = 0;        ///< nodes whose rank stopped at max_rank with larger values left
+  int clamped_values = 0;      ///< scaled singular values >= MaxScaledSingularValue (capped)
+  double largest_scaled_value = 0;
+  std::int64_t product_columns = 0;  ///< columns applied with K (sibling blocks)
+  double seconds_products = 0, seconds_solves = 0, seconds_total = 0;
+  std::int64_t bytes = 0;            ///< storage of the factors
+};
+
+template <class Device>
+class HierarchicalFactorization {
+ public:
+  using i64 = std::int64_t;
+  using MV = typename H2Matrix<Device>::multivector_type;
+  using CMV = typename H2Matrix<Device>::const_multivector_type;
+  using ColMat = Eigen::MatrixXd;
+  /// Kept scaled singular values are capped below 1 (the factor stays positive definite).
+  static constexpr double kMaxScaledSingularValue = 0.999;
+  /// With the compensation, kept values are < 1 in exact arithmetic: only rounding is capped.
+  static constexpr double kMaxCompensatedValue = 1.0 - 1e-12;
+
+  HierarchicalFactorization(const H2Matrix<Device>& K, double scale, double sigma,
+                            const HierarchicalFactorizationParams& params, std::ostream* log = nullptr)
+      : tree_(K.clusterTreePtr()) {
+    static_assert(Kokkos::SpaceAccessibility<Kokkos::HostSpace, typename Device::memory_space>::accessible,
+                  "frach2::HierarchicalFactorization: host memory spaces only");
+    check(params);
+    if (K.numRows() == 0) throw std::invalid_argument("Hierarchical factorization: the operator is empty");
+    if (!K.isSymmetric())
+      throw std::invalid_argument("Hierarchical factorization: the operator's H2 matrix is not symmetric");
+    if (!(scale != 0) || !std::isfinite(scale) || !(sigma >= 0) || !std::isfinite(sigma))
+      throw std::invalid_argument("Hierarchical factorization: expected a finite nonzero scale and sigma >= 0");
+    const double t_start = clock();
+    const ClusterTree& T = *tree_;
+    const i64 N = T.numPoints();
+    n_ = N;
+    const int L = T.leafLevel();
+    {
+      const auto p = K.perm();
+      auto ph = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p);
+      perm_.assign(ph.data(), ph.data() + N);
+    }
+    leaves_ = std::make_unique<detail::LeafBlockScaling<Device>>(K, scale, sigma, "Hierarchical factorization");
+    levels_.assign(L, {});
+    st_.max_rank_per_level.assign(L + 1, 0);
+    st_.samples_per_level.assign(L + 1, 0);
+    st_.rounds_per_level.assign(L + 1, 0);
+    st_.seconds_per_level.assign(L + 1, 0.0);
+    int rank_below = 0;
+    for (int l = L - 1; l >= 0; --l) {
+      const double tl = clock();
+      std::vector<Node> nodes;
+      for (i64 t = ClusterTree::levelBegin(l); t < ClusterTree::levelBegin(l) + ClusterTree::levelSize(l); ++t) {
+        const i64 c1 = 2 * t + 1, c2 = 2 * t + 2;
+        if (T.size(c1) == 0 || T.size(c2) == 0) continue;
+        Node nd;
+        nd.b1 = T.begin(c1);
+        nd.n1 = T.size(c1);
+        nd.b2 = T.begin(c2);
+        nd.n2 = T.size(c2);
+        nodes.push_back(std::move(nd));
+      }
+      const int kcap = params.max_rank + params.oversampling;
+      int k = std::min(kcap, std::max(params.min_samples, 2 * rank_below) + params.oversampling);
+      std::vector<char> done(nodes.size(), 0);
+      int rounds = 0;
+      for (;;) {
+        ++rounds;
+        factorLevel(K, scale, l, k, params, nodes, done);
+        bool more = false;
+        for (std::size_t i = 0; i < nodes.size(); ++i) more |= !done[i];
+        if (!more || k >= kcap) break;
+        k = std::min(kcap, 2 * k);
+      }
+      int rmax = 0;
+      for (std::size_t i = 0; i < nodes.size(); ++i) rmax = std::max(rmax, static_cast<int>(nodes[i].U.cols()));
+      rank_below = rmax;
+      st_.max_rank_per_level[l] = rmax;
+      st_.samples_per_level[l] = k;
+      st_.rounds_per_level[l] = rounds;
+      levels_[l] = std::move(nodes);
+      st_.seconds_per_level[l] = clock() - tl;
+      if (log) {
+        std::ostringstream os;
+        os << "hierarchical factorization: level " << l << ": " << levels_[l].size() << " blocks, max rank " << rmax
+           << ", " << k << " samples, " << rounds << " round(s), " << st_.seconds_per_level[l] << " s\n";
+        *log << os.str() << std::flush;
+      }
+    }
+    i64 bytes = 0;
+    for (const auto& lev : levels_)
+      for (const auto& nd : lev) bytes += 8 * (nd.U.size() + nd.V.size() + nd.a.size() + nd.b.size());
+    for (i64 t = ClusterTree::levelBegin(L); t < T.numNodes(); ++t) bytes += 8 * T.size(t) * T.size(t);
+    st_.bytes = bytes;
+    st_.seconds_total = clock() - t_start;
+  }
+
+  i64 numRows() const { return n_; }
+  const HierarchicalFactorizationStats& stats() const { return st_; }
+
+  /// Y = (L L^T)^{-1} X, cluster order (N x nv each; X and Y may not alias).
+  void applyClusterOrder(const CMV& X, const MV& Y) const {
+    checkShapes(X, Y, "applyClusterOrder");
+    const int nv = static_cast<int>(X.extent(1));
+    MV tmp("frach2::hfact::tmp", n_, nv);
+    lowerSolve(X, tmp, -1);
+    upperSolve(tmp, Y, -1);
+  }
+  /// The same in the points' input order (K's permutation).
+  void apply(const CMV& X, const MV& Y) const {
+    checkShapes(X, Y, "apply");
+    const int nv = static_cast<int>(X.extent(1));
+    MV xc("frach2::hfact::xc", n_, nv), yc("frach2::hfact::yc", n_, nv);
+    for (int v = 0; v < nv; ++v)
+      for (i64 c = 0; c < n_; ++c) xc(c, v) = X(perm_[c], v);
+    applyClusterOrder(xc, yc);
+    for (int v = 0; v < nv; ++v)
+      for (i64 c = 0; c < n_; ++c) Y(perm_[c], v) = yc(c, v);
+  }
+
+ private:
+  struct Node {
+    i64 b1 = 0, n1 = 0, b2 = 0, n2 = 0;
+    ColMat U, V;          ///< n1 x r, n2 x r (orthonormal columns)
+    Eigen::VectorXd a, b; ///< (I + W G' W^T): x_c1 += U (a.*U'x1 + b.*V'x2), x_c2 += V (b.*U'x1 + a.*V'x2)
+    double gamma = 1.0;   ///< (1 + delta)^{-1/2}: the compensation's scale of the whole block
+  };
+
+  static double clock() {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  }
+  static void check(const HierarchicalFactorizationParams& p) {
+    auto bad = [](const std::string& s) { throw std::invalid_argument("Hierarchical factorization: " + s); };
+    if (!(p.tolerance > 0 && p.tolerance < 1)) {
+      std::ostringstream os;
+      os << "\"Tolerance\" = " << p.tolerance << " must be in (0, 1)";
+      bad(os.str());
+    }
+    if (p.max_rank < 1) bad("\"Maximum rank\" = " + std::to_string(p.max_rank) + " must be >= 1");
+    if (p.oversampling < 2) bad("\"Oversampling\" = " + std::to_string(p.oversampling) + " must be >= 2");
+    if (p.min_samples < 1) bad("\"Minimum samples\" = " + std::to_string(p.min_samples) + " must be >= 1");
+  }
+  void checkShapes(const CMV& X, const MV& Y, const char* what) const {
+    if (static_cast<i64>(X.extent(0)) != n_ || static_cast<i64>(Y.extent(0)) != n_ || X.extent(1) != Y.extent(1))
+      throw std::invalid_argument(std::string("frach2::HierarchicalFactorization::") + what + ": expected " +
+                                  std::to_string(n_) + " rows in both and the same number of columns");
+    if (X.data() == Y.data()) throw std::invalid_argument(std::string("frach2::HierarchicalFactorization::") + what +
+                                                         ": X and Y must not alias");
+  }
+  using Stride = Eigen::OuterStride<>;
+  static Eigen::Map<ColMat, 0, Stride> rows(const MV& M, i64 b, i64 n) {
+    return Eigen::Map<ColMat, 0, Stride>(M.data() + b, n, static_cast<Eigen::Index>(M.extent(1)),
+                                         Stride(static_cast<Eigen::Index>(M.stride(1))));
+  }
+  /// x <- gamma (I + W G' W^T) x on the node's rows.
+  static void middle(const Node& nd, const MV& M) {
+    auto x1 = rows(M, nd.b1, nd.n1);
+    auto x2 = rows(M, nd.b2, nd.n2);
+    if (nd.gamma != 1.0) {
+      x1 *= nd.gamma;
+      x2 *= nd.gamma;
+    }
+    if (nd.U.cols() == 0) return;
+    const ColMat p = nd.U.transpose() * x1, q = nd.V.transpose() * x2;
+    const ColMat d1 = nd.a.asDiagonal() * p + nd.b.asDiagonal() * q;
+    const ColMat d2 = nd.b.asDiagonal() * p + nd.a.asDiagonal() * q;
+    x1.noalias() += nd.U * d1;
+    x2.noalias() += nd.V * d2;
+  }
+  void middleLevel(int l, const MV& M) const {
+    const auto& lev = levels_[l];
+    detail::hostParallelFor(0, static_cast<i64>(lev.size()), [&](i64 i) { middle(lev[i], M); });
+  }
+  /// Y = L_{>l}^{-1} X (the leaves and the levels below l; l = -1: all of L).
+  void lowerSolve(const CMV& X, const MV& Y, int l) const {
+    leaves_->apply(X, Y);
+    for (int lev = static_cast<int>(levels_.size()) - 1; lev > l; --lev) middleLevel(lev, Y);
+  }
+  /// Y = L_{>l}^{-T} X; X is overwritten.
+  void upperSolve(const MV& X, const MV& Y, int l) const {
+    for (int lev = l + 1; lev < static_cast<int>(levels_.size()); ++lev) middleLevel(lev, X);
+    leaves_->apply(X, Y);
+  }
+
+  /// One round of level l's two passes with k samples for the nodes not yet done.
+  void factorLevel(const H2Matrix<Device>& K, double scale, int l, int k, const HierarchicalFactorizationParams& p,
+                   std::vector<Node>& nodes, std::vector<char>& done) {
+    const i64 N = n_;
+    const i64 nn = static_cast<i64>(nodes.size());
+    std::vector<int> kt(nn);
+    for (i64 i = 0; i < nn; ++i) kt[i] = static_cast<int>(std::min<i64>(k, nodes[i].n1));
+    MV Om("frach2::hfact::omega", N, k), Z("frach2::hfact::z", N, k), Y("frach2::hfact::y", N, k);
+    // the sibling blocks through the factors below: Y = L^{-1} scale K_sib L^{-T} Om (Om is overwritten)
+    auto scaledProduct = [&]() {
+      double t0 = clock();
+      upperSolve(Om, Z, l);
+      st_.seconds_solves += clock() - t0;
+      t0 = clock();
+      K.applySiblingBlocks(Z, Om, l);
+      st_.seconds_products += clock() - t0;
+      st_.product_columns += k;
+      t0 = clock();
+      auto s = scale;
+      for (int v = 0; v < k; ++v)
+        for (i64 i = 0; i < N; ++i) Om(i, v) *= s;
+      lowerSolve(Om, Y, l);
+      st_.seconds_solves += clock() - t0;
+    };
+    // pass 1: Gaussian on the rows of c2 (an exact identity where c1 is no larger than k)
+    detail::hostParallelFor(0, nn, [&](i64 i) {
+      if (done[i]) return;
+      const Node& nd = nodes[i];
+      std::mt19937_64 gen(p.seed + 1000003ull * static_cast<unsigned long long>(nd.b2 + 1) +
+                          7919ull * static_cast<unsigned long long>(k));
+      std::normal_distribution<double> g;
+      for (int v = 0; v < kt[i]; ++v)
+        for (i64 r = 0; r < nd.n2; ++r) Om(nd.b2 + r, v) = g(gen);
+    });
+    scaledProduct();
+    std::vector<ColMat> Q(nn);
+    detail::hostParallelFor(0, nn, [&](i64 i) {
+      if (done[i]) return;
+      const Node& nd = nodes[i];
+      if (kt[i] >= nd.n1) {
+        Q[i] = ColMat::Identity(nd.n1, nd.n1);
+        return;
+      }
+      const ColMat S1 = rows(Y, nd.b1, nd.n1).leftCols(kt[i]);
+      Eigen::HouseholderQR<ColMat> qr(S1);
+      Q[i] = qr.householderQ() * ColMat::Identity(nd.n1, kt[i]);
+    });
+    // pass 2: Q1 on the rows of c1 -> C^T Q1 on the rows of c2
+    Kokkos::deep_copy(Om, 0.0);
+    detail::hostParallelFor(0, nn, [&](i64 i) {
+      if (done[i]) return;
+      const Node& nd = nodes[i];
+      rows(Om, nd.b1, nd.n1).leftCols(Q[i].cols()) = Q[i];
+    });
+    scaledProduct();
+    int clamped = 0;
+    double largest = 0;
+    std::vector<int> cl(nn, 0), capped(nn, 0);
+    std::vector<double> lg(nn, 0.0);
+    detail::hostParallelFor(0, nn, [&](i64 i) {
+      if (done[i]) return;
+      Node& nd = nodes[i];
+      const int q = static_cast<int>(Q[i].cols());
+      const ColMat Bt = rows(Y, nd.b2, nd.n2).leftCols(q);  // (Q1^T C)^T, n2 x q
+      Eigen::BDCSVD<ColMat> sv(Bt, Eigen::ComputeThinU | Eigen::ComputeThinV);
+      const Eigen::VectorXd& s = sv.singularValues();
+      int r = 0;
+      while (r < s.size() && r < p.max_rank && s(r) > p.tolerance) ++r;
+      lg[i] = s.size() > 0 ? s(0) : 0.0;
+      // enough samples: the rank leaves the oversampling, or the sketch was exact (q = n1)
+      const bool exact = q >= nd.n1;
+      const bool captured = exact || r <= q - p.oversampling;
+      // done: captured, or no more samples to come (at the rank cap, or at the most samples):
+      // then kept as it is and counted as capped
+      if (captured) {
+        done[i] = 1;
+      } else if (r >= p.max_rank || k >= p.max_rank + p.oversampling) {
+        done[i] = 1;
+        capped[i] = 1;
+      }
+      nd.V = sv.matrixU().leftCols(r);
+      nd.U = Q[i] * sv.matrixV().leftCols(r);
+      // COMPENSATION (see the top of the file): delta = the largest dropped value of the sketch
+      // (0 without compensation)
+      const double delta = !p.compensate ? 0.0 : (r < s.size() ? s(r) : 0.0);
+      nd.gamma = 1.0 / std::sqrt(1.0 + delta);
+      nd.a.resize(r);
+      nd.b.resize(r);
+      const double smax = p.compensate ? kMaxCompensatedValue : kMaxScaledSingularValue;
+      for (int j = 0; j < r; ++j) {
+        double sj = s(j);
+        if (sj >= smax) {
+          sj = smax;
+          ++cl[i];
+        }
+        const double gp = std::sqrt((1.0 + delta) / (1.0 + sj)) - 1.0, gm = std::sqrt((1.0 + delta) / (1.0 - sj)) - 1.0;
+        nd.a(j) = 0.5 * (gp + gm);
+        nd.b(j) = 0.5 * (gp - gm);
+      }
+    });
+    for (i64 i = 0; i < nn; ++i) {
+      clamped += cl[i];
+      largest = std::max(largest, lg[i]);
+      st_.capped_nodes += capped[i];
+    }
+    st_.clamped_values += clamped;
+    st_.largest_scaled_value = std::max(st_.largest_scaled_value, largest);
+  }
+
+  std::shared_ptr<const ClusterTree> tree_;
+  i64 n_ = 0;
+  std::vector<i64> perm_;
+  std::unique_ptr<detail::LeafBlockScaling<Device>> leaves_;
+  std::vector<std::vector<Node>> levels_;  ///< per level (below the leaves), the clusters with two children
+  HierarchicalFactorizationStats st_;
+};
+
+}  // namespace frach2
+
+#endif
