@@ -201,12 +201,15 @@ std::vector<ParamSpec> makeSpecs() {
       "diagonal blocks of the k-d tree's leaf clusters of 'Block size' points) or Approximate "
       "inverse (the paper's hyperpower H2 inverse of -A + sigma I, sublist 'Approximate inverse'; "
       "with Operator/Type = Dense it is built from an H2 matrix of the same kernel with the "
-      "Operator/H2 parameters), Ifpack2 (Ifpack2's 'Ifpack2 type' on -A's near field as a Tpetra::CrsMatrix, "
+      "Operator/H2 parameters), Hierarchical factorization (-A + sigma I ~ L L^T on the cluster tree, "
+      "built from O(rank) products per level: far cheaper to build than the approximate inverse, sublist "
+      "'Hierarchical factorization'; benchmarks/inverse.md), Ifpack2 (Ifpack2's 'Ifpack2 type' on -A's near field as a Tpetra::CrsMatrix, "
       "sublist 'Ifpack2'), MueLu (algebraic multigrid on the near field, sublist 'MueLu') or Circulant "
       "(Strang's or T. Chan's circulant of -A applied by FFT, 'Circulant type' and 'Circulant size': "
       "Discretization/Particles = Grid only, a uniform grid of equal volumes; with any Operator/Type; "
       "fewer CG iterations than Block Jacobi: benchmarks/circulant.md)")
-      .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse", "Ifpack2", "MueLu", "Circulant"};
+      .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse", "Hierarchical factorization",
+                  "Ifpack2", "MueLu", "Circulant"};
   range(add("Case 2 steady/Number of solves", T::Int, "1",
             "Preconditioner = Automatic: the number of solves with this matrix the choice is made "
             "for (the approximate inverse's construction pays off over many right-hand sides)"),
@@ -214,6 +217,8 @@ std::vector<ParamSpec> makeSpecs() {
   // The approximate inverse's parameters: the library's own list (one meaning, one place).
   addLibraryList("Case 2 steady/Approximate inverse/",
                  *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
+  addLibraryList("Case 2 steady/Hierarchical factorization/",
+                 *HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
   range(add("Case 2 steady/Block size", T::Int, "256",
             "Block Jacobi: maximum points per block (leaf size of the k-d tree that defines the blocks)"),
         1, false, 100000, false);

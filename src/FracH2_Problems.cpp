@@ -366,6 +366,7 @@ void runCase2Steady(const ProblemContext& ctx) {
     lp.set("Near field diagonal shift", c.get<double>("Near field diagonal shift"));
     lp.set("Ifpack2 type", c.get<std::string>("Ifpack2 type"));
     lp.set("Approximate inverse", c.sublist("Approximate inverse"));
+    lp.set("Hierarchical factorization", c.sublist("Hierarchical factorization"));
     for (const char* sub : {"Ifpack2", "MueLu"})
       if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
   }
@@ -493,6 +494,31 @@ void runCase2Steady(const ProblemContext& ctx) {
                                          ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +
                                          (inv->deviceMatrix() ? ", applied on " + inv->deviceMatrix()->description()
                                                               : std::string()));
+  }
+  if (pcName == "Hierarchical factorization") {
+    const auto& F = *sys.hierarchicalFactorization;
+    const auto& fs = F.stats();
+    int rmax = 0;
+    std::string ranks;
+    for (std::size_t l = 0; l < fs.max_rank_per_level.size(); ++l) {
+      rmax = std::max(rmax, fs.max_rank_per_level[l]);
+      ranks += (l ? " " : "") + std::to_string(fs.max_rank_per_level[l]);
+    }
+    timings.set("hierarchical_factorization", fs.seconds_total);
+    js.object("hierarchical_factorization")
+        .set("seconds", fs.seconds_total)
+        .set("setup_seconds", sys.preconditionerSeconds)
+        .set("bytes", static_cast<long long>(fs.bytes))
+        .set("max_rank", static_cast<long long>(rmax))
+        .set("max_rank_per_level", ranks)
+        .set("product_columns", static_cast<long long>(fs.product_columns))
+        .set("capped_blocks", static_cast<long long>(fs.capped_nodes))
+        .set("capped_values", static_cast<long long>(fs.clamped_values));
+    table.row("hierarchical factorization", "max rank per level " + ranks + ", " +
+                                                std::to_string(fs.product_columns) + " product columns, " +
+                                                fmt(fs.seconds_total, 4) + " s (setup with the operator's recompression " +
+                                                fmt(sys.preconditionerSeconds, 4) + " s), " + fmt(fs.bytes / 1e6, 4) +
+                                                " MB");
   }
   if (sys.preconditionerSourceSeconds > 0)
     table.row("preconditioner's H2 operator", "built for the preconditioner (Operator/H2), " +

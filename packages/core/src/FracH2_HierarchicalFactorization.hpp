@@ -62,6 +62,7 @@
 
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_H2Matrix_def.hpp"
+#include "FracH2_HierarchicalFactorizationStats.hpp"
 #include "FracH2_HostParallel.hpp"
 #include "FracH2_LeafBlockScaling.hpp"
 
@@ -84,16 +85,6 @@ struct HierarchicalFactorizationParams {
   unsigned seed = 1;
 };
 
-struct HierarchicalFactorizationStats {
-  std::vector<int> max_rank_per_level, samples_per_level, rounds_per_level;
-  std::vector<double> seconds_per_level;
-  int capped_nodes = 0;        ///< nodes whose rank stopped at max_rank with larger values left
-  int clamped_values = 0;      ///< scaled singular values >= MaxScaledSingularValue (capped)
-  double largest_scaled_value = 0;
-  std::int64_t product_columns = 0;  ///< columns applied with K (sibling blocks)
-  double seconds_products = 0, seconds_solves = 0, seconds_total = 0;
-  std::int64_t bytes = 0;            ///< storage of the factors
-};
 
 template <class Device>
 class HierarchicalFactorization {
@@ -106,6 +97,8 @@ class HierarchicalFactorization {
   static constexpr double kMaxScaledSingularValue = 0.999;
   /// With the compensation, kept values are < 1 in exact arithmetic: only rounding is capped.
   static constexpr double kMaxCompensatedValue = 1.0 - 1e-12;
+  /// Sketch directions below this fraction of the largest are not part of the range basis.
+  static constexpr double kRangeFloor = 1e-7;
 
   HierarchicalFactorization(const H2Matrix<Device>& K, double scale, double sigma,
                             const HierarchicalFactorizationParams& params, std::ostream* log = nullptr)
@@ -130,6 +123,7 @@ class HierarchicalFactorization {
     }
     leaves_ = std::make_unique<detail::LeafBlockScaling<Device>>(K, scale, sigma, "Hierarchical factorization");
     levels_.assign(L, {});
+    node_index_.assign(L, {});
     st_.max_rank_per_level.assign(L + 1, 0);
     st_.samples_per_level.assign(L + 1, 0);
     st_.rounds_per_level.assign(L + 1, 0);
@@ -138,9 +132,11 @@ class HierarchicalFactorization {
     for (int l = L - 1; l >= 0; --l) {
       const double tl = clock();
       std::vector<Node> nodes;
+      std::vector<i64> idx;
       for (i64 t = ClusterTree::levelBegin(l); t < ClusterTree::levelBegin(l) + ClusterTree::levelSize(l); ++t) {
         const i64 c1 = 2 * t + 1, c2 = 2 * t + 2;
         if (T.size(c1) == 0 || T.size(c2) == 0) continue;
+        idx.push_back(t - ClusterTree::levelBegin(l));
         Node nd;
         nd.b1 = T.begin(c1);
         nd.n1 = T.size(c1);
@@ -167,6 +163,7 @@ class HierarchicalFactorization {
       st_.samples_per_level[l] = k;
       st_.rounds_per_level[l] = rounds;
       levels_[l] = std::move(nodes);
+      node_index_[l] = std::move(idx);
       st_.seconds_per_level[l] = clock() - tl;
       if (log) {
         std::ostringstream os;
@@ -240,10 +237,10 @@ class HierarchicalFactorization {
     return Eigen::Map<ColMat, 0, Stride>(M.data() + b, n, static_cast<Eigen::Index>(M.extent(1)),
                                          Stride(static_cast<Eigen::Index>(M.stride(1))));
   }
-  /// x <- gamma (I + W G' W^T) x on the node's rows.
-  static void middle(const Node& nd, const MV& M) {
-    auto x1 = rows(M, nd.b1, nd.n1);
-    auto x2 = rows(M, nd.b2, nd.n2);
+  /// x <- gamma (I + W G' W^T) x on the node's rows, columns [v0, v1).
+  static void middle(const Node& nd, const MV& M, int v0, int v1) {
+    auto x1 = rows(M, nd.b1, nd.n1).middleCols(v0, v1 - v0);
+    auto x2 = rows(M, nd.b2, nd.n2).middleCols(v0, v1 - v0);
     if (nd.gamma != 1.0) {
       x1 *= nd.gamma;
       x2 *= nd.gamma;
@@ -255,18 +252,85 @@ class HierarchicalFactorization {
     x1.noalias() += nd.U * d1;
     x2.noalias() += nd.V * d2;
   }
-  void middleLevel(int l, const MV& M) const {
-    const auto& lev = levels_[l];
-    detail::hostParallelFor(0, static_cast<i64>(lev.size()), [&](i64 i) { middle(lev[i], M); });
+  /// The nodes of level l, split into column ranges where the level has fewer nodes than there
+  /// are host threads (the top levels: one or two large nodes).
+  void middleLevel(int l, const MV& M, int below = -1, int side = 0) const {
+    const auto& all = levels_[l];
+    std::vector<const Node*> lev;
+    lev.reserve(all.size());
+    for (const Node& nd : all)
+      if (side == 0 || sideOf(nd, l, below) == side) lev.push_back(&nd);
+    const int nv = static_cast<int>(M.extent(1));
+    const i64 nn = static_cast<i64>(lev.size());
+    const int chunks = nn >= detail::hostThreads() ? 1 : std::max(1, std::min(nv, 2 * detail::hostThreads()));
+    detail::hostParallelFor(0, nn * chunks, [&](i64 q) {
+      const int c = static_cast<int>(q % chunks);
+      const int v0 = static_cast<int>(static_cast<i64>(nv) * c / chunks);
+      const int v1 = static_cast<int>(static_cast<i64>(nv) * (c + 1) / chunks);
+      if (v1 > v0) middle(*lev[q / chunks], M, v0, v1);
+    });
   }
-  /// Y = L_{>l}^{-1} X (the leaves and the levels below l; l = -1: all of L).
-  void lowerSolve(const CMV& X, const MV& Y, int l) const {
+  /// A^T A of a tall block (rows split over the host threads where `parallel`).
+  static ColMat gram(const ColMat& A, bool parallel) {
+    const i64 n = A.rows();
+    if (!parallel || n < 4096) return A.transpose() * A;
+    const int nc = 2 * detail::hostThreads();
+    std::vector<ColMat> part(nc);
+    detail::hostParallelFor(0, nc, [&](i64 c) {
+      const i64 r0 = n * c / nc, r1 = n * (c + 1) / nc;
+      part[c] = A.middleRows(r0, r1 - r0).transpose() * A.middleRows(r0, r1 - r0);
+    });
+    ColMat G = part[0];
+    for (int c = 1; c < nc; ++c) G += part[c];
+    return G;
+  }
+  /// A B for a tall A (rows split over the host threads where `parallel`).
+  static ColMat product(const ColMat& A, const ColMat& B, bool parallel) {
+    const i64 n = A.rows();
+    if (!parallel || n < 4096) return A * B;
+    ColMat P(n, B.cols());
+    const int nc = 2 * detail::hostThreads();
+    detail::hostParallelFor(0, nc, [&](i64 c) {
+      const i64 r0 = n * c / nc, r1 = n * (c + 1) / nc;
+      P.middleRows(r0, r1 - r0).noalias() = A.middleRows(r0, r1 - r0) * B;
+    });
+    return P;
+  }
+  /// An orthonormal basis of the range of the sketch S (columns with singular values below
+  /// kRangeFloor x the largest left out: they cannot matter at any tolerance above it), from its
+  /// Gram matrix twice (the second pass restores orthonormality; tall-block GEMMs instead of a
+  /// Householder QR, which would run on one thread at the top levels).
+  static ColMat rangeBasis(const ColMat& S, bool parallel) {
+    Eigen::SelfAdjointEigenSolver<ColMat> es(gram(S, parallel));
+    const Eigen::VectorXd& ev = es.eigenvalues();
+    const double top = ev.size() ? ev(ev.size() - 1) : 0.0;
+    std::vector<int> keep;
+    for (int j = static_cast<int>(ev.size()) - 1; j >= 0; --j)
+      if (ev(j) > kRangeFloor * kRangeFloor * top && ev(j) > 0) keep.push_back(j);
+    ColMat R(S.cols(), keep.size());
+    for (std::size_t j = 0; j < keep.size(); ++j) R.col(j) = es.eigenvectors().col(keep[j]) / std::sqrt(ev(keep[j]));
+    ColMat Q = product(S, R, parallel);
+    // second pass (Q^T Q is now near I: a Cholesky factor suffices)
+    Eigen::LLT<ColMat> llt(gram(Q, parallel));
+    if (llt.info() != Eigen::Success) return Q;
+    const ColMat Linv = llt.matrixL().solve(ColMat::Identity(Q.cols(), Q.cols()));
+    return product(Q, Linv.transpose(), parallel);
+  }
+  /// 1 if the node (of level l) lies in a first child of a cluster of level `below`, 2 if in a second.
+  int sideOf(const Node& nd, int l, int below) const {
+    const i64 t = ClusterTree::levelBegin(l) + node_index_[l][&nd - levels_[l].data()];
+    const i64 anc = ((t + 1) >> (l - below - 1)) - 1;  // its ancestor on level below + 1
+    return anc % 2 == 1 ? 1 : 2;                        // (children 2p + 1, 2p + 2)
+  }
+  /// Y = L_{>l}^{-1} X (the leaves and the levels below l; l = -1: all of L).  side 1 / 2: only
+  /// the subtrees of the first / second children of level l's clusters (the rows a pass reads).
+  void lowerSolve(const CMV& X, const MV& Y, int l, int side = 0) const {
     leaves_->apply(X, Y);
-    for (int lev = static_cast<int>(levels_.size()) - 1; lev > l; --lev) middleLevel(lev, Y);
+    for (int lev = static_cast<int>(levels_.size()) - 1; lev > l; --lev) middleLevel(lev, Y, l, side);
   }
-  /// Y = L_{>l}^{-T} X; X is overwritten.
-  void upperSolve(const MV& X, const MV& Y, int l) const {
-    for (int lev = l + 1; lev < static_cast<int>(levels_.size()); ++lev) middleLevel(lev, X);
+  /// Y = L_{>l}^{-T} X; X is overwritten.  side: as above (the rows a pass's input lives on).
+  void upperSolve(const MV& X, const MV& Y, int l, int side = 0) const {
+    for (int lev = l + 1; lev < static_cast<int>(levels_.size()); ++lev) middleLevel(lev, X, l, side);
     leaves_->apply(X, Y);
   }
 
@@ -279,9 +343,9 @@ class HierarchicalFactorization {
     for (i64 i = 0; i < nn; ++i) kt[i] = static_cast<int>(std::min<i64>(k, nodes[i].n1));
     MV Om("frach2::hfact::omega", N, k), Z("frach2::hfact::z", N, k), Y("frach2::hfact::y", N, k);
     // the sibling blocks through the factors below: Y = L^{-1} scale K_sib L^{-T} Om (Om is overwritten)
-    auto scaledProduct = [&]() {
+    auto scaledProduct = [&](int side_in, int side_out) {
       double t0 = clock();
-      upperSolve(Om, Z, l);
+      upperSolve(Om, Z, l, side_in);
       st_.seconds_solves += clock() - t0;
       t0 = clock();
       K.applySiblingBlocks(Z, Om, l);
@@ -291,31 +355,42 @@ class HierarchicalFactorization {
       auto s = scale;
       for (int v = 0; v < k; ++v)
         for (i64 i = 0; i < N; ++i) Om(i, v) *= s;
-      lowerSolve(Om, Y, l);
+      lowerSolve(Om, Y, l, side_out);
       st_.seconds_solves += clock() - t0;
     };
     // pass 1: Gaussian on the rows of c2 (an exact identity where c1 is no larger than k)
-    detail::hostParallelFor(0, nn, [&](i64 i) {
-      if (done[i]) return;
-      const Node& nd = nodes[i];
+    // (a generator per node and column: the same numbers however the work is split)
+    std::vector<std::pair<i64, int>> cols;
+    for (i64 i = 0; i < nn; ++i)
+      if (!done[i])
+        for (int v = 0; v < kt[i]; ++v) cols.emplace_back(i, v);
+    detail::hostParallelFor(0, static_cast<i64>(cols.size()), [&](i64 q) {
+      const Node& nd = nodes[cols[q].first];
+      const int v = cols[q].second;
       std::mt19937_64 gen(p.seed + 1000003ull * static_cast<unsigned long long>(nd.b2 + 1) +
-                          7919ull * static_cast<unsigned long long>(k));
+                          7919ull * static_cast<unsigned long long>(k) + 104729ull * static_cast<unsigned long long>(v));
       std::normal_distribution<double> g;
-      for (int v = 0; v < kt[i]; ++v)
-        for (i64 r = 0; r < nd.n2; ++r) Om(nd.b2 + r, v) = g(gen);
+      for (i64 r = 0; r < nd.n2; ++r) Om(nd.b2 + r, v) = g(gen);
     });
-    scaledProduct();
+    scaledProduct(2, 1);
+    const double ta = clock();
     std::vector<ColMat> Q(nn);
-    detail::hostParallelFor(0, nn, [&](i64 i) {
+    // (few nodes, the top levels: one at a time with the GEMMs on the host threads; else a node per thread)
+    const bool wide = nn < detail::hostThreads();
+    auto eachNode = [&](const auto& f) {
+      if (wide)
+        for (i64 i = 0; i < nn; ++i) f(i);
+      else
+        detail::hostParallelFor(0, nn, f);
+    };
+    eachNode([&](i64 i) {
       if (done[i]) return;
       const Node& nd = nodes[i];
       if (kt[i] >= nd.n1) {
         Q[i] = ColMat::Identity(nd.n1, nd.n1);
         return;
       }
-      const ColMat S1 = rows(Y, nd.b1, nd.n1).leftCols(kt[i]);
-      Eigen::HouseholderQR<ColMat> qr(S1);
-      Q[i] = qr.householderQ() * ColMat::Identity(nd.n1, kt[i]);
+      Q[i] = rangeBasis(rows(Y, nd.b1, nd.n1).leftCols(kt[i]), wide);
     });
     // pass 2: Q1 on the rows of c1 -> C^T Q1 on the rows of c2
     Kokkos::deep_copy(Om, 0.0);
@@ -324,24 +399,31 @@ class HierarchicalFactorization {
       const Node& nd = nodes[i];
       rows(Om, nd.b1, nd.n1).leftCols(Q[i].cols()) = Q[i];
     });
-    scaledProduct();
+    st_.seconds_algebra += clock() - ta;
+    scaledProduct(1, 2);
+    const double tb = clock();
     int clamped = 0;
     double largest = 0;
     std::vector<int> cl(nn, 0), capped(nn, 0);
     std::vector<double> lg(nn, 0.0);
-    detail::hostParallelFor(0, nn, [&](i64 i) {
+    eachNode([&](i64 i) {
       if (done[i]) return;
       Node& nd = nodes[i];
       const int q = static_cast<int>(Q[i].cols());
-      const ColMat Bt = rows(Y, nd.b2, nd.n2).leftCols(q);  // (Q1^T C)^T, n2 x q
-      Eigen::BDCSVD<ColMat> sv(Bt, Eigen::ComputeThinU | Eigen::ComputeThinV);
-      const Eigen::VectorXd& s = sv.singularValues();
+      const ColMat Bt = rows(Y, nd.b2, nd.n2).leftCols(q);  // (Q1^T C)^T = C^T Q1, n2 x q
+      // its SVD from the q x q Gram matrix: Bt = Ub S Vb^T, Vb its eigenvectors (the kept values,
+      // above the tolerance, are well above the Gram matrix's rounding)
+      Eigen::SelfAdjointEigenSolver<ColMat> es(gram(Bt, wide));
+      const Eigen::VectorXd ev = es.eigenvalues().reverse().cwiseMax(0.0);
+      const ColMat Vb = es.eigenvectors().rowwise().reverse();
+      const Eigen::VectorXd s = ev.cwiseSqrt();
       int r = 0;
       while (r < s.size() && r < p.max_rank && s(r) > p.tolerance) ++r;
       lg[i] = s.size() > 0 ? s(0) : 0.0;
       // enough samples: the rank leaves the oversampling, or the sketch was exact (q = n1)
-      const bool exact = q >= nd.n1;
-      const bool captured = exact || r <= q - p.oversampling;
+      const bool exact = kt[i] >= nd.n1;
+      // (a range basis narrower than the sketch: the block's numerical rank was below it)
+      const bool captured = exact || q < kt[i] || r <= q - p.oversampling;
       // done: captured, or no more samples to come (at the rank cap, or at the most samples):
       // then kept as it is and counted as capped
       if (captured) {
@@ -350,8 +432,13 @@ class HierarchicalFactorization {
         done[i] = 1;
         capped[i] = 1;
       }
-      nd.V = sv.matrixU().leftCols(r);
-      nd.U = Q[i] * sv.matrixV().leftCols(r);
+      if (r > 0) {
+        nd.V = product(Bt, Vb.leftCols(r) * s.head(r).cwiseInverse().asDiagonal(), wide);
+        nd.U = product(Q[i], Vb.leftCols(r), wide);
+      } else {
+        nd.V.resize(nd.n2, 0);
+        nd.U.resize(nd.n1, 0);
+      }
       // COMPENSATION (see the top of the file): delta = the largest dropped value of the sketch
       // (0 without compensation)
       const double delta = !p.compensate ? 0.0 : (r < s.size() ? s(r) : 0.0);
@@ -375,6 +462,7 @@ class HierarchicalFactorization {
       largest = std::max(largest, lg[i]);
       st_.capped_nodes += capped[i];
     }
+    st_.seconds_algebra += clock() - tb;
     st_.clamped_values += clamped;
     st_.largest_scaled_value = std::max(st_.largest_scaled_value, largest);
   }
@@ -384,6 +472,7 @@ class HierarchicalFactorization {
   std::vector<i64> perm_;
   std::unique_ptr<detail::LeafBlockScaling<Device>> leaves_;
   std::vector<std::vector<Node>> levels_;  ///< per level (below the leaves), the clusters with two children
+  std::vector<std::vector<i64>> node_index_;  ///< their positions on the level
   HierarchicalFactorizationStats st_;
 };
 

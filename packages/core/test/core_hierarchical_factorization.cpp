@@ -122,7 +122,8 @@ TEST(HierarchicalFactorization, SiblingBlocksAreTheMaskedProduct) {
 }
 
 // With nothing dropped (tolerance 1e-13, ranks up to the cluster sizes) on a well-conditioned
-// At (sigma a tenth of its largest eigenvalue), L L^T is At: the inverse to rounding.
+// At (sigma a tenth of its largest eigenvalue), L L^T is At: the inverse to the resolution of
+// the bases' Gram matrices (singular values below ~1e-8 of the largest are rounding there).
 TEST(HierarchicalFactorization, ExactWhenNothingIsDropped) {
   const Problem p = gridProblem(24);
   const std::int64_t n = p.P.n;
@@ -139,7 +140,7 @@ TEST(HierarchicalFactorization, ExactWhenNothingIsDropped) {
   const double err = (Mi * At - Eigen::MatrixXd::Identity(n, n)).norm() / std::sqrt(double(n));
   std::printf("  ||M^-1 At - I||_F / sqrt(N) = %.2e, capped %d, clamped %d, largest scaled value %.3f\n", err,
               F.stats().capped_nodes, F.stats().clamped_values, F.stats().largest_scaled_value);
-  EXPECT_LT(err, 1e-8);
+  EXPECT_LT(err, 1e-6);
   EXPECT_EQ(F.stats().capped_nodes, 0);
   EXPECT_EQ(F.stats().clamped_values, 0);
 }

@@ -22,6 +22,8 @@
 ///                   inverse of -A + sigma I), "Block Jacobi", "Ifpack2" ("Ifpack2 type", sublist
 ///                   "Ifpack2"), "MueLu" (sublist "MueLu"): both on -A's near field as a
 ///                   Tpetra::CrsMatrix (nearFieldMatrix, "Near field drop tolerance"),
+///                   "Hierarchical factorization" (-A + sigma I ~ L L^T on the cluster tree,
+///                   sublist "Hierarchical factorization": HierarchicalFactorizationOperator),
 ///                   "Circulant" (Strang's or T. Chan's circulant of -A by FFT, uniform grids
 ///                   of equal volumes only: CirculantPreconditioner, "Circulant type",
 ///                   "Circulant size"), "Diagonal" or "None";
@@ -38,6 +40,7 @@
 
 #include "FracH2_ApproximateInverse_decl.hpp"
 #include "FracH2_GridFFTOperator_decl.hpp"
+#include "FracH2_HierarchicalFactorizationOperator_decl.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Stats.hpp"
@@ -62,6 +65,9 @@ struct FractionalSystem {
   Teuchos::RCP<const operator_type> negA;            ///< -A (what CG solves with)
   Teuchos::RCP<const operator_type> preconditioner;  ///< approximates (-A)^{-1}; null for "None"
   Teuchos::RCP<const inverse_type> approximateInverse;  ///< the same, when it is the approximate inverse (stats)
+  using factorization_operator_type = HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  /// the same, when it is the hierarchical factorization (its description, seconds, memory)
+  Teuchos::RCP<const factorization_operator_type> hierarchicalFactorization;
   double operatorSeconds = 0;        ///< construction (and compression) of A
   double preconditionerSeconds = 0;  ///< initialize + compute of the preconditioner
   double operatorSampledError = 0;   ///< ||A - A_exact|| / ||A_exact|| measured on 64 sampled rows
@@ -123,6 +129,15 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
 Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(
     const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
     double alpha, double smoothingLength, const H2Params& h2, const Teuchos::ParameterList& inverseList);
+
+/// The hierarchical factorization -A + sigma I ~ L L^T (HierarchicalFactorizationOperator: the
+/// "Hierarchical factorization" list, validated) from wholeMatrixForInverse recompressed to its
+/// "Operator tolerance", applied as (L L^T)^{-1} on A's map.  Uniform volumes only (else
+/// std::invalid_argument naming them).  Collective.
+Teuchos::RCP<const HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>>
+createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A,
+                                const ParticleSet& particles, double alpha, double smoothingLength, const H2Params& h2,
+                                const Teuchos::ParameterList& list);
 
 /// The warnings an approximate inverse's statistics call for (FractionalSystem::warnings' wording).
 std::vector<std::string> inverseWarnings(const HyperpowerStats& stats);

@@ -7,6 +7,7 @@
 #include "FracH2_DistributedH2Operator_def.hpp"
 #include "FracH2_BlockJacobi_def.hpp"
 #include "FracH2_ApproximateInverse_def.hpp"
+#include "FracH2_HierarchicalFactorizationOperator_def.hpp"
 #include "FracH2_FractionalSystem.hpp"
 #include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_CommPartExchange.hpp"
@@ -39,6 +40,7 @@ template class H2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+template class HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 
 Teuchos::RCP<const operator_type> negatedOperator(const Teuchos::RCP<const operator_type>& A) {
   if (A.is_null()) throw std::invalid_argument("negatedOperator: the operator is null");
@@ -91,13 +93,16 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "or the approximate inverse, whichever is predicted to reach the answers of \"Number of solves\" CG "
          "solves to \"Convergence tolerance\" soonest: "
          "FracH2_PreconditionerChoice.hpp; FractionalSystem::choice says which and why), \"Approximate inverse\" "
-         "(hyperpower H2 inverse of -A + sigma I, sublist \"Approximate inverse\"), \"Block Jacobi\" (exact "
+         "(hyperpower H2 inverse of -A + sigma I, sublist \"Approximate inverse\"), \"Hierarchical factorization\" "
+         "(-A + sigma I ~ L L^T on the cluster tree from O(rank) products per level, sublist \"Hierarchical "
+         "factorization\"), \"Block Jacobi\" (exact "
          "inverses of k-d tree blocks of \"Block size\" points), \"Ifpack2\" (Ifpack2's \"Ifpack2 "
          "type\" on -A's near field as a Tpetra::CrsMatrix, sublist \"Ifpack2\"), \"MueLu\" (MueLu on the near "
          "field, sublist \"MueLu\"), \"Circulant\" (Strang's or T. Chan's circulant of -A applied by FFT: "
          "uniform grids of equal volumes only; \"Circulant type\", \"Circulant size\"), \"Diagonal\" or \"None\"",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>(
-             "Automatic", "Approximate inverse", "Block Jacobi", "Ifpack2", "MueLu", "Circulant", "Diagonal", "None"))));
+             "Automatic", "Approximate inverse", "Hierarchical factorization", "Block Jacobi", "Ifpack2", "MueLu",
+             "Circulant", "Diagonal", "None"))));
   p->set("Circulant type", std::string("Strang"),
          "Circulant: \"Strang\" (the central diagonals of -A wrapped; fewer CG iterations on the DD kernel) or "
          "\"T. Chan\" (the Frobenius-optimal circulant: positive definite whenever -A is; use it where Strang's "
@@ -115,6 +120,9 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(1e-300, 1.0)));
   p->set("Approximate inverse", *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
          "Parameters of the approximate inverse (ApproximateInverse::getValidParameters)");
+  p->set("Hierarchical factorization",
+         *HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
+         "Parameters of the hierarchical factorization (HierarchicalFactorizationOperator::getValidParameters)");
   p->set("Block size", 256, "Block Jacobi: maximum points per block (>= 1)",
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1 << 30)));
   p->set("Automatic m", true,
@@ -295,7 +303,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     if (which == "Circulant")
       throw std::invalid_argument("createPreconditioner: Preconditioner = Circulant needs a uniform grid of equal "
                                   "volumes, but " + v.str());
-    if (which == "Automatic" || which == "Approximate inverse")
+    if (which == "Automatic" || which == "Approximate inverse" || which == "Hierarchical factorization")
       throw std::invalid_argument("createPreconditioner: Preconditioner = \"" + which + "\" needs a symmetric -A, but " +
                                   v.str() + "; name \"Block Jacobi\", \"Ifpack2\", \"Diagonal\" or \"None\" and "
                                   "solve with GMRES");
@@ -304,6 +312,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   const auto t0 = std::chrono::steady_clock::now();
   sys.preconditioner = Teuchos::null;
   sys.approximateInverse = Teuchos::null;
+  sys.hierarchicalFactorization = Teuchos::null;
   sys.nearField = Teuchos::null;
   sys.nearFieldStats = NearFieldStats();
   sys.choice = PreconditionerChoice();
@@ -315,7 +324,8 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   // (Ifpack2, MueLu) are built from: sys.A, or for another operator (Dense, FFT) one built here
   // with the "H2" sublist on the host and dropped when the preconditioner is made.
   Teuchos::RCP<const FractionalSystem::h2_operator_type> h2 = sys.A;
-  if (h2.is_null() && (which == "Automatic" || which == "Approximate inverse" || which == "Ifpack2" || which == "MueLu")) {
+  if (h2.is_null() && (which == "Automatic" || which == "Approximate inverse" || which == "Hierarchical factorization" ||
+                        which == "Ifpack2" || which == "MueLu")) {
     const auto tSource = std::chrono::steady_clock::now();
     Teuchos::ParameterList hp(p.sublist("H2"));
     hp.set("Execution space", std::string("Host"));  // (only the inverse may go to the device, below)
@@ -382,6 +392,18 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     for (const auto& w : inverseWarnings(P->stats())) sys.warnings.push_back("Approximate inverse: " + w);
     sys.approximateInverse = P;
     sys.preconditioner = P;
+  } else if (which == "Hierarchical factorization") {
+    const auto F = collectiveStage(comm, "hierarchical-factorization", [&] {
+      return createHierarchicalFactorization(*h2, particles, alpha, smoothingLength,
+                                             h2ParamsFromList(p.sublist("H2"), smoothingLength),
+                                             p.sublist("Hierarchical factorization"));
+    });
+    sys.hierarchicalFactorization = F;
+    sys.preconditioner = F;
+    if (F->stats().capped_nodes > 0)
+      sys.warnings.push_back("Hierarchical factorization: " + std::to_string(F->stats().capped_nodes) +
+                             " off-diagonal block(s) stopped at \"Maximum rank\" with larger singular values left "
+                             "(more CG iterations: raise it)");
   } else if (which == "Ifpack2" || which == "MueLu") {
     NearFieldOptions nf;
     nf.drop_tolerance = p.get<double>("Near field drop tolerance");
@@ -421,6 +443,43 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
   cp.print_warning = false;  // (the inverse's own products are what this accuracy is for)
   return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
       particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp));
+}
+
+Teuchos::RCP<const HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>>
+createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A,
+                                const ParticleSet& particles, double alpha, double smoothingLength, const H2Params& h2,
+                                const Teuchos::ParameterList& list) {
+  using Op = HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  Teuchos::ParameterList q(list);
+  try {
+    q.validateParametersAndSetDefaults(*Op::getValidParameters());
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(std::string("Hierarchical factorization: ") + e.what());
+  }
+  checkParticles(A.getRangeMap(), particles);
+  const std::vector<double>& V = particles.volumes;
+  for (std::size_t i = 1; i < V.size(); ++i)
+    if (std::fabs(V[i] - V[0]) > 1e-12 * std::fabs(V[0])) {
+      std::ostringstream os;
+      os << "Hierarchical factorization: the particle volumes are not uniform (V_0 = " << V[0] << ", V_" << i << " = "
+         << V[i] << "): -A = -K diag(V) is not symmetric";
+      throw std::invalid_argument(os.str());
+    }
+  const double tolOp = q.get<double>("Operator tolerance");
+  if (!(tolOp < 1.0)) throw std::invalid_argument("Hierarchical factorization: \"Operator tolerance\" must be < 1");
+  const auto K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, tolOp);
+  CompressionParams cp;
+  cp.eps = tolOp;
+  cp.print_warning = false;
+  const H2Matrix<HostDevice> Kf = compress(*K, cp);
+  HierarchicalFactorizationParams fp;
+  fp.tolerance = q.get<double>("Tolerance");
+  fp.max_rank = q.get<int>("Maximum rank");
+  fp.oversampling = q.get<int>("Oversampling");
+  fp.compensate = q.get<bool>("Compensation");
+  fp.seed = static_cast<unsigned>(q.get<int>("Random seed"));
+  auto F = std::make_shared<const HierarchicalFactorization<HostDevice>>(Kf, -V[0], q.get<double>("Regularization"), fp);
+  return Teuchos::rcp(new Op(A.getRangeMap(), F));
 }
 
 Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(

@@ -473,3 +473,58 @@ TEST(FractionalSystem, PreconditionersOfADenseOperator) {
   }
 }
 
+
+// "Hierarchical factorization": on a 41 x 41 grid, CG reaches the dense solution (1e-6) in far
+// fewer iterations than with Block Jacobi, the factorization is reported (stats, description),
+// and bad input is named: a parameter out of range, non-uniform volumes.  On every rank alike
+// (built whole; the apply keeps each rank's rows).
+TEST(FractionalSystem, HierarchicalFactorizationPreconditions) {
+  const Problem pb(41);
+  const Eigen::MatrixXd M = pb.negA();
+  const Eigen::VectorXd uref = M.partialPivLu().solve(pb.rhs());
+  int its[2] = {0, 0};
+  const char* names[2] = {"Hierarchical factorization", "Block Jacobi"};
+  for (int k = 0; k < 2; ++k) {
+    const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, systemParams(names[k]));
+    ASSERT_FALSE(sys.preconditioner.is_null()) << names[k];
+    EXPECT_EQ(k == 0, !sys.hierarchicalFactorization.is_null());
+    Teuchos::RCP<multivector_type> X;
+    const SolveResult r = cg(sys, pb, X);
+    ASSERT_TRUE(r.converged) << names[k];
+    its[k] = r.iterations;
+    const Eigen::VectorXd u = pb.gathered(*X);
+    const double err = (u - uref).norm() / uref.norm();
+    if (pb.map->getComm()->getRank() == 0)
+      std::printf("  %s: CG %d iterations, ||u - u_dense|| / ||u_dense|| = %.2e, preconditioner %.2f s%s%s\n", names[k],
+                  r.iterations, err, sys.preconditionerSeconds, k == 0 ? ": " : "",
+                  k == 0 ? sys.preconditioner->description().c_str() : "");
+    EXPECT_LT(err, 1e-6) << names[k];
+    if (k == 0) {
+      const auto& st = sys.hierarchicalFactorization->stats();
+      EXPECT_GT(st.product_columns, 0);
+      EXPECT_GT(st.bytes, 0);
+      EXPECT_EQ(st.capped_nodes, 0);
+      EXPECT_NE(sys.preconditioner->description().find("Hierarchical factorization: max rank"), std::string::npos);
+    }
+  }
+  EXPECT_LT(3 * its[0], its[1]);
+  // bad input, named
+  auto expectError = [&](const ParticleSet& ps, const Teuchos::ParameterList& p, const std::string& what) {
+    const Problem q(ps);
+    try {
+      createFractionalSystem(q.map, q.ps, kAlpha, q.s, p);
+      ADD_FAILURE() << "no error for " << what;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  Teuchos::ParameterList p = systemParams("Hierarchical factorization");
+  p.sublist("Hierarchical factorization").set("Tolerance", 2.0);
+  expectError(pb.ps, p, "Tolerance");
+  Teuchos::ParameterList p2 = systemParams("Hierarchical factorization");
+  p2.sublist("Hierarchical factorization").set("Maximum ranks", 10);
+  expectError(pb.ps, p2, "Maximum ranks");
+  ParticleSet uneven = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {21, 21, 1});
+  uneven.volumes[3] *= 1.5;
+  expectError(uneven, systemParams("Hierarchical factorization"), "volumes");
+}
