@@ -516,7 +516,9 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("capped_values", static_cast<long long>(fs.clamped_values));
     table.row("hierarchical factorization", "max rank per level " + ranks + ", " +
                                                 std::to_string(fs.product_columns) + " product columns, " +
-                                                fmt(fs.seconds_total, 4) + " s (setup with the operator's recompression " +
+                                                fmt(fs.seconds_total, 4) + " s (products " + fmt(fs.seconds_products, 3) +
+                                                " s, solves " + fmt(fs.seconds_solves, 3) + " s, bases " +
+                                                fmt(fs.seconds_algebra, 3) + " s; setup with the operator's recompression " +
                                                 fmt(sys.preconditionerSeconds, 4) + " s), " + fmt(fs.bytes / 1e6, 4) +
                                                 " MB");
   }

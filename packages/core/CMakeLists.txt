@@ -12,7 +12,8 @@ set(FRACH2_CORE_SOURCES
   src/FracH2_Memory.cpp
   src/FracH2_DeviceMatrix.cpp
   src/FracH2_TreePartition.cpp
-  src/FracH2_HostParallel.cpp)
+  src/FracH2_HostParallel.cpp
+  src/FracH2_HostBlas.cpp)
 add_library(frach2_core STATIC ${FRACH2_CORE_SOURCES})
 # The FFT operator on uniform grids (host only, Eigen's FFT; not part of the device library).
 target_sources(frach2_core PRIVATE src/FracH2_ToeplitzGridOperator.cpp)

@@ -63,6 +63,7 @@
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_HierarchicalFactorizationStats.hpp"
+#include "FracH2_HostBlas.hpp"
 #include "FracH2_HostParallel.hpp"
 #include "FracH2_LeafBlockScaling.hpp"
 
@@ -254,6 +255,36 @@ class HierarchicalFactorization {
   }
   /// The nodes of level l, split into column ranges where the level has fewer nodes than there
   /// are host threads (the top levels: one or two large nodes).
+  /// Nodes large enough (rows on average) for one GEMM on all threads to beat a node per thread.
+  static constexpr i64 kLargeNode = 4096;
+  static bool largeNodes(const std::vector<const Node*>& lev) {
+    i64 rows = 0;
+    for (const Node* nd : lev) rows += nd->n1 + nd->n2;
+    return !lev.empty() && rows >= kLargeNode * static_cast<i64>(lev.size());
+  }
+  /// middle() with the system BLAS on its threads (large nodes, many columns); false without one.
+  static bool middleBlas(const Node& nd, const MV& M) {
+    const int nv = static_cast<int>(M.extent(1)), r = static_cast<int>(nd.U.cols());
+    const int ld = static_cast<int>(M.stride(1));
+    if (!detail::haveSystemBlas()) return false;
+    double* x1 = M.data() + nd.b1;
+    double* x2 = M.data() + nd.b2;
+    if (nd.gamma != 1.0)
+      for (int v = 0; v < nv; ++v) {
+        for (i64 i = 0; i < nd.n1; ++i) x1[v * static_cast<i64>(ld) + i] *= nd.gamma;
+        for (i64 i = 0; i < nd.n2; ++i) x2[v * static_cast<i64>(ld) + i] *= nd.gamma;
+      }
+    if (r == 0) return true;
+    ColMat p(r, nv), q(r, nv);
+    const int n1 = static_cast<int>(nd.n1), n2 = static_cast<int>(nd.n2);
+    detail::systemDgemm(true, false, r, nv, n1, 1.0, nd.U.data(), n1, x1, ld, 0.0, p.data(), r);
+    detail::systemDgemm(true, false, r, nv, n2, 1.0, nd.V.data(), n2, x2, ld, 0.0, q.data(), r);
+    const ColMat d1 = nd.a.asDiagonal() * p + nd.b.asDiagonal() * q;
+    const ColMat d2 = nd.b.asDiagonal() * p + nd.a.asDiagonal() * q;
+    detail::systemDgemm(false, false, n1, nv, r, 1.0, nd.U.data(), n1, d1.data(), r, 1.0, x1, ld);
+    detail::systemDgemm(false, false, n2, nv, r, 1.0, nd.V.data(), n2, d2.data(), r, 1.0, x2, ld);
+    return true;
+  }
   void middleLevel(int l, const MV& M, int below = -1, int side = 0) const {
     const auto& all = levels_[l];
     std::vector<const Node*> lev;
@@ -262,6 +293,12 @@ class HierarchicalFactorization {
       if (side == 0 || sideOf(nd, l, below) == side) lev.push_back(&nd);
     const int nv = static_cast<int>(M.extent(1));
     const i64 nn = static_cast<i64>(lev.size());
+    // few large nodes and many columns (the build's passes): the system BLAS, a node at a time
+    if (nn > 0 && largeNodes(lev) && nv >= 8 && detail::haveSystemBlas()) {
+      bool all_done = true;
+      for (const Node* nd : lev) all_done &= middleBlas(*nd, M);
+      if (all_done) return;
+    }
     const int chunks = nn >= detail::hostThreads() ? 1 : std::max(1, std::min(nv, 2 * detail::hostThreads()));
     detail::hostParallelFor(0, nn * chunks, [&](i64 q) {
       const int c = static_cast<int>(q % chunks);
@@ -273,6 +310,13 @@ class HierarchicalFactorization {
   /// A^T A of a tall block (rows split over the host threads where `parallel`).
   static ColMat gram(const ColMat& A, bool parallel) {
     const i64 n = A.rows();
+    if (parallel && n >= 4096 && A.cols() > 0) {  // (the system BLAS on its own threads)
+      ColMat G(A.cols(), A.cols());
+      if (detail::systemDgemm(true, false, static_cast<int>(A.cols()), static_cast<int>(A.cols()), static_cast<int>(n),
+                              1.0, A.data(), static_cast<int>(n), A.data(), static_cast<int>(n), 0.0, G.data(),
+                              static_cast<int>(A.cols())))
+        return G;
+    }
     if (!parallel || n < 4096) return A.transpose() * A;
     const int nc = 2 * detail::hostThreads();
     std::vector<ColMat> part(nc);
@@ -287,6 +331,13 @@ class HierarchicalFactorization {
   /// A B for a tall A (rows split over the host threads where `parallel`).
   static ColMat product(const ColMat& A, const ColMat& B, bool parallel) {
     const i64 n = A.rows();
+    if (parallel && n >= 4096 && B.cols() > 0) {
+      ColMat P(n, B.cols());
+      if (detail::systemDgemm(false, false, static_cast<int>(n), static_cast<int>(B.cols()), static_cast<int>(A.cols()),
+                              1.0, A.data(), static_cast<int>(n), B.data(), static_cast<int>(B.rows()), 0.0, P.data(),
+                              static_cast<int>(n)))
+        return P;
+    }
     if (!parallel || n < 4096) return A * B;
     ColMat P(n, B.cols());
     const int nc = 2 * detail::hostThreads();
@@ -376,7 +427,9 @@ class HierarchicalFactorization {
     const double ta = clock();
     std::vector<ColMat> Q(nn);
     // (few nodes, the top levels: one at a time with the GEMMs on the host threads; else a node per thread)
-    const bool wide = nn < detail::hostThreads();
+    i64 level_rows = 0;
+    for (const Node& nd : nodes) level_rows += nd.n1 + nd.n2;
+    const bool wide = nn < detail::hostThreads() || (detail::haveSystemBlas() && level_rows >= kLargeNode * nn);
     auto eachNode = [&](const auto& f) {
       if (wide)
         for (i64 i = 0; i < nn; ++i) f(i);

@@ -41,7 +41,7 @@ class HierarchicalFactorizationOperator : public ReplicatedInputOperator<SC, LO,
 
   /// The parameters and their defaults (sublist "Hierarchical factorization" of frach2):
   ///   "Tolerance" (double, 0.005), "Maximum rank" (int, 1024), "Oversampling" (int, 10),
-  ///   "Compensation" (bool, false), "Regularization" (double, 0), "Operator tolerance"
+  ///   "Compensation" ("Automatic" | "On" | "Off"), "Regularization" (double, 0), "Operator tolerance"
   ///   (double, 1e-6), "Random seed" (int, 1); the documentation of each in the list.
   static Teuchos::RCP<const Teuchos::ParameterList> getValidParameters();
 
@@ -52,6 +52,9 @@ class HierarchicalFactorizationOperator : public ReplicatedInputOperator<SC, LO,
   std::int64_t bytes() const;
   const factorization_type& factorization() const { return *F_; }
   const HierarchicalFactorizationStats& stats() const;
+  /// What the construction had to do beyond the parameters (e.g. built again with compensation); "" if nothing.
+  const std::string& note() const { return note_; }
+  void setNote(std::string n) { note_ = std::move(n); }
 
  protected:
   void applyLocalRows(const SC* xFull, std::size_t ldx, SC* yLocal, std::size_t ldy,
@@ -59,6 +62,7 @@ class HierarchicalFactorizationOperator : public ReplicatedInputOperator<SC, LO,
 
  private:
   std::shared_ptr<const factorization_type> F_;
+  std::string note_;
 };
 
 }  // namespace frach2

@@ -36,9 +36,13 @@ Teuchos::RCP<const Teuchos::ParameterList> HierarchicalFactorizationOperator<SC,
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1 << 30)));
   p->set("Oversampling", d.oversampling, "Random samples beyond the rank (>= 2)",
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(2, 1 << 20)));
-  p->set("Compensation", false,
-         "Replace the dropped singular values by their bound (every level's approximation >= the matrix: robust "
-         "where ranks are capped, but ~3x the CG iterations where they are not)");
+  p->set("Compensation", std::string("Automatic"),
+         "\"On\": replace the dropped singular values by their bound (every level's approximation >= the matrix: "
+         "never breaks down, ~3-4x the CG iterations of \"Off\" where that works); \"Off\": drop them (the fewest "
+         "iterations, but where the children's errors push scaled values to 1 they are capped and CG can need "
+         "thousands of iterations: alpha = 1.1, benchmarks/inverse.md); \"Automatic\": Off, built again On where "
+         "more than 8 values were capped",
+         Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Automatic", "On", "Off"))));
   p->set("Regularization", 0.0, "sigma of -A + sigma I (>= 0)",
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(0.0, 1e300)));
   p->set("Operator tolerance", 1e-6,
@@ -60,6 +64,7 @@ std::string HierarchicalFactorizationOperator<SC, LO, GO, NO>::description() con
      << s.seconds_total << " s, " << s.bytes / 1e6 << " MB";
   if (s.capped_nodes) os << ", " << s.capped_nodes << " block(s) at the maximum rank";
   if (s.clamped_values) os << ", " << s.clamped_values << " scaled value(s) capped";
+  if (!note_.empty()) os << "; " << note_;
   return os.str();
 }
 

@@ -400,6 +400,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     });
     sys.hierarchicalFactorization = F;
     sys.preconditioner = F;
+    if (!F->note().empty()) sys.warnings.push_back("Hierarchical factorization: " + F->note());
     if (F->stats().capped_nodes > 0)
       sys.warnings.push_back("Hierarchical factorization: " + std::to_string(F->stats().capped_nodes) +
                              " off-diagonal block(s) stopped at \"Maximum rank\" with larger singular values left "
@@ -445,6 +446,12 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
       particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp));
 }
 
+/// "Compensation" = "Automatic": more capped values than this without it (each one a place where
+/// the children's errors left the factor nearly singular) and it is built again with it.  2 capped
+/// values at alpha 1.5 / 1.9 cost nothing measurable, 116 at alpha 1.1 cost 12,172 CG iterations
+/// (benchmarks/inverse.md).
+constexpr int kMaxCappedUncompensated = 8;
+
 Teuchos::RCP<const HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>>
 createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A,
                                 const ParticleSet& particles, double alpha, double smoothingLength, const H2Params& h2,
@@ -476,10 +483,21 @@ createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal
   fp.tolerance = q.get<double>("Tolerance");
   fp.max_rank = q.get<int>("Maximum rank");
   fp.oversampling = q.get<int>("Oversampling");
-  fp.compensate = q.get<bool>("Compensation");
+  const std::string comp = q.get<std::string>("Compensation");
+  fp.compensate = comp == "On";
   fp.seed = static_cast<unsigned>(q.get<int>("Random seed"));
-  auto F = std::make_shared<const HierarchicalFactorization<HostDevice>>(Kf, -V[0], q.get<double>("Regularization"), fp);
-  return Teuchos::rcp(new Op(A.getRangeMap(), F));
+  const double sigma = q.get<double>("Regularization");
+  auto F = std::make_shared<const HierarchicalFactorization<HostDevice>>(Kf, -V[0], sigma, fp);
+  std::string note;
+  if (comp == "Automatic" && F->stats().clamped_values > kMaxCappedUncompensated) {
+    note = "built again with Compensation = On (" + std::to_string(F->stats().clamped_values) +
+           " scaled singular values capped without it, " + std::to_string(F->stats().seconds_total) + " s)";
+    fp.compensate = true;
+    F = std::make_shared<const HierarchicalFactorization<HostDevice>>(Kf, -V[0], sigma, fp);
+  }
+  auto op = Teuchos::rcp(new Op(A.getRangeMap(), F));
+  op->setNote(note);
+  return op;
 }
 
 Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(
