@@ -52,7 +52,8 @@ if(FRACH2_ENABLE_MPI_TESTS)
   set(_fault_common "--set;Discretization/Nx=21;--set;Operator/Type=H2;--set;Output/VTK file=;--set;Output/PNG file=")
   foreach(np 2 3)
     foreach(case "compression|Block Jacobi" "block-jacobi|Block Jacobi" "near-field|Ifpack2"
-                 "inverse|Approximate inverse" "solve|Block Jacobi" "output|Block Jacobi")
+                 "inverse|Approximate inverse" "hierarchical-factorization|Hierarchical factorization"
+                 "solve|Block Jacobi" "output|Block Jacobi")
       string(REPLACE "|" ";" parts "${case}")
       list(GET parts 0 stage)
       list(GET parts 1 pc)
@@ -135,6 +136,10 @@ frach2_xml_run(case2-steady NAME case2-steady-inverse-device-library
                SECOND_SETS "Operator/H2/Execution space=Cuda|Operator/H2/Device library=$<TARGET_FILE:frach2_host_device_library>"
                SECOND_KEY u_origin SECOND_DIGITS 16
                SECOND_EXPECT "operator_details.execution_space=Cuda|approximate_inverse.execution_space=Cuda")
+# ... and the hierarchical factorization: u(0) of the dense solve, nothing at the rank cap.
+frach2_xml_run(case2-steady NAME case2-steady-hierarchical-factorization
+               SETS "Discretization/Nx=41|Operator/Type=H2|Case 2 steady/Preconditioner=Hierarchical factorization"
+               EXPECT "u_origin=-0.214082|hierarchical_factorization.capped_blocks=0|converged=ON")
 # Operator/H2/Compression weights: the QR and the Gram weights (Auto's choice at this eps, 1e-6)
 # give the same run to 9 digits of u(0), and the summary says which ran.
 frach2_xml_run(case1-transient NAME case1-transient-weights

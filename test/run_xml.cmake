@@ -1,7 +1,7 @@
 # Runs a shipped XML parameter file at a small size and checks its numbers (ctest -P script).
 #   -DEXE=frach2 -DXML=file.xml -DWORKDIR=dir
 #   -DSETS="Sublist/Name=value|..."      overrides of the run (small size)
-#   -DEXPECT="key=prefix|key~regex|..."  summary JSON values whose leading characters must be
+#   -DEXPECT="key=prefix|key~regex|..."  summary JSON values (a.b: nested keys) whose leading characters must be
 #                                        prefix (CMake has no floating point: the prefix is the
 #                                        reference's digits, e.g. from reference/*.csv)
 #   -DSECOND_SETS="...|..." -DSECOND_KEY=key -DSECOND_DIGITS=n
@@ -35,7 +35,8 @@ if(EXPECT)
     if(c MATCHES "^([^=~]+)~(.*)$")  # key~regex: the value must match the regex
       set(key ${CMAKE_MATCH_1})
       set(re ${CMAKE_MATCH_2})
-      string(JSON value GET "${json}" ${key})
+      string(REPLACE "." ";" keypath "${key}")  # (a.b: nested keys)
+      string(JSON value GET "${json}" ${keypath})
       if(NOT value MATCHES "${re}")
         message(FATAL_ERROR "${XML}: ${key} = ${value} does not match ${re}")
       endif()
@@ -45,7 +46,8 @@ if(EXPECT)
     string(REGEX MATCH "^([^=]+)=(.*)$" _ "${c}")
     set(key ${CMAKE_MATCH_1})
     set(prefix ${CMAKE_MATCH_2})
-    string(JSON value GET "${json}" ${key})
+    string(REPLACE "." ";" keypath "${key}")
+    string(JSON value GET "${json}" ${keypath})
     string(LENGTH "${prefix}" len)
     string(SUBSTRING "${value}" 0 ${len} head)
     if(NOT head STREQUAL prefix)

@@ -34,7 +34,7 @@ file(GLOB FRACH2_CORE_HEADERS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.hpp)
 # the host), the interpolation and compression builders (compiled into libfrach2_tpetra for the DD
 # kernel and AnyKernel), the sampling and the iteration of the approximate inverse.
 list(FILTER FRACH2_CORE_HEADERS EXCLUDE REGEX
-     "FracH2_(H2Matrix_def|H2Apply|H2ApplyHost|H2BatchedApply|H2BlockKernels|H2Build|H2Compress|Compress(Core|Device|Distributed|Orthogonalize|Projection|Refinement|Truncation|Weights|Workspace)|BuildCompressedH2|CongruentBlocks|H2ErrorMeasurement|H2Slice|Chebyshev|H2Sampling[A-Za-z]*|Sampling[A-Za-z]*|Hyperpower|LeafBlockScaling)\\.hpp$")
+     "FracH2_(H2Matrix_def|H2Apply|H2ApplyHost|H2BatchedApply|H2BlockKernels|H2Build|H2Compress|Compress(Core|Device|Distributed|Orthogonalize|Projection|Refinement|Truncation|Weights|Workspace)|BuildCompressedH2|CongruentBlocks|H2ErrorMeasurement|H2Slice|Chebyshev|H2Sampling[A-Za-z]*|Sampling[A-Za-z]*|Hyperpower|HierarchicalFactorization|LeafBlockScaling)\\.hpp$")
 install(FILES ${FRACH2_CORE_HEADERS} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/frach2)
 
 # Core tests may use the fracdiff kernels once that package provides them.
