@@ -31,7 +31,8 @@
 // K_sib(l) is the matrix's own apply restricted to the blocks between siblings of level l
 // (H2Matrix::applySiblingBlocks), so both passes over all levels cost 2 (k + p) products with
 // K in all.  A node whose kept rank reaches k - oversampling gets twice the samples (rounds).
-// COMPENSATION (default): dropping s_j moves the middle's eigenvalues 1 +- s_j to 1 on both sides,
+// COMPENSATION (HierarchicalFactorizationParams::compensate; the library's "Compensation" =
+// "Automatic" builds without it first, FracH2_TpetraOperators.cpp): dropping s_j moves the middle's eigenvalues 1 +- s_j to 1 on both sides,
 // so the children's approximations can be smaller than At in places, the parent's scaled block
 // then exceeds 1 and would have to be capped (the factor nearly singular there).  Instead the
 // dropped part is bounded from above, E <= delta (I - W W^T) (delta >= every dropped value):
@@ -73,15 +74,16 @@ namespace frach2 {
 /// benchmarks/inverse.md).
 struct HierarchicalFactorizationParams {
   /// Scaled singular values of C_t at or below this are dropped (in (0, 1)).
-  double tolerance = 0.05;
+  double tolerance = 0.005;
   /// Largest rank of an off-diagonal block (>= 1).
-  int max_rank = 128;
+  int max_rank = 1024;
   /// Sample columns beyond the rank (>= 2).
   int oversampling = 10;
   /// First sample count of the lowest level (later levels start from twice the rank below).
   int min_samples = 16;
   /// Replace the dropped singular values by their bound on the kept vectors' complement, so that
-  /// every level's approximation is >= the matrix it approximates (see the top of the file).
+  /// every level's approximation is >= the matrix it approximates (see the top of the file):
+  /// never breaks down; without it, 3-4x fewer CG iterations where no value needs capping.
   bool compensate = true;
   unsigned seed = 1;
 };
