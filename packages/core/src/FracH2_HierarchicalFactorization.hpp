@@ -257,12 +257,14 @@ class HierarchicalFactorization {
   }
   /// The nodes of level l, split into column ranges where the level has fewer nodes than there
   /// are host threads (the top levels: one or two large nodes).
-  /// Nodes large enough (rows on average) for one GEMM on all threads to beat a node per thread.
-  static constexpr i64 kLargeNode = 4096;
-  static bool largeNodes(const std::vector<const Node*>& lev) {
+  /// Levels whose nodes have this many rows on average run a node at a time with the system BLAS
+  /// on its threads (its CPU's kernels: benchmarks/inverse.md, session 12); smaller ones a node
+  /// per host thread with Eigen.
+  static constexpr i64 kBlasNode = 128;
+  static bool largeNodes(const std::vector<const Node*>& lev, i64 rows_per_node) {
     i64 rows = 0;
     for (const Node* nd : lev) rows += nd->n1 + nd->n2;
-    return !lev.empty() && rows >= kLargeNode * static_cast<i64>(lev.size());
+    return !lev.empty() && rows >= rows_per_node * static_cast<i64>(lev.size());
   }
   /// middle() with the system BLAS on its threads (large nodes, many columns); false without one.
   static bool middleBlas(const Node& nd, const MV& M) {
@@ -296,7 +298,7 @@ class HierarchicalFactorization {
     const int nv = static_cast<int>(M.extent(1));
     const i64 nn = static_cast<i64>(lev.size());
     // few large nodes and many columns (the build's passes): the system BLAS, a node at a time
-    if (nn > 0 && largeNodes(lev) && nv >= 8 && detail::haveSystemBlas()) {
+    if (nn > 0 && largeNodes(lev, kBlasNode) && nv >= 8 && detail::haveSystemBlas()) {
       bool all_done = true;
       for (const Node* nd : lev) all_done &= middleBlas(*nd, M);
       if (all_done) return;
@@ -312,7 +314,7 @@ class HierarchicalFactorization {
   /// A^T A of a tall block (rows split over the host threads where `parallel`).
   static ColMat gram(const ColMat& A, bool parallel) {
     const i64 n = A.rows();
-    if (parallel && n >= 4096 && A.cols() > 0) {  // (the system BLAS on its own threads)
+    if (parallel && n >= kBlasNode && A.cols() > 0) {  // (the system BLAS on its own threads)
       ColMat G(A.cols(), A.cols());
       if (detail::systemDgemm(true, false, static_cast<int>(A.cols()), static_cast<int>(A.cols()), static_cast<int>(n),
                               1.0, A.data(), static_cast<int>(n), A.data(), static_cast<int>(n), 0.0, G.data(),
@@ -333,7 +335,7 @@ class HierarchicalFactorization {
   /// A B for a tall A (rows split over the host threads where `parallel`).
   static ColMat product(const ColMat& A, const ColMat& B, bool parallel) {
     const i64 n = A.rows();
-    if (parallel && n >= 4096 && B.cols() > 0) {
+    if (parallel && n >= kBlasNode && B.cols() > 0) {
       ColMat P(n, B.cols());
       if (detail::systemDgemm(false, false, static_cast<int>(n), static_cast<int>(B.cols()), static_cast<int>(A.cols()),
                               1.0, A.data(), static_cast<int>(n), B.data(), static_cast<int>(B.rows()), 0.0, P.data(),
@@ -431,7 +433,7 @@ class HierarchicalFactorization {
     // (few nodes, the top levels: one at a time with the GEMMs on the host threads; else a node per thread)
     i64 level_rows = 0;
     for (const Node& nd : nodes) level_rows += nd.n1 + nd.n2;
-    const bool wide = nn < detail::hostThreads() || (detail::haveSystemBlas() && level_rows >= kLargeNode * nn);
+    const bool wide = nn < detail::hostThreads() || (detail::haveSystemBlas() && level_rows >= kBlasNode * nn);
     auto eachNode = [&](const auto& f) {
       if (wide)
         for (i64 i = 0; i < nn; ++i) f(i);
