@@ -18,7 +18,7 @@
 //   --hierarchical T1,T2,..: instead of the hyperpower inverses, CG with block Jacobi (the leaves)
 //            and with the hierarchical factorization (FracH2_HierarchicalFactorization.hpp) at each
 //            tolerance, with and without its compensation, built from K recompressed to --factor-eps
-//            (1e-6); construction and CG seconds, iterations, memory
+//            (1e-6), ranks up to --max-rank (128); construction and CG seconds, iterations, memory
 //   (FRACH2_HOST_THREADS=1 in the environment: the one-thread apply, for the comparison)
 //
 // Uniform grid of N points (1D: N points; 2D: sqrt(N)^2) on [-L, L]^d, the DD kernel with
@@ -190,7 +190,6 @@ int main(int argc, char** argv) {
   std::string csv;
   bool rates = false, rates_only = false, only_fixed = false;
   std::vector<double> hier_tols;
-  std::vector<int> coarse_levels;  // --coarse: balancing coarse spaces (cluster indicators of a level)
   int hier_max_rank = 128;
   double factor_eps = 1e-6;
   int diag_maxit = 100000;
@@ -226,14 +225,6 @@ int main(int argc, char** argv) {
     else if (a == "--rates-only") rates = rates_only = true;
     else if (a == "--factor-eps") factor_eps = std::stod(next());
     else if (a == "--max-rank") hier_max_rank = std::stoi(next());
-    else if (a == "--coarse") {
-      std::string v = next();
-      for (std::size_t b = 0; b < v.size();) {
-        const std::size_t e = std::min(v.find(',', b), v.size());
-        coarse_levels.push_back(std::stoi(v.substr(b, e - b)));
-        b = e + 1;
-      }
-    }
     else if (a == "--hierarchical") {
       std::string v = next();
       for (std::size_t b = 0; b < v.size();) {
@@ -298,55 +289,6 @@ int main(int argc, char** argv) {
       const double sBJ = now() - tc;
       std::printf("N %lld (alpha %g): operator %.1f s, block Jacobi: CG %d iterations, %.2f s\n", (long long)n, alpha,
                   tb, itBJ, sBJ);
-      // Balancing (BNN) with a coarse space Z = normalised indicators of the clusters of level lc:
-      // M_bal = P^T M^-1 P + Z E^-1 Z^T, P = I - A Z E^-1 Z^T, E = Z^T A Z (A Z kept: no extra apply).
-      using CM = Eigen::MatrixXd;
-      struct Coarse {
-        CM Z, AZ;
-        Eigen::LLT<CM> E;
-        double seconds = 0;
-      };
-      auto makeCoarse = [&](int lc) {
-        Coarse c;
-        const double t = now();
-        const ClusterTree& T = K.clusterTree();
-        std::vector<std::int64_t> cl;
-        for (std::int64_t q = ClusterTree::levelBegin(lc); q < ClusterTree::levelBegin(lc) + ClusterTree::levelSize(lc); ++q)
-          if (T.size(q) > 0) cl.push_back(q);
-        const std::int64_t nc = static_cast<std::int64_t>(cl.size());
-        MV Z("Z", n, nc), AZ("AZ", n, nc);
-        for (std::int64_t j = 0; j < nc; ++j)
-          for (std::int64_t i = T.begin(cl[j]); i < T.end(cl[j]); ++i) Z(i, j) = 1.0 / std::sqrt(double(T.size(cl[j])));
-        K.applyClusterOrder(Z, AZ, -vol, 0.0);
-        c.Z = Eigen::Map<const CM>(Z.data(), n, nc);
-        c.AZ = Eigen::Map<const CM>(AZ.data(), n, nc);
-        const CM E = c.Z.transpose() * c.AZ;
-        c.E.compute(0.5 * (E + E.transpose()));
-        c.seconds = now() - t;
-        return c;
-      };
-      auto balanced = [&](const Coarse& c, const std::function<void(const MV&, const MV&)>& M) {
-        return [&c, M, n](const MV& r, const MV& y) {
-          Eigen::Map<const Eigen::VectorXd> rv(r.data(), n);
-          const Eigen::VectorXd u = c.E.solve(c.Z.transpose() * rv);
-          MV r2("r2", n, 1);
-          Eigen::Map<Eigen::VectorXd> r2v(r2.data(), n);
-          r2v = rv - c.AZ * u;
-          M(r2, y);
-          Eigen::Map<Eigen::VectorXd> yv(y.data(), n);
-          const Eigen::VectorXd u2 = c.E.solve(c.AZ.transpose() * yv);
-          yv += c.Z * (u - u2);
-        };
-      };
-      std::vector<Coarse> coarse;
-      for (int lc : coarse_levels) {
-        coarse.push_back(makeCoarse(lc));
-        tc = now();
-        const int it = cg(n, op, balanced(coarse.back(), bj), cgtol, 100000, nullptr);
-        std::printf("  block Jacobi + coarse level %d (%lld clusters, %.2f s): CG %d iterations, %.2f s\n", lc,
-                    static_cast<long long>(coarse.back().Z.cols()), coarse.back().seconds, it, now() - tc);
-        std::fflush(stdout);
-      }
       CompressionParams cf;
       cf.eps = factor_eps;
       cf.print_warning = false;
@@ -374,13 +316,6 @@ int main(int argc, char** argv) {
           for (int r : fs.max_rank_per_level) std::printf(" %d", r);
           std::printf("; capped %d, clamped %d\n", fs.capped_nodes, fs.clamped_values);
           std::fflush(stdout);
-          auto Fapply = [&](const MV& x, const MV& y) { F.applyClusterOrder(x, y); };
-          for (std::size_t q = 0; q < coarse.size(); ++q) {
-            tc = now();
-            const int it = cg(n, op, balanced(coarse[q], Fapply), cgtol, 100000, nullptr);
-            std::printf("    + coarse level %d: CG %d iterations, %.2f s\n", coarse_levels[q], it, now() - tc);
-            std::fflush(stdout);
-          }
         }
       continue;
     }

@@ -83,7 +83,7 @@ struct HierarchicalFactorizationParams {
   int min_samples = 16;
   /// Replace the dropped singular values by their bound on the kept vectors' complement, so that
   /// every level's approximation is >= the matrix it approximates (see the top of the file):
-  /// never breaks down; without it, 3-4x fewer CG iterations where no value needs capping.
+  /// never breaks down; without it, fewer CG iterations where no value needs capping.
   bool compensate = true;
   unsigned seed = 1;
 };

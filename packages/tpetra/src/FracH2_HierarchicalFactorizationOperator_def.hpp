@@ -38,9 +38,9 @@ Teuchos::RCP<const Teuchos::ParameterList> HierarchicalFactorizationOperator<SC,
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(2, 1 << 20)));
   p->set("Compensation", std::string("Automatic"),
          "\"On\": replace the dropped singular values by their bound (every level's approximation >= the matrix: "
-         "never breaks down, ~3-4x the CG iterations of \"Off\" where that works); \"Off\": drop them (the fewest "
-         "iterations, but where the children's errors push scaled values to 1 they are capped and CG can need "
-         "thousands of iterations: alpha = 1.1, benchmarks/inverse.md); \"Automatic\": Off, built again On where "
+         "never breaks down, but several times the CG iterations of \"Off\" where that works); \"Off\": drop them "
+         "(the fewest iterations, but where the children's errors push scaled values to 1 they are capped and CG "
+         "can need thousands of iterations: benchmarks/inverse.md); \"Automatic\": Off, built again On where "
          "more than 8 values were capped",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("Automatic", "On", "Off"))));
   p->set("Regularization", 0.0, "sigma of -A + sigma I (>= 0)",

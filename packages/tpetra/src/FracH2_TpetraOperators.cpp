@@ -42,6 +42,21 @@ template class BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 
+namespace {
+/// A copy of `list` validated against `valid` with the defaults set; a bad entry is an
+/// std::invalid_argument prefixed with `who` (the factories' one rule for their lists).
+Teuchos::ParameterList validatedList(const Teuchos::ParameterList& list, const Teuchos::ParameterList& valid,
+                                     const std::string& who) {
+  Teuchos::ParameterList q(list);
+  try {
+    q.validateParametersAndSetDefaults(valid);
+  } catch (const std::exception& e) {
+    throw std::invalid_argument(who + e.what());
+  }
+  return q;
+}
+}  // namespace
+
 Teuchos::RCP<const operator_type> negatedOperator(const Teuchos::RCP<const operator_type>& A) {
   if (A.is_null()) throw std::invalid_argument("negatedOperator: the operator is null");
   return Teuchos::rcp(new ShiftedOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>(A, -1.0));
@@ -157,17 +172,13 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
 
 namespace {
 Teuchos::ParameterList validatedSystemParameters(const Teuchos::ParameterList& params) {
-  Teuchos::ParameterList p(params);
-  try {
-    p.validateParametersAndSetDefaults(*getValidFractionalSystemParameters());
-  } catch (const std::exception& e) {
-    throw std::invalid_argument(std::string("createFractionalSystem: ") + e.what());
-  }
+  Teuchos::ParameterList p = validatedList(params, *getValidFractionalSystemParameters(), "createFractionalSystem: ");
   return p;
 }
 double secondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
+
 void checkParticles(const Teuchos::RCP<const map_type>& map, const ParticleSet& ps) {
   if (map.is_null()) throw std::invalid_argument("createFractionalSystem: the map is null");
   if (ps.size() == 0) throw std::invalid_argument("createFractionalSystem: the particle set is empty");
@@ -447,9 +458,8 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
 }
 
 /// "Compensation" = "Automatic": more capped values than this without it (each one a place where
-/// the children's errors left the factor nearly singular) and it is built again with it.  2 capped
-/// values at alpha 1.5 / 1.9 cost nothing measurable, 116 at alpha 1.1 cost 12,172 CG iterations
-/// (benchmarks/inverse.md).
+/// the children's errors left the factor nearly singular) and it is built again with it (a few
+/// cost nothing measurable, many can cost thousands of CG iterations: benchmarks/inverse.md).
 constexpr int kMaxCappedUncompensated = 8;
 
 Teuchos::RCP<const HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>>
@@ -457,12 +467,7 @@ createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal
                                 const ParticleSet& particles, double alpha, double smoothingLength, const H2Params& h2,
                                 const Teuchos::ParameterList& list) {
   using Op = HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
-  Teuchos::ParameterList q(list);
-  try {
-    q.validateParametersAndSetDefaults(*Op::getValidParameters());
-  } catch (const std::exception& e) {
-    throw std::invalid_argument(std::string("Hierarchical factorization: ") + e.what());
-  }
+  Teuchos::ParameterList q = validatedList(list, *Op::getValidParameters(), "Hierarchical factorization: ");
   checkParticles(A.getRangeMap(), particles);
   const std::vector<double>& V = particles.volumes;
   for (std::size_t i = 1; i < V.size(); ++i)
@@ -505,12 +510,7 @@ Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> crea
     double alpha, double smoothingLength, const H2Params& h2, const Teuchos::ParameterList& inverseList) {
   using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
   // (validated first: the whole matrix is built at its Operator tolerance)
-  Teuchos::ParameterList q(inverseList);
-  try {
-    q.validateParametersAndSetDefaults(*Inverse::getValidParameters());
-  } catch (const std::exception& e) {
-    throw std::invalid_argument(std::string("Approximate inverse: ") + e.what());
-  }
+  Teuchos::ParameterList q = validatedList(inverseList, *Inverse::getValidParameters(), "Approximate inverse: ");
   const auto K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, q.get<double>("Operator tolerance"));
   auto P = Teuchos::rcp(new Inverse(A.getRangeMap(), K, particles.volumes));
   P->setParameters(q);
