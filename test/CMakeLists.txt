@@ -19,7 +19,7 @@ if(FRACH2_ENABLE_MPI_TESTS)
   foreach(np 3 4)
     add_test(NAME app_distributed_np${np}
              COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${np} ${FRACH2_MPIEXEC_EXTRA_FLAGS}
-                     $<TARGET_FILE:test_app> --gtest_filter=*DistributedH2OperatorMpi*:*TreeMap*:ApproximateInverseMpi.AppliesTheSameOnAnyNumberOfRanks)
+                     $<TARGET_FILE:test_app> --gtest_filter=*DistributedH2OperatorMpi*:*TreeMap*:ApproximateInverseMpi.AppliesTheSameOnAnyNumberOfRanks:ApproximateInverseMpi.BuiltDistributedMatchesTheOneRankBuild)
     set_tests_properties(app_distributed_np${np} PROPERTIES PROCESSORS ${np} ENVIRONMENT "OMPI_MCA_rmaps_base_oversubscribe=1;OPENBLAS_NUM_THREADS=1;FRACH2_HOST_THREADS=1")
   endforeach()
 endif()

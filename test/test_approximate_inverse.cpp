@@ -5,9 +5,12 @@
 #include "FracH2_BelosSolve.hpp"
 #include "FracH2_DDKernel.hpp"
 #include "FracH2_DenseOperator_decl.hpp"
+#include "FracH2_FractionalSystem.hpp"
 #include "FracH2_H2Build.hpp"
 #include "FracH2_H2Operator_decl.hpp"
+#include "FracH2_H2Slice.hpp"
 #include "FracH2_ParticleSet.hpp"
+#include "FracH2_TreePartition.hpp"
 
 #include <Teuchos_CommHelpers.hpp>
 #include <Tpetra_Core.hpp>
@@ -15,8 +18,10 @@
 #include <Tpetra_MultiVector.hpp>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
+#include <utility>
 
 namespace {
 using namespace frach2;
@@ -46,6 +51,37 @@ struct Fixture {
     }));
   }
 };
+
+// max |P1 x - P2 x| and max |P2 x| over every rank for x_i = cos(0.37 i + c), c = 0, 1, 2 (P1
+// on map1, P2 on map2: the same global indices, any two distributions).  Collective over map1's Comm.
+std::pair<double, double> applyDifference(const Inverse& P1, const Teuchos::RCP<const map_type>& map1, const Inverse& P2,
+                                          const Teuchos::RCP<const map_type>& map2) {
+  multivector_type X(map1, 3), Y(map1, 3), Xs(map2, 3), Ys(map2, 3);
+  auto fill = [](multivector_type& V) {
+    auto v = V.getLocalViewHost(Tpetra::Access::OverwriteAll);
+    for (std::size_t i = 0; i < V.getMap()->getNodeNumElements(); ++i)
+      for (int c = 0; c < 3; ++c) v(i, c) = std::cos(0.37 * V.getMap()->getGlobalElement(i) + c);
+  };
+  fill(X);
+  fill(Xs);
+  P1.apply(X, Y);
+  P2.apply(Xs, Ys);
+  double diff = 0, scale = 0;
+  {
+    auto y = Y.getLocalViewHost(Tpetra::Access::ReadOnly);
+    auto ys = Ys.getLocalViewHost(Tpetra::Access::ReadOnly);
+    for (std::size_t i = 0; i < map1->getNodeNumElements(); ++i) {
+      const auto j = map2->getLocalElement(map1->getGlobalElement(i));
+      for (int c = 0; c < 3; ++c) diff = std::max(diff, std::abs(y(i, c) - ys(j, c)));
+    }
+    for (std::size_t j = 0; j < map2->getNodeNumElements(); ++j)
+      for (int c = 0; c < 3; ++c) scale = std::max(scale, std::abs(ys(j, c)));
+  }
+  double worst = 0, top = 0;
+  Teuchos::reduceAll(*map1->getComm(), Teuchos::REDUCE_MAX, diff, Teuchos::outArg(worst));
+  Teuchos::reduceAll(*map1->getComm(), Teuchos::REDUCE_MAX, scale, Teuchos::outArg(top));
+  return {worst, top};
+}
 
 // CG to 1e-10 on -A U = 1 (Case 2's operator on a 32 x 32 grid of [-4, 4]^2).
 TEST(ApproximateInverseMpi, PreconditionsCGAndKeepsTheAnswer) {
@@ -103,29 +139,7 @@ TEST(ApproximateInverseMpi, AppliesTheSameOnAnyNumberOfRanks) {
     P->compute();
   }
   EXPECT_EQ(Pd.stats().final_residual, Ps.stats().final_residual);  // the same iterations on every rank
-  multivector_type X(D.map, 3), Y(D.map, 3), Xs(S.map, 3), Ys(S.map, 3);
-  auto fill = [](multivector_type& V) {
-    auto v = V.getLocalViewHost(Tpetra::Access::OverwriteAll);
-    for (std::size_t i = 0; i < V.getMap()->getNodeNumElements(); ++i)
-      for (int c = 0; c < 3; ++c) v(i, c) = std::cos(0.37 * V.getMap()->getGlobalElement(i) + c);
-  };
-  fill(X);
-  fill(Xs);
-  Pd.apply(X, Y);
-  Ps.apply(Xs, Ys);
-  double diff = 0, scale = 0;
-  {
-    auto y = Y.getLocalViewHost(Tpetra::Access::ReadOnly);
-    auto ys = Ys.getLocalViewHost(Tpetra::Access::ReadOnly);
-    for (std::size_t i = 0; i < D.map->getNodeNumElements(); ++i) {
-      const auto j = S.map->getLocalElement(D.map->getGlobalElement(i));
-      for (int c = 0; c < 3; ++c) diff = std::max(diff, std::abs(y(i, c) - ys(j, c)));
-    }
-    for (std::size_t j = 0; j < S.map->getNodeNumElements(); ++j)
-      for (int c = 0; c < 3; ++c) scale = std::max(scale, std::abs(ys(j, c)));
-  }
-  double worst = 0;
-  Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, diff, Teuchos::outArg(worst));
+  const auto [worst, scale] = applyDifference(Pd, D.map, Ps, S.map);
   const double allRanks = static_cast<double>(Pd.storedBytesAllRanks());  // (collective)
   const double oneRank = static_cast<double>(Ps.storedBytesAllRanks());
   if (comm->getRank() == 0)
@@ -136,6 +150,64 @@ TEST(ApproximateInverseMpi, AppliesTheSameOnAnyNumberOfRanks) {
   if (comm->getSize() > 1)
     EXPECT_LT(Pd.distributedInverse().exchangeStats().stored_bytes, oneRank);
   EXPECT_GE(allRanks, oneRank);  // (the parts overlap at their boundaries)
+}
+
+// Built distributed from this rank's part of K (each rank samples and compresses its part of
+// every iterate, the products through the parts' applies and exchanges): the same iterations
+// and residual estimates as the build from the whole K on one rank, products equal to the
+// iterates' tolerance, and each rank holds less than the whole inverse.  (On one rank the part
+// is the whole matrix: the same build.)
+TEST(ApproximateInverseMpi, BuiltDistributedMatchesTheOneRankBuild) {
+  const auto comm = Tpetra::getDefaultComm();
+  const auto self = comm->split(comm->getRank(), 0);
+  const ParticleSet grid = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {28, 28, 1});
+  Fixture D(grid, comm, false), S(grid, self, false);
+  const TreePartition partition = partitionTree(D.K->clusterTree(), comm->getSize());
+  const auto part = comm->getSize() == 1
+                        ? D.K
+                        : std::make_shared<const H2Matrix<HostDevice>>(sliceH2Matrix(*D.K, partition, comm->getRank()));
+  Teuchos::ParameterList pl;
+  pl.set("Order", 8).set("Regularization", 1e-3).set("Iterations", 3);
+  Inverse Pd(D.map, part, D.ps.volumes), Ps(S.map, S.K, S.ps.volumes);
+  if (comm->getSize() > 1) {
+    ASSERT_FALSE(part->share().whole());
+    // 2 and 4 ranks split this tree at or above its top coupling level; 3 ranks (a balanced
+    // split lies deeper) are refused by name, on every rank alike
+    const bool applies = distributedInverseApplies(*part);
+    EXPECT_EQ(applies, comm->getSize() != 3);
+    if (!applies) {
+      Pd.setParameters(pl);
+      try {
+        Pd.compute();
+        ADD_FAILURE() << "compute() on a part split below the top coupling level did not throw";
+      } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("split level"), std::string::npos) << e.what();
+      }
+      return;
+    }
+  }
+  for (Inverse* P : {&Pd, &Ps}) {
+    P->setParameters(pl);
+    P->compute();
+  }
+  ASSERT_EQ(Pd.stats().iterations.size(), Ps.stats().iterations.size());
+  for (std::size_t k = 0; k < Ps.stats().iterations.size(); ++k) {
+    EXPECT_NEAR(Pd.stats().iterations[k].residual, Ps.stats().iterations[k].residual,
+                1e-3 * Ps.stats().iterations[k].residual) << "iteration " << k + 1;
+    EXPECT_EQ(Pd.stats().iterations[k].max_rank_per_level.size(), Ps.stats().iterations[k].max_rank_per_level.size());
+  }
+  EXPECT_LT(Ps.stats().final_residual, 1.0);
+  const auto [worst, scale] = applyDifference(Pd, D.map, Ps, S.map);
+  const double allRanks = static_cast<double>(Pd.storedBytesAllRanks());  // (collective)
+  const double oneRank = static_cast<double>(Ps.storedBytesAllRanks());
+  if (comm->getRank() == 0)
+    std::printf("  built on %d ranks vs one: residual %.6g vs %.6g; max |difference| %.3g of max |X_inv x| %.3g; "
+                "inverse stored %.3f MB in all, %.3f MB on one rank\n",
+                comm->getSize(), Pd.stats().final_residual, Ps.stats().final_residual, worst, scale, allRanks / 1e6,
+                oneRank / 1e6);
+  EXPECT_GT(scale, 0);
+  EXPECT_LE(worst, 1e-4 * scale);
+  if (comm->getSize() > 1) EXPECT_LT(Pd.distributedInverse().exchangeStats().stored_bytes, oneRank);
 }
 
 // The time-to-solution rule reads timings, which differ between ranks; they are agreed, so

@@ -182,11 +182,12 @@ H2Matrix<Device> refineToFixedPoint(H2Matrix<Device> C, const CompressionParams&
 }
 }  // namespace detail
 
-/// Compress an H^2 matrix to relative tolerance eps (see the criterion in FracH2_CompressTruncation.hpp).
+namespace detail {
+/// compress() and compressPart(): the passes over A (a part: with its partition and exchange),
+/// the dense blocks copied, the checks and stats.
 template <class Device>
-H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& params,
-                          CompressionStats* stats = nullptr) {
-  using namespace detail;
+H2Matrix<Device> compressStored(const H2Matrix<Device>& A, const CompressionParams& params,
+                                const TreePartition* partition, PartExchange* exchange, CompressionStats* stats) {
   checkCompressionTolerance(params.eps);
   checkKappa(params.kappa);
   checkRefinementPasses(params.max_refinement_passes);
@@ -194,7 +195,8 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& pa
   CompressionStats st;
   st.eps = params.eps;
   st.before = A.memoryStats();
-  H2Matrix<Device> out = refineToFixedPoint(compressPass(A, params, st), params, st);
+  H2Matrix<Device> out = refineToFixedPoint(compressPass(A, params, st, -1.0, -1.0, partition, exchange), params, st,
+                                            partition, exchange);
   Kokkos::deep_copy(out.dense(), A.dense());
   Kokkos::fence();
   st.after = out.memoryStats();
@@ -202,6 +204,28 @@ H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& pa
   requireFiniteValues(out, "compression");
   if (stats) *stats = st;
   return out;
+}
+}  // namespace detail
+
+/// Compress an H^2 matrix to relative tolerance eps (see the criterion in FracH2_CompressTruncation.hpp).
+template <class Device>
+H2Matrix<Device> compress(const H2Matrix<Device>& A, const CompressionParams& params,
+                          CompressionStats* stats = nullptr) {
+  return detail::compressStored(A, params, nullptr, nullptr, stats);
+}
+
+/// compress() for a part of a distributed symmetric matrix (A.share()): every part calls it
+/// alike with its partition and exchange; the result is the same part of the compressed whole
+/// (the passes' per-cluster exchanges: FracH2_CompressDistributed.hpp).  The whole matrix:
+/// compress(A, params).
+template <class Device>
+H2Matrix<Device> compressPart(const H2Matrix<Device>& A, const CompressionParams& params,
+                              const TreePartition* partition, PartExchange* exchange,
+                              CompressionStats* stats = nullptr) {
+  if (A.share().whole()) return compress(A, params, stats);
+  if (!partition || !exchange)
+    throw std::invalid_argument("frach2::compressPart: a part needs its partition and exchange");
+  return detail::compressStored(A, params, partition, exchange, stats);
 }
 
 template <class Device>

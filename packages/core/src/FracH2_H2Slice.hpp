@@ -21,6 +21,7 @@
 #ifndef FRACH2_H2SLICE_HPP
 #define FRACH2_H2SLICE_HPP
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 #include <map>
@@ -171,6 +172,93 @@ typename H2Matrix<Device>::HatExchange partHatExchange(const H2Matrix<Device>& A
   };
   return exchange;
 }
+
+/// The owner of point `c` (cluster order) in `partition`.
+inline int pointOwner(const TreePartition& partition, std::int64_t c) {
+  const auto it = std::upper_bound(partition.point_begin.begin(), partition.point_begin.end(), c);
+  return static_cast<int>(it - partition.point_begin.begin()) - 1;
+}
+
+/// Z = A X for a part A of a distributed matrix over a PartExchange, both exchanges included:
+/// the x of the part's haloPoints() (from their owners) and its halo x^ (partHatExchange).  For
+/// the engine's own distributed algorithms (the distributed approximate inverse, its sampling);
+/// the Tpetra adapter applies with Tpetra Imports instead.  Construction and every apply are
+/// collective (every part alike).  X and Z are full-length (N rows, cluster order): apply reads
+/// the part's rows of X only and writes the part's rows of Z, setting the others to 0.  The
+/// whole matrix (one part): A's own apply.  Host-accessible memory only.
+template <class Device>
+class PartApply {
+ public:
+  using index_type = std::int64_t;
+  using MV = typename H2Matrix<Device>::multivector_type;
+  using CMV = typename H2Matrix<Device>::const_multivector_type;
+
+  PartApply(const H2Matrix<Device>& A, const TreePartition* partition, PartExchange* ex) : A_(&A) {
+    static_assert(Kokkos::SpaceAccessibility<Kokkos::HostSpace, typename Device::memory_space>::accessible,
+                  "frach2::PartApply: host-accessible memory only");
+    if (A.share().whole()) return;
+    if (!partition || !ex) throw std::invalid_argument("frach2::PartApply: a part needs its partition and exchange");
+    ex_ = ex;
+    P_ = ex->parts();
+    me_ = ex->part();
+    pb_ = A.share().point_begin;
+    pe_ = A.share().point_end;
+    hat_ = partHatExchange(A, *partition, *ex);
+    mine_.assign(P_, {});
+    for (index_type c : A.haloPoints()) mine_.at(pointOwner(*partition, c)).push_back(c);
+    std::vector<std::vector<double>> req(P_);
+    for (int p = 0; p < P_; ++p)
+      for (index_type c : mine_[p]) req[p].push_back(static_cast<double>(c));
+    const auto got = ex->allToAll(req);
+    wanted_.assign(P_, {});
+    for (int p = 0; p < P_; ++p)
+      for (double v : got[p]) wanted_[p].push_back(static_cast<index_type>(v));
+  }
+
+  bool whole() const { return ex_ == nullptr; }
+  index_type rowBegin() const { return whole() ? 0 : pb_; }
+  index_type rowEnd() const { return whole() ? A_->numRows() : pe_; }
+
+  void apply(const CMV& X, const MV& Z) const {
+    if (whole()) {
+      A_->applyClusterOrder(X, Z);
+      return;
+    }
+    const index_type n = A_->numRows();
+    const int nv = static_cast<int>(X.extent(1));
+    if (static_cast<int>(work_.extent(1)) < nv || static_cast<index_type>(work_.extent(0)) != n)
+      work_ = MV("frach2::part_apply::x", n, nv);
+    auto w = Kokkos::subview(work_, Kokkos::ALL(), std::make_pair(0, nv));
+    for (int v = 0; v < nv; ++v)
+      for (index_type i = pb_; i < pe_; ++i) w(i, v) = X(i, v);
+    std::vector<std::vector<double>> send(P_);
+    for (int p = 0; p < P_; ++p)
+      for (index_type c : wanted_[p])
+        for (int v = 0; v < nv; ++v) send[p].push_back(X(c, v));
+    const auto recv = ex_->allToAll(send);
+    for (int p = 0; p < P_; ++p) {
+      if (recv[p].size() != mine_[p].size() * static_cast<std::size_t>(nv))
+        throw std::logic_error("frach2::PartApply: a part sent another number of halo values than asked for");
+      std::size_t at = 0;
+      for (index_type c : mine_[p])
+        for (int v = 0; v < nv; ++v) w(c, v) = recv[p][at++];
+    }
+    A_->multiplyClusterOrder(CMV(w), Z, hat_);
+    for (int v = 0; v < nv; ++v) {
+      for (index_type i = 0; i < pb_; ++i) Z(i, v) = 0.0;
+      for (index_type i = pe_; i < n; ++i) Z(i, v) = 0.0;
+    }
+  }
+
+ private:
+  const H2Matrix<Device>* A_ = nullptr;
+  PartExchange* ex_ = nullptr;
+  int P_ = 1, me_ = 0;
+  index_type pb_ = 0, pe_ = 0;
+  typename H2Matrix<Device>::HatExchange hat_;
+  std::vector<std::vector<index_type>> mine_, wanted_;  // halo points per owner; points each part wants from me
+  mutable MV work_;
+};
 
 }  // namespace frach2
 

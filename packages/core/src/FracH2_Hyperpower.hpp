@@ -106,6 +106,8 @@
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_H2Matrix_def.hpp"
 #include "FracH2_H2Sampling.hpp"
+#include "FracH2_H2Slice.hpp"
+#include "FracH2_PartExchange.hpp"
 #include "FracH2_HyperpowerStats.hpp"
 #include "FracH2_LeafBlockScaling.hpp"
 
@@ -180,6 +182,25 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     throw std::invalid_argument("Approximate inverse: the operator scale must be finite and nonzero");
   const double t_start = hpClock();
   const i64 N = K.numRows();
+  // DISTRIBUTED: K is one part (K.share()); every part runs the same iterations, each on its
+  // rows (full-length vectors in cluster order, the part's rows meaningful), products through
+  // PartApply, dots summed over the parts in part order (so every part takes the same
+  // decisions, bit for bit), the iterates sampled and compressed as parts (sampleH2,
+  // compressPart).  The result is this part of the inverse.
+  const bool part = !K.share().whole();
+  PartExchange* ex = part ? params.exchange : nullptr;
+  if (part && (!params.partition || !ex))
+    throw std::invalid_argument("Approximate inverse: a part of a distributed operator needs its partition and exchange");
+  const i64 rb = part ? K.share().point_begin : 0, re = part ? K.share().point_end : N;
+  const PartApply<Device> KA(K, params.partition, ex);
+  // a measured time agreed over the parts (the largest): params.agree, or the exchange
+  auto agree = [&](double v) {
+    if (params.agree) return params.agree(v);
+    if (!part) return v;
+    std::vector<double> a = {v};
+    ex->maxAll(a);
+    return a[0];
+  };
   const double sigma = params.sigma;
   HyperpowerStats st;
   auto say = [&](const std::string& s) {
@@ -188,19 +209,27 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
 
   // At Z = scale K Z + sigma Z (cluster order).
   auto applyAt = [&](const CMV& Z, const MV& Y) {
-    K.applyClusterOrder(Z, Y, scale, 0.0);
     const int nv = static_cast<int>(Z.extent(1));
+    if (!part) {
+      K.applyClusterOrder(Z, Y, scale, 0.0);
+      Kokkos::parallel_for(
+          "frach2::hyperpower::shift", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
+            for (int v = 0; v < nv; ++v) Y(i, v) += sigma * Z(i, v);
+          });
+      return;
+    }
+    KA.apply(Z, Y);
     Kokkos::parallel_for(
-        "frach2::hyperpower::shift", Kokkos::RangePolicy<exec>(0, N), KOKKOS_LAMBDA(const i64 i) {
-          for (int v = 0; v < nv; ++v) Y(i, v) += sigma * Z(i, v);
+        "frach2::hyperpower::scale_shift", Kokkos::RangePolicy<exec>(rb, re), KOKKOS_LAMBDA(const i64 i) {
+          for (int v = 0; v < nv; ++v) Y(i, v) = scale * Y(i, v) + sigma * Z(i, v);
         });
   };
   auto dot = [&](const MV& a, const MV& b) {
     double r = 0;
     Kokkos::parallel_reduce(
-        "frach2::hyperpower::dot", Kokkos::RangePolicy<exec>(0, N),
+        "frach2::hyperpower::dot", Kokkos::RangePolicy<exec>(rb, re),
         KOKKOS_LAMBDA(const i64 i, double& acc) { acc += a(i, 0) * b(i, 0); }, r);
-    return r;
+    return part ? ex->sumAll(r) : r;
   };
   auto randomVector = [&](unsigned seed) {
     MV v("frach2::hyperpower::v", N, 1);
@@ -273,7 +302,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   double d_max = 1.0;  // lambda_max(D) (the scaled identity: D = I)
   std::ostringstream jac_info;
   if (jacobi) {
-    jac = std::make_unique<LeafBlockScaling<Device>>(K, scale, sigma, "Approximate inverse: Start = \"Block Jacobi\"");
+    jac = std::make_unique<LeafBlockScaling<Device>>(K, scale, sigma, "Approximate inverse: Start = \"Block Jacobi\"",
+                                                     params.partition, ex);
     d_max = jac->lambdaMax();
     jac_info << std::setprecision(4) << "block Jacobi B = D^{-1/2} At D^{-1/2} (" << jac->numBlocks()
              << " leaf blocks, eigenvalues in [" << jac->lambdaMin() << ", " << d_max << "]), ";
@@ -321,12 +351,18 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
 
   H2Matrix<Device> X;       // current iterate (empty: X_0 = x0_scale I)
   bool haveX = false;
+  std::unique_ptr<PartApply<Device>> XA;  // X's apply (a part: with its exchanges)
+  auto setX = [&](H2Matrix<Device> M) {
+    X = std::move(M);
+    haveX = true;
+    XA = std::make_unique<PartApply<Device>>(X, params.partition, ex);  // (collective)
+  };
   const double x0 = st.x0_scale;
   const int bs = params.block_size;
   MV T1("frach2::hyperpower::T1", N, bs), T2("frach2::hyperpower::T2", N, bs), W("frach2::hyperpower::W", N, bs);
   auto applyX = [&](const CMV& Z, const MV& Y) {
     if (haveX) {
-      X.applyClusterOrder(Z, Y);
+      XA->apply(Z, Y);
     } else {
       const int nv = static_cast<int>(Z.extent(1));
       Kokkos::parallel_for(
@@ -438,6 +474,8 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   sp.block_size = bs;
   sp.symmetric = true;
   sp.seed = params.seed + 11;
+  sp.partition = params.partition;
+  sp.exchange = ex;
   int grew = 0;
   H2Matrix<Device> best;  // the iterate with the smallest residual estimate so far
   double best_residual = std::numeric_limits<double>::infinity();
@@ -494,8 +532,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     const double tc = hpClock();
     CompressionParams cp;
     cp.eps = it.eps;
-    X = compress(Xs, cp);
-    haveX = true;
+    setX(compressPart(Xs, cp, params.partition, ex));
     it.compress_seconds = hpClock() - tc;
     it.residual = residualEstimate();
     it.seconds = hpClock() - ti;
@@ -537,7 +574,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
         throw std::runtime_error("Approximate inverse: " + os.str());
       os << "; returning iterate " << best_iteration << " (||At X - I||_2 ~ " << best_residual << ")";
       say("approximate inverse: warning: " + os.str() + "\n");
-      X = best;
+      setX(best);
       st.diverged = true;
       break;
     }
@@ -596,15 +633,13 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
       const double growth =
           p > 0 ? std::clamp(it.seconds / std::max(1e-9, st.iterations[p - 1].seconds), 1.0, 2.0) : 1.5;
       double cost = it.seconds * growth;
-      if (params.agree) {
-        cost = params.agree(cost);
-        tcg = params.agree(tcg);
-      }
+      cost = agree(cost);
+      tcg = agree(tcg);
       const double i_now = cgIterationsForResidual(it.residual, params.cg_tolerance);
       const double i_next = cgIterationsForResidual(std::pow(it.residual, params.order), params.cg_tolerance);
       const double saved = params.solves * (i_now - i_next) * tcg;
       bool stop = it.residual < 1 && saved < cost;  // (r >= 1: not a usable preconditioner yet)
-      if (params.agree) stop = params.agree(stop ? 1.0 : 0.0) > 0.5;
+      stop = agree(stop ? 1.0 : 0.0) > 0.5;
       if (it.residual < 1) st.iterations.back().cg_iterations = i_now;
       if (stop) {
         st.stopped_for_time = true;
@@ -622,7 +657,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
   // iteration diverged or stalled above an earlier one), recompressed to final_eps unless
   // that spoils it (see FINAL RECOMPRESSION above).
   if (!st.diverged && best_iteration > 0 && best_iteration < static_cast<int>(st.iterations.size()))
-    X = best;
+    setX(best);
   st.returned_iteration = best_iteration > 0 ? best_iteration : static_cast<int>(st.iterations.size());
   st.final_residual = best_iteration > 0 ? best_residual : st.iterations.back().residual;
   best = H2Matrix<Device>();  // (its memory: X shares it, or it is no longer needed)
@@ -631,7 +666,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
     CompressionParams fp;
     fp.eps = params.final_eps;
     H2Matrix<Device> kept = X;
-    X = compress(kept, fp);
+    setX(compressPart(kept, fp, params.partition, ex));
     const double r = residualEstimate();
     st.iterations.back().compress_seconds += hpClock() - tf;
     if (std::isfinite(r) && r < 1.0 && r <= std::max(kFinalResidualFloor, 1.5 * st.final_residual)) {
@@ -643,7 +678,7 @@ H2Matrix<Device> hyperpowerInverse(const H2Matrix<Device>& K, double scale, cons
          << "); keeping the iterate at its tolerance " << best_eps
          << " (the error a recompression adds is ~ cond(At) x its tolerance)\n";
       say(os.str());
-      X = kept;
+      setX(kept);
       st.final_tolerance_rejected = true;
     }
   }

@@ -12,6 +12,8 @@
 #include "FracH2_H2Stats.hpp"
 
 namespace frach2 {
+struct TreePartition;
+class PartExchange;
 
 /// The polynomial of each iteration, X_{p+1} = X_p q(At X_p) (FracH2_Hyperpower.hpp).
 enum class InversePolynomial {
@@ -64,6 +66,10 @@ struct HyperpowerParams {
   /// iterate; called the same number of times on each.  Null: the value itself.
   std::function<double(double)> agree;
   std::ostream* log = nullptr;   ///< per-iteration progress lines (null: silent)
+  /// DISTRIBUTED (FracH2_Hyperpower.hpp): K is one part of `partition`, and every part runs the
+  /// iterations alike, exchanging through `exchange`; null for the whole matrix.
+  const TreePartition* partition = nullptr;
+  PartExchange* exchange = nullptr;
 };
 
 struct HyperpowerIterationInfo {

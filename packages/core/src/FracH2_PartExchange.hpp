@@ -14,6 +14,7 @@
 #ifndef FRACH2_PART_EXCHANGE_HPP
 #define FRACH2_PART_EXCHANGE_HPP
 
+#include <algorithm>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -47,6 +48,14 @@ class PartExchange {
     std::vector<double> v(1, x);
     sumAll(v);
     return v[0];
+  }
+  /// Elementwise maximum over all parts, in place (collective).
+  void maxAll(std::vector<double>& v) {
+    const std::vector<std::vector<double>> all = allToAll(std::vector<std::vector<double>>(parts(), v));
+    for (const auto& r : all) {
+      if (r.size() != v.size()) throw std::logic_error("frach2::PartExchange::maxAll: parts sent different sizes");
+      for (std::size_t i = 0; i < v.size(); ++i) v[i] = std::max(v[i], r[i]);
+    }
   }
   /// Whether any part passed true (collective): lets every part throw together.
   bool anyFailed(bool failed) { return sumAll(failed ? 1.0 : 0.0) > 0.0; }

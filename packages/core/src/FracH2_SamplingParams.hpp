@@ -11,6 +11,9 @@
 #include <vector>
 
 namespace frach2 {
+struct TreePartition;
+class PartExchange;
+
 struct SamplingParams {
   int block_size = 64;      ///< "Sample block size": most columns per product call (>= 1)
   bool symmetric = true;    ///< M is symmetric: store pairs once, averaged
@@ -22,6 +25,12 @@ struct SamplingParams {
   int max_batches = 8;       ///< at most this many batches per level (>= 1)
   int oversampling = 6;      ///< a block's sketch must have numerical rank <= samples - oversampling (>= 1)
   double kappa = 8.0;        ///< threshold constant, as CompressionParams::kappa
+  // sampleH2, distributed: the sampled matrix is one part of `partition` (the part
+  // exchange->part()); every part calls sampleH2 alike, M multiplies the part's rows (X and Y
+  // full-length, cluster order: M reads X's rows of the part, writes Y's rows of the part).
+  // Null: the whole matrix.
+  const TreePartition* partition = nullptr;
+  PartExchange* exchange = nullptr;
 };
 
 struct SamplingStats {

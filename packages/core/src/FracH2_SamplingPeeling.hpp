@@ -26,7 +26,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <random>
+#include <stdexcept>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -35,6 +37,7 @@
 #include "FracH2_BlockTree.hpp"
 #include "FracH2_ClusterTree.hpp"
 #include "FracH2_H2Matrix_def.hpp"
+#include "FracH2_H2Slice.hpp"
 #include "FracH2_HostParallel.hpp"
 #include "FracH2_SamplingParams.hpp"
 
@@ -170,7 +173,16 @@ class ProductSampler {
   ProductSampler(const Product& M, std::int64_t n, SamplingStats& st) : M_(M), n_(n), st_(st) {}
 
   /// Yh = M Om - (X ? X Om : 0).
-  void residual(const H2Matrix<Device>* X, const Eigen::MatrixXd& Om, Eigen::MatrixXd& Yh) {
+  /// A part of a distributed sampling (SamplingParams::partition): its rows [begin, end) of
+  /// the cluster order, and the exchange that sums norms over the parts (null: the whole).
+  void setRows(std::int64_t begin, std::int64_t end, PartExchange* ex) {
+    rb_ = begin;
+    re_ = end;
+    ex_ = ex;
+  }
+  /// Yh = M Om (- X Om when X is given: through XA, X's part apply, when X is a part).
+  void residual(const H2Matrix<Device>* X, const Eigen::MatrixXd& Om, Eigen::MatrixXd& Yh,
+                const PartApply<Device>* XA = nullptr) {
     const int nv = static_cast<int>(Om.cols());
     ensure(nv);
     auto om = Kokkos::subview(omega_, Kokkos::ALL(), std::make_pair(0, nv));
@@ -185,14 +197,17 @@ class ProductSampler {
     st_.product_columns += nv;
     st_.product_calls += 1;
     if (X) {
-      X->applyClusterOrder(om, xo);
+      if (XA)
+        XA->apply(om, xo);
+      else
+        X->applyClusterOrder(om, xo);
       subtractColumns<typename Device::execution_space>(y, xo, nv);
     }
     Yh.resize(n_, nv);
     Kokkos::deep_copy(HostMV(Yh.data(), n_, nv), y);
   }
   /// ||M W - X W||_F / ||M W||_F for nvec Gaussian W (seeded).
-  double probeError(const H2Matrix<Device>& X, int nvec, unsigned seed) {
+  double probeError(const H2Matrix<Device>& X, int nvec, unsigned seed, const PartApply<Device>* XA = nullptr) {
     if (nvec <= 0) return -1;
     std::mt19937_64 gen(seed);
     std::normal_distribution<double> nd;
@@ -200,10 +215,13 @@ class ProductSampler {
     for (std::int64_t j = 0; j < W.cols(); ++j)
       for (std::int64_t i = 0; i < n_; ++i) W(i, j) = nd(gen);
     residual(nullptr, W, MW);
-    residual(&X, W, R);
+    residual(&X, W, R, XA);
     st_.product_columns -= nvec;  // the second product repeats the first
-    const double den = MW.norm();
-    return den > 0 ? R.norm() / den : (R.norm() > 0 ? 1.0 : 0.0);
+    const std::int64_t re = re_ < 0 ? n_ : re_;
+    std::vector<double> sq = {MW.middleRows(rb_, re - rb_).squaredNorm(), R.middleRows(rb_, re - rb_).squaredNorm()};
+    if (ex_) ex_->sumAll(sq);
+    const double den = std::sqrt(sq[0]), num = std::sqrt(sq[1]);
+    return den > 0 ? num / den : (num > 0 ? 1.0 : 0.0);
   }
   double t_products = 0;
 
@@ -217,6 +235,8 @@ class ProductSampler {
   }
   const Product& M_;
   std::int64_t n_;
+  std::int64_t rb_ = 0, re_ = -1;  // the part's rows (-1: all)
+  PartExchange* ex_ = nullptr;
   SamplingStats& st_;
   MV omega_, y_, xo_;
 };
@@ -258,19 +278,53 @@ namespace detail {
 /// The dense near field of X from products: D_ts = (M - X) restricted to (t, s), X holding
 /// every coupling block (its dense part zero).  Colours: colorDenseLeaves; Omega = the
 /// identity on the rows of the leaves of one colour.
+/// Keyed blocks between parts: each record is (key1, key2, rows, cols, values column-major);
+/// unpackBlocksFromParts calls f(key1, key2, matrix) for every record received.
+inline void packBlockForPart(std::vector<double>& to, std::int64_t a, std::int64_t b, const Eigen::MatrixXd& M) {
+  to.push_back(static_cast<double>(a));
+  to.push_back(static_cast<double>(b));
+  to.push_back(static_cast<double>(M.rows()));
+  to.push_back(static_cast<double>(M.cols()));
+  to.insert(to.end(), M.data(), M.data() + M.size());
+}
+template <class F>
+void unpackBlocksFromParts(const std::vector<std::vector<double>>& recv, F&& f) {
+  for (const auto& r : recv)
+    for (std::size_t at = 0; at < r.size();) {
+      if (at + 4 > r.size()) throw std::logic_error("frach2: a truncated block message between parts");
+      const auto a = static_cast<std::int64_t>(r[at]), b = static_cast<std::int64_t>(r[at + 1]);
+      const auto m = static_cast<Eigen::Index>(r[at + 2]), n = static_cast<Eigen::Index>(r[at + 3]);
+      at += 4;
+      if (at + static_cast<std::size_t>(m * n) > r.size())
+        throw std::logic_error("frach2: a truncated block message between parts");
+      f(a, b, Eigen::Map<const Eigen::MatrixXd>(r.data() + at, m, n));
+      at += static_cast<std::size_t>(m * n);
+    }
+}
+
 template <class Device, class Sampler>
-void sampleDenseBlocks(H2Matrix<Device>& X, Sampler& S, const SamplingParams& params, SamplingStats& st) {
+void sampleDenseBlocks(H2Matrix<Device>& X, Sampler& S, const SamplingParams& params, SamplingStats& st,
+                       const PartApply<Device>* XA = nullptr) {
   using i64 = std::int64_t;
   using ColMat = Eigen::MatrixXd;
   using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   const ClusterTree& T = X.clusterTree();
   const BlockTree& B = X.blockTree();
   const i64 N = T.numPoints();
-  const i64 lb = ClusterTree::levelBegin(T.leafLevel());
+  const int L = T.leafLevel();
+  const i64 lb = ClusterTree::levelBegin(L);
   const bool sym = X.isSymmetric();
   const auto& dptr = B.denseRowPtr();
   const auto& dcol = B.denseCol();
   const i64 nleaves = T.numLeaves();
+  // A part (X.share()): its leaves' rows only; its dense CSR starts at entry g0 of B's.
+  const TreeShare& sh = X.share();
+  const bool part = !sh.whole();
+  if (part && (!XA || !params.exchange || !params.partition))
+    throw std::invalid_argument("frach2::sampleDenseBlocks: a part needs its partition, exchange and part apply");
+  if (part && !sym) throw std::invalid_argument("frach2::sampleDenseBlocks: a part must be symmetric");
+  const i64 r0 = sh.row_begin[L] - lb, r1 = sh.row_end[L] - lb;
+  const i64 g0 = dptr[r0];
   std::vector<int> color;
   const int ncol = colorDenseLeaves(T, B, color);
   st.dense_colors = ncol;
@@ -283,13 +337,13 @@ void sampleDenseBlocks(H2Matrix<Device>& X, Sampler& S, const SamplingParams& pa
   for (int c0 = 0; c0 < ncol && wmax > 0; c0 += per_call) {
     const int c1 = std::min(ncol, c0 + per_call);
     ColMat Om = ColMat::Zero(N, static_cast<i64>(c1 - c0) * wmax);
-    for (i64 s = 0; s < nleaves; ++s)
+    for (i64 s = r0; s < r1; ++s)
       if (color[s] >= c0 && color[s] < c1)
         for (i64 j = 0; j < T.size(lb + s); ++j) Om(T.begin(lb + s) + j, static_cast<i64>(color[s] - c0) * wmax + j) = 1.0;
     ColMat Yh;
-    S.residual(&X, Om, Yh);
+    S.residual(&X, Om, Yh, XA);
     st.dense_columns += Om.cols();
-    for (i64 i = 0; i < nleaves; ++i) {
+    for (i64 i = r0; i < r1; ++i) {
       const i64 t = lb + i;
       const i64 nt = T.size(t);
       for (i64 k = dptr[i]; k < dptr[i + 1]; ++k) {
@@ -298,17 +352,43 @@ void sampleDenseBlocks(H2Matrix<Device>& X, Sampler& S, const SamplingParams& pa
         if (cs < c0 || cs >= c1) continue;
         const i64 ns = T.size(s);
         const RowMat Dts = Yh.block(T.begin(t), static_cast<i64>(cs - c0) * wmax, nt, ns);
+        double* at = Dh.data() + off[k - g0];
         if (!sym) {
-          Eigen::Map<RowMat>(Dh.data() + off[k], nt, ns) = Dts;
+          Eigen::Map<RowMat>(at, nt, ns) = Dts;
         } else if (s == t) {
-          Eigen::Map<RowMat>(Dh.data() + off[k], nt, ns) = 0.5 * (Dts + Dts.transpose());
+          Eigen::Map<RowMat>(at, nt, ns) = 0.5 * (Dts + Dts.transpose());
+        } else if (!sh.ownsRow(L, s)) {
+          Eigen::Map<RowMat>(at, nt, ns) = Dts;  // (a pair across parts: averaged below)
         } else if (s > t) {
-          Eigen::Map<RowMat>(Dh.data() + off[k], nt, ns) += 0.5 * Dts;
+          Eigen::Map<RowMat>(at, nt, ns) += 0.5 * Dts;
         } else {
-          Eigen::Map<RowMat>(Dh.data() + off[k], ns, nt) += 0.5 * Dts.transpose();
+          Eigen::Map<RowMat>(at, ns, nt) += 0.5 * Dts.transpose();
         }
       }
     }
+  }
+  if (part) {  // pairs across parts: D_ts <- (D_ts + D_st^T) / 2 on both sides, from each other's blocks
+    PartExchange& ex = *params.exchange;
+    std::vector<std::vector<double>> send(ex.parts());
+    for (i64 i = r0; i < r1; ++i)
+      for (i64 k = dptr[i]; k < dptr[i + 1]; ++k) {
+        const i64 s = dcol[k], t = lb + i;
+        if (sh.ownsRow(L, s)) continue;
+        const ColMat Dts = Eigen::Map<const RowMat>(Dh.data() + off[k - g0], T.size(t), T.size(s));
+        packBlockForPart(send[params.partition->ownerOf(s)], s, t, Dts);
+      }
+    std::map<std::pair<i64, i64>, ColMat> far;  // (t, s) -> D_st from s's part
+    unpackBlocksFromParts(ex.allToAll(send), [&](i64 t, i64 s, const Eigen::Map<const ColMat>& D) { far[{t, s}] = D; });
+    for (i64 i = r0; i < r1; ++i)
+      for (i64 k = dptr[i]; k < dptr[i + 1]; ++k) {
+        const i64 s = dcol[k], t = lb + i;
+        if (sh.ownsRow(L, s)) continue;
+        const auto it = far.find({t, s});
+        if (it == far.end()) throw std::logic_error("frach2::sampleDenseBlocks: a dense block from another part is missing");
+        Eigen::Map<RowMat> Dts(Dh.data() + off[k - g0], T.size(t), T.size(s));
+        const RowMat avg = 0.5 * (Dts + RowMat(it->second.transpose()));
+        Dts = avg;
+      }
   }
   Kokkos::deep_copy(Dd, Dh);
   Kokkos::fence();

@@ -47,9 +47,12 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   using distributed_type = DistributedH2Operator<SC, LO, GO, NO>;
 
   /// rowMap: the domain and range (global indices 0 .. N-1, the points' input order, any
-  /// distribution); K: the whole H^2 matrix of the kernel (the same on every rank; kept until
-  /// the object goes, so that compute() can run again); volumes: V_j, N entries, input order.
-  /// Errors (std::invalid_argument): a null map or K, sizes that differ.
+  /// distribution); K: the whole H^2 matrix of the kernel (the same on every rank), or this
+  /// rank's part of it (a DistributedH2Operator's part(): then compute() builds the inverse
+  /// distributed, each rank its part, and no rank holds the whole K or a whole iterate); kept
+  /// until the object goes, so that compute() can run again; volumes: V_j, N entries, input
+  /// order.  Errors (std::invalid_argument): a null map or K, sizes that differ, a part that is
+  /// not this rank's.
   ApproximateInverse(const Teuchos::RCP<const map_type>& rowMap, std::shared_ptr<const matrix_type> K,
                      std::vector<double> volumes);
   /// The same from a replicated H2Operator (its map, matrix and volumes).

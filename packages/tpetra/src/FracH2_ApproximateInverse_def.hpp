@@ -5,7 +5,9 @@
 #include "FracH2_H2Operator_def.hpp"
 
 #include "FracH2_H2Compress.hpp"
+#include "FracH2_CommPartExchange.hpp"
 #include "FracH2_Hyperpower.hpp"
+#include "FracH2_TreePartition.hpp"
 #include "FracH2_Timers.hpp"
 
 #include <Teuchos_CommHelpers.hpp>
@@ -58,9 +60,14 @@ ApproximateInverse<SC, LO, GO, NO>::ApproximateInverse(const Teuchos::RCP<const 
     : rowMap_(rowMap), K_(std::move(K)), volumes_(std::move(volumes)), params_(*getValidParameters()) {
   if (rowMap_.is_null()) throw std::invalid_argument("Approximate inverse: the row map is null");
   if (!K_) throw std::invalid_argument("Approximate inverse: the H2 matrix is null");
-  if (!K_->share().whole())
-    throw std::invalid_argument("Approximate inverse: the H2 matrix is a part of a distributed matrix; the "
-                                "iterations need the whole matrix on every rank");
+  if (!K_->share().whole()) {
+    // This rank's part of a distributed K: the inverse is built distributed (compute()).
+    const auto comm = rowMap_->getComm();
+    if (K_->share().parts != comm->getSize() || K_->share().part != comm->getRank())
+      throw std::invalid_argument("Approximate inverse: the H2 matrix is part " + std::to_string(K_->share().part) +
+                                  " of " + std::to_string(K_->share().parts) + ", expected this rank's part (" +
+                                  std::to_string(comm->getRank()) + " of " + std::to_string(comm->getSize()) + ")");
+  }
   const auto n = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
   if (K_->numRows() != n || static_cast<std::int64_t>(volumes_.size()) != n)
     throw std::invalid_argument("Approximate inverse: the H2 matrix has " + std::to_string(K_->numRows()) +
@@ -231,7 +238,31 @@ void ApproximateInverse<SC, LO, GO, NO>::compute() {
   cp.eps = params_.get<double>("Operator tolerance");
   auto st = std::make_shared<HyperpowerStats>();
   X_ = Teuchos::null;
-  {
+  if (!K_->share().whole()) {
+    // DISTRIBUTED (FracH2_Hyperpower.hpp): every rank samples and compresses its part of each
+    // iterate, the products through the parts' applies; no rank holds the whole K or iterate.
+    const TreePartition partition = partitionTree(K_->clusterTree(), comm->getSize());
+    const TreeShare mine = shareOf(K_->clusterTree(), partition, comm->getRank());
+    if (mine.row_begin != K_->share().row_begin || mine.row_end != K_->share().row_end)
+      throw std::invalid_argument("Approximate inverse: the H2 matrix's part is not this rank's part of the tree "
+                                  "partition (build it with buildCompressedH2MatrixPart or sliceH2Matrix)");
+    int top = -1;
+    for (int l = 0; l < K_->clusterTree().numLevels() && top < 0; ++l)
+      if (K_->blockTree().numCoupling(l) > 0) top = l;
+    if (top >= 0 && partition.level > top)
+      throw std::invalid_argument(
+          "Approximate inverse: built distributed, the tree's split level for " + std::to_string(comm->getSize()) +
+          " ranks (" + std::to_string(partition.level) + ") must lie at or above its top coupling level (" +
+          std::to_string(top) + "); use 2^k <= 2^" + std::to_string(top) +
+          " ranks, or the whole matrix on every rank (createApproximateInverse falls back to it)");
+    CommPartExchange ex(comm);
+    hp.partition = &partition;
+    hp.exchange = &ex;
+    const matrix_type Kp = compressPart(*K_, cp, &partition, &ex);
+    matrix_type X = hyperpowerInverse(Kp, -volume_, hp, st.get());
+    const std::vector<double> ones(volumes_.size(), 1.0);
+    X_ = Teuchos::rcp(new distributed_type(rowMap_, std::make_shared<const matrix_type>(std::move(X)), ones));
+  } else {
     const matrix_type Kp = compress(*K_, cp);
     matrix_type X = hyperpowerInverse(Kp, -volume_, hp, st.get());
     // This rank's part of X, applied as A's part is (volumes 1: X multiplies x itself); one

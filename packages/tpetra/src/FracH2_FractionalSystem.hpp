@@ -111,8 +111,8 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
 /// is made from sys.A; Automatic times CG with it.  Fills sys.preconditioner,
 /// sys.approximateInverse, sys.choice, sys.nearField, sys.preconditionerBlocks, the
 /// preconditioner's sys.warnings and sys.preconditionerSeconds.  The approximate inverse is built
-/// from the whole K (wholeMatrixForInverse: on more than one rank built anew with the "H2"
-/// sublist's structure at the inverse's "Operator tolerance") and then applied distributed.
+/// distributed from A's parts on several ranks where distributedInverseApplies, else from the
+/// whole K (wholeMatrixForInverse), and applied distributed.
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
                           const Teuchos::ParameterList& params);
 
@@ -124,8 +124,15 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
     const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
     double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance);
 
+/// Whether the approximate inverse can be built distributed from this part (a part of a
+/// symmetric matrix whose tree is split at or above its top coupling level: up to 2^top ranks,
+/// e.g. 4 for the grids of frach2's Case 2).
+bool distributedInverseApplies(const H2Matrix<HostDevice>& part);
+
 /// The approximate inverse of -A + sigma I, computed (setParameters(inverseList), initialize,
-/// compute) from wholeMatrixForInverse, applied distributed like A.  Collective.
+/// compute): on several ranks distributed from A's parts where distributedInverseApplies (each
+/// rank samples and compresses its part; products through the parts' applies), else from
+/// wholeMatrixForInverse; applied distributed like A.  Collective.
 Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(
     const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
     double alpha, double smoothingLength, const H2Params& h2, const Teuchos::ParameterList& inverseList);

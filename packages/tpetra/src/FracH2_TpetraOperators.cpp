@@ -444,6 +444,14 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   sys.preconditionerSeconds = secondsSince(t0);
 }
 
+bool distributedInverseApplies(const H2Matrix<HostDevice>& part) {
+  if (part.share().whole() || !part.isSymmetric()) return false;
+  const BlockTree& B = part.blockTree();
+  for (int l = 0; l < part.clusterTree().numLevels(); ++l)
+    if (B.numCoupling(l) > 0) return part.share().split <= l;
+  return true;
+}
+
 std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
     const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
     double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance) {
@@ -511,7 +519,16 @@ Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> crea
   using Inverse = ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
   // (validated first: the whole matrix is built at its Operator tolerance)
   Teuchos::ParameterList q = validatedList(inverseList, *Inverse::getValidParameters(), "Approximate inverse: ");
-  const auto K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, q.get<double>("Operator tolerance"));
+  // On several ranks the inverse is built distributed from A's parts where the tree's split
+  // level lies at or above its top coupling level (FracH2_Hyperpower.hpp: the shared levels
+  // would otherwise need distributed bases); else from the whole matrix on every rank.
+  std::shared_ptr<const H2Matrix<HostDevice>> K;
+  if (!A.part().share().whole() && distributedInverseApplies(A.part())) {
+    checkParticles(A.getRangeMap(), particles);
+    K = A.partPtr();
+  } else {
+    K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, q.get<double>("Operator tolerance"));
+  }
   auto P = Teuchos::rcp(new Inverse(A.getRangeMap(), K, particles.volumes));
   P->setParameters(q);
   P->initialize();
