@@ -481,7 +481,8 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("seconds", tInverse)
         .set("dense_bytes", static_cast<long long>(mem.dense_bytes))
         .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()))
-        .set("execution_space", inv->deviceMatrix() ? "Cuda" : "Host");
+        .set("execution_space", inv->deviceMatrix() ? "Cuda" : "Host")
+        .set("built", inv->builtDistributed() ? "distributed" : comm->getSize() > 1 ? "whole on every rank" : "one rank");
     if (inv->deviceMatrix()) ji.set("device", inv->deviceMatrix()->description());
     std::string res;
     for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
@@ -493,7 +494,14 @@ void runCase2Steady(const ProblemContext& ctx) {
                                          fmt(mem.totalBytes() / 1e6, 4) + " MB (dense " + fmt(mem.dense_bytes / 1e6, 4) +
                                          ", low rank " + fmt(mem.lowRankBytes() / 1e6, 4) + ")" +
                                          (inv->deviceMatrix() ? ", applied on " + inv->deviceMatrix()->description()
-                                                              : std::string()));
+                                                              : std::string()) +
+                                         (inv->builtDistributed()
+                                              ? ", built distributed over " + std::to_string(comm->getSize()) + " ranks"
+                                              : comm->getSize() > 1
+                                                    ? ", built whole on every rank (the tree's split for " +
+                                                          std::to_string(comm->getSize()) +
+                                                          " ranks lies below its top coupling level)"
+                                                    : std::string()));
   }
   if (pcName == "Hierarchical factorization") {
     const auto& F = *sys.hierarchicalFactorization;

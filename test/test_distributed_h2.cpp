@@ -390,5 +390,11 @@ TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRank
   EXPECT_NEAR(d3.summary.number("approximate_inverse/residual_estimate"),
               r3.summary.number("approximate_inverse/residual_estimate"),
               1e-12 * r3.summary.number("approximate_inverse/residual_estimate"));
+  // built distributed on 2 and 4 ranks (the tree's split at or above its top coupling level),
+  // from the whole matrix on every rank on 3
+  const int P = comm->getSize();
+  EXPECT_EQ(d3.summary.encoded("approximate_inverse/built"),
+            P == 1 ? "\"one rank\"" : P == 3 ? "\"whole on every rank\"" : "\"distributed\"");
+  EXPECT_EQ(r3.summary.encoded("approximate_inverse/built"), "\"one rank\"");
 }
 

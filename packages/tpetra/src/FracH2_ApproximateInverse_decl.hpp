@@ -70,6 +70,9 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   void setParameters(const Teuchos::ParameterList& params);
   void initialize();
   void compute();
+  /// Whether compute() builds the inverse distributed (K is this rank's part) rather than
+  /// from the whole K on every rank.
+  bool builtDistributed() const { return K_ && !K_->share().whole(); }
   bool isInitialized() const { return initialized_; }
   bool isComputed() const { return computed_; }
 
