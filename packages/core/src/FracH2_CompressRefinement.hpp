@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <stdexcept>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -201,7 +202,18 @@ H2Matrix<Device> compressStored(const H2Matrix<Device>& A, const CompressionPara
   Kokkos::fence();
   st.after = out.memoryStats();
   st.peak_rss_bytes = peakResidentBytes();
-  requireFiniteValues(out, "compression");
+  if (!exchange) {
+    requireFiniteValues(out, "compression");
+  } else {  // (a part's values: every part throws together)
+    std::string bad;
+    try {
+      requireFiniteValues(out, "compression");
+    } catch (const std::exception& e) {
+      bad = e.what();
+    }
+    if (exchange->anyFailed(!bad.empty()))
+      throw std::runtime_error(bad.empty() ? "frach2::compress: another part's compressed values are not finite" : bad);
+  }
   if (stats) *stats = st;
   return out;
 }

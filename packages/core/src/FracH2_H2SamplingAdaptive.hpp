@@ -195,9 +195,10 @@ H2Matrix<Device> sampleH2(std::shared_ptr<const ClusterTree> tree, std::shared_p
       std::vector<int> color;
       const int ncol = colorCouplingLevel(B, near, l, sampled, color);
       st.colors_per_level[l] = ncol;
-      // mirror entry of every CSR entry (t, s) -> (s, t) (of the part's rows whose column it owns)
+      // mirror entry of every CSR entry (t, s) -> (s, t) (every row: the check of the block
+      // tree's symmetry then fails on every part alike)
       std::vector<i64> mirror(ccol.size(), -1);
-      for (i64 i = r0; i < r1; ++i)
+      for (i64 i = 0; i < nlev; ++i)
         for (i64 k = cptr[i]; k < cptr[i + 1]; ++k) {
           const i64 j = ccol[k] - b0;
           const auto it = std::lower_bound(ccol.begin() + cptr[j], ccol.begin() + cptr[j + 1], b0 + i);

@@ -194,10 +194,10 @@ class PartApply {
   using CMV = typename H2Matrix<Device>::const_multivector_type;
 
   PartApply(const H2Matrix<Device>& A, const TreePartition* partition, PartExchange* ex) : A_(&A) {
-    static_assert(Kokkos::SpaceAccessibility<Kokkos::HostSpace, typename Device::memory_space>::accessible,
-                  "frach2::PartApply: host-accessible memory only");
     if (A.share().whole()) return;
     if (!partition || !ex) throw std::invalid_argument("frach2::PartApply: a part needs its partition and exchange");
+    if constexpr (!kHost)  // (the same on every part: thrown by all alike)
+      throw std::invalid_argument("frach2::PartApply: a part of a distributed matrix applies in host memory only");
     ex_ = ex;
     P_ = ex->parts();
     me_ = ex->part();
@@ -224,6 +224,13 @@ class PartApply {
       A_->applyClusterOrder(X, Z);
       return;
     }
+    if constexpr (kHost) applyPart(X, Z);
+  }
+
+ private:
+  static constexpr bool kHost =
+      Kokkos::SpaceAccessibility<Kokkos::HostSpace, typename Device::memory_space>::accessible;
+  void applyPart(const CMV& X, const MV& Z) const {
     const index_type n = A_->numRows();
     const int nv = static_cast<int>(X.extent(1));
     if (static_cast<int>(work_.extent(1)) < nv || static_cast<index_type>(work_.extent(0)) != n)
@@ -249,8 +256,6 @@ class PartApply {
       for (index_type i = pe_; i < n; ++i) Z(i, v) = 0.0;
     }
   }
-
- private:
   const H2Matrix<Device>* A_ = nullptr;
   PartExchange* ex_ = nullptr;
   int P_ = 1, me_ = 0;

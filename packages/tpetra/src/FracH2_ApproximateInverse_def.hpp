@@ -60,14 +60,8 @@ ApproximateInverse<SC, LO, GO, NO>::ApproximateInverse(const Teuchos::RCP<const 
     : rowMap_(rowMap), K_(std::move(K)), volumes_(std::move(volumes)), params_(*getValidParameters()) {
   if (rowMap_.is_null()) throw std::invalid_argument("Approximate inverse: the row map is null");
   if (!K_) throw std::invalid_argument("Approximate inverse: the H2 matrix is null");
-  if (!K_->share().whole()) {
-    // This rank's part of a distributed K: the inverse is built distributed (compute()).
-    const auto comm = rowMap_->getComm();
-    if (K_->share().parts != comm->getSize() || K_->share().part != comm->getRank())
-      throw std::invalid_argument("Approximate inverse: the H2 matrix is part " + std::to_string(K_->share().part) +
-                                  " of " + std::to_string(K_->share().parts) + ", expected this rank's part (" +
-                                  std::to_string(comm->getRank()) + " of " + std::to_string(comm->getSize()) + ")");
-  }
+  // (a part of a distributed K: compute() builds the inverse distributed, after checking on
+  // every rank together that each holds its own part)
   const auto n = static_cast<std::int64_t>(rowMap_->getGlobalNumElements());
   if (K_->numRows() != n || static_cast<std::int64_t>(volumes_.size()) != n)
     throw std::invalid_argument("Approximate inverse: the H2 matrix has " + std::to_string(K_->numRows()) +
@@ -241,11 +235,29 @@ void ApproximateInverse<SC, LO, GO, NO>::compute() {
   if (!K_->share().whole()) {
     // DISTRIBUTED (FracH2_Hyperpower.hpp): every rank samples and compresses its part of each
     // iterate, the products through the parts' applies; no rank holds the whole K or iterate.
-    const TreePartition partition = partitionTree(K_->clusterTree(), comm->getSize());
-    const TreeShare mine = shareOf(K_->clusterTree(), partition, comm->getRank());
-    if (mine.row_begin != K_->share().row_begin || mine.row_end != K_->share().row_end)
-      throw std::invalid_argument("Approximate inverse: the H2 matrix's part is not this rank's part of the tree "
-                                  "partition (build it with buildCompressedH2MatrixPart or sliceH2Matrix)");
+    // Each rank must hold its own part of partitionTree's partition (the one the distributed
+    // build and makeTreeMap use): agreed over the ranks, so that all throw together.
+    std::string wrong;
+    TreePartition partition;
+    if (K_->share().parts != comm->getSize() || K_->share().part != comm->getRank()) {
+      wrong = "the H2 matrix is part " + std::to_string(K_->share().part) + " of " +
+              std::to_string(K_->share().parts) + ", expected this rank's part (" + std::to_string(comm->getRank()) +
+              " of " + std::to_string(comm->getSize()) + ")";
+    } else {
+      partition = partitionTree(K_->clusterTree(), comm->getSize());
+      const TreeShare mine = shareOf(K_->clusterTree(), partition, comm->getRank());
+      if (mine.row_begin != K_->share().row_begin || mine.row_end != K_->share().row_end)
+        wrong = "the H2 matrix's part is not this rank's part of the tree partition (build it with "
+                "buildCompressedH2MatrixPart, or sliceH2Matrix on partitionTree(tree, ranks))";
+    }
+    int anyWrong = 0;
+    const int mineWrong = wrong.empty() ? 0 : 1;
+    Teuchos::reduceAll(*comm, Teuchos::REDUCE_MAX, mineWrong, Teuchos::outArg(anyWrong));
+    if (anyWrong)
+      throw std::invalid_argument("Approximate inverse: " +
+                                  (wrong.empty() ? std::string("another rank's H2 matrix is not its part of the tree "
+                                                               "partition (its message says why)")
+                                                 : wrong));
     int top = -1;
     for (int l = 0; l < K_->clusterTree().numLevels() && top < 0; ++l)
       if (K_->blockTree().numCoupling(l) > 0) top = l;
