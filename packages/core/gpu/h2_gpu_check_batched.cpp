@@ -8,13 +8,18 @@
 // stored doubles x nv / time) and on the products the apply does (the plan's 2 m k per problem);
 // with --profile, a pass with a fence after every batched call: ms per phase.  (The kernels are
 // H2Matrix's own apply with FRACH2_APPLY_ENGINE=kernels: from 16 vectors it takes the batched
-// engine by itself.)
+// engine by itself.)  FRACH2_BATCHED_BACKENDS=auto,fused,rounds,... times each backend
+// (FRACH2_BATCHED_BACKEND, FracH2_H2BatchedApply.hpp) in turn on the same matrix and X; without it
+// the one FRACH2_BATCHED_BACKEND names (auto by default).  With the host on (no --no-host) and
+// N <= 300,000, the same matrix is built on the host too (Kokkos::Serial, the host's kernels apply) and
+// every device result is compared with the host's (--tol).
 #include <Kokkos_Core.hpp>
 
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -60,6 +65,28 @@ int batchedCheck(const Options& o) {
               build_s, stored / 1048576.0, plan_s, static_cast<long long>(batched.numProblems()),
               static_cast<long long>(batched.numCalls()), static_cast<long long>(groups),
               batched.plan().flops_per_vector / 1e6);
+  std::vector<std::string> backends;
+  {
+    const char* list = std::getenv("FRACH2_BATCHED_BACKENDS");
+    const char* one = std::getenv("FRACH2_BATCHED_BACKEND");
+    std::string l = list ? list : (one ? one : "auto");
+    for (std::size_t at = 0; at <= l.size();) {
+      const std::size_t e = std::min(l.find(',', at), l.size());
+      if (e > at) backends.push_back(l.substr(at, e - at));
+      at = e + 1;
+    }
+  }
+  // The host's matrix (the same build on Kokkos::Serial) for the device-vs-host comparison.
+  const bool with_host = o.host && n <= 300000;
+  std::unique_ptr<frach2::H2Matrix<HostDevice>> Ah;
+  if (with_host) {
+    frach2::DDKernel<Kokkos::HostSpace> hkernel(2, o.alpha, s);
+    t0 = now();
+    Ah = std::make_unique<frach2::H2Matrix<HostDevice>>(
+        frach2::buildCompressedH2Matrix<HostDevice>(grid.coords.data(), n, 2, hkernel, params, cp));
+    std::printf("[batched] host build %.3f s, %.1f MiB stored (device: %.1f MiB)\n", now() - t0,
+                double(Ah->memoryStats().totalBytes()) / 1048576.0, stored / 1048576.0);
+  }
   int failures = 0;
   std::mt19937_64 gen(o.seed);
   std::uniform_real_distribution<double> U(-1.0, 1.0);
@@ -89,32 +116,51 @@ int batchedCheck(const Options& o) {
     setenv("FRACH2_APPLY_ENGINE", "kernels", 1);
     const double tk = timed([&] { A.multiplyClusterOrder(X, Zk); });
     if (was) setenv("FRACH2_APPLY_ENGINE", saved.c_str(), 1); else unsetenv("FRACH2_APPLY_ENGINE");
+    HostMV zk = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Zk);
+    HostMV zhost;
+    if (with_host) {
+      zhost = HostMV("Zhost", n, nv);
+      Ah->multiplyClusterOrder(HostMV(xh), zhost);
+      const double rk = relDiff(zk, zhost);
+      const bool okk = rk <= o.tol;
+      if (!okk) ++failures;
+      std::printf("[batched] nv = %2d: device kernels vs host %.2e %s\n", nv, rk, okk ? "OK" : "FAIL");
+    }
+    const char* was_b = std::getenv("FRACH2_BATCHED_BACKEND");
+    const std::string saved_b = was_b ? was_b : "";
+    for (const std::string& backend : backends) {
+    setenv("FRACH2_BATCHED_BACKEND", backend.c_str(), 1);
     Kokkos::deep_copy(Zb, std::numeric_limits<double>::quiet_NaN());
     Kokkos::fence();
     const double a = now();
     try {
       batched.multiplyClusterOrder(X, Zb);  // first apply with these operands: marshals
     } catch (const std::exception& e) {
-      std::printf("[batched] nv = %2d: FAILED: %s\n", nv, e.what());
+      std::printf("[batched] nv = %2d, %s: FAILED: %s\n", nv, backend.c_str(), e.what());
       ++failures;
       continue;
     }
     Kokkos::fence();
     const double first = now() - a;
     const double tb = timed([&] { batched.multiplyClusterOrder(X, Zb); });
-    HostMV zk = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Zk);
     HostMV zb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Zb);
     const double rd = relDiff(zb, zk);
-    const bool ok = rd <= o.tol;  // false for NaN
+    bool ok = rd <= o.tol;  // false for NaN
+    if (with_host) {
+      const double rh = relDiff(zb, zhost);
+      ok = ok && rh <= o.tol;
+      std::printf("[batched] nv = %2d, %s: device batched vs host %.2e %s\n", nv, backend.c_str(), rh,
+                  rh <= o.tol ? "OK" : "FAIL");
+    }
     if (!ok) ++failures;
     auto rate = [&](double flops, double t) { return flops / t / 1e9; };
-    std::printf("[batched] nv = %2d: kernels %.4f ms, batched %.4f ms (first, marshalling: %.4f ms) = %.2fx; "
+    std::printf("[batched] nv = %2d, %s: kernels %.4f ms, batched %.4f ms (first, marshalling: %.4f ms) = %.2fx; "
                 "GFLOP/s stored entries %.1f -> %.1f, products %.1f -> %.1f; batched vs kernels %.2e %s\n",
-                nv, 1e3 * tk, 1e3 * tb, 1e3 * first, tk / tb, rate(2.0 * stored / 8.0 * nv, tk),
+                nv, backend.c_str(), 1e3 * tk, 1e3 * tb, 1e3 * first, tk / tb, rate(2.0 * stored / 8.0 * nv, tk),
                 rate(2.0 * stored / 8.0 * nv, tb), rate(batched.plan().flops_per_vector * nv, tk),
                 rate(batched.plan().flops_per_vector * nv, tb), rd, ok ? "OK" : "FAIL");
-    std::printf("SUMMARY batched N %lld nv %d | kernels %.4f ms | batched %.4f ms | %.1f TFLOP/s stored, %.1f products | %s\n",
-                static_cast<long long>(n), nv, 1e3 * tk, 1e3 * tb, rate(2.0 * stored / 8.0 * nv, tb) / 1e3,
+    std::printf("SUMMARY batched N %lld nv %d %s | kernels %.4f ms | batched %.4f ms | %.2f TFLOP/s stored, %.1f products | %s\n",
+                static_cast<long long>(n), nv, backend.c_str(), 1e3 * tk, 1e3 * tb, rate(2.0 * stored / 8.0 * nv, tb) / 1e3,
                 rate(batched.plan().flops_per_vector * nv, tb) / 1e3, ok ? "OK" : "FAIL");
     if (o.profile) {
       batched.setCallTiming(true);
@@ -132,11 +178,13 @@ int batchedCheck(const Options& o) {
             cat.resize(cat.size() - std::string(w).size());
         by[cat] += batched.callSeconds()[c] / reps;
       }
-      std::printf("[batched] nv = %2d phases (fenced per call, ms per apply over %d):", nv, reps);
+      std::printf("[batched] nv = %2d, %s phases (fenced per call, ms per apply over %d):", nv, backend.c_str(), reps);
       for (const auto& kv : by) std::printf(" %s %.4f;", kv.first.c_str(), 1e3 * kv.second);
       std::printf("\n");
       batched.setCallTiming(false);
     }
+    }  // backends
+    if (was_b) setenv("FRACH2_BATCHED_BACKEND", saved_b.c_str(), 1); else unsetenv("FRACH2_BATCHED_BACKEND");
   }
   std::printf("h2_gpu_check --batched: %s\n", failures == 0 ? "OK" : "FAILED");
   return failures;

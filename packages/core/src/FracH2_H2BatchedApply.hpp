@@ -7,10 +7,12 @@
 // WHY: the Kokkos apply multiplies every stored block by a team of threads, one block at a time;
 // on a GPU with many vectors that runs far below the card's FP64 rate (benchmarks/gpu/README.md).
 // Here every phase of the apply is a few calls of ONE batched GEMM each: on Kokkos::Cuda cuBLAS'
-// grouped batched dgemm for calls with blocks larger than kSmallGemm (leaf bases, near field) and a
-// Kokkos team kernel (every shape of a call in one launch) for the others, where cuBLAS pays per group
-// (runCalls, FRACH2_BATCHED_BACKEND); on the host plain loops, the reference that CI checks against
-// the Kokkos apply together with the team kernel: everything but the vendor call runs there.
+// grouped batched dgemm for the leaves and near field, and a fused Kokkos kernel for the phases whose
+// outputs have at most kSmallGemm rows (leaf upsweep, upsweep, coupling, downsweep): all the rounds of
+// a phase in one launch, a team per output summing its problems in registers and writing it once
+// (FusedFamily, fusedCall; the round-wise team kernel and cuBLAS for everything remain as backends:
+// runCalls, FRACH2_BATCHED_BACKEND); on the host plain loops, the reference that CI checks against
+// the Kokkos apply together with both Kokkos kernels: everything but the vendor call runs there.
 //
 // THE PLAN (built on the host from A's stored layout; FracH2_H2Matrix.hpp describes it). A problem
 // is C (m x nv) += op(A) (m x k) B (k x nv), column-major as cuBLAS reads it: a row-major p x q
@@ -50,6 +52,9 @@
 #include <vector>
 
 #include <Kokkos_Core.hpp>
+#if defined(KOKKOS_ENABLE_CUDA) && defined(__CUDACC__)
+#include <mma.h>  // (the fused kernel's FP64 tensor-core tiles: nvcuda::wmma, sm_80 and later)
+#endif
 
 #include "FracH2_H2Matrix.hpp"
 #include "FracH2_HostParallel.hpp"
@@ -262,6 +267,76 @@ H2BatchedPlan buildH2BatchedPlan(const H2Matrix<Device>& A) {
   return plan;
 }
 
+/// A FAMILY: the consecutive calls of one phase that the rounds or the child index split ("coupling
+/// round 0", "coupling round 1", ...; "upsweep level 5 child 0", "... child 1"), regrouped by output
+/// for the fused kernel (H2BatchedApply::fusedCall): segment s writes the rows [c_row, c_row + m_s) of
+/// one operand, and its problems seg_prob[seg_ptr[s] .. seg_ptr[s + 1]) (indices into the plan's
+/// problem list) are summed into it in one pass, so C is written once instead of once per round.
+struct FusedFamily {
+  std::string phase;                  ///< the calls' phase without " round N" / " child N"
+  std::size_t call_begin = 0, call_end = 0;  ///< its calls in H2BatchedPlan::calls
+  std::vector<std::int64_t> seg_ptr;  ///< segments + 1
+  std::vector<std::int64_t> seg_prob;
+  std::vector<int> seg_m;             ///< rows of each segment's output (every problem of it: the same m)
+  int m_max = 0, k_max = 0;
+  std::int64_t max_problems = 0;      ///< the longest segment
+  bool fusable = true;                ///< false if two problems of one output had different m
+};
+
+/// The families of `plan` (see FusedFamily), in the plan's call order (which is the order of
+/// dependencies: leaf upsweep, upsweep from the leaves up, coupling, downsweep, leaves).
+inline std::vector<FusedFamily> buildFusedFamilies(const H2BatchedPlan& plan) {
+  auto familyOf = [](const std::string& phase) {
+    for (const char* w : {" round ", " child "}) {
+      const std::size_t at = phase.rfind(w);
+      if (at != std::string::npos) return phase.substr(0, at);
+    }
+    return phase;
+  };
+  std::vector<FusedFamily> out;
+  for (std::size_t ci = 0; ci < plan.calls.size();) {
+    FusedFamily f;
+    f.phase = familyOf(plan.calls[ci].phase);
+    f.call_begin = ci;
+    while (ci < plan.calls.size() && familyOf(plan.calls[ci].phase) == f.phase) ++ci;
+    f.call_end = ci;
+    struct Rec {
+      int c;
+      std::int64_t row, j;
+      int m;
+    };
+    std::vector<Rec> recs;
+    for (std::size_t q = f.call_begin; q < f.call_end; ++q)
+      for (const GemmGroup& g : plan.calls[q].groups) {
+        f.m_max = std::max(f.m_max, g.m);
+        f.k_max = std::max(f.k_max, g.k);
+        for (std::int64_t j = g.first; j < g.first + g.count; ++j)
+          recs.push_back({static_cast<int>(g.c), plan.problems[j].c_row, j, g.m});
+      }
+    std::sort(recs.begin(), recs.end(), [](const Rec& x, const Rec& y) {
+      return std::tie(x.c, x.row, x.j) < std::tie(y.c, y.row, y.j);
+    });
+    f.seg_ptr.push_back(0);
+    for (std::size_t r = 0; r < recs.size(); ++r) {
+      if (r > 0 && (recs[r].c != recs[r - 1].c || recs[r].row != recs[r - 1].row)) {
+        f.seg_ptr.push_back(static_cast<std::int64_t>(r));
+        f.seg_m.push_back(recs[r - 1].m);
+      } else if (r > 0 && recs[r].m != recs[r - 1].m) {
+        f.fusable = false;
+      }
+      f.seg_prob.push_back(recs[r].j);
+    }
+    if (!recs.empty()) {
+      f.seg_ptr.push_back(static_cast<std::int64_t>(recs.size()));
+      f.seg_m.push_back(recs.back().m);
+    }
+    for (std::size_t s = 0; s + 1 < f.seg_ptr.size(); ++s)
+      f.max_problems = std::max(f.max_problems, f.seg_ptr[s + 1] - f.seg_ptr[s]);
+    out.push_back(std::move(f));
+  }
+  return out;
+}
+
 /// The multivectors of one apply, as the problems' B and C see them (ld: column strides).
 struct GemmOperands {
   const double* x = nullptr;
@@ -322,9 +397,11 @@ class H2BatchedApply {
   using multivector_type = Kokkos::View<double**, Kokkos::LayoutLeft, memory_space>;
   using const_multivector_type = Kokkos::View<const double**, Kokkos::LayoutLeft, memory_space>;
 
-  explicit H2BatchedApply(const H2Matrix<Device>& A) : plan_(detail::buildH2BatchedPlan(A)) {}
+  explicit H2BatchedApply(const H2Matrix<Device>& A)
+      : plan_(detail::buildH2BatchedPlan(A)), families_(detail::buildFusedFamilies(plan_)) {}
 
   const detail::H2BatchedPlan& plan() const { return plan_; }
+  const std::vector<detail::FusedFamily>& families() const { return families_; }
   std::int64_t numProblems() const { return static_cast<std::int64_t>(plan_.problems.size()); }
   std::int64_t numCalls() const { return static_cast<std::int64_t>(plan_.calls.size()); }
   /// Benchmarks: fence after every call and add its seconds to callSeconds()[call] (off by default:
@@ -378,11 +455,21 @@ class H2BatchedApply {
   }
 
   /// Which implementation runs a call (FRACH2_BATCHED_BACKEND): "cublas" (Kokkos::Cuda), "kokkos" (the
-  /// team kernel below, any execution space), "reference" (the host loops; host spaces only) or
-  /// "auto" (the default: on Kokkos::Cuda the team kernel for calls whose blocks are all at most
-  /// kSmallGemm x kSmallGemm -- couplings and transfers, where cuBLAS' grouped call pays per group --
-  /// and cuBLAS for the rest; on the host the reference loops).
+  /// round-wise team kernel below, any execution space), "fused" (the fused kernel for every family,
+  /// any execution space), "reference" (the host loops; host spaces only), "rounds" (Kokkos::Cuda:
+  /// the round-wise team kernel for calls whose blocks are all at most kSmallGemm x kSmallGemm,
+  /// cuBLAS for the rest: the default before the fused kernel) or "auto" (the default: on
+  /// Kokkos::Cuda the fused kernel for the families whose outputs have at most kSmallGemm rows --
+  /// leaf upsweep, upsweep, coupling, downsweep: every round of a family in one launch, each output
+  /// summed in registers and written once -- and cuBLAS for the rest (leaves and near field); on the
+  /// host the reference loops).
   static constexpr int kSmallGemm = 32;
+  /// The fused kernel's register tile: each thread sums kTileRows x kTileVecs outputs, kTiles tiles.
+  static constexpr int kTileRows = 4, kTileVecs = 4, kTiles = 2;
+  /// The k-panel the fused kernel stages in scratch per step (op(A): m x kPanel, B: kPanel x chunk).
+  static constexpr int kPanel = 32;
+  /// The vectors of one team of the fused kernel (larger nv: more teams per output).
+  static constexpr int kMaxChunk = 64;
 
  public:  // (the kernels: public only because CUDA extended lambdas may not live in private member functions)
   // The device arrays of every problem's A, B and C pointers and shape.  A's and the shapes are fixed;
@@ -508,12 +595,336 @@ class H2BatchedApply {
         });
   }
 
+  // How the fused kernel runs family f for nv vectors: vectors per team (chunk), team size, scratch bytes;
+  // false if its scratch exceeds what the execution space gives a team.
+  struct FusedLaunch {
+    int chunk = 0, team = 1;
+    std::size_t scratch = 0;
+  };
+  bool fusedLaunch(const detail::FusedFamily& f, int nv, FusedLaunch& L) const {
+    using team_policy = Kokkos::TeamPolicy<execution_space>;
+    const bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
+    if (!f.fusable || f.seg_m.empty()) return false;
+    const std::size_t cap = static_cast<std::size_t>(team_policy::scratch_size_max(0));
+    for (int chunk = std::min(nv, kMaxChunk); chunk >= 1; chunk = chunk > 4 ? chunk - 4 : chunk - 1) {
+      const int mp = pad(f.m_max), kp = std::min(f.k_max, kPanel), vp = pad(chunk);
+      const std::size_t bytes = sizeof(double) * (static_cast<std::size_t>(mp) * kp + static_cast<std::size_t>(kp) * vp);
+      if (bytes > cap) continue;
+      L.chunk = chunk;
+      L.scratch = bytes;
+      const int tiles = ((f.m_max + kTileRows - 1) / kTileRows) * ((chunk + kTileVecs - 1) / kTileVecs);
+      L.team = host ? 1 : std::min(256, std::max(32, ((tiles + kTiles - 1) / kTiles + 31) / 32 * 32));
+      return true;
+    }
+    return false;
+  }
+  // (rows of a scratch panel: a multiple of the tile plus one, so that the staging writes, whose
+  // consecutive threads step by a panel row, fall into distinct banks)
+  static KOKKOS_INLINE_FUNCTION int pad(int n) { return (n + 3) / 4 * 4 + 1; }
+
+  // One family by the fused kernel ("frach2::batched_fused_gemm"): a team per (output, chunk of vectors)
+  // sums all the output's problems C += sum_j op(A_j) B_j, k-panel by k-panel: op(A_j) (m x panel)
+  // and B_j (panel x chunk) staged in scratch, then each thread adds its kTiles tiles of kTileRows x
+  // kTileVecs outputs in registers (kTileRows + kTileVecs scratch reads per kTileRows kTileVecs
+  // multiply-adds); C is read and written once per output, after the last problem (the round-wise
+  // calls read and write it once per round).  A team with more tiles than kTiles per thread (the host,
+  // one thread a team) loops over passes of them.
+  void fusedCall(std::size_t fi, const detail::GemmOperands& ops, const FusedLaunch& L) {
+    const detail::FusedFamily& f = families_[fi];
+    const std::int64_t nseg = static_cast<std::int64_t>(f.seg_m.size());
+    if (nseg == 0) return;
+    using team_policy = Kokkos::TeamPolicy<execution_space>;
+    using member = typename team_policy::member_type;
+    const int nv = ops.nv, chunk = L.chunk, nchunk = (nv + chunk - 1) / chunk;
+    const std::int64_t ld0 = ops.ldx, ld1 = ops.ldh, ld3 = ops.ldz;
+    const std::int64_t sb = fseg_begin_[fi], pb = fprob_begin_[fi];
+    auto a = a_, b = b_, c = c_;
+    auto bop = bop_, cop = cop_;
+    auto shape = shape_;
+    auto sptr = fseg_ptr_, sprob = fseg_prob_;
+    auto sm = fseg_m_;
+    const int mp = pad(f.m_max), vp = pad(chunk), kpl = std::min(f.k_max, static_cast<int>(kPanel));
+    const std::size_t scratch = L.scratch;
+    team_policy pol(nseg * nchunk, L.team);
+    pol.set_scratch_size(0, Kokkos::PerTeam(scratch));
+    Kokkos::parallel_for(
+        "frach2::batched_fused_gemm", pol, KOKKOS_LAMBDA(const member& team) {
+          constexpr int TR = kTileRows, TV = kTileVecs, NT = kTiles;
+          const std::int64_t seg = sb + team.league_rank() / nchunk;
+          const int v0 = (team.league_rank() % nchunk) * chunk;
+          const int vc = nv - v0 < chunk ? nv - v0 : chunk;
+          const int m = sm(seg);
+          const std::int64_t p0 = pb + sptr(seg), p1 = pb + sptr(seg + 1);
+          const int nrt = (m + TR - 1) / TR, nvt = (vc + TV - 1) / TV, ntiles = nrt * nvt;
+          const int ts = team.team_size(), tid = team.team_rank();
+          double* As = static_cast<double*>(team.team_scratch(0).get_shmem(scratch));
+          double* Bs = As + mp * kpl;
+          const std::int64_t j0 = sprob(p0);
+          double* C = reinterpret_cast<double*>(c(j0));
+          const std::int64_t ldc = cop(j0) == 0 ? ld0 : cop(j0) == 3 ? ld3 : ld1;
+          for (int pass = 0; pass * ts * NT < ntiles; ++pass) {
+            double acc[NT][TR][TV];
+            for (int u = 0; u < NT; ++u)
+              for (int r = 0; r < TR; ++r)
+                for (int w = 0; w < TV; ++w) acc[u][r][w] = 0.0;
+            for (std::int64_t p = p0; p < p1; ++p) {
+              const std::int64_t j = sprob(p);
+              const int k = shape(j, 1), lda = shape(j, 2);
+              const bool tr = shape(j, 3) != 0;
+              const double* A = reinterpret_cast<const double*>(a(j));
+              const double* B = reinterpret_cast<const double*>(b(j)) + static_cast<std::int64_t>(v0) *
+                                (bop(j) == 0 ? ld0 : bop(j) == 3 ? ld3 : ld1);
+              const std::int64_t ldb = bop(j) == 0 ? ld0 : bop(j) == 3 ? ld3 : ld1;
+              for (int q0 = 0; q0 < k; q0 += kpl) {
+                const int kq = k - q0 < kpl ? k - q0 : kpl;
+                // stage op(A)(i, q0 + q) at As[q mp + i] and B(q0 + q, v) at Bs[q vp + v]
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, m * kq), [&](const int e) {
+                  if (tr) {  // stored k x m column-major: (q, i) at q + i lda; q fastest (coalesced)
+                    const int q = e % kq, i = e / kq;
+                    As[q * mp + i] = A[q0 + q + static_cast<std::int64_t>(i) * lda];
+                  } else {  // stored m x k column-major: (i, q) at i + q lda; i fastest
+                    const int i = e % m, q = e / m;
+                    As[q * mp + i] = A[i + static_cast<std::int64_t>(q0 + q) * lda];
+                  }
+                });
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, kq * vc), [&](const int e) {
+                  const int q = e % kq, v = e / kq;
+                  Bs[q * vp + v] = B[q0 + q + static_cast<std::int64_t>(v) * ldb];
+                });
+                team.team_barrier();
+                for (int u = 0; u < NT; ++u) {
+                  const int t = (pass * NT + u) * ts + tid;
+                  if (t < ntiles) {
+                    const int i0 = (t % nrt) * TR, w0 = (t / nrt) * TV;
+                    for (int q = 0; q < kq; ++q) {
+                      double av[TR], bv[TV];
+                      for (int r = 0; r < TR; ++r) av[r] = As[q * mp + i0 + r];
+                      for (int w = 0; w < TV; ++w) bv[w] = Bs[q * vp + w0 + w];
+                      for (int r = 0; r < TR; ++r)
+                        for (int w = 0; w < TV; ++w) acc[u][r][w] += av[r] * bv[w];
+                    }
+                  }
+                }
+                team.team_barrier();
+              }
+            }
+            for (int u = 0; u < NT; ++u) {
+              const int t = (pass * NT + u) * ts + tid;
+              if (t < ntiles) {
+                const int i0 = (t % nrt) * TR, w0 = (t / nrt) * TV;
+                for (int r = 0; r < TR; ++r)
+                  for (int w = 0; w < TV; ++w)
+                    if (i0 + r < m && w0 + w < vc)
+                      C[i0 + r + static_cast<std::int64_t>(v0 + w0 + w) * ldc] += acc[u][r][w];
+              }
+            }
+          }
+        });
+  }
+
+  // The fused kernel on FP64 tensor cores ("frach2::batched_fused_mma"; backend fused-mma, and auto-mma):
+  // the same teams, segments and k-panels as fusedCall, but each warp owns 8 x 8 output tiles kept in
+  // nvcuda::wmma accumulator fragments (m8n8k4 double: DMMA on sm_80+), op(A) staged row-major and
+  // B column-major with zero padding to multiples of 8 rows / 4 k / 8 vectors.  Off the device
+  // (the host test) the same staging, tiles and write-back run with each tile's 8 x 8 x 4 product
+  // as plain loops, a team of one thread standing in for the warp: only the wmma calls are not
+  // exercised there.
+  static constexpr int kMmaTiles = 8;  ///< 8 x 8 accumulator tiles per warp and pass
+  static constexpr int kMmaLd = kPanel + 4;  ///< scratch row length (doubles): 32-byte rows, no bank conflicts
+  bool fusedMmaLaunch(const detail::FusedFamily& f, int nv, FusedLaunch& L) const {
+    using team_policy = Kokkos::TeamPolicy<execution_space>;
+    const bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
+    if (!f.fusable || f.seg_m.empty()) return false;
+    const std::size_t cap = static_cast<std::size_t>(team_policy::scratch_size_max(0));
+    const int m8 = (f.m_max + 7) / 8 * 8;
+    for (int chunk = std::min(nv, kMaxChunk); chunk >= 1; chunk = chunk > 8 ? chunk - 8 : chunk - 1) {
+      const int v8 = (chunk + 7) / 8 * 8;
+      const int tiles = (m8 / 8) * (v8 / 8);
+      const int warps = host ? 1 : std::min(8, std::max(1, (tiles + 3) / 4));
+      const std::size_t a_doubles = std::max<std::size_t>(static_cast<std::size_t>(m8) * kMmaLd, 64u * warps);
+      const std::size_t bytes = sizeof(double) * (a_doubles + static_cast<std::size_t>(v8) * kMmaLd) + 64;
+      if (bytes > cap) continue;
+      L.chunk = chunk;
+      L.scratch = bytes;
+      L.team = host ? 1 : 32 * warps;
+      return true;
+    }
+    return false;
+  }
+  void fusedMmaCall(std::size_t fi, const detail::GemmOperands& ops, const FusedLaunch& L) {
+    const detail::FusedFamily& f = families_[fi];
+    const std::int64_t nseg = static_cast<std::int64_t>(f.seg_m.size());
+    if (nseg == 0) return;
+    using team_policy = Kokkos::TeamPolicy<execution_space>;
+    using member = typename team_policy::member_type;
+    const int nv = ops.nv, chunk = L.chunk, nchunk = (nv + chunk - 1) / chunk;
+    const std::int64_t ld0 = ops.ldx, ld1 = ops.ldh, ld3 = ops.ldz;
+    const std::int64_t sb = fseg_begin_[fi], pb = fprob_begin_[fi];
+    auto a = a_, b = b_, c = c_;
+    auto bop = bop_, cop = cop_;
+    auto shape = shape_;
+    auto sptr = fseg_ptr_, sprob = fseg_prob_;
+    auto sm = fseg_m_;
+    const int m8max = (f.m_max + 7) / 8 * 8, kpl = std::min(f.k_max, static_cast<int>(kPanel));
+    const std::size_t scratch = L.scratch;
+    const int warps_hint = std::max(1, L.team / 32);
+    const std::size_t a_doubles = std::max<std::size_t>(static_cast<std::size_t>(m8max) * kMmaLd, 64u * warps_hint);
+    team_policy pol(nseg * nchunk, L.team);
+    pol.set_scratch_size(0, Kokkos::PerTeam(scratch));
+    Kokkos::parallel_for(
+        "frach2::batched_fused_mma", pol, KOKKOS_LAMBDA(const member& team) {
+          constexpr int NT = kMmaTiles, LD = kMmaLd;
+          const std::int64_t seg = sb + team.league_rank() / nchunk;
+          const int v0 = (team.league_rank() % nchunk) * chunk;
+          const int vc = nv - v0 < chunk ? nv - v0 : chunk;
+          const int m = sm(seg);
+          const int nrb = (m + 7) / 8, nvb = (vc + 7) / 8, ntiles = nrb * nvb;
+          const int m8 = nrb * 8, v8 = nvb * 8;
+          const std::int64_t p0 = pb + sptr(seg), p1 = pb + sptr(seg + 1);
+#if defined(__CUDA_ARCH__)
+          const int lanes = 32, lane = team.team_rank() % 32, warp = team.team_rank() / 32;
+          const int nwarps = team.team_size() / 32;
+#else
+          const int lanes = 1, lane = 0, warp = 0, nwarps = 1;
+#endif
+          double* As = static_cast<double*>(team.team_scratch(0).get_shmem_aligned(scratch - 32, 32));
+          double* Bs = As + a_doubles;
+          const std::int64_t j0 = sprob(p0);
+          double* C = reinterpret_cast<double*>(c(j0));
+          const std::int64_t ldc = cop(j0) == 0 ? ld0 : cop(j0) == 3 ? ld3 : ld1;
+          for (int pass = 0; pass * nwarps * NT < ntiles; ++pass) {
+#if defined(__CUDA_ARCH__)
+            nvcuda::wmma::fragment<nvcuda::wmma::accumulator, 8, 8, 4, double> acc[NT];
+#pragma unroll
+            for (int u = 0; u < NT; ++u) nvcuda::wmma::fill_fragment(acc[u], 0.0);
+#else
+            double acc[NT][64];
+            for (int u = 0; u < NT; ++u)
+              for (int e = 0; e < 64; ++e) acc[u][e] = 0.0;
+#endif
+            for (std::int64_t p = p0; p < p1; ++p) {
+              const std::int64_t j = sprob(p);
+              const int k = shape(j, 1), lda = shape(j, 2);
+              const bool tr = shape(j, 3) != 0;
+              const double* A = reinterpret_cast<const double*>(a(j));
+              const std::int64_t ldb = bop(j) == 0 ? ld0 : bop(j) == 3 ? ld3 : ld1;
+              const double* B = reinterpret_cast<const double*>(b(j)) + static_cast<std::int64_t>(v0) * ldb;
+              for (int q0 = 0; q0 < k; q0 += kpl) {
+                const int kq = k - q0 < kpl ? k - q0 : kpl, k4 = (kq + 3) / 4 * 4;
+                // op(A)(i, q0 + q) at As[i LD + q], B(q0 + q, v) at Bs[v LD + q]; zero outside m x kq, kq x vc
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, m8 * k4), [&](const int e) {
+                  int i, q;
+                  if (tr) { q = e % k4; i = e / k4; } else { i = e % m8; q = e / m8; }
+                  double x = 0.0;
+                  if (i < m && q < kq)
+                    x = tr ? A[q0 + q + static_cast<std::int64_t>(i) * lda] : A[i + static_cast<std::int64_t>(q0 + q) * lda];
+                  As[i * LD + q] = x;
+                });
+                Kokkos::parallel_for(Kokkos::TeamThreadRange(team, k4 * v8), [&](const int e) {
+                  const int q = e % k4, v = e / k4;
+                  Bs[v * LD + q] = q < kq && v < vc ? B[q0 + q + static_cast<std::int64_t>(v) * ldb] : 0.0;
+                });
+                team.team_barrier();
+                for (int q = 0; q < k4; q += 4) {
+#if defined(__CUDA_ARCH__)
+                  nvcuda::wmma::fragment<nvcuda::wmma::matrix_a, 8, 8, 4, double, nvcuda::wmma::row_major> fa;
+                  nvcuda::wmma::fragment<nvcuda::wmma::matrix_b, 8, 8, 4, double, nvcuda::wmma::col_major> fb;
+#endif
+                  int rb_loaded = -1;  // (the warp's tiles share their row block when nwarps is a multiple of nrb:
+                                       // op(A)'s fragment loaded once for all of them)
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+                  for (int u = 0; u < NT; ++u) {
+                    const int t = (pass * NT + u) * nwarps + warp;  // (warp-uniform)
+                    if (t < ntiles) {
+                      const int rb = t % nrb, i0 = rb * 8, w0 = (t / nrb) * 8;
+#if defined(__CUDA_ARCH__)
+                      if (rb != rb_loaded) nvcuda::wmma::load_matrix_sync(fa, As + i0 * LD + q, LD);
+                      nvcuda::wmma::load_matrix_sync(fb, Bs + w0 * LD + q, LD);
+                      nvcuda::wmma::mma_sync(acc[u], fa, fb, acc[u]);
+#else
+                      for (int cc = 0; cc < 8; ++cc)
+                        for (int r = 0; r < 8; ++r) {
+                          double x = 0.0;
+                          for (int qq = 0; qq < 4; ++qq) x += As[(i0 + r) * LD + q + qq] * Bs[(w0 + cc) * LD + q + qq];
+                          acc[u][cc * 8 + r] += x;
+                        }
+#endif
+                      rb_loaded = rb;
+                    }
+                  }
+                }
+                team.team_barrier();
+              }
+            }
+            // each warp's tiles through its 64 doubles of scratch (As is free after the last barrier), added to C
+            double* Cw = As + 64 * warp;
+#if defined(__CUDA_ARCH__)
+#pragma unroll
+#endif
+            for (int u = 0; u < NT; ++u) {
+              const int t = (pass * NT + u) * nwarps + warp;
+              if (t < ntiles) {
+                const int i0 = (t % nrb) * 8, w0 = (t / nrb) * 8;
+#if defined(__CUDA_ARCH__)
+                nvcuda::wmma::store_matrix_sync(Cw, acc[u], 8, nvcuda::wmma::mem_col_major);
+                __syncwarp();
+#else
+                for (int e = 0; e < 64; ++e) Cw[e] = acc[u][e];
+#endif
+                for (int e = lane; e < 64; e += lanes) {
+                  const int r = e % 8, cc = e / 8;
+                  if (i0 + r < m && w0 + cc < vc) C[i0 + r + static_cast<std::int64_t>(v0 + w0 + cc) * ldc] += Cw[e];
+                }
+#if defined(__CUDA_ARCH__)
+                __syncwarp();
+#endif
+              }
+            }
+            team.team_barrier();  // (the next pass stages into As again)
+          }
+        });
+  }
+
+  // The fused kernel's device arrays (first apply): every family's segments and problems, concatenated.
+  void uploadFamilies() {
+    if (fseg_begin_.size() == families_.size() && !families_.empty()) return;
+    std::int64_t nseg = 0, nprob = 0;
+    fseg_begin_.clear();
+    fprob_begin_.clear();
+    for (const auto& f : families_) {
+      fseg_begin_.push_back(nseg);
+      fprob_begin_.push_back(nprob);
+      nseg += static_cast<std::int64_t>(f.seg_m.size()) + 1;  // (+1: its seg_ptr's end)
+      nprob += static_cast<std::int64_t>(f.seg_prob.size());
+    }
+    fseg_ptr_ = Kokkos::View<std::int64_t*, memory_space>("frach2::batched::seg_ptr", std::max<std::int64_t>(nseg, 1));
+    fseg_m_ = Kokkos::View<int*, memory_space>("frach2::batched::seg_m", std::max<std::int64_t>(nseg, 1));
+    fseg_prob_ = Kokkos::View<std::int64_t*, memory_space>("frach2::batched::seg_prob", std::max<std::int64_t>(nprob, 1));
+    auto ph = Kokkos::create_mirror_view(fseg_ptr_);
+    auto mh = Kokkos::create_mirror_view(fseg_m_);
+    auto qh = Kokkos::create_mirror_view(fseg_prob_);
+    for (std::size_t fi = 0; fi < families_.size(); ++fi) {
+      const auto& f = families_[fi];
+      for (std::size_t s = 0; s < f.seg_ptr.size(); ++s) {
+        ph(fseg_begin_[fi] + static_cast<std::int64_t>(s)) = f.seg_ptr[s];
+        mh(fseg_begin_[fi] + static_cast<std::int64_t>(s)) = s < f.seg_m.size() ? f.seg_m[s] : 0;
+      }
+      for (std::size_t q = 0; q < f.seg_prob.size(); ++q) qh(fprob_begin_[fi] + static_cast<std::int64_t>(q)) = f.seg_prob[q];
+    }
+    Kokkos::deep_copy(fseg_ptr_, ph);
+    Kokkos::deep_copy(fseg_m_, mh);
+    Kokkos::deep_copy(fseg_prob_, qh);
+  }
+
   void runCalls(const detail::GemmOperands& ops) {
     const char* env = std::getenv("FRACH2_BATCHED_BACKEND");
     const std::string backend = env ? env : "auto";
-    if (backend != "auto" && backend != "cublas" && backend != "kokkos" && backend != "reference")
+    if (backend != "auto" && backend != "cublas" && backend != "kokkos" && backend != "reference" &&
+        backend != "fused" && backend != "rounds" && backend != "fused-mma" && backend != "auto-mma")
       throw std::invalid_argument("FRACH2_BATCHED_BACKEND = \"" + backend +
-                                  "\": expected auto, cublas, kokkos or reference");
+                                  "\": expected auto, auto-mma, cublas, kokkos, fused, fused-mma, rounds or reference");
     constexpr bool cuda =
 #if defined(KOKKOS_ENABLE_CUDA)
         std::is_same<execution_space, Kokkos::Cuda>::value;
@@ -521,8 +932,9 @@ class H2BatchedApply {
         false;
 #endif
     constexpr bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
-    if (backend == "cublas" && !cuda)
-      throw std::invalid_argument("FRACH2_BATCHED_BACKEND = cublas needs Kokkos::Cuda (this apply runs on the host)");
+    if ((backend == "cublas" || backend == "rounds" || backend == "auto-mma") && !cuda)
+      throw std::invalid_argument("FRACH2_BATCHED_BACKEND = " + backend +
+                                  " needs Kokkos::Cuda (this apply runs on the host)");
     if (backend == "reference" && !host)
       throw std::invalid_argument("FRACH2_BATCHED_BACKEND = reference runs on the host only");
     if (host && (backend == "auto" || backend == "reference")) {
@@ -535,11 +947,36 @@ class H2BatchedApply {
       return;
     }
     marshal(ops);
+    const bool mma = backend == "fused-mma" || backend == "auto-mma";
+    const bool fuse_all = backend == "fused" || backend == "fused-mma";
+    const bool fuse_any = fuse_all || ((backend == "auto" || backend == "auto-mma") && cuda);
+    if (fuse_any) uploadFamilies();
     Kokkos::fence();  // (the zeroing and the marshal kernel ran on Kokkos' stream)
+    std::size_t skip_to = 0;  // calls below it ran in a fused family
     for (std::size_t ci = 0; ci < plan_.calls.size(); ++ci) {
+      if (ci < skip_to) continue;
       const auto& call = plan_.calls[ci];
       const double t0 = timing_ ? clock() : 0.0;
-      const bool small = backend == "kokkos" || (backend == "auto" && call_max_[ci] <= kSmallGemm);
+      if (fuse_any) {  // the family starting at ci, fused if the backend takes it and the kernel can run it
+        std::size_t fi = 0;
+        while (fi < families_.size() && families_[fi].call_begin != ci) ++fi;
+        FusedLaunch launch;
+        if (fi < families_.size() && (fuse_all || families_[fi].m_max <= kSmallGemm) &&
+            (mma ? fusedMmaLaunch(families_[fi], ops.nv, launch) : fusedLaunch(families_[fi], ops.nv, launch))) {
+          if (mma)
+            fusedMmaCall(fi, ops, launch);
+          else
+            fusedCall(fi, ops, launch);
+          skip_to = families_[fi].call_end;
+          if (timing_) {
+            Kokkos::fence();
+            call_seconds_[ci] += clock() - t0;  // (the family's time on its first call: its phase)
+          }
+          continue;
+        }
+      }
+      const bool small = backend == "kokkos" || fuse_all ||
+                         ((backend == "auto" || backend == "rounds") && call_max_[ci] <= kSmallGemm);
       if (small || !cuda) {
         kokkosCall(ci, ops);
       } else {
@@ -575,6 +1012,10 @@ class H2BatchedApply {
     return t.seconds();
   }
   detail::H2BatchedPlan plan_;
+  std::vector<detail::FusedFamily> families_;
+  Kokkos::View<std::int64_t*, memory_space> fseg_ptr_, fseg_prob_;  // the families', concatenated
+  Kokkos::View<int*, memory_space> fseg_m_;
+  std::vector<std::int64_t> fseg_begin_, fprob_begin_;
   multivector_type xhat_, yhat_;
   bool timing_ = false;
   std::vector<double> call_seconds_;

@@ -48,9 +48,12 @@ double relDiff(const MV& a, const MV& b) {
 double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<int> nvs = {1, 3, 16}) {
   H2BatchedApply<Device> batched(A);
   double worst = 0;
-  // both host implementations of the calls: the reference loops and the Kokkos team kernel (the one
-  // the GPU runs for small blocks)
-  for (const char* backend : {"reference", "kokkos"})
+  // the host implementations of the calls: the reference loops, the round-wise Kokkos team kernel and
+  // the fused kernel (every family's rounds in one launch, each output summed in registers: what the
+  // GPU runs for the outputs of <= kSmallGemm rows; here every family, on teams of one thread, which
+  // loop over passes of register tiles; fused-mma: the same with 8 x 8 tiles, as the tensor-core kernel
+  // stages and writes them, its 8 x 8 x 4 products as loops here)
+  for (const char* backend : {"reference", "kokkos", "fused", "fused-mma"})
   for (int nv : nvs) {
     setenv("FRACH2_BATCHED_BACKEND", backend, 1);
     MV Xc = randomMV(A.numRows(), nv, 17 + nv), Zb("Zb", A.numRows(), nv), Zk("Zk", A.numRows(), nv);
@@ -116,6 +119,47 @@ void checkPlanInvariants(const H2Matrix<Device>& A) {
     }
     EXPECT_EQ(counted, call.count) << call.phase;
   }
+  // The fused kernel's families: consecutive calls of one phase, together every problem once; a
+  // segment's problems write the same rows (operand, first row, m); segments of a family disjoint.
+  const auto fam = detail::buildFusedFamilies(plan);
+  std::vector<int> seen(plan.problems.size(), 0);
+  std::vector<std::pair<int, int>> shape(plan.problems.size());  // (output operand, m) of each problem
+  for (const auto& call : plan.calls)
+    for (const auto& g : call.groups)
+      for (auto j = g.first; j < g.first + g.count; ++j) shape[j] = {static_cast<int>(g.c), g.m};
+  std::size_t next_call = 0;
+  for (const auto& f : fam) {
+    EXPECT_EQ(f.call_begin, next_call) << f.phase;
+    EXPECT_GT(f.call_end, f.call_begin) << f.phase;
+    next_call = f.call_end;
+    EXPECT_TRUE(f.fusable) << f.phase;
+    ASSERT_EQ(f.seg_ptr.size(), f.seg_m.size() + 1) << f.phase;
+    std::map<std::pair<int, std::int64_t>, int> outs;
+    for (std::size_t sgi = 0; sgi < f.seg_m.size(); ++sgi) {
+      ASSERT_LT(f.seg_ptr[sgi], f.seg_ptr[sgi + 1]) << f.phase;
+      const auto j0 = f.seg_prob[f.seg_ptr[sgi]];
+      const auto key = std::make_pair(shape[j0].first, plan.problems[j0].c_row);
+      EXPECT_EQ(outs.count(key), 0u) << f.phase << ": an output in two segments";
+      outs[key] = f.seg_m[sgi];
+      for (auto p = f.seg_ptr[sgi]; p < f.seg_ptr[sgi + 1]; ++p) {
+        const auto j = f.seg_prob[p];
+        ++seen[j];
+        EXPECT_EQ(shape[j].first, key.first) << f.phase;
+        EXPECT_EQ(plan.problems[j].c_row, key.second) << f.phase;
+        EXPECT_EQ(shape[j].second, f.seg_m[sgi]) << f.phase;
+      }
+    }
+    for (auto it = outs.begin(); it != outs.end() && std::next(it) != outs.end(); ++it)
+      if (std::next(it)->first.first == it->first.first)
+        EXPECT_LE(it->first.second + it->second, std::next(it)->first.second) << f.phase << ": segments overlap";
+  }
+  EXPECT_EQ(next_call, plan.calls.size());
+  for (std::size_t j = 0; j < seen.size(); ++j) EXPECT_EQ(seen[j], 1) << "problem " << j;
+  // all coupling rounds in one family (one launch), the upsweep's two child calls of a level in one
+  int coupling = 0;
+  for (const auto& f : fam) coupling += f.phase == "coupling";
+  if (A.topCouplingLevel() >= 0) EXPECT_EQ(coupling, 1);
+  for (const auto& f : fam) EXPECT_EQ(f.phase.find(" child "), std::string::npos) << f.phase;
 }
 
 }  // namespace
@@ -126,7 +170,7 @@ TEST(CoreH2BatchedApply, SymmetricEqualsKokkosApplyAndDirectSums) {
   auto A = buildH2Matrix<Device>(P.x.data(), P.n, 2, k, params(6));
   ASSERT_TRUE(A.isSymmetric());
   ASSERT_GE(A.topCouplingLevel(), 0);
-  EXPECT_LT(compareEngines(A, "Gaussian N = 3000, m = 6"), 1e-14);
+  EXPECT_LT(compareEngines(A, "Gaussian N = 3000, m = 6", {1, 3, 16, 67}), 1e-14);
   checkPlanInvariants(A);
   // The H2Matrix apply takes the batched engine on Kokkos::Cuda only (the host keeps its kernels,
   // at OpenBLAS' dgemm rate already: benchmarks/inverse.md).
@@ -218,7 +262,7 @@ TEST(CoreH2BatchedApply, ColumnSubviewsAndBadInput) {
   EXPECT_THROW(batched.multiplyClusterOrder(Xbad, Zb), std::invalid_argument);
   EXPECT_THROW(batched.multiplyClusterOrder(Xcopy, Zbad), std::invalid_argument);
   // A backend that does not exist, or one this space cannot run: named.
-  for (const char* b : {"cuBLAS", "cublas"}) {
+  for (const char* b : {"cuBLAS", "cublas", "rounds", "auto-mma"}) {
     setenv("FRACH2_BATCHED_BACKEND", b, 1);
     try {
       batched.multiplyClusterOrder(Xcopy, Zb);
