@@ -482,7 +482,9 @@ void runCase2Steady(const ProblemContext& ctx) {
         .set("dense_bytes", static_cast<long long>(mem.dense_bytes))
         .set("low_rank_bytes", static_cast<long long>(mem.lowRankBytes()))
         .set("execution_space", inv->deviceMatrix() ? "Cuda" : "Host")
-        .set("built", inv->builtDistributed() ? "distributed" : comm->getSize() > 1 ? "whole on every rank" : "one rank");
+        .set("built", inv->builtDistributed() ? "distributed" : comm->getSize() > 1 ? "whole on every rank" : "one rank")
+        .set("split_level", inv->splitLevel())
+        .set("split_imbalance", inv->splitImbalance());
     if (inv->deviceMatrix()) ji.set("device", inv->deviceMatrix()->description());
     std::string res;
     for (const auto& it : hs.iterations) res += (res.empty() ? "" : " ") + fmt(it.residual, 3);
@@ -496,11 +498,14 @@ void runCase2Steady(const ProblemContext& ctx) {
                                          (inv->deviceMatrix() ? ", applied on " + inv->deviceMatrix()->description()
                                                               : std::string()) +
                                          (inv->builtDistributed()
-                                              ? ", built distributed over " + std::to_string(comm->getSize()) + " ranks"
+                                              ? ", built distributed over " + std::to_string(comm->getSize()) +
+                                                    " ranks (parts split at level " +
+                                                    std::to_string(inv->splitLevel()) + ", the largest " +
+                                                    fmt(inv->splitImbalance(), 3) + "x the mean)"
                                               : comm->getSize() > 1
-                                                    ? ", built whole on every rank (the tree's split for " +
-                                                          std::to_string(comm->getSize()) +
-                                                          " ranks lies below its top coupling level)"
+                                                    ? ", built whole on every rank (the tree's top coupling level has "
+                                                      "fewer clusters than " +
+                                                          std::to_string(comm->getSize()) + " ranks)"
                                                     : std::string()));
   }
   if (pcName == "Hierarchical factorization") {

@@ -162,30 +162,41 @@ TEST(ApproximateInverseMpi, BuiltDistributedMatchesTheOneRankBuild) {
   const auto self = comm->split(comm->getRank(), 0);
   const ParticleSet grid = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {28, 28, 1});
   Fixture D(grid, comm, false), S(grid, self, false);
-  const TreePartition partition = partitionTree(D.K->clusterTree(), comm->getSize());
-  const auto part = comm->getSize() == 1
-                        ? D.K
-                        : std::make_shared<const H2Matrix<HostDevice>>(sliceH2Matrix(*D.K, partition, comm->getRank()));
+  const int P = comm->getSize();
+  const TreePartition partition = partitionTree(D.K->clusterTree(), P);
+  auto slice = [&](const TreePartition& tp) {
+    return P == 1 ? D.K : std::make_shared<const H2Matrix<HostDevice>>(sliceH2Matrix(*D.K, tp, comm->getRank()));
+  };
+  std::shared_ptr<const H2Matrix<HostDevice>> part = slice(partition);
   Teuchos::ParameterList pl;
   pl.set("Order", 8).set("Regularization", 1e-3).set("Iterations", 3);
-  Inverse Pd(D.map, part, D.ps.volumes), Ps(S.map, S.K, S.ps.volumes);
-  if (comm->getSize() > 1) {
+  if (P > 1) {
     ASSERT_FALSE(part->share().whole());
     // 2 and 4 ranks split this tree at or above its top coupling level; 3 ranks (a balanced
-    // split lies deeper) are refused by name, on every rank alike
+    // split lies deeper) are refused by name, on every rank alike ...
     const bool applies = distributedInverseApplies(*part);
-    EXPECT_EQ(applies, comm->getSize() != 3);
+    EXPECT_EQ(applies, P != 3);
     if (!applies) {
-      Pd.setParameters(pl);
+      Inverse Pr(D.map, part, D.ps.volumes);
+      Pr.setParameters(pl);
       try {
-        Pd.compute();
+        Pr.compute();
         ADD_FAILURE() << "compute() on a part split below the top coupling level did not throw";
       } catch (const std::invalid_argument& e) {
         EXPECT_NE(std::string(e.what()).find("split level"), std::string::npos) << e.what();
       }
-      return;
+      // ... and built from the parts of a coarser split at or above that level (what
+      // createApproximateInverse does), applied from the operator's map by Import
+      const BlockTree& B = D.K->blockTree();
+      ASSERT_TRUE(splitsAtOrAboveTopCoupling(D.K->clusterTree(), B, P));
+      const TreePartition coarse = partitionTree(D.K->clusterTree(), B, P, PartitionRule::AtOrAboveTopCoupling);
+      EXPECT_LE(coarse.level, topCouplingLevel(B));
+      EXPECT_LT(coarse.level, partition.level);
+      part = slice(coarse);
+      ASSERT_TRUE(distributedInverseApplies(*part));
     }
   }
+  Inverse Pd(D.map, part, D.ps.volumes), Ps(S.map, S.K, S.ps.volumes);
   for (Inverse* P : {&Pd, &Ps}) {
     P->setParameters(pl);
     P->compute();

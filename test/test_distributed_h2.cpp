@@ -387,14 +387,19 @@ TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRank
   EXPECT_EQ(d3.summary.number("iterations"), r3.summary.number("iterations"));
   EXPECT_GT(r3.summary.number("iterations"), 5);
   EXPECT_NEAR(d3.summary.number("u_origin"), r3.summary.number("u_origin"), 1e-8 * std::abs(r3.summary.number("u_origin")));
+  // (the same iterates to rounding: the parts' sums run in another order; 3 ranks: 1.0e-12)
   EXPECT_NEAR(d3.summary.number("approximate_inverse/residual_estimate"),
               r3.summary.number("approximate_inverse/residual_estimate"),
-              1e-12 * r3.summary.number("approximate_inverse/residual_estimate"));
-  // built distributed on 2 and 4 ranks (the tree's split at or above its top coupling level),
-  // from the whole matrix on every rank on 3
+              1e-10 * r3.summary.number("approximate_inverse/residual_estimate"));
+  // built distributed on 2-4 ranks: on 2 and 4 from the operator's parts (its split at or above
+  // the top coupling level), on 3 from parts of its own coarser split (2 / 1 / 1 quarters)
   const int P = comm->getSize();
-  EXPECT_EQ(d3.summary.encoded("approximate_inverse/built"),
-            P == 1 ? "\"one rank\"" : P == 3 ? "\"whole on every rank\"" : "\"distributed\"");
+  EXPECT_EQ(d3.summary.encoded("approximate_inverse/built"), P == 1 ? "\"one rank\"" : "\"distributed\"");
+  if (P == 3) {
+    EXPECT_GT(d3.summary.number("approximate_inverse/split_imbalance"), 1.0);
+    EXPECT_LE(d3.summary.number("approximate_inverse/split_imbalance"), 1.5 + 1e-12);
+  }
+  if (P == 2 || P == 4) EXPECT_LT(d3.summary.number("approximate_inverse/split_imbalance"), 1.1);
   EXPECT_EQ(r3.summary.encoded("approximate_inverse/built"), "\"one rank\"");
 }
 

@@ -149,7 +149,8 @@ namespace detail {
 template <class Device, class Kernel>
 H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
                                  const H2Params& hp, const CompressionParams& cp, CompressionStats* stats,
-                                 PartExchange* ex, TreePartition* partition_out) {
+                                 PartExchange* ex, TreePartition* partition_out,
+                                 PartitionRule rule = PartitionRule::Balanced) {
   using exec = typename Device::execution_space;
   using mem = typename Device::memory_space;
   using team_policy = Kokkos::TeamPolicy<exec>;
@@ -193,7 +194,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   // (every part computes the same split: the same points, the same tree).
   const bool part = ex != nullptr && ex->parts() > 1;
   TreePartition partition;
-  if (part) partition = partitionTree(T, ex->parts());
+  if (part) partition = partitionTree(T, B, ex->parts(), rule);
   const TreeShare share = part ? shareOf(T, partition, ex->part()) : wholeTreeShare(T);
   const double part_fraction = part ? double(partition.numPoints(ex->part())) / double(T.numPoints()) : 1.0;
   // CompressionParams::linear_algebra (the whole matrix only: a part stays on the host threads)
@@ -559,7 +560,7 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
 
 /// Part ex.part() of the same matrix distributed over ex.parts() parts (one per MPI rank; every
 /// part calls this alike, with all n points): the tree split into parts of whole subtrees
-/// (partitionTree, returned in *partition), and only this part's share built and compressed
+/// (partitionTree by `rule`, returned in *partition), and only this part's share built and compressed
 /// (TreeShare: the bases of its leaves, the transfers of its subtrees and of the shared levels,
 /// the couplings of its block rows, the dense blocks of its leaves).  Every stage of the
 /// compression runs on the part's rows; what crosses between parts (PartExchange) is the R
@@ -574,13 +575,14 @@ H2Matrix<Device> buildCompressedH2Matrix(const double* coords, std::int64_t n, i
 template <class Device, class Kernel>
 H2Matrix<Device> buildCompressedH2MatrixPart(const double* coords, std::int64_t n, int dim, const Kernel& kernel,
                                              const H2Params& hp, const CompressionParams& cp, PartExchange& ex,
-                                             CompressionStats* stats = nullptr, TreePartition* partition = nullptr) {
+                                             CompressionStats* stats = nullptr, TreePartition* partition = nullptr,
+                                             PartitionRule rule = PartitionRule::Balanced) {
   if (!detail::kernel_is_symmetric<Kernel>::value && cp.max_refinement_passes > 0 && ex.parts() > 1)
     throw std::invalid_argument(
         "frach2::buildCompressedH2MatrixPart: a non-symmetric kernel on more than one part needs \"Maximum "
         "refinement passes\" = 0 (the refinement of a part would need the other parts' blocks), got " +
         std::to_string(cp.max_refinement_passes));
-  return detail::buildCompressed<Device>(coords, n, dim, kernel, hp, cp, stats, &ex, partition);
+  return detail::buildCompressed<Device>(coords, n, dim, kernel, hp, cp, stats, &ex, partition, rule);
 }
 
 }  // namespace frach2

@@ -1,5 +1,7 @@
 #include "FracH2_TreePartition.hpp"
 
+#include "FracH2_BlockTree.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -35,6 +37,69 @@ std::vector<ClusterTree::index_type> splitLevel(const ClusterTree& tree, int lev
 
 }  // namespace
 
+namespace {
+// The split of `level` into `parts` runs as a TreePartition.
+TreePartition splitAt(const ClusterTree& tree, int level, int parts) {
+  using index_type = ClusterTree::index_type;
+  const auto cut = splitLevel(tree, level, parts);
+  TreePartition tp;
+  tp.parts = parts;
+  tp.level = level;
+  const index_type first = ClusterTree::levelBegin(level);
+  for (int r = 0; r <= parts; ++r) {
+    tp.node_begin.push_back(first + cut[r]);
+    tp.point_begin.push_back(r < parts ? tree.begin(first + cut[r]) : tree.numPoints());
+  }
+  return tp;
+}
+
+void requireNoEmptyPart(const TreePartition& tp, const ClusterTree& tree) {
+  for (int r = 0; r < tp.parts; ++r)
+    if (tp.numPoints(r) == 0)
+      throw std::invalid_argument("partitionTree: part " + std::to_string(r) + " of " + std::to_string(tp.parts) +
+                                  " would own no points (N = " + std::to_string(tree.numPoints()) +
+                                  "): use fewer ranks");
+}
+}  // namespace
+
+TreePartition partitionTreeAtOrAbove(const ClusterTree& tree, int parts, int max_level) {
+  if (parts < 1) throw std::invalid_argument("partitionTree: parts = " + std::to_string(parts) + " must be >= 1");
+  const int top = std::min(max_level, tree.leafLevel());
+  TreePartition best;
+  for (int level = 0; level <= top; ++level) {
+    if (ClusterTree::levelSize(level) < parts) continue;
+    TreePartition tp = splitAt(tree, level, parts);
+    if (best.parts == 0 || tp.imbalance() < best.imbalance()) best = std::move(tp);
+  }
+  if (best.parts == 0)
+    throw std::invalid_argument("partitionTree: " + std::to_string(parts) + " parts need a level with at least " +
+                                std::to_string(parts) + " nodes at or above level " + std::to_string(max_level) +
+                                ", which has " + std::to_string(top >= 0 ? ClusterTree::levelSize(top) : 0) +
+                                ": use fewer ranks");
+  requireNoEmptyPart(best, tree);
+  return best;
+}
+
+int topCouplingLevel(const BlockTree& blocks) {
+  for (int l = 0; l < blocks.numLevels(); ++l)
+    if (blocks.numCoupling(l) > 0) return l;
+  return -1;
+}
+
+bool splitsAtOrAboveTopCoupling(const ClusterTree& tree, const BlockTree& blocks, int parts) {
+  const int top = topCouplingLevel(blocks);
+  return ClusterTree::levelSize(top < 0 ? tree.leafLevel() : std::min(top, tree.leafLevel())) >= parts &&
+         parts <= tree.numLeaves();
+}
+
+TreePartition partitionTree(const ClusterTree& tree, const BlockTree& blocks, int parts, PartitionRule rule) {
+  TreePartition tp = partitionTree(tree, parts);
+  if (rule == PartitionRule::Balanced) return tp;
+  const int top = topCouplingLevel(blocks);
+  if (top < 0 || tp.level <= top) return tp;
+  return partitionTreeAtOrAbove(tree, parts, top);
+}
+
 TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbalance) {
   using index_type = ClusterTree::index_type;
   if (parts < 1) throw std::invalid_argument("partitionTree: parts = " + std::to_string(parts) + " must be >= 1");
@@ -45,23 +110,11 @@ TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbal
   TreePartition best;
   for (int level = 0; level <= tree.leafLevel(); ++level) {
     if (ClusterTree::levelSize(level) < parts) continue;
-    const auto cut = splitLevel(tree, level, parts);
-    TreePartition tp;
-    tp.parts = parts;
-    tp.level = level;
-    const index_type first = ClusterTree::levelBegin(level);
-    for (int r = 0; r <= parts; ++r) {
-      tp.node_begin.push_back(first + cut[r]);
-      tp.point_begin.push_back(r < parts ? tree.begin(first + cut[r]) : tree.numPoints());
-    }
+    const TreePartition tp = splitAt(tree, level, parts);
     best = tp;
     if (tp.imbalance() <= 1 + max_imbalance) break;
   }
-  for (int r = 0; r < parts; ++r)
-    if (best.numPoints(r) == 0)
-      throw std::invalid_argument("partitionTree: part " + std::to_string(r) + " of " + std::to_string(parts) +
-                                  " would own no points (N = " + std::to_string(tree.numPoints()) +
-                                  "): use fewer ranks");
+  requireNoEmptyPart(best, tree);
   return best;
 }
 

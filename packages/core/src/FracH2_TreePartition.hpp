@@ -2,6 +2,7 @@
 // distribution of a distributed-memory H^2 operator (issue: each rank owns whole subtrees).
 //
 //   TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbalance = 0.05);
+//   TreePartition partitionTree(const ClusterTree& tree, const BlockTree& blocks, int parts, PartitionRule rule);
 //
 // Part r owns the subtrees of nodes [node_begin[r], node_begin[r+1]) of level `level`: a
 // contiguous run of nodes in cluster order, hence the contiguous point range
@@ -22,6 +23,8 @@
 
 namespace frach2 {
 
+class BlockTree;
+
 struct TreePartition {
   using index_type = ClusterTree::index_type;
   int parts = 0;
@@ -37,6 +40,29 @@ struct TreePartition {
 };
 
 TreePartition partitionTree(const ClusterTree& tree, int parts, double max_imbalance = 0.05);
+
+/// The best-balanced split into P parts among the levels <= max_level with at least P nodes (the
+/// shallowest of equal balance).  std::invalid_argument (naming P, max_level and the nodes there)
+/// if no such level has P nodes.
+TreePartition partitionTreeAtOrAbove(const ClusterTree& tree, int parts, int max_level);
+
+/// The first level of the block tree with coupling (admissible) blocks, or -1 if it has none.
+int topCouplingLevel(const BlockTree& blocks);
+
+/// Which split a distributed build uses.  Balanced: partitionTree's (the operator's).
+/// AtOrAboveTopCoupling: partitionTree's where its level lies at or above the block tree's top
+/// coupling level, else partitionTreeAtOrAbove that level.  Why: a distributed approximate
+/// inverse samples each iterate per part (sampleH2 on a TreePartition), which needs the shared
+/// levels above the split to hold no coupling (their bases would be distributed); on 2^k ranks
+/// the balanced split already lies there, on 3 it lies deeper (levels of 4 or 8 nodes do not
+/// split in thirds), so the inverse takes a coarser, less balanced split (3 ranks at level 2:
+/// 2 / 1 / 1 of the 4 quarters) instead of every rank building the whole inverse.
+enum class PartitionRule { Balanced, AtOrAboveTopCoupling };
+TreePartition partitionTree(const ClusterTree& tree, const BlockTree& blocks, int parts, PartitionRule rule);
+
+/// Whether rule AtOrAboveTopCoupling can split this tree into P parts (the top coupling level,
+/// or the leaf level if none, has at least P nodes).
+bool splitsAtOrAboveTopCoupling(const ClusterTree& tree, const BlockTree& blocks, int parts);
 
 /// What one part of a TreePartition holds of an H^2 matrix on the tree (sliceH2Matrix,
 /// FracH2_H2Slice.hpp), per level l:

@@ -332,6 +332,57 @@ TEST(CoreTree, PartitionIntoWholeSubtrees) {
   EXPECT_THROW(partitionTree(T, 0), std::invalid_argument);
 }
 
+// PartitionRule::AtOrAboveTopCoupling (the split a distributed approximate inverse needs): the
+// balanced split where it lies at or above the top coupling level, else the best-balanced split
+// of a level at or above it, a valid partition (checkPartition's properties) all the same.
+TEST(CoreTree, PartitionAtOrAboveTheTopCouplingLevel) {
+  const Points P = uniformGrid(2, -1, 1, 100);
+  ClusterTreeParams tp;
+  tp.leaf_size = 64;
+  ClusterTree T(P.x.data(), P.n, P.dim, tp);
+  BlockTreeParams bp;
+  bp.eta = 0.8;
+  BlockTree B(T, bp);
+  const int top = topCouplingLevel(B);
+  ASSERT_GT(top, 0);
+  for (int l = 0; l < top; ++l) EXPECT_EQ(B.numCoupling(l), 0);
+  EXPECT_GT(B.numCoupling(top), 0);
+  for (int parts : {1, 2, 3, 4}) {
+    const TreePartition balanced = partitionTree(T, parts);
+    ASSERT_TRUE(splitsAtOrAboveTopCoupling(T, B, parts)) << parts;
+    const TreePartition tp2 = partitionTree(T, B, parts, PartitionRule::AtOrAboveTopCoupling);
+    EXPECT_LE(tp2.level, top) << parts;
+    EXPECT_EQ(tp2.parts, parts);
+    if (balanced.level <= top) {
+      EXPECT_EQ(tp2.level, balanced.level);
+      EXPECT_EQ(tp2.node_begin, balanced.node_begin);
+    }
+    // contiguous point ranges of whole subtrees covering every point once
+    EXPECT_EQ(tp2.point_begin.front(), 0);
+    EXPECT_EQ(tp2.point_begin.back(), T.numPoints());
+    for (int r = 0; r < parts; ++r) {
+      EXPECT_GT(tp2.numPoints(r), 0);
+      EXPECT_EQ(tp2.point_begin[r], T.begin(tp2.node_begin[r]));
+    }
+    EXPECT_EQ(partitionTree(T, B, parts, PartitionRule::Balanced).level, balanced.level);
+  }
+  // 3 parts: the balanced split lies deeper; at or above the top level the best is no better
+  // than a 2 / 1 / 1 split of 4 nodes or 3 / 3 / 2 of 8
+  const TreePartition three = partitionTree(T, B, 3, PartitionRule::AtOrAboveTopCoupling);
+  EXPECT_GT(partitionTree(T, 3).level, top);
+  EXPECT_LE(three.imbalance(), 1.5 + 1e-12);
+  EXPECT_GT(three.imbalance(), 1.0);
+  // more parts than the top level's nodes: refused by splitsAtOrAboveTopCoupling, and by name
+  const int tooMany = static_cast<int>(ClusterTree::levelSize(top)) + 1;
+  EXPECT_FALSE(splitsAtOrAboveTopCoupling(T, B, tooMany));
+  try {
+    partitionTree(T, B, tooMany, PartitionRule::AtOrAboveTopCoupling);
+    ADD_FAILURE() << tooMany << " parts accepted at or above level " << top;
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("at or above level " + std::to_string(top)), std::string::npos) << e.what();
+  }
+}
+
 TEST(CoreBlockTree, TilingAndAdmissibility) {
   checkBlocks(uniformGrid(2, -1, 1, 40), 64, 0.8);
   checkBlocks(uniformGrid(2, -1, 1, 33), 16, 0.8);

@@ -73,6 +73,13 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   /// Whether compute() builds the inverse distributed (K is this rank's part) rather than
   /// from the whole K on every rank.
   bool builtDistributed() const { return K_ && !K_->share().whole(); }
+  /// Built distributed: the level the parts split the cluster tree at, and the largest part's
+  /// points over the mean (1 = balanced; 3 ranks split at level 2: 1.5).  0 and 1 otherwise.
+  int splitLevel() const { return K_ ? K_->share().split : 0; }
+  double splitImbalance() const {
+    if (!K_ || K_->share().whole()) return 1.0;
+    return split_imbalance_;
+  }
   bool isInitialized() const { return initialized_; }
   bool isComputed() const { return computed_; }
 
@@ -116,6 +123,7 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   bool initialized_ = false, computed_ = false;
   double volume_ = 0;
   double compute_seconds_ = 0;
+  double split_imbalance_ = 1.0;  ///< compute(): the parts' TreePartition::imbalance()
   Teuchos::RCP<distributed_type> X_;  ///< the inverse, this rank's part
   std::shared_ptr<HyperpowerStats> stats_;
 };

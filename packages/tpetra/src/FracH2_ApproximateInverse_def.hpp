@@ -235,20 +235,48 @@ void ApproximateInverse<SC, LO, GO, NO>::compute() {
   if (!K_->share().whole()) {
     // DISTRIBUTED (FracH2_Hyperpower.hpp): every rank samples and compresses its part of each
     // iterate, the products through the parts' applies; no rank holds the whole K or iterate.
-    // Each rank must hold its own part of partitionTree's partition (the one the distributed
-    // build and makeTreeMap use): agreed over the ranks, so that all throw together.
+    // Each rank must hold its own part of one TreePartition (partitionTree's, or a coarser one
+    // split at or above the top coupling level, PartitionRule): the partition is gathered from
+    // every rank's share and checked on all alike, so that all throw together.
     std::string wrong;
     TreePartition partition;
-    if (K_->share().parts != comm->getSize() || K_->share().part != comm->getRank()) {
-      wrong = "the H2 matrix is part " + std::to_string(K_->share().part) + " of " +
-              std::to_string(K_->share().parts) + ", expected this rank's part (" + std::to_string(comm->getRank()) +
-              " of " + std::to_string(comm->getSize()) + ")";
+    const TreeShare& sh = K_->share();
+    const int P = comm->getSize();
+    const ClusterTree& T = K_->clusterTree();
+    const long long mine[5] = {sh.split, static_cast<long long>(sh.row_begin[sh.split]),
+                               static_cast<long long>(sh.row_end[sh.split]), static_cast<long long>(sh.point_begin),
+                               static_cast<long long>(sh.point_end)};
+    std::vector<long long> all(5 * static_cast<std::size_t>(P));
+    Teuchos::gatherAll(*comm, 5, mine, 5 * P, all.data());
+    if (sh.parts != P || sh.part != comm->getRank()) {
+      wrong = "the H2 matrix is part " + std::to_string(sh.part) + " of " + std::to_string(sh.parts) +
+              ", expected this rank's part (" + std::to_string(comm->getRank()) + " of " + std::to_string(P) + ")";
     } else {
-      partition = partitionTree(K_->clusterTree(), comm->getSize());
-      const TreeShare mine = shareOf(K_->clusterTree(), partition, comm->getRank());
-      if (mine.row_begin != K_->share().row_begin || mine.row_end != K_->share().row_end)
-        wrong = "the H2 matrix's part is not this rank's part of the tree partition (build it with "
-                "buildCompressedH2MatrixPart, or sliceH2Matrix on partitionTree(tree, ranks))";
+      partition.parts = P;
+      partition.level = static_cast<int>(all[0]);
+      bool consecutive = partition.level >= 0 && partition.level <= T.leafLevel() &&
+                         all[1] == ClusterTree::levelBegin(partition.level) && all[3] == 0 &&
+                         all[5 * (P - 1) + 2] == ClusterTree::levelEnd(partition.level) &&
+                         all[5 * (P - 1) + 4] == T.numPoints();
+      for (int r = 0; r < P && consecutive; ++r) {
+        const long long* a = &all[5 * static_cast<std::size_t>(r)];
+        consecutive = a[0] == partition.level && a[1] < a[2] &&
+                      (r == 0 || (a[1] == a[-5 + 2] && a[3] == a[-5 + 4]));
+        partition.node_begin.push_back(a[1]);
+        partition.point_begin.push_back(a[3]);
+      }
+      partition.node_begin.push_back(ClusterTree::levelEnd(std::max(0, partition.level)));
+      partition.point_begin.push_back(T.numPoints());
+      if (!consecutive) {
+        wrong = "the ranks' parts of the H2 matrix are not the parts of one tree partition (build them with "
+                "buildCompressedH2MatrixPart, or sliceH2Matrix on one TreePartition)";
+      } else {
+        const TreeShare expect = shareOf(T, partition, comm->getRank());
+        if (expect.row_begin != sh.row_begin || expect.row_end != sh.row_end ||
+            expect.transfer_begin != sh.transfer_begin || expect.transfer_end != sh.transfer_end)
+          wrong = "the H2 matrix's part is not this rank's part of the tree partition (build it with "
+                  "buildCompressedH2MatrixPart, or sliceH2Matrix on one TreePartition)";
+      }
     }
     int anyWrong = 0;
     const int mineWrong = wrong.empty() ? 0 : 1;
@@ -258,15 +286,14 @@ void ApproximateInverse<SC, LO, GO, NO>::compute() {
                                   (wrong.empty() ? std::string("another rank's H2 matrix is not its part of the tree "
                                                                "partition (its message says why)")
                                                  : wrong));
-    int top = -1;
-    for (int l = 0; l < K_->clusterTree().numLevels() && top < 0; ++l)
-      if (K_->blockTree().numCoupling(l) > 0) top = l;
+    split_imbalance_ = partition.imbalance();
+    const int top = topCouplingLevel(K_->blockTree());
     if (top >= 0 && partition.level > top)
       throw std::invalid_argument(
-          "Approximate inverse: built distributed, the tree's split level for " + std::to_string(comm->getSize()) +
-          " ranks (" + std::to_string(partition.level) + ") must lie at or above its top coupling level (" +
-          std::to_string(top) + "); use 2^k <= 2^" + std::to_string(top) +
-          " ranks, or the whole matrix on every rank (createApproximateInverse falls back to it)");
+          "Approximate inverse: built distributed, the tree's split level for " + std::to_string(P) + " ranks (" +
+          std::to_string(partition.level) + ") must lie at or above its top coupling level (" + std::to_string(top) +
+          "); build the parts with PartitionRule::AtOrAboveTopCoupling (createApproximateInverse does), or use the "
+          "whole matrix on every rank");
     CommPartExchange ex(comm);
     hp.partition = &partition;
     hp.exchange = &ex;

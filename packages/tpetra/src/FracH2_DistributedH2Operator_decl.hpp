@@ -58,7 +58,8 @@ class DistributedH2Operator : public Tpetra::Operator<SC, LO, GO, NO> {
                         const std::vector<double>& volumes);
   /// The same from this rank's part alone, built where it lives (buildCompressedH2MatrixPart
   /// with a CommPartExchange over rowMap's Comm: no rank ever holds the whole K).  Errors as
-  /// above, and a part that is not part (rank) of (number of ranks).
+  /// above, and a part that is not part (rank) of (number of ranks).  The part may come from any
+  /// TreePartition (PartitionRule): treeMap() is then its points, and rowMap reaches it by Import.
   DistributedH2Operator(const Teuchos::RCP<const map_type>& rowMap, std::shared_ptr<const matrix_type> part,
                         const std::vector<double>& volumes);
   ~DistributedH2Operator() override;

@@ -60,7 +60,9 @@ DistributedH2Operator<SC, LO, GO, NO>::DistributedH2Operator(const Teuchos::RCP<
     throw std::invalid_argument(who + ": the H2 matrix is part " + std::to_string(sh.part) + " of " +
                                 std::to_string(sh.parts) + ", expected part " + std::to_string(comm->getRank()) +
                                 " of " + std::to_string(comm->getSize()) + " (one per rank of the row map)");
-  treeMap_ = makeTreeMap<LO, GO, NO>(part_->clusterTree(), comm);
+  // (the part's own points: partitionTree's split for the operator, another for a distributed
+  // approximate inverse, PartitionRule)
+  treeMap_ = makeTreeMap<LO, GO, NO>(part_->clusterTree(), sh, comm);
   setUp(volumes);
 }
 

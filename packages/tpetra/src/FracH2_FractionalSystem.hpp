@@ -111,7 +111,7 @@ FractionalSystem createFractionalSystem(const Teuchos::RCP<const map_type>& map,
 /// is made from sys.A; Automatic times CG with it.  Fills sys.preconditioner,
 /// sys.approximateInverse, sys.choice, sys.nearField, sys.preconditionerBlocks, the
 /// preconditioner's sys.warnings and sys.preconditionerSeconds.  The approximate inverse is built
-/// distributed from A's parts on several ranks where distributedInverseApplies, else from the
+/// distributed on several ranks (createApproximateInverse says from which parts), else from the
 /// whole K (wholeMatrixForInverse), and applied distributed.
 void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, double alpha, double smoothingLength,
                           const Teuchos::ParameterList& params);
@@ -124,6 +124,14 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
     const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
     double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance);
 
+/// This rank's part of the H2 matrix of the kernel, built distributed (buildCompressedH2MatrixPart,
+/// compressed to operatorTolerance) on the split PartitionRule::AtOrAboveTopCoupling gives for A's
+/// ranks: where A's own split lies below the top coupling level (3 ranks), the part an approximate
+/// inverse can be built distributed from.  Collective over A's ranks.
+std::shared_ptr<const H2Matrix<HostDevice>> inversePartOfMatrix(
+    const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
+    double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance);
+
 /// Whether the approximate inverse can be built distributed from this part (a part of a
 /// symmetric matrix whose tree is split at or above its top coupling level: up to 2^top ranks,
 /// e.g. 4 for the grids of frach2's Case 2).
@@ -131,8 +139,10 @@ bool distributedInverseApplies(const H2Matrix<HostDevice>& part);
 
 /// The approximate inverse of -A + sigma I, computed (setParameters(inverseList), initialize,
 /// compute): on several ranks distributed from A's parts where distributedInverseApplies (each
-/// rank samples and compresses its part; products through the parts' applies), else from
-/// wholeMatrixForInverse; applied distributed like A.  Collective.
+/// rank samples and compresses its part; products through the parts' applies), else from the
+/// parts of inversePartOfMatrix where the tree splits into as many parts at or above its top
+/// coupling level (splitsAtOrAboveTopCoupling: 3 ranks), else from wholeMatrixForInverse; applied
+/// distributed (on the inverse's own parts, reached from A's map by Import).  Collective.
 Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(
     const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
     double alpha, double smoothingLength, const H2Params& h2, const Teuchos::ParameterList& inverseList);

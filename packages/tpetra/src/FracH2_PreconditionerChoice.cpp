@@ -267,8 +267,15 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   fillRandom(h1, 8);
   const double t_h2 = maxOverRanks(*comm, bestTime(3, [&] { h2Operator->apply(h1, g1); }));
   const int P = comm->getSize();
-  // (the inverse is built whole on every rank: the whole product's work falls on each)
-  const double columnSecondsLowerBound = t_h2 / kManyVectorSpeedupBound * P;
+  // How createApproximateInverse would build it on P ranks: distributed where the tree splits
+  // into P parts at or above its top coupling level (the slowest rank then does the largest
+  // part's share of the products: t_h2 x the split's imbalance, t_h2 being the balanced
+  // operator's apply), else whole on every rank (the whole product's work on each: t_h2 x P).
+  double inverseWork = P;
+  if (P > 1 && h2Matrix.isSymmetric() && splitsAtOrAboveTopCoupling(h2Matrix.clusterTree(), h2Matrix.blockTree(), P))
+    inverseWork =
+        partitionTree(h2Matrix.clusterTree(), h2Matrix.blockTree(), P, PartitionRule::AtOrAboveTopCoupling).imbalance();
+  const double columnSecondsLowerBound = t_h2 / kManyVectorSpeedupBound * inverseWork;
 
   ProbeLane bjLane, cLane;
   startLane(bjLane, *blockJacobi, "Block Jacobi");
@@ -378,8 +385,7 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
   if (inverseMayWin) {
     multivector_type h64(hmap, 64), g64(h2Operator->getRangeMap(), 64);
     fillRandom(h64, 9);
-    // (the inverse is built whole on every rank: the whole product's work falls on each)
-    c.column_seconds = maxOverRanks(*comm, bestTime(2, [&] { h2Operator->apply(h64, g64); })) / 64.0 * P;
+    c.column_seconds = maxOverRanks(*comm, bestTime(2, [&] { h2Operator->apply(h64, g64); })) / 64.0 * inverseWork;
   } else {
     c.column_seconds = columnSecondsLowerBound;
     c.column_seconds_measured = false;

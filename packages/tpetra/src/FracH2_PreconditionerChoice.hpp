@@ -27,8 +27,9 @@
 //   Approximate inverse, n solves:   T_build + n x I_X x t_X
 //     T_build = P x T_iter,  T_iter = S x (2v - 1) x kProductCost x t_col / kProductShare
 //       t_col  seconds per column of a many-vector product with the H2 matrix the inverse's
-//              products use (measured: one 64-column apply of h2Operator; built whole on every
-//              rank, so x the number of ranks),
+//              products use (measured: one 64-column apply of h2Operator, the slowest rank's;
+//              x the split's imbalance where the inverse is built distributed, x the number of
+//              ranks where it is built whole on every rank: createApproximateInverse),
 //       S      sampled columns per iteration: the dense pass's (colours of the near field x the
 //              largest leaf, from the block tree) x (1 + kColumnsPerDenseColumnPerLevel x the
 //              levels with coupling blocks: each is sampled with its own colours; measured ratio),

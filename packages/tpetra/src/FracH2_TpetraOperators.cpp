@@ -446,10 +446,8 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
 
 bool distributedInverseApplies(const H2Matrix<HostDevice>& part) {
   if (part.share().whole() || !part.isSymmetric()) return false;
-  const BlockTree& B = part.blockTree();
-  for (int l = 0; l < part.clusterTree().numLevels(); ++l)
-    if (B.numCoupling(l) > 0) return part.share().split <= l;
-  return true;
+  const int top = topCouplingLevel(part.blockTree());
+  return top < 0 || part.share().split <= top;
 }
 
 std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
@@ -463,6 +461,20 @@ std::shared_ptr<const H2Matrix<HostDevice>> wholeMatrixForInverse(
   cp.print_warning = false;  // (the inverse's own products are what this accuracy is for)
   return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2Matrix<HostDevice>(
       particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp));
+}
+
+std::shared_ptr<const H2Matrix<HostDevice>> inversePartOfMatrix(
+    const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A, const ParticleSet& particles,
+    double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance) {
+  checkParticles(A.getRangeMap(), particles);
+  const DDKernel<> kernel(particles.dim, alpha, smoothingLength);
+  CompressionParams cp;
+  cp.eps = operatorTolerance;
+  cp.print_warning = false;  // (as wholeMatrixForInverse)
+  CommPartExchange exchange(A.getRangeMap()->getComm());
+  return std::make_shared<const H2Matrix<HostDevice>>(buildCompressedH2MatrixPart<HostDevice>(
+      particles.coords.data(), particles.size(), particles.dim, kernel, h2, cp, exchange, nullptr, nullptr,
+      PartitionRule::AtOrAboveTopCoupling));
 }
 
 /// "Compensation" = "Automatic": more capped values than this without it (each one a place where
@@ -522,12 +534,19 @@ Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> crea
   // On several ranks the inverse is built distributed from A's parts where the tree's split
   // level lies at or above its top coupling level (FracH2_Hyperpower.hpp: the shared levels
   // would otherwise need distributed bases); else from the whole matrix on every rank.
+  // Where A's split lies deeper (3 ranks: a balanced split of 3 lies below), each rank builds
+  // its part of K again on a coarser split at or above that level (inversePartOfMatrix); only
+  // where none exists (fewer nodes there than ranks) the whole matrix on every rank.
   std::shared_ptr<const H2Matrix<HostDevice>> K;
+  const double tolOp = q.get<double>("Operator tolerance");
   if (!A.part().share().whole() && distributedInverseApplies(A.part())) {
     checkParticles(A.getRangeMap(), particles);
     K = A.partPtr();
+  } else if (!A.part().share().whole() && A.part().isSymmetric() &&
+             splitsAtOrAboveTopCoupling(A.part().clusterTree(), A.part().blockTree(), A.part().share().parts)) {
+    K = inversePartOfMatrix(A, particles, alpha, smoothingLength, h2, tolOp);
   } else {
-    K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, q.get<double>("Operator tolerance"));
+    K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, tolOp);
   }
   auto P = Teuchos::rcp(new Inverse(A.getRangeMap(), K, particles.volumes));
   P->setParameters(q);

@@ -37,4 +37,16 @@ Teuchos::RCP<const Tpetra::Map<LO, GO, NO>> makeTreeMap(const ClusterTree& tree,
                                                    Teuchos::ArrayView<const GO>(gids.data(), gids.size()), 0, comm));
 }
 
+/// The same for the part `share` of any TreePartition (shareOf): this rank owns the points of the
+/// share's cluster-order range, in cluster order.  Collective (the Map's constructor).
+template <class LO, class GO, class NO>
+Teuchos::RCP<const Tpetra::Map<LO, GO, NO>> makeTreeMap(const ClusterTree& tree, const TreeShare& share,
+                                                         const Teuchos::RCP<const Teuchos::Comm<int>>& comm) {
+  std::vector<GO> gids;
+  gids.reserve(static_cast<std::size_t>(share.point_end - share.point_begin));
+  for (auto c = share.point_begin; c < share.point_end; ++c) gids.push_back(static_cast<GO>(tree.perm()[c]));
+  return Teuchos::rcp(new Tpetra::Map<LO, GO, NO>(static_cast<Tpetra::global_size_t>(tree.numPoints()),
+                                                   Teuchos::ArrayView<const GO>(gids.data(), gids.size()), 0, comm));
+}
+
 }  // namespace frach2
