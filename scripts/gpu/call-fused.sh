@@ -8,9 +8,12 @@
 # device result with the host's build, tol 1e-12), batched1m (2^20, with the fenced phase profile) and
 # batched2m (2^21)):
 #   before   the before binary, its default backend (auto)
-#   after    the after binary, FRACH2_BATCHED_BACKENDS=auto,rounds,fused (rounds = before's auto)
-#   mma      the after binary, auto-mma,fused-mma (the tensor-core variant; a process of its own, so
-#            that a failure there cannot take the other numbers with it)
+#   after    the after binary, FRACH2_BATCHED_BACKENDS=$AFTER_BACKENDS (default auto,auto@32,rounds,fused;
+#            rounds = before's auto; "@32": FRACH2_FUSED_CHUNK = 32 vectors per team)
+#   mma      the after binary, $MMA_BACKENDS (default auto-mma,auto-mma@32,fused-mma,fused-mma@32: the
+#            tensor-core variant, in a process of its own, so that a failure there cannot take the other
+#            numbers with it)
+# (the first call of 2026-12-25 evening ran 67c2cf8 with auto,rounds,fused and auto-mma,fused-mma)
 # Logs: $OUT/<step>.tar.gz (run-prepared's per-part logs and summary), $OUT/summary.txt (the SUMMARY lines).
 #   run(command="bash scripts/gpu/call-fused.sh", carry=[".gpu/prebuilt-fused"], timeout_s=600)
 set -u
@@ -36,6 +39,6 @@ step() {  # name, prebuilt dir, backends ("" = the binary's default)
   grep -h -E 'SUMMARY|vs host|phases|FAILED|rc [1-9]' "$work/$name"/*.log 2>/dev/null | sed "s/^/$name: /" | tee -a "$out/summary.txt"
 }
 step before "$repo/.gpu/prebuilt-fused/before" ""
-step after "$repo/.gpu/prebuilt-fused/after" auto,rounds,fused
-step mma "$repo/.gpu/prebuilt-fused/after" auto-mma,fused-mma
+step after "$repo/.gpu/prebuilt-fused/after" "${AFTER_BACKENDS:-auto,auto@32,rounds,fused}"
+step mma "$repo/.gpu/prebuilt-fused/after" "${MMA_BACKENDS:-auto-mma,auto-mma@32,fused-mma,fused-mma@32}"
 exit 0

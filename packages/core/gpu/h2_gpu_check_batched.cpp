@@ -128,8 +128,13 @@ int batchedCheck(const Options& o) {
     }
     const char* was_b = std::getenv("FRACH2_BATCHED_BACKEND");
     const std::string saved_b = was_b ? was_b : "";
-    for (const std::string& backend : backends) {
-    setenv("FRACH2_BATCHED_BACKEND", backend.c_str(), 1);
+    for (const std::string& backend_spec : backends) {
+    // "name@c": backend name with FRACH2_FUSED_CHUNK = c (vectors per team of the fused kernels)
+    const std::size_t at = backend_spec.find('@');
+    const std::string backend = backend_spec;
+    setenv("FRACH2_BATCHED_BACKEND", backend_spec.substr(0, at).c_str(), 1);
+    if (at != std::string::npos) setenv("FRACH2_FUSED_CHUNK", backend_spec.substr(at + 1).c_str(), 1);
+    else unsetenv("FRACH2_FUSED_CHUNK");
     Kokkos::deep_copy(Zb, std::numeric_limits<double>::quiet_NaN());
     Kokkos::fence();
     const double a = now();
@@ -184,6 +189,7 @@ int batchedCheck(const Options& o) {
       batched.setCallTiming(false);
     }
     }  // backends
+    unsetenv("FRACH2_FUSED_CHUNK");
     if (was_b) setenv("FRACH2_BATCHED_BACKEND", saved_b.c_str(), 1); else unsetenv("FRACH2_BATCHED_BACKEND");
   }
   std::printf("h2_gpu_check --batched: %s\n", failures == 0 ? "OK" : "FAILED");

@@ -606,7 +606,7 @@ class H2BatchedApply {
     const bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
     if (!f.fusable || f.seg_m.empty()) return false;
     const std::size_t cap = static_cast<std::size_t>(team_policy::scratch_size_max(0));
-    for (int chunk = std::min(nv, kMaxChunk); chunk >= 1; chunk = chunk > 4 ? chunk - 4 : chunk - 1) {
+    for (int chunk = std::min(nv, maxChunk()); chunk >= 1; chunk = chunk > 4 ? chunk - 4 : chunk - 1) {
       const int mp = pad(f.m_max), kp = std::min(f.k_max, kPanel), vp = pad(chunk);
       const std::size_t bytes = sizeof(double) * (static_cast<std::size_t>(mp) * kp + static_cast<std::size_t>(kp) * vp);
       if (bytes > cap) continue;
@@ -617,6 +617,12 @@ class H2BatchedApply {
       return true;
     }
     return false;
+  }
+  // kMaxChunk, or FRACH2_FUSED_CHUNK (1 ... 64: vectors per team; measurements)
+  static int maxChunk() {
+    const char* e = std::getenv("FRACH2_FUSED_CHUNK");
+    const int c = e ? std::atoi(e) : kMaxChunk;
+    return c >= 1 && c <= kMaxChunk ? c : kMaxChunk;
   }
   // (rows of a scratch panel: a multiple of the tile plus one, so that the staging writes, whose
   // consecutive threads step by a panel row, fall into distinct banks)
@@ -737,10 +743,16 @@ class H2BatchedApply {
     if (!f.fusable || f.seg_m.empty()) return false;
     const std::size_t cap = static_cast<std::size_t>(team_policy::scratch_size_max(0));
     const int m8 = (f.m_max + 7) / 8 * 8;
-    for (int chunk = std::min(nv, kMaxChunk); chunk >= 1; chunk = chunk > 8 ? chunk - 8 : chunk - 1) {
+    for (int chunk = std::min(nv, maxChunk()); chunk >= 1; chunk = chunk > 8 ? chunk - 8 : chunk - 1) {
       const int v8 = (chunk + 7) / 8 * 8;
       const int tiles = (m8 / 8) * (v8 / 8);
-      const int warps = host ? 1 : std::min(8, std::max(1, (tiles + 3) / 4));
+      // (as few warps as hold the tiles, kMmaTiles each: the kernel's 94 registers a thread let only two
+      // teams of 8 warps share a multiprocessor; FRACH2_FUSED_MMA_WARPS = w forces w, for measurements)
+      const char* we = std::getenv("FRACH2_FUSED_MMA_WARPS");
+      const int wforce = we ? std::atoi(we) : 0;
+      const int warps = host ? 1
+                             : wforce >= 1 && wforce <= 8 ? wforce
+                                                          : std::min(8, std::max(1, (tiles + kMmaTiles - 1) / kMmaTiles));
       const std::size_t a_doubles = std::max<std::size_t>(static_cast<std::size_t>(m8) * kMmaLd, 64u * warps);
       const std::size_t bytes = sizeof(double) * (a_doubles + static_cast<std::size_t>(v8) * kMmaLd) + 64;
       if (bytes > cap) continue;
@@ -961,7 +973,10 @@ class H2BatchedApply {
         std::size_t fi = 0;
         while (fi < families_.size() && families_[fi].call_begin != ci) ++fi;
         FusedLaunch launch;
-        if (fi < families_.size() && (fuse_all || families_[fi].m_max <= kSmallGemm) &&
+        // (auto: the families whose outputs sum several problems -- coupling, upsweep; one problem per
+        // output, as in the leaf upsweep and the downsweep, leaves nothing to fuse: measured slower fused)
+        if (fi < families_.size() &&
+            (fuse_all || (families_[fi].m_max <= kSmallGemm && families_[fi].max_problems > 1)) &&
             (mma ? fusedMmaLaunch(families_[fi], ops.nv, launch) : fusedLaunch(families_[fi], ops.nv, launch))) {
           if (mma)
             fusedMmaCall(fi, ops, launch);

@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <limits>
 #include <map>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -53,9 +54,12 @@ double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<i
   // GPU runs for the outputs of <= kSmallGemm rows; here every family, on teams of one thread, which
   // loop over passes of register tiles; fused-mma: the same with 8 x 8 tiles, as the tensor-core kernel
   // stages and writes them, its 8 x 8 x 4 products as loops here)
-  for (const char* backend : {"reference", "kokkos", "fused", "fused-mma"})
+  // ("@5": FRACH2_FUSED_CHUNK = 5, teams of 5 vectors: several chunks per output, the last one partial)
+  for (const std::string backend : {"reference", "kokkos", "fused", "fused-mma", "fused@5", "fused-mma@5"})
   for (int nv : nvs) {
-    setenv("FRACH2_BATCHED_BACKEND", backend, 1);
+    const std::size_t at = backend.find('@');
+    setenv("FRACH2_BATCHED_BACKEND", backend.substr(0, at).c_str(), 1);
+    if (at != std::string::npos) setenv("FRACH2_FUSED_CHUNK", backend.substr(at + 1).c_str(), 1);
     MV Xc = randomMV(A.numRows(), nv, 17 + nv), Zb("Zb", A.numRows(), nv), Zk("Zk", A.numRows(), nv);
     Kokkos::deep_copy(Zb, std::numeric_limits<double>::quiet_NaN());
     batched.multiplyClusterOrder(Xc, Zb);
@@ -64,8 +68,9 @@ double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<i
     long long groups = 0;
     for (const auto& c : batched.plan().calls) groups += static_cast<long long>(c.groups.size());
     std::printf("%s, %s, nv = %d: batched vs Kokkos apply %.3e (%lld problems in %lld calls, %lld groups)\n", what,
-                backend, nv, d, (long long)batched.numProblems(), (long long)batched.numCalls(), groups);
+                backend.c_str(), nv, d, (long long)batched.numProblems(), (long long)batched.numCalls(), groups);
     unsetenv("FRACH2_BATCHED_BACKEND");
+    unsetenv("FRACH2_FUSED_CHUNK");
     worst = std::max(worst, std::isfinite(d) ? d : std::numeric_limits<double>::infinity());
   }
   return worst;
