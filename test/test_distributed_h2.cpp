@@ -154,6 +154,18 @@ TEST(DistributedH2OperatorMpi, PartsBuiltOnTheirRanksEqualTheWholeBuild) {
     cp.print_warning = false;
     const auto part = check("DD kernel, grid", ps, k, hp, cp);
     {
+      // a translation-invariant kernel on a grid: a part too evaluates one coupling block per
+      // class of translates among its own rows' blocks, not every block
+      CompressionStats st;
+      buildCompressedH2MatrixPart<HostDevice>(ps.coords.data(), ps.size(), ps.dim, k, hp, cp, ex, &st);
+      EXPECT_GT(st.coupling_blocks_requested, 0);
+      EXPECT_LT(st.coupling_blocks_evaluated, st.coupling_blocks_requested / 2);
+      if (comm->getRank() == 0)
+        std::printf("  DD kernel, grid, this part: %lld of %lld coupling blocks evaluated\n",
+                    static_cast<long long>(st.coupling_blocks_evaluated),
+                    static_cast<long long>(st.coupling_blocks_requested));
+    }
+    {
       CompressionParams qr = cp;
       qr.weights = CompressionParams::Weights::Qr;
       check("DD kernel, grid", ps, k, hp, qr);

@@ -294,8 +294,12 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   core.device_la = device_la;
   st.device_linear_algebra = device_la;
   core.init(T, B, symmetric, ranks0);
+  // (a part: the coupling blocks' classes by every part's own node classes, computed before
+  // congruent becomes this part's)
+  std::vector<i64> part_block_classes;
   if (part) {
     core.setPartition(partition, ex->part(), ex);
+    part_block_classes = core.blockCongruence(congruent);
     congruent = core.localCongruence(congruent);
   }
   const int top = core.top;
@@ -455,9 +459,24 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
                      &congruent);
   st.congruent_nodes_shared = core.shared_nodes;
   // Congruent coupling blocks (translates of one another for a kernel of x - y) are evaluated,
-  // and transformed in the weights, once per class (CongruentBlocks); the whole matrix only.
-  if (kernelIsTranslationInvariant(kernel) && cp.share_congruent_bases && !part)
-    core.block_congruence = &congruent;
+  // and transformed in the weights, once per class (CongruentBlocks).  A part: the classes of
+  // blockCongruence, which for its own rows are orthogonalize's (checked: the transform R S R^T
+  // of a class is only right if its members' R are the same numbers).  (Without classes a part
+  // evaluated every block: the distributed build at N = 263,169 on 2 ranks took 1.36x the
+  // 2-thread build, benchmarks/mpi/README.md session 14.)
+  if (kernelIsTranslationInvariant(kernel) && cp.share_congruent_bases) {
+    if (part) {
+      for (i64 t = 0; t < i64(congruent.size()); ++t) {
+        const int l = ClusterTree::levelOf(t);
+        if (l >= partition.level && share.ownsRow(l, t) && part_block_classes[t] != congruent[t])
+          throw std::logic_error("frach2::buildCompressedH2MatrixPart: the block classes of node " +
+                                 std::to_string(t) + " differ from its basis classes");
+      }
+      core.block_congruence = &part_block_classes;
+    } else {
+      core.block_congruence = &congruent;
+    }
+  }
   Elev = Kokkos::View<double*, mem>();
   Elev_h = decltype(Elev_h)();
   U = Kokkos::View<double*, mem>();

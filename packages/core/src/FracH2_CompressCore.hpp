@@ -115,9 +115,9 @@ struct CompressCore {
   HostVals raw, til, gprod;
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
-  /// Non-null (buildCompressedH2Matrix, a translation-invariant kernel, the whole matrix): the
-  /// node classes of orthogonalize's sharing; congruent coupling blocks are then evaluated and
-  /// transformed once per chunk (CongruentBlocks).  The counts: blocks the four stages asked
+  /// Non-null (buildCompressedH2Matrix(Part), a translation-invariant kernel): the node classes
+  /// of orthogonalize's sharing (a part: its own rows below the split only); congruent coupling
+  /// blocks are then evaluated and transformed once per chunk (CongruentBlocks).  The counts: blocks the four stages asked
   /// for, blocks evaluated.
   const std::vector<i64>* block_congruence = nullptr;
   i64 blocks_requested = 0, blocks_evaluated = 0;
@@ -180,6 +180,12 @@ struct CompressCore {
   /// on two parts, differ); needed nodes of other parts keep their own.  The whole matrix:
   /// `congruent` itself (there every class is closed under children).
   std::vector<i64> localCongruence(const std::vector<i64>& congruent) const;
+  /// The classes congruent coupling blocks are formed with on a part (block_congruence): every
+  /// node at and below the split by its OWNER's localCongruence (a needed node's factors come from
+  /// its owner, the same numbers within the owner's classes), every node of the shared levels its
+  /// own class (those are computed by every part alike and must not take one part's rounding of
+  /// a translate).  `congruent`: the input of localCongruence.  The whole matrix: `congruent`.
+  std::vector<i64> blockCongruence(const std::vector<i64>& congruent) const;
   /// Sends, for every part q, the factor (size(t) values at src(t)) of each of this part's nodes
   /// in need[q]; receives those of need[me] into dst(t).  keep(t): only nodes it accepts (both
   /// sides apply it alike).  Collective; nothing for the whole matrix.

@@ -77,6 +77,23 @@ inline std::vector<i64> CompressCore::localCongruence(const std::vector<i64>& co
   return rep;
 }
 
+inline std::vector<i64> CompressCore::blockCongruence(const std::vector<i64>& congruent) const {
+  if (!distributed()) return congruent;
+  std::vector<i64> rep(nn);
+  for (i64 t = 0; t < nn; ++t) rep[t] = t;
+  // (localCongruence's rule on each part's rows; its keys look only downwards, so the levels at
+  // and below the split give each part's reps there exactly)
+  for (int q = 0; q < partition->parts; ++q)
+    for (int l = L; l >= partition->level; --l) {
+      std::map<std::array<i64, 3>, i64> first;
+      for (i64 t = shares[q].row_begin[l]; t < shares[q].row_end[l]; ++t) {
+        const std::array<i64, 3> key = {congruent[t], l < L ? rep[2 * t + 1] : -1, l < L ? rep[2 * t + 2] : -1};
+        rep[t] = first.emplace(key, t).first->second;
+      }
+    }
+  return rep;
+}
+
 template <class SizeFn, class SrcFn, class DstFn, class KeepFn>
 void CompressCore::exchangeNeeded(SizeFn&& size, SrcFn&& src, DstFn&& dst, KeepFn&& keep) {
   if (!distributed()) return;

@@ -112,7 +112,7 @@ void CompressCore::fillOutput(H2Matrix<Device>& out, FetchFn&& fetch, double& t_
     // (host: the level's values in a host mirror, copied up at the end; device: written in place)
     auto So = on_device ? typename H2Matrix<Device>::values_type::HostMirror()
                         : Kokkos::create_mirror_view(out.coupling(l));
-    CongruentBlocks classes(*T, distributed() ? nullptr : block_congruence);
+    CongruentBlocks classes(*T, block_congruence);
     i64 a = 0;
     while (a < np) {
       std::vector<BlockReq> reqs;   // per block; .off: its class's raw block

@@ -82,7 +82,7 @@ void CompressCore::weights(FetchFn&& fetch, double& t_kernel, double& t_la) {
     const auto& col = B->couplingCol(l);
     const i64 b0 = ClusterTree::levelBegin(l), nrow = rowEnd(l) - b0;
     const double count = countsLevel(l) ? 1.0 : 0.0;
-    CongruentBlocks classes(*T, distributed() ? nullptr : block_congruence);
+    CongruentBlocks classes(*T, block_congruence);
     i64 a = rowBegin(l) - b0;
     while (a < nrow) {
       // Chunk of rows [a, e): bounded bytes of the raw blocks evaluated (one per class).
