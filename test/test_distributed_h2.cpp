@@ -404,7 +404,7 @@ TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRank
               r3.summary.number("approximate_inverse/residual_estimate"),
               1e-10 * r3.summary.number("approximate_inverse/residual_estimate"));
   // built distributed on 2-4 ranks: on 2 and 4 from the operator's parts (its split at or above
-  // the top coupling level), on 3 from parts of its own coarser split (2 / 1 / 1 quarters)
+  // the top coupling level), on 3 from parts of its own coarser split (3 / 3 / 2 of 8 clusters)
   const int P = comm->getSize();
   EXPECT_EQ(d3.summary.encoded("approximate_inverse/built"), P == 1 ? "\"one rank\"" : "\"distributed\"");
   if (P == 3) {

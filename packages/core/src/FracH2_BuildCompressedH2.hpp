@@ -466,12 +466,16 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   // 2-thread build, benchmarks/mpi/README.md session 14.)
   if (kernelIsTranslationInvariant(kernel) && cp.share_congruent_bases) {
     if (part) {
-      for (i64 t = 0; t < i64(congruent.size()); ++t) {
+      i64 mismatch = -1;
+      for (i64 t = 0; t < i64(congruent.size()) && mismatch < 0; ++t) {
         const int l = ClusterTree::levelOf(t);
-        if (l >= partition.level && share.ownsRow(l, t) && part_block_classes[t] != congruent[t])
-          throw std::logic_error("frach2::buildCompressedH2MatrixPart: the block classes of node " +
-                                 std::to_string(t) + " differ from its basis classes");
+        if (l >= partition.level && share.ownsRow(l, t) && part_block_classes[t] != congruent[t]) mismatch = t;
       }
+      // (agreed: the other parts would otherwise wait in the weights' sums)
+      if (ex->anyFailed(mismatch >= 0))
+        throw std::logic_error("frach2::buildCompressedH2MatrixPart: the block classes of a part's node (" +
+                               (mismatch >= 0 ? "node " + std::to_string(mismatch) : std::string("another part's")) +
+                               ") differ from its basis classes");
       core.block_congruence = &part_block_classes;
     } else {
       core.block_congruence = &congruent;

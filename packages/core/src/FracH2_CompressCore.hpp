@@ -116,8 +116,8 @@ struct CompressCore {
   double norm2_far = 0, norm2_dense = 0;
   double chunk_bytes = 256e6;
   /// Non-null (buildCompressedH2Matrix(Part), a translation-invariant kernel): the node classes
-  /// of orthogonalize's sharing (a part: its own rows below the split only); congruent coupling
-  /// blocks are then evaluated and transformed once per chunk (CongruentBlocks).  The counts: blocks the four stages asked
+  /// of orthogonalize's sharing (a part: blockCongruence); congruent coupling blocks are then
+  /// evaluated and transformed once per chunk (CongruentBlocks).  The counts: blocks the four stages asked
   /// for, blocks evaluated.
   const std::vector<i64>* block_congruence = nullptr;
   i64 blocks_requested = 0, blocks_evaluated = 0;

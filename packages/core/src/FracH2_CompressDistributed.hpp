@@ -14,7 +14,10 @@
 // Congruent bases are shared only within a part and only along whole subtrees: the QR of a
 // rank-deficient leaf basis is not unique, so congruent nodes orthogonalised on two parts hold
 // different (equally valid) factors, and a parent may reuse another's R and E' only if their
-// children's factors are the same numbers (CompressCore::localCongruence).
+// children's factors are the same numbers (CompressCore::localCongruence).  Classes of congruent
+// coupling blocks (blockCongruence) follow each node's owner, so a pair across two parts is
+// stored by each side from its own class's raw block: the two orientations are transposes to
+// rounding, not bit for bit.
 #ifndef FRACH2_COMPRESS_DISTRIBUTED_HPP
 #define FRACH2_COMPRESS_DISTRIBUTED_HPP
 

@@ -55,8 +55,9 @@ int topCouplingLevel(const BlockTree& blocks);
 /// inverse samples each iterate per part (sampleH2 on a TreePartition), which needs the shared
 /// levels above the split to hold no coupling (their bases would be distributed); on 2^k ranks
 /// the balanced split already lies there, on 3 it lies deeper (levels of 4 or 8 nodes do not
-/// split in thirds), so the inverse takes a coarser, less balanced split (3 ranks at level 2:
-/// 2 / 1 / 1 of the 4 quarters) instead of every rank building the whole inverse.
+/// split in thirds), so the inverse takes a coarser, less balanced split (3 ranks on frach2's
+/// grids, top coupling level 3: 3 / 3 / 2 of the 8 clusters) instead of every rank building the
+/// whole inverse.
 enum class PartitionRule { Balanced, AtOrAboveTopCoupling };
 TreePartition partitionTree(const ClusterTree& tree, const BlockTree& blocks, int parts, PartitionRule rule);
 

@@ -260,7 +260,8 @@ void ApproximateInverse<SC, LO, GO, NO>::compute() {
                          all[5 * (P - 1) + 4] == T.numPoints();
       for (int r = 0; r < P && consecutive; ++r) {
         const long long* a = &all[5 * static_cast<std::size_t>(r)];
-        consecutive = a[0] == partition.level && a[1] < a[2] &&
+        consecutive = a[0] == partition.level && a[1] < a[2] && a[1] >= ClusterTree::levelBegin(partition.level) &&
+                      a[2] <= ClusterTree::levelEnd(partition.level) && a[3] == T.begin(a[1]) &&
                       (r == 0 || (a[1] == a[-5 + 2] && a[3] == a[-5 + 4]));
         partition.node_begin.push_back(a[1]);
         partition.point_begin.push_back(a[3]);

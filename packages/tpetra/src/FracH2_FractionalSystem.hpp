@@ -133,8 +133,8 @@ std::shared_ptr<const H2Matrix<HostDevice>> inversePartOfMatrix(
     double alpha, double smoothingLength, const H2Params& h2, double operatorTolerance);
 
 /// Whether the approximate inverse can be built distributed from this part (a part of a
-/// symmetric matrix whose tree is split at or above its top coupling level: up to 2^top ranks,
-/// e.g. 4 for the grids of frach2's Case 2).
+/// symmetric matrix whose tree is split at or above its top coupling level: 2^k <= 2^top ranks,
+/// 2, 4 and 8 for the grids of frach2's Case 2; other counts: inversePartOfMatrix).
 bool distributedInverseApplies(const H2Matrix<HostDevice>& part);
 
 /// The approximate inverse of -A + sigma I, computed (setParameters(inverseList), initialize,
