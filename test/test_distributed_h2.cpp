@@ -399,7 +399,7 @@ TEST(DistributedH2OperatorMpi, Frach2ProblemsGiveTheSameAnswersOnAnyNumberOfRank
   EXPECT_EQ(d3.summary.number("iterations"), r3.summary.number("iterations"));
   EXPECT_GT(r3.summary.number("iterations"), 5);
   EXPECT_NEAR(d3.summary.number("u_origin"), r3.summary.number("u_origin"), 1e-8 * std::abs(r3.summary.number("u_origin")));
-  // (the same iterates to rounding: the parts' sums run in another order; 3 ranks: 1.0e-12)
+  // (the same iterates to rounding: the parts' sums run in another order)
   EXPECT_NEAR(d3.summary.number("approximate_inverse/residual_estimate"),
               r3.summary.number("approximate_inverse/residual_estimate"),
               1e-10 * r3.summary.number("approximate_inverse/residual_estimate"));

@@ -462,8 +462,7 @@ H2Matrix<Device> buildCompressed(const double* coords, std::int64_t n, int dim, 
   // and transformed in the weights, once per class (CongruentBlocks).  A part: the classes of
   // blockCongruence, which for its own rows are orthogonalize's (checked: the transform R S R^T
   // of a class is only right if its members' R are the same numbers).  (Without classes a part
-  // evaluated every block: the distributed build at N = 263,169 on 2 ranks took 1.36x the
-  // 2-thread build, benchmarks/mpi/README.md session 14.)
+  // evaluates every block: benchmarks/mpi/README.md, session 14.)
   if (kernelIsTranslationInvariant(kernel) && cp.share_congruent_bases) {
     if (part) {
       i64 mismatch = -1;

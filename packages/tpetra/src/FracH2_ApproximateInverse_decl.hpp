@@ -74,7 +74,7 @@ class ApproximateInverse : public Tpetra::Operator<SC, LO, GO, NO> {
   /// from the whole K on every rank.
   bool builtDistributed() const { return K_ && !K_->share().whole(); }
   /// Built distributed: the level the parts split the cluster tree at, and the largest part's
-  /// points over the mean (1 = balanced; 3 ranks split at level 2: 1.5).  0 and 1 otherwise.
+  /// points over the mean (1 = balanced).  0 and 1 otherwise.
   int splitLevel() const { return K_ ? K_->share().split : 0; }
   double splitImbalance() const {
     if (!K_ || K_->share().whole()) return 1.0;
