@@ -459,10 +459,13 @@ class H2BatchedApply {
   /// any execution space), "reference" (the host loops; host spaces only), "rounds" (Kokkos::Cuda:
   /// the round-wise team kernel for calls whose blocks are all at most kSmallGemm x kSmallGemm,
   /// cuBLAS for the rest: the default before the fused kernel) or "auto" (the default: on
-  /// Kokkos::Cuda the fused kernel for the families whose outputs have at most kSmallGemm rows --
-  /// leaf upsweep, upsweep, coupling, downsweep: every round of a family in one launch, each output
-  /// summed in registers and written once -- and cuBLAS for the rest (leaves and near field); on the
-  /// host the reference loops).
+  /// Kokkos::Cuda the fused kernel for the families whose outputs have at most kSmallGemm rows and
+  /// sum several problems -- upsweep, coupling: every round of a family in one launch, each output
+  /// summed in registers and written once -- and "rounds" for the rest; on the host the reference
+  /// loops).  "dmma" (any execution space): the register-direct tensor-core kernel (dmmaCall) for
+  /// every family; "auto-dmma" (Kokkos::Cuda): that kernel for the families that sum several problems
+  /// per output (upsweep, coupling, leaves and near field), the rest as auto; "auto-dmma-nf": auto with
+  /// that kernel for the leaves and near field only.  "fused-mma", "auto-mma": the wmma variant.
   static constexpr int kSmallGemm = 32;
   /// The fused kernel's register tile: each thread sums kTileRows x kTileVecs outputs, kTiles tiles.
   static constexpr int kTileRows = 4, kTileVecs = 4, kTiles = 2;
@@ -899,6 +902,191 @@ class H2BatchedApply {
         });
   }
 
+  // The register-direct FP64 tensor-core kernel ("frach2::batched_fused_dmma"; backends dmma, auto-dmma,
+  // auto-dmma-nf): the fused kernel's segments (a team per output and chunk of vectors, all the output's
+  // problems summed before C is touched), but no scratch and no barrier: each warp owns a tile of
+  // 32 rows x 8 NT vectors of the output as kDmmaRowTiles x NT accumulators of the PTX instruction
+  // mma.sync.m8n8k4.f64 (DMMA), and loads every fragment straight from global memory (op(A) from the
+  // block's storage, B from the multivector: 32-byte pieces, through the read-only cache; the near
+  // field's congruent blocks and the x panels of neighbouring teams are L1 / L2 hits), the next k-step's
+  // fragments while the current one's products run.  Rows past m and vectors past the chunk load a valid
+  // row / vector instead (they only feed outputs that are not written); k past a problem's k loads
+  // zeros.  Warps: ceil(m_max / 32) x ceil(chunk / 8 NT) (at most 8).  Off the device (the host test)
+  // a team of one thread runs every warp of the team, each of its 32 lanes' fragment loads and writes
+  // as the device lane does, and the m8n8k4 product from the fragments by the PTX layout (A(g, t) in
+  // lane 4 g + t, B(t, n) in lane 4 n + t, C(g, 2 t + e) element e of lane 4 g + t): only the mma
+  // instruction itself is device-only.
+  static constexpr int kDmmaRowTiles = 4;  ///< 8-row accumulator tiles per warp (32 rows)
+  static constexpr int kDmmaMaxWarps = 8;
+  struct DmmaLaunch {
+    int chunk = 0, wr = 1, wc = 1, nt = 4;  ///< vectors per team, warps over rows / vectors, 8-vector tiles a warp
+  };
+  bool dmmaLaunch(const detail::FusedFamily& f, int nv, DmmaLaunch& L) const {
+    if (!f.fusable || f.seg_m.empty() || f.m_max <= 0) return false;
+    const int wr = (f.m_max + 8 * kDmmaRowTiles - 1) / (8 * kDmmaRowTiles);
+    if (wr > kDmmaMaxWarps) return false;
+    int chunk = std::min(nv, maxChunk());
+    const int nt = chunk <= 16 ? 2 : 4;
+    int wc = (chunk + 8 * nt - 1) / (8 * nt);
+    while (wc > 1 && wr * wc > kDmmaMaxWarps) --wc;
+    chunk = std::min(chunk, wc * 8 * nt);
+    L.chunk = chunk;
+    L.wr = wr;
+    L.wc = wc;
+    L.nt = nt;
+    return true;
+  }
+  // C(8 x 8) += A(8 x 4) B(4 x 8) on one warp's fragments (LANES = 1: this lane's, on the device;
+  // LANES = 32: all lanes', on the host).
+  template <int LANES>
+  static KOKKOS_INLINE_FUNCTION void dmma884(double (&c)[LANES][2], const double (&a)[LANES], const double (&b)[LANES]) {
+#if defined(__CUDA_ARCH__)
+#if __CUDA_ARCH__ >= 800
+    asm volatile("mma.sync.aligned.m8n8k4.row.col.f64.f64.f64.f64 {%0, %1}, {%2}, {%3}, {%0, %1};\n"
+                 : "+d"(c[0][0]), "+d"(c[0][1])
+                 : "d"(a[0]), "d"(b[0]));
+#else  // (no DMMA: the same product through shuffles)
+    const int lane = threadIdx.x % 32, g = lane >> 2, tq = lane & 3;
+    for (int t = 0; t < 4; ++t) {
+      const double at = __shfl_sync(0xffffffffu, a[0], 4 * g + t);
+      const double b0 = __shfl_sync(0xffffffffu, b[0], 4 * (2 * tq) + t);
+      const double b1 = __shfl_sync(0xffffffffu, b[0], 4 * (2 * tq + 1) + t);
+      c[0][0] += at * b0;
+      c[0][1] += at * b1;
+    }
+#endif
+#else
+    static_assert(LANES == 32, "the host stands in for a whole warp");
+    for (int lane = 0; lane < 32; ++lane) {
+      const int g = lane >> 2, tq = lane & 3;
+      for (int e = 0; e < 2; ++e) {
+        const int n = 2 * tq + e;
+        double x = 0.0;
+        for (int t = 0; t < 4; ++t) x += a[4 * g + t] * b[4 * n + t];
+        c[lane][e] += x;
+      }
+    }
+#endif
+  }
+  static KOKKOS_INLINE_FUNCTION double ldro(const double* p) {
+#if defined(__CUDA_ARCH__)
+    return __ldg(p);
+#else
+    return *p;
+#endif
+  }
+  template <int NT>
+  void dmmaCall(std::size_t fi, const detail::GemmOperands& ops, const DmmaLaunch& L) {
+    const detail::FusedFamily& f = families_[fi];
+    const std::int64_t nseg = static_cast<std::int64_t>(f.seg_m.size());
+    if (nseg == 0) return;
+    using team_policy = Kokkos::TeamPolicy<execution_space>;
+    using member = typename team_policy::member_type;
+    const bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
+    const int nv = ops.nv, chunk = L.chunk, nchunk = (nv + chunk - 1) / chunk, wr = L.wr, nwarps = L.wr * L.wc;
+    const std::int64_t ld0 = ops.ldx, ld1 = ops.ldh, ld3 = ops.ldz;
+    const std::int64_t sb = fseg_begin_[fi], pb = fprob_begin_[fi];
+    auto a = a_, b = b_, c = c_;
+    auto bop = bop_, cop = cop_;
+    auto shape = shape_;
+    auto sptr = fseg_ptr_, sprob = fseg_prob_;
+    auto sm = fseg_m_;
+    team_policy pol(nseg * nchunk, host ? 1 : 32 * nwarps);
+    Kokkos::parallel_for(
+        "frach2::batched_fused_dmma", pol, KOKKOS_LAMBDA(const member& team) {
+          constexpr int MT = kDmmaRowTiles;
+#if defined(__CUDA_ARCH__)
+          constexpr int LANES = 1;
+          // (nwarps is read in both compilation passes: an extended lambda must capture the same variables)
+          const int w_first = team.team_rank() / 32, w_end = w_first < nwarps ? w_first + 1 : w_first;
+          const int lane0 = team.team_rank() % 32;
+#else
+          constexpr int LANES = 32;
+          const int w_first = 0, w_end = nwarps, lane0 = 0;
+#endif
+          const std::int64_t seg = sb + team.league_rank() / nchunk;
+          const int v0 = (team.league_rank() % nchunk) * chunk;
+          const int vc = nv - v0 < chunk ? nv - v0 : chunk;
+          const int m = sm(seg);
+          const std::int64_t p0 = pb + sptr(seg), p1 = pb + sptr(seg + 1);
+          const std::int64_t j0 = sprob(p0);
+          double* C = reinterpret_cast<double*>(c(j0));
+          const std::int64_t ldc = cop(j0) == 0 ? ld0 : cop(j0) == 3 ? ld3 : ld1;
+          for (int w = w_first; w < w_end; ++w) {
+            const int i0 = (w % wr) * 8 * MT, n0 = (w / wr) * 8 * NT;  // the warp's first row, vector (warp-uniform)
+            if (i0 >= m || n0 >= vc) continue;
+            double acc[MT][NT][LANES][2];
+            for (int r = 0; r < MT; ++r)
+              for (int cc = 0; cc < NT; ++cc)
+                for (int l = 0; l < LANES; ++l) acc[r][cc][l][0] = acc[r][cc][l][1] = 0.0;
+            // each lane's rows and vectors (clamped into the output: see above)
+            int row[MT][LANES], vec[NT][LANES], tq[LANES];
+            for (int l = 0; l < LANES; ++l) {
+              const int lane = lane0 + l, g = lane >> 2;
+              tq[l] = lane & 3;
+              for (int r = 0; r < MT; ++r) row[r][l] = i0 + 8 * r + g < m ? i0 + 8 * r + g : m - 1;
+              for (int cc = 0; cc < NT; ++cc) vec[cc][l] = n0 + 8 * cc + g < vc ? v0 + n0 + 8 * cc + g : v0 + vc - 1;
+            }
+            for (std::int64_t p = p0; p < p1; ++p) {
+              const std::int64_t j = sprob(p);
+              const int k = shape(j, 1), lda = shape(j, 2);
+              const bool tr = shape(j, 3) != 0;
+              const double* A = reinterpret_cast<const double*>(a(j));
+              const double* B = reinterpret_cast<const double*>(b(j));
+              const std::int64_t ldb = bop(j) == 0 ? ld0 : bop(j) == 3 ? ld3 : ld1;
+              // op(A)(i, q) at A[ia + q sa], B(q, v) at B[ib + q]
+              std::int64_t ia[MT][LANES], ib[NT][LANES];
+              const std::int64_t sa = tr ? 1 : lda;
+              for (int l = 0; l < LANES; ++l) {
+                for (int r = 0; r < MT; ++r) ia[r][l] = tr ? static_cast<std::int64_t>(row[r][l]) * lda : row[r][l];
+                for (int cc = 0; cc < NT; ++cc) ib[cc][l] = static_cast<std::int64_t>(vec[cc][l]) * ldb;
+              }
+              double fa[MT][LANES], fb[NT][LANES], ga[MT][LANES], gb[NT][LANES];
+              auto load = [&](int q0, double (&xa)[MT][LANES], double (&xb)[NT][LANES]) {
+                for (int l = 0; l < LANES; ++l) {
+                  const int q = q0 + tq[l];
+                  const bool in = q < k;
+                  const int qc = in ? q : k - 1;
+                  for (int r = 0; r < MT; ++r) {
+                    const double x = ldro(A + ia[r][l] + qc * sa);
+                    xa[r][l] = in ? x : 0.0;
+                  }
+                  for (int cc = 0; cc < NT; ++cc) xb[cc][l] = ldro(B + ib[cc][l] + qc);
+                }
+              };
+              load(0, fa, fb);
+              for (int q0 = 0; q0 < k; q0 += 8) {
+                if (q0 + 4 < k) load(q0 + 4, ga, gb);
+                for (int r = 0; r < MT; ++r)
+                  for (int cc = 0; cc < NT; ++cc) dmma884<LANES>(acc[r][cc], fa[r], fb[cc]);
+                if (q0 + 4 >= k) break;
+                if (q0 + 8 < k) load(q0 + 8, fa, fb);
+                for (int r = 0; r < MT; ++r)
+                  for (int cc = 0; cc < NT; ++cc) dmma884<LANES>(acc[r][cc], ga[r], gb[cc]);
+              }
+            }
+            for (int l = 0; l < LANES; ++l) {
+              const int lane = lane0 + l, g = lane >> 2;
+              for (int r = 0; r < MT; ++r) {
+                const int i = i0 + 8 * r + g;
+                if (i >= m) continue;
+                for (int cc = 0; cc < NT; ++cc)
+                  for (int e = 0; e < 2; ++e) {
+                    const int v = n0 + 8 * cc + 2 * tq[l] + e;
+                    if (v < vc) C[i + static_cast<std::int64_t>(v0 + v) * ldc] += acc[r][cc][l][e];
+                  }
+              }
+            }
+          }
+        });
+  }
+  void dmmaCall(std::size_t fi, const detail::GemmOperands& ops, const DmmaLaunch& L) {
+    if (L.nt == 2)
+      dmmaCall<2>(fi, ops, L);
+    else
+      dmmaCall<4>(fi, ops, L);
+  }
+
   // The fused kernel's device arrays (first apply): every family's segments and problems, concatenated.
   void uploadFamilies() {
     if (fseg_begin_.size() == families_.size() && !families_.empty()) return;
@@ -934,9 +1122,11 @@ class H2BatchedApply {
     const char* env = std::getenv("FRACH2_BATCHED_BACKEND");
     const std::string backend = env ? env : "auto";
     if (backend != "auto" && backend != "cublas" && backend != "kokkos" && backend != "reference" &&
-        backend != "fused" && backend != "rounds" && backend != "fused-mma" && backend != "auto-mma")
+        backend != "fused" && backend != "rounds" && backend != "fused-mma" && backend != "auto-mma" &&
+        backend != "dmma" && backend != "auto-dmma" && backend != "auto-dmma-nf")
       throw std::invalid_argument("FRACH2_BATCHED_BACKEND = \"" + backend +
-                                  "\": expected auto, auto-mma, cublas, kokkos, fused, fused-mma, rounds or reference");
+                                  "\": expected auto, auto-mma, auto-dmma, auto-dmma-nf, cublas, kokkos, fused, "
+                                  "fused-mma, dmma, rounds or reference");
     constexpr bool cuda =
 #if defined(KOKKOS_ENABLE_CUDA)
         std::is_same<execution_space, Kokkos::Cuda>::value;
@@ -944,7 +1134,8 @@ class H2BatchedApply {
         false;
 #endif
     constexpr bool host = Kokkos::SpaceAccessibility<Kokkos::HostSpace, memory_space>::accessible;
-    if ((backend == "cublas" || backend == "rounds" || backend == "auto-mma") && !cuda)
+    if ((backend == "cublas" || backend == "rounds" || backend == "auto-mma" || backend == "auto-dmma" ||
+         backend == "auto-dmma-nf") && !cuda)
       throw std::invalid_argument("FRACH2_BATCHED_BACKEND = " + backend +
                                   " needs Kokkos::Cuda (this apply runs on the host)");
     if (backend == "reference" && !host)
@@ -960,8 +1151,10 @@ class H2BatchedApply {
     }
     marshal(ops);
     const bool mma = backend == "fused-mma" || backend == "auto-mma";
-    const bool fuse_all = backend == "fused" || backend == "fused-mma";
-    const bool fuse_any = fuse_all || ((backend == "auto" || backend == "auto-mma") && cuda);
+    const bool dmma_all = backend == "dmma", dmma_multi = backend == "auto-dmma", dmma_nf = backend == "auto-dmma-nf";
+    const bool fuse_all = backend == "fused" || backend == "fused-mma" || dmma_all;
+    const bool auto_like = backend == "auto" || backend == "auto-mma" || dmma_multi || dmma_nf;
+    const bool fuse_any = fuse_all || (auto_like && cuda);
     if (fuse_any) uploadFamilies();
     Kokkos::fence();  // (the zeroing and the marshal kernel ran on Kokkos' stream)
     std::size_t skip_to = 0;  // calls below it ran in a fused family
@@ -972,10 +1165,26 @@ class H2BatchedApply {
       if (fuse_any) {  // the family starting at ci, fused if the backend takes it and the kernel can run it
         std::size_t fi = 0;
         while (fi < families_.size() && families_[fi].call_begin != ci) ++fi;
+        // (dmma: the register-direct tensor-core kernel for every family; auto-dmma: for the families that
+        // sum several problems per output -- coupling, upsweep, leaves and near field; auto-dmma-nf: for
+        // the leaves and near field only, the rest as auto)
+        DmmaLaunch dl;
+        if (fi < families_.size() &&
+            (dmma_all || (dmma_multi && families_[fi].max_problems > 1) ||
+             (dmma_nf && families_[fi].max_problems > 1 && families_[fi].m_max > kSmallGemm)) &&
+            dmmaLaunch(families_[fi], ops.nv, dl)) {
+          dmmaCall(fi, ops, dl);
+          skip_to = families_[fi].call_end;
+          if (timing_) {
+            Kokkos::fence();
+            call_seconds_[ci] += clock() - t0;
+          }
+          continue;
+        }
         FusedLaunch launch;
         // (auto: the families whose outputs sum several problems -- coupling, upsweep; one problem per
         // output, as in the leaf upsweep and the downsweep, leaves nothing to fuse: measured slower fused)
-        if (fi < families_.size() &&
+        if (fi < families_.size() && !dmma_all &&
             (fuse_all || (families_[fi].m_max <= kSmallGemm && families_[fi].max_problems > 1)) &&
             (mma ? fusedMmaLaunch(families_[fi], ops.nv, launch) : fusedLaunch(families_[fi], ops.nv, launch))) {
           if (mma)
@@ -991,7 +1200,7 @@ class H2BatchedApply {
         }
       }
       const bool small = backend == "kokkos" || fuse_all ||
-                         ((backend == "auto" || backend == "rounds") && call_max_[ci] <= kSmallGemm);
+                         ((backend == "auto" || dmma_multi || dmma_nf || backend == "rounds") && call_max_[ci] <= kSmallGemm);
       if (small || !cuda) {
         kokkosCall(ci, ops);
       } else {

@@ -53,9 +53,13 @@ double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<i
   // the fused kernel (every family's rounds in one launch, each output summed in registers: what the
   // GPU runs for the outputs of <= kSmallGemm rows; here every family, on teams of one thread, which
   // loop over passes of register tiles; fused-mma: the same with 8 x 8 tiles, as the tensor-core kernel
-  // stages and writes them, its 8 x 8 x 4 products as loops here)
-  // ("@5": FRACH2_FUSED_CHUNK = 5, teams of 5 vectors: several chunks per output, the last one partial)
-  for (const std::string backend : {"reference", "kokkos", "fused", "fused-mma", "fused@5", "fused-mma@5"})
+  // stages and writes them, its 8 x 8 x 4 products as loops here; dmma: the register-direct tensor-core
+  // kernel, every lane's fragment loads and writes as on the device, the m8n8k4 product from the
+  // fragments by the PTX layout: only the mma instruction is device-only)
+  // ("@5": FRACH2_FUSED_CHUNK = 5, teams of 5 vectors: several chunks per output, the last one partial;
+  // "dmma@20": 20 vectors a team, 8-vector tiles of which the last partial)
+  for (const std::string backend :
+       {"reference", "kokkos", "fused", "fused-mma", "fused@5", "fused-mma@5", "dmma", "dmma@5", "dmma@20"})
   for (int nv : nvs) {
     const std::size_t at = backend.find('@');
     setenv("FRACH2_BATCHED_BACKEND", backend.substr(0, at).c_str(), 1);
@@ -267,7 +271,7 @@ TEST(CoreH2BatchedApply, ColumnSubviewsAndBadInput) {
   EXPECT_THROW(batched.multiplyClusterOrder(Xbad, Zb), std::invalid_argument);
   EXPECT_THROW(batched.multiplyClusterOrder(Xcopy, Zbad), std::invalid_argument);
   // A backend that does not exist, or one this space cannot run: named.
-  for (const char* b : {"cuBLAS", "cublas", "rounds", "auto-mma"}) {
+  for (const char* b : {"cuBLAS", "cublas", "rounds", "auto-mma", "auto-dmma", "auto-dmma-nf"}) {
     setenv("FRACH2_BATCHED_BACKEND", b, 1);
     try {
       batched.multiplyClusterOrder(Xcopy, Zb);
