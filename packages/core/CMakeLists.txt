@@ -148,6 +148,9 @@ if(FRACH2_ENABLE_TESTS)
   frach2_add_gtest(core_hierarchical_factorization SOURCES test/core_hierarchical_factorization.cpp
                    LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
   frach2_compress_target_options(core_hierarchical_factorization)
+  frach2_add_gtest(core_skeleton_factorization SOURCES test/core_skeleton_factorization.cpp
+                   LIBS ${FRACH2_CORE_TEST_LIBS} LABELS core)
+  frach2_compress_target_options(core_skeleton_factorization)
 endif()
 if(FRACH2_ENABLE_BENCHMARKS AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_compress.cpp)
   add_executable(frach2_bench_compress bench/bench_compress.cpp)

@@ -19,6 +19,8 @@
 //            and with the hierarchical factorization (FracH2_HierarchicalFactorization.hpp) at each
 //            tolerance, with and without its compensation, built from K recompressed to --factor-eps
 //            (1e-6), ranks up to --max-rank (128); construction and CG seconds, iterations, memory
+//   --skeleton T1,T2,..: the same with the strong skeletonization factorization
+//            (FracH2_SkeletonFactorization.hpp) at each tolerance, from the same recompressed K
 //   (FRACH2_HOST_THREADS=1 in the environment: the one-thread apply, for the comparison)
 //
 // Uniform grid of N points (1D: N points; 2D: sqrt(N)^2) on [-L, L]^d, the DD kernel with
@@ -44,6 +46,7 @@
 #include "FracH2_H2Compress.hpp"
 #include "FracH2_HierarchicalFactorization.hpp"
 #include "FracH2_Hyperpower.hpp"
+#include "FracH2_SkeletonFactorization.hpp"
 #include "core_test_utils.hpp"
 
 using namespace frach2;
@@ -190,6 +193,7 @@ int main(int argc, char** argv) {
   std::string csv;
   bool rates = false, rates_only = false, only_fixed = false;
   std::vector<double> hier_tols;
+  std::vector<double> skel_tols;
   int hier_max_rank = 128;
   double factor_eps = 1e-6;
   int diag_maxit = 100000;
@@ -225,11 +229,12 @@ int main(int argc, char** argv) {
     else if (a == "--rates-only") rates = rates_only = true;
     else if (a == "--factor-eps") factor_eps = std::stod(next());
     else if (a == "--max-rank") hier_max_rank = std::stoi(next());
-    else if (a == "--hierarchical") {
+    else if (a == "--hierarchical" || a == "--skeleton") {
+      auto& dst = a == "--skeleton" ? skel_tols : hier_tols;
       std::string v = next();
       for (std::size_t b = 0; b < v.size();) {
         const std::size_t e = std::min(v.find(',', b), v.size());
-        hier_tols.push_back(std::stod(v.substr(b, e - b)));
+        dst.push_back(std::stod(v.substr(b, e - b)));
         b = e + 1;
       }
     }
@@ -277,7 +282,7 @@ int main(int argc, char** argv) {
     auto diagPrec = [&](const MV& x, const MV& y) {
       for (std::int64_t i = 0; i < n; ++i) y(i, 0) = x(i, 0) / diag;
     };
-    if (!hier_tols.empty()) {
+    if (!hier_tols.empty() || !skel_tols.empty()) {
       const detail::LeafBlockScaling<Kokkos::DefaultHostExecutionSpace::device_type> D(K, -vol, 0.0, "block Jacobi");
       MV t1("t1", n, 1);
       auto bj = [&](const MV& x, const MV& y) {
@@ -295,6 +300,26 @@ int main(int argc, char** argv) {
       tc = now();
       const auto Kf = factor_eps > eps ? compress(K, cf) : K;
       const double tcomp = now() - tc;
+      for (double tol : skel_tols) {
+        SkeletonFactorizationParams sp;
+        sp.tolerance = tol;
+        tc = now();
+        const SkeletonFactorization<Kokkos::DefaultHostExecutionSpace::device_type> F(Kf, -vol, 0.0, sp);
+        const double tf = now() - tc;
+        tc = now();
+        const int itF = cg(n, op, [&](const MV& x, const MV& y) { F.applyClusterOrder(x, y); }, cgtol, 100000, nullptr);
+        const double sF = now() - tc;
+        const auto& fs = F.stats();
+        std::printf("  skeleton factorization, tolerance %g: construction %.2f s (weights %.2f, skeletons %.2f, "
+                    "elimination %.2f, assembly %.2f; recompression to %g: %.2f s), CG %d iterations, %.2f s, %.1f MB, "
+                    "root %lld, fill blocks %lld, repaired %d; max skeleton per level",
+                    tol, tf, fs.seconds_weights, fs.seconds_skeletons, fs.seconds_elimination, fs.seconds_assembly,
+                    factor_eps, tcomp, itF, sF, fs.bytes / 1e6, (long long)fs.root_unknowns, (long long)fs.fill_blocks,
+                    fs.repaired_pivots);
+        for (int r : fs.max_skeleton_per_level) std::printf(" %d", r);
+        std::printf("\n");
+        std::fflush(stdout);
+      }
       for (int comp = 1; comp >= 0; --comp)
         for (double tol : hier_tols) {
           HierarchicalFactorizationParams fp;
