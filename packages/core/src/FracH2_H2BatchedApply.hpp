@@ -1015,6 +1015,9 @@ class H2BatchedApply {
           for (int w = w_first; w < w_end; ++w) {
             const int i0 = (w % wr) * 8 * MT, n0 = (w / wr) * 8 * NT;  // the warp's first row, vector (warp-uniform)
             if (i0 >= m || n0 >= vc) continue;
+            // the row / vector tiles that hold outputs (warp-uniform): the others are neither loaded nor multiplied
+            const int mtu = (m - i0 + 7) / 8 < MT ? (m - i0 + 7) / 8 : MT;
+            const int ntu = (vc - n0 + 7) / 8 < NT ? (vc - n0 + 7) / 8 : NT;
             double acc[MT][NT][LANES][2];
             for (int r = 0; r < MT; ++r)
               for (int cc = 0; cc < NT; ++cc)
@@ -1047,22 +1050,26 @@ class H2BatchedApply {
                   const int q = q0 + tq[l];
                   const bool in = q < k;
                   const int qc = in ? q : k - 1;
-                  for (int r = 0; r < MT; ++r) {
-                    const double x = ldro(A + ia[r][l] + qc * sa);
-                    xa[r][l] = in ? x : 0.0;
-                  }
-                  for (int cc = 0; cc < NT; ++cc) xb[cc][l] = ldro(B + ib[cc][l] + qc);
+                  for (int r = 0; r < MT; ++r)
+                    if (r < mtu) {
+                      const double x = ldro(A + ia[r][l] + qc * sa);
+                      xa[r][l] = in ? x : 0.0;
+                    }
+                  for (int cc = 0; cc < NT; ++cc)
+                    if (cc < ntu) xb[cc][l] = ldro(B + ib[cc][l] + qc);
                 }
               };
               load(0, fa, fb);
               for (int q0 = 0; q0 < k; q0 += 8) {
                 if (q0 + 4 < k) load(q0 + 4, ga, gb);
                 for (int r = 0; r < MT; ++r)
-                  for (int cc = 0; cc < NT; ++cc) dmma884<LANES>(acc[r][cc], fa[r], fb[cc]);
+                  for (int cc = 0; cc < NT; ++cc)
+                    if (r < mtu && cc < ntu) dmma884<LANES>(acc[r][cc], fa[r], fb[cc]);
                 if (q0 + 4 >= k) break;
                 if (q0 + 8 < k) load(q0 + 8, fa, fb);
                 for (int r = 0; r < MT; ++r)
-                  for (int cc = 0; cc < NT; ++cc) dmma884<LANES>(acc[r][cc], ga[r], gb[cc]);
+                  for (int cc = 0; cc < NT; ++cc)
+                    if (r < mtu && cc < ntu) dmma884<LANES>(acc[r][cc], ga[r], gb[cc]);
               }
             }
             for (int l = 0; l < LANES; ++l) {
