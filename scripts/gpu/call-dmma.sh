@@ -6,15 +6,18 @@
 #   .gpu/prebuilt-dmma/before/frach2_h2_gpu_check   d939be0 (auto = fused SIMT kernel for coupling + upsweep,
 #                                                   rounds / cuBLAS for the rest; never measured before)
 #   .gpu/prebuilt-dmma/after/frach2_h2_gpu_check    + the dmma kernel (backends dmma, auto-dmma, auto-dmma-nf)
+# First the DMMA fragment layout probe (packages/core/gpu/dmma_layout_probe.cu, nvcc there, one warp).
 # Steps (run-prepared.sh's batched256 (N = 65,536, every device result against the host's build, tol
 # 1e-12), batched1m (2^20, with the fenced phase profile) and batched2m (2^21)):
 #   before   the before binary, FRACH2_BATCHED_BACKENDS=$BEFORE_BACKENDS (default auto,rounds)
 #   after    the after binary, $AFTER_BACKENDS (default auto,auto-dmma-nf,auto-dmma,dmma,auto-dmma@32)
+#   nt2      the after binary with FRACH2_DMMA_NT=2 (16 vectors a warp), $NT2_BACKENDS (default
+#            auto-dmma-nf,auto-dmma), batched1m only
 #   ncu      Nsight Compute on the after binary, auto-dmma-nf, 2^20: the dmma kernel's 64-vector launch
 #            (speed of light, compute and memory workload, occupancy, launch statistics), at most 150 s;
 #            NCU=0 skips it
 #   sass     cuobjdump's listing of the dmma kernels ($OUT/sass-dmma.txt), instruction counts in the summary
-# Logs: $OUT/<step>.tar.gz (run-prepared's per-part logs and summary), $OUT/ncu.txt, $OUT/summary.txt
+# Logs (7 files): $OUT/<step>.tar.gz (run-prepared's per-part logs and summary), $OUT/ncu.txt, $OUT/summary.txt
 # (the SUMMARY / vs host / phase lines).
 #   run(command="bash scripts/gpu/call-dmma.sh", carry=[".gpu/prebuilt-dmma"], timeout_s=600)
 set -u
@@ -25,19 +28,28 @@ work=/tmp/call-dmma
 export PATH="$PATH:/usr/local/cuda/bin$(for d in /opt/nvidia/nsight-compute/*/; do printf ':%s' "${d%/}"; done 2>/dev/null)"
 mkdir -p "$out" "$work"
 nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=csv,noheader | tee -a "$out/summary.txt"
+# the DMMA fragment layout the kernel assumes (packages/core/gpu/dmma_layout_probe.cu), a few seconds
+if nvcc -arch=sm_90 -o /tmp/dmma_layout_probe "$repo/packages/core/gpu/dmma_layout_probe.cu" > /tmp/dmma_probe_build.txt 2>&1; then
+  echo "dmma layout probe: $(/tmp/dmma_layout_probe 2>&1)" | tee -a "$out/summary.txt"
+else
+  echo "dmma layout probe: nvcc failed: $(tail -2 /tmp/dmma_probe_build.txt)" | tee -a "$out/summary.txt"
+fi
 for d in before after; do echo "$d: $(head -1 "$repo/.gpu/prebuilt-dmma/$d/BUILT.txt" 2>/dev/null)" | tee -a "$out/summary.txt"; done
-step() {  # name, prebuilt dir, backends
-  local name=$1 pre=$2 backends=$3 t0
+step() {  # name, prebuilt dir, backends[, parts (default batched256 batched1m batched2m)]
+  local name=$1 pre=$2 backends=$3 parts=${4:-batched256 batched1m batched2m} t0
   t0=$(date +%s)
   mkdir -p "$work/$name"
+  # shellcheck disable=SC2086
   OUT="$work/$name" FRACH2_BATCHED_BACKENDS=$backends FRACH2_PREBUILT="$pre" \
-    bash "$here/run-prepared.sh" batched256 batched1m batched2m > "$work/$name/stdout.txt" 2>&1
+    bash "$here/run-prepared.sh" $parts > "$work/$name/stdout.txt" 2>&1
   tar -czf "$out/$name.tar.gz" -C "$work" "$name"
   echo "== $name: $(( $(date +%s) - t0 )) s" | tee -a "$out/summary.txt"
   grep -h -E 'SUMMARY|vs host|phases|FAILED|rc [1-9]' "$work/$name"/*.log 2>/dev/null | sed "s/^/$name: /" | tee -a "$out/summary.txt"
 }
 step before "$repo/.gpu/prebuilt-dmma/before" "${BEFORE_BACKENDS:-auto,rounds}"
 step after "$repo/.gpu/prebuilt-dmma/after" "${AFTER_BACKENDS:-auto,auto-dmma-nf,auto-dmma,dmma,auto-dmma@32}"
+# 16 vectors a warp at every chunk (FRACH2_DMMA_NT = 2: twice the warps a team, 122 instead of 164 registers), 2^20 only
+FRACH2_DMMA_NT=2 step nt2 "$repo/.gpu/prebuilt-dmma/after" "${NT2_BACKENDS:-auto-dmma-nf,auto-dmma}" batched1m
 # the dmma kernels' SASS (DMMA and load instructions counted; the whole listing in $OUT/sass-dmma.txt)
 if command -v cuobjdump > /dev/null; then
   cuobjdump -sass "$repo/.gpu/prebuilt-dmma/after/frach2_h2_gpu_check" 2>/dev/null |

@@ -926,7 +926,11 @@ class H2BatchedApply {
     const int wr = (f.m_max + 8 * kDmmaRowTiles - 1) / (8 * kDmmaRowTiles);
     if (wr > kDmmaMaxWarps) return false;
     int chunk = std::min(nv, maxChunk());
-    const int nt = chunk <= 16 ? 2 : 4;
+    // (FRACH2_DMMA_NT = 2 or 4 forces the 8-vector tiles a warp, for measurements: 2 at 64 vectors gives
+    // teams of twice the warps at 122 instead of 164 registers)
+    const char* ne = std::getenv("FRACH2_DMMA_NT");
+    const int nforce = ne ? std::atoi(ne) : 0;
+    const int nt = nforce == 2 || nforce == 4 ? nforce : chunk <= 16 ? 2 : 4;
     int wc = (chunk + 8 * nt - 1) / (8 * nt);
     while (wc > 1 && wr * wc > kDmmaMaxWarps) --wc;
     chunk = std::min(chunk, wc * 8 * nt);
@@ -946,7 +950,9 @@ class H2BatchedApply {
                  : "+d"(c[0][0]), "+d"(c[0][1])
                  : "d"(a[0]), "d"(b[0]));
 #else  // (no DMMA: the same product through shuffles)
-    const int lane = threadIdx.x % 32, g = lane >> 2, tq = lane & 3;
+    // (the lane from the linear thread index: Kokkos' teams are blockDim = (vector length 1, team size))
+    const int lane = static_cast<int>(threadIdx.x + blockDim.x * (threadIdx.y + blockDim.y * threadIdx.z)) % 32;
+    const int g = lane >> 2, tq = lane & 3;
     for (int t = 0; t < 4; ++t) {
       const double at = __shfl_sync(0xffffffffu, a[0], 4 * g + t);
       const double b0 = __shfl_sync(0xffffffffu, b[0], 4 * (2 * tq) + t);

@@ -57,13 +57,15 @@ double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<i
   // kernel, every lane's fragment loads and writes as on the device, the m8n8k4 product from the
   // fragments by the PTX layout: only the mma instruction is device-only)
   // ("@5": FRACH2_FUSED_CHUNK = 5, teams of 5 vectors: several chunks per output, the last one partial;
-  // "dmma@20": 20 vectors a team, 8-vector tiles of which the last partial)
+  // "dmma@20": 20 vectors a team, 8-vector tiles of which the last partial; "dmma%2": FRACH2_DMMA_NT = 2,
+  // 16 vectors a warp at every chunk: up to 4 warps over the vectors)
   for (const std::string backend :
-       {"reference", "kokkos", "fused", "fused-mma", "fused@5", "fused-mma@5", "dmma", "dmma@5", "dmma@20"})
+       {"reference", "kokkos", "fused", "fused-mma", "fused@5", "fused-mma@5", "dmma", "dmma@5", "dmma@20", "dmma%2"})
   for (int nv : nvs) {
-    const std::size_t at = backend.find('@');
-    setenv("FRACH2_BATCHED_BACKEND", backend.substr(0, at).c_str(), 1);
+    const std::size_t at = backend.find('@'), pc = backend.find('%');
+    setenv("FRACH2_BATCHED_BACKEND", backend.substr(0, std::min(at, pc)).c_str(), 1);
     if (at != std::string::npos) setenv("FRACH2_FUSED_CHUNK", backend.substr(at + 1).c_str(), 1);
+    if (pc != std::string::npos) setenv("FRACH2_DMMA_NT", backend.substr(pc + 1).c_str(), 1);
     MV Xc = randomMV(A.numRows(), nv, 17 + nv), Zb("Zb", A.numRows(), nv), Zk("Zk", A.numRows(), nv);
     Kokkos::deep_copy(Zb, std::numeric_limits<double>::quiet_NaN());
     batched.multiplyClusterOrder(Xc, Zb);
@@ -75,6 +77,7 @@ double compareEngines(const H2Matrix<Device>& A, const char* what, std::vector<i
                 backend.c_str(), nv, d, (long long)batched.numProblems(), (long long)batched.numCalls(), groups);
     unsetenv("FRACH2_BATCHED_BACKEND");
     unsetenv("FRACH2_FUSED_CHUNK");
+    unsetenv("FRACH2_DMMA_NT");
     worst = std::max(worst, std::isfinite(d) ? d : std::numeric_limits<double>::infinity());
   }
   return worst;
