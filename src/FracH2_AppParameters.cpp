@@ -194,7 +194,8 @@ std::vector<ParamSpec> makeSpecs() {
   add("Case 2 steady/Solver", T::String, "CG",
       "Belos solver (Belos::SolverFactory name) for -A U = -q");
   add("Case 2 steady/Preconditioner", T::String, "Automatic",
-      "Preconditioner: Automatic (Block Jacobi or the approximate inverse, whichever is predicted "
+      "Preconditioner: Automatic (Block Jacobi, the circulant on a full grid, the skeleton factorization or the "
+      "approximate inverse, whichever is predicted "
       "to reach the answers of 'Number of solves' CG solves sooner, from a probe of a few CG "
       "iterations and timed applies; the summary's 'preconditioner choice' row says which and "
       "why; CG only), None, Diagonal (point Jacobi), Block Jacobi (exact inverses of the "
@@ -203,13 +204,15 @@ std::vector<ParamSpec> makeSpecs() {
       "with Operator/Type = Dense it is built from an H2 matrix of the same kernel with the "
       "Operator/H2 parameters), Hierarchical factorization (-A + sigma I ~ L L^T on the cluster tree, "
       "built from O(rank) products per level: far cheaper to build than the approximate inverse, sublist "
-      "'Hierarchical factorization'; benchmarks/inverse.md), Ifpack2 (Ifpack2's 'Ifpack2 type' on -A's near field as a Tpetra::CrsMatrix, "
+      "'Hierarchical factorization'; benchmarks/inverse.md), Skeleton factorization (-A + sigma I ~ F F^T by "
+      "strong recursive skeletonization on the H2 matrix's own trees: no products, a few CG iterations; "
+      "ahead of Block Jacobi for one solve at Nx = 161 and at 513 except alpha = 1.1, sublist 'Skeleton factorization'), Ifpack2 (Ifpack2's 'Ifpack2 type' on -A's near field as a Tpetra::CrsMatrix, "
       "sublist 'Ifpack2'), MueLu (algebraic multigrid on the near field, sublist 'MueLu') or Circulant "
       "(Strang's or T. Chan's circulant of -A applied by FFT, 'Circulant type' and 'Circulant size': "
       "Discretization/Particles = Grid only, a uniform grid of equal volumes; with any Operator/Type; "
       "fewer CG iterations than Block Jacobi: benchmarks/circulant.md)")
       .choices = {"Automatic", "None", "Diagonal", "Block Jacobi", "Approximate inverse", "Hierarchical factorization",
-                  "Ifpack2", "MueLu", "Circulant"};
+                  "Skeleton factorization", "Ifpack2", "MueLu", "Circulant"};
   range(add("Case 2 steady/Number of solves", T::Int, "1",
             "Preconditioner = Automatic: the number of solves with this matrix the choice is made "
             "for (the approximate inverse's construction pays off over many right-hand sides)"),
@@ -219,6 +222,8 @@ std::vector<ParamSpec> makeSpecs() {
                  *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
   addLibraryList("Case 2 steady/Hierarchical factorization/",
                  *HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
+  addLibraryList("Case 2 steady/Skeleton factorization/",
+                 *SkeletonFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());
   range(add("Case 2 steady/Block size", T::Int, "256",
             "Block Jacobi: maximum points per block (leaf size of the k-d tree that defines the blocks)"),
         1, false, 100000, false);

@@ -166,6 +166,7 @@ struct ProblemContext {
   JsonObject& js;
   JsonObject& timings;
   Clock::time_point& t0;
+  double operatorSeconds = 0;  ///< the operator's construction (Automatic's skeleton factorization model)
 };
 
 /// Case 1 transient (paper §5.1): from the fundamental solution at t0 to tf, the L1 error (21).
@@ -350,6 +351,7 @@ void runCase2Steady(const ProblemContext& ctx) {
   FractionalSystem sys;
   sys.A = Teuchos::rcp_dynamic_cast<const DistOp>(op.A);
   sys.negA = negA;
+  sys.operatorSeconds = ctx.operatorSeconds;
   Teuchos::ParameterList lp;
   {
     Teuchos::ParameterList h2List(p.sublist("Operator").sublist("H2"));
@@ -367,6 +369,7 @@ void runCase2Steady(const ProblemContext& ctx) {
     lp.set("Ifpack2 type", c.get<std::string>("Ifpack2 type"));
     lp.set("Approximate inverse", c.sublist("Approximate inverse"));
     lp.set("Hierarchical factorization", c.sublist("Hierarchical factorization"));
+    lp.set("Skeleton factorization", c.sublist("Skeleton factorization"));
     for (const char* sub : {"Ifpack2", "MueLu"})
       if (c.isSublist(sub)) lp.set(sub, c.sublist(sub));
   }
@@ -418,6 +421,12 @@ void runCase2Steady(const ProblemContext& ctx) {
           .set("circulant_condition_estimate", choice.circulant_condition_estimate)
           .set("circulant_probe_iterations", static_cast<long long>(choice.circulant_probe_iterations))
           .set("circulant_probe_stopped", choice.circulant_probe_stopped);
+    jc.set("skeleton_considered", choice.skeleton_considered);
+    if (choice.skeleton_considered)
+      jc.set("skeleton_predicted_seconds", choice.skeletonTotal())
+          .set("skeleton_predicted_construction_seconds", choice.skeleton_construction_seconds)
+          .set("skeleton_predicted_iterations", static_cast<long long>(choice.skeleton_iterations))
+          .set("skeleton_predicted_iteration_seconds", choice.skeleton_iteration_seconds);
     else
       jc.set("circulant_note", choice.circulant_note);
     table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
@@ -534,6 +543,36 @@ void runCase2Steady(const ProblemContext& ctx) {
                                                 fmt(fs.seconds_algebra, 3) + " s; setup with the operator's recompression " +
                                                 fmt(sys.preconditionerSeconds, 4) + " s), " + fmt(fs.bytes / 1e6, 4) +
                                                 " MB");
+  }
+  if (pcName == "Skeleton factorization") {
+    const auto& fs = sys.skeletonFactorization->stats();
+    int smax = 0;
+    std::string skel;
+    for (std::size_t l = 0; l < fs.max_skeleton_per_level.size(); ++l) {
+      smax = std::max(smax, fs.max_skeleton_per_level[l]);
+      skel += (l ? " " : "") + std::to_string(fs.max_skeleton_per_level[l]);
+    }
+    timings.set("skeleton_factorization", fs.seconds_total);
+    js.object("skeleton_factorization")
+        .set("seconds", fs.seconds_total)
+        .set("setup_seconds", sys.preconditionerSeconds)
+        .set("bytes", static_cast<long long>(fs.bytes))
+        .set("max_skeleton", static_cast<long long>(smax))
+        .set("max_skeleton_per_level", skel)
+        .set("root_unknowns", static_cast<long long>(fs.root_unknowns))
+        .set("fill_blocks", static_cast<long long>(fs.fill_blocks))
+        .set("repaired_pivots", static_cast<long long>(fs.repaired_pivots));
+    table.row("skeleton factorization", "largest skeleton per level " + skel + ", root " +
+                                            std::to_string(fs.root_unknowns) + " unknowns, " + fmt(fs.seconds_total, 4) +
+                                            " s (weights " + fmt(fs.seconds_weights, 3) + " s, skeletons " +
+                                            fmt(fs.seconds_skeletons, 3) + " s, elimination " +
+                                            fmt(fs.seconds_elimination, 3) + " s, assembly " +
+                                            fmt(fs.seconds_assembly, 3) + " s; setup with the operator's recompression " +
+                                            fmt(sys.preconditionerSeconds, 4) + " s), " + fmt(fs.bytes / 1e6, 4) +
+                                            " MB" +
+                                            (fs.repaired_pivots ? ", " + std::to_string(fs.repaired_pivots) +
+                                                                      " pivot block(s) made positive definite"
+                                                                : std::string()));
   }
   if (sys.preconditionerSourceSeconds > 0)
     table.row("preconditioner's H2 operator", "built for the preconditioner (Operator/H2), " +
@@ -729,7 +768,8 @@ RunOutput runProblem(const Teuchos::ParameterList& p, const Teuchos::RCP<const T
   const std::int64_t origin = nearestToOrigin(disc);
 
   t0 = Clock::now();
-  const ProblemContext ctx{p, comm, progressOut, root, problem, disc, N, rowMap, op, A, origin, table, js, timings, t0};
+  const ProblemContext ctx{p, comm, progressOut, root, problem, disc, N, rowMap, op, A, origin, table, js, timings, t0,
+                           tOperator};
   if (problem == "Case 1 transient")
     runCase1Transient(ctx);
   else if (problem == "Case 2 transient")

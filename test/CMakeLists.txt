@@ -53,6 +53,7 @@ if(FRACH2_ENABLE_MPI_TESTS)
   foreach(np 2 3)
     foreach(case "compression|Block Jacobi" "block-jacobi|Block Jacobi" "near-field|Ifpack2"
                  "inverse|Approximate inverse" "hierarchical-factorization|Hierarchical factorization"
+                 "skeleton-factorization|Skeleton factorization"
                  "solve|Block Jacobi" "output|Block Jacobi")
       string(REPLACE "|" ";" parts "${case}")
       list(GET parts 0 stage)
@@ -140,6 +141,10 @@ frach2_xml_run(case2-steady NAME case2-steady-inverse-device-library
 frach2_xml_run(case2-steady NAME case2-steady-hierarchical-factorization
                SETS "Discretization/Nx=41|Operator/Type=H2|Case 2 steady/Preconditioner=Hierarchical factorization"
                EXPECT "u_origin=-0.214082|hierarchical_factorization.capped_blocks=0|converged=ON")
+# ... and the skeleton factorization: u(0) of the dense solve, no pivot block repaired.
+frach2_xml_run(case2-steady NAME case2-steady-skeleton-factorization
+               SETS "Discretization/Nx=41|Operator/Type=H2|Case 2 steady/Preconditioner=Skeleton factorization"
+               EXPECT "u_origin=-0.214082|skeleton_factorization.repaired_pivots=0|converged=ON")
 # Operator/H2/Compression weights: the QR and the Gram weights (Auto's choice at this eps, 1e-6)
 # give the same run to 9 digits of u(0), and the summary says which ran.
 frach2_xml_run(case1-transient NAME case1-transient-weights

@@ -1,7 +1,8 @@
 // FracH2_SkeletonFactorization.hpp -- a strong recursive skeletonization factorization of the
 // SPD matrix At = scale K + sigma I on K's own cluster tree and block tree: an approximate
-// Cholesky factorization At ~ F F^T, built bottom-up in O(N) from K's H^2 data alone (no
-// products, no samples), whose inverse F^{-T} F^{-1} preconditions CG.
+// Cholesky factorization At ~ F F^T, built bottom-up from K's H^2 data alone (no products, no
+// samples; O(N) for bounded skeletons, measured N^1.3 from N = 25,921 to 263,169 where they grow
+// with the depth: benchmarks/inverse.md session 13), whose inverse F^{-T} F^{-1} preconditions CG.
 //
 //   SkeletonFactorization<Device> F(K, scale, sigma, params);   // host execution spaces
 //   F.applyClusterOrder(X, Y);   // Y = (F F^T)^{-1} X, cluster order (apply(): input order)
@@ -66,7 +67,7 @@ namespace frach2 {
 struct SkeletonFactorizationParams {
   /// Far-field directions of a cluster at or below this fraction of At's largest diagonal entry
   /// are dropped (in (0, 1)): smaller gives larger skeletons and fewer CG iterations.
-  double tolerance = 1e-5;
+  double tolerance = 1e-4;
 };
 
 template <class Device>

@@ -15,8 +15,9 @@
 ///   "H2" sublist:   H2Operator::getValidParameters(), with the steady solve's accuracy as the
 ///                   default here (Chebyshev points 14, Compression tolerance 1e-10: the steady
 ///                   solve amplifies the operator's error ~1e5, ARCHITECTURE.md §9 "Accuracy");
-///   "Preconditioner": "Automatic" (default: Block Jacobi or the approximate inverse, whichever
-///                   is predicted to reach the answers of "Number of solves" (1) CG solves to
+///   "Preconditioner": "Automatic" (default: Block Jacobi, the circulant, the skeleton
+///                   factorization ("Consider skeleton factorization", true) or the approximate
+///                   inverse, whichever is predicted to reach the answers of "Number of solves" (1) CG solves to
 ///                   "Convergence tolerance" (1e-10) sooner; sys.choice says which and why:
 ///                   FracH2_PreconditionerChoice.hpp), "Approximate inverse" (the hyperpower H2
 ///                   inverse of -A + sigma I), "Block Jacobi", "Ifpack2" ("Ifpack2 type", sublist
@@ -24,6 +25,9 @@
 ///                   Tpetra::CrsMatrix (nearFieldMatrix, "Near field drop tolerance"),
 ///                   "Hierarchical factorization" (-A + sigma I ~ L L^T on the cluster tree,
 ///                   sublist "Hierarchical factorization": HierarchicalFactorizationOperator),
+///                   "Skeleton factorization" (-A + sigma I ~ F F^T by strong recursive
+///                   skeletonization on the H2 matrix's own trees, no products: sublist
+///                   "Skeleton factorization": SkeletonFactorizationOperator),
 ///                   "Circulant" (Strang's or T. Chan's circulant of -A by FFT, uniform grids
 ///                   of equal volumes only: CirculantPreconditioner, "Circulant type",
 ///                   "Circulant size"), "Diagonal" or "None";
@@ -41,6 +45,7 @@
 #include "FracH2_ApproximateInverse_decl.hpp"
 #include "FracH2_GridFFTOperator_decl.hpp"
 #include "FracH2_HierarchicalFactorizationOperator_decl.hpp"
+#include "FracH2_SkeletonFactorizationOperator_decl.hpp"
 #include "FracH2_DistributedH2Operator_decl.hpp"
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_H2Stats.hpp"
@@ -68,6 +73,9 @@ struct FractionalSystem {
   using factorization_operator_type = HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
   /// the same, when it is the hierarchical factorization (its description, seconds, memory)
   Teuchos::RCP<const factorization_operator_type> hierarchicalFactorization;
+  using skeleton_operator_type = SkeletonFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  /// the same, when it is the skeleton factorization (its description, seconds, memory)
+  Teuchos::RCP<const skeleton_operator_type> skeletonFactorization;
   double operatorSeconds = 0;        ///< construction (and compression) of A
   double preconditionerSeconds = 0;  ///< initialize + compute of the preconditioner
   double operatorSampledError = 0;   ///< ||A - A_exact|| / ||A_exact|| measured on 64 sampled rows
@@ -155,6 +163,15 @@ Teuchos::RCP<const HierarchicalFactorizationOperator<Scalar, LocalOrdinal, Globa
 createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A,
                                 const ParticleSet& particles, double alpha, double smoothingLength, const H2Params& h2,
                                 const Teuchos::ParameterList& list);
+
+/// The strong skeletonization factorization -A + sigma I ~ F F^T (SkeletonFactorizationOperator: the
+/// "Skeleton factorization" list, validated) from A's matrix (several ranks: wholeMatrixForInverse),
+/// recompressed to its "Operator tolerance" where that is > 0, applied as (F F^T)^{-1} on A's map.  Uniform volumes only (else
+/// std::invalid_argument naming them).  Collective.
+Teuchos::RCP<const SkeletonFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>>
+createSkeletonFactorization(const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A,
+                            const ParticleSet& particles, double alpha, double smoothingLength, const H2Params& h2,
+                            const Teuchos::ParameterList& list);
 
 /// The warnings an approximate inverse's statistics call for (FractionalSystem::warnings' wording).
 std::vector<std::string> inverseWarnings(const HyperpowerStats& stats);

@@ -90,6 +90,31 @@ int cgIterationsAboveOutliers(const Eigen::VectorXd& ritz, double tol) {
 
 }  // namespace
 
+void considerSkeletonFactorization(PreconditionerChoice& c, double operatorBuildSeconds, int ranks,
+                                   double cgTolerance) {
+  if (!(operatorBuildSeconds >= 0) || ranks < 1 || !(cgTolerance > 0 && cgTolerance < 1))
+    throw std::invalid_argument("considerSkeletonFactorization: expected a build time >= 0, ranks >= 1 and a CG "
+                                "tolerance in (0, 1)");
+  c.skeleton_considered = true;
+  c.skeleton_construction_seconds = kSkeletonConstructionRatio * operatorBuildSeconds * ranks;
+  c.skeleton_iterations = static_cast<int>(
+      std::ceil(kSkeletonIterations * std::log(2.0 / cgTolerance) / std::log(2.0 / 1e-10)));
+  c.skeleton_iteration_seconds = kSkeletonIterationRatio * c.bj_iteration_seconds;
+  const double best = c.choice == "Circulant"             ? c.circulantTotal()
+                      : c.choice == "Approximate inverse" ? c.inverseTotal()
+                                                          : c.blockJacobiTotal();
+  std::ostringstream os;
+  os << "skeleton factorization " << c.skeletonTotal() << " s (construction ~" << c.skeleton_construction_seconds
+     << " s, " << kSkeletonConstructionRatio << " x the operator's build" << (ranks > 1 ? " x ranks" : "") << ", "
+     << c.skeleton_iterations << " CG iterations x " << c.skeleton_iteration_seconds * 1e3 << " ms)";
+  if (c.skeletonTotal() < best) {
+    c.reason = os.str() + " against " + c.choice + "'s " + std::to_string(best) + " s; " + c.reason;
+    c.choice = "Skeleton factorization";
+  } else {
+    c.reason += "; " + os.str();
+  }
+}
+
 PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type>& negA,
                                           const Teuchos::RCP<const operator_type>& blockJacobi,
                                           double bjSetupSeconds, const Teuchos::RCP<const operator_type>& h2Operator,

@@ -83,7 +83,7 @@
 namespace frach2 {
 
 struct PreconditionerChoice {
-  std::string choice;          ///< "Block Jacobi", "Circulant" or "Approximate inverse"
+  std::string choice;          ///< "Block Jacobi", "Circulant", "Approximate inverse" or "Skeleton factorization"
   std::string reason;          ///< one line: the prediction that decided, with its numbers
   int number_of_solves = 1;
   double probe_seconds = 0;    ///< the measurements behind the prediction (probe CG, applies)
@@ -129,6 +129,16 @@ struct PreconditionerChoice {
     return inverse_construction_seconds +
            static_cast<double>(number_of_solves) * inverse_iterations * inverse_iteration_seconds;
   }
+  // Skeleton factorization (considerSkeletonFactorization: predicted from measured ratios, built
+  // only where chosen)
+  bool skeleton_considered = false;
+  double skeleton_construction_seconds = 0;  ///< predicted, with the whole matrix it needs on several ranks
+  int skeleton_iterations = 0;               ///< predicted CG iterations per solve
+  double skeleton_iteration_seconds = 0;     ///< predicted: one CG iteration with it
+  double skeletonTotal() const {
+    return skeleton_construction_seconds +
+           static_cast<double>(number_of_solves) * skeleton_iterations * skeleton_iteration_seconds;
+  }
 };
 
 /// Measured ratios of the model: their calibration is in benchmarks/inverse.md, "Automatic: the
@@ -153,6 +163,14 @@ constexpr int kMinimumProbe = 8;
 /// kMinimumCirculantProbe iterations (where it settled at the sizes measured: benchmarks/circulant.md,
 /// "The probes' early stop").
 constexpr int kMinimumCirculantProbe = 12;
+/// The skeleton factorization's model (measured ratios at its default Tolerance, frach2 at Nx = 161,
+/// benchmarks/inverse.md session 13): its construction against the H2 operator's build (0.42-0.51
+/// for alpha 1.9-1.1), its CG iterations to 1e-10 (9-14), scaled by ln(2 / tol) for another
+/// tolerance, and one CG iteration with it against one with Block Jacobi (3.7: its apply reads
+/// ~2.5x Block Jacobi's bytes and runs on one thread).
+constexpr double kSkeletonConstructionRatio = 0.5;
+constexpr int kSkeletonIterations = 15;
+constexpr double kSkeletonIterationRatio = 3.7;
 constexpr int kSettledWindow = 5;
 constexpr double kSettledSpread = 1.1;
 
@@ -171,5 +189,12 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
                                           const Teuchos::ParameterList& inverseParams, int numberOfSolves,
                                           double cgTolerance, double sourceSeconds = 0, int probe = 30,
                                           const Teuchos::RCP<const operator_type>& circulant = Teuchos::null);
+
+/// Adds the skeleton factorization to a choice made by choosePreconditioner: its total predicted
+/// from operatorBuildSeconds (the H2 operator's build, this rank's part: x ranks for the whole matrix
+/// each rank builds) and the measured Block Jacobi iteration, by the ratios above; it becomes the
+/// choice where its total is the smallest, and the reason says so with its numbers either way.
+void considerSkeletonFactorization(PreconditionerChoice& c, double operatorBuildSeconds, int ranks,
+                                   double cgTolerance);
 
 }  // namespace frach2

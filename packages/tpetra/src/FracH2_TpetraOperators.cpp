@@ -8,6 +8,7 @@
 #include "FracH2_BlockJacobi_def.hpp"
 #include "FracH2_ApproximateInverse_def.hpp"
 #include "FracH2_HierarchicalFactorizationOperator_def.hpp"
+#include "FracH2_SkeletonFactorizationOperator_def.hpp"
 #include "FracH2_FractionalSystem.hpp"
 #include "FracH2_PreconditionerChoice.hpp"
 #include "FracH2_CommPartExchange.hpp"
@@ -41,6 +42,7 @@ template class DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class BlockJacobiOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 template class HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+template class SkeletonFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
 
 namespace {
 /// A copy of `list` validated against `valid` with the defaults set; a bad entry is an
@@ -105,18 +107,21 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
   p->set("H2", h2, "The H2 operator A (H2Operator::getValidParameters, steady-solve defaults)");
   p->set("Preconditioner", std::string("Automatic"),
          "Preconditioner of -A: \"Automatic\" (Block Jacobi, the circulant on a uniform grid of equal volumes, "
-         "or the approximate inverse, whichever is predicted to reach the answers of \"Number of solves\" CG "
+         "the skeleton factorization or the approximate inverse, whichever is predicted to reach the answers of \"Number of solves\" CG "
          "solves to \"Convergence tolerance\" soonest: "
          "FracH2_PreconditionerChoice.hpp; FractionalSystem::choice says which and why), \"Approximate inverse\" "
          "(hyperpower H2 inverse of -A + sigma I, sublist \"Approximate inverse\"), \"Hierarchical factorization\" "
          "(-A + sigma I ~ L L^T on the cluster tree from O(rank) products per level, sublist \"Hierarchical "
-         "factorization\"), \"Block Jacobi\" (exact "
+         "factorization\"), \"Skeleton factorization\" (-A + sigma I ~ F F^T by strong recursive skeletonization "
+         "on the H2 matrix's trees: no products, a few CG iterations (benchmarks/inverse.md session 13), sublist "
+         "\"Skeleton factorization\"), \"Block Jacobi\" (exact "
          "inverses of k-d tree blocks of \"Block size\" points), \"Ifpack2\" (Ifpack2's \"Ifpack2 "
          "type\" on -A's near field as a Tpetra::CrsMatrix, sublist \"Ifpack2\"), \"MueLu\" (MueLu on the near "
          "field, sublist \"MueLu\"), \"Circulant\" (Strang's or T. Chan's circulant of -A applied by FFT: "
          "uniform grids of equal volumes only; \"Circulant type\", \"Circulant size\"), \"Diagonal\" or \"None\"",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>(
-             "Automatic", "Approximate inverse", "Hierarchical factorization", "Block Jacobi", "Ifpack2", "MueLu",
+             "Automatic", "Approximate inverse", "Hierarchical factorization", "Skeleton factorization", "Block Jacobi",
+             "Ifpack2", "MueLu",
              "Circulant", "Diagonal", "None"))));
   p->set("Circulant type", std::string("Strang"),
          "Circulant: \"Strang\" (the central diagonals of -A wrapped; fewer CG iterations on the DD kernel) or "
@@ -127,6 +132,9 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
          "Circulant: its points per dimension, \"2,3,5-smooth\" (the next 2,3,5-smooth size >= Nx: fast FFTs, "
          "the same or fewer CG iterations; benchmarks/circulant.md) or \"Grid\" (Nx itself)",
          Teuchos::rcp(new Teuchos::StringValidator(Teuchos::tuple<std::string>("2,3,5-smooth", "Grid"))));
+  p->set("Consider skeleton factorization", true,
+         "Automatic: the skeleton factorization is one of the candidates (predicted from measured ratios, built only "
+         "where chosen: considerSkeletonFactorization)");
   p->set("Number of solves", 1,
          "Automatic: the CG solves with this matrix the choice is made for (>= 1; the approximate inverse's "
          "construction pays off over many right-hand sides)",
@@ -138,6 +146,9 @@ Teuchos::RCP<const Teuchos::ParameterList> getValidFractionalSystemParameters() 
   p->set("Hierarchical factorization",
          *HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
          "Parameters of the hierarchical factorization (HierarchicalFactorizationOperator::getValidParameters)");
+  p->set("Skeleton factorization",
+         *SkeletonFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters(),
+         "Parameters of the skeleton factorization (SkeletonFactorizationOperator::getValidParameters)");
   p->set("Block size", 256, "Block Jacobi: maximum points per block (>= 1)",
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<int>(1, 1 << 30)));
   p->set("Automatic m", true,
@@ -314,7 +325,8 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
     if (which == "Circulant")
       throw std::invalid_argument("createPreconditioner: Preconditioner = Circulant needs a uniform grid of equal "
                                   "volumes, but " + v.str());
-    if (which == "Automatic" || which == "Approximate inverse" || which == "Hierarchical factorization")
+    if (which == "Automatic" || which == "Approximate inverse" || which == "Hierarchical factorization" ||
+        which == "Skeleton factorization")
       throw std::invalid_argument("createPreconditioner: Preconditioner = \"" + which + "\" needs a symmetric -A, but " +
                                   v.str() + "; name \"Block Jacobi\", \"Ifpack2\", \"Diagonal\" or \"None\" and "
                                   "solve with GMRES");
@@ -324,6 +336,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   sys.preconditioner = Teuchos::null;
   sys.approximateInverse = Teuchos::null;
   sys.hierarchicalFactorization = Teuchos::null;
+  sys.skeletonFactorization = Teuchos::null;
   sys.nearField = Teuchos::null;
   sys.nearFieldStats = NearFieldStats();
   sys.choice = PreconditionerChoice();
@@ -336,7 +349,7 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
   // with the "H2" sublist on the host and dropped when the preconditioner is made.
   Teuchos::RCP<const FractionalSystem::h2_operator_type> h2 = sys.A;
   if (h2.is_null() && (which == "Automatic" || which == "Approximate inverse" || which == "Hierarchical factorization" ||
-                        which == "Ifpack2" || which == "MueLu")) {
+                        which == "Skeleton factorization" || which == "Ifpack2" || which == "MueLu")) {
     const auto tSource = std::chrono::steady_clock::now();
     Teuchos::ParameterList hp(p.sublist("H2"));
     hp.set("Execution space", std::string("Host"));  // (only the inverse may go to the device, below)
@@ -380,6 +393,9 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
       sys.choice.circulant_note = circulantRefusal;
       sys.choice.reason += "; circulant left out (" + circulantRefusal + ")";
     }
+    if (p.get<bool>("Consider skeleton factorization"))
+      considerSkeletonFactorization(sys.choice, sys.A.is_null() ? sys.preconditionerSourceSeconds : sys.operatorSeconds,
+                                    comm.getSize(), p.get<double>("Convergence tolerance"));
     which = sys.choice.choice;
     if (which == "Block Jacobi") sys.preconditioner = bj;
     if (which == "Circulant") sys.preconditioner = circ;
@@ -416,6 +432,18 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
       sys.warnings.push_back("Hierarchical factorization: " + std::to_string(F->stats().capped_nodes) +
                              " off-diagonal block(s) stopped at \"Maximum rank\" with larger singular values left "
                              "(more CG iterations: raise it)");
+  } else if (which == "Skeleton factorization") {
+    const auto F = collectiveStage(comm, "skeleton-factorization", [&] {
+      return createSkeletonFactorization(*h2, particles, alpha, smoothingLength,
+                                         h2ParamsFromList(p.sublist("H2"), smoothingLength),
+                                         p.sublist("Skeleton factorization"));
+    });
+    sys.skeletonFactorization = F;
+    sys.preconditioner = F;
+    if (F->stats().repaired_pivots > 0)
+      sys.warnings.push_back("Skeleton factorization: " + std::to_string(F->stats().repaired_pivots) +
+                             " pivot block(s) were not positive definite and were made so (more CG iterations: "
+                             "lower \"Tolerance\")");
   } else if (which == "Ifpack2" || which == "MueLu") {
     NearFieldOptions nf;
     nf.drop_tolerance = p.get<double>("Near field drop tolerance");
@@ -477,6 +505,19 @@ std::shared_ptr<const H2Matrix<HostDevice>> inversePartOfMatrix(
       PartitionRule::AtOrAboveTopCoupling));
 }
 
+/// The factorizations need a symmetric -A = -K diag(V): std::invalid_argument naming `who` and the
+/// first volume that differs from V_0 otherwise.
+static void requireUniformVolumes(const ParticleSet& particles, const std::string& who) {
+  const std::vector<double>& V = particles.volumes;
+  for (std::size_t i = 1; i < V.size(); ++i)
+    if (std::fabs(V[i] - V[0]) > 1e-12 * std::fabs(V[0])) {
+      std::ostringstream os;
+      os << who << ": the particle volumes are not uniform (V_0 = " << V[0] << ", V_" << i << " = " << V[i]
+         << "): -A = -K diag(V) is not symmetric";
+      throw std::invalid_argument(os.str());
+    }
+}
+
 /// "Compensation" = "Automatic": more capped values than this without it (each one a place where
 /// the children's errors left the factor nearly singular) and it is built again with it (a few
 /// cost nothing measurable, many can cost thousands of CG iterations: benchmarks/inverse.md).
@@ -489,14 +530,8 @@ createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal
   using Op = HierarchicalFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
   Teuchos::ParameterList q = validatedList(list, *Op::getValidParameters(), "Hierarchical factorization: ");
   checkParticles(A.getRangeMap(), particles);
+  requireUniformVolumes(particles, "Hierarchical factorization");
   const std::vector<double>& V = particles.volumes;
-  for (std::size_t i = 1; i < V.size(); ++i)
-    if (std::fabs(V[i] - V[0]) > 1e-12 * std::fabs(V[0])) {
-      std::ostringstream os;
-      os << "Hierarchical factorization: the particle volumes are not uniform (V_0 = " << V[0] << ", V_" << i << " = "
-         << V[i] << "): -A = -K diag(V) is not symmetric";
-      throw std::invalid_argument(os.str());
-    }
   const double tolOp = q.get<double>("Operator tolerance");
   if (!(tolOp < 1.0)) throw std::invalid_argument("Hierarchical factorization: \"Operator tolerance\" must be < 1");
   const auto K = wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, tolOp);
@@ -523,6 +558,34 @@ createHierarchicalFactorization(const DistributedH2Operator<Scalar, LocalOrdinal
   auto op = Teuchos::rcp(new Op(A.getRangeMap(), F));
   op->setNote(note);
   return op;
+}
+
+Teuchos::RCP<const SkeletonFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>>
+createSkeletonFactorization(const DistributedH2Operator<Scalar, LocalOrdinal, GlobalOrdinal, Node>& A,
+                            const ParticleSet& particles, double alpha, double smoothingLength, const H2Params& h2,
+                            const Teuchos::ParameterList& list) {
+  using Op = SkeletonFactorizationOperator<Scalar, LocalOrdinal, GlobalOrdinal, Node>;
+  Teuchos::ParameterList q = validatedList(list, *Op::getValidParameters(), "Skeleton factorization: ");
+  checkParticles(A.getRangeMap(), particles);
+  requireUniformVolumes(particles, "Skeleton factorization");
+  const std::vector<double>& V = particles.volumes;
+  const double tolOp = q.get<double>("Operator tolerance");
+  if (!(tolOp < 1.0)) throw std::invalid_argument("Skeleton factorization: \"Operator tolerance\" must be < 1");
+  // 0: A's own matrix as it is (on several ranks the whole one, built at kWholeMatrixTolerance).
+  constexpr double kWholeMatrixTolerance = 1e-6;
+  std::shared_ptr<const H2Matrix<HostDevice>> K =
+      wholeMatrixForInverse(A, particles, alpha, smoothingLength, h2, tolOp > 0 ? tolOp : kWholeMatrixTolerance);
+  if (tolOp > 0) {
+    CompressionParams cp;
+    cp.eps = tolOp;
+    cp.print_warning = false;
+    K = std::make_shared<const H2Matrix<HostDevice>>(compress(*K, cp));
+  }
+  SkeletonFactorizationParams sp;
+  sp.tolerance = q.get<double>("Tolerance");
+  const double sigma = q.get<double>("Regularization");
+  auto F = std::make_shared<const SkeletonFactorization<HostDevice>>(*K, -V[0], sigma, sp);
+  return Teuchos::rcp(new Op(A.getRangeMap(), F));
 }
 
 Teuchos::RCP<ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>> createApproximateInverse(

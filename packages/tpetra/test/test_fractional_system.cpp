@@ -129,7 +129,9 @@ TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   // (41 x 41: at 21 x 21 CG converges superlinearly, far below the CG bound the model uses, and
   // the choice for one solve is a toss-up; here the cheaper per-solve side wins by a clear margin)
   const Problem pb(41);
-  const FractionalSystem one = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, Teuchos::ParameterList());
+  Teuchos::ParameterList threeWay;  // (the skeleton factorization's part of the choice: below)
+  threeWay.set("Consider skeleton factorization", false);
+  const FractionalSystem one = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, threeWay);
   EXPECT_EQ(one.choice.choice, "Circulant") << one.choice.reason;
   EXPECT_TRUE(one.choice.circulant_considered);
   EXPECT_TRUE(one.approximateInverse.is_null());
@@ -160,7 +162,7 @@ TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   EXPECT_LT(one.choice.bj_iterations, r1.iterations * 10) << "a lower bound, yet not absurd";
 
   const Problem disk(makeDiskGrid(2, 4.0, 41));
-  const FractionalSystem onDisk = createFractionalSystem(disk.map, disk.ps, kAlpha, disk.s, Teuchos::ParameterList());
+  const FractionalSystem onDisk = createFractionalSystem(disk.map, disk.ps, kAlpha, disk.s, threeWay);
   EXPECT_EQ(onDisk.choice.choice, "Block Jacobi") << onDisk.choice.reason;
   EXPECT_FALSE(onDisk.choice.circulant_considered);
   EXPECT_NE(onDisk.choice.circulant_note.find("uniform grid"), std::string::npos) << onDisk.choice.circulant_note;
@@ -170,7 +172,7 @@ TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   EXPECT_FALSE(onDisk.choice.bj_probe_stopped);
   EXPECT_EQ(onDisk.choice.bj_probe_iterations, 30);
 
-  Teuchos::ParameterList many;
+  Teuchos::ParameterList many(threeWay);
   many.set("Number of solves", 1000000);
   const FractionalSystem lots = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, many);
   EXPECT_EQ(lots.choice.choice, "Approximate inverse") << lots.choice.reason;
@@ -183,6 +185,36 @@ TEST(FractionalSystem, AutomaticChoosesAndSaysWhy) {
   EXPECT_LT(r2.iterations, r1.iterations);
   const Eigen::VectorXd u1 = pb.gathered(*X1), u2 = pb.gathered(*X2);
   EXPECT_LT((u1 - u2).norm() / u1.norm(), 1e-6);  // (two CG solves to 1e-10; cond(-A) ~ 1e4 here)
+}
+
+// Automatic with the skeleton factorization among its candidates (the default): on a disk (no
+// circulant) of ~5,000 points three solves on one rank get it, predicted from the operator's build
+// and Block Jacobi's iteration, the reason saying so against Block Jacobi's total; CG then
+// converges in far fewer iterations than the probe predicted for Block Jacobi.  On several ranks
+// (each builds the whole factorization and applies it replicated, x ranks in its model; Block
+// Jacobi's iteration is the rank's share) the choice is whichever total is smaller, said either
+// way.  Without it the same problem gets Block Jacobi (AutomaticChoosesAndSaysWhy).
+TEST(FractionalSystem, AutomaticChoosesTheSkeletonFactorization) {
+  // (81 x 81 on the disk, ~5,000 points, 3 solves: at this size one of Block Jacobi's solves costs
+  // about the factorization's predicted construction, a toss-up; three solves make the margin ~2x)
+  const Problem disk(makeDiskGrid(2, 4.0, 81));
+  Teuchos::ParameterList three;
+  three.set("Number of solves", 3);
+  const FractionalSystem sys = createFractionalSystem(disk.map, disk.ps, kAlpha, disk.s, three);
+  EXPECT_TRUE(sys.choice.skeleton_considered);
+  EXPECT_NE(sys.choice.reason.find("skeleton factorization "), std::string::npos) << sys.choice.reason;
+  const bool skeletonWins = sys.choice.skeletonTotal() < sys.choice.blockJacobiTotal();
+  if (disk.map->getComm()->getSize() == 1) EXPECT_TRUE(skeletonWins) << sys.choice.reason;
+  EXPECT_EQ(sys.choice.choice, skeletonWins ? "Skeleton factorization" : "Block Jacobi") << sys.choice.reason;
+  EXPECT_EQ(skeletonWins, sys.choice.reason.rfind("skeleton factorization ", 0) == 0) << sys.choice.reason;
+  EXPECT_EQ(skeletonWins, !sys.skeletonFactorization.is_null());
+  if (!skeletonWins) return;
+  EXPECT_NE(sys.choice.reason.find("against Block Jacobi's"), std::string::npos) << sys.choice.reason;
+  ASSERT_FALSE(sys.preconditioner.is_null());
+  Teuchos::RCP<multivector_type> X;
+  const SolveResult r = cg(sys, disk, X);
+  ASSERT_TRUE(r.converged);
+  EXPECT_LT(r.iterations, sys.choice.bj_iterations / 5) << sys.choice.reason;
 }
 
 // Block Jacobi and Diagonal against their definitions: y = blockdiag(B_tt)^{-1} x with the
@@ -527,4 +559,58 @@ TEST(FractionalSystem, HierarchicalFactorizationPreconditions) {
   ParticleSet uneven = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {21, 21, 1});
   uneven.volumes[3] *= 1.5;
   expectError(uneven, systemParams("Hierarchical factorization"), "volumes");
+}
+
+// "Skeleton factorization": on a 41 x 41 grid, CG reaches the dense solution (1e-6) in under a
+// tenth of Block Jacobi's iterations, the factorization is reported (stats, description), and bad
+// input is named: a parameter out of range, a misspelt one, non-uniform volumes.  On every rank
+// alike (built whole; the apply keeps each rank's rows).
+TEST(FractionalSystem, SkeletonFactorizationPreconditions) {
+  const Problem pb(41);
+  const Eigen::MatrixXd M = pb.negA();
+  const Eigen::VectorXd uref = M.partialPivLu().solve(pb.rhs());
+  int its[2] = {0, 0};
+  const char* names[2] = {"Skeleton factorization", "Block Jacobi"};
+  for (int k = 0; k < 2; ++k) {
+    const FractionalSystem sys = createFractionalSystem(pb.map, pb.ps, kAlpha, pb.s, systemParams(names[k]));
+    ASSERT_FALSE(sys.preconditioner.is_null()) << names[k];
+    EXPECT_EQ(k == 0, !sys.skeletonFactorization.is_null());
+    Teuchos::RCP<multivector_type> X;
+    const SolveResult r = cg(sys, pb, X);
+    ASSERT_TRUE(r.converged) << names[k];
+    its[k] = r.iterations;
+    const Eigen::VectorXd u = pb.gathered(*X);
+    const double err = (u - uref).norm() / uref.norm();
+    if (pb.map->getComm()->getRank() == 0)
+      std::printf("  %s: CG %d iterations, ||u - u_dense|| / ||u_dense|| = %.2e, preconditioner %.2f s%s%s\n", names[k],
+                  r.iterations, err, sys.preconditionerSeconds, k == 0 ? ": " : "",
+                  k == 0 ? sys.preconditioner->description().c_str() : "");
+    EXPECT_LT(err, 1e-6) << names[k];
+    if (k == 0) {
+      const auto& st = sys.skeletonFactorization->stats();
+      EXPECT_GT(st.bytes, 0);
+      EXPECT_EQ(st.repaired_pivots, 0);
+      EXPECT_LT(st.root_unknowns, pb.ps.size() / 2);
+      EXPECT_NE(sys.preconditioner->description().find("Skeleton factorization: largest skeleton"), std::string::npos);
+    }
+  }
+  EXPECT_LT(10 * its[0], its[1]);
+  auto expectError = [&](const ParticleSet& ps, const Teuchos::ParameterList& p, const std::string& what) {
+    const Problem q(ps);
+    try {
+      createFractionalSystem(q.map, q.ps, kAlpha, q.s, p);
+      ADD_FAILURE() << "no error for " << what;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  Teuchos::ParameterList p = systemParams("Skeleton factorization");
+  p.sublist("Skeleton factorization").set("Tolerance", 2.0);
+  expectError(pb.ps, p, "Tolerance");
+  Teuchos::ParameterList p2 = systemParams("Skeleton factorization");
+  p2.sublist("Skeleton factorization").set("Tolerances", 1e-4);
+  expectError(pb.ps, p2, "Tolerances");
+  ParticleSet uneven = makeUniformGrid(2, {-4, -4, 0}, {4, 4, 0}, {21, 21, 1});
+  uneven.volumes[3] *= 1.5;
+  expectError(uneven, systemParams("Skeleton factorization"), "volumes");
 }
