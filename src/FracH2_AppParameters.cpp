@@ -217,6 +217,9 @@ std::vector<ParamSpec> makeSpecs() {
             "Preconditioner = Automatic: the number of solves with this matrix the choice is made "
             "for (the approximate inverse's construction pays off over many right-hand sides)"),
         1, false, 1e9, false);
+  add("Case 2 steady/Consider skeleton factorization", T::Bool, "true",
+      "Preconditioner = Automatic: the skeleton factorization is one of the candidates (predicted from "
+      "measured ratios, built only where chosen)");
   // The approximate inverse's parameters: the library's own list (one meaning, one place).
   addLibraryList("Case 2 steady/Approximate inverse/",
                  *ApproximateInverse<Scalar, LocalOrdinal, GlobalOrdinal, Node>::getValidParameters());

@@ -360,6 +360,7 @@ void runCase2Steady(const ProblemContext& ctx) {
     lp.set("Automatic m", p.sublist("Operator").get<bool>("Automatic m"));
     lp.set("Preconditioner", requested);
     lp.set("Number of solves", nSolves);
+    lp.set("Consider skeleton factorization", c.get<bool>("Consider skeleton factorization"));
     lp.set("Convergence tolerance", cgTol);
     lp.set("Block size", c.get<int>("Block size"));
     lp.set("Circulant type", c.get<std::string>("Circulant type"));
@@ -421,14 +422,14 @@ void runCase2Steady(const ProblemContext& ctx) {
           .set("circulant_condition_estimate", choice.circulant_condition_estimate)
           .set("circulant_probe_iterations", static_cast<long long>(choice.circulant_probe_iterations))
           .set("circulant_probe_stopped", choice.circulant_probe_stopped);
+    else
+      jc.set("circulant_note", choice.circulant_note);
     jc.set("skeleton_considered", choice.skeleton_considered);
     if (choice.skeleton_considered)
       jc.set("skeleton_predicted_seconds", choice.skeletonTotal())
           .set("skeleton_predicted_construction_seconds", choice.skeleton_construction_seconds)
           .set("skeleton_predicted_iterations", static_cast<long long>(choice.skeleton_iterations))
           .set("skeleton_predicted_iteration_seconds", choice.skeleton_iteration_seconds);
-    else
-      jc.set("circulant_note", choice.circulant_note);
     table.row("preconditioner choice", "Automatic: " + choice.reason + " (probe " + fmt(choice.probe_seconds, 3) + " s)");
   }
   if (pcName == "Block Jacobi" || pcName == "Diagonal") {

@@ -133,17 +133,23 @@ TEST(Case2SteadyH2, Ifpack2AndMueLuOnTheNearField) {
   for (int k = 0; k < 3; ++k) EXPECT_LT(its[k], its[3]) << "case " << k << " against point Jacobi";
 }
 
-// Preconditioner = Automatic (the default): for one solve the circulant on a grid and Block Jacobi
-// on a disk (no grid), the approximate inverse when its construction is spread over enough solves;
+// Preconditioner = Automatic (the default), without the skeleton factorization: for one solve the
+// circulant on a grid and Block Jacobi on a disk (no grid), the approximate inverse when its
+// construction is spread over enough solves; with it (the default) the 10^6 solves on the grid get
+// the skeleton factorization (far fewer CG iterations per solve than the circulant's, at a
+// construction of a fraction of the operator's build);
 // the model's iteration counts against the iterations CG then takes (the times are measured, so
 // only the counts are asserted), and the grid's choices give the same u(0) (the same operator).
 TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
   std::vector<double> u, its, predicted;
   std::vector<std::string> chosen;
   // one solve on the grid, one on a disk (no grid: no circulant), 10^6 solves on the grid
+  const std::string off = "Case 2 steady/Consider skeleton factorization=false";
   const std::vector<std::vector<std::string>> runs = {
-      {"Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=1"},
-      {"Discretization/Particles=Disk", "Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=1"},
+      {"Discretization/Nx=41", "Operator/Type=H2", off, "Case 2 steady/Number of solves=1"},
+      {"Discretization/Particles=Disk", "Discretization/Nx=41", "Operator/Type=H2", off,
+       "Case 2 steady/Number of solves=1"},
+      {"Discretization/Nx=41", "Operator/Type=H2", off, "Case 2 steady/Number of solves=1000000"},
       {"Discretization/Nx=41", "Operator/Type=H2", "Case 2 steady/Number of solves=1000000"}};
   for (const auto& args : runs) {
     const auto out = runFrach2(args);
@@ -154,7 +160,10 @@ TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
     const std::string c = chosen.back();
     predicted.push_back(out.summary.number(c == "\"Approximate inverse\"" ? "preconditioner_choice/inverse_predicted_iterations"
                                            : c == "\"Circulant\""         ? "preconditioner_choice/circulant_predicted_iterations"
-                                                                          : "preconditioner_choice/block_jacobi_predicted_iterations"));
+                                           : c == "\"Skeleton factorization\""
+                                               ? "preconditioner_choice/skeleton_predicted_iterations"
+                                               : "preconditioner_choice/block_jacobi_predicted_iterations"));
+    if (c == "\"Skeleton factorization\"") continue;  // (the break-even is the hyperpower inverse's)
     const double be = out.summary.number("preconditioner_choice/break_even_solves");
     std::printf("  %s %s: %s, CG %.0f iterations (predicted %.0f), break-even %.1f solves\n", args[0].c_str(),
                 args.back().c_str(), c.c_str(), its.back(), predicted.back(), be);
@@ -164,6 +173,11 @@ TEST(Case2SteadyH2, AutomaticChoosesByPredictedTimeToSolution) {
   EXPECT_EQ(chosen[0], "\"Circulant\"");
   EXPECT_EQ(chosen[1], "\"Block Jacobi\"");
   EXPECT_EQ(chosen[2], "\"Approximate inverse\"");
+  EXPECT_EQ(chosen[3], "\"Skeleton factorization\"");
+  EXPECT_LT(its[3], its[0]) << "the skeleton factorization saves CG iterations against the circulant";
+  EXPECT_GT(predicted[3], its[3] / 3.0);  // (its model's iterations: measured ratios, within 3x here)
+  EXPECT_LT(predicted[3], 3.0 * its[3]);
+  EXPECT_NEAR(u[3], u[0], 1e-6 * std::abs(u[0]));
   // (the inverse must save CG iterations to be worth choosing; at this size its iterations are
   // sigma-limited, close to the circulant's, and the model predicts fewer: the bounds below)
   EXPECT_LT(its[2], its[0]) << "the inverse must save CG iterations to be worth choosing";

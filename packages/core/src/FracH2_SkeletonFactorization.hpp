@@ -81,6 +81,9 @@ class SkeletonFactorization {
   /// A pivot block's eigenvalues are raised to this fraction of its largest where it is not
   /// numerically positive definite.
   static constexpr double kPivotFloor = 1e-3;
+  /// At most this many active unknowns in one cluster (a dense block of 3.2 GB): beyond it the
+  /// tolerance is far too fine to be useful, and the next allocations would exhaust the memory.
+  static constexpr i64 kMaxActive = 20000;
 
   SkeletonFactorization(const H2Matrix<Device>& K, double scale, double sigma,
                         const SkeletonFactorizationParams& params)
@@ -97,7 +100,9 @@ class SkeletonFactorization {
       throw std::invalid_argument("Skeleton factorization: a part of a distributed operator (it needs the whole matrix)");
     if (!(scale != 0) || !std::isfinite(scale) || !(sigma >= 0) || !std::isfinite(sigma))
       throw std::invalid_argument("Skeleton factorization: expected a finite nonzero scale and sigma >= 0");
+    requireFiniteValues(K, "Skeleton factorization: the operator's H2 matrix");  // (NaN would pass the pivots)
     const auto t_start = std::chrono::steady_clock::now();
+    tolerance_ = params.tolerance;
     const ClusterTree& T = *tree_;
     n_ = T.numPoints();
     {
@@ -183,9 +188,11 @@ class SkeletonFactorization {
       near[l].assign(n, {});
       for (i64 i = 0; i < n; ++i) {
         const i64 t = lb + i, p = ClusterTree::parent(t);
+        if (T.size(t) == 0) continue;  // (an empty cluster is in no block)
         const auto& pn = near[l - 1][p - ClusterTree::levelBegin(l - 1)];
         for (i64 q : pn)
           for (i64 s : {2 * q + 1, 2 * q + 2}) {
+            if (T.size(s) == 0) continue;
             bool coupled = false;
             for (i64 b = ptr[i]; b < ptr[i + 1] && !coupled; ++b) coupled = col[b] == s;
             if (!coupled) near[l][i].push_back(s);
@@ -535,6 +542,14 @@ class SkeletonFactorization {
       split[p - pb] = static_cast<i64>(act[c1].size());
       act[p] = act[c1];
       act[p].insert(act[p].end(), act[c2].begin(), act[c2].end());
+      if (static_cast<i64>(act[p].size()) > kMaxActive) {
+        std::ostringstream os;
+        os << "Skeleton factorization: \"Tolerance\" = " << tolerance_ << " leaves " << act[p].size()
+           << " unknowns active in one cluster of level " << l - 1 << " (its dense block alone "
+           << 8.0 * act[p].size() * act[p].size() / 1e9 << " GB; at most " << kMaxActive
+           << " are allowed): raise \"Tolerance\"";
+        throw std::invalid_argument(os.str());
+      }
       if (l - 1 >= top && top >= 0 && rank[p] > 0) {
         const double* tr = K.transfer(l).data();
         const auto troff = K.transferOffset(l);
@@ -650,6 +665,7 @@ class SkeletonFactorization {
   }
 
   std::shared_ptr<const ClusterTree> tree_;
+  double tolerance_ = 0;
   i64 n_ = 0;
   std::vector<i64> perm_;
   std::vector<Step> steps_;

@@ -90,22 +90,31 @@ int cgIterationsAboveOutliers(const Eigen::VectorXd& ritz, double tol) {
 
 }  // namespace
 
-void considerSkeletonFactorization(PreconditionerChoice& c, double operatorBuildSeconds, int ranks,
-                                   double cgTolerance) {
-  if (!(operatorBuildSeconds >= 0) || ranks < 1 || !(cgTolerance > 0 && cgTolerance < 1))
-    throw std::invalid_argument("considerSkeletonFactorization: expected a build time >= 0, ranks >= 1 and a CG "
-                                "tolerance in (0, 1)");
+void considerSkeletonFactorization(PreconditionerChoice& c, const Teuchos::Comm<int>& comm, double operatorBuildSeconds,
+                                   std::int64_t numPoints, double cgTolerance) {
+  if (!std::isfinite(operatorBuildSeconds) || numPoints < 1 || !(cgTolerance > 0 && cgTolerance < 1))
+    throw std::invalid_argument("considerSkeletonFactorization: expected a finite build time, numPoints >= 1 and a "
+                                "CG tolerance in (0, 1)");
+  const double build = maxOverRanks(comm, operatorBuildSeconds);
+  if (!(build > 0)) {
+    c.reason += "; skeleton factorization left out (the operator's build time is not known)";
+    return;
+  }
+  const int ranks = comm.getSize();
+  const double growth = static_cast<double>(numPoints) / kSkeletonReferencePoints;
   c.skeleton_considered = true;
-  c.skeleton_construction_seconds = kSkeletonConstructionRatio * operatorBuildSeconds * ranks;
-  c.skeleton_iterations = static_cast<int>(
-      std::ceil(kSkeletonIterations * std::log(2.0 / cgTolerance) / std::log(2.0 / 1e-10)));
-  c.skeleton_iteration_seconds = kSkeletonIterationRatio * c.bj_iteration_seconds;
+  c.skeleton_construction_seconds =
+      (kSkeletonConstructionRatio * std::pow(growth, kSkeletonConstructionExponent) + (ranks > 1 ? 1.0 : 0.0)) *
+      build * ranks;
+  c.skeleton_iterations = static_cast<int>(std::ceil(kSkeletonIterations * std::pow(growth, kSkeletonIterationsExponent) *
+                                                     std::log(2.0 / cgTolerance) / std::log(2.0 / 1e-10)));
+  c.skeleton_iteration_seconds = kSkeletonIterationRatio * ranks * c.bj_iteration_seconds;
   const double best = c.choice == "Circulant"             ? c.circulantTotal()
                       : c.choice == "Approximate inverse" ? c.inverseTotal()
                                                           : c.blockJacobiTotal();
   std::ostringstream os;
   os << "skeleton factorization " << c.skeletonTotal() << " s (construction ~" << c.skeleton_construction_seconds
-     << " s, " << kSkeletonConstructionRatio << " x the operator's build" << (ranks > 1 ? " x ranks" : "") << ", "
+     << " s from the operator's build" << (ranks > 1 ? ", the whole matrix again on every rank" : "") << ", "
      << c.skeleton_iterations << " CG iterations x " << c.skeleton_iteration_seconds * 1e3 << " ms)";
   if (c.skeletonTotal() < best) {
     c.reason = os.str() + " against " + c.choice + "'s " + std::to_string(best) + " s; " + c.reason;

@@ -74,6 +74,7 @@
 #include "FracH2_H2Operator_decl.hpp"
 #include "FracH2_TpetraTypes.hpp"
 
+#include <Teuchos_Comm.hpp>
 #include <Teuchos_ParameterList.hpp>
 #include <Teuchos_RCP.hpp>
 
@@ -163,14 +164,20 @@ constexpr int kMinimumProbe = 8;
 /// kMinimumCirculantProbe iterations (where it settled at the sizes measured: benchmarks/circulant.md,
 /// "The probes' early stop").
 constexpr int kMinimumCirculantProbe = 12;
-/// The skeleton factorization's model (measured ratios at its default Tolerance, frach2 at Nx = 161,
-/// benchmarks/inverse.md session 13): its construction against the H2 operator's build (0.42-0.51
-/// for alpha 1.9-1.1), its CG iterations to 1e-10 (9-14), scaled by ln(2 / tol) for another
-/// tolerance, and one CG iteration with it against one with Block Jacobi (3.7: its apply reads
-/// ~2.5x Block Jacobi's bytes and runs on one thread).
+/// The skeleton factorization's model (measured ratios at its default Tolerance, frach2 on one rank
+/// at Nx = 161 and 513, benchmarks/inverse.md session 13), each at N = kSkeletonReferencePoints and
+/// growing as (N / that)^exponent (the skeletons grow with the depth): its construction against the
+/// H2 operator's build (0.42-0.51 at Nx = 161, 0.65-0.87 at 513: 0.5, ^0.2), its CG iterations to
+/// 1e-10 (9-14 at 161, 16-27 at 513: 15, ^0.25; scaled by ln(2 / tol) for another tolerance), one
+/// CG iteration with it against one with Block Jacobi (3.7-4.4: 4).  On P ranks each rank builds
+/// the whole matrix again (~P x the part's build) and the whole factorization, and applies all of
+/// it (x P against Block Jacobi's share).
+constexpr double kSkeletonReferencePoints = 25921;
 constexpr double kSkeletonConstructionRatio = 0.5;
+constexpr double kSkeletonConstructionExponent = 0.2;
 constexpr int kSkeletonIterations = 15;
-constexpr double kSkeletonIterationRatio = 3.7;
+constexpr double kSkeletonIterationsExponent = 0.25;
+constexpr double kSkeletonIterationRatio = 4.0;
 constexpr int kSettledWindow = 5;
 constexpr double kSettledSpread = 1.1;
 
@@ -190,11 +197,13 @@ PreconditionerChoice choosePreconditioner(const Teuchos::RCP<const operator_type
                                           double cgTolerance, double sourceSeconds = 0, int probe = 30,
                                           const Teuchos::RCP<const operator_type>& circulant = Teuchos::null);
 
-/// Adds the skeleton factorization to a choice made by choosePreconditioner: its total predicted
-/// from operatorBuildSeconds (the H2 operator's build, this rank's part: x ranks for the whole matrix
-/// each rank builds) and the measured Block Jacobi iteration, by the ratios above; it becomes the
-/// choice where its total is the smallest, and the reason says so with its numbers either way.
-void considerSkeletonFactorization(PreconditionerChoice& c, double operatorBuildSeconds, int ranks,
-                                   double cgTolerance);
+/// Adds the skeleton factorization to a choice made by choosePreconditioner (collective over comm):
+/// its total predicted from operatorBuildSeconds (the H2 operator's build on this rank, the largest
+/// over the ranks is used, so that every rank makes the same choice), the N points and the measured
+/// Block Jacobi iteration, by the ratios above; it becomes the choice where its total is the
+/// smallest, and the reason says so with its numbers either way.  operatorBuildSeconds <= 0 (not
+/// known, e.g. a FractionalSystem filled by hand): left out, the reason says why.
+void considerSkeletonFactorization(PreconditionerChoice& c, const Teuchos::Comm<int>& comm, double operatorBuildSeconds,
+                                   std::int64_t numPoints, double cgTolerance);
 
 }  // namespace frach2

@@ -394,8 +394,9 @@ void createPreconditioner(FractionalSystem& sys, const ParticleSet& particles, d
       sys.choice.reason += "; circulant left out (" + circulantRefusal + ")";
     }
     if (p.get<bool>("Consider skeleton factorization"))
-      considerSkeletonFactorization(sys.choice, sys.A.is_null() ? sys.preconditionerSourceSeconds : sys.operatorSeconds,
-                                    comm.getSize(), p.get<double>("Convergence tolerance"));
+      considerSkeletonFactorization(sys.choice, comm,
+                                    sys.A.is_null() ? sys.preconditionerSourceSeconds : sys.operatorSeconds,
+                                    static_cast<std::int64_t>(particles.size()), p.get<double>("Convergence tolerance"));
     which = sys.choice.choice;
     if (which == "Block Jacobi") sys.preconditioner = bj;
     if (which == "Circulant") sys.preconditioner = circ;

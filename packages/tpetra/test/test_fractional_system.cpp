@@ -205,6 +205,13 @@ TEST(FractionalSystem, AutomaticChoosesTheSkeletonFactorization) {
   EXPECT_NE(sys.choice.reason.find("skeleton factorization "), std::string::npos) << sys.choice.reason;
   const bool skeletonWins = sys.choice.skeletonTotal() < sys.choice.blockJacobiTotal();
   if (disk.map->getComm()->getSize() == 1) EXPECT_TRUE(skeletonWins) << sys.choice.reason;
+  {  // every rank makes the same choice (its inputs are the largest over the ranks)
+    const int mine = skeletonWins ? 1 : 0;
+    int lo = 0, hi = 0;
+    Teuchos::reduceAll(*disk.map->getComm(), Teuchos::REDUCE_MIN, mine, Teuchos::outArg(lo));
+    Teuchos::reduceAll(*disk.map->getComm(), Teuchos::REDUCE_MAX, mine, Teuchos::outArg(hi));
+    EXPECT_EQ(lo, hi) << sys.choice.reason;
+  }
   EXPECT_EQ(sys.choice.choice, skeletonWins ? "Skeleton factorization" : "Block Jacobi") << sys.choice.reason;
   EXPECT_EQ(skeletonWins, sys.choice.reason.rfind("skeleton factorization ", 0) == 0) << sys.choice.reason;
   EXPECT_EQ(skeletonWins, !sys.skeletonFactorization.is_null());
