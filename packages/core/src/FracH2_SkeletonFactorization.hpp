@@ -1,15 +1,15 @@
 // FracH2_SkeletonFactorization.hpp -- a strong recursive skeletonization factorization of the
 // SPD matrix At = scale K + sigma I on K's own cluster tree and block tree: an approximate
 // Cholesky factorization At ~ F F^T, built bottom-up from K's H^2 data alone (no products, no
-// samples; O(N) for bounded skeletons, measured N^1.3 from N = 25,921 to 263,169 where they grow
-// with the depth: benchmarks/inverse.md session 13), whose inverse F^{-T} F^{-1} preconditions CG.
+// samples; O(N) for bounded skeletons, more where they grow with the depth: benchmarks/inverse.md
+// session 13), whose inverse F^{-T} F^{-1} preconditions CG.
 //
 //   SkeletonFactorization<Device> F(K, scale, sigma, params);   // host execution spaces
 //   F.applyClusterOrder(X, Y);   // Y = (F F^T)^{-1} X, cluster order (apply(): input order)
 //
 // WHY (benchmarks/inverse.md, session 13): the hierarchical factorization (weak admissibility)
-// has off-diagonal ranks that grow with the interface between two halves (483 at N = 25,921),
-// so its construction grows like N^1.7.  With strong admissibility -- the near field of a
+// has off-diagonal ranks that grow with the interface between two halves, so its construction
+// grows faster than N.  With strong admissibility -- the near field of a
 // cluster is the clusters its block tree does not couple it to -- the ranks stay bounded, as in
 // K itself (Minden, Ho, Damle, Ying, "A recursive skeletonization factorization based on strong
 // admissibility", MMS 2017).

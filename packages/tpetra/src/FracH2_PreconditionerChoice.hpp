@@ -164,12 +164,11 @@ constexpr int kMinimumProbe = 8;
 /// kMinimumCirculantProbe iterations (where it settled at the sizes measured: benchmarks/circulant.md,
 /// "The probes' early stop").
 constexpr int kMinimumCirculantProbe = 12;
-/// The skeleton factorization's model (measured ratios at its default Tolerance, frach2 on one rank
-/// at Nx = 161 and 513, benchmarks/inverse.md session 13), each at N = kSkeletonReferencePoints and
-/// growing as (N / that)^exponent (the skeletons grow with the depth): its construction against the
-/// H2 operator's build (0.42-0.51 at Nx = 161, 0.65-0.87 at 513: 0.5, ^0.2), its CG iterations to
-/// 1e-10 (9-14 at 161, 16-27 at 513: 15, ^0.25; scaled by ln(2 / tol) for another tolerance), one
-/// CG iteration with it against one with Block Jacobi (3.7-4.4: 4).  On P ranks each rank builds
+/// The skeleton factorization's model (measured ratios at its default Tolerance; their calibration
+/// is in benchmarks/inverse.md session 13), each at N = kSkeletonReferencePoints and growing as
+/// (N / that)^exponent (the skeletons grow with the depth): its construction against the H2
+/// operator's build, its CG iterations to 1e-10 (scaled by ln(2 / tol) for another tolerance), one
+/// CG iteration with it against one with Block Jacobi.  On P ranks each rank builds
 /// the whole matrix again (~P x the part's build) and the whole factorization, and applies all of
 /// it (x P against Block Jacobi's share).
 constexpr double kSkeletonReferencePoints = 25921;

@@ -35,8 +35,8 @@ Teuchos::RCP<const Teuchos::ParameterList> SkeletonFactorizationOperator<SC, LO,
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(1e-300, 1.0)));
   p->set("Operator tolerance", 0.0,
          "The H2 matrix the factorization is built from is recompressed to this relative tolerance first, in "
-         "[0, 1); 0 (default): the operator's own matrix as it is (measured faster than recompressing it to "
-         "1e-5 or 1e-6 first, the same CG iterations: benchmarks/inverse.md session 13; on several ranks the "
+         "[0, 1); 0 (default): the operator's own matrix as it is (faster than recompressing it first, the "
+         "same CG iterations: benchmarks/inverse.md session 13; on several ranks the "
          "whole matrix each rank builds is built at 1e-6)",
          Teuchos::rcp(new Teuchos::EnhancedNumberValidator<double>(0.0, 1.0)));
   p->set("Regularization", 0.0, "sigma of -A + sigma I (>= 0)",
